@@ -1,0 +1,35 @@
+# Two commands do all set-up on a fresh machine:
+#   make reproduce   -- create .venv, install, run the paper reproduction (the main job)
+#   make test        -- create .venv, install, run the tests
+VENV ?= .venv
+PY := $(VENV)/bin/python
+PIP := $(PY) -m pip
+# A CPU wheel of torch lies on local disk; install it before anything can pull a CUDA build.
+TORCH := torch==2.13.0
+WHEELS := $(wildcard /opt/wheels)
+FIND_LINKS := $(if $(WHEELS),--find-links $(WHEELS),)
+OUT ?= results
+
+.PHONY: reproduce test lint bench clean
+
+$(VENV)/.installed: pyproject.toml
+	python3 -m venv $(VENV)
+	$(PIP) install --quiet --upgrade pip
+	$(PIP) install --quiet $(FIND_LINKS) "$(TORCH)"
+	$(PIP) install --quiet $(FIND_LINKS) -e ".[rl,dev]"
+	touch $@
+
+reproduce: $(VENV)/.installed
+	$(VENV)/bin/ftc-gym reproduce --out $(OUT)
+
+test: $(VENV)/.installed
+	$(VENV)/bin/pytest -q
+
+lint: $(VENV)/.installed
+	$(VENV)/bin/ruff check .
+
+bench: $(VENV)/.installed
+	$(PY) benchmarks/bench_step.py
+
+clean:
+	rm -rf $(VENV) $(OUT)

@@ -1,0 +1,267 @@
+"""The paper's pure-pursuit path follower (section 5) with the reference gains.
+
+It reads the pose ``(x, y, theta)`` from the observation it is given (by default the
+first three entries: the EKF wrapper's estimate, or the truth with
+``observation="truth"``), chases the furthest intersection of a look-ahead circle with
+the path, and turns the PID outputs (a body-frame velocity) into wheel commands with the
+pseudo-inverse of the env's wheel matrix (:func:`ftc_gym.kinematics.wheel_mix`).
+``predict`` has Stable-Baselines3's signature, so SB3's ``evaluate_policy`` and our own
+evaluation treat it like a learned policy.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numba as nb
+import numpy as np
+
+from agents.pid import PID_STATE, PIDGains, pid_step
+from ftc_gym._validate import check_range
+from ftc_gym.config import RobotGeometry
+from ftc_gym.kinematics import wheel_mix
+from ftc_gym.paths import Path, get_path
+from ftc_gym.state import wrap_angle
+
+__all__ = ["PurePursuitConfig", "PurePursuit", "pure_pursuit_step"]
+
+
+@dataclass(frozen=True)
+class PurePursuitConfig:
+    """Look-ahead radius (in), the x / y / heading PID gains (reference-parameters.md),
+    whether the heading error is wrapped to (-pi, pi], and how many segments ahead of
+    the current one the look-ahead circle may reach."""
+
+    follow_radius: float = 4.0
+    x_gains: PIDGains = field(default_factory=lambda: PIDGains(5.0, 0.0, 0.0))
+    y_gains: PIDGains = field(default_factory=lambda: PIDGains(5.0, 0.0, 0.0))
+    theta_gains: PIDGains = field(default_factory=lambda: PIDGains(15.0, 0.0, 0.0))
+    wrap_heading: bool = True
+    segments_ahead: int = 2
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self, "follow_radius",
+            check_range("PurePursuitConfig.follow_radius", self.follow_radius, 0.0,
+                        low_open=True, unit="in"),
+        )  # fmt: skip
+        for k in ("x_gains", "y_gains", "theta_gains"):
+            if not isinstance(getattr(self, k), PIDGains):
+                raise ValueError(
+                    f"PurePursuitConfig.{k} must be PIDGains, got {getattr(self, k)!r}"
+                )
+        if not isinstance(self.wrap_heading, bool):
+            raise ValueError(
+                f"PurePursuitConfig.wrap_heading must be a bool, got {self.wrap_heading!r}"
+            )
+        if (
+            isinstance(self.segments_ahead, bool)
+            or not isinstance(self.segments_ahead, int)
+            or (self.segments_ahead < 0)
+        ):
+            raise ValueError(
+                f"PurePursuitConfig.segments_ahead must be an int >= 0, got {self.segments_ahead!r}"
+            )
+
+
+# Per-robot controller state: [segment, holding, 3 PIDs x PID_STATE]
+C_SEG, C_HOLD, C_PID = 0, 1, 2
+CTRL_DIM = C_PID + 3 * PID_STATE
+
+
+@nb.njit(cache=True, inline="always")
+def _circle_hit(ax: float, ay: float, bx: float, by: float, px: float, py: float, r: float,
+                ray: bool) -> float:  # fmt: skip
+    """Largest t (in [0, 1], or [0, inf) for a ray) where a + t (b - a) is at distance r
+    from p; -1 when there is none."""
+    dx = bx - ax
+    dy = by - ay
+    fx = ax - px
+    fy = ay - py
+    a = dx * dx + dy * dy
+    b = 2.0 * (fx * dx + fy * dy)
+    c = fx * fx + fy * fy - r * r
+    disc = b * b - 4.0 * a * c
+    if disc < 0.0:
+        return -1.0
+    sq = math.sqrt(disc)
+    t2 = (-b + sq) / (2.0 * a)
+    t1 = (-b - sq) / (2.0 * a)
+    hi = np.inf if ray else 1.0
+    if 0.0 <= t2 <= hi:
+        return t2
+    if 0.0 <= t1 <= hi:
+        return t1
+    return -1.0
+
+
+@nb.njit(cache=True)
+def pure_pursuit_step(
+    poses: np.ndarray, ctrl: np.ndarray, pts: np.ndarray, headings: np.ndarray,
+    params: np.ndarray, mix: np.ndarray, out: np.ndarray,
+) -> None:  # fmt: skip
+    """Wheel commands ``out`` (N, 4, fractions of the max wheel speed) for poses (N, 3).
+
+    ``ctrl`` (N, CTRL_DIM) holds each robot's segment, hold flag and PID states.
+    ``headings`` (n,) waypoint headings, NaN for "face the direction of travel".
+    ``params``: [radius, kx(P, I, D), ky(P, I, D), kth(P, I, D), wrap, ahead, max_wheel].
+    Non-finite poses give zero commands (and do not touch the controller state).
+    """
+    r = params[0]
+    wrap = params[10] > 0.0
+    ahead = int(params[11])
+    maxw = params[12]
+    nseg = pts.shape[0] - 1
+    wheels = np.empty(4)
+    for i in range(poses.shape[0]):
+        px = poses[i, 0]
+        py = poses[i, 1]
+        th = poses[i, 2]
+        c = ctrl[i]
+        if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(th)):
+            for j in range(4):
+                out[i, j] = 0.0
+            continue
+        cur = int(c[C_SEG])
+        tx = pts[nseg, 0]
+        ty = pts[nseg, 1]
+        seg_t = nseg - 1
+        if c[C_HOLD] == 0.0:
+            found = False
+            last = min(cur + ahead, nseg - 1)
+            for sgi in range(cur, last + 1):
+                t = _circle_hit(pts[sgi, 0], pts[sgi, 1], pts[sgi + 1, 0], pts[sgi + 1, 1],
+                                px, py, r, sgi == nseg - 1)  # fmt: skip
+                if t >= 0.0:
+                    found = True
+                    seg_t = sgi
+                    if sgi == nseg - 1 and t >= 1.0:
+                        c[C_HOLD] = 1.0
+                        tx = pts[nseg, 0]
+                        ty = pts[nseg, 1]
+                    else:
+                        tx = pts[sgi, 0] + t * (pts[sgi + 1, 0] - pts[sgi, 0])
+                        ty = pts[sgi, 1] + t * (pts[sgi + 1, 1] - pts[sgi, 1])
+            if found:
+                c[C_SEG] = seg_t
+            else:
+                seg_t = cur
+                tx = pts[cur + 1, 0]
+                ty = pts[cur + 1, 1]
+        hd = headings[seg_t + 1]
+        if c[C_HOLD] > 0.0:
+            hd = headings[nseg]
+            if not math.isfinite(hd):
+                hd = math.atan2(pts[nseg, 1] - pts[nseg - 1, 1], pts[nseg, 0] - pts[nseg - 1, 0])
+        elif not math.isfinite(hd):
+            hd = math.atan2(ty - py, tx - px)
+        # errors in the body frame (global error rotated by -theta)
+        ex = tx - px
+        ey = ty - py
+        cs = math.cos(th)
+        sn = math.sin(th)
+        bx = cs * ex + sn * ey
+        by = -sn * ex + cs * ey
+        eth = hd - th
+        if wrap:
+            eth = wrap_angle(eth)
+        vx = pid_step(c[C_PID : C_PID + 3], bx, params[1], params[2], params[3])
+        vy = pid_step(c[C_PID + 3 : C_PID + 6], by, params[4], params[5], params[6])
+        w = pid_step(c[C_PID + 6 : C_PID + 9], eth, params[7], params[8], params[9])
+        peak = 0.0
+        for j in range(4):
+            wheels[j] = mix[j, 0] * vx + mix[j, 1] * vy + mix[j, 2] * w
+            peak = max(peak, abs(wheels[j]))
+        scale = 1.0 / maxw
+        if peak > maxw:
+            scale = 1.0 / peak  # desaturate: all wheels down together
+        for j in range(4):
+            out[i, j] = wheels[j] * scale
+
+
+class PurePursuit:
+    """Pure pursuit over a path (paper section 5), for one or N robots at once.
+
+    Args:
+        path: a :class:`~ftc_gym.paths.Path` or preset name (the env's path).
+        config: look-ahead and gains (:class:`PurePursuitConfig`).
+        geometry: the robot's geometry (its wheel matrix gives the wheel mix).
+        pose_slice: where ``(x, y, theta)`` sits in the observation (default ``0:3``).
+        n_envs: how many robots ``predict`` controls (observations ``(n_envs, d)``).
+    """
+
+    def __init__(
+        self,
+        path: Path | str = "accuracy",
+        config: PurePursuitConfig | None = None,
+        geometry: RobotGeometry | None = None,
+        pose_slice: slice = slice(0, 3),
+        n_envs: int = 1,
+    ) -> None:
+        self.path = get_path(path)
+        self.config = PurePursuitConfig() if config is None else config
+        self.geometry = RobotGeometry() if geometry is None else geometry
+        self.pose_slice = pose_slice
+        c = self.config
+        self._params = np.array([
+            c.follow_radius, c.x_gains.P, c.x_gains.I, c.x_gains.D, c.y_gains.P, c.y_gains.I,
+            c.y_gains.D, c.theta_gains.P, c.theta_gains.I, c.theta_gains.D,
+            1.0 if c.wrap_heading else 0.0, float(c.segments_ahead),
+            self.geometry.max_wheel_speed,
+        ])  # fmt: skip
+        self._mix = np.ascontiguousarray(wheel_mix(self.geometry))
+        self._pts = np.ascontiguousarray(self.path.points)
+        self._headings = self.path.headings
+        self._ctrl = np.zeros((int(n_envs), CTRL_DIM))
+
+    @classmethod
+    def for_env(cls, env: object, config: PurePursuitConfig | None = None, n_envs: int = 1
+                ) -> PurePursuit:  # fmt: skip
+        """A controller for ``env``'s path and geometry (``env.unwrapped.config``)."""
+        cfg = env.unwrapped.config  # type: ignore[attr-defined]
+        return cls(cfg.path, config, cfg.geometry, n_envs=n_envs)
+
+    def reset(self, index: int | None = None) -> None:
+        """Forget the progress and PID states (all robots, or robot ``index``)."""
+        if index is None:
+            self._ctrl[:] = 0.0
+        else:
+            self._ctrl[index] = 0.0
+
+    def act(self, poses: np.ndarray) -> np.ndarray:
+        """Wheel commands ``(N, 4)`` in [-1, 1] for poses ``(N, 3)`` (in, in, rad)."""
+        poses = np.ascontiguousarray(poses, dtype=np.float64).reshape(-1, 3)
+        if poses.shape[0] != self._ctrl.shape[0]:
+            raise ValueError(f"expected {self._ctrl.shape[0]} poses (n_envs), got {poses.shape[0]}")
+        out = np.empty((poses.shape[0], 4))
+        pure_pursuit_step(poses, self._ctrl, self._pts, self._headings, self._params,
+                          self._mix, out)  # fmt: skip
+        return out
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """SB3's ``predict``: actions (float32) for one observation or a batch.
+
+        ``episode_start[i]`` True resets robot i's controller before acting. A single
+        observation ``(d,)`` gives a ``(4,)`` action, a batch ``(N, d)`` gives ``(N, 4)``.
+        """
+        obs = np.asarray(observation)
+        single = obs.ndim == 1
+        batch = obs.reshape(1, -1) if single else obs
+        if episode_start is not None:
+            for i in np.flatnonzero(np.asarray(episode_start).reshape(-1)):
+                self.reset(int(i))
+        poses = batch[:, self.pose_slice]
+        act = self.act(poses).astype(np.float32)
+        return (act[0] if single else act), state
+
+    @property
+    def holding(self) -> np.ndarray:
+        """Per robot: True once the target reached the path's end (holding the final pose)."""
+        return self._ctrl[:, C_HOLD] > 0.0

@@ -1,0 +1,73 @@
+"""Small validation helpers shared by the frozen config dataclasses.
+
+Every check raises :class:`ValueError` naming the parameter and the accepted range.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from typing import Any
+
+
+def check_real(name: str, value: Any) -> float:
+    """Return ``value`` as a finite float or raise ``ValueError`` naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name} must be a real number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return v
+
+
+def check_range(
+    name: str,
+    value: Any,
+    low: float | None = None,
+    high: float | None = None,
+    *,
+    low_open: bool = False,
+    high_open: bool = False,
+    unit: str = "",
+) -> float:
+    """Return ``value`` as a float inside the interval or raise a ``ValueError``.
+
+    The message names the parameter and the accepted interval, e.g.
+    ``"camera.fov_deg must be in (0, 180) degrees, got 200.0"``.
+    """
+    v = check_real(name, value)
+    ok = True
+    if low is not None:
+        ok &= v > low if low_open else v >= low
+    if high is not None:
+        ok &= v < high if high_open else v <= high
+    if not ok:
+        lo = "-inf" if low is None else f"{low:g}"
+        hi = "inf" if high is None else f"{high:g}"
+        lb = "(" if (low_open or low is None) else "["
+        hb = ")" if (high_open or high is None) else "]"
+        u = f" {unit}" if unit else ""
+        raise ValueError(f"{name} must be in {lb}{lo}, {hi}{hb}{u}, got {value!r}")
+    return v
+
+
+def check_point(name: str, value: Any) -> tuple[float, float]:
+    """Return ``value`` as a finite ``(x, y)`` pair of floats (inches)."""
+    try:
+        x, y = value
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a pair (x, y) in inches, got {value!r}") from None
+    return (check_real(f"{name}[0]", x), check_real(f"{name}[1]", y))
+
+
+def ticks_of(name: str, period: float, dt: float, tol: float = 1e-9) -> int:
+    """Whole number of ``dt`` steps in ``period`` (seconds), or ``ValueError``.
+
+    Rounds, then checks the tolerance (never ``int(period / dt)``).
+    """
+    n = round(period / dt)
+    if n < 1 or abs(n * dt - period) > tol * max(1.0, abs(period)):
+        raise ValueError(
+            f"{name} must be a positive whole multiple of the {dt:g} s truth step, got {period!r}"
+        )
+    return int(n)

@@ -1,0 +1,270 @@
+"""Frozen, validated configuration of the simulated robot and its world.
+
+Defaults are the reference parameters (``shared/spec/reference-parameters.md``).
+Units: inches, radians, seconds. Every field is checked at construction and a bad
+value raises ``ValueError`` naming the parameter and the accepted range.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from ftc_gym._validate import check_range, ticks_of
+from ftc_gym.field import Field, get_field
+from ftc_gym.paths import Path, get_path
+
+__all__ = [
+    "RobotGeometry",
+    "ProcessNoise",
+    "EncoderNoise",
+    "Camera",
+    "Timing",
+    "RewardWeights",
+    "EnvConfig",
+    "FilterConfig",
+    "make_config",
+]
+
+
+def _positive(obj: Any, cls: str, *names: str, unit: str = "in") -> None:
+    for n in names:
+        object.__setattr__(
+            obj, n, check_range(f"{cls}.{n}", getattr(obj, n), 0.0, low_open=True, unit=unit)
+        )
+
+
+def _nonnegative(obj: Any, cls: str, *names: str) -> None:
+    for n in names:
+        object.__setattr__(obj, n, check_range(f"{cls}.{n}", getattr(obj, n), 0.0))
+
+
+@dataclass(frozen=True)
+class RobotGeometry:
+    """Drivetrain geometry (paper Figure 5), inches; wheel speed limit in rad/s.
+
+    ``L``: centre horizontal axis to a wheel centre; ``l``: centre vertical axis to a
+    wheel centre; ``r``: mecanum wheel radius; ``W``: a vertical dead wheel to the centre
+    vertical axis; ``D``: the horizontal dead wheel to the centre horizontal axis;
+    ``length``/``width``: the footprint drawn by the renderer.
+    """
+
+    L: float = 5.0
+    l: float = 6.5
+    r: float = 1.0
+    W: float = 2.0
+    D: float = 1.0
+    max_wheel_speed: float = 30.0
+    length: float = 18.0
+    width: float = 16.0
+
+    def __post_init__(self) -> None:
+        _positive(self, "RobotGeometry", "L", "l", "r", "W", "length", "width")
+        _nonnegative(self, "RobotGeometry", "D")
+        _positive(self, "RobotGeometry", "max_wheel_speed", unit="rad/s")
+
+
+@dataclass(frozen=True)
+class ProcessNoise:
+    """Process noise of the truth (paper eq. 26), added at every truth step of ``dt`` s.
+
+    var(x), var(y), var(theta) = ``position_var_rate * dt`` (in^2, rad^2);
+    var(xdot), var(ydot), var(thetadot) = ``velocity_var`` ((in/s)^2, (rad/s)^2), white
+    at the truth step (the velocities are reset from the wheels every step, eq. 24).
+    """
+
+    position_var_rate: float = 0.002
+    velocity_var: float = 0.45
+
+    def __post_init__(self) -> None:
+        _nonnegative(self, "ProcessNoise", "position_var_rate", "velocity_var")
+
+
+@dataclass(frozen=True)
+class EncoderNoise:
+    """Dead-wheel encoder noise (paper eq. 32): var(E) = ``slope * E^2 + floor`` ((in/s)^2)."""
+
+    slope: float = 0.002
+    floor: float = 0.001
+
+    def __post_init__(self) -> None:
+        _nonnegative(self, "EncoderNoise", "slope", "floor")
+
+
+@dataclass(frozen=True)
+class Camera:
+    """Landmark camera: horizontal field of view (degrees, centred on the heading) and the
+    noise of each pose component (paper eq. 32): var = ``slope * d^2 + floor`` with ``d``
+    the distance (inches) from the robot to the centre of the detected image."""
+
+    fov_deg: float = 70.0
+    slope: float = 0.001
+    floor: float = 0.001
+    enabled: bool = True
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self,
+            "fov_deg",
+            check_range("Camera.fov_deg", self.fov_deg, 0.0, 180.0, low_open=True,
+                        high_open=True, unit="degrees"),
+        )  # fmt: skip
+        _nonnegative(self, "Camera", "slope", "floor")
+        if not isinstance(self.enabled, bool):
+            raise ValueError(f"Camera.enabled must be a bool, got {self.enabled!r}")
+
+    @property
+    def half_fov(self) -> float:
+        """Half the field of view (radians)."""
+        return math.radians(self.fov_deg) / 2.0
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Truth step ``dt``, control (and filter) period, and the episode's time limit (s).
+
+    ``control_period`` and ``episode_time`` must be whole multiples of ``dt``.
+    """
+
+    dt: float = 0.001
+    control_period: float = 0.01
+    episode_time: float = 15.0
+
+    def __post_init__(self) -> None:
+        _positive(self, "Timing", "dt", "control_period", "episode_time", unit="s")
+        ticks_of("Timing.control_period", self.control_period, self.dt)
+        ticks_of("Timing.episode_time", self.episode_time, self.dt)
+        if self.episode_ticks % self.substeps:
+            raise ValueError(
+                "Timing.episode_time must be a whole multiple of Timing.control_period "
+                f"({self.control_period:g} s), got {self.episode_time!r}"
+            )
+
+    @property
+    def substeps(self) -> int:
+        """Truth steps per control step (10 by default)."""
+        return ticks_of("Timing.control_period", self.control_period, self.dt)
+
+    @property
+    def episode_ticks(self) -> int:
+        """Truth steps in an episode (15 000 by default)."""
+        return ticks_of("Timing.episode_time", self.episode_time, self.dt)
+
+    @property
+    def max_control_steps(self) -> int:
+        """Control steps in an episode (1500 by default)."""
+        return self.episode_ticks // self.substeps
+
+
+@dataclass(frozen=True)
+class RewardWeights:
+    """Weights of the path-following reward's named terms (``info["reward_terms"]``).
+
+    Per control step: ``progress * (arc length gained, in)``, ``- cross_track * |cross-track
+    error| (in)``, ``- time``; once: ``+ goal`` on reaching the end, ``- off_field`` on
+    leaving the field.
+    """
+
+    progress: float = 0.1
+    cross_track: float = 0.01
+    time: float = 0.01
+    goal: float = 10.0
+    off_field: float = 10.0
+
+    def __post_init__(self) -> None:
+        _nonnegative(self, "RewardWeights", "progress", "cross_track", "time", "goal", "off_field")
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything that defines an ``FTCMecanum-v0`` world.
+
+    ``noise_scale`` multiplies every noise variance of the world (process, encoders,
+    camera); 0 gives an exactly noise-free world. ``field`` and ``path`` take a
+    :class:`~ftc_gym.field.Field` / :class:`~ftc_gym.paths.Path` or a preset name; the
+    default pairs the accuracy-test field and path (paper Figure 7). ``goal_tolerance``
+    (in) ends the episode at the path's end, ``progress_window`` (in) bounds how far along
+    the path the projection may jump in one step.
+    """
+
+    geometry: RobotGeometry = field(default_factory=RobotGeometry)
+    process_noise: ProcessNoise = field(default_factory=ProcessNoise)
+    encoder_noise: EncoderNoise = field(default_factory=EncoderNoise)
+    camera: Camera = field(default_factory=Camera)
+    timing: Timing = field(default_factory=Timing)
+    reward: RewardWeights = field(default_factory=RewardWeights)
+    field: Field | str = "accuracy"
+    path: Path | str = "accuracy"
+    noise_scale: float = 1.0
+    goal_tolerance: float = 3.0
+    progress_window: float = 12.0
+
+    def __post_init__(self) -> None:
+        for name, cls in (
+            ("geometry", RobotGeometry), ("process_noise", ProcessNoise),
+            ("encoder_noise", EncoderNoise), ("camera", Camera), ("timing", Timing),
+            ("reward", RewardWeights),
+        ):  # fmt: skip
+            if not isinstance(getattr(self, name), cls):
+                raise ValueError(
+                    f"EnvConfig.{name} must be a {cls.__name__}, got {getattr(self, name)!r}"
+                )
+        object.__setattr__(self, "field", get_field(self.field))
+        object.__setattr__(self, "path", get_path(self.path))
+        _nonnegative(self, "EnvConfig", "noise_scale")
+        _positive(self, "EnvConfig", "goal_tolerance", "progress_window")
+
+
+def make_config(config: EnvConfig | None = None, **overrides: Any) -> EnvConfig:
+    """``config`` (default :class:`EnvConfig`) with top-level fields replaced by ``overrides``.
+
+    Unknown names raise ``TypeError`` listing the accepted ones.
+    """
+    base = EnvConfig() if config is None else config
+    if not isinstance(base, EnvConfig):
+        raise ValueError(f"config must be an EnvConfig, got {type(base).__name__}")
+    if not overrides:
+        return base
+    known = {f.name for f in dataclasses.fields(EnvConfig)}
+    unknown = sorted(set(overrides) - known)
+    if unknown:
+        raise TypeError(f"unknown EnvConfig option(s) {unknown}; accepted: {sorted(known)}")
+    return dataclasses.replace(base, **overrides)
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """The EKF's own noise model and start uncertainty (paper eq. 26, 32).
+
+    The defaults equal the world's (reference-parameters.md): the filter uses Q of eq. 26
+    with its own dt (the control period) and R of eq. 32 computed from the readings.
+    ``initial_variance``: diagonal of P at reset (in^2, rad^2, (in/s)^2, (rad/s)^2); the
+    estimate starts at the true start pose (the robot is placed there).
+    ``lookahead`` (in): how far along the path the observation's look-ahead point lies.
+    """
+
+    position_var_rate: float = 0.002
+    velocity_var: float = 0.45
+    encoder_slope: float = 0.002
+    encoder_floor: float = 0.001
+    camera_slope: float = 0.001
+    camera_floor: float = 0.001
+    initial_variance: tuple[float, ...] = (1e-4, 1e-4, 1e-4, 1e-4, 1e-4, 1e-4)
+    lookahead: float = 12.0
+
+    def __post_init__(self) -> None:
+        _nonnegative(self, "FilterConfig", "position_var_rate", "velocity_var",
+                     "encoder_slope", "camera_slope")  # fmt: skip
+        # R's floors keep S positive definite: they must be > 0
+        _positive(self, "FilterConfig", "encoder_floor", "camera_floor", unit="")
+        iv = tuple(self.initial_variance)
+        if len(iv) != 6:
+            raise ValueError(f"FilterConfig.initial_variance needs 6 entries, got {len(iv)}")
+        iv = tuple(
+            check_range(f"FilterConfig.initial_variance[{i}]", v, 0.0, low_open=True)
+            for i, v in enumerate(iv)
+        )
+        object.__setattr__(self, "initial_variance", iv)
+        _positive(self, "FilterConfig", "lookahead")

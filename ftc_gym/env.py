@@ -1,0 +1,291 @@
+"""``FTCMecanumEnv``: the simulated FTC mecanum robot as a Gymnasium environment."""
+
+from __future__ import annotations
+
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from ftc_gym.config import EnvConfig, make_config
+from ftc_gym.simulator import (
+    RAW_OBS_NAMES,
+    T_CROSS,
+    T_GOALDIST,
+    T_OFF,
+    T_PROGRESS,
+    T_REACHED,
+    W_CAM,
+    W_OBS,
+    W_PROGRESS,
+    W_STATE,
+    W_TASK,
+    W_WHEELS,
+    WORK_DIM,
+    NoiseStreams,
+    SimModel,
+    control_step,
+    sense,
+)
+from ftc_gym.state import STATE_DIM
+
+__all__ = ["FTCMecanumEnv", "validate_action", "reward_terms"]
+
+
+_FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
+
+
+def validate_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """``action`` as a float64 array of ``shape``, or ``ValueError`` saying what is wrong.
+
+    Finiteness is checked by the kernel (cheaper there); this checks type and shape.
+    A float32/float64 ndarray is passed through without a copy (the kernel reads it).
+    """
+    if type(action) is np.ndarray and action.dtype in _FLOATS:
+        if action.shape != shape:
+            raise ValueError(f"action must have shape {shape}, got shape {action.shape}")
+        return action
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"action must be numeric with shape {shape} (wheel commands in [-1, 1]), got {action!r}"
+        ) from None
+    if a.shape != shape:
+        raise ValueError(f"action must have shape {shape}, got shape {a.shape}")
+    return a
+
+
+def reward_terms(
+    progress_delta: Any, cross_track: Any, reached: Any, off_field: Any, config: EnvConfig
+) -> dict[str, Any]:
+    """The named reward terms of one control step (floats, or arrays for a batch).
+
+    ``progress``: weight x arc length gained (in); ``cross_track``: - weight x |error| (in);
+    ``time``: - weight; ``goal``: + weight on reaching the end; ``off_field``: - weight on
+    leaving the field. The reward is their sum.
+    """
+    w = config.reward
+    return {
+        "progress": w.progress * progress_delta,
+        "cross_track": -w.cross_track * abs(cross_track),
+        "time": -w.time
+        if isinstance(progress_delta, float)
+        else np.full_like(progress_delta, -w.time),
+        "goal": w.goal * reached,
+        "off_field": -w.off_field * off_field,
+    }
+
+
+class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
+    """A four-wheel mecanum FTC robot with dead-wheel odometry and a landmark camera.
+
+    Kou & Haggenmiller, "Extended Kalman Filter State Estimation for Autonomous
+    Competition Robots". This is the raw environment: it returns the sensor packet; the
+    registered ``FTCMecanum-v0`` puts the paper's EKF in front of it
+    (:class:`ftc_gym.estimation.wrapper.LocalizationWrapper`).
+
+    ## Description
+    The true robot is simulated at 1 ms (paper eq. 22-26): the body velocity follows the
+    four wheel speeds (eq. 24) and the position integrates it, with process noise
+    (eq. 26) at every 1 ms step. Each 10 ms control step the robot reads three dead-wheel
+    encoder velocities (eq. 30, noise eq. 32) and, when a wall image lies entirely inside
+    the camera's 70-degree field of view from the *true* pose, a noisy pose fix
+    (eq. 32). The task is to follow a waypoint path (default: the paper's accuracy-test
+    path, Figure 7) to its end.
+
+    ## Action Space
+    ``Box(-1, 1, (4,), float32)``: the command of wheels m1..m4 as a fraction of the
+    maximum wheel speed (30 rad/s), like an FTC motor's ``setPower``. Finite values
+    outside [-1, 1] are clipped (saturation); NaN/inf, a wrong shape or a non-numeric
+    action raise ``ValueError`` and leave the simulation unchanged.
+
+    ## Observation Space
+    ``Box((7,), float32)``: ``[E_L, E_R, E_a, camera_x, camera_y, camera_theta,
+    camera_valid]`` -- encoder velocities (in/s), the camera's pose fix (in, in, rad
+    wrapped to (-pi, pi]) and 1.0 when the camera saw an image this step. Without an
+    image the camera fields are 0.0 and ``camera_valid`` is 0.0.
+
+    ## Rewards
+    Per step the sum of ``info["reward_terms"]``: ``progress`` (0.1 per inch of arc
+    length gained along the path), ``cross_track`` (-0.01 per inch of distance to the
+    path), ``time`` (-0.01), ``goal`` (+10 on reaching the end), ``off_field`` (-10).
+    Weights: :class:`ftc_gym.config.RewardWeights`.
+
+    ## Starting State
+    The path's start pose (the accuracy path: all zeros) at rest; ``reset(options=
+    {"state": s})`` starts from any 6-vector ``[x, y, theta, xdot, ydot, thetadot]``.
+
+    ## Episode End
+    Terminated when the robot is within ``goal_tolerance`` (3 in) of the path's end on
+    its last segment, or when its centre leaves the field. Truncated at the time limit
+    (``timing.episode_time``, 15 s = 1500 steps).
+
+    ## Arguments
+    ``gymnasium.make("FTCMecanum-v0", observation="raw", config=EnvConfig(...),
+    render_mode=None, **overrides)``; overrides are :class:`~ftc_gym.config.EnvConfig`
+    fields, e.g. ``noise_scale=0`` (an exactly noise-free world), ``field="freight_frenzy",
+    path="cycle"``, ``camera=Camera(fov_deg=90)``.
+
+    ## Info
+    ``state`` (true state), ``wheel_speeds`` (applied, rad/s), ``camera_visible``,
+    ``camera_image`` (index into ``field.images`` or -1), ``time`` (s), ``progress``
+    (arc length, in), ``cross_track`` (in), ``distance_to_goal`` (in), ``reward_terms``.
+
+    ## Version History
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 100}
+    _noise_block = 256
+
+    def __init__(
+        self, config: EnvConfig | None = None, render_mode: str | None = None, **overrides: Any
+    ) -> None:
+        self.config = make_config(config, **overrides)
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, "
+                f"got {render_mode!r}"
+            )
+        self.render_mode = render_mode
+        c = self.config
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / c.timing.control_period)}
+        self.model = SimModel.from_config(c)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
+        pi32 = np.float32(np.pi)
+        low = np.array([-np.inf] * 5 + [-pi32, 0.0], dtype=np.float32)
+        high = np.array([np.inf] * 5 + [pi32, 1.0], dtype=np.float32)
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.raw_obs_names = RAW_OBS_NAMES
+        self._substeps = c.timing.substeps
+        self._max_ticks = c.timing.episode_ticks
+        self._dt = c.timing.dt
+        self._noise = NoiseStreams(1, self._substeps, self._noise_block)
+        self._work = np.zeros((1, WORK_DIM))
+        self._work[0, W_CAM] = -1.0
+        # views of the one robot's row, made once (indexing costs on the hot path)
+        self._row = self._work[0]
+        self._state_view = self._row[W_STATE:W_WHEELS]
+        self._wheels_view = self._row[W_WHEELS:W_OBS]
+        self._obs_view = self._row[W_OBS:W_TASK]
+        self._ticks = 0
+        self._needs_reset = True
+        self._renderer: Any = None
+        self._trail: list[tuple[float, float]] = []
+
+    # -- Gymnasium API -------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode; ``options={"state": s}`` sets the start state (6-vector)."""
+        super().reset(seed=seed)
+        start = self._start_state(options)
+        n = self._noise
+        n.reset_robot(0, self.np_random)
+        w = self._work
+        w[:] = 0.0
+        w[0, W_STATE : W_STATE + STATE_DIM] = start
+        sense(w, self.model.packed, n.noise, n.index)
+        self._rows_left = n.block - 1
+        self._ticks = 0
+        self._needs_reset = False
+        self._trail = [(float(start[0]), float(start[1]))]
+        return self._obs_view.astype(np.float32), self._info(self._row.tolist(), {})
+
+    def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Advance one control step (10 truth steps of 1 ms by default)."""
+        if self._needs_reset:
+            raise RuntimeError("call reset() before step() (and after an episode ends)")
+        a = validate_action(action, (4,))
+        n = self._noise
+        if control_step(self._work, a, self.model.packed, n.noise, n.index) >= 0:
+            raise ValueError(f"action must be finite (wheel commands in [-1, 1]), got {a!r}")
+        self._ticks += self._substeps
+        vals = self._row.tolist()
+        self._rows_left -= 1  # noise rows left in the block (a plain int: cheap)
+        if self._rows_left == 0:
+            n.refill_used()
+            self._rows_left = n.block
+        reached = vals[W_TASK + T_REACHED] > 0.0
+        off = vals[W_TASK + T_OFF] > 0.0
+        terms = reward_terms(
+            vals[W_TASK + T_PROGRESS], vals[W_TASK + T_CROSS], reached, off, self.config
+        )
+        reward = terms["progress"] + terms["cross_track"] + terms["time"] + terms["goal"]
+        reward += terms["off_field"]
+        terminated = reached or off
+        truncated = (not terminated) and self._ticks >= self._max_ticks
+        self._needs_reset = terminated or truncated
+        if self.render_mode is not None:
+            self._trail.append((vals[W_STATE], vals[W_STATE + 1]))
+        info = self._info(vals, terms)
+        if self.render_mode == "human":
+            self.render()
+        return self._obs_view.astype(np.float32), reward, terminated, truncated, info
+
+    def _info(self, vals: list[float], terms: dict[str, float]) -> dict[str, Any]:
+        k = int(vals[W_CAM])
+        return {
+            "state": self._state_view.copy(),
+            "wheel_speeds": self._wheels_view.copy(),
+            "camera_visible": k >= 0,
+            "camera_image": k,
+            "time": self._ticks * self._dt,
+            "progress": vals[W_PROGRESS],
+            "cross_track": vals[W_TASK + T_CROSS],
+            "distance_to_goal": vals[W_TASK + T_GOALDIST],
+            "reward_terms": terms,
+        }
+
+    def _start_state(self, options: dict[str, Any] | None) -> np.ndarray:
+        start = np.zeros(STATE_DIM)
+        start[:3] = self.config.path.start
+        if options and options.get("state") is not None:
+            s = np.asarray(options["state"], dtype=np.float64)
+            if s.shape != (STATE_DIM,) or not np.isfinite(s).all():
+                raise ValueError(
+                    "options['state'] must be a finite 6-vector [x, y, theta, xdot, ydot, "
+                    f"thetadot] (in, rad, in/s, rad/s), got {options['state']!r}"
+                )
+            start = s
+        return start
+
+    # -- accessors used by wrappers, renderer and tests ------------------------------
+    @property
+    def state(self) -> np.ndarray:
+        """A copy of the true state ``[x, y, theta, xdot, ydot, thetadot]``."""
+        return self._work[0, W_STATE:W_WHEELS].copy()
+
+    @property
+    def camera_image(self) -> int:
+        """Index of the image seen at the last step, or -1."""
+        return int(self._work[0, W_CAM])
+
+    @property
+    def sim_time(self) -> float:
+        """Simulated time since reset (s)."""
+        return self._ticks * self._dt
+
+    # -- rendering -------------------------------------------------------------------
+    def render(self) -> np.ndarray | None:
+        """An RGB ``uint8`` frame (``"rgb_array"``) or a matplotlib window (``"human"``)."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode=...")
+            return None
+        from ftc_gym.render import Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer(self.config, human=self.render_mode == "human")
+        extra = getattr(self, "_render_extra", None)
+        frame = self._renderer.draw(
+            self.state, self.camera_image, self._trail, self.sim_time, **(extra or {})
+        )
+        return None if self.render_mode == "human" else frame  # Gymnasium: human -> None
+
+    def close(self) -> None:
+        """Release the renderer's figure."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

@@ -1,0 +1,268 @@
+"""A generic Extended Kalman Filter (paper eq. 9-18) with filterpy's names.
+
+Pure ``numba.njit`` functions :func:`ekf_predict` and :func:`ekf_update` do the work (the
+paper's fast path and the vector env call them from compiled code); the
+:class:`ExtendedKalmanFilter` class wraps them for Python use, after filterpy's
+``ExtendedKalmanFilter``: ``x, P, Q, R, K, y, S``, ``z=None`` skips an update, a row
+mask drops the measurement rows a sensor did not deliver (no fake huge variance), angle
+rows get a wrapped residual, and the covariance update is in Joseph form.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+import numba as nb
+import numpy as np
+
+from ftc_gym.state import wrap_angle
+
+__all__ = ["ekf_predict", "ekf_update", "cholesky_solve_inplace", "ExtendedKalmanFilter"]
+
+
+@nb.njit(cache=True)
+def ekf_predict(P: np.ndarray, A: np.ndarray, Q: np.ndarray) -> None:
+    """In place, ``P <- A P A^T + Q`` (eq. 9 with the Jacobian A of eq. 17), symmetrised.
+
+    The mean is predicted by the caller (``x <- f(x, u)``, eq. 15), since f is the model's.
+    """
+    n = P.shape[0]
+    ap = np.zeros((n, n))
+    for i in range(n):
+        for k in range(n):
+            a = A[i, k]
+            if a != 0.0:
+                for j in range(n):
+                    ap[i, j] += a * P[k, j]
+    for i in range(n):
+        for j in range(i, n):
+            acc = Q[i, j]
+            for k in range(n):
+                acc += ap[i, k] * A[j, k]
+            P[i, j] = acc
+    for i in range(n):  # the lower triangle still holds the old P: mirror the new upper one
+        for j in range(i):
+            P[i, j] = P[j, i]
+
+
+@nb.njit(cache=True)
+def cholesky_solve_inplace(S: np.ndarray, k: int, B: np.ndarray) -> bool:
+    """Solve ``S[:k,:k] X = B[:k]`` for X in place of ``B`` (B: ``(k, c)``) by Cholesky.
+
+    ``S`` is overwritten with its lower Cholesky factor. Returns False (B untouched
+    beyond garbage) when ``S`` is not positive definite.
+    """
+    for j in range(k):
+        d = S[j, j]
+        for m in range(j):
+            d -= S[j, m] * S[j, m]
+        if not d > 0.0:
+            return False
+        d = math.sqrt(d)
+        S[j, j] = d
+        for i in range(j + 1, k):
+            acc = S[i, j]
+            for m in range(j):
+                acc -= S[i, m] * S[j, m]
+            S[i, j] = acc / d
+    c = B.shape[1]
+    for col in range(c):
+        for i in range(k):  # forward: L w = b
+            acc = B[i, col]
+            for m in range(i):
+                acc -= S[i, m] * B[m, col]
+            B[i, col] = acc / S[i, i]
+        for i in range(k - 1, -1, -1):  # backward: L^T x = w
+            acc = B[i, col]
+            for m in range(i + 1, k):
+                acc -= S[m, i] * B[m, col]
+            B[i, col] = acc / S[i, i]
+    return True
+
+
+@nb.njit(cache=True)
+def ekf_update(
+    x: np.ndarray, P: np.ndarray, z: np.ndarray, zp: np.ndarray, H: np.ndarray,
+    R: np.ndarray, mask: np.ndarray, angle: np.ndarray, y_out: np.ndarray, S_out: np.ndarray,
+) -> tuple[int, float]:  # fmt: skip
+    """In place, the measurement update (eq. 10-12, 16, 18) with the rows where ``mask``.
+
+    ``z`` the measurement, ``zp = h(x)`` the predicted one, ``H`` the Jacobian ``(m, n)``,
+    ``R`` the measurement covariance ``(m, m)``. Residual ``y = z - zp``, wrapped to
+    (-pi, pi] on rows where ``angle``. ``S = H P H^T + R``, ``K = P H^T S^-1``,
+    ``x += K y``, ``P = (I - K H) P (I - K H)^T + K R K^T`` (Joseph form), symmetrised.
+    The used rows' ``y`` and ``S`` are written compacted to ``y_out[:k]``,
+    ``S_out[:k, :k]`` (the rest zero). Returns ``(k, NIS = y^T S^-1 y)``; ``k = 0`` changes
+    nothing; ``k = -1`` means S was not positive definite (nothing changed).
+    """
+    n = x.shape[0]
+    m = z.shape[0]
+    rows = np.empty(m, dtype=np.int64)
+    k = 0
+    for i in range(m):
+        if mask[i]:
+            rows[k] = i
+            k += 1
+    y_out[:] = 0.0
+    S_out[:, :] = 0.0
+    if k == 0:
+        return 0, 0.0
+    # PHt (n, k), S (k, k)
+    pht = np.zeros((n, k))
+    for a in range(n):
+        for b in range(k):
+            r = rows[b]
+            acc = 0.0
+            for j in range(n):
+                acc += P[a, j] * H[r, j]
+            pht[a, b] = acc
+    S = np.empty((k, k))
+    y = np.empty(k)
+    for a in range(k):
+        ra = rows[a]
+        d = z[ra] - zp[ra]
+        y[a] = wrap_angle(d) if angle[ra] else d
+        for b in range(k):
+            acc = R[ra, rows[b]]
+            for j in range(n):
+                acc += H[ra, j] * pht[j, b]
+            S[a, b] = acc
+    for a in range(k):
+        y_out[a] = y[a]
+        for b in range(k):
+            S_out[a, b] = S[a, b]
+    # K^T = S^-1 (PHt)^T ; also S^-1 y for the NIS
+    rhs = np.empty((k, n + 1))
+    for a in range(k):
+        for j in range(n):
+            rhs[a, j] = pht[j, a]
+        rhs[a, n] = y[a]
+    L = S.copy()
+    if not cholesky_solve_inplace(L, k, rhs):
+        return -1, np.nan
+    nis = 0.0
+    for a in range(k):
+        nis += y[a] * rhs[a, n]
+    # x += K y
+    for j in range(n):
+        acc = 0.0
+        for a in range(k):
+            acc += rhs[a, j] * y[a]
+        x[j] += acc
+    # Joseph form: IKH = I - K H_s ; P = IKH P IKH^T + K R_s K^T
+    ikh = np.zeros((n, n))
+    for i in range(n):
+        ikh[i, i] = 1.0
+        for j in range(n):
+            acc = 0.0
+            for a in range(k):
+                acc += rhs[a, i] * H[rows[a], j]
+            ikh[i, j] -= acc
+    tmp = np.zeros((n, n))
+    for i in range(n):
+        for j in range(n):
+            acc = 0.0
+            for q in range(n):
+                acc += ikh[i, q] * P[q, j]
+            tmp[i, j] = acc
+    kr = np.zeros((n, k))  # K R_s
+    for i in range(n):
+        for b in range(k):
+            acc = 0.0
+            for a in range(k):
+                acc += rhs[a, i] * R[rows[a], rows[b]]
+            kr[i, b] = acc
+    for i in range(n):
+        for j in range(i, n):
+            acc = 0.0
+            for q in range(n):
+                acc += tmp[i, q] * ikh[j, q]
+            for b in range(k):
+                acc += kr[i, b] * rhs[b, j]
+            P[i, j] = acc
+    for i in range(n):
+        for j in range(i):
+            P[i, j] = P[j, i]
+    return k, nis
+
+
+class ExtendedKalmanFilter:
+    """A generic EKF over ``dim_x`` states and ``dim_z`` measurement rows.
+
+    Attributes (filterpy's names): ``x`` (state), ``P`` (covariance), ``Q`` (process
+    noise), ``R`` (measurement noise), ``K`` (last gain, ``(dim_x, k)``), ``y`` and ``S``
+    (last residual and its covariance over the rows used), ``nis``. ``angle_rows`` lists
+    measurement rows whose residual is wrapped to (-pi, pi].
+    """
+
+    def __init__(self, dim_x: int, dim_z: int, angle_rows: Sequence[int] = ()) -> None:
+        if dim_x < 1 or dim_z < 1:
+            raise ValueError(f"dim_x and dim_z must be >= 1, got {dim_x}, {dim_z}")
+        self.dim_x = int(dim_x)
+        self.dim_z = int(dim_z)
+        self.x = np.zeros(dim_x)
+        self.P = np.eye(dim_x)
+        self.Q = np.eye(dim_x)
+        self.R = np.eye(dim_z)
+        self.angle = np.zeros(dim_z, dtype=np.bool_)
+        for r in angle_rows:
+            if not 0 <= r < dim_z:
+                raise ValueError(f"angle_rows entries must be in [0, {dim_z}), got {r}")
+            self.angle[r] = True
+        self.y = np.zeros(0)
+        self.S = np.zeros((0, 0))
+        self.K = np.zeros((dim_x, 0))
+        self.nis = 0.0
+
+    def predict(
+        self,
+        fx: Callable[..., np.ndarray],
+        FJacobian: Callable[..., np.ndarray],
+        u: object = None,
+        Q: np.ndarray | None = None,
+    ) -> None:
+        """``x <- fx(x, u)``, ``P <- A P A^T + Q`` with ``A = FJacobian(x, u)`` at the old x."""
+        A = np.ascontiguousarray(FJacobian(self.x, u), dtype=np.float64)
+        Qm = self.Q if Q is None else np.asarray(Q, dtype=np.float64)
+        self.x = np.asarray(fx(self.x, u), dtype=np.float64).copy()
+        ekf_predict(self.P, A, np.ascontiguousarray(Qm))
+
+    def update(
+        self,
+        z: np.ndarray | None,
+        HJacobian: Callable[[np.ndarray], np.ndarray],
+        Hx: Callable[[np.ndarray], np.ndarray],
+        R: np.ndarray | None = None,
+        mask: np.ndarray | None = None,
+    ) -> None:
+        """Update with ``z`` (``None`` skips); rows where ``mask`` is False are dropped.
+
+        ``HJacobian(x)`` gives H, ``Hx(x)`` the predicted measurement. Non-finite values in
+        the used rows of ``z`` raise ``ValueError`` (nothing changes).
+        """
+        if z is None:
+            self.y = np.zeros(0)
+            self.S = np.zeros((0, 0))
+            self.K = np.zeros((self.dim_x, 0))
+            self.nis = 0.0
+            return
+        z = np.asarray(z, dtype=np.float64).reshape(self.dim_z)
+        msk = np.ones(self.dim_z, np.bool_) if mask is None else np.asarray(mask, np.bool_)
+        if not np.isfinite(z[msk]).all():
+            raise ValueError(f"z must be finite on the used rows, got {z}")
+        Rm = self.R if R is None else np.asarray(R, dtype=np.float64)
+        H = np.ascontiguousarray(HJacobian(self.x), dtype=np.float64)
+        zp = np.asarray(Hx(self.x), dtype=np.float64)
+        P_prior = self.P.copy()
+        y_out = np.zeros(self.dim_z)
+        S_out = np.zeros((self.dim_z, self.dim_z))
+        k, nis = ekf_update(self.x, self.P, z, zp, H, np.ascontiguousarray(Rm), msk,
+                            self.angle, y_out, S_out)  # fmt: skip
+        if k < 0:
+            raise np.linalg.LinAlgError("innovation covariance S is not positive definite")
+        self.y = y_out[:k].copy()
+        self.S = S_out[:k, :k].copy()
+        Hs = H[msk]
+        self.K = P_prior @ Hs.T @ np.linalg.inv(self.S) if k else np.zeros((self.dim_x, 0))
+        self.nis = float(nis)

@@ -1,0 +1,300 @@
+"""The paper's EKF for N robots, one 10 ms step at a time, as one compiled kernel.
+
+:func:`localize_step` composes the generic EKF (:mod:`.ekf`) with the paper's model
+(:mod:`.models`) in the localization mode of :mod:`.modes`, scores the estimate against
+the truth (:mod:`.metrics`) and writes the policy's observation (:data:`OBS_NAMES`).
+Both the single-env wrapper (N = 1) and a batched env call it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from ftc_gym.config import EnvConfig, FilterConfig
+from ftc_gym.estimation.ekf import cholesky_solve_inplace, ekf_predict, ekf_update
+from ftc_gym.estimation.metrics import ACC_DIM, accumulate
+from ftc_gym.estimation.models import (
+    measure,
+    measurement_covariance,
+    measurement_jacobian,
+    predict_state,
+    process_covariance,
+    state_jacobian,
+)
+from ftc_gym.estimation.modes import MODEL, MODEL_ODOMETRY_CAMERA, ODOMETRY, mode_id
+from ftc_gym.kinematics import encoder_matrix, wheel_matrix
+from ftc_gym.paths import point_at_arclength, project_on_path
+from ftc_gym.state import wrap_angle
+
+__all__ = ["FilterModel", "localize_step", "localize_reset", "OBS_NAMES", "OBS_DIM", "FW_DIM"]
+
+#: Layout of the policy observation (estimate, or truth for the oracle).
+OBS_NAMES = (
+    "x", "y", "theta", "xdot", "ydot", "thetadot",
+    "log_var_x", "log_var_y", "log_var_theta", "log_var_xdot", "log_var_ydot",
+    "log_var_thetadot", "lookahead_x_body", "lookahead_y_body", "progress_fraction",
+    "distance_to_goal",
+)  # fmt: skip
+OBS_DIM = len(OBS_NAMES)
+
+# Layout of one robot's filter work row.
+F_X = 0  # 6: estimate
+F_P = 6  # 36: covariance, row-major
+F_Y = 42  # 6: last innovation (compacted to the rows used)
+F_S = 48  # 36: its covariance (compacted)
+F_NIS = 84
+F_NEES = 85
+F_ERR = 86  # 6: estimate - truth, heading wrapped
+F_FUSED = 92  # 1 if a camera fix was fused this step
+F_ROWS = 93  # measurement rows used by the update
+F_PROG = 94  # arc length of the observed pose's projection on the path
+F_REJECT = 95  # non-finite readings dropped this step
+F_ACC = 96  # ACC_DIM: metric accumulators
+FW_DIM = F_ACC + ACC_DIM
+
+# Packed filter model: header, scalars, matrices, images, path.
+(H_K, H_N, H_MODE, H_TRUTH_OBS, H_DT, H_QPOS, H_QVEL, H_ESLOPE, H_EFLOOR, H_CSLOPE, H_CFLOOR,
+ H_LOOK, H_WINDOW, H_LEN) = range(14)  # fmt: skip
+H_DIM = 14
+O_M = H_DIM
+O_E = O_M + 12
+O_EINV = O_E + 9
+O_P0 = O_EINV + 9
+O_IMAGES = O_P0 + 6
+
+
+@dataclass(frozen=True)
+class FilterModel:
+    """The filter's constants, packed for :func:`localize_step`."""
+
+    mode: str
+    truth_observation: bool
+    packed: np.ndarray
+
+    @classmethod
+    def from_config(
+        cls, env: EnvConfig, flt: FilterConfig, mode: str, truth_observation: bool = False
+    ) -> FilterModel:
+        """Pack the world geometry (``env``), the filter's noise model (``flt``) and the mode."""
+        e = encoder_matrix(env.geometry)
+        header = np.zeros(H_DIM)
+        header[H_K] = env.field.images_array.shape[0]
+        header[H_N] = env.path.points.shape[0]
+        header[H_MODE] = mode_id(mode)
+        header[H_TRUTH_OBS] = 1.0 if truth_observation else 0.0
+        header[H_DT] = env.timing.control_period
+        header[H_QPOS] = flt.position_var_rate
+        header[H_QVEL] = flt.velocity_var
+        header[H_ESLOPE] = flt.encoder_slope
+        header[H_EFLOOR] = flt.encoder_floor
+        header[H_CSLOPE] = flt.camera_slope
+        header[H_CFLOOR] = flt.camera_floor
+        header[H_LOOK] = flt.lookahead
+        header[H_WINDOW] = env.progress_window
+        header[H_LEN] = env.path.length
+        packed = np.concatenate([
+            header, wheel_matrix(env.geometry).ravel(), e.ravel(), np.linalg.inv(e).ravel(),
+            np.asarray(flt.initial_variance), env.field.images_array.ravel(),
+            env.path.points.ravel(), env.path.cumulative_length,
+        ])  # fmt: skip
+        packed.setflags(write=False)
+        return cls(mode, truth_observation, packed)
+
+
+@nb.njit(cache=True, inline="always")
+def _unpack(fm: np.ndarray):  # noqa: ANN202 - numba tuple
+    k = int(fm[H_K])
+    n = int(fm[H_N])
+    m = fm[O_M:O_E].reshape((3, 4))
+    e = fm[O_E:O_EINV].reshape((3, 3))
+    einv = fm[O_EINV:O_P0].reshape((3, 3))
+    o = O_IMAGES
+    images = fm[o : o + 4 * k].reshape((k, 4))
+    o += 4 * k
+    pts = fm[o : o + 2 * n].reshape((n, 2))
+    o += 2 * n
+    cum = fm[o : o + n]
+    return m, e, einv, images, pts, cum
+
+
+@nb.njit(cache=True, inline="always")
+def _observe(fw: np.ndarray, src: np.ndarray, fm: np.ndarray, pts: np.ndarray,
+             cum: np.ndarray, obs: np.ndarray) -> None:  # fmt: skip
+    """The policy observation from the pose/velocity ``src`` and the filter's P."""
+    th = wrap_angle(src[2])
+    obs[0] = src[0]
+    obs[1] = src[1]
+    obs[2] = th
+    for j in range(3, 6):
+        obs[j] = src[j]
+    for j in range(6):
+        obs[6 + j] = math.log(max(fw[F_P + 7 * j], 1e-300))
+    w = fm[H_WINDOW]
+    s_new, ct, seg = project_on_path(pts, cum, src[0], src[1], fw[F_PROG], w, w)
+    fw[F_PROG] = s_new
+    lx, ly = point_at_arclength(pts, cum, s_new + fm[H_LOOK])
+    dx = lx - src[0]
+    dy = ly - src[1]
+    c = math.cos(th)
+    s = math.sin(th)
+    obs[12] = c * dx + s * dy
+    obs[13] = -s * dx + c * dy
+    obs[14] = s_new / fm[H_LEN]
+    n = pts.shape[0]
+    obs[15] = math.hypot(pts[n - 1, 0] - src[0], pts[n - 1, 1] - src[1])
+
+
+@nb.njit(cache=True)
+def localize_reset(fwork: np.ndarray, i: int, x0: np.ndarray, fm: np.ndarray,
+                   out_obs: np.ndarray) -> None:  # fmt: skip
+    """Start robot ``i``'s filter at ``x0`` (the true start state) with P0 of the config;
+    clear its accumulators and write its first observation."""
+    m, e, einv, images, pts, cum = _unpack(fm)
+    fw = fwork[i]
+    fw[:] = 0.0
+    for j in range(6):
+        fw[F_X + j] = x0[j]
+        fw[F_P + 7 * j] = fm[O_P0 + j]
+    # the progress tracker starts at the projection of the start onto the path's start
+    _observe(fw, x0, fm, pts, cum, out_obs[i])
+
+
+@nb.njit(cache=True)
+def localize_step(
+    fwork: np.ndarray, wheels: np.ndarray, raw: np.ndarray, cam: np.ndarray,
+    truth: np.ndarray, fm: np.ndarray, out_obs: np.ndarray,
+) -> int:  # fmt: skip
+    """One filter step for N robots, in place. Returns -1, or the index of the first robot
+    whose estimate became non-finite (its row then holds the bad values; stop there).
+
+    ``wheels`` (4N,) applied wheel speeds (rad/s), ``raw`` (7N,) the raw sensor packets
+    (:data:`ftc_gym.simulator.RAW_OBS_NAMES`), ``cam`` (N,) the reported image index or
+    -1, ``truth`` (6N,) the true states (only for scoring and the oracle observation).
+    Non-finite readings are dropped from the update (counted at ``F_REJECT``); they
+    never reach the estimate or the observation.
+    """
+    m, e, einv, images, pts, cum = _unpack(fm)
+    mode = int(fm[H_MODE])
+    dt = fm[H_DT]
+    A = np.empty((6, 6))
+    Q = np.empty((6, 6))
+    H = np.empty((6, 6))
+    R = np.empty((6, 6))
+    z = np.empty(6)
+    zp = np.empty(6)
+    mask = np.zeros(6, dtype=np.bool_)
+    angle = np.zeros(6, dtype=np.bool_)
+    angle[2] = True
+    y_out = np.empty(6)
+    S_out = np.empty((6, 6))
+    err = np.empty(6)
+    sol = np.empty((6, 1))
+    L = np.empty((6, 6))
+    process_covariance(dt, fm[H_QPOS], fm[H_QVEL], Q)
+    measurement_jacobian(e, H)
+    for i in range(fwork.shape[0]):
+        fw = fwork[i]
+        x = fw[F_X : F_X + 6]
+        P = fw[F_P : F_P + 36].reshape((6, 6))
+        u = wheels[4 * i : 4 * i + 4]
+        r = raw[7 * i : 7 * i + 7]
+        tr = truth[6 * i : 6 * i + 6]
+        # -- predict (eq. 15, 9, 17): A at the old state
+        state_jacobian(x, dt, A)
+        predict_state(x, u, m, dt)
+        ekf_predict(P, A, Q)
+        # -- measurement z = [x_m, y_m, theta_m, E_L, E_R, E_a] (eq. 21)
+        rejected = 0
+        for j in range(3):
+            z[j] = r[3 + j]
+            z[3 + j] = r[j]
+        for j in range(6):
+            mask[j] = False
+        for j in range(3, 6):
+            if math.isfinite(z[j]):
+                mask[j] = True
+            else:
+                rejected += 1
+        k_img = int(cam[i])
+        cam_ok = mode == MODEL_ODOMETRY_CAMERA and r[6] > 0.5 and k_img >= 0
+        if cam_ok:
+            for j in range(3):
+                if math.isfinite(z[j]):
+                    mask[j] = True
+                else:
+                    rejected += 1
+                    cam_ok = False
+            if not cam_ok:
+                mask[0] = False
+                mask[1] = False
+                mask[2] = False
+        rows = 0
+        nis = 0.0
+        if mode == ODOMETRY:
+            if mask[3] and mask[4] and mask[5]:
+                # the limit of an uninformative velocity prediction: v = E^-1 z_enc
+                measurement_covariance(z, 0.0, fm[H_ESLOPE], fm[H_EFLOOR], 1.0, 1.0, R)
+                for a in range(3):
+                    acc = 0.0
+                    for b in range(3):
+                        acc += einv[a, b] * z[3 + b]
+                    x[3 + a] = acc
+                for a in range(3):
+                    for b in range(3):
+                        acc = 0.0
+                        for q in range(3):
+                            acc += einv[a, q] * R[3 + q, 3 + q] * einv[b, q]
+                        P[3 + a, 3 + b] = acc
+                for a in range(3):
+                    for b in range(3):
+                        P[a, 3 + b] = 0.0
+                        P[3 + b, a] = 0.0
+        elif mode != MODEL:
+            d = 0.0
+            if cam_ok:
+                cx = 0.5 * (images[k_img, 0] + images[k_img, 2])
+                cy = 0.5 * (images[k_img, 1] + images[k_img, 3])
+                d = math.hypot(x[0] - cx, x[1] - cy)
+            measurement_covariance(z, d, fm[H_ESLOPE], fm[H_EFLOOR], fm[H_CSLOPE],
+                                   fm[H_CFLOOR], R)  # fmt: skip
+            for j in range(6):
+                if not mask[j]:
+                    z[j] = 0.0  # dropped rows: keep NaN out of all arithmetic
+            measure(x, e, zp)
+            rows, nis = ekf_update(x, P, z, zp, H, R, mask, angle, y_out, S_out)
+            for j in range(6):
+                fw[F_Y + j] = y_out[j]
+            for a in range(6):
+                for b in range(6):
+                    fw[F_S + 6 * a + b] = S_out[a, b]
+        for j in range(6):
+            if not math.isfinite(x[j]):
+                return i
+        fw[F_NIS] = nis
+        fw[F_ROWS] = rows
+        fw[F_FUSED] = 1.0 if (cam_ok and rows > 3) else 0.0
+        fw[F_REJECT] = rejected
+        # -- score against the truth
+        for j in range(6):
+            err[j] = x[j] - tr[j]
+        err[2] = wrap_angle(err[2])
+        for a in range(6):
+            sol[a, 0] = err[a]
+            for b in range(6):
+                L[a, b] = P[a, b]
+        nees = np.nan
+        if cholesky_solve_inplace(L, 6, sol):
+            nees = 0.0
+            for a in range(6):
+                nees += err[a] * sol[a, 0]
+        fw[F_NEES] = nees
+        for j in range(6):
+            fw[F_ERR + j] = err[j]
+        accumulate(fw[F_ACC : F_ACC + ACC_DIM], err, nees, fw[F_FUSED] > 0.0, rows, nis)
+        src = tr if fm[H_TRUTH_OBS] > 0.0 else x
+        _observe(fw, src, fm, pts, cum, out_obs[i])
+    return -1

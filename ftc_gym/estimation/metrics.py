@@ -1,0 +1,95 @@
+"""Localization error metrics: per-episode accumulators and their summary.
+
+The accumulator is a float64 vector (layout ``A_*``) updated by the compiled filter step
+(:func:`accumulate`) and summarised in Python (:func:`summarize`). Errors are estimate
+minus truth at the same instant, the heading error wrapped to (-pi, pi].
+
+"RMSE" here is the true root mean square. The paper's tables call
+``sqrt(mean(distance))`` the "(x, y) RMSE" (reference-parameters.md, "A metric to get
+right"); it is reported as ``paper_xy`` so both can be compared.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numba as nb
+import numpy as np
+
+from ftc_gym.state import wrap_angle_array
+
+__all__ = ["ACC_DIM", "accumulate", "summarize", "localization_metrics", "METRIC_NAMES"]
+
+A_SQ = 0  # 6: sums of squared errors per state
+A_DIST = 6  # sum of the position error distance
+A_NEES = 7  # sum of NEES
+A_COUNT = 8  # number of filter steps
+A_FIXES = 9  # number of steps that fused a camera fix
+A_NIS = 10  # sum of NIS over steps with an update
+A_NIS_DOF = 11  # sum of the rows used by those updates
+A_NIS_N = 12  # number of steps with an update
+ACC_DIM = 13
+
+METRIC_NAMES = (
+    "rmse_x", "rmse_y", "rmse_xy", "rmse_theta", "rmse_xdot", "rmse_ydot", "rmse_thetadot",
+    "paper_xy", "mean_nees", "mean_nis", "camera_fixes", "steps", "final_position_error",
+)  # fmt: skip
+
+
+@nb.njit(cache=True, inline="always")
+def accumulate(
+    acc: np.ndarray, err: np.ndarray, nees: float, fused: bool, k: int, nis: float
+) -> None:
+    """Add one filter step: error ``err`` (6, heading wrapped), its NEES, whether a camera
+    fix was fused, and the update's row count ``k`` and NIS."""
+    for i in range(6):
+        acc[A_SQ + i] += err[i] * err[i]
+    acc[A_DIST] += math.sqrt(err[0] * err[0] + err[1] * err[1])
+    acc[A_NEES] += nees
+    acc[A_COUNT] += 1.0
+    if fused:
+        acc[A_FIXES] += 1.0
+    if k > 0:
+        acc[A_NIS] += nis
+        acc[A_NIS_DOF] += k
+        acc[A_NIS_N] += 1.0
+
+
+def summarize(acc: np.ndarray, final_error: np.ndarray) -> dict[str, Any]:
+    """The episode's metrics (Python floats/ints) from the accumulator and the last error.
+
+    ``rmse_xy = sqrt(mean(dx^2 + dy^2))``; ``paper_xy = sqrt(mean(sqrt(dx^2 + dy^2)))``.
+    """
+    a = [float(v) for v in acc]
+    n = max(a[A_COUNT], 1.0)
+    ms = [a[A_SQ + i] / n for i in range(6)]
+    return {
+        "rmse_x": math.sqrt(ms[0]),
+        "rmse_y": math.sqrt(ms[1]),
+        "rmse_xy": math.sqrt(ms[0] + ms[1]),
+        "rmse_theta": math.sqrt(ms[2]),
+        "rmse_xdot": math.sqrt(ms[3]),
+        "rmse_ydot": math.sqrt(ms[4]),
+        "rmse_thetadot": math.sqrt(ms[5]),
+        "paper_xy": math.sqrt(a[A_DIST] / n),
+        "mean_nees": a[A_NEES] / n,
+        "mean_nis": a[A_NIS] / a[A_NIS_N] if a[A_NIS_N] else 0.0,
+        "camera_fixes": int(a[A_FIXES]),
+        "steps": int(a[A_COUNT]),
+        "final_position_error": float(math.hypot(final_error[0], final_error[1])),
+    }
+
+
+def localization_metrics(estimates: np.ndarray, truths: np.ndarray) -> dict[str, float]:
+    """Offline RMSE metrics from logged ``(T, 6)`` estimates and true states (same instants)."""
+    e = np.asarray(estimates, dtype=np.float64) - np.asarray(truths, dtype=np.float64)
+    e[:, 2] = wrap_angle_array(e[:, 2])
+    ms = (e**2).mean(axis=0)
+    dist = np.hypot(e[:, 0], e[:, 1])
+    names = ("x", "y", "theta", "xdot", "ydot", "thetadot")
+    out = {f"rmse_{k}": float(math.sqrt(v)) for k, v in zip(names, ms, strict=True)}
+    out["rmse_xy"] = float(math.sqrt(ms[0] + ms[1]))
+    out["paper_xy"] = float(math.sqrt(dist.mean()))
+    out["final_position_error"] = float(dist[-1])
+    return out

@@ -1,0 +1,169 @@
+"""``LocalizationWrapper``: runs the paper's EKF every control step in front of the raw env."""
+
+from __future__ import annotations
+
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from ftc_gym.config import FilterConfig
+from ftc_gym.env import FTCMecanumEnv
+from ftc_gym.estimation.localizer import (
+    F_ACC,
+    F_ERR,
+    F_FUSED,
+    F_NEES,
+    F_NIS,
+    F_P,
+    F_REJECT,
+    F_X,
+    FW_DIM,
+    OBS_DIM,
+    OBS_NAMES,
+    FilterModel,
+    localize_reset,
+    localize_step,
+)
+from ftc_gym.estimation.metrics import ACC_DIM, summarize
+from ftc_gym.estimation.modes import MODES, mode_id
+
+__all__ = ["LocalizationWrapper", "OBSERVATION_MODES", "observation_space"]
+
+#: Observation modes of the wrapper (``"raw"`` means: no wrapper).
+OBSERVATION_MODES = ("estimate", "truth")
+
+
+def observation_space() -> spaces.Box:
+    """The ``(16,)`` float32 space of :data:`~ftc_gym.estimation.localizer.OBS_NAMES`."""
+    pi32 = np.float32(np.pi)
+    low = np.full(OBS_DIM, -np.inf, dtype=np.float32)
+    high = np.full(OBS_DIM, np.inf, dtype=np.float32)
+    low[2], high[2] = -pi32, pi32
+    low[14], high[14] = 0.0, 1.0
+    low[15] = 0.0
+    return spaces.Box(low, high, dtype=np.float32)
+
+
+class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
+    """Run the paper's EKF (eq. 15-18, 27, 33) on the raw env's sensor packets.
+
+    Every control step the filter predicts with the applied wheel speeds
+    (``info["wheel_speeds"]``) and updates with the encoders, and with the camera when it
+    reported an image, as the localization mode says (:mod:`ftc_gym.estimation.modes`).
+
+    Observation (``(16,)`` float32, :data:`OBS_NAMES`): the estimated state (heading
+    wrapped to (-pi, pi]), the log of P's diagonal, the point ``lookahead`` inches further
+    along the path in the body frame (in), the progress along the path (fraction) and the
+    distance to the path's end (in) -- all from the estimate only. With
+    ``observation="truth"`` the same layout is computed from the true state (an oracle,
+    for ablations; the log-variances are still the filter's).
+
+    ``info`` adds ``estimate``, ``covariance_diag``, ``error`` (estimate minus truth,
+    heading wrapped), ``nees``, ``nis``, ``camera_fused``, ``rejected_readings``, and on
+    the step that ends an episode ``localization`` (:func:`ftc_gym.estimation.metrics.summarize`).
+
+    Args:
+        env: an env whose ``unwrapped`` is :class:`~ftc_gym.env.FTCMecanumEnv`.
+        localization: one of :data:`~ftc_gym.estimation.modes.MODES`.
+        observation: ``"estimate"`` or ``"truth"``.
+        filter_config: the filter's noise model (default: the paper's).
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        localization: str = "model+odometry+camera",
+        observation: str = "estimate",
+        filter_config: FilterConfig | None = None,
+    ) -> None:
+        gym.utils.RecordConstructorArgs.__init__(
+            self, localization=localization, observation=observation, filter_config=filter_config
+        )
+        gym.Wrapper.__init__(self, env)
+        mode_id(localization)
+        if observation not in OBSERVATION_MODES:
+            raise ValueError(
+                f"observation must be one of {OBSERVATION_MODES} (or 'raw' without this "
+                f"wrapper), got {observation!r}"
+            )
+        base = env.unwrapped
+        if not isinstance(base, FTCMecanumEnv):
+            raise ValueError(
+                f"LocalizationWrapper needs an FTCMecanumEnv underneath, got {type(base).__name__}"
+            )
+        fc = FilterConfig() if filter_config is None else filter_config
+        if not isinstance(fc, FilterConfig):
+            raise ValueError(f"filter_config must be a FilterConfig, got {fc!r}")
+        self.localization = localization
+        self.observation = observation
+        self.filter_config = fc
+        self.filter_model = FilterModel.from_config(base.config, fc, localization,
+                                                    observation == "truth")  # fmt: skip
+        self.observation_space = observation_space()
+        self.obs_names = OBS_NAMES
+        self._fw = np.zeros((1, FW_DIM))
+        self._obs = np.zeros((1, OBS_DIM))
+        self._cam = np.full(1, -1, dtype=np.int64)
+        row = self._fw[0]
+        self._row = row
+        self._x_view = row[F_X : F_X + 6]
+        self._pdiag_view = row[F_P : F_P + 36 : 7]
+        self._err_view = row[F_ERR : F_ERR + 6]
+        self._acc_view = row[F_ACC : F_ACC + ACC_DIM]
+        self._obs_view = self._obs[0]
+        self._packed = self.filter_model.packed
+
+    @property
+    def modes(self) -> tuple[str, ...]:
+        """The localization modes this wrapper accepts."""
+        return MODES
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset the env, start the filter at the true start state, clear the metrics."""
+        _, info = self.env.reset(seed=seed, options=options)
+        localize_reset(self._fw, 0, info["state"], self._packed, self._obs)
+        self._add_info(info)
+        return self._obs_view.astype(np.float32), info
+
+    def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        """Step the env, run one filter step, return the filter's observation."""
+        raw, reward, terminated, truncated, info = self.env.step(action)
+        self._cam[0] = info["camera_image"]
+        bad = localize_step(self._fw, info["wheel_speeds"], raw, self._cam, info["state"],
+                            self._packed, self._obs)  # fmt: skip
+        if bad >= 0:
+            raise RuntimeError(
+                f"the EKF estimate became non-finite: {self._x_view!r} (raw packet {raw!r})"
+            )
+        self._add_info(info)
+        if terminated or truncated:
+            info["localization"] = self.metrics()
+        return self._obs_view.astype(np.float32), reward, terminated, truncated, info
+
+    def _add_info(self, info: dict[str, Any]) -> None:
+        row = self._row
+        info["estimate"] = self._x_view.copy()
+        info["covariance_diag"] = self._pdiag_view.copy()
+        info["error"] = self._err_view.copy()
+        info["nees"] = float(row[F_NEES])
+        info["nis"] = float(row[F_NIS])
+        info["camera_fused"] = bool(row[F_FUSED])
+        info["rejected_readings"] = int(row[F_REJECT])
+
+    def metrics(self) -> dict[str, Any]:
+        """The episode's localization metrics so far (``info["localization"]``'s dict)."""
+        return summarize(self._acc_view, self._err_view)
+
+    @property
+    def estimate(self) -> np.ndarray:
+        """A copy of the current estimate ``[x, y, theta, xdot, ydot, thetadot]``."""
+        return self._x_view.copy()
+
+    @property
+    def covariance(self) -> np.ndarray:
+        """A copy of the current 6x6 covariance P."""
+        return self._row[F_P : F_P + 36].reshape(6, 6).copy()

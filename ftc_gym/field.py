@@ -1,0 +1,212 @@
+"""Fields: walls, wall images (camera landmarks) and obstacles, with the paper's presets.
+
+Units: inches. Field frame: x right, y up (paper Figure 5 and 7).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ftc_gym._validate import check_point, check_range, check_real
+
+__all__ = [
+    "Image",
+    "CircleObstacle",
+    "RectObstacle",
+    "Field",
+    "accuracy_field",
+    "freight_frenzy_field",
+    "FIELD_PRESETS",
+    "get_field",
+]
+
+
+@dataclass(frozen=True)
+class Image:
+    """A navigation image taped to a wall: a segment from ``p1`` to ``p2`` (inches)."""
+
+    p1: tuple[float, float]
+    p2: tuple[float, float]
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        p1 = check_point("Image.p1", self.p1)
+        p2 = check_point("Image.p2", self.p2)
+        if math.dist(p1, p2) <= 1e-9:
+            raise ValueError(f"Image {self.name!r} needs two distinct end points, got {p1} twice")
+        object.__setattr__(self, "p1", p1)
+        object.__setattr__(self, "p2", p2)
+
+    @property
+    def centre(self) -> tuple[float, float]:
+        """Centre of the image (inches); the camera's distance is measured to it."""
+        return ((self.p1[0] + self.p2[0]) / 2.0, (self.p1[1] + self.p2[1]) / 2.0)
+
+
+@dataclass(frozen=True)
+class CircleObstacle:
+    """A round obstacle (e.g. the shipping hub): centre and radius in inches."""
+
+    centre: tuple[float, float]
+    radius: float
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "centre", check_point("CircleObstacle.centre", self.centre))
+        r = check_range("CircleObstacle.radius", self.radius, 0.0, low_open=True, unit="in")
+        object.__setattr__(self, "radius", r)
+
+    def distance(self, x: float, y: float) -> float:
+        """Signed distance (inches) from the point to the obstacle's edge (< 0 inside)."""
+        return math.hypot(x - self.centre[0], y - self.centre[1]) - self.radius
+
+
+@dataclass(frozen=True)
+class RectObstacle:
+    """An axis-aligned rectangular obstacle (e.g. a barrier), bounds in inches."""
+
+    xmin: float
+    xmax: float
+    ymin: float
+    ymax: float
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        for k in ("xmin", "xmax", "ymin", "ymax"):
+            object.__setattr__(self, k, check_real(f"RectObstacle.{k}", getattr(self, k)))
+        if not (self.xmax > self.xmin and self.ymax > self.ymin):
+            raise ValueError(
+                f"RectObstacle {self.name!r} needs xmax > xmin and ymax > ymin, got "
+                f"x in [{self.xmin}, {self.xmax}], y in [{self.ymin}, {self.ymax}]"
+            )
+
+    def distance(self, x: float, y: float) -> float:
+        """Signed distance (inches) from the point to the rectangle (< 0 inside)."""
+        dx = max(self.xmin - x, 0.0, x - self.xmax)
+        dy = max(self.ymin - y, 0.0, y - self.ymax)
+        if dx == 0.0 and dy == 0.0:
+            return -min(x - self.xmin, self.xmax - x, y - self.ymin, self.ymax - y)
+        return math.hypot(dx, dy)
+
+
+Obstacle = CircleObstacle | RectObstacle
+
+
+@dataclass(frozen=True)
+class Field:
+    """A rectangular walled field with wall images and obstacles (inches).
+
+    Obstacles are drawn and can be queried (:meth:`clearance`); the reference
+    simulation has no collisions, so they do not stop the robot.
+    """
+
+    xmin: float
+    xmax: float
+    ymin: float
+    ymax: float
+    images: tuple[Image, ...] = ()
+    obstacles: tuple[Obstacle, ...] = ()
+    name: str = "custom"
+    _images_array: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        for k in ("xmin", "xmax", "ymin", "ymax"):
+            object.__setattr__(self, k, check_real(f"Field.{k}", getattr(self, k)))
+        if not (self.xmax > self.xmin and self.ymax > self.ymin):
+            raise ValueError(
+                "Field walls need xmax > xmin and ymax > ymin, got "
+                f"x in [{self.xmin}, {self.xmax}], y in [{self.ymin}, {self.ymax}]"
+            )
+        images = tuple(self.images)
+        for i, im in enumerate(images):
+            if not isinstance(im, Image):
+                raise ValueError(f"Field.images[{i}] must be an Image, got {type(im).__name__}")
+        obstacles = tuple(self.obstacles)
+        for i, ob in enumerate(obstacles):
+            if not isinstance(ob, (CircleObstacle, RectObstacle)):
+                raise ValueError(
+                    f"Field.obstacles[{i}] must be a CircleObstacle or RectObstacle, "
+                    f"got {type(ob).__name__}"
+                )
+        object.__setattr__(self, "images", images)
+        object.__setattr__(self, "obstacles", obstacles)
+        arr = np.array([[*im.p1, *im.p2] for im in images], dtype=np.float64).reshape(-1, 4)
+        arr.setflags(write=False)
+        object.__setattr__(self, "_images_array", arr)
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """``(xmin, xmax, ymin, ymax)`` of the walls (inches)."""
+        return (self.xmin, self.xmax, self.ymin, self.ymax)
+
+    @property
+    def images_array(self) -> np.ndarray:
+        """Images as a read-only ``(K, 4)`` float64 array of ``[x1, y1, x2, y2]`` (inches)."""
+        return self._images_array
+
+    def contains(self, x: float, y: float) -> bool:
+        """True when the point (inches) is inside the walls (boundary included)."""
+        return self.xmin <= x <= self.xmax and self.ymin <= y <= self.ymax
+
+    def clearance(self, x: float, y: float) -> float:
+        """Distance (inches) from the point to the nearest obstacle or wall (< 0: inside one)."""
+        d = min(x - self.xmin, self.xmax - x, y - self.ymin, self.ymax - y)
+        for ob in self.obstacles:
+            d = min(d, ob.distance(x, y))
+        return d
+
+
+def accuracy_field() -> Field:
+    """The accuracy-test field of paper Figure 7 (reference-parameters.md)."""
+    return Field(
+        xmin=-10.0,
+        xmax=130.0,
+        ymin=-20.0,
+        ymax=100.0,
+        images=(
+            Image((55.0, -20.0), (65.0, -20.0), "bottom"),
+            Image((55.0, 100.0), (65.0, 100.0), "top"),
+        ),
+        name="accuracy",
+    )
+
+
+def freight_frenzy_field() -> Field:
+    """The FTC Freight Frenzy half field of paper Figure 11 (reference-parameters.md)."""
+    half = 5.56 / 2.0
+    return Field(
+        xmin=0.0,
+        xmax=72.0,
+        ymin=0.0,
+        ymax=144.0,
+        images=(
+            Image((30.5, 0.0), (41.5, 0.0), "bottom"),
+            Image((0.0, 78.5), (0.0, 89.5), "left"),
+        ),
+        obstacles=(
+            CircleObstacle((48.0, 60.0), 9.0, "shipping hub"),
+            RectObstacle(13.7, 72.0, 96.0 - 2.78, 96.0 + 2.78, "barrier (horizontal)"),
+            RectObstacle(
+                48.0 - half, 48.0 + half, 96.0 + 2.78, 144.0 - 13.75, "barrier (vertical)"
+            ),
+        ),
+        name="freight_frenzy",
+    )
+
+
+FIELD_PRESETS = {"accuracy": accuracy_field, "freight_frenzy": freight_frenzy_field}
+
+
+def get_field(field_or_name: Field | str) -> Field:
+    """A :class:`Field` itself, or the preset of that name (``"accuracy"``,
+    ``"freight_frenzy"``)."""
+    if isinstance(field_or_name, Field):
+        return field_or_name
+    if isinstance(field_or_name, str) and field_or_name in FIELD_PRESETS:
+        return FIELD_PRESETS[field_or_name]()
+    raise ValueError(
+        f"field must be a Field or one of {sorted(FIELD_PRESETS)}, got {field_or_name!r}"
+    )

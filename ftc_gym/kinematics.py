@@ -1,0 +1,75 @@
+"""Mecanum and dead-wheel kinematics: THE wheel matrix and everything derived from it.
+
+Units: wheel speeds in rad/s, body velocities ``[xdot, ydot, thetadot]`` in in/s and rad/s
+(body frame: x forward, y left), encoder velocities in in/s.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ftc_gym.config import RobotGeometry
+
+__all__ = [
+    "wheel_matrix",
+    "wheel_mix",
+    "encoder_matrix",
+    "body_velocity",
+    "wheel_speeds_for",
+    "desaturate",
+]
+
+
+def wheel_matrix(geometry: RobotGeometry) -> np.ndarray:
+    """The ``(3, 4)`` matrix of paper eq. 23 mapping wheel speeds (rad/s) to body velocity.
+
+    ``[xdot, ydot, thetadot] = M @ [m1, m2, m3, m4]``. The sign of the ``ydot`` row follows
+    eq. 24 (``ydot = r/4 (m1 - m2 - m3 + m4)``), not the authors' code.
+    """
+    g = geometry
+    k = 1.0 / (g.L + g.l)
+    m = (g.r / 4.0) * np.array(
+        [[1.0, 1.0, 1.0, 1.0], [1.0, -1.0, -1.0, 1.0], [-k, k, -k, k]], dtype=np.float64
+    )
+    m.setflags(write=False)
+    return m
+
+
+def wheel_mix(geometry: RobotGeometry) -> np.ndarray:
+    """The ``(4, 3)`` pseudo-inverse of :func:`wheel_matrix`: body velocity -> wheel speeds.
+
+    Controllers use it to turn a desired ``[xdot, ydot, thetadot]`` into wheel speeds, so
+    they can never disagree with the simulated robot.
+    """
+    mix = np.linalg.pinv(wheel_matrix(geometry))
+    mix.setflags(write=False)
+    return mix
+
+
+def encoder_matrix(geometry: RobotGeometry) -> np.ndarray:
+    """The ``(3, 3)`` matrix of paper eq. 30: ``[E_L, E_R, E_a] = E @ [xdot, ydot, thetadot]``."""
+    g = geometry
+    e = np.array([[1.0, 0.0, -g.W], [1.0, 0.0, g.W], [0.0, 1.0, -g.D]], dtype=np.float64)
+    e.setflags(write=False)
+    return e
+
+
+def body_velocity(wheel_speeds: np.ndarray, geometry: RobotGeometry) -> np.ndarray:
+    """Body velocity ``(..., 3)`` (in/s, rad/s) of wheel speeds ``(..., 4)`` (rad/s), eq. 24."""
+    return np.asarray(wheel_speeds, dtype=np.float64) @ wheel_matrix(geometry).T
+
+
+def wheel_speeds_for(body_vel: np.ndarray, geometry: RobotGeometry) -> np.ndarray:
+    """Wheel speeds ``(..., 4)`` (rad/s) producing body velocity ``(..., 3)``, via the wheel mix."""
+    return np.asarray(body_vel, dtype=np.float64) @ wheel_mix(geometry).T
+
+
+def desaturate(wheels: np.ndarray, limit: float) -> np.ndarray:
+    """Scale each row of wheel speeds ``(..., 4)`` down together so none exceeds ``limit``.
+
+    Keeps the direction of the commanded body velocity (unlike clipping each wheel).
+    Returns a new array; rows already inside the limit are unchanged.
+    """
+    w = np.asarray(wheels, dtype=np.float64)
+    peak = np.abs(w).max(axis=-1, keepdims=True)
+    return w / np.maximum(peak / limit, 1.0)

@@ -1,0 +1,38 @@
+"""The entry point behind ``gymnasium.make("FTCMecanum-v0")``."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+
+from ftc_gym.config import FilterConfig
+from ftc_gym.env import FTCMecanumEnv
+
+__all__ = ["make_ftc_env", "OBSERVATIONS"]
+
+OBSERVATIONS = ("estimate", "truth", "raw")
+
+
+def make_ftc_env(
+    observation: str = "estimate",
+    localization: str = "model+odometry+camera",
+    filter_config: FilterConfig | None = None,
+    **kwargs: Any,
+) -> gym.Env:
+    """Build ``FTCMecanum-v0``.
+
+    ``observation="estimate"`` (default): the EKF wrapper's observation in the given
+    ``localization`` mode; ``"truth"``: the same layout from the true state (an oracle);
+    ``"raw"``: the sensor packet of :class:`~ftc_gym.env.FTCMecanumEnv` (no filter).
+    Other keywords go to :class:`~ftc_gym.env.FTCMecanumEnv` (``config=``,
+    ``render_mode=``, or :class:`~ftc_gym.config.EnvConfig` fields).
+    """
+    if observation not in OBSERVATIONS:
+        raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
+    env = FTCMecanumEnv(**kwargs)
+    if observation == "raw":
+        return env
+    from ftc_gym.estimation.wrapper import LocalizationWrapper
+
+    return LocalizationWrapper(env, localization, observation, filter_config)

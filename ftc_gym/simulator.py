@@ -1,0 +1,273 @@
+"""One 10 ms control step of N robots: saturation, 1 ms truth, sensors, path tracking.
+
+This is the single compiled kernel behind both ``FTCMecanumEnv`` (N = 1) and a batched
+env: the physics (:mod:`ftc_gym.dynamics`), the sensors (:mod:`ftc_gym.sensors`) and the
+path projection (:mod:`ftc_gym.paths`) are imported, never re-derived here.
+
+For speed the kernel takes few arguments (each costs ~0.06 us to pass): the constants
+in one packed float64 vector (:attr:`SimModel.packed`), the per-robot mutable values in
+one ``(N, WORK_DIM)`` work array, the noise in one ``(N, block, NOISE_DIM)`` array.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from ftc_gym.config import EnvConfig
+from ftc_gym.dynamics import body_velocity_of, truth_substeps
+from ftc_gym.kinematics import encoder_matrix, wheel_matrix
+from ftc_gym.paths import project_on_path
+from ftc_gym.sensors import camera_select, encoder_velocities, noisy_reading
+from ftc_gym.state import ITH, IX, IY, wrap_angle
+
+__all__ = [
+    "SimModel",
+    "NoiseStreams",
+    "control_step",
+    "sense",
+    "RAW_OBS_DIM",
+    "RAW_OBS_NAMES",
+    "TASK_NAMES",
+    "WORK_DIM",
+]
+
+#: Layout of the raw sensor packet (the raw observation).
+RAW_OBS_NAMES = ("E_L", "E_R", "E_a", "camera_x", "camera_y", "camera_theta", "camera_valid")
+RAW_OBS_DIM = len(RAW_OBS_NAMES)
+O_ENC, O_CAM, O_VALID = 0, 3, 6
+
+#: Task quantities of a step.
+TASK_NAMES = ("progress_delta", "cross_track", "reached_goal", "off_field", "distance_to_goal")
+T_PROGRESS, T_CROSS, T_REACHED, T_OFF, T_GOALDIST = 0, 1, 2, 3, 4
+
+# Layout of one robot's row of the work array.
+W_STATE = 0  # 6: true state
+W_WHEELS = 6  # 4: applied wheel speeds, rad/s
+W_OBS = 10  # 7: raw sensor packet
+W_TASK = 17  # 5: TASK_NAMES
+W_PROGRESS = 22  # arc length along the path, in
+W_CAM = 23  # detected image index, -1 for none
+WORK_DIM = 24
+
+# Layout of the scalar parameters inside the packed model.
+(P_MAXW, P_DT, P_STD_POS, P_STD_VEL, P_ENC_SLOPE, P_ENC_FLOOR, P_CAM_SLOPE, P_CAM_FLOOR,
+ P_HALF_FOV, P_CAM_ON, P_XMIN, P_XMAX, P_YMIN, P_YMAX, P_GOAL_TOL,
+ P_WINDOW) = range(16)  # fmt: skip
+N_PARAMS = 16
+# Packed model: [n_images, n_path_points, substeps, params(16), M(12), E(9), images(4K),
+#                path points(2n), path cumulative length(n)]
+M_PARAMS = 3
+M_WHEEL = M_PARAMS + N_PARAMS
+M_ENC = M_WHEEL + 12
+M_IMAGES = M_ENC + 9
+
+
+def noise_dim(substeps: int) -> int:
+    """Standard normals per robot per control step: process (6 per truth step), 3 + 3."""
+    return 6 * substeps + 6
+
+
+@dataclass(frozen=True)
+class SimModel:
+    """The constants of a world, as arrays, and packed for :func:`control_step`."""
+
+    wheel_matrix: np.ndarray
+    encoder_matrix: np.ndarray
+    params: np.ndarray
+    images: np.ndarray
+    path_points: np.ndarray
+    path_cumlen: np.ndarray
+    substeps: int
+    packed: np.ndarray
+
+    @classmethod
+    def from_config(cls, config: EnvConfig) -> SimModel:
+        """Build from a config; the noise standard deviations include ``noise_scale``
+        (which multiplies variances)."""
+        c = config
+        k = c.noise_scale
+        dt = c.timing.dt
+        p = np.zeros(N_PARAMS, dtype=np.float64)
+        p[P_MAXW] = c.geometry.max_wheel_speed
+        p[P_DT] = dt
+        p[P_STD_POS] = math.sqrt(k * c.process_noise.position_var_rate * dt)
+        p[P_STD_VEL] = math.sqrt(k * c.process_noise.velocity_var)
+        p[P_ENC_SLOPE] = k * c.encoder_noise.slope
+        p[P_ENC_FLOOR] = k * c.encoder_noise.floor
+        p[P_CAM_SLOPE] = k * c.camera.slope
+        p[P_CAM_FLOOR] = k * c.camera.floor
+        p[P_HALF_FOV] = c.camera.half_fov
+        p[P_CAM_ON] = 1.0 if c.camera.enabled else 0.0
+        p[P_XMIN], p[P_XMAX], p[P_YMIN], p[P_YMAX] = c.field.bounds
+        p[P_GOAL_TOL] = c.goal_tolerance
+        p[P_WINDOW] = c.progress_window
+        m = wheel_matrix(c.geometry)
+        e = encoder_matrix(c.geometry)
+        images = c.field.images_array
+        pts = c.path.points
+        cum = c.path.cumulative_length
+        header = [float(images.shape[0]), float(pts.shape[0]), float(c.timing.substeps)]
+        packed = np.concatenate([header, p, m.ravel(), e.ravel(), images.ravel(),
+                                 pts.ravel(), cum])  # fmt: skip
+        for a in (p, packed):
+            a.setflags(write=False)
+        return cls(m, e, p, images, pts, cum, c.timing.substeps, packed)
+
+
+@nb.njit(cache=True, inline="always")
+def _unpack(model: np.ndarray):  # noqa: ANN202 - numba tuple
+    k = int(model[0])
+    n = int(model[1])
+    p = model[M_PARAMS:M_WHEEL]
+    m = model[M_WHEEL:M_ENC].reshape((3, 4))
+    e = model[M_ENC:M_IMAGES].reshape((3, 3))
+    o = M_IMAGES
+    images = model[o : o + 4 * k].reshape((k, 4))
+    o += 4 * k
+    pts = model[o : o + 2 * n].reshape((n, 2))
+    o += 2 * n
+    cum = model[o : o + n]
+    return p, m, e, images, pts, cum
+
+
+@nb.njit(cache=True, inline="always")
+def sense_one(
+    s: np.ndarray, e: np.ndarray, p: np.ndarray, images: np.ndarray, noise: np.ndarray,
+    o: int, obs: np.ndarray,
+) -> int:  # fmt: skip
+    """Fill the raw sensor packet ``obs`` (:data:`RAW_OBS_NAMES`) of one robot at state ``s``.
+
+    The encoders read the true body velocity (eq. 30) with noise of eq. 32 from the
+    standard normals ``noise[o:o+3]``; the camera looks from the TRUE pose and, if it
+    detects an image, reports ``(x, y, wrapped theta)`` with noise of variance
+    ``slope * d^2 + floor`` (``d``: distance to the image centre) from ``noise[o+3:o+6]``.
+    An absent reading is zeros with ``camera_valid = 0``. Returns the image index or -1.
+    """
+    encoder_velocities(s, e, obs, O_ENC)
+    for j in range(3):
+        obs[O_ENC + j] = noisy_reading(obs[O_ENC + j], p[P_ENC_SLOPE], p[P_ENC_FLOOR], noise[o + j])
+    k = -1
+    d = 0.0
+    if p[P_CAM_ON] > 0.0:
+        k, d = camera_select(s[IX], s[IY], s[ITH], images, p[P_HALF_FOV])
+    if k >= 0:
+        sd = math.sqrt(p[P_CAM_SLOPE] * d * d + p[P_CAM_FLOOR])
+        obs[O_CAM] = s[IX] + sd * noise[o + 3]
+        obs[O_CAM + 1] = s[IY] + sd * noise[o + 4]
+        obs[O_CAM + 2] = wrap_angle(s[ITH] + sd * noise[o + 5])
+        obs[O_VALID] = 1.0
+    else:
+        obs[O_CAM] = 0.0
+        obs[O_CAM + 1] = 0.0
+        obs[O_CAM + 2] = 0.0
+        obs[O_VALID] = 0.0
+    return k
+
+
+@nb.njit(cache=True)
+def sense(work: np.ndarray, model: np.ndarray, noise: np.ndarray, index: np.ndarray) -> None:
+    """Sensor packets of N robots without moving them (at reset); see :func:`sense_one`.
+
+    Robot ``i`` uses the noise row ``index[i]`` and advances ``index[i]`` by one.
+    """
+    p, m, e, images, pts, cum = _unpack(model)
+    o = 6 * int(model[2])
+    for i in range(work.shape[0]):
+        w = work[i]
+        w[W_CAM] = sense_one(
+            w[W_STATE:W_WHEELS], e, p, images, noise[i, index[i]], o, w[W_OBS:W_TASK]
+        )
+        index[i] += 1
+
+
+@nb.njit(cache=True)
+def control_step(
+    work: np.ndarray, actions: np.ndarray, model: np.ndarray, noise: np.ndarray,
+    index: np.ndarray,
+) -> int:  # fmt: skip
+    """Advance N robots by one control step, in place. Returns -1, or the index of the
+    first robot whose action is not finite (then nothing at all has changed).
+
+    ``actions`` is the flat ``(4 N,)`` float64 array of the N robots' commands. Per robot
+    ``i`` (row ``work[i]``, layout ``W_*``): the action (fractions of the max wheel speed,
+    ``actions[4 i : 4 i + 4]``) is clipped to [-1, 1] and scaled to rad/s; the truth
+    takes ``substeps`` steps of eq. 25-26 driven by the process normals of ``noise[i, index[i]]``; the
+    sensors read the new true state (:func:`sense_one`); ``index[i]`` advances by one (the
+    caller refills a used-up block); the path progress is updated and the task
+    quantities of :data:`TASK_NAMES` are written.
+    """
+    n = work.shape[0]
+    for i in range(n):
+        for j in range(4):
+            if not math.isfinite(actions[4 * i + j]):
+                return i
+    p, m, e, images, pts, cum = _unpack(model)
+    nsub = int(model[2])
+    maxw = p[P_MAXW]
+    win = p[P_WINDOW]
+    bv = np.empty(3)
+    last_seg = pts.shape[0] - 2
+    for i in range(n):
+        w = work[i]
+        s = w[W_STATE:W_WHEELS]
+        wheels = w[W_WHEELS:W_OBS]
+        for j in range(4):
+            wheels[j] = min(max(actions[4 * i + j], -1.0), 1.0) * maxw
+        body_velocity_of(m, wheels, bv)
+        z = noise[i, index[i]]
+        truth_substeps(s, bv, p[P_DT], p[P_STD_POS], p[P_STD_VEL], z, nsub)
+        w[W_CAM] = sense_one(s, e, p, images, z, 6 * nsub, w[W_OBS:W_TASK])
+        index[i] += 1
+        s_new, ct, seg = project_on_path(pts, cum, s[IX], s[IY], w[W_PROGRESS], win, win)
+        w[W_TASK + T_PROGRESS] = s_new - w[W_PROGRESS]
+        w[W_PROGRESS] = s_new
+        w[W_TASK + T_CROSS] = ct
+        gx = pts[last_seg + 1, 0] - s[IX]
+        gy = pts[last_seg + 1, 1] - s[IY]
+        gd = math.sqrt(gx * gx + gy * gy)
+        w[W_TASK + T_GOALDIST] = gd
+        w[W_TASK + T_REACHED] = 1.0 if (seg == last_seg and gd <= p[P_GOAL_TOL]) else 0.0
+        inside = p[P_XMIN] <= s[IX] <= p[P_XMAX] and p[P_YMIN] <= s[IY] <= p[P_YMAX]
+        w[W_TASK + T_OFF] = 0.0 if inside else 1.0
+    return -1
+
+
+class NoiseStreams:
+    """Blocks of standard normals for N robots, three independent streams per robot.
+
+    Robot ``i`` draws from generators spawned from the ``np.random.Generator`` passed to
+    :meth:`reset_robot` (the env's ``np_random``): one each for process, encoder and
+    camera noise, so switching one source off does not change the others. Normals are
+    drawn ``block`` control steps at a time into ``noise[i]`` (``(block, NOISE_DIM)``:
+    process normals of each truth step, then 3 encoder, then 3 camera).
+    """
+
+    def __init__(self, n: int, substeps: int, block: int = 256) -> None:
+        self.block = int(block)
+        self.substeps = int(substeps)
+        self.noise = np.zeros((n, self.block, noise_dim(substeps)))
+        self.index = np.zeros(n, dtype=np.int64)
+        self._rngs: list[tuple[np.random.Generator, ...]] = [()] * n
+
+    def reset_robot(self, i: int, rng: np.random.Generator) -> None:
+        """Spawn robot ``i``'s three streams from ``rng`` and draw its first block."""
+        self._rngs[i] = tuple(rng.spawn(3))
+        self._refill(i)
+
+    def _refill(self, i: int) -> None:
+        rp, re, rc = self._rngs[i]
+        o = 6 * self.substeps
+        z = self.noise[i]
+        z[:, :o] = rp.standard_normal((self.block, o))
+        z[:, o : o + 3] = re.standard_normal((self.block, 3))
+        z[:, o + 3 :] = rc.standard_normal((self.block, 3))
+        self.index[i] = 0
+
+    def refill_used(self) -> None:
+        """Draw a new block for every robot that has used its block up."""
+        for i in np.flatnonzero(self.index >= self.block):
+            self._refill(int(i))

@@ -1,0 +1,62 @@
+"""Names of the state and measurement indices, and the one angle-wrapping helper.
+
+State (paper eq. 19): ``s = [x, y, theta, xdot, ydot, thetadot]`` -- position in the
+field frame (inches, radians), velocity in the body frame (in/s, rad/s).
+
+Measurement (paper eq. 21): ``z = [x_m, y_m, theta_m, E_L, E_R, E_a]`` -- the camera's
+pose fix (inches, radians) and the three dead-wheel encoder velocities (in/s).
+"""
+
+from __future__ import annotations
+
+import math
+from enum import IntEnum
+
+import numba as nb
+import numpy as np
+
+__all__ = ["S", "Z", "STATE_DIM", "MEAS_DIM", "wrap_angle", "wrap_angle_array"]
+
+
+class S(IntEnum):
+    """Indices of the state vector (paper eq. 19)."""
+
+    X = 0
+    Y = 1
+    THETA = 2
+    XDOT = 3
+    YDOT = 4
+    THETADOT = 5
+
+
+class Z(IntEnum):
+    """Indices of the measurement vector (paper eq. 21)."""
+
+    X_M = 0
+    Y_M = 1
+    THETA_M = 2
+    E_L = 3
+    E_R = 4
+    E_A = 5
+
+
+STATE_DIM = 6
+MEAS_DIM = 6
+
+# Plain ints for the numba kernels (module-level ints are compile-time constants there).
+IX, IY, ITH, IVX, IVY, IW = 0, 1, 2, 3, 4, 5
+IEL, IER, IEA = 3, 4, 5
+
+_TWO_PI = 2.0 * math.pi
+
+
+@nb.njit(cache=True, inline="always")
+def wrap_angle(a: float) -> float:
+    """Wrap an angle (radians) to the half-open interval (-pi, pi]."""
+    return a - _TWO_PI * math.ceil((a - math.pi) / _TWO_PI)
+
+
+def wrap_angle_array(a: np.ndarray) -> np.ndarray:
+    """Vectorised :func:`wrap_angle` (radians, to (-pi, pi]) for numpy arrays."""
+    a = np.asarray(a, dtype=np.float64)
+    return a - _TWO_PI * np.ceil((a - np.pi) / _TWO_PI)
