@@ -27,6 +27,7 @@ from ftc_gym.simulator import (
     SimModel,
     control_step,
     sense,
+    sensor_limits,
 )
 from ftc_gym.state import STATE_DIM
 
@@ -105,7 +106,10 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
     ``Box((7,), float32)``: ``[E_L, E_R, E_a, camera_x, camera_y, camera_theta,
     camera_valid]`` -- encoder velocities (in/s), the camera's pose fix (in, in, rad
     wrapped to (-pi, pi]) and 1.0 when the camera saw an image this step. Without an
-    image the camera fields are 0.0 and ``camera_valid`` is 0.0.
+    image the camera fields are 0.0 and ``camera_valid`` is 0.0. The bounds are the
+    sensors' saturation limits (:func:`ftc_gym.simulator.sensor_limits`: encoders at ten
+    times the fastest dead-wheel speed, camera positions one field size beyond the
+    walls); a reading beyond them is clipped, as a real sensor saturates.
 
     ## Rewards
     Per step the sum of ``info["reward_terms"]``: ``progress`` (0.1 per inch of arc
@@ -154,9 +158,11 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         self.metadata = {**self.metadata, "render_fps": round(1.0 / c.timing.control_period)}
         self.model = SimModel.from_config(c)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
-        pi32 = np.float32(np.pi)
-        low = np.array([-np.inf] * 5 + [-pi32, 0.0], dtype=np.float32)
-        high = np.array([np.inf] * 5 + [pi32, 1.0], dtype=np.float32)
+        lo, hi = sensor_limits(c)
+        low, high = lo.astype(np.float32), hi.astype(np.float32)
+        # float32 rounding must not push an in-range float64 reading outside the box
+        low, high = np.nextafter(low, -np.inf), np.nextafter(high, np.inf)
+        low[-1], high[-1] = 0.0, 1.0
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
         self.raw_obs_names = RAW_OBS_NAMES
         self._substeps = c.timing.substeps

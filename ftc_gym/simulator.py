@@ -56,14 +56,33 @@ WORK_DIM = 24
 # Layout of the scalar parameters inside the packed model.
 (P_MAXW, P_DT, P_STD_POS, P_STD_VEL, P_ENC_SLOPE, P_ENC_FLOOR, P_CAM_SLOPE, P_CAM_FLOOR,
  P_HALF_FOV, P_CAM_ON, P_XMIN, P_XMAX, P_YMIN, P_YMAX, P_GOAL_TOL,
- P_WINDOW) = range(16)  # fmt: skip
-N_PARAMS = 16
+ P_WINDOW, P_ENC_LIM, P_CAM_XLO, P_CAM_XHI, P_CAM_YLO, P_CAM_YHI) = range(21)  # fmt: skip
+N_PARAMS = 21
 # Packed model: [n_images, n_path_points, substeps, params(16), M(12), E(9), images(4K),
 #                path points(2n), path cumulative length(n)]
 M_PARAMS = 3
 M_WHEEL = M_PARAMS + N_PARAMS
 M_ENC = M_WHEEL + 12
 M_IMAGES = M_ENC + 9
+
+
+def sensor_limits(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Low and high bounds of the raw sensor packet (:data:`RAW_OBS_NAMES`).
+
+    The sensors saturate there, like real ones: an encoder reads at most ten times the
+    fastest dead-wheel speed the drivetrain can produce (in/s); the camera reports
+    positions at most one field size beyond the walls. Noise pushing a reading past
+    these bounds (a many-sigma event at the default noise) is clipped to them.
+    """
+    g = config.geometry
+    v = g.r * g.max_wheel_speed
+    enc = 10.0 * v * (1.0 + max(g.W, g.D) / (g.L + g.l))
+    f = config.field
+    sx = f.xmax - f.xmin
+    sy = f.ymax - f.ymin
+    lo = np.array([-enc, -enc, -enc, f.xmin - sx, f.ymin - sy, -math.pi, 0.0])
+    hi = np.array([enc, enc, enc, f.xmax + sx, f.ymax + sy, math.pi, 1.0])
+    return lo, hi
 
 
 def noise_dim(substeps: int) -> int:
@@ -105,6 +124,10 @@ class SimModel:
         p[P_XMIN], p[P_XMAX], p[P_YMIN], p[P_YMAX] = c.field.bounds
         p[P_GOAL_TOL] = c.goal_tolerance
         p[P_WINDOW] = c.progress_window
+        lo, hi = sensor_limits(c)
+        p[P_ENC_LIM] = hi[0]
+        p[P_CAM_XLO], p[P_CAM_XHI] = lo[3], hi[3]
+        p[P_CAM_YLO], p[P_CAM_YHI] = lo[4], hi[4]
         m = wheel_matrix(c.geometry)
         e = encoder_matrix(c.geometry)
         images = c.field.images_array
@@ -145,19 +168,22 @@ def sense_one(
     standard normals ``noise[o:o+3]``; the camera looks from the TRUE pose and, if it
     detects an image, reports ``(x, y, wrapped theta)`` with noise of variance
     ``slope * d^2 + floor`` (``d``: distance to the image centre) from ``noise[o+3:o+6]``.
-    An absent reading is zeros with ``camera_valid = 0``. Returns the image index or -1.
+    An absent reading is zeros with ``camera_valid = 0``. Readings saturate at
+    :func:`sensor_limits`. Returns the image index or -1.
     """
     encoder_velocities(s, e, obs, O_ENC)
+    lim = p[P_ENC_LIM]
     for j in range(3):
-        obs[O_ENC + j] = noisy_reading(obs[O_ENC + j], p[P_ENC_SLOPE], p[P_ENC_FLOOR], noise[o + j])
+        r = noisy_reading(obs[O_ENC + j], p[P_ENC_SLOPE], p[P_ENC_FLOOR], noise[o + j])
+        obs[O_ENC + j] = min(max(r, -lim), lim)
     k = -1
     d = 0.0
     if p[P_CAM_ON] > 0.0:
         k, d = camera_select(s[IX], s[IY], s[ITH], images, p[P_HALF_FOV])
     if k >= 0:
         sd = math.sqrt(p[P_CAM_SLOPE] * d * d + p[P_CAM_FLOOR])
-        obs[O_CAM] = s[IX] + sd * noise[o + 3]
-        obs[O_CAM + 1] = s[IY] + sd * noise[o + 4]
+        obs[O_CAM] = min(max(s[IX] + sd * noise[o + 3], p[P_CAM_XLO]), p[P_CAM_XHI])
+        obs[O_CAM + 1] = min(max(s[IY] + sd * noise[o + 4], p[P_CAM_YLO]), p[P_CAM_YHI])
         obs[O_CAM + 2] = wrap_angle(s[ITH] + sd * noise[o + 5])
         obs[O_VALID] = 1.0
     else:
@@ -195,8 +221,8 @@ def control_step(
     ``actions`` is the flat ``(4 N,)`` float64 array of the N robots' commands. Per robot
     ``i`` (row ``work[i]``, layout ``W_*``): the action (fractions of the max wheel speed,
     ``actions[4 i : 4 i + 4]``) is clipped to [-1, 1] and scaled to rad/s; the truth
-    takes ``substeps`` steps of eq. 25-26 driven by the process normals of ``noise[i, index[i]]``; the
-    sensors read the new true state (:func:`sense_one`); ``index[i]`` advances by one (the
+    takes ``substeps`` steps of eq. 25-26 driven by the process normals of
+    ``noise[i, index[i]]``; the sensors read the new true state (:func:`sense_one`); ``index[i]`` advances by one (the
     caller refills a used-up block); the path progress is updated and the task
     quantities of :data:`TASK_NAMES` are written.
     """

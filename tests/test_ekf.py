@@ -13,7 +13,12 @@ import ftc_gym  # noqa: F401 - registers FTCMecanum-v0
 from agents.pure_pursuit import PurePursuit
 from ftc_gym.config import RobotGeometry
 from ftc_gym.estimation import models
-from ftc_gym.estimation.ekf import ExtendedKalmanFilter, ekf_predict, ekf_update
+from ftc_gym.estimation.ekf import (
+    ExtendedKalmanFilter,
+    ekf_predict,
+    ekf_update,
+    workspace_size,
+)
 from ftc_gym.estimation.wrapper import LocalizationWrapper
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix
 
@@ -188,12 +193,13 @@ def test_kernels_directly_on_a_linear_model():
     angle = np.zeros(2, dtype=np.bool_)
     y_out = np.empty(2)
     S_out = np.empty((2, 2))
+    work = np.full(workspace_size(4, 2), np.nan)  # scratch: its old contents must not matter
     eye = np.eye(4)
     for z in zs:
         x = F @ x
         P = F @ P @ F.T + Q
         xk = F @ xk  # the caller predicts the mean
-        ekf_predict(Pk, F, Q)
+        ekf_predict(Pk, F, Q, work)
         np.testing.assert_allclose(Pk, P, rtol=0, atol=1e-10)
         S = H @ P @ H.T + R
         K = P @ H.T @ np.linalg.inv(S)
@@ -201,13 +207,27 @@ def test_kernels_directly_on_a_linear_model():
         x = x + K @ y
         ikh = eye - K @ H
         P = ikh @ P @ ikh.T + K @ R @ K.T
-        k, nis = ekf_update(xk, Pk, z, H @ xk, H, R, mask, angle, y_out, S_out)
+        k, nis = ekf_update(xk, Pk, z, H @ xk, H, R, mask, angle, y_out, S_out, work)
         assert k == 2
         assert nis == pytest.approx(float(y @ np.linalg.solve(S, y)), rel=1e-10)
         np.testing.assert_allclose(y_out, y, rtol=0, atol=1e-10)
         np.testing.assert_allclose(S_out, S, rtol=0, atol=1e-10)
         np.testing.assert_allclose(xk, x, rtol=0, atol=1e-10)
         np.testing.assert_allclose(Pk, P, rtol=0, atol=1e-10)
+
+
+def test_ekf_predict_is_a_p_at_plus_q_for_dense_matrices():
+    """The whole of P is replaced (the lower triangle too, not averaged with the old P)."""
+    rng = np.random.default_rng(12)
+    for n in (1, 3, 6, 9):
+        A = rng.normal(size=(n, n))
+        P = _random_spd(rng, n, 1.0)
+        Q = _random_spd(rng, n, 0.1)
+        expected = A @ P @ A.T + Q
+        Pk = P.copy()
+        ekf_predict(Pk, A, Q, np.full(workspace_size(n, 1), np.nan))
+        np.testing.assert_allclose(Pk, expected, rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(Pk, Pk.T)
 
 
 # -- masks, skips, angles, failures -------------------------------------------------------

@@ -83,11 +83,6 @@ def test_gymnasium_check_env_passes():
     assert unexpected == []
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the raw observation space has infinite bounds (encoders, camera x/y); "
-    "check_env warns about them -- remove this mark once the space is bounded",
-)
 def test_gymnasium_check_env_has_no_warnings_at_all():
     assert run_check_env() == []
 
@@ -494,7 +489,10 @@ def test_unknown_keyword_raises_type_error_listing_names():
 
 @pytest.mark.parametrize(
     ("kw", "presets"),
-    [({"field": "mars"}, ("accuracy", "freight_frenzy")), ({"path": "nope"}, ("accuracy", "cycle"))],
+    [
+        ({"field": "mars"}, ("accuracy", "freight_frenzy")),
+        ({"path": "nope"}, ("accuracy", "cycle")),
+    ],
 )
 def test_unknown_preset_lists_presets(kw, presets):
     with pytest.raises(ValueError) as exc:

@@ -26,9 +26,7 @@ def test_reference_geometry_defaults():
 def test_wheel_matrix_entries_eq23_reference():
     # r/4 = 0.25; r / (4 (L + l)) = 1 / 46
     k = 1.0 / 46.0
-    expected = np.array(
-        [[0.25, 0.25, 0.25, 0.25], [0.25, -0.25, -0.25, 0.25], [-k, k, -k, k]]
-    )
+    expected = np.array([[0.25, 0.25, 0.25, 0.25], [0.25, -0.25, -0.25, 0.25], [-k, k, -k, k]])
     m = wheel_matrix(REF)
     assert m.shape == (3, 4)
     np.testing.assert_allclose(m, expected, rtol=1e-15, atol=0)

@@ -18,17 +18,31 @@ import numpy as np
 
 from ftc_gym.state import wrap_angle
 
-__all__ = ["ekf_predict", "ekf_update", "cholesky_solve_inplace", "ExtendedKalmanFilter"]
+__all__ = [
+    "ekf_predict",
+    "ekf_update",
+    "cholesky_solve_inplace",
+    "workspace_size",
+    "ExtendedKalmanFilter",
+]
+
+
+def workspace_size(dim_x: int, dim_z: int) -> int:
+    """Length of the float64 scratch array :func:`ekf_predict` / :func:`ekf_update` need."""
+    n, m = dim_x, dim_z
+    return max(n * n, m * n + m * m + m + n * m + m * m + m * (n + 1) + 2 * n * n + n * m)
 
 
 @nb.njit(cache=True)
-def ekf_predict(P: np.ndarray, A: np.ndarray, Q: np.ndarray) -> None:
+def ekf_predict(P: np.ndarray, A: np.ndarray, Q: np.ndarray, work: np.ndarray) -> None:
     """In place, ``P <- A P A^T + Q`` (eq. 9 with the Jacobian A of eq. 17), symmetrised.
 
     The mean is predicted by the caller (``x <- f(x, u)``, eq. 15), since f is the model's.
+    ``work``: scratch of :func:`workspace_size` floats (no allocation on the hot path).
     """
     n = P.shape[0]
-    ap = np.zeros((n, n))
+    ap = work[: n * n].reshape((n, n))
+    ap[:, :] = 0.0
     for i in range(n):
         for k in range(n):
             a = A[i, k]
@@ -85,6 +99,7 @@ def cholesky_solve_inplace(S: np.ndarray, k: int, B: np.ndarray) -> bool:
 def ekf_update(
     x: np.ndarray, P: np.ndarray, z: np.ndarray, zp: np.ndarray, H: np.ndarray,
     R: np.ndarray, mask: np.ndarray, angle: np.ndarray, y_out: np.ndarray, S_out: np.ndarray,
+    work: np.ndarray,
 ) -> tuple[int, float]:  # fmt: skip
     """In place, the measurement update (eq. 10-12, 16, 18) with the rows where ``mask``.
 
@@ -95,95 +110,115 @@ def ekf_update(
     The used rows' ``y`` and ``S`` are written compacted to ``y_out[:k]``,
     ``S_out[:k, :k]`` (the rest zero). Returns ``(k, NIS = y^T S^-1 y)``; ``k = 0`` changes
     nothing; ``k = -1`` means S was not positive definite (nothing changed).
+    ``work``: scratch of :func:`workspace_size` floats (no allocation on the hot path).
     """
     n = x.shape[0]
     m = z.shape[0]
-    rows = np.empty(m, dtype=np.int64)
+    y_out[:] = 0.0
+    S_out[:, :] = 0.0
     k = 0
     for i in range(m):
         if mask[i]:
-            rows[k] = i
             k += 1
-    y_out[:] = 0.0
-    S_out[:, :] = 0.0
     if k == 0:
         return 0, 0.0
-    # PHt (n, k), S (k, k)
-    pht = np.zeros((n, k))
-    for a in range(n):
+    # gather the used rows into contiguous scratch: Hs (k, n), Rs (k, k), y (k)
+    o = 0
+    Hs = work[o : o + k * n].reshape((k, n))
+    o += k * n
+    Rs = work[o : o + k * k].reshape((k, k))
+    o += k * k
+    y = work[o : o + k]
+    o += k
+    a = 0
+    for i in range(m):
+        if mask[i]:
+            d = z[i] - zp[i]
+            y[a] = wrap_angle(d) if angle[i] else d
+            for j in range(n):
+                Hs[a, j] = H[i, j]
+            b = 0
+            for q in range(m):
+                if mask[q]:
+                    Rs[a, b] = R[i, q]
+                    b += 1
+            a += 1
+    pht = work[o : o + n * k].reshape((n, k))  # P H^T
+    o += n * k
+    for r in range(n):
         for b in range(k):
-            r = rows[b]
             acc = 0.0
             for j in range(n):
-                acc += P[a, j] * H[r, j]
-            pht[a, b] = acc
-    S = np.empty((k, k))
-    y = np.empty(k)
+                h = Hs[b, j]
+                if h != 0.0:
+                    acc += P[r, j] * h
+            pht[r, b] = acc
+    S = work[o : o + k * k].reshape((k, k))  # H P H^T + R
+    o += k * k
     for a in range(k):
-        ra = rows[a]
-        d = z[ra] - zp[ra]
-        y[a] = wrap_angle(d) if angle[ra] else d
         for b in range(k):
-            acc = R[ra, rows[b]]
+            acc = Rs[a, b]
             for j in range(n):
-                acc += H[ra, j] * pht[j, b]
+                h = Hs[a, j]
+                if h != 0.0:
+                    acc += h * pht[j, b]
             S[a, b] = acc
     for a in range(k):
         y_out[a] = y[a]
         for b in range(k):
             S_out[a, b] = S[a, b]
-    # K^T = S^-1 (PHt)^T ; also S^-1 y for the NIS
-    rhs = np.empty((k, n + 1))
+    # rhs = [PHt^T | y] solved in place: rows become K^T and S^-1 y
+    rhs = work[o : o + k * (n + 1)].reshape((k, n + 1))
+    o += k * (n + 1)
     for a in range(k):
         for j in range(n):
             rhs[a, j] = pht[j, a]
         rhs[a, n] = y[a]
-    L = S.copy()
-    if not cholesky_solve_inplace(L, k, rhs):
+    if not cholesky_solve_inplace(S, k, rhs):
         return -1, np.nan
     nis = 0.0
     for a in range(k):
         nis += y[a] * rhs[a, n]
-    # x += K y
-    for j in range(n):
+    for j in range(n):  # x += K y
         acc = 0.0
         for a in range(k):
             acc += rhs[a, j] * y[a]
         x[j] += acc
-    # Joseph form: IKH = I - K H_s ; P = IKH P IKH^T + K R_s K^T
-    ikh = np.zeros((n, n))
-    for i in range(n):
-        ikh[i, i] = 1.0
+    # Joseph form: P = (I - K Hs) P (I - K Hs)^T + K Rs K^T
+    ikh = work[o : o + n * n].reshape((n, n))
+    o += n * n
+    for r in range(n):
         for j in range(n):
-            acc = 0.0
+            acc = 1.0 if r == j else 0.0
             for a in range(k):
-                acc += rhs[a, i] * H[rows[a], j]
-            ikh[i, j] -= acc
-    tmp = np.zeros((n, n))
-    for i in range(n):
+                acc -= rhs[a, r] * Hs[a, j]
+            ikh[r, j] = acc
+    tmp = work[o : o + n * n].reshape((n, n))  # (I - K H) P
+    o += n * n
+    for r in range(n):
         for j in range(n):
             acc = 0.0
             for q in range(n):
-                acc += ikh[i, q] * P[q, j]
-            tmp[i, j] = acc
-    kr = np.zeros((n, k))  # K R_s
-    for i in range(n):
+                acc += ikh[r, q] * P[q, j]
+            tmp[r, j] = acc
+    kr = work[o : o + n * k].reshape((n, k))  # K Rs
+    for r in range(n):
         for b in range(k):
             acc = 0.0
             for a in range(k):
-                acc += rhs[a, i] * R[rows[a], rows[b]]
-            kr[i, b] = acc
-    for i in range(n):
-        for j in range(i, n):
+                acc += rhs[a, r] * Rs[a, b]
+            kr[r, b] = acc
+    for r in range(n):
+        for j in range(r, n):
             acc = 0.0
             for q in range(n):
-                acc += tmp[i, q] * ikh[j, q]
+                acc += tmp[r, q] * ikh[j, q]
             for b in range(k):
-                acc += kr[i, b] * rhs[b, j]
-            P[i, j] = acc
-    for i in range(n):
-        for j in range(i):
-            P[i, j] = P[j, i]
+                acc += kr[r, b] * rhs[b, j]
+            P[r, j] = acc
+    for r in range(n):
+        for j in range(r):
+            P[r, j] = P[j, r]
     return k, nis
 
 
@@ -214,6 +249,7 @@ class ExtendedKalmanFilter:
         self.S = np.zeros((0, 0))
         self.K = np.zeros((dim_x, 0))
         self.nis = 0.0
+        self._work = np.empty(workspace_size(self.dim_x, self.dim_z))
 
     def predict(
         self,
@@ -226,7 +262,7 @@ class ExtendedKalmanFilter:
         A = np.ascontiguousarray(FJacobian(self.x, u), dtype=np.float64)
         Qm = self.Q if Q is None else np.asarray(Q, dtype=np.float64)
         self.x = np.asarray(fx(self.x, u), dtype=np.float64).copy()
-        ekf_predict(self.P, A, np.ascontiguousarray(Qm))
+        ekf_predict(self.P, A, np.ascontiguousarray(Qm), self._work)
 
     def update(
         self,
@@ -258,7 +294,7 @@ class ExtendedKalmanFilter:
         y_out = np.zeros(self.dim_z)
         S_out = np.zeros((self.dim_z, self.dim_z))
         k, nis = ekf_update(self.x, self.P, z, zp, H, np.ascontiguousarray(Rm), msk,
-                            self.angle, y_out, S_out)  # fmt: skip
+                            self.angle, y_out, S_out, self._work)  # fmt: skip
         if k < 0:
             raise np.linalg.LinAlgError("innovation covariance S is not positive definite")
         self.y = y_out[:k].copy()

@@ -15,7 +15,12 @@ import numba as nb
 import numpy as np
 
 from ftc_gym.config import EnvConfig, FilterConfig
-from ftc_gym.estimation.ekf import cholesky_solve_inplace, ekf_predict, ekf_update
+from ftc_gym.estimation.ekf import (
+    cholesky_solve_inplace,
+    ekf_predict,
+    ekf_update,
+    workspace_size,
+)
 from ftc_gym.estimation.metrics import ACC_DIM, accumulate
 from ftc_gym.estimation.models import (
     measure,
@@ -65,6 +70,7 @@ O_E = O_M + 12
 O_EINV = O_E + 9
 O_P0 = O_EINV + 9
 O_IMAGES = O_P0 + 6
+EKF_WORK = workspace_size(6, 6)
 
 
 @dataclass(frozen=True)
@@ -180,20 +186,24 @@ def localize_step(
     m, e, einv, images, pts, cum = _unpack(fm)
     mode = int(fm[H_MODE])
     dt = fm[H_DT]
-    A = np.empty((6, 6))
-    Q = np.empty((6, 6))
-    H = np.empty((6, 6))
-    R = np.empty((6, 6))
-    z = np.empty(6)
-    zp = np.empty(6)
-    mask = np.zeros(6, dtype=np.bool_)
-    angle = np.zeros(6, dtype=np.bool_)
+    # one scratch allocation per call, cut into views (small allocations cost ~50 ns each)
+    scratch = np.empty(6 * 36 + 5 * 6 + EKF_WORK)
+    A = scratch[0:36].reshape((6, 6))
+    Q = scratch[36:72].reshape((6, 6))
+    H = scratch[72:108].reshape((6, 6))
+    R = scratch[108:144].reshape((6, 6))
+    S_out = scratch[144:180].reshape((6, 6))
+    L = scratch[180:216].reshape((6, 6))
+    z = scratch[216:222]
+    zp = scratch[222:228]
+    y_out = scratch[228:234]
+    err = scratch[234:240]
+    sol = scratch[240:246].reshape((6, 1))
+    work = scratch[246:]
+    flags = np.zeros(12, dtype=np.bool_)
+    mask = flags[:6]
+    angle = flags[6:]
     angle[2] = True
-    y_out = np.empty(6)
-    S_out = np.empty((6, 6))
-    err = np.empty(6)
-    sol = np.empty((6, 1))
-    L = np.empty((6, 6))
     process_covariance(dt, fm[H_QPOS], fm[H_QVEL], Q)
     measurement_jacobian(e, H)
     for i in range(fwork.shape[0]):
@@ -206,7 +216,7 @@ def localize_step(
         # -- predict (eq. 15, 9, 17): A at the old state
         state_jacobian(x, dt, A)
         predict_state(x, u, m, dt)
-        ekf_predict(P, A, Q)
+        ekf_predict(P, A, Q, work)
         # -- measurement z = [x_m, y_m, theta_m, E_L, E_R, E_a] (eq. 21)
         rejected = 0
         for j in range(3):
@@ -265,12 +275,32 @@ def localize_step(
                 if not mask[j]:
                     z[j] = 0.0  # dropped rows: keep NaN out of all arithmetic
             measure(x, e, zp)
-            rows, nis = ekf_update(x, P, z, zp, H, R, mask, angle, y_out, S_out)
-            for j in range(6):
-                fw[F_Y + j] = y_out[j]
-            for a in range(6):
-                for b in range(6):
+            # After eq. 27's prediction the pose/velocity cross-covariance is exactly zero
+            # (A's velocity rows are zero, Q is diagonal) and H (eq. 33) is block diagonal,
+            # so the 6-row update splits exactly into two 3-state updates of the same
+            # generic EKF: camera rows on the pose, encoder rows on the velocity.
+            kc, nis_c = ekf_update(x[0:3], P[0:3, 0:3], z[0:3], zp[0:3], H[0:3, 0:3],
+                                   R[0:3, 0:3], mask[0:3], angle[0:3], y_out[0:3],
+                                   S_out[0:3, 0:3], work)  # fmt: skip
+            ke, nis_e = ekf_update(x[3:6], P[3:6, 3:6], z[3:6], zp[3:6], H[3:6, 3:6],
+                                   R[3:6, 3:6], mask[3:6], angle[3:6], y_out[3:6],
+                                   S_out[3:6, 3:6], work)  # fmt: skip
+            if kc < 0 or ke < 0:
+                return i
+            rows = kc + ke
+            nis = nis_c + nis_e
+            for j in range(6):  # compacted: the used camera rows, then the encoder rows
+                fw[F_Y + j] = 0.0
+            for j in range(36):
+                fw[F_S + j] = 0.0
+            for a in range(kc):
+                fw[F_Y + a] = y_out[a]
+                for b in range(kc):
                     fw[F_S + 6 * a + b] = S_out[a, b]
+            for a in range(ke):
+                fw[F_Y + kc + a] = y_out[3 + a]
+                for b in range(ke):
+                    fw[F_S + 6 * (kc + a) + kc + b] = S_out[3 + a, 3 + b]
         for j in range(6):
             if not math.isfinite(x[j]):
                 return i
