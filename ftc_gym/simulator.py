@@ -222,9 +222,9 @@ def control_step(
     ``i`` (row ``work[i]``, layout ``W_*``): the action (fractions of the max wheel speed,
     ``actions[4 i : 4 i + 4]``) is clipped to [-1, 1] and scaled to rad/s; the truth
     takes ``substeps`` steps of eq. 25-26 driven by the process normals of
-    ``noise[i, index[i]]``; the sensors read the new true state (:func:`sense_one`); ``index[i]`` advances by one (the
-    caller refills a used-up block); the path progress is updated and the task
-    quantities of :data:`TASK_NAMES` are written.
+    ``noise[i, index[i]]``; the sensors read the new true state (:func:`sense_one`);
+    ``index[i]`` advances by one (the caller refills a used-up block); the path progress
+    is updated and the task quantities of :data:`TASK_NAMES` are written.
     """
     n = work.shape[0]
     for i in range(n):
