@@ -65,8 +65,8 @@ class PurePursuitConfig:
             )
 
 
-# Per-robot controller state: [segment, holding, 3 PIDs x PID_STATE]
-C_SEG, C_HOLD, C_PID = 0, 1, 2
+# Per-robot controller state: [segment, holding, target arc length, 3 PIDs x PID_STATE]
+C_SEG, C_HOLD, C_S, C_PID = 0, 1, 2, 3
 CTRL_DIM = C_PID + 3 * PID_STATE
 
 
@@ -98,12 +98,15 @@ def _circle_hit(ax: float, ay: float, bx: float, by: float, px: float, py: float
 
 @nb.njit(cache=True)
 def pure_pursuit_step(
-    poses: np.ndarray, ctrl: np.ndarray, pts: np.ndarray, headings: np.ndarray,
-    params: np.ndarray, mix: np.ndarray, out: np.ndarray,
+    poses: np.ndarray, ctrl: np.ndarray, pts: np.ndarray, cum: np.ndarray,
+    headings: np.ndarray, params: np.ndarray, mix: np.ndarray, out: np.ndarray,
 ) -> None:  # fmt: skip
     """Wheel commands ``out`` (N, 4, fractions of the max wheel speed) for poses (N, 3).
 
-    ``ctrl`` (N, CTRL_DIM) holds each robot's segment, hold flag and PID states.
+    ``ctrl`` (N, CTRL_DIM) holds each robot's segment, hold flag, target arc length and
+    PID states. The target may advance at most one circle diameter of arc length per
+    step, so on a path that doubles back (the cycle path) the circle cannot latch onto a
+    later leg that passes nearby. ``cum`` (n,) is the path's cumulative length.
     ``headings`` (n,) waypoint headings, NaN for "face the direction of travel".
     ``params``: [radius, kx(P, I, D), ky(P, I, D), kth(P, I, D), wrap, ahead, max_wheel].
     Non-finite poses give zero commands (and do not touch the controller state).
@@ -130,21 +133,27 @@ def pure_pursuit_step(
         if c[C_HOLD] == 0.0:
             found = False
             last = min(cur + ahead, nseg - 1)
+            s_max = c[C_S] + 2.0 * r
+            best_s = -1.0
+            best_t = 0.0
             for sgi in range(cur, last + 1):
                 t = _circle_hit(pts[sgi, 0], pts[sgi, 1], pts[sgi + 1, 0], pts[sgi + 1, 1],
                                 px, py, r, sgi == nseg - 1)  # fmt: skip
                 if t >= 0.0:
-                    found = True
-                    seg_t = sgi
-                    if sgi == nseg - 1 and t >= 1.0:
-                        c[C_HOLD] = 1.0
-                        tx = pts[nseg, 0]
-                        ty = pts[nseg, 1]
-                    else:
-                        tx = pts[sgi, 0] + t * (pts[sgi + 1, 0] - pts[sgi, 0])
-                        ty = pts[sgi, 1] + t * (pts[sgi + 1, 1] - pts[sgi, 1])
+                    s_c = cum[sgi] + t * (cum[sgi + 1] - cum[sgi])
+                    if s_c <= s_max and s_c >= best_s:
+                        found = True
+                        best_s = s_c
+                        best_t = t
+                        seg_t = sgi
             if found:
                 c[C_SEG] = seg_t
+                c[C_S] = max(c[C_S], best_s)
+                if seg_t == nseg - 1 and best_t >= 1.0:
+                    c[C_HOLD] = 1.0
+                else:
+                    tx = pts[seg_t, 0] + best_t * (pts[seg_t + 1, 0] - pts[seg_t, 0])
+                    ty = pts[seg_t, 1] + best_t * (pts[seg_t + 1, 1] - pts[seg_t, 1])
             else:
                 seg_t = cur
                 tx = pts[cur + 1, 0]
@@ -212,6 +221,7 @@ class PurePursuit:
         ])  # fmt: skip
         self._mix = np.ascontiguousarray(wheel_mix(self.geometry))
         self._pts = np.ascontiguousarray(self.path.points)
+        self._cum = np.ascontiguousarray(self.path.cumulative_length)
         self._headings = self.path.headings
         self._ctrl = np.zeros((int(n_envs), CTRL_DIM))
 
@@ -235,8 +245,8 @@ class PurePursuit:
         if poses.shape[0] != self._ctrl.shape[0]:
             raise ValueError(f"expected {self._ctrl.shape[0]} poses (n_envs), got {poses.shape[0]}")
         out = np.empty((poses.shape[0], 4))
-        pure_pursuit_step(poses, self._ctrl, self._pts, self._headings, self._params,
-                          self._mix, out)  # fmt: skip
+        pure_pursuit_step(poses, self._ctrl, self._pts, self._cum, self._headings,
+                          self._params, self._mix, out)  # fmt: skip
         return out
 
     def predict(

@@ -7,7 +7,11 @@ torch or stable-baselines3.
 
 from __future__ import annotations
 
-from gymnasium.envs.registration import register, registry
+from ftc_gym import _numba_cache
+
+_numba_cache.configure()
+
+from gymnasium.envs.registration import register, registry  # noqa: E402
 
 from ftc_gym.config import (
     Camera,

@@ -196,9 +196,10 @@ def project_on_path(
     ``[s_prev - back, s_prev + ahead]`` (inches).
 
     The window keeps the projection on the right leg of a path that doubles back on
-    itself (the cycle path). Returns ``(s, cross_track, segment)``: the arc length of the
-    nearest point, the signed distance to it (positive: left of the direction of travel)
-    and the index of its segment.
+    itself (the cycle path); where two legs are equally near, the later one wins.
+    Returns ``(s, cross_track, segment)``: the arc length of the nearest point, the
+    signed distance to it (positive: left of the direction of travel) and the index of
+    its segment.
     """
     lo = s_prev - back
     hi = s_prev + ahead
@@ -224,7 +225,8 @@ def project_on_path(
         qx = ax + t * dx
         qy = ay + t * dy
         d2 = (px - qx) ** 2 + (py - qy) ** 2
-        if d2 < best_d2:
+        # ties (legs that overlap, e.g. a path doubling back) go to the later segment
+        if d2 <= best_d2 + 1e-9:
             best_d2 = d2
             best_s = s0 + t * seg_len
             cross = (dx * (py - ay) - dy * (px - ax)) / seg_len

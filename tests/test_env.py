@@ -26,6 +26,7 @@ from ftc_gym import (
     Timing,
     Waypoint,
 )
+from ftc_gym.simulator import sensor_limits
 
 INFO_KEYS = {
     "state",
@@ -57,16 +58,10 @@ def gym_warnings(record):
 
 # --- Gymnasium's and SB3's checkers ------------------------------------------------
 
-# Gymnasium's check_env warns about any infinite Box bound. The raw observation's encoder
-# velocities and camera x/y carry unbounded Gaussian noise, so the space declares them
-# (-inf, inf): these two warnings are a known, reported design question, not a failure.
-KNOWN_CHECK_ENV_WARNINGS = (
-    "A Box observation space minimum value is -infinity",
-    "A Box observation space maximum value is infinity",
-)
 
-
-def run_check_env():
+def test_gymnasium_check_env_passes_without_warnings():
+    # check_env warns, among others, about infinite Box bounds and a "human" render that
+    # returns a frame; none of its warnings may appear
     from gymnasium.utils.env_checker import check_env
 
     env = make()
@@ -74,17 +69,24 @@ def run_check_env():
         warnings.simplefilter("always")
         check_env(env.unwrapped)
     env.close()
-    return [str(w.message) for w in gym_warnings(record)]
+    assert [str(w.message) for w in gym_warnings(record)] == []
 
 
-def test_gymnasium_check_env_passes():
-    msgs = run_check_env()
-    unexpected = [m for m in msgs if not any(k in m for k in KNOWN_CHECK_ENV_WARNINGS)]
-    assert unexpected == []
-
-
-def test_gymnasium_check_env_has_no_warnings_at_all():
-    assert run_check_env() == []
+def test_saturated_readings_stay_inside_the_space():
+    # Absurd sensor noise (std 1000 in/s, 1000 in, 1000 rad): the readings saturate at
+    # the space's bounds instead of leaving it.
+    env = make(encoder_noise=EncoderNoise(0.0, 1e6), camera=Camera(slope=0.0, floor=1e6))
+    space = env.observation_space
+    lo, hi = (np.float32(b[:5]) for b in sensor_limits(env.unwrapped.config))
+    obs, _ = env.reset(seed=0)  # the default start sees the bottom image
+    clipped = 0
+    for _ in range(50):
+        assert space.contains(obs), obs
+        assert obs[6] == 1.0
+        clipped += int(np.sum((obs[:5] == lo) | (obs[:5] == hi)))
+        obs, *_ = env.step(np.zeros(4, dtype=np.float32))
+    assert clipped > 50
+    assert np.all(np.isfinite(space.low)) and np.all(np.isfinite(space.high))
 
 
 def test_sb3_check_env():
@@ -99,8 +101,9 @@ def test_sb3_check_env():
     assert [str(w.message) for w in record] == []
 
 
-def test_full_episode_truncates_at_1500_without_warnings():
-    env = make()
+@pytest.mark.parametrize("kw", [{"observation": "raw"}, {}], ids=["raw", "default"])
+def test_full_episode_truncates_at_1500_without_warnings(kw):
+    env = gym.make("FTCMecanum-v0", **kw)
     a = np.zeros(4, dtype=np.float32)
     with warnings.catch_warnings(record=True) as record:
         warnings.simplefilter("always")
@@ -374,6 +377,16 @@ def test_reaching_the_end_of_the_path_terminates():
     # a reset starts a new episode
     env.reset(seed=0)
     env.step(ones)
+
+
+def test_goal_counts_only_on_the_last_segment():
+    # The cycle path starts where it ends (the warehouse): standing there is not the goal.
+    env = make(noise_scale=0.0, field="freight_frenzy", path="cycle")
+    env.reset(seed=0)
+    for _ in range(5):
+        _, _, term, _, info = env.step(np.zeros(4, dtype=np.float32))
+        assert info["distance_to_goal"] == pytest.approx(0.0, abs=1e-12)
+        assert term is False and info["reward_terms"]["goal"] == 0.0
 
 
 def test_step_before_reset_raises():

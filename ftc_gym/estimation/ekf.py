@@ -33,7 +33,7 @@ def workspace_size(dim_x: int, dim_z: int) -> int:
     return max(n * n, m * n + m * m + m + n * m + m * m + m * (n + 1) + 2 * n * n + n * m)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def ekf_predict(P: np.ndarray, A: np.ndarray, Q: np.ndarray, work: np.ndarray) -> None:
     """In place, ``P <- A P A^T + Q`` (eq. 9 with the Jacobian A of eq. 17), symmetrised.
 
@@ -41,26 +41,27 @@ def ekf_predict(P: np.ndarray, A: np.ndarray, Q: np.ndarray, work: np.ndarray) -
     ``work``: scratch of :func:`workspace_size` floats (no allocation on the hot path).
     """
     n = P.shape[0]
-    ap = work[: n * n].reshape((n, n))
-    ap[:, :] = 0.0
+    ap = work  # A P, row-major (n, n); flat indexing: a reshape costs ~40 ns
+    for i in range(n * n):
+        ap[i] = 0.0
     for i in range(n):
         for k in range(n):
             a = A[i, k]
             if a != 0.0:
                 for j in range(n):
-                    ap[i, j] += a * P[k, j]
+                    ap[i * n + j] += a * P[k, j]
     for i in range(n):
         for j in range(i, n):
             acc = Q[i, j]
             for k in range(n):
-                acc += ap[i, k] * A[j, k]
+                acc += ap[i * n + k] * A[j, k]
             P[i, j] = acc
     for i in range(n):  # the lower triangle still holds the old P: mirror the new upper one
         for j in range(i):
             P[i, j] = P[j, i]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def cholesky_solve_inplace(S: np.ndarray, k: int, B: np.ndarray) -> bool:
     """Solve ``S[:k,:k] X = B[:k]`` for X in place of ``B`` (B: ``(k, c)``) by Cholesky.
 
@@ -95,7 +96,38 @@ def cholesky_solve_inplace(S: np.ndarray, k: int, B: np.ndarray) -> bool:
     return True
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
+def _chol_solve_flat(w: np.ndarray, so: int, k: int, bo: int, c: int) -> bool:
+    """:func:`cholesky_solve_inplace` on flat scratch: ``S`` is ``w[so:]`` as ``(k, k)``,
+    ``B`` is ``w[bo:]`` as ``(k, c)``, both row-major (same operations, same order)."""
+    for j in range(k):
+        d = w[so + j * k + j]
+        for m in range(j):
+            d -= w[so + j * k + m] * w[so + j * k + m]
+        if not d > 0.0:
+            return False
+        d = math.sqrt(d)
+        w[so + j * k + j] = d
+        for i in range(j + 1, k):
+            acc = w[so + i * k + j]
+            for m in range(j):
+                acc -= w[so + i * k + m] * w[so + j * k + m]
+            w[so + i * k + j] = acc / d
+    for col in range(c):
+        for i in range(k):  # forward: L w = b
+            acc = w[bo + i * c + col]
+            for m in range(i):
+                acc -= w[so + i * k + m] * w[bo + m * c + col]
+            w[bo + i * c + col] = acc / w[so + i * k + i]
+        for i in range(k - 1, -1, -1):  # backward: L^T x = w
+            acc = w[bo + i * c + col]
+            for m in range(i + 1, k):
+                acc -= w[so + m * k + i] * w[bo + m * c + col]
+            w[bo + i * c + col] = acc / w[so + i * k + i]
+    return True
+
+
+@nb.njit(cache=True, inline="always")
 def ekf_update(
     x: np.ndarray, P: np.ndarray, z: np.ndarray, zp: np.ndarray, H: np.ndarray,
     R: np.ndarray, mask: np.ndarray, angle: np.ndarray, y_out: np.ndarray, S_out: np.ndarray,
@@ -114,107 +146,99 @@ def ekf_update(
     """
     n = x.shape[0]
     m = z.shape[0]
-    y_out[:] = 0.0
-    S_out[:, :] = 0.0
+    for i in range(m):  # no slice assignment: it costs more than the loop
+        y_out[i] = 0.0
+        for j in range(m):
+            S_out[i, j] = 0.0
     k = 0
     for i in range(m):
         if mask[i]:
             k += 1
     if k == 0:
         return 0, 0.0
-    # gather the used rows into contiguous scratch: Hs (k, n), Rs (k, k), y (k)
-    o = 0
-    Hs = work[o : o + k * n].reshape((k, n))
-    o += k * n
-    Rs = work[o : o + k * k].reshape((k, k))
-    o += k * k
-    y = work[o : o + k]
-    o += k
+    w = work
+    hs = 0  # Hs (k, n)
+    rs = hs + k * n  # Rs (k, k)
+    yo = rs + k * k  # y (k)
+    po = yo + k  # P H^T (n, k)
+    so = po + n * k  # S = H P H^T + R (k, k)
+    ro = so + k * k  # rhs (k, n + 1)
+    io = ro + k * (n + 1)  # I - K H (n, n)
+    to = io + n * n  # (I - K H) P (n, n)
+    ko = to + n * n  # K Rs (n, k)
+    c = n + 1
     a = 0
     for i in range(m):
         if mask[i]:
             d = z[i] - zp[i]
-            y[a] = wrap_angle(d) if angle[i] else d
+            w[yo + a] = wrap_angle(d) if angle[i] else d
             for j in range(n):
-                Hs[a, j] = H[i, j]
+                w[hs + a * n + j] = H[i, j]
             b = 0
             for q in range(m):
                 if mask[q]:
-                    Rs[a, b] = R[i, q]
+                    w[rs + a * k + b] = R[i, q]
                     b += 1
             a += 1
-    pht = work[o : o + n * k].reshape((n, k))  # P H^T
-    o += n * k
     for r in range(n):
         for b in range(k):
             acc = 0.0
             for j in range(n):
-                h = Hs[b, j]
+                h = w[hs + b * n + j]
                 if h != 0.0:
                     acc += P[r, j] * h
-            pht[r, b] = acc
-    S = work[o : o + k * k].reshape((k, k))  # H P H^T + R
-    o += k * k
+            w[po + r * k + b] = acc
     for a in range(k):
         for b in range(k):
-            acc = Rs[a, b]
+            acc = w[rs + a * k + b]
             for j in range(n):
-                h = Hs[a, j]
+                h = w[hs + a * n + j]
                 if h != 0.0:
-                    acc += h * pht[j, b]
-            S[a, b] = acc
+                    acc += h * w[po + j * k + b]
+            w[so + a * k + b] = acc
     for a in range(k):
-        y_out[a] = y[a]
+        y_out[a] = w[yo + a]
         for b in range(k):
-            S_out[a, b] = S[a, b]
-    # rhs = [PHt^T | y] solved in place: rows become K^T and S^-1 y
-    rhs = work[o : o + k * (n + 1)].reshape((k, n + 1))
-    o += k * (n + 1)
+            S_out[a, b] = w[so + a * k + b]
     for a in range(k):
         for j in range(n):
-            rhs[a, j] = pht[j, a]
-        rhs[a, n] = y[a]
-    if not cholesky_solve_inplace(S, k, rhs):
+            w[ro + a * c + j] = w[po + j * k + a]
+        w[ro + a * c + n] = w[yo + a]
+    if not _chol_solve_flat(w, so, k, ro, c):
         return -1, np.nan
     nis = 0.0
     for a in range(k):
-        nis += y[a] * rhs[a, n]
+        nis += w[yo + a] * w[ro + a * c + n]
     for j in range(n):  # x += K y
         acc = 0.0
         for a in range(k):
-            acc += rhs[a, j] * y[a]
+            acc += w[ro + a * c + j] * w[yo + a]
         x[j] += acc
-    # Joseph form: P = (I - K Hs) P (I - K Hs)^T + K Rs K^T
-    ikh = work[o : o + n * n].reshape((n, n))
-    o += n * n
     for r in range(n):
         for j in range(n):
             acc = 1.0 if r == j else 0.0
             for a in range(k):
-                acc -= rhs[a, r] * Hs[a, j]
-            ikh[r, j] = acc
-    tmp = work[o : o + n * n].reshape((n, n))  # (I - K H) P
-    o += n * n
+                acc -= w[ro + a * c + r] * w[hs + a * n + j]
+            w[io + r * n + j] = acc
     for r in range(n):
         for j in range(n):
             acc = 0.0
             for q in range(n):
-                acc += ikh[r, q] * P[q, j]
-            tmp[r, j] = acc
-    kr = work[o : o + n * k].reshape((n, k))  # K Rs
+                acc += w[io + r * n + q] * P[q, j]
+            w[to + r * n + j] = acc
     for r in range(n):
         for b in range(k):
             acc = 0.0
             for a in range(k):
-                acc += rhs[a, r] * Rs[a, b]
-            kr[r, b] = acc
+                acc += w[ro + a * c + r] * w[rs + a * k + b]
+            w[ko + r * k + b] = acc
     for r in range(n):
         for j in range(r, n):
             acc = 0.0
             for q in range(n):
-                acc += tmp[r, q] * ikh[j, q]
+                acc += w[to + r * n + q] * w[io + j * n + q]
             for b in range(k):
-                acc += kr[r, b] * rhs[b, j]
+                acc += w[ko + r * k + b] * w[ro + b * c + j]
             P[r, j] = acc
     for r in range(n):
         for j in range(r):
