@@ -249,7 +249,10 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         start = np.zeros(STATE_DIM)
         start[:3] = self.config.path.start
         if options and options.get("state") is not None:
-            s = np.asarray(options["state"], dtype=np.float64)
+            try:
+                s = np.asarray(options["state"], dtype=np.float64)
+            except (TypeError, ValueError):
+                s = np.full(1, np.nan)
             if s.shape != (STATE_DIM,) or not np.isfinite(s).all():
                 raise ValueError(
                     "options['state'] must be a finite 6-vector [x, y, theta, xdot, ydot, "

@@ -161,7 +161,7 @@ def cycle_path(cycles: int = 5) -> Path:
     warehouse ``(6.875, 130)`` -> below the barrier gap ``(6.875, 80)`` -> hub drop
     ``(30, 62)`` -> ``(6.875, 80)`` -> warehouse. The robot passes between the left wall
     and the horizontal barrier (its centre 6.9 in from the barrier's end, 6.9 in from the
-    wall) and stops 16.1 in from the hub's centre (7.1 in from its edge). Headings are
+    wall) and stops 18.1 in from the hub's centre (9.1 in from its edge). Headings are
     "face the direction of travel", so the camera sees the bottom image while driving
     down and the left image while returning from the hub; the last waypoint faces the
     warehouse (pi/2). Start: the authors' alternative pose ``(6.875, 130, pi/2)``.

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
+from numpy.lib.stride_tricks import as_strided
 
 from ftc_gym.config import EnvConfig, FilterConfig
 from ftc_gym.estimation.ekf import (
@@ -59,7 +60,11 @@ F_ROWS = 93  # measurement rows used by the update
 F_PROG = 94  # arc length of the observed pose's projection on the path
 F_REJECT = 95  # non-finite readings dropped this step
 F_ACC = 96  # ACC_DIM: metric accumulators
-FW_DIM = F_ACC + ACC_DIM
+# A contiguous summary for info, so the wrapper makes one copy a step:
+# [estimate (6), P diagonal (6), error (6), nees, nis, camera fused, rejected readings]
+F_OUT = F_ACC + ACC_DIM
+OUT_DIM = 22
+FW_DIM = F_OUT + OUT_DIM
 
 # Packed filter model: header, scalars, matrices, images, path.
 (H_K, H_N, H_MODE, H_TRUTH_OBS, H_DT, H_QPOS, H_QVEL, H_ESLOPE, H_EFLOOR, H_CSLOPE, H_CFLOOR,
@@ -112,16 +117,27 @@ class FilterModel:
 
 
 @nb.njit(cache=True, inline="always")
+def _mat(a: np.ndarray, o: int, r: int, c: int) -> np.ndarray:
+    """``a[o : o + r * c].reshape((r, c))`` for a 1-D ``a``, as a strided view: numba's
+    reshape costs ~20-40 ns a call (a C helper), this view ~1 ns. The caller guarantees
+    ``o + r * c <= a.size`` (the layouts below are fixed and checked once per call)."""
+    s = a.strides[0]
+    return as_strided(a[o:], shape=(r, c), strides=(c * s, s))
+
+
+@nb.njit(cache=True, inline="always")
 def _unpack(fm: np.ndarray):  # noqa: ANN202 - numba tuple
     k = int(fm[H_K])
     n = int(fm[H_N])
-    m = fm[O_M:O_E].reshape((3, 4))
-    e = fm[O_E:O_EINV].reshape((3, 3))
-    einv = fm[O_EINV:O_P0].reshape((3, 3))
+    if fm.shape[0] < O_IMAGES + 4 * k + 3 * n:
+        raise ValueError("packed filter model too short")
+    m = _mat(fm, O_M, 3, 4)
+    e = _mat(fm, O_E, 3, 3)
+    einv = _mat(fm, O_EINV, 3, 3)
     o = O_IMAGES
-    images = fm[o : o + 4 * k].reshape((k, 4))
+    images = _mat(fm, o, k, 4)
     o += 4 * k
-    pts = fm[o : o + 2 * n].reshape((n, 2))
+    pts = _mat(fm, o, n, 2)
     o += 2 * n
     cum = fm[o : o + n]
     return m, e, einv, images, pts, cum
@@ -154,6 +170,19 @@ def _observe(fw: np.ndarray, src: np.ndarray, fm: np.ndarray, pts: np.ndarray,
     obs[15] = math.hypot(pts[n - 1, 0] - src[0], pts[n - 1, 1] - src[1])
 
 
+@nb.njit(cache=True, inline="always")
+def _summary(fw: np.ndarray) -> None:
+    """Copy this step's estimate, P diagonal, error, NEES, NIS and flags to ``F_OUT``."""
+    for j in range(6):
+        fw[F_OUT + j] = fw[F_X + j]
+        fw[F_OUT + 6 + j] = fw[F_P + 7 * j]
+        fw[F_OUT + 12 + j] = fw[F_ERR + j]
+    fw[F_OUT + 18] = fw[F_NEES]
+    fw[F_OUT + 19] = fw[F_NIS]
+    fw[F_OUT + 20] = fw[F_FUSED]
+    fw[F_OUT + 21] = fw[F_REJECT]
+
+
 @nb.njit(cache=True)
 def localize_reset(fwork: np.ndarray, i: int, x0: np.ndarray, fm: np.ndarray,
                    out_obs: np.ndarray) -> None:  # fmt: skip
@@ -166,6 +195,7 @@ def localize_reset(fwork: np.ndarray, i: int, x0: np.ndarray, fm: np.ndarray,
         fw[F_X + j] = x0[j]
         fw[F_P + 7 * j] = fm[O_P0 + j]
     # the progress tracker starts at the projection of the start onto the path's start
+    _summary(fw)
     _observe(fw, x0, fm, pts, cum, out_obs[i])
 
 
@@ -187,18 +217,19 @@ def localize_step(
     mode = int(fm[H_MODE])
     dt = fm[H_DT]
     # one scratch allocation per call, cut into views (small allocations cost ~50 ns each)
+    # (strided views, not reshape: see _mat)
     scratch = np.empty(6 * 36 + 5 * 6 + EKF_WORK)
-    A = scratch[0:36].reshape((6, 6))
-    Q = scratch[36:72].reshape((6, 6))
-    H = scratch[72:108].reshape((6, 6))
-    R = scratch[108:144].reshape((6, 6))
-    S_out = scratch[144:180].reshape((6, 6))
-    L = scratch[180:216].reshape((6, 6))
+    A = _mat(scratch, 0, 6, 6)
+    Q = _mat(scratch, 36, 6, 6)
+    H = _mat(scratch, 72, 6, 6)
+    R = _mat(scratch, 108, 6, 6)
+    S_out = _mat(scratch, 144, 6, 6)
+    L = _mat(scratch, 180, 6, 6)
     z = scratch[216:222]
     zp = scratch[222:228]
     y_out = scratch[228:234]
     err = scratch[234:240]
-    sol = scratch[240:246].reshape((6, 1))
+    sol = _mat(scratch, 240, 6, 1)
     work = scratch[246:]
     flags = np.zeros(12, dtype=np.bool_)
     mask = flags[:6]
@@ -206,10 +237,12 @@ def localize_step(
     angle[2] = True
     process_covariance(dt, fm[H_QPOS], fm[H_QVEL], Q)
     measurement_jacobian(e, H)
+    if fwork.shape[1] < F_P + 36:
+        raise ValueError("fwork rows are shorter than FW_DIM")
     for i in range(fwork.shape[0]):
         fw = fwork[i]
         x = fw[F_X : F_X + 6]
-        P = fw[F_P : F_P + 36].reshape((6, 6))
+        P = _mat(fw, F_P, 6, 6)
         u = wheels[4 * i : 4 * i + 4]
         r = raw[7 * i : 7 * i + 7]
         tr = truth[6 * i : 6 * i + 6]
@@ -325,6 +358,7 @@ def localize_step(
         for j in range(6):
             fw[F_ERR + j] = err[j]
         accumulate(fw[F_ACC : F_ACC + ACC_DIM], err, nees, fw[F_FUSED] > 0.0, rows, nis)
+        _summary(fw)
         src = tr if fm[H_TRUTH_OBS] > 0.0 else x
         _observe(fw, src, fm, pts, cum, out_obs[i])
     return -1

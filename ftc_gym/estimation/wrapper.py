@@ -13,15 +13,13 @@ from ftc_gym.env import FTCMecanumEnv
 from ftc_gym.estimation.localizer import (
     F_ACC,
     F_ERR,
-    F_FUSED,
-    F_NEES,
-    F_NIS,
+    F_OUT,
     F_P,
-    F_REJECT,
     F_X,
     FW_DIM,
     OBS_DIM,
     OBS_NAMES,
+    OUT_DIM,
     FilterModel,
     localize_reset,
     localize_step,
@@ -109,8 +107,8 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         row = self._fw[0]
         self._row = row
         self._x_view = row[F_X : F_X + 6]
-        self._pdiag_view = row[F_P : F_P + 36 : 7]
         self._err_view = row[F_ERR : F_ERR + 6]
+        self._out_view = row[F_OUT : F_OUT + OUT_DIM]
         self._acc_view = row[F_ACC : F_ACC + ACC_DIM]
         self._obs_view = self._obs[0]
         self._packed = self.filter_model.packed
@@ -145,14 +143,16 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return self._obs_view.astype(np.float32), reward, terminated, truncated, info
 
     def _add_info(self, info: dict[str, Any]) -> None:
-        row = self._row
-        info["estimate"] = self._x_view.copy()
-        info["covariance_diag"] = self._pdiag_view.copy()
-        info["error"] = self._err_view.copy()
-        info["nees"] = float(row[F_NEES])
-        info["nis"] = float(row[F_NIS])
-        info["camera_fused"] = bool(row[F_FUSED])
-        info["rejected_readings"] = int(row[F_REJECT])
+        # one fresh copy of the kernel's summary block; the info arrays are views of it
+        out = self._out_view.copy()
+        nees, nis, fused, rejected = out[18:22].tolist()
+        info["estimate"] = out[0:6]
+        info["covariance_diag"] = out[6:12]
+        info["error"] = out[12:18]
+        info["nees"] = nees
+        info["nis"] = nis
+        info["camera_fused"] = fused > 0.0
+        info["rejected_readings"] = int(rejected)
 
     def metrics(self) -> dict[str, Any]:
         """The episode's localization metrics so far (``info["localization"]``'s dict)."""

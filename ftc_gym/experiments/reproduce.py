@@ -175,13 +175,18 @@ def reproduce(
                 d = np.hypot(*(lg["estimate"][:, :2] - lg["state"][:, :2]).T)
                 cyc = lg["progress"] / cycle_len
                 cyc = np.maximum.accumulate(cyc)
-                errs.append(np.interp(grid, cyc, d, right=np.nan))
+                # a finished run ends within the goal tolerance short of 5 cycles: hold its
+                # last error to the end of the grid; an unfinished one has no data there
+                right = d[-1] if r["success"] else np.nan
+                errs.append(np.interp(grid, cyc, d, right=right))
                 if mode == "model+odometry+camera" and example is None:
                     example = lg
             e = np.array(errs)
             n_ok = np.sum(np.isfinite(e), axis=0)
-            mean = np.nanmean(np.where(np.isfinite(e), e, np.nan), axis=0)
-            sd = np.nanstd(e, axis=0, ddof=1) if e.shape[0] > 1 else np.zeros_like(mean)
+            # show the mean only where at least half the trials (>= 2) still have data
+            e = np.where(n_ok >= max(2, (e.shape[0] + 1) // 2), e, np.nan)
+            mean = np.array([np.nan if not np.isfinite(c).any() else np.nanmean(c) for c in e.T])
+            sd = np.array([np.nanstd(c, ddof=1) if np.isfinite(c).sum() > 1 else 0.0 for c in e.T])
             sem = sd / np.sqrt(np.maximum(n_ok, 1))
             label = "odometry + model" if mode == "model+odometry" else "odometry + model + camera"
             curves[label] = (grid, mean, sem)
