@@ -56,4 +56,8 @@ __all__ = [
 ]
 
 if "FTCMecanum-v0" not in registry:
-    register(id="FTCMecanum-v0", entry_point="ftc_gym.registration:make_ftc_env")
+    register(
+        id="FTCMecanum-v0",
+        entry_point="ftc_gym.registration:make_ftc_env",
+        vector_entry_point="ftc_gym.vector:FTCMecanumVectorEnv",
+    )

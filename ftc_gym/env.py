@@ -171,6 +171,7 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         self._noise = NoiseStreams(1, self._substeps, self._noise_block)
         self._work = np.zeros((1, WORK_DIM))
         self._work[0, W_CAM] = -1.0
+        self._select = np.ones(1, dtype=np.bool_)
         # views of the one robot's row, made once (indexing costs on the hot path)
         self._row = self._work[0]
         self._state_view = self._row[W_STATE:W_WHEELS]
@@ -193,7 +194,7 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         w = self._work
         w[:] = 0.0
         w[0, W_STATE : W_STATE + STATE_DIM] = start
-        sense(w, self.model.packed, n.noise, n.index)
+        sense(w, self.model.packed, n.noise, n.index, self._select)
         self._rows_left = n.block - 1
         self._ticks = 0
         self._needs_reset = False

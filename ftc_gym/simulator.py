@@ -28,6 +28,7 @@ __all__ = [
     "SimModel",
     "NoiseStreams",
     "control_step",
+    "control_step_parallel",
     "sense",
     "RAW_OBS_DIM",
     "RAW_OBS_NAMES",
@@ -195,14 +196,18 @@ def sense_one(
 
 
 @nb.njit(cache=True)
-def sense(work: np.ndarray, model: np.ndarray, noise: np.ndarray, index: np.ndarray) -> None:
-    """Sensor packets of N robots without moving them (at reset); see :func:`sense_one`.
-
-    Robot ``i`` uses the noise row ``index[i]`` and advances ``index[i]`` by one.
+def sense(
+    work: np.ndarray, model: np.ndarray, noise: np.ndarray, index: np.ndarray,
+    select: np.ndarray,
+) -> None:  # fmt: skip
+    """Sensor packets of the robots where ``select`` without moving them (at reset); see
+    :func:`sense_one`. Robot ``i`` uses the noise row ``index[i]`` and advances it by one.
     """
     p, m, e, images, pts, cum = _unpack(model)
     o = 6 * int(model[2])
     for i in range(work.shape[0]):
+        if not select[i]:
+            continue
         w = work[i]
         w[W_CAM] = sense_one(
             w[W_STATE:W_WHEELS], e, p, images, noise[i, index[i]], o, w[W_OBS:W_TASK]
@@ -210,10 +215,9 @@ def sense(work: np.ndarray, model: np.ndarray, noise: np.ndarray, index: np.ndar
         index[i] += 1
 
 
-@nb.njit(cache=True)
-def control_step(
+def _control_step(
     work: np.ndarray, actions: np.ndarray, model: np.ndarray, noise: np.ndarray,
-    index: np.ndarray,
+    index: np.ndarray, chunks: int = 1,
 ) -> int:  # fmt: skip
     """Advance N robots by one control step, in place. Returns -1, or the index of the
     first robot whose action is not finite (then nothing at all has changed).
@@ -224,7 +228,9 @@ def control_step(
     takes ``substeps`` steps of eq. 25-26 driven by the process normals of
     ``noise[i, index[i]]``; the sensors read the new true state (:func:`sense_one`);
     ``index[i]`` advances by one (the caller refills a used-up block); the path progress
-    is updated and the task quantities of :data:`TASK_NAMES` are written.
+    is updated and the task quantities of :data:`TASK_NAMES` are written. ``chunks``:
+    the robots are split into this many contiguous chunks (run on numba's threads by
+    the parallel variant; pass its thread count).
     """
     n = work.shape[0]
     for i in range(n):
@@ -235,31 +241,39 @@ def control_step(
     nsub = int(model[2])
     maxw = p[P_MAXW]
     win = p[P_WINDOW]
-    bv = np.empty(3)
     last_seg = pts.shape[0] - 2
-    for i in range(n):
-        w = work[i]
-        s = w[W_STATE:W_WHEELS]
-        wheels = w[W_WHEELS:W_OBS]
-        for j in range(4):
-            wheels[j] = min(max(actions[4 * i + j], -1.0), 1.0) * maxw
-        body_velocity_of(m, wheels, bv)
-        z = noise[i, index[i]]
-        truth_substeps(s, bv, p[P_DT], p[P_STD_POS], p[P_STD_VEL], z, nsub)
-        w[W_CAM] = sense_one(s, e, p, images, z, 6 * nsub, w[W_OBS:W_TASK])
-        index[i] += 1
-        s_new, ct, seg = project_on_path(pts, cum, s[IX], s[IY], w[W_PROGRESS], win, win)
-        w[W_TASK + T_PROGRESS] = s_new - w[W_PROGRESS]
-        w[W_PROGRESS] = s_new
-        w[W_TASK + T_CROSS] = ct
-        gx = pts[last_seg + 1, 0] - s[IX]
-        gy = pts[last_seg + 1, 1] - s[IY]
-        gd = math.sqrt(gx * gx + gy * gy)
-        w[W_TASK + T_GOALDIST] = gd
-        w[W_TASK + T_REACHED] = 1.0 if (seg == last_seg and gd <= p[P_GOAL_TOL]) else 0.0
-        inside = p[P_XMIN] <= s[IX] <= p[P_XMAX] and p[P_YMIN] <= s[IY] <= p[P_YMAX]
-        w[W_TASK + T_OFF] = 0.0 if inside else 1.0
+    nc = max(1, min(chunks, n))
+    for c in nb.prange(nc):
+        bv = np.empty(3)
+        for i in range(c * n // nc, (c + 1) * n // nc):
+            w = work[i]
+            s = w[W_STATE:W_WHEELS]
+            wheels = w[W_WHEELS:W_OBS]
+            for j in range(4):
+                wheels[j] = min(max(actions[4 * i + j], -1.0), 1.0) * maxw
+            body_velocity_of(m, wheels, bv)
+            z = noise[i, index[i]]
+            truth_substeps(s, bv, p[P_DT], p[P_STD_POS], p[P_STD_VEL], z, nsub)
+            w[W_CAM] = sense_one(s, e, p, images, z, 6 * nsub, w[W_OBS:W_TASK])
+            index[i] += 1
+            s_new, ct, seg = project_on_path(pts, cum, s[IX], s[IY], w[W_PROGRESS], win, win)
+            w[W_TASK + T_PROGRESS] = s_new - w[W_PROGRESS]
+            w[W_PROGRESS] = s_new
+            w[W_TASK + T_CROSS] = ct
+            gx = pts[last_seg + 1, 0] - s[IX]
+            gy = pts[last_seg + 1, 1] - s[IY]
+            gd = math.sqrt(gx * gx + gy * gy)
+            w[W_TASK + T_GOALDIST] = gd
+            w[W_TASK + T_REACHED] = 1.0 if (seg == last_seg and gd <= p[P_GOAL_TOL]) else 0.0
+            inside = p[P_XMIN] <= s[IX] <= p[P_XMAX] and p[P_YMIN] <= s[IY] <= p[P_YMAX]
+            w[W_TASK + T_OFF] = 0.0 if inside else 1.0
     return -1
+
+
+#: The control step, single-threaded (the default everywhere).
+control_step = nb.njit(cache=True)(_control_step)
+#: The same step with the robots spread over numba's threads (opt-in, batched envs).
+control_step_parallel = nb.njit(cache=True, parallel=True)(_control_step)
 
 
 class NoiseStreams:

@@ -36,7 +36,15 @@ from ftc_gym.kinematics import encoder_matrix, wheel_matrix
 from ftc_gym.paths import point_at_arclength, project_on_path
 from ftc_gym.state import wrap_angle
 
-__all__ = ["FilterModel", "localize_step", "localize_reset", "OBS_NAMES", "OBS_DIM", "FW_DIM"]
+__all__ = [
+    "FilterModel",
+    "localize_step",
+    "localize_step_parallel",
+    "localize_reset",
+    "OBS_NAMES",
+    "OBS_DIM",
+    "FW_DIM",
+]
 
 #: Layout of the policy observation (estimate, or truth for the oracle).
 OBS_NAMES = (
@@ -199,29 +207,23 @@ def localize_reset(fwork: np.ndarray, i: int, x0: np.ndarray, fm: np.ndarray,
     _observe(fw, x0, fm, pts, cum, out_obs[i])
 
 
-@nb.njit(cache=True)
-def localize_step(
-    fwork: np.ndarray, wheels: np.ndarray, raw: np.ndarray, cam: np.ndarray,
-    truth: np.ndarray, fm: np.ndarray, out_obs: np.ndarray,
-) -> int:  # fmt: skip
-    """One filter step for N robots, in place. Returns -1, or the index of the first robot
-    whose estimate became non-finite (its row then holds the bad values; stop there).
+SCRATCH_DIM = 6 * 36 + 5 * 6 + EKF_WORK
 
-    ``wheels`` (4N,) applied wheel speeds (rad/s), ``raw`` (7N,) the raw sensor packets
-    (:data:`ftc_gym.simulator.RAW_OBS_NAMES`), ``cam`` (N,) the reported image index or
-    -1, ``truth`` (6N,) the true states (only for scoring and the oracle observation).
-    Non-finite readings are dropped from the update (counted at ``F_REJECT``); they
-    never reach the estimate or the observation.
-    """
+
+@nb.njit(cache=True)
+def _localize_one(
+    fw: np.ndarray, u: np.ndarray, r: np.ndarray, k_img: int, tr: np.ndarray,
+    fm: np.ndarray, Q: np.ndarray, H: np.ndarray, scratch: np.ndarray, flags: np.ndarray,
+    obs: np.ndarray,
+) -> bool:  # fmt: skip
+    """One filter step of one robot (see :func:`localize_step`); False if the estimate
+    became non-finite. ``scratch`` (SCRATCH_DIM) and ``flags`` (12 bools) are private
+    to the caller's thread."""
     m, e, einv, images, pts, cum = _unpack(fm)
     mode = int(fm[H_MODE])
     dt = fm[H_DT]
-    # one scratch allocation per call, cut into views (small allocations cost ~50 ns each)
-    # (strided views, not reshape: see _mat)
-    scratch = np.empty(6 * 36 + 5 * 6 + EKF_WORK)
+    # strided views, not reshape: see _mat
     A = _mat(scratch, 0, 6, 6)
-    Q = _mat(scratch, 36, 6, 6)
-    H = _mat(scratch, 72, 6, 6)
     R = _mat(scratch, 108, 6, 6)
     S_out = _mat(scratch, 144, 6, 6)
     L = _mat(scratch, 180, 6, 6)
@@ -231,134 +233,171 @@ def localize_step(
     err = scratch[234:240]
     sol = _mat(scratch, 240, 6, 1)
     work = scratch[246:]
-    flags = np.zeros(12, dtype=np.bool_)
     mask = flags[:6]
     angle = flags[6:]
-    angle[2] = True
-    process_covariance(dt, fm[H_QPOS], fm[H_QVEL], Q)
-    measurement_jacobian(e, H)
-    if fwork.shape[1] < F_P + 36:
-        raise ValueError("fwork rows are shorter than FW_DIM")
-    for i in range(fwork.shape[0]):
-        fw = fwork[i]
-        x = fw[F_X : F_X + 6]
-        P = _mat(fw, F_P, 6, 6)
-        u = wheels[4 * i : 4 * i + 4]
-        r = raw[7 * i : 7 * i + 7]
-        tr = truth[6 * i : 6 * i + 6]
-        # -- predict (eq. 15, 9, 17): A at the old state
-        state_jacobian(x, dt, A)
-        predict_state(x, u, m, dt)
-        ekf_predict(P, A, Q, work)
-        # -- measurement z = [x_m, y_m, theta_m, E_L, E_R, E_a] (eq. 21)
-        rejected = 0
+    for j in range(6):
+        angle[j] = j == 2
+    x = fw[F_X : F_X + 6]
+    P = _mat(fw, F_P, 6, 6)
+    # -- predict (eq. 15, 9, 17): A at the old state
+    state_jacobian(x, dt, A)
+    predict_state(x, u, m, dt)
+    ekf_predict(P, A, Q, work)
+    # -- measurement z = [x_m, y_m, theta_m, E_L, E_R, E_a] (eq. 21)
+    rejected = 0
+    for j in range(3):
+        z[j] = r[3 + j]
+        z[3 + j] = r[j]
+    for j in range(6):
+        mask[j] = False
+    for j in range(3, 6):
+        if math.isfinite(z[j]):
+            mask[j] = True
+        else:
+            rejected += 1
+    cam_ok = mode == MODEL_ODOMETRY_CAMERA and r[6] > 0.5 and k_img >= 0
+    if cam_ok:
         for j in range(3):
-            z[j] = r[3 + j]
-            z[3 + j] = r[j]
-        for j in range(6):
-            mask[j] = False
-        for j in range(3, 6):
             if math.isfinite(z[j]):
                 mask[j] = True
             else:
                 rejected += 1
-        k_img = int(cam[i])
-        cam_ok = mode == MODEL_ODOMETRY_CAMERA and r[6] > 0.5 and k_img >= 0
-        if cam_ok:
-            for j in range(3):
-                if math.isfinite(z[j]):
-                    mask[j] = True
-                else:
-                    rejected += 1
-                    cam_ok = False
-            if not cam_ok:
-                mask[0] = False
-                mask[1] = False
-                mask[2] = False
-        rows = 0
-        nis = 0.0
-        if mode == ODOMETRY:
-            if mask[3] and mask[4] and mask[5]:
-                # the limit of an uninformative velocity prediction: v = E^-1 z_enc
-                measurement_covariance(z, 0.0, fm[H_ESLOPE], fm[H_EFLOOR], 1.0, 1.0, R)
-                for a in range(3):
+                cam_ok = False
+        if not cam_ok:
+            mask[0] = False
+            mask[1] = False
+            mask[2] = False
+    rows = 0
+    nis = 0.0
+    if mode == ODOMETRY:
+        if mask[3] and mask[4] and mask[5]:
+            # the limit of an uninformative velocity prediction: v = E^-1 z_enc
+            measurement_covariance(z, 0.0, fm[H_ESLOPE], fm[H_EFLOOR], 1.0, 1.0, R)
+            for a in range(3):
+                acc = 0.0
+                for b in range(3):
+                    acc += einv[a, b] * z[3 + b]
+                x[3 + a] = acc
+            for a in range(3):
+                for b in range(3):
                     acc = 0.0
-                    for b in range(3):
-                        acc += einv[a, b] * z[3 + b]
-                    x[3 + a] = acc
-                for a in range(3):
-                    for b in range(3):
-                        acc = 0.0
-                        for q in range(3):
-                            acc += einv[a, q] * R[3 + q, 3 + q] * einv[b, q]
-                        P[3 + a, 3 + b] = acc
-                for a in range(3):
-                    for b in range(3):
-                        P[a, 3 + b] = 0.0
-                        P[3 + b, a] = 0.0
-        elif mode != MODEL:
-            d = 0.0
-            if cam_ok:
-                cx = 0.5 * (images[k_img, 0] + images[k_img, 2])
-                cy = 0.5 * (images[k_img, 1] + images[k_img, 3])
-                d = math.hypot(x[0] - cx, x[1] - cy)
-            measurement_covariance(z, d, fm[H_ESLOPE], fm[H_EFLOOR], fm[H_CSLOPE],
-                                   fm[H_CFLOOR], R)  # fmt: skip
-            for j in range(6):
-                if not mask[j]:
-                    z[j] = 0.0  # dropped rows: keep NaN out of all arithmetic
-            measure(x, e, zp)
-            # After eq. 27's prediction the pose/velocity cross-covariance is exactly zero
-            # (A's velocity rows are zero, Q is diagonal) and H (eq. 33) is block diagonal,
-            # so the 6-row update splits exactly into two 3-state updates of the same
-            # generic EKF: camera rows on the pose, encoder rows on the velocity.
-            kc, nis_c = ekf_update(x[0:3], P[0:3, 0:3], z[0:3], zp[0:3], H[0:3, 0:3],
-                                   R[0:3, 0:3], mask[0:3], angle[0:3], y_out[0:3],
-                                   S_out[0:3, 0:3], work)  # fmt: skip
-            ke, nis_e = ekf_update(x[3:6], P[3:6, 3:6], z[3:6], zp[3:6], H[3:6, 3:6],
-                                   R[3:6, 3:6], mask[3:6], angle[3:6], y_out[3:6],
-                                   S_out[3:6, 3:6], work)  # fmt: skip
-            if kc < 0 or ke < 0:
-                return i
-            rows = kc + ke
-            nis = nis_c + nis_e
-            for j in range(6):  # compacted: the used camera rows, then the encoder rows
-                fw[F_Y + j] = 0.0
-            for j in range(36):
-                fw[F_S + j] = 0.0
-            for a in range(kc):
-                fw[F_Y + a] = y_out[a]
-                for b in range(kc):
-                    fw[F_S + 6 * a + b] = S_out[a, b]
-            for a in range(ke):
-                fw[F_Y + kc + a] = y_out[3 + a]
-                for b in range(ke):
-                    fw[F_S + 6 * (kc + a) + kc + b] = S_out[3 + a, 3 + b]
+                    for q in range(3):
+                        acc += einv[a, q] * R[3 + q, 3 + q] * einv[b, q]
+                    P[3 + a, 3 + b] = acc
+            for a in range(3):
+                for b in range(3):
+                    P[a, 3 + b] = 0.0
+                    P[3 + b, a] = 0.0
+    elif mode != MODEL:
+        d = 0.0
+        if cam_ok:
+            cx = 0.5 * (images[k_img, 0] + images[k_img, 2])
+            cy = 0.5 * (images[k_img, 1] + images[k_img, 3])
+            d = math.hypot(x[0] - cx, x[1] - cy)
+        measurement_covariance(z, d, fm[H_ESLOPE], fm[H_EFLOOR], fm[H_CSLOPE],
+                               fm[H_CFLOOR], R)  # fmt: skip
         for j in range(6):
-            if not math.isfinite(x[j]):
-                return i
-        fw[F_NIS] = nis
-        fw[F_ROWS] = rows
-        fw[F_FUSED] = 1.0 if (cam_ok and rows > 3) else 0.0
-        fw[F_REJECT] = rejected
-        # -- score against the truth
-        for j in range(6):
-            err[j] = x[j] - tr[j]
-        err[2] = wrap_angle(err[2])
+            if not mask[j]:
+                z[j] = 0.0  # dropped rows: keep NaN out of all arithmetic
+        measure(x, e, zp)
+        # After eq. 27's prediction the pose/velocity cross-covariance is exactly zero
+        # (A's velocity rows are zero, Q is diagonal) and H (eq. 33) is block diagonal,
+        # so the 6-row update splits exactly into two 3-state updates of the same
+        # generic EKF: camera rows on the pose, encoder rows on the velocity.
+        kc, nis_c = ekf_update(x[0:3], P[0:3, 0:3], z[0:3], zp[0:3], H[0:3, 0:3],
+                               R[0:3, 0:3], mask[0:3], angle[0:3], y_out[0:3],
+                               S_out[0:3, 0:3], work)  # fmt: skip
+        ke, nis_e = ekf_update(x[3:6], P[3:6, 3:6], z[3:6], zp[3:6], H[3:6, 3:6],
+                               R[3:6, 3:6], mask[3:6], angle[3:6], y_out[3:6],
+                               S_out[3:6, 3:6], work)  # fmt: skip
+        if kc < 0 or ke < 0:
+            return False
+        rows = kc + ke
+        nis = nis_c + nis_e
+        for j in range(6):  # compacted: the used camera rows, then the encoder rows
+            fw[F_Y + j] = 0.0
+        for j in range(36):
+            fw[F_S + j] = 0.0
+        for a in range(kc):
+            fw[F_Y + a] = y_out[a]
+            for b in range(kc):
+                fw[F_S + 6 * a + b] = S_out[a, b]
+        for a in range(ke):
+            fw[F_Y + kc + a] = y_out[3 + a]
+            for b in range(ke):
+                fw[F_S + 6 * (kc + a) + kc + b] = S_out[3 + a, 3 + b]
+    for j in range(6):
+        if not math.isfinite(x[j]):
+            return False
+    fw[F_NIS] = nis
+    fw[F_ROWS] = rows
+    fw[F_FUSED] = 1.0 if (cam_ok and rows > 3) else 0.0
+    fw[F_REJECT] = rejected
+    # -- score against the truth
+    for j in range(6):
+        err[j] = x[j] - tr[j]
+    err[2] = wrap_angle(err[2])
+    for a in range(6):
+        sol[a, 0] = err[a]
+        for b in range(6):
+            L[a, b] = P[a, b]
+    nees = np.nan
+    if cholesky_solve_inplace(L, 6, sol):
+        nees = 0.0
         for a in range(6):
-            sol[a, 0] = err[a]
-            for b in range(6):
-                L[a, b] = P[a, b]
-        nees = np.nan
-        if cholesky_solve_inplace(L, 6, sol):
-            nees = 0.0
-            for a in range(6):
-                nees += err[a] * sol[a, 0]
-        fw[F_NEES] = nees
-        for j in range(6):
-            fw[F_ERR + j] = err[j]
-        accumulate(fw[F_ACC : F_ACC + ACC_DIM], err, nees, fw[F_FUSED] > 0.0, rows, nis)
-        _summary(fw)
-        src = tr if fm[H_TRUTH_OBS] > 0.0 else x
-        _observe(fw, src, fm, pts, cum, out_obs[i])
+            nees += err[a] * sol[a, 0]
+    fw[F_NEES] = nees
+    for j in range(6):
+        fw[F_ERR + j] = err[j]
+    accumulate(fw[F_ACC : F_ACC + ACC_DIM], err, nees, fw[F_FUSED] > 0.0, rows, nis)
+    _summary(fw)
+    src = tr if fm[H_TRUTH_OBS] > 0.0 else x
+    _observe(fw, src, fm, pts, cum, obs)
+    return True
+
+
+def _localize_batch(
+    fwork: np.ndarray, wheels: np.ndarray, raw: np.ndarray, cam: np.ndarray,
+    truth: np.ndarray, fm: np.ndarray, out_obs: np.ndarray, chunks: int = 1,
+) -> int:  # fmt: skip
+    """One filter step for N robots, in place. Returns -1, or the index of the first robot
+    whose estimate became non-finite (its row then holds the bad values).
+
+    ``wheels`` (4N,) applied wheel speeds (rad/s), ``raw`` (7N,) the raw sensor packets
+    (:data:`ftc_gym.simulator.RAW_OBS_NAMES`), ``cam`` (N,) the reported image index or
+    -1, ``truth`` (6N,) the true states (only for scoring and the oracle observation).
+    Non-finite readings are dropped from the update (counted at ``F_REJECT``); they
+    never reach the estimate or the observation. ``chunks``: the robots are split into
+    this many contiguous chunks, each with its own scratch (the parallel variant runs
+    the chunks on numba's threads; pass its thread count).
+    """
+    if fwork.shape[1] < FW_DIM:
+        raise ValueError("fwork rows are shorter than FW_DIM")
+    n = fwork.shape[0]
+    consts = np.empty(72)
+    Q = _mat(consts, 0, 6, 6)
+    H = _mat(consts, 36, 6, 6)
+    process_covariance(fm[H_DT], fm[H_QPOS], fm[H_QVEL], Q)
+    _, e, _, _, _, _ = _unpack(fm)
+    measurement_jacobian(e, H)
+    nc = max(1, min(chunks, n))
+    bad = np.zeros(n, dtype=np.bool_)
+    for c in nb.prange(nc):
+        scratch = np.empty(SCRATCH_DIM)
+        flags = np.zeros(12, dtype=np.bool_)
+        for i in range(c * n // nc, (c + 1) * n // nc):
+            ok = _localize_one(fwork[i], wheels[4 * i : 4 * i + 4], raw[7 * i : 7 * i + 7],
+                               int(cam[i]), truth[6 * i : 6 * i + 6], fm, Q, H, scratch,
+                               flags, out_obs[i])  # fmt: skip
+            if not ok:
+                bad[i] = True
+    for i in range(n):
+        if bad[i]:
+            return i
     return -1
+
+
+#: The filter step, single-threaded (the default everywhere).
+localize_step = nb.njit(cache=True)(_localize_batch)
+#: The same step with the robots spread over numba's threads (opt-in, batched envs).
+localize_step_parallel = nb.njit(cache=True, parallel=True)(_localize_batch)

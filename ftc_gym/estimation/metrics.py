@@ -19,7 +19,14 @@ import numpy as np
 
 from ftc_gym.state import wrap_angle_array
 
-__all__ = ["ACC_DIM", "accumulate", "summarize", "localization_metrics", "METRIC_NAMES"]
+__all__ = [
+    "ACC_DIM",
+    "accumulate",
+    "summarize",
+    "summarize_batch",
+    "localization_metrics",
+    "METRIC_NAMES",
+]
 
 A_SQ = 0  # 6: sums of squared errors per state
 A_DIST = 6  # sum of the position error distance
@@ -56,29 +63,35 @@ def accumulate(
         acc[A_NIS_N] += 1.0
 
 
-def summarize(acc: np.ndarray, final_error: np.ndarray) -> dict[str, Any]:
-    """The episode's metrics (Python floats/ints) from the accumulator and the last error.
-
-    ``rmse_xy = sqrt(mean(dx^2 + dy^2))``; ``paper_xy = sqrt(mean(sqrt(dx^2 + dy^2)))``.
-    """
-    a = [float(v) for v in acc]
-    n = max(a[A_COUNT], 1.0)
-    ms = [a[A_SQ + i] / n for i in range(6)]
+def summarize_batch(acc: np.ndarray, final_error: np.ndarray) -> dict[str, np.ndarray]:
+    """The metrics of M episodes as arrays, from accumulators ``(M, ACC_DIM)`` and the last
+    errors ``(M, 6)``. ``rmse_xy = sqrt(mean(dx^2 + dy^2))``;
+    ``paper_xy = sqrt(mean(sqrt(dx^2 + dy^2)))``."""
+    a = np.asarray(acc, dtype=np.float64).reshape(-1, ACC_DIM)
+    fe = np.asarray(final_error, dtype=np.float64).reshape(-1, 6)
+    n = np.maximum(a[:, A_COUNT], 1.0)
+    ms = a[:, A_SQ : A_SQ + 6] / n[:, None]
+    nis_n = a[:, A_NIS_N]
     return {
-        "rmse_x": math.sqrt(ms[0]),
-        "rmse_y": math.sqrt(ms[1]),
-        "rmse_xy": math.sqrt(ms[0] + ms[1]),
-        "rmse_theta": math.sqrt(ms[2]),
-        "rmse_xdot": math.sqrt(ms[3]),
-        "rmse_ydot": math.sqrt(ms[4]),
-        "rmse_thetadot": math.sqrt(ms[5]),
-        "paper_xy": math.sqrt(a[A_DIST] / n),
-        "mean_nees": a[A_NEES] / n,
-        "mean_nis": a[A_NIS] / a[A_NIS_N] if a[A_NIS_N] else 0.0,
-        "camera_fixes": int(a[A_FIXES]),
-        "steps": int(a[A_COUNT]),
-        "final_position_error": float(math.hypot(final_error[0], final_error[1])),
+        "rmse_x": np.sqrt(ms[:, 0]),
+        "rmse_y": np.sqrt(ms[:, 1]),
+        "rmse_xy": np.sqrt(ms[:, 0] + ms[:, 1]),
+        "rmse_theta": np.sqrt(ms[:, 2]),
+        "rmse_xdot": np.sqrt(ms[:, 3]),
+        "rmse_ydot": np.sqrt(ms[:, 4]),
+        "rmse_thetadot": np.sqrt(ms[:, 5]),
+        "paper_xy": np.sqrt(a[:, A_DIST] / n),
+        "mean_nees": a[:, A_NEES] / n,
+        "mean_nis": np.where(nis_n > 0, a[:, A_NIS] / np.maximum(nis_n, 1.0), 0.0),
+        "camera_fixes": a[:, A_FIXES].astype(np.int64),
+        "steps": a[:, A_COUNT].astype(np.int64),
+        "final_position_error": np.hypot(fe[:, 0], fe[:, 1]),
     }
+
+
+def summarize(acc: np.ndarray, final_error: np.ndarray) -> dict[str, Any]:
+    """One episode's metrics as Python floats/ints (see :func:`summarize_batch`)."""
+    return {k: v[0].item() for k, v in summarize_batch(acc, final_error).items()}
 
 
 def localization_metrics(estimates: np.ndarray, truths: np.ndarray) -> dict[str, float]:

@@ -1,0 +1,391 @@
+"""``FTCMecanumVectorEnv``: N robots per step through the same compiled kernels.
+
+``gymnasium.make_vec("FTCMecanum-v0", num_envs=N, vectorization_mode="vector_entry_point")``.
+The physics, sensors and path tracking are :func:`ftc_gym.simulator.control_step`, the
+filter is :func:`ftc_gym.estimation.localizer.localize_step` -- the very kernels the
+single env runs with N = 1 -- and the noise of sub-env ``i`` comes from its own
+generator exactly as a single env seeded with the same seed draws it. So sub-env ``i``
+seeded ``s + i`` equals ``gymnasium.make("FTCMecanum-v0")`` reset with seed ``s + i``,
+step for step, through resets.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numba as nb
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from ftc_gym.config import EnvConfig, FilterConfig, make_config
+from ftc_gym.env import FTCMecanumEnv, reward_terms
+from ftc_gym.estimation.localizer import (
+    F_ACC,
+    F_ERR,
+    F_OUT,
+    FW_DIM,
+    OBS_DIM,
+    FilterModel,
+    localize_reset,
+    localize_step,
+    localize_step_parallel,
+)
+from ftc_gym.estimation.metrics import ACC_DIM, summarize_batch
+from ftc_gym.estimation.modes import mode_id
+from ftc_gym.estimation.wrapper import observation_space as estimate_space
+from ftc_gym.registration import OBSERVATIONS
+from ftc_gym.simulator import (
+    T_CROSS,
+    T_GOALDIST,
+    T_OFF,
+    T_PROGRESS,
+    T_REACHED,
+    W_CAM,
+    W_OBS,
+    W_PROGRESS,
+    W_STATE,
+    W_TASK,
+    W_WHEELS,
+    WORK_DIM,
+    NoiseStreams,
+    SimModel,
+    control_step,
+    control_step_parallel,
+    sense,
+)
+from ftc_gym.state import STATE_DIM
+
+__all__ = ["FTCMecanumVectorEnv"]
+
+_AUTORESET_MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP, AutoresetMode.DISABLED)
+
+
+class FTCMecanumVectorEnv(VectorEnv):
+    """N ``FTCMecanum-v0`` robots stepped together (see :class:`ftc_gym.env.FTCMecanumEnv`
+    for the task, and :class:`~ftc_gym.estimation.wrapper.LocalizationWrapper` for the
+    estimate observation).
+
+    Args:
+        num_envs: number of robots N (>= 1).
+        config: the world (:class:`~ftc_gym.config.EnvConfig`); keyword ``overrides`` as
+            in ``gymnasium.make``.
+        observation: ``"estimate"`` (default), ``"truth"`` or ``"raw"``.
+        localization: the filter's mode (:data:`ftc_gym.estimation.modes.MODES`).
+        filter_config: the filter's noise model.
+        autoreset_mode: Gymnasium 1.x autoreset: ``NEXT_STEP`` (default: a sub-env that
+            ended is reset by the next ``step``, whose action for it is ignored, returning
+            its first observation with reward 0), ``SAME_STEP`` (reset within the ending
+            step; the final observation and info are in ``info["final_obs"]`` and
+            ``info["final_info"]``) or ``DISABLED`` (reset with
+            ``reset(options={"reset_mask": mask})``).
+        threads: run the kernels on numba's threads (opt-in; the single env never does).
+
+    ``info`` is batched the Gymnasium way: every key holds an array over sub-envs with a
+    boolean ``"_key"`` mask; ``info["localization"]`` (a dict of arrays, masked by
+    ``info["_localization"]``) holds the end-of-episode metrics of the sub-envs that
+    ended this step.
+    """
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        config: EnvConfig | None = None,
+        observation: str = "estimate",
+        localization: str = "model+odometry+camera",
+        filter_config: FilterConfig | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        threads: bool = False,
+        render_mode: str | None = None,
+        **overrides: Any,
+    ) -> None:
+        if (
+            isinstance(num_envs, bool)
+            or not isinstance(num_envs, (int, np.integer))
+            or (num_envs < 1)
+        ):
+            raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
+        if observation not in OBSERVATIONS:
+            raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
+        mode_id(localization)
+        try:
+            autoreset_mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise ValueError(
+                f"autoreset_mode must be one of {[m.value for m in _AUTORESET_MODES]}, "
+                f"got {autoreset_mode!r}"
+            ) from None
+        if render_mode is not None:
+            raise ValueError("FTCMecanumVectorEnv does not render; use the single env")
+        if not isinstance(threads, bool):
+            raise ValueError(f"threads must be a bool, got {threads!r}")
+        fc = FilterConfig() if filter_config is None else filter_config
+        if not isinstance(fc, FilterConfig):
+            raise ValueError(f"filter_config must be a FilterConfig, got {fc!r}")
+        self.config = make_config(config, **overrides)
+        self.num_envs = int(num_envs)
+        self.observation = observation
+        self.localization = localization
+        self.filter_config = fc
+        self.render_mode = None
+        self.metadata = {**self.metadata, "autoreset_mode": autoreset_mode}
+        self.autoreset_mode = autoreset_mode
+        self.threads = threads
+        c = self.config
+        n = self.num_envs
+        self.model = SimModel.from_config(c)
+        self.filter_model = FilterModel.from_config(c, fc, localization, observation == "truth")
+        proto = FTCMecanumEnv(c)  # the single env's spaces, built in one place
+        self.single_action_space = proto.action_space
+        self.single_observation_space = (
+            proto.observation_space if observation == "raw" else estimate_space()
+        )
+        self.action_space = batch_space(self.single_action_space, n)
+        self.observation_space = batch_space(self.single_observation_space, n)
+        self._substeps = c.timing.substeps
+        self._max_ticks = c.timing.episode_ticks
+        self._dt = c.timing.dt
+        self._noise = NoiseStreams(n, self._substeps, FTCMecanumEnv._noise_block)
+        self._work = np.zeros((n, WORK_DIM))
+        self._work[:, W_CAM] = -1.0
+        self._fw = np.zeros((n, FW_DIM))
+        self._fobs = np.zeros((n, OBS_DIM))
+        self._ticks = np.zeros(n, dtype=np.int64)
+        self._rngs: list[np.random.Generator | None] = [None] * n
+        self._seeds: list[int | None] = [None] * n
+        self._autoreset = np.zeros(n, dtype=np.bool_)
+        self._ready = False
+        self._chunks = nb.get_num_threads() if threads else 1
+        self._control = control_step_parallel if threads else control_step
+        self._localize = localize_step_parallel if threads else localize_step
+        self._filter = observation != "raw"
+
+    # -- reset -----------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset all sub-envs (or those in ``options["reset_mask"]``).
+
+        ``seed=s`` seeds sub-env i with ``s + i``; a list gives one seed per sub-env.
+        ``options={"state": s}``: start states, ``(6,)`` for all or ``(N, 6)``.
+        """
+        n = self.num_envs
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"seed list must have num_envs={n} entries, got {len(seeds)}")
+        opts = dict(options or {})
+        mask = opts.pop("reset_mask", None)
+        if mask is None:
+            mask = np.ones(n, dtype=np.bool_)
+        else:
+            mask = np.asarray(mask, dtype=np.bool_)
+            if mask.shape != (n,):
+                raise ValueError(f"options['reset_mask'] must have shape ({n},), got {mask.shape}")
+        starts = self._start_states(opts.get("state"))
+        for i in np.flatnonzero(mask):
+            self._reset_one(int(i), seeds[i], seed is not None, starts[i])
+        self._finish_resets(mask)
+        self._ready = True
+        self._autoreset[mask] = False
+        obs = self._observation()
+        return obs, self._info(None, np.zeros(n, dtype=np.bool_))
+
+    def _start_states(self, state: Any) -> np.ndarray:
+        n = self.num_envs
+        start = np.zeros((n, STATE_DIM))
+        start[:, :3] = self.config.path.start
+        if state is not None:
+            try:
+                s = np.asarray(state, dtype=np.float64)
+            except (TypeError, ValueError):
+                s = np.full(1, np.nan)
+            if s.shape not in ((STATE_DIM,), (n, STATE_DIM)) or not np.isfinite(s).all():
+                raise ValueError(
+                    f"options['state'] must be finite, shape (6,) or ({n}, 6) "
+                    f"[x, y, theta, xdot, ydot, thetadot], got {state!r}"
+                )
+            start[:] = s
+        return start
+
+    def _reset_one(self, i: int, seed: int | None, seeded: bool, start: np.ndarray) -> None:
+        # as gymnasium.Env.reset: a seed (or the first reset) makes a new np_random
+        if seeded or self._rngs[i] is None:
+            self._rngs[i], self._seeds[i] = seeding.np_random(seed)
+        rng = self._rngs[i]
+        assert rng is not None
+        self._noise.reset_robot(i, rng)
+        w = self._work[i]
+        w[:] = 0.0
+        w[W_STATE : W_STATE + STATE_DIM] = start
+        self._ticks[i] = 0
+
+    def _finish_resets(self, mask: np.ndarray) -> None:
+        """Sense and start the filter of the sub-envs just reset (``mask``)."""
+        n = self._noise
+        sense(self._work, self.model.packed, n.noise, n.index, mask)
+        if self._filter:
+            fm = self.filter_model.packed
+            for i in np.flatnonzero(mask):
+                localize_reset(self._fw, int(i), self._work[i, W_STATE:W_WHEELS].copy(), fm,
+                               self._fobs)  # fmt: skip
+
+    # -- step ------------------------------------------------------------------------
+    def step(
+        self, actions: Any
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Step all sub-envs (autoresetting those that ended, per ``autoreset_mode``)."""
+        if not self._ready:
+            raise RuntimeError("call reset() before step()")
+        n = self.num_envs
+        try:
+            a = np.array(actions, dtype=np.float64)  # a copy: ignored slots are zeroed
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"actions must be numeric with shape ({n}, 4) (wheel commands in [-1, 1]), "
+                f"got {actions!r}"
+            ) from None
+        if a.shape != (n, 4):
+            raise ValueError(f"actions must have shape ({n}, 4), got shape {a.shape}")
+        pending = self._autoreset
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP and pending.any():
+            a[pending] = 0.0
+        elif self.autoreset_mode == AutoresetMode.DISABLED and pending.any():
+            raise RuntimeError(
+                "sub-envs "
+                f"{np.flatnonzero(pending).tolist()} ended: reset them with "
+                "reset(options={'reset_mask': mask}) (autoreset_mode=DISABLED)"
+            )
+        nz = self._noise
+        w = self._work
+        bad = self._control(w, a.reshape(-1), self.model.packed, nz.noise, nz.index,
+                            self._chunks)  # fmt: skip
+        if bad >= 0:
+            raise ValueError(
+                f"actions must be finite (wheel commands in [-1, 1]); sub-env {bad} got {a[bad]!r}"
+            )
+        nz.refill_used()
+        self._ticks += self._substeps
+        if self._filter:
+            raw = w[:, W_OBS:W_TASK].astype(np.float32)
+            bad = self._localize(
+                self._fw, w[:, W_WHEELS:W_OBS].reshape(-1), raw.reshape(-1),
+                w[:, W_CAM].astype(np.int64), w[:, W_STATE:W_WHEELS].reshape(-1),
+                self.filter_model.packed, self._fobs, self._chunks,
+            )  # fmt: skip
+            if bad >= 0:
+                raise RuntimeError(f"the EKF estimate of sub-env {bad} became non-finite")
+        t = w[:, W_TASK : W_TASK + 5]
+        reached = t[:, T_REACHED] > 0.0
+        off = t[:, T_OFF] > 0.0
+        terms = reward_terms(t[:, T_PROGRESS], t[:, T_CROSS], reached, off, self.config)
+        rewards = terms["progress"] + terms["cross_track"] + terms["time"] + terms["goal"]
+        rewards = rewards + terms["off_field"]
+        terminated = reached | off
+        truncated = (self._ticks >= self._max_ticks) & ~terminated
+        ended = terminated | truncated
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP and pending.any():
+            # the sub-envs that ended last step start their next episode now
+            starts = self._start_states(None)
+            for i in np.flatnonzero(pending):
+                self._reset_one(int(i), None, False, starts[i])
+            self._finish_resets(pending)
+            rewards[pending] = 0.0
+            terminated[pending] = False
+            truncated[pending] = False
+            for k in terms:
+                terms[k][pending] = 0.0
+            ended = ended & ~pending
+        info = self._info(terms, ended)
+        obs = self._observation()
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
+            info["final_obs"] = np.array([obs[i] if ended[i] else None for i in range(n)],
+                                         dtype=object)  # fmt: skip
+            info["_final_obs"] = ended.copy()
+            info["final_info"] = _select(info, ended)
+            info["_final_info"] = ended.copy()
+            starts = self._start_states(None)
+            for i in np.flatnonzero(ended):
+                self._reset_one(int(i), None, False, starts[i])
+            self._finish_resets(ended)
+            obs = self._observation()
+            self._autoreset[:] = False
+        else:
+            self._autoreset = ended
+        return obs, rewards.astype(np.float64), terminated, truncated, info
+
+    def _observation(self) -> np.ndarray:
+        if self._filter:
+            return self._fobs.astype(np.float32)
+        return self._work[:, W_OBS:W_TASK].astype(np.float32)
+
+    def _info(self, terms: dict[str, np.ndarray] | None, ended: np.ndarray) -> dict[str, Any]:
+        n = self.num_envs
+        w = self._work
+        cam = w[:, W_CAM].astype(np.int64)
+        info: dict[str, Any] = {
+            "state": w[:, W_STATE:W_WHEELS].copy(),
+            "wheel_speeds": w[:, W_WHEELS:W_OBS].copy(),
+            "camera_visible": cam >= 0,
+            "camera_image": cam,
+            "time": self._ticks * self._dt,
+            "progress": w[:, W_PROGRESS].copy(),
+            "cross_track": w[:, W_TASK + T_CROSS].copy(),
+            "distance_to_goal": w[:, W_TASK + T_GOALDIST].copy(),
+        }
+        if terms is not None:
+            info["reward_terms"] = terms
+        if self._filter:
+            out = self._fw[:, F_OUT : F_OUT + 22].copy()
+            info["estimate"] = out[:, 0:6]
+            info["covariance_diag"] = out[:, 6:12]
+            info["error"] = out[:, 12:18]
+            info["nees"] = out[:, 18]
+            info["nis"] = out[:, 19]
+            info["camera_fused"] = out[:, 20] > 0.0
+            info["rejected_readings"] = out[:, 21].astype(np.int64)
+        all_true = np.ones(n, dtype=np.bool_)
+        for k in list(info):
+            info["_" + k] = all_true
+        if self._filter and ended.any():
+            acc = self._fw[:, F_ACC : F_ACC + ACC_DIM]
+            err = self._fw[:, F_ERR : F_ERR + 6]
+            info["localization"] = summarize_batch(acc, err)
+            info["_localization"] = ended.copy()
+        return info
+
+    # -- accessors -------------------------------------------------------------------
+    @property
+    def states(self) -> np.ndarray:
+        """A copy of the N true states ``(N, 6)``."""
+        return self._work[:, W_STATE:W_WHEELS].copy()
+
+    @property
+    def estimates(self) -> np.ndarray:
+        """A copy of the N filter estimates ``(N, 6)``."""
+        return self._fw[:, 0:6].copy()
+
+    @property
+    def np_random_seeds(self) -> tuple[int | None, ...]:
+        """The seed each sub-env's generator was made from (``None``: entropy)."""
+        return tuple(self._seeds)
+
+
+def _select(info: dict[str, Any], mask: np.ndarray) -> dict[str, Any]:
+    """A copy of a batched info dict with the mask keys restricted to ``mask``."""
+    out: dict[str, Any] = {}
+    for k, v in info.items():
+        if k.startswith("_"):
+            out[k] = np.asarray(v) & mask
+        elif isinstance(v, dict):
+            out[k] = {kk: np.array(vv, copy=True) for kk, vv in v.items()}
+        else:
+            out[k] = np.array(v, copy=True)
+    return out
