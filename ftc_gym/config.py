@@ -186,7 +186,10 @@ class EnvConfig:
     :class:`~ftc_gym.field.Field` / :class:`~ftc_gym.paths.Path` or a preset name; the
     default pairs the accuracy-test field and path (paper Figure 7). ``goal_tolerance``
     (in) ends the episode at the path's end, ``progress_window`` (in) bounds how far along
-    the path the projection may jump in one step.
+    the path the projection may jump in one step. ``random_start``: each episode starts
+    at rest at a uniformly drawn point of the first ``random_start_fraction`` of the path
+    with a uniformly drawn heading (a training curriculum; evaluation uses the path's
+    start).
     """
 
     geometry: RobotGeometry = field(default_factory=RobotGeometry)
@@ -200,6 +203,8 @@ class EnvConfig:
     noise_scale: float = 1.0
     goal_tolerance: float = 3.0
     progress_window: float = 12.0
+    random_start: bool = False
+    random_start_fraction: float = 0.8
 
     def __post_init__(self) -> None:
         for name, cls in (
@@ -215,6 +220,13 @@ class EnvConfig:
         object.__setattr__(self, "path", get_path(self.path))
         _nonnegative(self, "EnvConfig", "noise_scale")
         _positive(self, "EnvConfig", "goal_tolerance", "progress_window")
+        if not isinstance(self.random_start, bool):
+            raise ValueError(f"EnvConfig.random_start must be a bool, got {self.random_start!r}")
+        object.__setattr__(
+            self, "random_start_fraction",
+            check_range("EnvConfig.random_start_fraction", self.random_start_fraction, 0.0,
+                        1.0, low_open=True),
+        )  # fmt: skip
 
 
 def make_config(config: EnvConfig | None = None, **overrides: Any) -> EnvConfig:

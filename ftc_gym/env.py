@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from ftc_gym._validate import check_range
 from ftc_gym.config import EnvConfig, make_config
 from ftc_gym.simulator import (
     RAW_OBS_NAMES,
@@ -31,7 +32,7 @@ from ftc_gym.simulator import (
 )
 from ftc_gym.state import STATE_DIM
 
-__all__ = ["FTCMecanumEnv", "validate_action", "reward_terms"]
+__all__ = ["FTCMecanumEnv", "validate_action", "reward_terms", "start_state"]
 
 
 _FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
@@ -77,6 +78,41 @@ def reward_terms(
         "goal": w.goal * reached,
         "off_field": -w.off_field * off_field,
     }
+
+
+def start_state(
+    config: EnvConfig, rng: np.random.Generator, options: dict[str, Any] | None = None
+) -> tuple[np.ndarray, float]:
+    """The start state of an episode and its arc length along the path (in).
+
+    ``options["state"]`` (a finite 6-vector) and ``options["progress"]`` (arc length in
+    [0, path length]) override; otherwise the path's start at rest, or with
+    ``config.random_start`` a point drawn from ``rng`` (uniform arc length in the first
+    ``random_start_fraction`` of the path, uniform heading).
+    """
+    path = config.path
+    start = np.zeros(STATE_DIM)
+    start[:3] = path.start
+    s0 = 0.0
+    opts = options or {}
+    if opts.get("state") is not None:
+        try:
+            s = np.asarray(opts["state"], dtype=np.float64)
+        except (TypeError, ValueError):
+            s = np.full(1, np.nan)
+        if s.shape != (STATE_DIM,) or not np.isfinite(s).all():
+            raise ValueError(
+                "options['state'] must be a finite 6-vector [x, y, theta, xdot, ydot, "
+                f"thetadot] (in, rad, in/s, rad/s), got {opts['state']!r}"
+            )
+        start = s
+    elif config.random_start:
+        s0 = float(rng.uniform(0.0, config.random_start_fraction * path.length))
+        start[0], start[1] = path.point_at(s0)
+        start[2] = float(rng.uniform(-np.pi, np.pi))
+    if opts.get("progress") is not None:
+        s0 = check_range("options['progress']", opts["progress"], 0.0, path.length, unit="in")
+    return start, s0
 
 
 class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -186,14 +222,16 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Start an episode; ``options={"state": s}`` sets the start state (6-vector)."""
+        """Start an episode; ``options={"state": s, "progress": arc length}`` sets the start
+        (see :func:`start_state`)."""
         super().reset(seed=seed)
-        start = self._start_state(options)
+        start, s0 = start_state(self.config, self.np_random, options)
         n = self._noise
         n.reset_robot(0, self.np_random)
         w = self._work
         w[:] = 0.0
         w[0, W_STATE : W_STATE + STATE_DIM] = start
+        w[0, W_PROGRESS] = s0
         sense(w, self.model.packed, n.noise, n.index, self._select)
         self._rows_left = n.block - 1
         self._ticks = 0
@@ -245,22 +283,6 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
             "distance_to_goal": vals[W_TASK + T_GOALDIST],
             "reward_terms": terms,
         }
-
-    def _start_state(self, options: dict[str, Any] | None) -> np.ndarray:
-        start = np.zeros(STATE_DIM)
-        start[:3] = self.config.path.start
-        if options and options.get("state") is not None:
-            try:
-                s = np.asarray(options["state"], dtype=np.float64)
-            except (TypeError, ValueError):
-                s = np.full(1, np.nan)
-            if s.shape != (STATE_DIM,) or not np.isfinite(s).all():
-                raise ValueError(
-                    "options['state'] must be a finite 6-vector [x, y, theta, xdot, ydot, "
-                    f"thetadot] (in, rad, in/s, rad/s), got {options['state']!r}"
-                )
-            start = s
-        return start
 
     # -- accessors used by wrappers, renderer and tests ------------------------------
     @property

@@ -20,7 +20,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ftc_gym.config import EnvConfig, FilterConfig, make_config
-from ftc_gym.env import FTCMecanumEnv, reward_terms
+from ftc_gym.env import FTCMecanumEnv, reward_terms, start_state
 from ftc_gym.estimation.localizer import (
     F_ACC,
     F_ERR,
@@ -191,17 +191,20 @@ class FTCMecanumVectorEnv(VectorEnv):
                 raise ValueError(f"options['reset_mask'] must have shape ({n},), got {mask.shape}")
         starts = self._start_states(opts.get("state"))
         for i in np.flatnonzero(mask):
-            self._reset_one(int(i), seeds[i], seed is not None, starts[i])
+            st = None if starts is None else starts[i]
+            self._reset_one(int(i), seeds[i], seed is not None, st, opts.get("progress"))
         self._finish_resets(mask)
         self._ready = True
         self._autoreset[mask] = False
         obs = self._observation()
         return obs, self._info(None, np.zeros(n, dtype=np.bool_))
 
-    def _start_states(self, state: Any) -> np.ndarray:
+    def _start_states(self, state: Any) -> np.ndarray | None:
+        """Start states ``(N, 6)`` given in ``options["state"]``, or None."""
         n = self.num_envs
+        if state is None:
+            return None
         start = np.zeros((n, STATE_DIM))
-        start[:, :3] = self.config.path.start
         if state is not None:
             try:
                 s = np.asarray(state, dtype=np.float64)
@@ -215,16 +218,21 @@ class FTCMecanumVectorEnv(VectorEnv):
             start[:] = s
         return start
 
-    def _reset_one(self, i: int, seed: int | None, seeded: bool, start: np.ndarray) -> None:
-        # as gymnasium.Env.reset: a seed (or the first reset) makes a new np_random
+    def _reset_one(self, i: int, seed: int | None, seeded: bool, state: np.ndarray | None,
+                   progress: float | None = None) -> None:  # fmt: skip
+        # exactly as FTCMecanumEnv.reset: a seed (or the first reset) makes a new
+        # np_random; the start is drawn from it, then the noise streams are spawned
         if seeded or self._rngs[i] is None:
             self._rngs[i], self._seeds[i] = seeding.np_random(seed)
         rng = self._rngs[i]
         assert rng is not None
+        opts = {"state": state, "progress": progress}
+        start, s0 = start_state(self.config, rng, opts)
         self._noise.reset_robot(i, rng)
         w = self._work[i]
         w[:] = 0.0
         w[W_STATE : W_STATE + STATE_DIM] = start
+        w[W_PROGRESS] = s0
         self._ticks[i] = 0
 
     def _finish_resets(self, mask: np.ndarray) -> None:
@@ -234,8 +242,9 @@ class FTCMecanumVectorEnv(VectorEnv):
         if self._filter:
             fm = self.filter_model.packed
             for i in np.flatnonzero(mask):
-                localize_reset(self._fw, int(i), self._work[i, W_STATE:W_WHEELS].copy(), fm,
-                               self._fobs)  # fmt: skip
+                w = self._work[i]
+                localize_reset(self._fw, int(i), w[W_STATE:W_WHEELS].copy(), fm, self._fobs,
+                               w[W_PROGRESS])  # fmt: skip
 
     # -- step ------------------------------------------------------------------------
     def step(
@@ -293,9 +302,8 @@ class FTCMecanumVectorEnv(VectorEnv):
         ended = terminated | truncated
         if self.autoreset_mode == AutoresetMode.NEXT_STEP and pending.any():
             # the sub-envs that ended last step start their next episode now
-            starts = self._start_states(None)
             for i in np.flatnonzero(pending):
-                self._reset_one(int(i), None, False, starts[i])
+                self._reset_one(int(i), None, False, None)
             self._finish_resets(pending)
             rewards[pending] = 0.0
             terminated[pending] = False
@@ -306,16 +314,22 @@ class FTCMecanumVectorEnv(VectorEnv):
         info = self._info(terms, ended)
         obs = self._observation()
         if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
-            info["final_obs"] = np.array([obs[i] if ended[i] else None for i in range(n)],
-                                         dtype=object)  # fmt: skip
+            final_obs = np.empty(n, dtype=object)  # Gymnasium: an object array of obs
+            for i in np.flatnonzero(ended):
+                final_obs[i] = obs[i]
+            info["final_obs"] = final_obs
             info["_final_obs"] = ended.copy()
             info["final_info"] = _select(info, ended)
             info["_final_info"] = ended.copy()
-            starts = self._start_states(None)
             for i in np.flatnonzero(ended):
-                self._reset_one(int(i), None, False, starts[i])
+                self._reset_one(int(i), None, False, None)
             self._finish_resets(ended)
             obs = self._observation()
+            # as Gymnasium's SAME_STEP: the returned info of a reset sub-env is its reset info
+            fresh = self._info(None, np.zeros(n, dtype=np.bool_))
+            for k, v in fresh.items():
+                if not k.startswith("_"):
+                    info[k][ended] = v[ended]
             self._autoreset[:] = False
         else:
             self._autoreset = ended

@@ -193,16 +193,17 @@ def _summary(fw: np.ndarray) -> None:
 
 @nb.njit(cache=True)
 def localize_reset(fwork: np.ndarray, i: int, x0: np.ndarray, fm: np.ndarray,
-                   out_obs: np.ndarray) -> None:  # fmt: skip
+                   out_obs: np.ndarray, s0: float = 0.0) -> None:  # fmt: skip
     """Start robot ``i``'s filter at ``x0`` (the true start state) with P0 of the config;
-    clear its accumulators and write its first observation."""
+    clear its accumulators and write its first observation. ``s0``: the start's arc
+    length along the path (in), where the observation's progress tracker begins."""
     m, e, einv, images, pts, cum = _unpack(fm)
     fw = fwork[i]
     fw[:] = 0.0
     for j in range(6):
         fw[F_X + j] = x0[j]
         fw[F_P + 7 * j] = fm[O_P0 + j]
-    # the progress tracker starts at the projection of the start onto the path's start
+    fw[F_PROG] = s0
     _summary(fw)
     _observe(fw, x0, fm, pts, cum, out_obs[i])
 

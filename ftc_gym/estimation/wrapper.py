@@ -123,7 +123,7 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset the env, start the filter at the true start state, clear the metrics."""
         _, info = self.env.reset(seed=seed, options=options)
-        localize_reset(self._fw, 0, info["state"], self._packed, self._obs)
+        localize_reset(self._fw, 0, info["state"], self._packed, self._obs, info["progress"])
         self._add_info(info)
         return self._obs_view.astype(np.float32), info
 

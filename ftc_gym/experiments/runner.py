@@ -150,9 +150,20 @@ def run_trials(
     if workers == 1 or len(trials) < 2:
         return list(wrap(map(run_trial, trials), len(trials)))
     ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+    if ctx is not None:
+        _warm_up(trials[0])  # compile the kernels once here; forked workers inherit them
     chunk = max(1, len(trials) // (workers * 8))
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
         return list(wrap(pool.map(run_trial, trials, chunksize=chunk), len(trials)))
+
+
+def _warm_up(trial: Trial) -> None:
+    """One step of the trial's env and controller, so numba compiles (or loads) them."""
+    env = make_env(trial.mode, dict(trial.env_kwargs))
+    pp = PurePursuit.for_env(env)
+    obs, _ = env.reset(seed=0)
+    env.step(pp.predict(obs)[0])
+    env.close()
 
 
 def mean_sem(values: Sequence[float]) -> dict[str, float]:

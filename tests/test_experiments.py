@@ -1,0 +1,153 @@
+"""The experiments layer: Monte Carlo runner, ``reproduce`` and the ``ftc-gym`` CLI."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import gymnasium
+import numpy as np
+import pytest
+
+import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
+from ftc_gym.cli import main
+from ftc_gym.estimation.modes import MODES
+from ftc_gym.experiments.reproduce import SUMMARY_METRICS, filter_periods, reproduce
+from ftc_gym.experiments.runner import Trial, run_trials
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def localization_metric_names() -> set[str]:
+    """The metric names of ``info["localization"]`` at the end of an episode."""
+    env = gymnasium.make("FTCMecanum-v0")
+    env.reset(seed=0)
+    while True:
+        _, _, term, trunc, info = env.step(np.zeros(4, dtype=np.float32))
+        if term or trunc:
+            return set(info["localization"])
+
+
+def test_run_trials_independent_of_workers() -> None:
+    trials = [Trial(mode, 10 + i) for i, mode in enumerate([*MODES, *MODES[:2]])]
+    one = run_trials(trials, workers=1)
+    two = run_trials(trials, workers=2)
+    assert len(one) == len(two) == 6
+    for a, b, t in zip(one, two, trials, strict=True):
+        assert a.keys() == b.keys()
+        assert (a["mode"], a["seed"]) == (t.mode, t.seed)
+        for k in a:  # exactly equal, floats included
+            assert a[k] == b[k] or (isinstance(a[k], float) and math.isnan(a[k])
+                                    and math.isnan(b[k])), k  # fmt: skip
+    with pytest.raises(ValueError, match="workers"):
+        run_trials(trials, workers=0)
+
+
+@pytest.fixture(scope="module")
+def reproduced(tmp_path_factory: pytest.TempPathFactory):  # noqa: ANN201
+    out = tmp_path_factory.mktemp("reproduce")
+    res = reproduce(out=out, trials=6, figures_on=False, progress=False)
+    return out, res
+
+
+def test_reproduce_files_and_layout(reproduced) -> None:  # noqa: ANN001
+    out, res = reproduced
+    summary = json.loads((out / "summary.json").read_text())
+    assert list(summary) == list(MODES)
+    names = localization_metric_names()
+    for mode in MODES:
+        assert set(summary[mode]) == set(SUMMARY_METRICS)
+        assert set(summary[mode]) <= names
+        for metric, stats in summary[mode].items():
+            assert set(stats) == {"mean", "sem"}, metric
+            assert all(isinstance(v, float) and math.isfinite(v) for v in stats.values())
+    assert summary == res["summary"]
+    with open(out / "trials.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 4 * 6
+    assert all(r["experiment"] == "accuracy" for r in rows)
+    for mode in MODES:
+        assert sorted(int(r["seed"]) for r in rows if r["mode"] == mode) == list(range(6))
+    report = (out / "report.md").read_text()
+    assert "Localization without camera" in report and "Localization with camera" in report
+    for paper_value in ("2.2432", "2.9770", "2.8704", "0.6692", "1.2140", "6.4336", "0.0956"):
+        assert paper_value in report
+    assert not list(out.glob("*.png"))  # figures off
+
+
+def test_reproduce_qualitative_results(reproduced) -> None:  # noqa: ANN001
+    """The paper's qualitative findings hold with 6 trials (fixed seeds 0-5)."""
+    summary = json.loads((reproduced[0] / "summary.json").read_text())
+
+    def mean(mode: str, metric: str) -> float:
+        return summary[mode][metric]["mean"]
+
+    # fusing model and odometry beats either alone on every velocity (measured, 6 trials:
+    # xdot 0.40 vs 0.67 / 0.53, ydot 0.28 vs 0.67 / 0.35, thetadot 0.23 vs 0.68 / 0.27)
+    for v in ("rmse_xdot", "rmse_ydot", "rmse_thetadot"):
+        assert mean("model+odometry", v) < mean("model", v), v
+        assert mean("model+odometry", v) < mean("odometry", v), v
+    # the camera bounds the position error (measured 8.1 -> 1.76 in, 4.6x)
+    assert mean("model+odometry", "rmse_xy") >= 2.5 * mean("model+odometry+camera", "rmse_xy")
+    assert mean("model+odometry+camera", "camera_fixes") > 0
+    assert all(mean(m, "camera_fixes") == 0 for m in MODES if "camera" not in m)
+
+
+def test_reproduce_quick_with_figures(tmp_path) -> None:  # noqa: ANN001
+    res = reproduce(out=tmp_path, quick=True, figures_on=True, progress=False)
+    report = (tmp_path / "report.md").read_text()
+    pngs = sorted(tmp_path.glob("*.png"))
+    assert len(pngs) == 5
+    for f in pngs:
+        data = f.read_bytes()
+        assert data[:8] == PNG_MAGIC and data[12:16] == b"IHDR", f.name
+        width, height = int.from_bytes(data[16:20], "big"), int.from_bytes(data[20:24], "big")
+        assert width > 100 and height > 100, f.name
+        assert f"]({f.name})" in report, f.name
+    for title in ("Fig. 7/10", "Fig. 8", "Fig. 9", "Fig. 11/12", "Fig. 13"):
+        assert title in report
+    assert res["extra"]["period"]["periods_s"] == filter_periods()
+    with open(tmp_path / "trials.csv", newline="") as fh:
+        kinds = [r["experiment"] for r in csv.DictReader(fh)]
+    # quick: 5 trials x 4 modes, 2 x 2 cycle runs, 3 per filter period
+    assert kinds.count("accuracy") == 20 and kinds.count("cycles") == 4
+    assert kinds.count("period") == 3 * len(filter_periods())
+
+
+def test_filter_periods_are_the_authors_sweep() -> None:
+    # 0.01, then +0.01, +0.017, +0.0289, +0.04913, ... (increment x 1.7), rounded to ms
+    assert filter_periods() == [0.01, 0.02, 0.037, 0.066, 0.115, 0.199, 0.341, 0.582]
+    assert filter_periods(count=3) == [0.01, 0.02, 0.037]
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["reproduce", "--trials", "0"], "--trials"),
+        (["reproduce", "--trials", "x"], "--trials"),
+        (["reproduce", "--workers", "0"], "--workers"),
+        (["reproduce", "--seed", "-1"], "--seed"),
+        (["reproduce", "--bogus"], "--bogus"),
+        (["reproduce", "--trials", "1"], "--trials"),
+        ([], "command"),
+    ],
+)
+def test_cli_rejects_bad_options(argv, needle, capsys) -> None:  # noqa: ANN001
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "usage: ftc-gym" in err and needle in err, err
+
+
+def test_cli_reproduce_quick(tmp_path, capsys) -> None:  # noqa: ANN001
+    out = tmp_path / "res"
+    argv = ["reproduce", "--quick", "--no-figures", "--out", str(out), "--no-progress"]
+    assert main(argv) == 0
+    assert {p.name for p in out.iterdir()} == {"report.md", "trials.csv", "summary.json"}
+    printed = capsys.readouterr()
+    assert "report.md" in printed.out and "model+odometry+camera" in printed.out
+    assert printed.err == ""  # --no-progress: no bar
+    with open(out / "trials.csv", newline="") as fh:
+        assert len(list(csv.DictReader(fh))) == 4 * 5
