@@ -134,27 +134,107 @@ def run_trial(trial: Trial) -> dict[str, Any]:
     return row
 
 
+def run_batch(trials: Sequence[Trial]) -> list[dict[str, Any]]:
+    """Run trials that share mode, env kwargs and controller as ONE batch of robots.
+
+    The native vector env steps all of them through the same kernels, and the batched
+    pure pursuit acts for all; sub-env i is seeded like the single env of trial i, so
+    the rows equal :func:`run_trial`'s exactly (tested). Each robot's first episode is
+    scored; robots that finish early idle through autoreset until the last one ends.
+    """
+    from ftc_gym.vector import FTCMecanumVectorEnv
+
+    t0 = trials[0]
+    key = (t0.mode, t0.env_kwargs, t0.wrap_heading)
+    if any((t.mode, t.env_kwargs, t.wrap_heading) != key or t.record for t in trials):
+        raise ValueError("run_batch needs unrecorded trials with one mode, env and controller")
+    n = len(trials)
+    venv = FTCMecanumVectorEnv(n, localization=t0.mode, **dict(t0.env_kwargs))
+    cfg = venv.config
+    pp = PurePursuit(cfg.path, PurePursuitConfig(wrap_heading=t0.wrap_heading), cfg.geometry,
+                     n_envs=n)  # fmt: skip
+    obs, _ = venv.reset(seed=[t.seed for t in trials])
+    start = np.ones(n, dtype=bool)
+    done = np.zeros(n, dtype=bool)
+    ct_sum = np.zeros(n)
+    steps = np.zeros(n, dtype=np.int64)
+    rows: list[dict[str, Any]] = [{} for _ in range(n)]
+    while not done.all():
+        action, _ = pp.predict(obs, episode_start=start)
+        start[:] = False
+        obs, _, terminated, truncated, info = venv.step(action)
+        live = ~done
+        ct_sum[live] += np.abs(info["cross_track"][live])
+        steps[live] += 1
+        ended = (terminated | truncated) & live
+        for i in np.flatnonzero(ended):
+            t = trials[i]
+            res = {k: v[i].item() for k, v in info["localization"].items()}
+            res["success"] = bool(info["reward_terms"]["goal"][i] > 0.0)
+            res["time_s"] = float(info["time"][i])
+            res["mean_cross_track"] = float(ct_sum[i] / max(steps[i], 1))
+            rows[i] = {"label": t.label or t.mode, "mode": t.mode, "seed": t.seed, **res}
+        done |= ended
+    return rows
+
+
 def run_trials(
     trials: Sequence[Trial],
     workers: int = 1,
     progress: Callable[[Iterable[Any], int], Iterable[Any]] | None = None,
+    batch: bool = True,
 ) -> list[dict[str, Any]]:
-    """Run trials (in order of the input) on ``workers`` processes.
+    """Run trials (rows in the order of the input) on ``workers`` processes.
 
-    Each trial is independent and seeded, so the rows are identical for any ``workers``.
-    ``progress(iterable, total)`` wraps the result stream (e.g. a tqdm bar).
+    With ``batch`` (default) trials that share mode, env and controller and are not
+    recorded run together on the native vector env (:func:`run_batch`); recorded ones
+    run alone (:func:`run_trial`). Each trial is independent and seeded, so the rows are
+    identical for any ``workers`` and either way. ``progress(iterable, total)`` wraps the
+    stream of rows (e.g. a tqdm bar).
     """
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be an int >= 1, got {workers!r}")
     wrap = progress or (lambda it, total: it)
-    if workers == 1 or len(trials) < 2:
-        return list(wrap(map(run_trial, trials), len(trials)))
-    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-    if ctx is not None:
-        _warm_up(trials[0])  # compile the kernels once here; forked workers inherit them
-    chunk = max(1, len(trials) // (workers * 8))
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-        return list(wrap(pool.map(run_trial, trials, chunksize=chunk), len(trials)))
+    jobs: list[list[int]] = []
+    if batch:
+        groups: dict[Any, list[int]] = {}
+        for k, t in enumerate(trials):
+            if t.record:
+                jobs.append([k])
+            else:
+                groups.setdefault((t.mode, t.env_kwargs, t.wrap_heading), []).append(k)
+        # split each group so that every worker gets a share of it
+        for idx in groups.values():
+            parts = min(workers, len(idx))
+            jobs += [idx[p * len(idx) // parts : (p + 1) * len(idx) // parts] for p in range(parts)]
+    else:
+        jobs = [[k] for k in range(len(trials))]
+    job_trials = [[trials[k] for k in job] for job in jobs]
+
+    out: list[dict[str, Any] | None] = [None] * len(trials)
+
+    def stream(results: Iterable[list[dict[str, Any]]]) -> Iterable[dict[str, Any]]:
+        for job, rows in zip(jobs, results, strict=True):
+            for k, row in zip(job, rows, strict=True):
+                out[k] = row
+                yield row
+
+    if workers == 1 or len(jobs) < 2:
+        for _ in wrap(stream(map(_run_jobs, job_trials)), len(trials)):
+            pass
+    else:
+        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+        if ctx is not None:
+            _warm_up(trials[0])  # compile the kernels once here; forked workers inherit them
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            for _ in wrap(stream(pool.map(_run_jobs, job_trials)), len(trials)):
+                pass
+    return [r for r in out if r is not None]
+
+
+def _run_jobs(jt: list[Trial]) -> list[dict[str, Any]]:
+    """A pool job: one recorded trial alone, or a batch."""
+    return [run_trial(jt[0])] if len(jt) == 1 else run_batch(jt)
 
 
 def _warm_up(trial: Trial) -> None:
