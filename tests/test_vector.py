@@ -1,0 +1,485 @@
+"""The native vector env (``ftc_gym.vector.FTCMecanumVectorEnv``) against the single env.
+
+``gymnasium.make_vec("FTCMecanum-v0", num_envs=N, vectorization_mode="vector_entry_point")``
+must behave exactly like N ``gymnasium.make("FTCMecanum-v0")`` envs seeded ``s, s+1, ...``
+with Gymnasium's autoreset semantics, and keep the vector-env contract (spaces, dtypes,
+``_key`` info masks, fresh arrays, validation).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+from agents.pure_pursuit import PurePursuit
+from ftc_gym import Path, Timing
+from ftc_gym.vector import FTCMecanumVectorEnv
+
+ENV_ID = "FTCMecanum-v0"
+SHORT = Timing(episode_time=1.0)  # 100 control steps: episodes end often
+#: A short L-shaped path pure pursuit finishes in ~1.8 s, so 2 s episodes mix goal
+#: terminations and time-limit truncations.
+SHORT_PATH = Path(((0.0, 0.0), (18.0, 0.0), (18.0, 14.0)), start=(0.0, 0.0, 0.0))
+
+#: info keys of the raw env, and those the EKF wrapper adds (all per sub-env arrays).
+ENV_KEYS = ("state", "wheel_speeds", "camera_visible", "camera_image", "time", "progress",
+            "cross_track", "distance_to_goal")  # fmt: skip
+FILTER_KEYS = ("estimate", "covariance_diag", "error", "nees", "nis", "camera_fused",
+               "rejected_readings")  # fmt: skip
+
+
+def make_vec(n: int, **kwargs: Any) -> FTCMecanumVectorEnv:
+    env = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+    assert isinstance(env, FTCMecanumVectorEnv)
+    return env
+
+
+def same(a: Any, b: Any) -> bool:
+    """Exact equality of values/arrays; NaN equals NaN (NEES may be NaN)."""
+    a, b = np.asarray(a), np.asarray(b)
+    if a.shape != b.shape:
+        return False
+    nan = a.dtype.kind in "fc" and b.dtype.kind in "fc"
+    return bool(np.array_equal(a, b, equal_nan=nan))
+
+
+def assert_sub_env_equals(vinfo: dict[str, Any], i: int, info: dict[str, Any],
+                          keys: tuple[str, ...], where: str) -> None:  # fmt: skip
+    for k in keys:
+        assert vinfo[f"_{k}"][i], (where, k)
+        assert same(vinfo[k][i], info[k]), (where, k, vinfo[k][i], info[k])
+
+
+def lockstep(
+    n: int, seed: int, steps: int, act: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    **kwargs: Any,
+) -> dict[str, int]:  # fmt: skip
+    """Run the vector env (NEXT_STEP autoreset) beside ``n`` single envs seeded
+    ``seed + i`` and assert they agree exactly at every step. ``act(obs, fresh)`` gives
+    the ``(n, 4)`` actions (``fresh[i]``: obs[i] is an episode's first observation).
+    Returns counts of episode ends, goal terminations and checked localization dicts."""
+    venv = make_vec(n, **kwargs)
+    envs = [gym.make(ENV_ID, **kwargs) for _ in range(n)]
+    keys = ENV_KEYS + (() if kwargs.get("observation") == "raw" else FILTER_KEYS)
+    vo, vinfo = venv.reset(seed=seed)
+    for i, e in enumerate(envs):
+        o, info = e.reset(seed=seed + i)
+        assert same(vo[i], o), ("reset", i)
+        assert_sub_env_equals(vinfo, i, info, keys, "reset")
+    pending = np.zeros(n, dtype=bool)
+    fresh = np.ones(n, dtype=bool)
+    counts = {"ends": 0, "goals": 0, "localization": 0, "resets": 0}
+    for k in range(steps):
+        a = act(vo, fresh)
+        vo, vr, vt, vtr, vinfo = venv.step(a)
+        assert vo.dtype == np.float32 and vr.dtype == np.float64
+        for i, e in enumerate(envs):
+            where = f"step {k} sub-env {i}"
+            if pending[i]:  # NEXT_STEP: the vector env reset it in this step
+                o, info = e.reset()
+                r, t, tr = 0.0, False, False
+                counts["resets"] += 1
+            else:
+                o, r, t, tr, info = e.step(a[i])
+            assert same(vo[i], o), (where, vo[i], o)
+            assert vr[i] == r and vt[i] == t and vtr[i] == tr, (where, vr[i], r, vt[i], t)
+            assert_sub_env_equals(vinfo, i, info, keys, where)
+            for name, v in info["reward_terms"].items():
+                assert vinfo["reward_terms"][name][i] == v, (where, name)
+            if "localization" in info:
+                assert vinfo["_localization"][i], where
+                for name, v in info["localization"].items():
+                    assert vinfo["localization"][name][i] == v, (where, name)
+                counts["localization"] += 1
+            else:
+                assert "localization" not in vinfo or not vinfo["_localization"][i], where
+            if t or tr:
+                counts["ends"] += 1
+                counts["goals"] += int(info["reward_terms"]["goal"] > 0.0)
+        fresh = pending.copy()
+        pending = vt | vtr
+    return counts
+
+
+def random_actions(n: int, seed: int = 0) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    rng = np.random.default_rng(seed)
+    return lambda obs, fresh: rng.uniform(-1.0, 1.0, (n, 4)).astype(np.float32)
+
+
+# -- equality with the single env ----------------------------------------------------
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {},
+        {"observation": "truth"},
+        {"observation": "raw"},
+        {"localization": "model"},
+        {"localization": "odometry"},
+    ],
+    ids=["estimate", "truth", "raw", "model", "odometry"],
+)
+def test_n1_equals_single_env_through_resets(kwargs: dict[str, Any]) -> None:
+    c = lockstep(1, 7, 350, random_actions(1), timing=SHORT, **kwargs)
+    assert c["ends"] == 3 and c["resets"] == 3
+    assert c["localization"] == (0 if kwargs.get("observation") == "raw" else 3)
+
+
+def test_n_sub_envs_equal_n_single_envs_seeded_s_plus_i() -> None:
+    c = lockstep(4, 123, 320, random_actions(4, seed=1), timing=SHORT)
+    assert c["ends"] == 4 * 3 and c["localization"] == 4 * 3
+
+
+def test_equal_under_pure_pursuit_policy_with_goal_terminations() -> None:
+    n = 3
+    pp = PurePursuit(SHORT_PATH, n_envs=n)
+
+    def act(obs: np.ndarray, fresh: np.ndarray) -> np.ndarray:
+        return pp.predict(obs, episode_start=fresh)[0]
+
+    c = lockstep(n, 5, 650, act, timing=Timing(episode_time=2.0), path=SHORT_PATH)
+    assert c["ends"] >= n * 3
+    assert c["goals"] >= n  # the policy really reaches the goal (terminated)
+
+
+def test_equals_sync_vector_env_next_step_and_same_step() -> None:
+    """Gymnasium's own SyncVectorEnv over single envs is the reference semantics."""
+    n = 3
+    for mode in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
+        venv = make_vec(n, timing=SHORT, autoreset_mode=mode)
+        sync = gym.vector.SyncVectorEnv(
+            [lambda: gym.make(ENV_ID, timing=SHORT) for _ in range(n)], autoreset_mode=mode
+        )
+        vo, _ = venv.reset(seed=3)
+        so, _ = sync.reset(seed=3)
+        assert same(vo, so)
+        rng = np.random.default_rng(2)
+        ends = 0
+        for k in range(230):
+            a = rng.uniform(-1, 1, (n, 4)).astype(np.float32)
+            vo, vr, vt, vtr, vi = venv.step(a)
+            so, sr, st, s_tr, si = sync.step(a)
+            where = (mode, k)
+            assert same(vo, so) and same(vr, sr) and same(vt, st) and same(vtr, s_tr), where
+            for key in ("estimate", "covariance_diag", "error", "nees", "time", "progress"):
+                assert same(vi[key], si[key]), (where, key)
+            if mode == AutoresetMode.SAME_STEP and (st | s_tr).any():
+                ends += 1
+                m = st | s_tr
+                assert same(vi["_final_obs"], si["_final_obs"]), where
+                for i in np.flatnonzero(m):
+                    assert same(vi["final_obs"][i], si["final_obs"][i]), where
+                    fi, sfi = vi["final_info"], si["final_info"]
+                    for key in ("state", "estimate", "error"):
+                        assert same(fi[key][i], sfi[key][i]), (where, key)
+                    for key, v in sfi["localization"].items():
+                        if not key.startswith("_"):
+                            assert fi["localization"][key][i] == v[i], (where, key)
+        assert mode == AutoresetMode.NEXT_STEP or ends == 2
+
+
+# -- autoreset semantics ---------------------------------------------------------------
+def _off_field_start(n: int) -> np.ndarray:
+    """Start states: sub-env 0 next to the left wall (driving backwards leaves the field
+    on the 4th step), the others at the path start."""
+    st = np.zeros((n, 6))
+    st[0, 0] = -9.0
+    return st
+
+
+BACK = np.full(4, -1.0, dtype=np.float32)
+
+
+def test_next_step_autoreset_returns_reset_obs_and_ignores_the_action() -> None:
+    n = 2
+    venv = make_vec(n, noise_scale=0.0)
+    fresh_obs, _ = make_vec(1, noise_scale=0.0).reset(seed=0)
+    single = gym.make(ENV_ID, noise_scale=0.0)
+    single.reset(seed=1, options={"state": np.zeros(6)})
+    venv.reset(seed=0, options={"state": _off_field_start(n)})
+    for _ in range(4):
+        obs, r, term, trunc, info = venv.step(np.stack([BACK, BACK]))
+        so, sr, st, _, sinfo = single.step(BACK)
+    assert term.tolist() == [True, False] and not trunc.any()
+    assert r[0] < -9.0 and info["_localization"].tolist() == [True, False]
+    # the step after the end: the action of sub-env 0 (NaN here) is ignored
+    live = np.array([0.5, -0.2, 0.3, 0.9], dtype=np.float32)
+    obs, r, term, trunc, info = venv.step(np.stack([np.full(4, np.nan, np.float32), live]))
+    so, sr, st, _, sinfo = single.step(live)
+    assert same(obs[0], fresh_obs[0])  # a fresh env's first observation
+    assert r[0] == 0.0 and not term[0] and not trunc[0]
+    assert r.dtype == np.float64 and term.dtype == np.bool_
+    assert same(info["state"][0], np.zeros(6)) and info["time"][0] == 0.0
+    assert all(info["reward_terms"][k][0] == 0.0 for k in info["reward_terms"])
+    assert "localization" not in info
+    # sub-env 1 took its action as usual
+    assert same(obs[1], so) and r[1] == sr and same(info["state"][1], sinfo["state"])
+    # and the next episode of sub-env 0 runs normally from the start
+    obs, r, term, trunc, info = venv.step(np.stack([live, live]))
+    assert r[0] != 0.0 and not same(info["state"][0], np.zeros(6))
+
+
+def test_next_step_ignored_action_does_not_change_the_result() -> None:
+    """The ignored slot's action (0, NaN, 1e9) leaves every output of that step alone."""
+    results = []
+    for bad in (0.0, np.nan, 1e9):
+        venv = make_vec(2, timing=SHORT)
+        venv.reset(seed=4, options={"state": _off_field_start(2)})
+        for _ in range(4):
+            venv.step(np.stack([BACK, BACK]))
+        a = np.stack([np.full(4, bad, np.float32), BACK])
+        results.append(venv.step(a))
+    for res in results[1:]:
+        for x, y in zip(results[0][:4], res[:4], strict=True):
+            assert same(x, y)
+        for k in ENV_KEYS + FILTER_KEYS:
+            assert same(results[0][4][k], res[4][k]), k
+
+
+@pytest.mark.parametrize("mode", ["SameStep", AutoresetMode.SAME_STEP])
+def test_same_step_autoreset(mode: Any) -> None:
+    n = 2
+    venv = make_vec(n, autoreset_mode=mode)
+    assert venv.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    ref = make_vec(n)  # NEXT_STEP, same seeds: the terminal step is the same
+    start = _off_field_start(n)
+    venv.reset(seed=9, options={"state": start})
+    ref.reset(seed=9, options={"state": start})
+    single = gym.make(ENV_ID)  # sub-env 0's twin, to get its next episode's reset obs
+    single.reset(seed=9, options={"state": start[0]})
+    for k in range(4):
+        obs, r, term, trunc, info = venv.step(np.stack([BACK, BACK]))
+        ro, rr, rt, rtr, rinfo = ref.step(np.stack([BACK, BACK]))
+        so, *_ = single.step(BACK)
+        assert same(r, rr) and same(term, rt) and same(trunc, rtr)
+        if k < 3:
+            assert "final_obs" not in info and "final_info" not in info
+            assert same(obs, ro)
+    assert term.tolist() == [True, False]
+    reset_obs, reset_info = single.reset()
+    # the returned obs is already the next episode's first one; sub-env 1 is untouched
+    assert same(obs[0], reset_obs) and not same(obs[0], ro[0])
+    assert same(obs[1], ro[1])
+    # the terminal observation and info
+    assert info["_final_obs"].tolist() == [True, False]
+    assert info["final_obs"].dtype == object and info["final_obs"][1] is None
+    assert same(info["final_obs"][0], ro[0]) and same(info["final_obs"][0], so)
+    fin = info["final_info"]
+    assert info["_final_info"].tolist() == [True, False]
+    assert fin["_state"].tolist() == [True, False]
+    assert same(fin["state"][0], rinfo["state"][0])
+    assert fin["reward_terms"]["off_field"][0] < 0.0
+    assert fin["_localization"].tolist() == [True, False]
+    for key, v in rinfo["localization"].items():
+        assert fin["localization"][key][0] == v[0], key
+    # the returned info describes the reset sub-env, like gymnasium's SyncVectorEnv
+    assert same(info["state"][0], reset_info["state"])
+    assert same(info["estimate"][0], reset_info["estimate"])
+    assert info["time"][0] == 0.0
+    # stepping on needs no extra reset; the episode continues from the start
+    obs2, r2, *_ = venv.step(np.stack([BACK, BACK]))
+    so2, sr2, *_ = single.step(BACK)
+    assert same(obs2[0], so2) and r2[0] == sr2
+
+
+def test_disabled_autoreset_and_reset_mask() -> None:
+    n = 2
+    venv = make_vec(n, autoreset_mode="Disabled")
+    venv.reset(seed=2, options={"state": _off_field_start(n)})
+    for _ in range(4):
+        obs, r, term, trunc, info = venv.step(np.stack([BACK, BACK]))
+    assert term.tolist() == [True, False]
+    before = venv.states
+    with pytest.raises(RuntimeError, match=r"\[0\]"):
+        venv.step(np.stack([BACK, BACK]))
+    assert same(venv.states, before)  # nothing moved
+    with pytest.raises(ValueError, match="reset_mask"):
+        venv.reset(options={"reset_mask": [True, False, True]})
+    twin = gym.make(ENV_ID)  # sub-env 0's twin: same generator, reset once more
+    twin.reset(seed=2, options={"state": _off_field_start(n)[0]})
+    for _ in range(4):
+        twin.step(BACK)
+    t_obs, _ = twin.reset()
+    obs2, info2 = venv.reset(options={"reset_mask": np.array([True, False])})
+    assert same(obs2[0], t_obs) and same(info2["state"][0], np.zeros(6))
+    assert same(obs2[1], obs[1]) and same(venv.states[1], before[1])  # untouched
+    assert venv.np_random_seeds == (2, 3)
+    obs3, r3, t3, tr3, _ = venv.step(np.stack([BACK, BACK]))
+    assert not t3.any()
+    so3, sr3, *_ = twin.step(BACK)
+    assert same(obs3[0], so3) and r3[0] == sr3
+
+
+# -- threads ---------------------------------------------------------------------------
+def test_threads_bit_identical() -> None:
+    n, steps = 64, 200
+    a_env = make_vec(n, timing=SHORT)
+    b_env = make_vec(n, timing=SHORT, threads=True)
+    assert b_env.threads and not a_env.threads
+    oa, _ = a_env.reset(seed=11)
+    ob, _ = b_env.reset(seed=11)
+    assert same(oa, ob)
+    rng = np.random.default_rng(3)
+    ended = 0
+    for _ in range(steps):
+        a = rng.uniform(-1.2, 1.2, (n, 4))
+        ra = a_env.step(a)
+        rb = b_env.step(a)
+        for x, y in zip(ra[:4], rb[:4], strict=True):
+            assert same(x, y)
+        for k in ENV_KEYS + FILTER_KEYS:
+            assert same(ra[4][k], rb[4][k]), k
+        if "localization" in ra[4]:
+            for k, v in ra[4]["localization"].items():
+                assert same(v, rb[4]["localization"][k]), k
+        ended += int((ra[2] | ra[3]).sum())
+    assert ended >= n  # every robot ended at least once
+    assert same(a_env._fw, b_env._fw) and same(a_env._work, b_env._work)
+
+
+# -- vector-env contract ----------------------------------------------------------------
+@pytest.mark.parametrize("observation", ["estimate", "truth", "raw"])
+def test_vector_contract(observation: str) -> None:
+    n = 5
+    venv = make_vec(n, observation=observation, timing=SHORT)
+    single = gym.make(ENV_ID, observation=observation, timing=SHORT)
+    assert venv.num_envs == n
+    assert venv.single_observation_space == single.observation_space
+    assert venv.single_action_space == single.action_space
+    assert venv.observation_space == gym.vector.utils.batch_space(single.observation_space, n)
+    assert venv.action_space.shape == (n, 4)
+    venv.action_space.seed(0)
+    obs, info = venv.reset(seed=0)
+    obs_again, _ = make_vec(n, observation=observation, timing=SHORT).reset(seed=0)
+    assert same(obs, obs_again)  # reset(seed) is deterministic
+    previous = [obs]
+    for k in range(120):
+        obs, rew, term, trunc, info = venv.step(venv.action_space.sample())
+        assert obs.dtype == np.float32 and obs.shape == (n, *single.observation_space.shape)
+        assert venv.observation_space.contains(obs), k
+        assert rew.dtype == np.float64 and rew.shape == (n,)
+        assert term.dtype == np.bool_ and term.shape == (n,)
+        assert trunc.dtype == np.bool_ and trunc.shape == (n,)
+        assert not (term & trunc).any()
+        for key, v in info.items():
+            if key.startswith("_"):
+                continue
+            mask = info[f"_{key}"]
+            assert mask.dtype == np.bool_ and mask.shape == (n,), key
+            if isinstance(v, dict):
+                assert all(np.shape(x)[0] == n for x in v.values()), key
+            else:
+                assert np.shape(v)[0] == n, key
+        # fresh arrays every step: nothing returned earlier is a view of a buffer
+        for p in previous:
+            assert not np.shares_memory(obs, p)
+        previous = [obs]
+        if observation != "raw":
+            assert not np.shares_memory(info["estimate"], venv._fw)
+        assert not np.shares_memory(info["state"], venv._work)
+    assert np.all(info["time"] >= 0.0)
+    # a returned array modified by the caller changes nothing inside
+    obs[:] = 1e6
+    info["state"][:] = 1e6
+    assert not np.any(venv.states == 1e6)
+
+
+def test_reset_seed_determinism_and_options_state() -> None:
+    n = 3
+    venv = make_vec(n)
+    o1, _ = venv.reset(seed=42)
+    a = np.full((n, 4), 0.4)
+    s1 = [venv.step(a)[0] for _ in range(5)]
+    o2, _ = venv.reset(seed=42)
+    s2 = [venv.step(a)[0] for _ in range(5)]
+    assert same(o1, o2) and all(same(x, y) for x, y in zip(s1, s2, strict=True))
+    assert venv.np_random_seeds == (42, 43, 44)
+    o3, _ = venv.reset(seed=[42, 7, 44])
+    assert same(o3[0], o1[0]) and same(o3[2], o1[2])
+    with pytest.raises(ValueError, match="num_envs=3"):
+        venv.reset(seed=[1, 2])
+    # options["state"]: one (6,) state for all, or one per sub-env
+    s = np.array([10.0, 20.0, 0.5, 0.0, 0.0, 0.0])
+    _, info = venv.reset(seed=1, options={"state": s})
+    assert same(info["state"], np.tile(s, (n, 1)))
+    per = np.arange(18, dtype=float).reshape(n, 6) * 0.1
+    _, info = venv.reset(seed=1, options={"state": per})
+    assert same(info["state"], per) and same(venv.states, per)
+    single = gym.make(ENV_ID)
+    so, sinfo = single.reset(seed=2, options={"state": per[1]})
+    vo, _ = venv.reset(seed=1, options={"state": per})
+    assert same(vo[1], so)
+    for bad in (np.zeros(5), np.zeros((n + 1, 6)), [np.nan] * 6, "abc"):
+        with pytest.raises(ValueError, match="options"):
+            venv.reset(options={"state": bad})
+
+
+# -- validation --------------------------------------------------------------------------
+def test_bad_actions_raise_and_leave_state_unchanged() -> None:
+    n = 3
+    venv = make_vec(n)
+    single = gym.make(ENV_ID)
+    venv.reset(seed=0)
+    single.reset(seed=0)
+    venv.step(np.zeros((n, 4)))
+    before = (venv.states, venv.estimates, venv._work.copy(), venv._fw.copy(),
+              venv._noise.index.copy(), venv._ticks.copy())  # fmt: skip
+    nan = np.zeros((n, 4), np.float32)
+    nan[1, 2] = np.nan
+    inf = np.zeros((n, 4))
+    inf[2, 0] = np.inf
+    with pytest.raises(ValueError, match="sub-env 1"):
+        venv.step(nan)
+    with pytest.raises(ValueError, match="sub-env 2"):
+        venv.step(inf)
+    for bad in (np.zeros((n, 3)), np.zeros(4), np.zeros((n + 1, 4)), "left", [["a"] * 4] * n,
+                None):  # fmt: skip
+        with pytest.raises(ValueError):
+            venv.step(bad)
+    # the single env rejects the same kinds of action with ValueError
+    for bad in (np.array([0.0, np.nan, 0.0, 0.0]), np.zeros(3), "left"):
+        with pytest.raises(ValueError):
+            single.step(bad)
+    after = (venv.states, venv.estimates, venv._work, venv._fw, venv._noise.index, venv._ticks)
+    for x, y in zip(before, after, strict=True):
+        assert same(x, y)
+    # still usable, and a list of lists is a valid action
+    obs, *_ = venv.step([[0.1, 0.1, 0.1, 0.1]] * n)
+    assert obs.shape == (n, 16)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"num_envs": 0}, "num_envs"),
+        ({"num_envs": -2}, "num_envs"),
+        ({"num_envs": 2.5}, "num_envs"),
+        ({"num_envs": True}, "num_envs"),
+        ({"observation": "bogus"}, "observation"),
+        ({"localization": "bogus"}, "localization"),
+        ({"autoreset_mode": "bogus"}, "autoreset_mode"),
+        ({"render_mode": "human"}, "render"),
+        ({"render_mode": "rgb_array"}, "render"),
+        ({"threads": 1}, "threads"),
+        ({"filter_config": {"a": 1}}, "filter_config"),
+    ],
+)
+def test_bad_constructor_args(kwargs: dict[str, Any], match: str) -> None:
+    kw = {"num_envs": 2, **kwargs}
+    with pytest.raises(ValueError, match=match):
+        FTCMecanumVectorEnv(**kw)
+    if "num_envs" not in kwargs:  # the same through make_vec
+        with pytest.raises(ValueError, match=match):
+            make_vec(2, **kwargs)
+
+
+def test_unknown_override_and_step_before_reset() -> None:
+    with pytest.raises(TypeError, match="unknown EnvConfig"):
+        make_vec(2, noise_scal=0.0)
+    venv = make_vec(2)
+    with pytest.raises(RuntimeError, match="reset"):
+        venv.step(np.zeros((2, 4)))
