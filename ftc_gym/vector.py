@@ -192,7 +192,8 @@ class FTCMecanumVectorEnv(VectorEnv):
         starts = self._start_states(opts.get("state"))
         for i in np.flatnonzero(mask):
             st = None if starts is None else starts[i]
-            self._reset_one(int(i), seeds[i], seed is not None, st, opts.get("progress"))
+            # as gymnasium.Env.reset: seed None keeps the sub-env's generator
+            self._reset_one(int(i), seeds[i], seeds[i] is not None, st, opts.get("progress"))
         self._finish_resets(mask)
         self._ready = True
         self._autoreset[mask] = False

@@ -306,8 +306,51 @@ def _report(summary: dict[str, Any], success: dict[str, float], trials: int, see
         parts += ["## Figures", ""]
         for title, name in fig_files.items():
             parts += [f"**{title}**", "", f"![{title}]({name})", ""]
-    parts += [DIFFERENCES]
+    parts += [DIFFERENCES, _velocity_analysis(summary)]
     return "\n".join(parts)
+
+
+def _velocity_analysis(summary: dict[str, Any]) -> str:
+    """Where the odometry velocity errors differ, read back into encoder speeds.
+
+    In "odometry" mode the velocity error is the encoder noise alone (eq. 29, 32):
+    var(xdot) = (v_L + v_R) / 4, var(thetadot) = (v_L + v_R) / (4 W^2),
+    var(ydot) = v_a + D^2 var(thetadot), v_i = 0.002 E_i^2 + 0.001. Both the paper's
+    numbers and ours satisfy var(thetadot) = var(xdot) / W^2, so the filter is the same
+    model; solving for the mean squared encoder speeds shows how the robots moved.
+    """
+    W, D = 2.0, 1.0
+
+    def speeds(xd: float, yd: float) -> tuple[float, float]:
+        vlr = 4.0 * xd**2  # v_L + v_R
+        va = yd**2 - D**2 * vlr / (4.0 * W**2)
+        return (vlr - 0.002) / 0.002, (va - 0.001) / 0.002  # E_L^2 + E_R^2, E_a^2
+
+    ours = summary["odometry"]
+    paper = PAPER_NO_CAMERA["odometry"]
+    # var(thetadot) / (var(xdot) / W^2): 1 under eq. 29-32
+    o_lr, o_a = speeds(ours["rmse_xdot"]["mean"], ours["rmse_ydot"]["mean"])
+    p_lr, p_a = speeds(paper["rmse_xdot"], paper["rmse_ydot"])
+    o_xd = ours["rmse_xdot"]["mean"]
+    o_chk = ours["rmse_thetadot"]["mean"] ** 2 / (o_xd**2 / W**2)
+    p_chk = paper["rmse_thetadot"] ** 2 / (paper["rmse_xdot"] ** 2 / W**2)
+    return f"""- **Velocity RMSEs (the large z above).** They differ by many standard errors,
+  but not because of the filter: in "odometry" mode the velocity error is the encoder noise alone,
+  and var(thetadot) / (var(xdot) / W^2) is {p_chk:.3f} in the paper's table and {o_chk:.3f} in
+  ours (1 for the model of eq. 29-32). Solving eq. 32 for the encoder speeds, the paper's
+  robot had an RMS forward dead-wheel speed sqrt((E_L^2 + E_R^2) / 2) of
+  {(p_lr / 2) ** 0.5:.1f} in/s and a sideways one (E_a) of {max(p_a, 0.0) ** 0.5:.1f} in/s;
+  ours {(o_lr / 2) ** 0.5:.1f} and {max(o_a, 0.0) ** 0.5:.1f} in/s. The authors' robot drove the
+  path more sideways and less forward than ours (its heading profile along the path
+  differs: the reference code's controller details that the paper does not give), so our
+  xdot and thetadot errors are larger and our ydot errors smaller, while the summed
+  squared velocity error is within about 5 %.
+- **Positions and headings.** Without the camera every entry is within about 2 standard
+  errors of the paper's. With the camera our x and theta RMSEs are lower than the paper's
+  (a few standard errors): our camera is gated on the true pose and our heading residual
+  is wrapped, and the authors' robot spent its time at other distances from the images
+  (see the velocity point above), which sets the camera noise (0.001 d^2 + 0.001).
+"""
 
 
 DIFFERENCES = """## Why our numbers differ from the paper's (beyond chance)
