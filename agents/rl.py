@@ -172,12 +172,13 @@ class LearnedPolicy:
         meta = json.loads(tj.read_text()) if tj.is_file() else {}
         algo = meta.get("algo", "ppo")
         model = _algo_class(algo).load(p / "model.zip", device="cpu")
-        obs_rms, clip = None, 10.0
+        obs_rms, clip, eps = None, 10.0, 1e-8
         if (p / "vecnormalize.pkl").is_file():
             with open(p / "vecnormalize.pkl", "rb") as fh:
                 vn = pickle.load(fh)
-            obs_rms, clip = vn.obs_rms, vn.clip_obs
-        return cls(model, obs_rms, clip, meta=meta)
+            if vn.norm_obs:  # without norm_obs VecNormalize has no obs_rms
+                obs_rms, clip, eps = vn.obs_rms, vn.clip_obs, vn.epsilon
+        return cls(model, obs_rms, clip, eps, meta=meta)
 
     @property
     def observation(self) -> str:

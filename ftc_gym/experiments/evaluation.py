@@ -9,7 +9,6 @@ name -> metrics), ``evaluation.md`` (a table) and ``evaluation.png`` (trajectori
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path as FsPath
 from typing import Any
 
@@ -53,7 +52,7 @@ def evaluate(
 
     Metrics: ``success_rate`` (reached the path's end), ``mean_time_s`` (mean episode
     duration; failures count their full 15 s), ``mean_time_to_finish_s`` (successes
-    only, NaN if none), ``mean_cross_track`` (in, true position), ``rmse_xy`` (in, the
+    only, None if none), ``mean_cross_track`` (in, true position), ``rmse_xy`` (in, the
     localization's true RMSE), ``paper_xy``.
     """
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
@@ -81,14 +80,15 @@ def evaluate(
         results[name] = {
             "success_rate": float(np.mean([r["success"] for r in rows])),
             "mean_time_s": float(np.mean([r["time_s"] for r in rows])),
-            "mean_time_to_finish_s": float(np.mean([r["time_s"] for r in ok])) if ok else math.nan,
+            # None (JSON null) when no episode finished: strict JSON has no NaN
+            "mean_time_to_finish_s": float(np.mean([r["time_s"] for r in ok])) if ok else None,
             "mean_cross_track": float(np.mean([r["mean_cross_track"] for r in rows])),
             "rmse_xy": float(np.mean([r["rmse_xy"] for r in rows])),
             "paper_xy": float(np.mean([r["paper_xy"] for r in rows])),
             "episodes": float(episodes),
             "observation": obs_mode,  # type: ignore[dict-item]
         }
-    (outdir / "evaluation.json").write_text(json.dumps(results, indent=2))
+    (outdir / "evaluation.json").write_text(json.dumps(results, indent=2, allow_nan=False))
     (outdir / "evaluation.md").write_text(table(results, seed, episodes))
     _plot(outdir / "evaluation.png", logs)
     return results
@@ -105,10 +105,14 @@ def table(results: dict[str, dict[str, Any]], seed: int, episodes: int) -> str:
     for name, r in results.items():
         lines.append(
             f"| {name} | {r['observation']} | {100 * r['success_rate']:.0f} % | "
-            f"{r['mean_time_s']:.2f} | {r['mean_time_to_finish_s']:.2f} | "
+            f"{r['mean_time_s']:.2f} | {_fmt(r['mean_time_to_finish_s'])} | "
             f"{r['mean_cross_track']:.2f} | {r['rmse_xy']:.2f} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def _fmt(v: float | None) -> str:
+    return "—" if v is None else f"{v:.2f}"
 
 
 def _plot(path: FsPath, logs: dict[str, dict[str, np.ndarray]]) -> None:
