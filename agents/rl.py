@@ -136,6 +136,7 @@ def train(
         env.save(str(stats_path))
     meta = {"algo": algo, "timesteps": total, "seed": seed, "vec": vec, "n_envs": n,
             "observation": observation, "wall_time_s": wall, "fps": total / wall,
+            "policy_period": (env_kwargs or {}).get("policy_period"),
             "env_kwargs": {k: repr(v) for k, v in (env_kwargs or {}).items()}}  # fmt: skip
     (outdir / "training.json").write_text(json.dumps(meta, indent=2))
     env.close()
@@ -184,6 +185,14 @@ class LearnedPolicy:
     def observation(self) -> str:
         """The observation mode the policy was trained on."""
         return str(self.meta.get("observation", "estimate"))
+
+    @property
+    def make_kwargs(self) -> dict[str, Any]:
+        """``gymnasium.make`` keywords that evaluation needs to match training."""
+        kw: dict[str, Any] = {"observation": self.observation}
+        if self.meta.get("policy_period") is not None:
+            kw["policy_period"] = float(self.meta["policy_period"])
+        return kw
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         """Observations as the policy saw them in training (VecNormalize's transform)."""

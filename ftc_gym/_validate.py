@@ -60,7 +60,9 @@ def check_point(name: str, value: Any) -> tuple[float, float]:
     return (check_real(f"{name}[0]", x), check_real(f"{name}[1]", y))
 
 
-def ticks_of(name: str, period: float, dt: float, tol: float = 1e-9) -> int:
+def ticks_of(
+    name: str, period: float, dt: float, tol: float = 1e-9, step: str = "truth step"
+) -> int:
     """Whole number of ``dt`` steps in ``period`` (seconds), or ``ValueError``.
 
     Rounds, then checks the tolerance (never ``int(period / dt)``).
@@ -68,6 +70,6 @@ def ticks_of(name: str, period: float, dt: float, tol: float = 1e-9) -> int:
     n = round(period / dt)
     if n < 1 or abs(n * dt - period) > tol * max(1.0, abs(period)):
         raise ValueError(
-            f"{name} must be a positive whole multiple of the {dt:g} s truth step, got {period!r}"
+            f"{name} must be a positive whole multiple of the {dt:g} s {step}, got {period!r}"
         )
     return int(n)

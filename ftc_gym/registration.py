@@ -18,6 +18,7 @@ def make_ftc_env(
     observation: str = "estimate",
     localization: str = "model+odometry+camera",
     filter_config: FilterConfig | None = None,
+    policy_period: float | None = None,
     **kwargs: Any,
 ) -> gym.Env:
     """Build ``FTCMecanum-v0``.
@@ -25,14 +26,24 @@ def make_ftc_env(
     ``observation="estimate"`` (default): the EKF wrapper's observation in the given
     ``localization`` mode; ``"truth"``: the same layout from the true state (an oracle);
     ``"raw"``: the sensor packet of :class:`~ftc_gym.env.FTCMecanumEnv` (no filter).
-    Other keywords go to :class:`~ftc_gym.env.FTCMecanumEnv` (``config=``,
-    ``render_mode=``, or :class:`~ftc_gym.config.EnvConfig` fields).
+    ``policy_period`` (s): hold each action for this long (a whole multiple of the
+    control period) while the EKF keeps running every control step
+    (:class:`ftc_gym.wrappers.PolicyPeriod`). Other keywords go to
+    :class:`~ftc_gym.env.FTCMecanumEnv` (``config=``, ``render_mode=``, or
+    :class:`~ftc_gym.config.EnvConfig` fields).
     """
     if observation not in OBSERVATIONS:
         raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
-    env = FTCMecanumEnv(**kwargs)
-    if observation == "raw":
-        return env
-    from ftc_gym.estimation.wrapper import LocalizationWrapper
+    env: gym.Env = FTCMecanumEnv(**kwargs)
+    if observation != "raw":
+        from ftc_gym.estimation.wrapper import LocalizationWrapper
 
-    return LocalizationWrapper(env, localization, observation, filter_config)
+        env = LocalizationWrapper(env, localization, observation, filter_config)
+    if policy_period is not None:
+        from ftc_gym._validate import ticks_of
+        from ftc_gym.wrappers import PolicyPeriod
+
+        period = env.unwrapped.config.timing.control_period
+        repeat = ticks_of("policy_period", policy_period, period, step="control period")
+        env = PolicyPeriod(env, repeat)
+    return env

@@ -27,10 +27,11 @@ __all__ = ["load_policy", "evaluate", "POLICY_NAMES"]
 POLICY_NAMES = ("shipped", "shipped-truth", "pure-pursuit")
 
 
-def load_policy(name: str) -> tuple[Any, str]:
-    """``(policy, observation mode)`` for a policy name or a saved-model folder/zip."""
+def load_policy(name: str) -> tuple[Any, dict[str, Any]]:
+    """``(policy, gymnasium.make keywords)`` for a policy name or a saved-model folder/zip
+    (the keywords give the observation and policy period it was trained with)."""
     if name == "pure-pursuit":
-        return PurePursuit("accuracy"), "estimate"
+        return PurePursuit("accuracy"), {"observation": "estimate"}
     from agents.rl import SHIPPED_DIR, LearnedPolicy
 
     folder = {"shipped": SHIPPED_DIR, "shipped-truth": SHIPPED_DIR.with_name("shipped_truth")}
@@ -41,7 +42,7 @@ def load_policy(name: str) -> tuple[Any, str]:
             f"got {name!r}"
         )
     pol = LearnedPolicy.load(path)
-    return pol, pol.observation
+    return pol, pol.make_kwargs
 
 
 def evaluate(
@@ -62,8 +63,9 @@ def evaluate(
     results: dict[str, dict[str, float]] = {}
     logs: dict[str, dict[str, np.ndarray]] = {}
     for name in policies:
-        pol, obs_mode = load_policy(name)
-        env = gym.make("FTCMecanum-v0", observation=obs_mode)
+        pol, make_kwargs = load_policy(name)
+        obs_mode = make_kwargs["observation"]
+        env = gym.make("FTCMecanum-v0", **make_kwargs)
         rows = []
         it = range(episodes)
         if progress:

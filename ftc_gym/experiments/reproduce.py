@@ -156,7 +156,10 @@ def reproduce(
         cyc_kwargs = (("field", "freight_frenzy"), ("path", cyc_path),
                       ("timing", Timing(episode_time=120.0)))  # fmt: skip
         cyc_trials = [
-            Trial(mode, seed + i, cyc_kwargs, wrap_heading, label=f"cycles/{mode}", record=True)
+            # the controller drives on the true pose, so both modes drive the same robot
+            # paths and the curves differ only by the localization (see the report)
+            Trial(mode, seed + i, cyc_kwargs, wrap_heading, label=f"cycles/{mode}",
+                  record=True, observation="truth")
             for mode in ("model+odometry", "model+odometry+camera")
             for i in range(n_cyc)
         ]
@@ -276,8 +279,11 @@ def _report(summary: dict[str, Any], success: dict[str, float], trials: int, see
         parts += [
             "### Error over Freight Frenzy cycles (paper Fig. 12)",
             "",
-            f"{c['trials_per_mode']} trials per mode; mean position error (in) at the end "
-            "of each cycle:",
+            f"{c['trials_per_mode']} trials per mode. The pure pursuit drives on the true "
+            "pose here while the filter runs alongside, so both modes drive the same robot "
+            "paths (the same seeds) and differ only in the estimate (acting on a drifting "
+            "estimate, the robot would leave the field before five cycles). Mean position "
+            "error (in) at the end of each cycle:",
             "",
             "| mode | 1 | 2 | 3 | 4 | 5 |",
             "| --- |" + " --- |" * 5,

@@ -68,17 +68,21 @@ class Trial:
     wrap_heading: bool = True
     label: str = ""
     record: bool = False
+    observation: str = "estimate"
 
 
-def make_env(mode: str, env_kwargs: dict[str, Any], record_raw: bool = False) -> gym.Env:
-    """The wrapped env in a localization mode (optionally recording the raw packets)."""
+def make_env(mode: str, env_kwargs: dict[str, Any], record_raw: bool = False,
+             observation: str = "estimate") -> gym.Env:  # fmt: skip
+    """The wrapped env in a localization mode (optionally recording the raw packets);
+    ``observation="truth"`` lets the controller drive on the true pose while the filter
+    runs alongside and is scored."""
     from ftc_gym.env import FTCMecanumEnv
     from ftc_gym.estimation.wrapper import LocalizationWrapper
 
     base: gym.Env = FTCMecanumEnv(**env_kwargs)
     if record_raw:
         base = _RawRecorder(base)
-    return LocalizationWrapper(base, localization=mode)
+    return LocalizationWrapper(base, localization=mode, observation=observation)
 
 
 def run_episode(
@@ -121,7 +125,7 @@ def run_episode(
 def run_trial(trial: Trial) -> dict[str, Any]:
     """Run one :class:`Trial` with the pure-pursuit baseline; a flat result row."""
     kwargs = dict(trial.env_kwargs)
-    env = make_env(trial.mode, kwargs, record_raw=trial.record)
+    env = make_env(trial.mode, kwargs, record_raw=trial.record, observation=trial.observation)
     pp = PurePursuit.for_env(env, PurePursuitConfig(wrap_heading=trial.wrap_heading))
     log = EpisodeLog() if trial.record else None
     raw = env.env if trial.record else None
@@ -145,11 +149,13 @@ def run_batch(trials: Sequence[Trial]) -> list[dict[str, Any]]:
     from ftc_gym.vector import FTCMecanumVectorEnv
 
     t0 = trials[0]
-    key = (t0.mode, t0.env_kwargs, t0.wrap_heading)
-    if any((t.mode, t.env_kwargs, t.wrap_heading) != key or t.record for t in trials):
+    key = (t0.mode, t0.env_kwargs, t0.wrap_heading, t0.observation)
+    if any((t.mode, t.env_kwargs, t.wrap_heading, t.observation) != key or t.record
+           for t in trials):  # fmt: skip
         raise ValueError("run_batch needs unrecorded trials with one mode, env and controller")
     n = len(trials)
-    venv = FTCMecanumVectorEnv(n, localization=t0.mode, **dict(t0.env_kwargs))
+    venv = FTCMecanumVectorEnv(n, localization=t0.mode, observation=t0.observation,
+                               **dict(t0.env_kwargs))  # fmt: skip
     cfg = venv.config
     pp = PurePursuit(cfg.path, PurePursuitConfig(wrap_heading=t0.wrap_heading), cfg.geometry,
                      n_envs=n)  # fmt: skip
@@ -202,7 +208,8 @@ def run_trials(
             if t.record:
                 jobs.append([k])
             else:
-                groups.setdefault((t.mode, t.env_kwargs, t.wrap_heading), []).append(k)
+                key = (t.mode, t.env_kwargs, t.wrap_heading, t.observation)
+                groups.setdefault(key, []).append(k)
         # split each group so that every worker gets a share of it
         for idx in groups.values():
             parts = min(workers, len(idx))
