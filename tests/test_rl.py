@@ -55,7 +55,7 @@ SAC_HP: dict[str, Any] = {
     "policy_kwargs": {"net_arch": [32, 32]},
 }
 TRAINING_KEYS = {"algo", "timesteps", "seed", "vec", "n_envs", "observation", "wall_time_s",
-                 "fps", "env_kwargs"}  # fmt: skip
+                 "fps", "env_kwargs", "policy_period"}  # fmt: skip
 
 
 def train_ppo(out: FsPath, seed: int = 0) -> tuple[rl.TrainResult, Any]:
