@@ -76,6 +76,16 @@ def make_vec_env_for(
                         monitor_kwargs={"info_keywords": ()})  # fmt: skip
 
 
+def _env_kwargs(kw: dict[str, Any]) -> dict[str, Any]:
+    """YAML env overrides -> make keywords (``reward`` becomes :class:`RewardWeights`)."""
+    from ftc_gym.config import RewardWeights
+
+    out = dict(kw)
+    if isinstance(out.get("reward"), dict):
+        out["reward"] = RewardWeights(**out["reward"])
+    return out
+
+
 @dataclass(frozen=True)
 class TrainResult:
     """Where a training run saved its files, and what it cost."""
@@ -115,6 +125,7 @@ def train(
     hp.pop("n_envs", None)
     norm = hp.pop("normalize", None)
     policy = hp.pop("policy", "MlpPolicy")
+    env_kwargs = _env_kwargs({**hp.pop("env_kwargs", {}), **(env_kwargs or {})})
     outdir = FsPath(out)
     outdir.mkdir(parents=True, exist_ok=True)
     env = make_vec_env_for(n, seed, vec, observation, env_kwargs)
