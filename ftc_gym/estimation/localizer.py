@@ -72,7 +72,8 @@ F_ACC = 96  # ACC_DIM: metric accumulators
 # [estimate (6), P diagonal (6), error (6), nees, nis, camera fused, rejected readings]
 F_OUT = F_ACC + ACC_DIM
 OUT_DIM = 22
-FW_DIM = F_OUT + OUT_DIM
+F_BAD = F_OUT + OUT_DIM  # 1 when this step's estimate became non-finite
+FW_DIM = F_BAD + 1
 
 # Packed filter model: header, scalars, matrices, images, path.
 (H_K, H_N, H_MODE, H_TRUTH_OBS, H_DT, H_QPOS, H_QVEL, H_ESLOPE, H_EFLOOR, H_CSLOPE, H_CFLOOR,
@@ -211,7 +212,6 @@ def localize_reset(fwork: np.ndarray, i: int, x0: np.ndarray, fm: np.ndarray,
 SCRATCH_DIM = 6 * 36 + 5 * 6 + EKF_WORK
 
 
-@nb.njit(cache=True)
 def _localize_one(
     fw: np.ndarray, u: np.ndarray, r: np.ndarray, k_img: int, tr: np.ndarray,
     fm: np.ndarray, Q: np.ndarray, H: np.ndarray, scratch: np.ndarray, flags: np.ndarray,
@@ -357,48 +357,56 @@ def _localize_one(
     return True
 
 
-def _localize_batch(
-    fwork: np.ndarray, wheels: np.ndarray, raw: np.ndarray, cam: np.ndarray,
-    truth: np.ndarray, fm: np.ndarray, out_obs: np.ndarray, chunks: int = 1,
-) -> int:  # fmt: skip
-    """One filter step for N robots, in place. Returns -1, or the index of the first robot
-    whose estimate became non-finite (its row then holds the bad values).
+# The per-robot step, inlined into the serial batch (faster), called from the parallel
+# one (numba's prange needs a loop body with one exit).
+_one_inline = nb.njit(cache=True, inline="always")(_localize_one)
+_one_call = nb.njit(cache=True)(_localize_one)
 
-    ``wheels`` (4N,) applied wheel speeds (rad/s), ``raw`` (7N,) the raw sensor packets
-    (:data:`ftc_gym.simulator.RAW_OBS_NAMES`), ``cam`` (N,) the reported image index or
-    -1, ``truth`` (6N,) the true states (only for scoring and the oracle observation).
-    Non-finite readings are dropped from the update (counted at ``F_REJECT``); they
-    never reach the estimate or the observation. ``chunks``: the robots are split into
-    this many contiguous chunks, each with its own scratch (the parallel variant runs
-    the chunks on numba's threads; pass its thread count).
-    """
-    if fwork.shape[1] < FW_DIM:
-        raise ValueError("fwork rows are shorter than FW_DIM")
-    n = fwork.shape[0]
-    consts = np.empty(72)
-    Q = _mat(consts, 0, 6, 6)
-    H = _mat(consts, 36, 6, 6)
-    process_covariance(fm[H_DT], fm[H_QPOS], fm[H_QVEL], Q)
-    _, e, _, _, _, _ = _unpack(fm)
-    measurement_jacobian(e, H)
-    nc = max(1, min(chunks, n))
-    bad = np.zeros(n, dtype=np.bool_)
-    for c in nb.prange(nc):
-        scratch = np.empty(SCRATCH_DIM)
-        flags = np.zeros(12, dtype=np.bool_)
-        for i in range(c * n // nc, (c + 1) * n // nc):
-            ok = _localize_one(fwork[i], wheels[4 * i : 4 * i + 4], raw[7 * i : 7 * i + 7],
-                               int(cam[i]), truth[6 * i : 6 * i + 6], fm, Q, H, scratch,
-                               flags, out_obs[i])  # fmt: skip
-            if not ok:
-                bad[i] = True
-    for i in range(n):
-        if bad[i]:
-            return i
-    return -1
+
+def _make_batch(one):  # noqa: ANN001, ANN202 - a numba dispatcher in, a Python function out
+    def _localize_batch(
+        fwork: np.ndarray, wheels: np.ndarray, raw: np.ndarray, cam: np.ndarray,
+        truth: np.ndarray, fm: np.ndarray, out_obs: np.ndarray, chunks: int = 1,
+    ) -> int:  # fmt: skip
+        """One filter step for N robots, in place. Returns -1, or the index of the first robot
+        whose estimate became non-finite (its row then holds the bad values).
+
+        ``wheels`` (4N,) applied wheel speeds (rad/s), ``raw`` (7N,) the raw sensor packets
+        (:data:`ftc_gym.simulator.RAW_OBS_NAMES`), ``cam`` (N,) the reported image index or
+        -1, ``truth`` (6N,) the true states (only for scoring and the oracle observation).
+        Non-finite readings are dropped from the update (counted at ``F_REJECT``); they
+        never reach the estimate or the observation. ``chunks``: the robots are split into
+        this many contiguous chunks, each with its own scratch (the parallel variant runs
+        the chunks on numba's threads; pass its thread count).
+        """
+        if fwork.shape[1] < FW_DIM:
+            raise ValueError("fwork rows are shorter than FW_DIM")
+        n = fwork.shape[0]
+        nc = max(1, min(chunks, n))
+        _, e, _, _, _, _ = _unpack(fm)
+        for c in nb.prange(nc):
+            # one allocation per chunk: Q, H, then the per-robot scratch
+            buf = np.empty(72 + SCRATCH_DIM)
+            Q = _mat(buf, 0, 6, 6)
+            H = _mat(buf, 36, 6, 6)
+            process_covariance(fm[H_DT], fm[H_QPOS], fm[H_QVEL], Q)
+            measurement_jacobian(e, H)
+            scratch = buf[72:]
+            flags = np.zeros(12, dtype=np.bool_)
+            for i in range(c * n // nc, (c + 1) * n // nc):
+                ok = one(fwork[i], wheels[4 * i : 4 * i + 4], raw[7 * i : 7 * i + 7],
+                         int(cam[i]), truth[6 * i : 6 * i + 6], fm, Q, H, scratch, flags,
+                         out_obs[i])  # fmt: skip
+                fwork[i, F_BAD] = 0.0 if ok else 1.0
+        for i in range(n):
+            if fwork[i, F_BAD] > 0.0:
+                return i
+        return -1
+
+    return _localize_batch
 
 
 #: The filter step, single-threaded (the default everywhere).
-localize_step = nb.njit(cache=True)(_localize_batch)
+localize_step = nb.njit(cache=True)(_make_batch(_one_inline))
 #: The same step with the robots spread over numba's threads (opt-in, batched envs).
-localize_step_parallel = nb.njit(cache=True, parallel=True)(_localize_batch)
+localize_step_parallel = nb.njit(cache=True, parallel=True)(_make_batch(_one_call))
