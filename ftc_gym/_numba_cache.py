@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import hashlib
 import os
+import types
 from pathlib import Path
+from typing import Any
 
 
 def configure() -> None:
@@ -28,3 +30,17 @@ def configure() -> None:
             h.update(f.read_bytes())
     base = os.environ.get("NUMBA_CACHE_DIR") or str(Path.home() / ".cache" / "ftc_gym" / "numba")
     numba.config.CACHE_DIR = str(Path(base) / h.hexdigest()[:16])
+
+
+def variant(fn: Any, name: str, **globals_: Any) -> Any:
+    """A copy of the plain function ``fn`` named ``name`` (and with some of its globals
+    replaced), to compile a second variant of it (e.g. ``parallel=True``): numba names
+    its cache files after the function, and two variants sharing one name would overwrite
+    each other's cache index. (Closures are no substitute: numba never reloads a cached
+    function that closes over a dispatcher.)"""
+    g = {**fn.__globals__, **globals_} if globals_ else fn.__globals__
+    out = types.FunctionType(fn.__code__, g, name, fn.__defaults__, fn.__closure__)
+    out.__qualname__ = name
+    out.__doc__ = fn.__doc__
+    out.__module__ = fn.__module__
+    return out

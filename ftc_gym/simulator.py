@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
+from ftc_gym._numba_cache import variant
 from ftc_gym.config import EnvConfig
 from ftc_gym.dynamics import body_velocity_of, truth_substeps
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix
@@ -271,9 +272,11 @@ def _control_step(
 
 
 #: The control step, single-threaded (the default everywhere).
-control_step = nb.njit(cache=True)(_control_step)
+control_step = nb.njit(cache=True)(variant(_control_step, "control_step"))
 #: The same step with the robots spread over numba's threads (opt-in, batched envs).
-control_step_parallel = nb.njit(cache=True, parallel=True)(_control_step)
+control_step_parallel = nb.njit(cache=True, parallel=True)(
+    variant(_control_step, "control_step_parallel")
+)
 
 
 class NoiseStreams:

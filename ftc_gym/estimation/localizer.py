@@ -15,6 +15,7 @@ import numba as nb
 import numpy as np
 from numpy.lib.stride_tricks import as_strided
 
+from ftc_gym._numba_cache import variant
 from ftc_gym.config import EnvConfig, FilterConfig
 from ftc_gym.estimation.ekf import (
     cholesky_solve_inplace,
@@ -363,50 +364,50 @@ _one_inline = nb.njit(cache=True, inline="always")(_localize_one)
 _one_call = nb.njit(cache=True)(_localize_one)
 
 
-def _make_batch(one):  # noqa: ANN001, ANN202 - a numba dispatcher in, a Python function out
-    def _localize_batch(
-        fwork: np.ndarray, wheels: np.ndarray, raw: np.ndarray, cam: np.ndarray,
-        truth: np.ndarray, fm: np.ndarray, out_obs: np.ndarray, chunks: int = 1,
-    ) -> int:  # fmt: skip
-        """One filter step for N robots, in place. Returns -1, or the index of the first robot
-        whose estimate became non-finite (its row then holds the bad values).
+def _localize_batch(
+    fwork: np.ndarray, wheels: np.ndarray, raw: np.ndarray, cam: np.ndarray,
+    truth: np.ndarray, fm: np.ndarray, out_obs: np.ndarray, chunks: int = 1,
+) -> int:  # fmt: skip
+    """One filter step for N robots, in place. Returns -1, or the index of the first robot
+    whose estimate became non-finite (its row then holds the bad values).
 
-        ``wheels`` (4N,) applied wheel speeds (rad/s), ``raw`` (7N,) the raw sensor packets
-        (:data:`ftc_gym.simulator.RAW_OBS_NAMES`), ``cam`` (N,) the reported image index or
-        -1, ``truth`` (6N,) the true states (only for scoring and the oracle observation).
-        Non-finite readings are dropped from the update (counted at ``F_REJECT``); they
-        never reach the estimate or the observation. ``chunks``: the robots are split into
-        this many contiguous chunks, each with its own scratch (the parallel variant runs
-        the chunks on numba's threads; pass its thread count).
-        """
-        if fwork.shape[1] < FW_DIM:
-            raise ValueError("fwork rows are shorter than FW_DIM")
-        n = fwork.shape[0]
-        nc = max(1, min(chunks, n))
-        _, e, _, _, _, _ = _unpack(fm)
-        for c in nb.prange(nc):
-            # one allocation per chunk: Q, H, then the per-robot scratch
-            buf = np.empty(72 + SCRATCH_DIM)
-            Q = _mat(buf, 0, 6, 6)
-            H = _mat(buf, 36, 6, 6)
-            process_covariance(fm[H_DT], fm[H_QPOS], fm[H_QVEL], Q)
-            measurement_jacobian(e, H)
-            scratch = buf[72:]
-            flags = np.zeros(12, dtype=np.bool_)
-            for i in range(c * n // nc, (c + 1) * n // nc):
-                ok = one(fwork[i], wheels[4 * i : 4 * i + 4], raw[7 * i : 7 * i + 7],
-                         int(cam[i]), truth[6 * i : 6 * i + 6], fm, Q, H, scratch, flags,
-                         out_obs[i])  # fmt: skip
-                fwork[i, F_BAD] = 0.0 if ok else 1.0
-        for i in range(n):
-            if fwork[i, F_BAD] > 0.0:
-                return i
-        return -1
-
-    return _localize_batch
+    ``wheels`` (4N,) applied wheel speeds (rad/s), ``raw`` (7N,) the raw sensor packets
+    (:data:`ftc_gym.simulator.RAW_OBS_NAMES`), ``cam`` (N,) the reported image index or
+    -1, ``truth`` (6N,) the true states (only for scoring and the oracle observation).
+    Non-finite readings are dropped from the update (counted at ``F_REJECT``); they
+    never reach the estimate or the observation. ``chunks``: the robots are split into
+    this many contiguous chunks, each with its own scratch (the parallel variant runs
+    the chunks on numba's threads; pass its thread count).
+    """
+    if fwork.shape[1] < FW_DIM:
+        raise ValueError("fwork rows are shorter than FW_DIM")
+    n = fwork.shape[0]
+    nc = max(1, min(chunks, n))
+    _, e, _, _, _, _ = _unpack(fm)
+    for c in nb.prange(nc):
+        # one allocation per chunk: Q, H, then the per-robot scratch
+        buf = np.empty(72 + SCRATCH_DIM)
+        Q = _mat(buf, 0, 6, 6)
+        H = _mat(buf, 36, 6, 6)
+        process_covariance(fm[H_DT], fm[H_QPOS], fm[H_QVEL], Q)
+        measurement_jacobian(e, H)
+        scratch = buf[72:]
+        flags = np.zeros(12, dtype=np.bool_)
+        for i in range(c * n // nc, (c + 1) * n // nc):
+            ok = _one(fwork[i], wheels[4 * i : 4 * i + 4], raw[7 * i : 7 * i + 7],
+                     int(cam[i]), truth[6 * i : 6 * i + 6], fm, Q, H, scratch, flags,
+                     out_obs[i])  # fmt: skip
+            fwork[i, F_BAD] = 0.0 if ok else 1.0
+    for i in range(n):
+        if fwork[i, F_BAD] > 0.0:
+            return i
+    return -1
 
 
 #: The filter step, single-threaded (the default everywhere).
-localize_step = nb.njit(cache=True)(_make_batch(_one_inline))
+_one = _one_inline  # the serial variant's per-robot step (replaced per variant below)
+localize_step = nb.njit(cache=True)(variant(_localize_batch, "localize_step"))
 #: The same step with the robots spread over numba's threads (opt-in, batched envs).
-localize_step_parallel = nb.njit(cache=True, parallel=True)(_make_batch(_one_call))
+localize_step_parallel = nb.njit(cache=True, parallel=True)(
+    variant(_localize_batch, "localize_step_parallel", _one=_one_call)
+)

@@ -158,8 +158,15 @@ def reproduce(
         cyc_trials = [
             # the controller drives on the true pose, so both modes drive the same robot
             # paths and the curves differ only by the localization (see the report)
-            Trial(mode, seed + i, cyc_kwargs, wrap_heading, label=f"cycles/{mode}",
-                  record=True, observation="truth")
+            Trial(
+                mode,
+                seed + i,
+                cyc_kwargs,
+                wrap_heading,
+                label=f"cycles/{mode}",
+                record=True,
+                observation="truth",
+            )
             for mode in ("model+odometry", "model+odometry+camera")
             for i in range(n_cyc)
         ]
