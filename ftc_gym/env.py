@@ -216,6 +216,7 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         self._ticks = 0
         self._needs_reset = True
         self._renderer: Any = None
+        self._render_extra: dict[str, Any] = {}
         self._trail: list[tuple[float, float]] = []
 
     # -- Gymnasium API -------------------------------------------------------------
@@ -310,11 +311,15 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
 
         if self._renderer is None:
             self._renderer = Renderer(self.config, human=self.render_mode == "human")
-        extra = getattr(self, "_render_extra", None)
         frame = self._renderer.draw(
-            self.state, self.camera_image, self._trail, self.sim_time, **(extra or {})
+            self.state, self.camera_image, self._trail, self.sim_time, **self._render_extra
         )
         return None if self.render_mode == "human" else frame  # Gymnasium: human -> None
+
+    def set_render_overlay(self, **overlay: Any) -> None:
+        """What the next frames draw besides the truth, e.g. a filter's ``estimate``
+        (6-vector) and ``estimate_trail`` (list of (x, y)); see :class:`ftc_gym.render.Renderer`."""
+        self._render_extra = dict(overlay)
 
     def close(self) -> None:
         """Release the renderer's figure."""

@@ -185,9 +185,9 @@ def test_the_env_passes_the_estimate_through_render_extra():
     env = gymnasium.make("FTCMecanum-v0", render_mode="rgb_array")
     env.reset(seed=0)
     plain = env.render()
-    env.unwrapped._render_extra = {"estimate": _pose(10.0, 10.0, 1.0)}
+    env.unwrapped.set_render_overlay(estimate=_pose(10.0, 10.0, 1.0))
     assert not np.array_equal(env.render(), plain)
-    env.unwrapped._render_extra = {"nonsense": 1}
+    env.unwrapped.set_render_overlay(nonsense=1)
     with pytest.raises(TypeError):
         env.render()
     env.close()
@@ -272,3 +272,21 @@ def test_human_mode_under_agg_does_not_crash(monkeypatch):
         assert set(plt.get_fignums()) == figs
     finally:
         plt.switch_backend(old)
+
+
+def test_the_localization_wrapper_draws_its_estimate():
+    """The wrapped env's frames carry the filter's estimate, the raw env's do not."""
+    wrapped = gymnasium.make("FTCMecanum-v0", render_mode="rgb_array")
+    raw = gymnasium.make("FTCMecanum-v0", render_mode="rgb_array", observation="raw")
+    wrapped.reset(seed=3)
+    raw.reset(seed=3)
+    a = np.full(4, 0.4, dtype=np.float32)
+    for _ in range(30):
+        wrapped.step(a)
+        raw.step(a)
+    base = wrapped.unwrapped
+    assert base._render_extra["estimate"].shape == (6,)
+    assert len(base._render_extra["estimate_trail"]) == 31  # reset + 30 steps
+    assert not np.array_equal(wrapped.render(), raw.render())
+    wrapped.close()
+    raw.close()

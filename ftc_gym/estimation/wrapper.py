@@ -112,6 +112,8 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._acc_view = row[F_ACC : F_ACC + ACC_DIM]
         self._obs_view = self._obs[0]
         self._packed = self.filter_model.packed
+        self._rendering = base.render_mode is not None
+        self._est_trail: list[tuple[float, float]] = []
 
     @property
     def modes(self) -> tuple[str, ...]:
@@ -125,6 +127,9 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         _, info = self.env.reset(seed=seed, options=options)
         localize_reset(self._fw, 0, info["state"], self._packed, self._obs, info["progress"])
         self._add_info(info)
+        if self._rendering:
+            self._est_trail = []
+            self._overlay()
         return self._obs_view.astype(np.float32), info
 
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
@@ -138,6 +143,8 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 f"the EKF estimate became non-finite: {self._x_view!r} (raw packet {raw!r})"
             )
         self._add_info(info)
+        if self._rendering:
+            self._overlay()
         if terminated or truncated:
             info["localization"] = self.metrics()
         return self._obs_view.astype(np.float32), reward, terminated, truncated, info
@@ -153,6 +160,12 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         info["nis"] = nis
         info["camera_fused"] = fused > 0.0
         info["rejected_readings"] = int(rejected)
+
+    def _overlay(self) -> None:
+        """Hand the estimate to the raw env's renderer (only when rendering)."""
+        x = self._x_view
+        self._est_trail.append((float(x[0]), float(x[1])))
+        self.env.unwrapped.set_render_overlay(estimate=x.copy(), estimate_trail=self._est_trail)
 
     def metrics(self) -> dict[str, Any]:
         """The episode's localization metrics so far (``info["localization"]``'s dict)."""
