@@ -36,6 +36,11 @@ __all__ = ["FTCMecanumEnv", "validate_action", "reward_terms", "start_state"]
 
 
 _FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
+# positions in a work row's tolist(), folded once (global lookups cost on the hot path)
+_I_PROGRESS, _I_CROSS, _I_REACHED, _I_OFF, _I_GOALDIST = (
+    W_TASK + T_PROGRESS, W_TASK + T_CROSS, W_TASK + T_REACHED, W_TASK + T_OFF,
+    W_TASK + T_GOALDIST,
+)  # fmt: skip
 
 
 def validate_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
@@ -72,9 +77,7 @@ def reward_terms(
     return {
         "progress": w.progress * progress_delta,
         "cross_track": -w.cross_track * abs(cross_track),
-        "time": -w.time
-        if isinstance(progress_delta, float)
-        else np.full_like(progress_delta, -w.time),
+        "time": progress_delta * 0.0 - w.time,  # a float, or an array like the batch
         "goal": w.goal * reached,
         "off_field": -w.off_field * off_field,
     }
@@ -254,10 +257,10 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._rows_left == 0:
             n.refill_used()
             self._rows_left = n.block
-        reached = vals[W_TASK + T_REACHED] > 0.0
-        off = vals[W_TASK + T_OFF] > 0.0
+        reached = vals[_I_REACHED] > 0.0
+        off = vals[_I_OFF] > 0.0
         terms = reward_terms(
-            vals[W_TASK + T_PROGRESS], vals[W_TASK + T_CROSS], reached, off, self.config
+            vals[_I_PROGRESS], vals[_I_CROSS], reached, off, self.config
         )
         reward = terms["progress"] + terms["cross_track"] + terms["time"] + terms["goal"]
         reward += terms["off_field"]
@@ -280,8 +283,8 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
             "camera_image": k,
             "time": self._ticks * self._dt,
             "progress": vals[W_PROGRESS],
-            "cross_track": vals[W_TASK + T_CROSS],
-            "distance_to_goal": vals[W_TASK + T_GOALDIST],
+            "cross_track": vals[_I_CROSS],
+            "distance_to_goal": vals[_I_GOALDIST],
             "reward_terms": terms,
         }
 
