@@ -74,7 +74,13 @@ F_ACC = 96  # ACC_DIM: metric accumulators
 F_OUT = F_ACC + ACC_DIM
 OUT_DIM = 22
 F_BAD = F_OUT + OUT_DIM  # 1 when this step's estimate became non-finite
-FW_DIM = F_BAD + 1
+# The filter step's scratch lives in the robot's own row, so the hot path allocates
+# nothing (an allocation costs ~50 ns): matrices and vectors, then 12 row flags.
+EKF_WORK = workspace_size(6, 6)
+SCRATCH_DIM = 6 * 36 + 5 * 6 + EKF_WORK
+F_SCR = F_BAD + 1
+F_FLAGS = F_SCR + SCRATCH_DIM
+FW_DIM = F_FLAGS + 12
 
 # Packed filter model: header, scalars, matrices, images, path.
 (H_K, H_N, H_MODE, H_TRUTH_OBS, H_DT, H_QPOS, H_QVEL, H_ESLOPE, H_EFLOOR, H_CSLOPE, H_CFLOOR,
@@ -84,8 +90,9 @@ O_M = H_DIM
 O_E = O_M + 12
 O_EINV = O_E + 9
 O_P0 = O_EINV + 9
-O_IMAGES = O_P0 + 6
-EKF_WORK = workspace_size(6, 6)
+O_QM = O_P0 + 6  # 36: Q of eq. 26 with the filter's dt (constant)
+O_HM = O_QM + 36  # 36: H of eq. 33 (constant)
+O_IMAGES = O_HM + 36
 
 
 @dataclass(frozen=True)
@@ -102,6 +109,10 @@ class FilterModel:
     ) -> FilterModel:
         """Pack the world geometry (``env``), the filter's noise model (``flt``) and the mode."""
         e = encoder_matrix(env.geometry)
+        q = np.zeros((6, 6))
+        process_covariance(env.timing.control_period, flt.position_var_rate, flt.velocity_var, q)
+        h = np.zeros((6, 6))
+        measurement_jacobian(np.ascontiguousarray(e), h)
         header = np.zeros(H_DIM)
         header[H_K] = env.field.images_array.shape[0]
         header[H_N] = env.path.points.shape[0]
@@ -119,7 +130,8 @@ class FilterModel:
         header[H_LEN] = env.path.length
         packed = np.concatenate([
             header, wheel_matrix(env.geometry).ravel(), e.ravel(), np.linalg.inv(e).ravel(),
-            np.asarray(flt.initial_variance), env.field.images_array.ravel(),
+            np.asarray(flt.initial_variance), q.ravel(), h.ravel(),
+            env.field.images_array.ravel(),
             env.path.points.ravel(), env.path.cumulative_length,
         ])  # fmt: skip
         packed.setflags(write=False)
@@ -210,17 +222,14 @@ def localize_reset(fwork: np.ndarray, i: int, x0: np.ndarray, fm: np.ndarray,
     _observe(fw, x0, fm, pts, cum, out_obs[i])
 
 
-SCRATCH_DIM = 6 * 36 + 5 * 6 + EKF_WORK
-
-
 def _localize_one(
     fw: np.ndarray, u: np.ndarray, r: np.ndarray, k_img: int, tr: np.ndarray,
     fm: np.ndarray, Q: np.ndarray, H: np.ndarray, scratch: np.ndarray, flags: np.ndarray,
     obs: np.ndarray,
 ) -> bool:  # fmt: skip
     """One filter step of one robot (see :func:`localize_step`); False if the estimate
-    became non-finite. ``scratch`` (SCRATCH_DIM) and ``flags`` (12 bools) are private
-    to the caller's thread."""
+    became non-finite. ``scratch`` (SCRATCH_DIM floats) and ``flags`` (12 floats used as
+    the row mask and the angle rows) are the robot's own (views of its row)."""
     m, e, einv, images, pts, cum = _unpack(fm)
     mode = int(fm[H_MODE])
     dt = fm[H_DT]
@@ -376,28 +385,22 @@ def _localize_batch(
     -1, ``truth`` (6N,) the true states (only for scoring and the oracle observation).
     Non-finite readings are dropped from the update (counted at ``F_REJECT``); they
     never reach the estimate or the observation. ``chunks``: the robots are split into
-    this many contiguous chunks, each with its own scratch (the parallel variant runs
-    the chunks on numba's threads; pass its thread count).
+    this many contiguous chunks (the parallel variant runs the chunks on numba's
+    threads; pass its thread count).
     """
     if fwork.shape[1] < FW_DIM:
         raise ValueError("fwork rows are shorter than FW_DIM")
     n = fwork.shape[0]
     nc = max(1, min(chunks, n))
-    _, e, _, _, _, _ = _unpack(fm)
+    Q = _mat(fm, O_QM, 6, 6)
+    H = _mat(fm, O_HM, 6, 6)
     for c in nb.prange(nc):
-        # one allocation per chunk: Q, H, then the per-robot scratch
-        buf = np.empty(72 + SCRATCH_DIM)
-        Q = _mat(buf, 0, 6, 6)
-        H = _mat(buf, 36, 6, 6)
-        process_covariance(fm[H_DT], fm[H_QPOS], fm[H_QVEL], Q)
-        measurement_jacobian(e, H)
-        scratch = buf[72:]
-        flags = np.zeros(12, dtype=np.bool_)
         for i in range(c * n // nc, (c + 1) * n // nc):
-            ok = _one(fwork[i], wheels[4 * i : 4 * i + 4], raw[7 * i : 7 * i + 7],
-                     int(cam[i]), truth[6 * i : 6 * i + 6], fm, Q, H, scratch, flags,
-                     out_obs[i])  # fmt: skip
-            fwork[i, F_BAD] = 0.0 if ok else 1.0
+            fw = fwork[i]
+            ok = _one(fw, wheels[4 * i : 4 * i + 4], raw[7 * i : 7 * i + 7], int(cam[i]),
+                      truth[6 * i : 6 * i + 6], fm, Q, H, fw[F_SCR:F_FLAGS],
+                      fw[F_FLAGS : F_FLAGS + 12], out_obs[i])  # fmt: skip
+            fw[F_BAD] = 0.0 if ok else 1.0
     for i in range(n):
         if fwork[i, F_BAD] > 0.0:
             return i
