@@ -205,18 +205,18 @@ class FTCMecanumVectorEnv(VectorEnv):
         n = self.num_envs
         if state is None:
             return None
+        # validated for all sub-envs before any is reset, so a bad option changes nothing
+        try:
+            s = np.asarray(state, dtype=np.float64)
+        except (TypeError, ValueError):
+            s = np.full(1, np.nan)
+        if s.shape not in ((STATE_DIM,), (n, STATE_DIM)) or not np.isfinite(s).all():
+            raise ValueError(
+                f"options['state'] must be finite, shape (6,) or ({n}, 6) "
+                f"[x, y, theta, xdot, ydot, thetadot], got {state!r}"
+            )
         start = np.zeros((n, STATE_DIM))
-        if state is not None:
-            try:
-                s = np.asarray(state, dtype=np.float64)
-            except (TypeError, ValueError):
-                s = np.full(1, np.nan)
-            if s.shape not in ((STATE_DIM,), (n, STATE_DIM)) or not np.isfinite(s).all():
-                raise ValueError(
-                    f"options['state'] must be finite, shape (6,) or ({n}, 6) "
-                    f"[x, y, theta, xdot, ydot, thetadot], got {state!r}"
-                )
-            start[:] = s
+        start[:] = s
         return start
 
     def _reset_one(self, i: int, seed: int | None, seeded: bool, state: np.ndarray | None,
