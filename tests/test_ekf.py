@@ -46,7 +46,7 @@ def _random_states(rng: np.random.Generator, n: int) -> np.ndarray:
 
 def _f(x: np.ndarray, wheels: np.ndarray, m: np.ndarray) -> np.ndarray:
     out = np.array(x, dtype=np.float64)
-    models.predict_state(out, wheels, m, DT)
+    models.predict_state(out, wheels, m, DT, np.empty(3))
     return out
 
 

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import numba as nb
 import numpy as np
-from numpy.lib.stride_tricks import as_strided
 
 from ftc_gym._numba_cache import variant
+from ftc_gym._views import mat, vec
 from ftc_gym.config import EnvConfig, FilterConfig
 from ftc_gym.estimation.ekf import (
     cholesky_solve_inplace,
@@ -139,27 +139,18 @@ class FilterModel:
 
 
 @nb.njit(cache=True, inline="always")
-def _mat(a: np.ndarray, o: int, r: int, c: int) -> np.ndarray:
-    """``a[o : o + r * c].reshape((r, c))`` for a 1-D ``a``, as a strided view: numba's
-    reshape costs ~20-40 ns a call (a C helper), this view ~1 ns. The caller guarantees
-    ``o + r * c <= a.size`` (the layouts below are fixed and checked once per call)."""
-    s = a.strides[0]
-    return as_strided(a[o:], shape=(r, c), strides=(c * s, s))
-
-
-@nb.njit(cache=True, inline="always")
 def _unpack(fm: np.ndarray):  # noqa: ANN202 - numba tuple
     k = int(fm[H_K])
     n = int(fm[H_N])
     if fm.shape[0] < O_IMAGES + 4 * k + 3 * n:
         raise ValueError("packed filter model too short")
-    m = _mat(fm, O_M, 3, 4)
-    e = _mat(fm, O_E, 3, 3)
-    einv = _mat(fm, O_EINV, 3, 3)
+    m = mat(fm, O_M, 3, 4, 4)
+    e = mat(fm, O_E, 3, 3, 3)
+    einv = mat(fm, O_EINV, 3, 3, 3)
     o = O_IMAGES
-    images = _mat(fm, o, k, 4)
+    images = mat(fm, o, k, 4, 4)
     o += 4 * k
-    pts = _mat(fm, o, n, 2)
+    pts = mat(fm, o, n, 2, 2)
     o += 2 * n
     cum = fm[o : o + n]
     return m, e, einv, images, pts, cum
@@ -224,35 +215,36 @@ def localize_reset(fwork: np.ndarray, i: int, x0: np.ndarray, fm: np.ndarray,
 
 def _localize_one(
     fw: np.ndarray, u: np.ndarray, r: np.ndarray, k_img: int, tr: np.ndarray,
-    fm: np.ndarray, Q: np.ndarray, H: np.ndarray, scratch: np.ndarray, flags: np.ndarray,
-    obs: np.ndarray,
+    fm: np.ndarray, obs: np.ndarray,
 ) -> bool:  # fmt: skip
     """One filter step of one robot (see :func:`localize_step`); False if the estimate
-    became non-finite. ``scratch`` (SCRATCH_DIM floats) and ``flags`` (12 floats used as
-    the row mask and the angle rows) are the robot's own (views of its row)."""
+    became non-finite. ``fw`` is the robot's filter row (its scratch and row flags
+    included), ``u`` (4) its wheel speeds, ``r`` (7) its raw packet, ``tr`` (6) its truth.
+    All views have literal sizes (:mod:`ftc_gym._views`): the loops over them unroll."""
     m, e, einv, images, pts, cum = _unpack(fm)
     mode = int(fm[H_MODE])
     dt = fm[H_DT]
-    # strided views, not reshape: see _mat
-    A = _mat(scratch, 0, 6, 6)
-    R = _mat(scratch, 108, 6, 6)
-    S_out = _mat(scratch, 144, 6, 6)
-    L = _mat(scratch, 180, 6, 6)
-    z = scratch[216:222]
-    zp = scratch[222:228]
-    y_out = scratch[228:234]
-    err = scratch[234:240]
-    sol = _mat(scratch, 240, 6, 1)
-    work = scratch[246:]
-    mask = flags[:6]
-    angle = flags[6:]
+    Q = mat(fm, O_QM, 6, 6, 6)
+    sc = F_SCR
+    A = mat(fw, sc, 6, 6, 6)
+    R = mat(fw, sc + 108, 6, 6, 6)
+    S_out = mat(fw, sc + 144, 6, 6, 6)
+    L = mat(fw, sc + 180, 6, 6, 6)
+    z = vec(fw, sc + 216, 6)
+    zp = vec(fw, sc + 222, 6)
+    y_out = vec(fw, sc + 228, 6)
+    err = vec(fw, sc + 234, 6)
+    sol = mat(fw, sc + 240, 6, 1, 1)
+    work = vec(fw, sc + 246, EKF_WORK)
+    mask = vec(fw, F_FLAGS, 6)
+    angle = vec(fw, F_FLAGS + 6, 6)
     for j in range(6):
         angle[j] = j == 2
-    x = fw[F_X : F_X + 6]
-    P = _mat(fw, F_P, 6, 6)
+    x = vec(fw, F_X, 6)
+    P = mat(fw, F_P, 6, 6, 6)
     # -- predict (eq. 15, 9, 17): A at the old state
     state_jacobian(x, dt, A)
-    predict_state(x, u, m, dt)
+    predict_state(x, u, m, dt, vec(fw, sc + 240, 3))  # sol's slots: free until the NEES
     ekf_predict(P, A, Q, work)
     # -- measurement z = [x_m, y_m, theta_m, E_L, E_R, E_a] (eq. 21)
     rejected = 0
@@ -315,12 +307,15 @@ def _localize_one(
         # (A's velocity rows are zero, Q is diagonal) and H (eq. 33) is block diagonal,
         # so the 6-row update splits exactly into two 3-state updates of the same
         # generic EKF: camera rows on the pose, encoder rows on the velocity.
-        kc, nis_c = ekf_update(x[0:3], P[0:3, 0:3], z[0:3], zp[0:3], H[0:3, 0:3],
-                               R[0:3, 0:3], mask[0:3], angle[0:3], y_out[0:3],
-                               S_out[0:3, 0:3], work)  # fmt: skip
-        ke, nis_e = ekf_update(x[3:6], P[3:6, 3:6], z[3:6], zp[3:6], H[3:6, 3:6],
-                               R[3:6, 3:6], mask[3:6], angle[3:6], y_out[3:6],
-                               S_out[3:6, 3:6], work)  # fmt: skip
+        kc, nis_c = ekf_update(vec(fw, F_X, 3), mat(fw, F_P, 3, 3, 6), vec(z, 0, 3),
+                               vec(zp, 0, 3), mat(fm, O_HM, 3, 3, 6),
+                               mat(fw, sc + 108, 3, 3, 6), vec(mask, 0, 3), vec(angle, 0, 3),
+                               vec(y_out, 0, 3), mat(fw, sc + 144, 3, 3, 6), work)  # fmt: skip
+        ke, nis_e = ekf_update(vec(fw, F_X + 3, 3), mat(fw, F_P + 21, 3, 3, 6),
+                               vec(z, 3, 3), vec(zp, 3, 3), mat(fm, O_HM + 21, 3, 3, 6),
+                               mat(fw, sc + 108 + 21, 3, 3, 6), vec(mask, 3, 3),
+                               vec(angle, 3, 3), vec(y_out, 3, 3),
+                               mat(fw, sc + 144 + 21, 3, 3, 6), work)  # fmt: skip
         if kc < 0 or ke < 0:
             return False
         rows = kc + ke
@@ -360,7 +355,7 @@ def _localize_one(
     fw[F_NEES] = nees
     for j in range(6):
         fw[F_ERR + j] = err[j]
-    accumulate(fw[F_ACC : F_ACC + ACC_DIM], err, nees, fw[F_FUSED] > 0.0, rows, nis)
+    accumulate(vec(fw, F_ACC, ACC_DIM), err, nees, fw[F_FUSED] > 0.0, rows, nis)
     _summary(fw)
     src = tr if fm[H_TRUTH_OBS] > 0.0 else x
     _observe(fw, src, fm, pts, cum, obs)
@@ -370,7 +365,7 @@ def _localize_one(
 # The per-robot step, inlined into the serial batch (faster), called from the parallel
 # one (numba's prange needs a loop body with one exit).
 _one_inline = nb.njit(cache=True, inline="always")(_localize_one)
-_one_call = nb.njit(cache=True)(_localize_one)
+_one_call = nb.njit(cache=True, _nrt=False)(_localize_one)
 
 
 def _localize_batch(
@@ -388,18 +383,18 @@ def _localize_batch(
     this many contiguous chunks (the parallel variant runs the chunks on numba's
     threads; pass its thread count).
     """
+    n = fwork.shape[0]
     if fwork.shape[1] < FW_DIM:
         raise ValueError("fwork rows are shorter than FW_DIM")
-    n = fwork.shape[0]
+    if (wheels.shape[0] < 4 * n or raw.shape[0] < 7 * n or cam.shape[0] < n
+            or truth.shape[0] < 6 * n or out_obs.shape[0] < n):  # fmt: skip
+        raise ValueError("localize_step: input arrays shorter than N robots")
     nc = max(1, min(chunks, n))
-    Q = _mat(fm, O_QM, 6, 6)
-    H = _mat(fm, O_HM, 6, 6)
     for c in nb.prange(nc):
         for i in range(c * n // nc, (c + 1) * n // nc):
             fw = fwork[i]
-            ok = _one(fw, wheels[4 * i : 4 * i + 4], raw[7 * i : 7 * i + 7], int(cam[i]),
-                      truth[6 * i : 6 * i + 6], fm, Q, H, fw[F_SCR:F_FLAGS],
-                      fw[F_FLAGS : F_FLAGS + 12], out_obs[i])  # fmt: skip
+            ok = _one(fw, vec(wheels, 4 * i, 4), vec(raw, 7 * i, 7), int(cam[i]),
+                      vec(truth, 6 * i, 6), fm, out_obs[i])  # fmt: skip
             fw[F_BAD] = 0.0 if ok else 1.0
     for i in range(n):
         if fwork[i, F_BAD] > 0.0:
@@ -407,10 +402,12 @@ def _localize_batch(
     return -1
 
 
+# Compiled without numba's reference counting (``_nrt=False``): the hot path allocates
+# nothing, and the counting of its array views was most of its time (:mod:`ftc_gym._views`).
 #: The filter step, single-threaded (the default everywhere).
 _one = _one_inline  # the serial variant's per-robot step (replaced per variant below)
-localize_step = nb.njit(cache=True)(variant(_localize_batch, "localize_step"))
+localize_step = nb.njit(cache=True, _nrt=False)(variant(_localize_batch, "localize_step"))
 #: The same step with the robots spread over numba's threads (opt-in, batched envs).
-localize_step_parallel = nb.njit(cache=True, parallel=True)(
+localize_step_parallel = nb.njit(cache=True, parallel=True, _nrt=False)(
     variant(_localize_batch, "localize_step_parallel", _one=_one_call)
 )

@@ -28,10 +28,12 @@ __all__ = [
 
 
 @nb.njit(cache=True, inline="always")
-def predict_state(x: np.ndarray, wheels: np.ndarray, m: np.ndarray, dt: float) -> None:
+def predict_state(
+    x: np.ndarray, wheels: np.ndarray, m: np.ndarray, dt: float, bv: np.ndarray
+) -> None:
     """In place, ``x <- f(x, u)`` of eq. 25: ``u`` the applied wheel speeds (rad/s), ``m`` the
-    wheel matrix (eq. 23), ``dt`` the filter period (s)."""
-    bv = np.empty(3)
+    wheel matrix (eq. 23), ``dt`` the filter period (s); ``bv`` (3) scratch for the body
+    velocity (no allocation on the hot path)."""
     body_velocity_of(m, wheels, bv)
     transition(x, bv, dt)
 
