@@ -15,11 +15,10 @@ What it measures, in one run, for N robots per step (``--sizes``, default 1 64 1
    scale.
 
 Method: every env is built and reset with ``seed`` first, then warmed up (numba
-compilation / cache loading, first-call checks and the first noise blocks are excluded);
-the warm-up also calibrates the steps per round so a round takes about
-``--round-time`` seconds, rounded up for the FTC envs to whole noise blocks (256 steps:
-each robot draws its noise 256 steps at a time, so every round carries its share of
-those refills; at N = 16384 a round is then ~15 s). The actions are precomputed (16
+compilation / cache loading and first-call checks are excluded); the warm-up also
+calibrates the steps per round so a round takes about ``--round-time`` seconds (the
+noise is drawn inside the control kernel, every step, so any round length carries its
+full cost). The actions are precomputed (16
 fixed random batches, cycled); episode ends are handled by each env's default autoreset
 (NEXT_STEP), whose resets are part of the timed loop as in a rollout. Then all cases are
 measured round-robin (``A B C ... A B C ...``, ``gc.collect()`` before each block) for
@@ -59,7 +58,7 @@ import numba as nb
 import numpy as np
 
 import ftc_gym
-from ftc_gym.env import FTCMecanumEnv, reward_terms
+from ftc_gym.env import reward_terms
 from ftc_gym.estimation.localizer import FilterModel, localize_step, localize_step_parallel
 from ftc_gym.simulator import (
     T_CROSS,
@@ -91,7 +90,7 @@ class Case:
     n: int
     build: Callable[[], gym.vector.VectorEnv]
     actions: np.ndarray
-    block: int = 1  # steps per round are a multiple of this (the noise block)
+    block: int = 1  # steps per round are a multiple of this
     env: gym.vector.VectorEnv | None = None
     steps: int = 0
     rates: list[float] = field(default_factory=list)  # env-steps/s per round
@@ -124,11 +123,10 @@ def make_cases(sizes: Sequence[int], sync_all: bool, seed: int) -> list[Case]:
     for n in sizes:
         ftc = rng.uniform(-1.0, 1.0, (N_ACTION_BATCHES, n, 4)).astype(np.float32)
         cp = rng.integers(0, 2, (N_ACTION_BATCHES, n))
-        blk = FTCMecanumEnv._noise_block
-        cases.append(Case("native", n, native(n, False), ftc, blk))
-        cases.append(Case("native+threads", n, native(n, True), ftc, blk))
+        cases.append(Case("native", n, native(n, False), ftc))
+        cases.append(Case("native+threads", n, native(n, True), ftc))
         if n < 16384 or sync_all:
-            cases.append(Case("sync", n, sync(n), ftc, blk))
+            cases.append(Case("sync", n, sync(n), ftc))
         cases.append(Case("cartpole", n, cartpole(n), cp))
     return cases
 
@@ -204,11 +202,12 @@ def profile(n: int, seed: int) -> dict[str, list[tuple[str, float]]]:
     """Where the time of ``FTCMecanumVectorEnv.step`` goes at ``n`` robots (threads off).
 
     ``"in_situ"``: a rollout (random actions, NEXT_STEP autoreset) with timers around the
-    env's kernels, the noise refill, the autoreset, the info and observation builders and
-    ``reward_terms`` -- measured inside real steps, so cache effects are as in use. The
-    rest is the numpy glue of ``step`` (action copy, the kernel inputs' ``astype`` and
-    ``reshape`` copies, flags). ``"isolated"``: single pieces re-run on copies of the
-    env's arrays (warm caches), to split the rest and the filter. Values: us per step.
+    env's kernels (the control step draws its own noise), the autoreset, the info and
+    observation builders and ``reward_terms`` -- measured inside real steps, so cache
+    effects are as in use. The rest is the numpy glue of ``step`` (action copy, the
+    kernel inputs' ``astype`` and ``reshape`` copies, flags). ``"isolated"``: single
+    pieces re-run on copies of the env's arrays (warm caches), to split the rest and the
+    filter. Values: us per step.
     The internals named here (``_work``, ``_fw``, ...) are private: a profile, not an API.
     """
     import ftc_gym.vector as vec
@@ -218,10 +217,10 @@ def profile(n: int, seed: int) -> dict[str, list[tuple[str, float]]]:
     env.reset(seed=seed)
     acts = np.random.default_rng(seed).uniform(-1, 1, (N_ACTION_BATCHES, n, 4))
     acts = acts.astype(np.float32)
-    for k in range(300):  # warm: past the first noise-block refill
+    for k in range(300):  # warm: a few hundred steps, episodes already ending
         env.step(acts[k % N_ACTION_BATCHES])
     nz = env._noise
-    steps = 3 * nz.block  # whole noise blocks: the refills are counted at their rate
+    steps = 768
 
     # -- in situ
     names = {
@@ -229,14 +228,13 @@ def profile(n: int, seed: int) -> dict[str, list[tuple[str, float]]]:
         "_localize": "kernel localize_step",
         "_info": "info building (_info, incl. summarize_batch at episode ends)",
         "_observation": "observation astype(float32) (_observation)",
-        "_reset_one": "autoreset: _reset_one (spawn streams + first noise block)",
+        "_reset_one": "autoreset: _reset_one (start state + noise stream states)",
         "_finish_resets": "autoreset: _finish_resets (sense + localize_reset)",
     }
-    acc = dict.fromkeys([*names.values(), "NoiseStreams.refill_used", "reward_terms"], 0.0)
+    acc = dict.fromkeys([*names.values(), "reward_terms"], 0.0)
     saved = {attr: env.__dict__.get(attr) for attr in names}
     for attr, name in names.items():
         setattr(env, attr, _timed(acc, name, getattr(env, attr)))
-    nz.refill_used = _timed(acc, "NoiseStreams.refill_used", nz.refill_used)  # type: ignore
     vec.reward_terms = _timed(acc, "reward_terms", reward_terms)
     try:
         gc.collect()
@@ -246,7 +244,6 @@ def profile(n: int, seed: int) -> dict[str, list[tuple[str, float]]]:
         total = time.perf_counter() - t0
     finally:  # the env's own methods back (instance attributes or the class's)
         vec.reward_terms = reward_terms
-        del nz.refill_used
         for attr, orig in saved.items():
             if orig is None:
                 delattr(env, attr)
@@ -294,23 +291,27 @@ def profile(n: int, seed: int) -> dict[str, list[tuple[str, float]]]:
     iso.append(("_info, 1% of sub-envs ended (summarize_batch)",
                 _time_us(lambda: env._info(terms, some), calls)))  # fmt: skip
 
-    def refill_all() -> None:
-        nz.index[:] = nz.block
-        nz.refill_used()
-
-    iso.append((f"refill_used: all {n} robots' blocks, / {nz.block} steps",
-                _time_us(refill_all, 1, rounds=5) / nz.block))  # fmt: skip
-    iso.append(("refill_used: per-step check only",
-                _time_us(nz.refill_used, calls)))  # fmt: skip
+    from ftc_gym.noise import fill_normals
 
     w = wk.copy()
-    idx = np.zeros_like(nz.index)
+    st = nz.state.copy()
     packed = env.model.packed
     flat = np.array(acts[0], dtype=np.float64).reshape(-1)
-    kc = min(calls, nz.block - 1)
     iso.append(("kernel control_step (warm caches)", _time_us(
-        lambda: control_step(w, flat, packed, nz.noise, idx, 1), kc,
-        setup=lambda: idx.fill(0))))  # fmt: skip
+        lambda: control_step(w, flat, packed, st, 1), calls)))  # fmt: skip
+
+    @nb.njit(cache=False)
+    def draw_all(st: np.ndarray, out: np.ndarray, k: int) -> None:
+        for i in range(st.shape[0]):
+            for j in range(3):
+                fill_normals(st[i], 4 * j, out, 0, k // 3)
+
+    st0 = nz.state.copy()
+    buf = np.empty(env._work.shape[1])
+    k66 = 6 * env._substeps + 6
+    draw_all(st0, buf, k66)
+    iso.append((f"  of which its {k66} standard normals per robot (ftc_gym.noise)",
+                _time_us(lambda: draw_all(st0, buf, k66), calls)))  # fmt: skip
     fw = env._fw.copy()
     fobs = env._fobs.copy()
     raw = wk[:, W_OBS:W_TASK].astype(np.float32).reshape(-1)
@@ -327,8 +328,7 @@ def profile(n: int, seed: int) -> dict[str, list[tuple[str, float]]]:
         calls)))  # fmt: skip
     nt = nb.get_num_threads()
     iso.append((f"kernel control_step_parallel ({nt} threads)", _time_us(
-        lambda: control_step_parallel(w, flat, packed, nz.noise, idx, nt), kc,
-        setup=lambda: idx.fill(0))))  # fmt: skip
+        lambda: control_step_parallel(w, flat, packed, st, nt), calls)))  # fmt: skip
     iso.append((f"kernel localize_step_parallel ({nt} threads)", _time_us(
         lambda: localize_step_parallel(fw, wheels, raw, cam, truth, fm, fobs, nt),
         calls)))  # fmt: skip
@@ -338,7 +338,7 @@ def profile(n: int, seed: int) -> dict[str, list[tuple[str, float]]]:
     for _ in range(300):
         raw_env.step(acts[0])
     iso.append(("env.step with observation='raw' (no filter), total", _time_us(
-        lambda: raw_env.step(acts[0]), nz.block, rounds=3)))  # fmt: skip
+        lambda: raw_env.step(acts[0]), 256, rounds=3)))  # fmt: skip
     return {"in_situ": in_situ, "isolated": iso}
 
 

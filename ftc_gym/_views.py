@@ -16,7 +16,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from numba.core import cgutils, types
+import numpy as np
+from numba.core import cgutils, config, types
 from numba.core.errors import TypingError
 from numba.core.imputils import impl_ret_borrowed
 from numba.extending import intrinsic
@@ -83,3 +84,15 @@ def mat(typingctx: Any, a: Any, o: Any, r: Any, c: Any, ld: Any) -> Any:
                      [r_, c_], [ld_, one])  # fmt: skip
 
     return sig, codegen
+
+
+if config.DISABLE_JIT:  # NUMBA_DISABLE_JIT=1 (debugging, coverage): plain numpy views
+
+    def vec(a: np.ndarray, o: int, n: int) -> np.ndarray:  # type: ignore[no-redef]
+        """``a[o : o + n]``."""
+        return a[o : o + n]
+
+    def mat(a: np.ndarray, o: int, r: int, c: int, ld: int) -> np.ndarray:  # type: ignore[no-redef]
+        """The ``(r, c)`` matrix whose row ``i`` is ``a[o + i * ld : o + i * ld + c]``."""
+        s = a.strides[0]
+        return np.lib.stride_tricks.as_strided(a[o:], shape=(r, c), strides=(ld * s, s))

@@ -10,6 +10,7 @@ from gymnasium import spaces
 
 from ftc_gym._validate import check_range
 from ftc_gym.config import EnvConfig, make_config
+from ftc_gym.noise import NoiseStreams
 from ftc_gym.simulator import (
     RAW_OBS_NAMES,
     T_CROSS,
@@ -24,11 +25,11 @@ from ftc_gym.simulator import (
     W_TASK,
     W_WHEELS,
     WORK_DIM,
-    NoiseStreams,
     SimModel,
     control_step,
     sense,
     sensor_limits,
+    work_width,
 )
 from ftc_gym.state import STATE_DIM
 
@@ -181,7 +182,6 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 100}
-    _noise_block = 256
 
     def __init__(
         self, config: EnvConfig | None = None, render_mode: str | None = None, **overrides: Any
@@ -207,12 +207,12 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         self._substeps = c.timing.substeps
         self._max_ticks = c.timing.episode_ticks
         self._dt = c.timing.dt
-        self._noise = NoiseStreams(1, self._substeps, self._noise_block)
-        self._work = np.zeros((1, WORK_DIM))
+        self._noise = NoiseStreams(1)
+        self._work = np.zeros((1, work_width(self._substeps)))
         self._work[0, W_CAM] = -1.0
         self._select = np.ones(1, dtype=np.bool_)
         # views of the one robot's row, made once (indexing costs on the hot path)
-        self._row = self._work[0]
+        self._row = self._work[0, :WORK_DIM]  # (the row goes on with the noise scratch)
         self._state_view = self._row[W_STATE:W_WHEELS]
         self._wheels_view = self._row[W_WHEELS:W_OBS]
         self._obs_view = self._row[W_OBS:W_TASK]
@@ -236,8 +236,7 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         w[:] = 0.0
         w[0, W_STATE : W_STATE + STATE_DIM] = start
         w[0, W_PROGRESS] = s0
-        sense(w, self.model.packed, n.noise, n.index, self._select)
-        self._rows_left = n.block - 1
+        sense(w, self.model.packed, n.state, self._select)
         self._ticks = 0
         self._needs_reset = False
         self._trail = [(float(start[0]), float(start[1]))]
@@ -249,14 +248,10 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
             raise RuntimeError("call reset() before step() (and after an episode ends)")
         a = validate_action(action, (4,))
         n = self._noise
-        if control_step(self._work, a, self.model.packed, n.noise, n.index) >= 0:
+        if control_step(self._work, a, self.model.packed, n.state) >= 0:
             raise ValueError(f"action must be finite (wheel commands in [-1, 1]), got {a!r}")
         self._ticks += self._substeps
         vals = self._row.tolist()
-        self._rows_left -= 1  # noise rows left in the block (a plain int: cheap)
-        if self._rows_left == 0:
-            n.refill_used()
-            self._rows_left = n.block
         reached = vals[_I_REACHED] > 0.0
         off = vals[_I_OFF] > 0.0
         terms = reward_terms(

@@ -6,7 +6,10 @@ path projection (:mod:`ftc_gym.paths`) are imported, never re-derived here.
 
 For speed the kernel takes few arguments (each costs ~0.06 us to pass): the constants
 in one packed float64 vector (:attr:`SimModel.packed`), the per-robot mutable values in
-one ``(N, WORK_DIM)`` work array, the noise in one ``(N, block, NOISE_DIM)`` array.
+one ``(N, work_width(substeps))`` work array, the robots' noise generators in one
+``(N, 12)`` uint64 array (:class:`ftc_gym.noise.NoiseStreams`). The kernel draws its own
+normals (:mod:`ftc_gym.noise`) and is compiled without numba's reference counting (it
+allocates nothing; see :mod:`ftc_gym._views`).
 """
 
 from __future__ import annotations
@@ -18,16 +21,17 @@ import numba as nb
 import numpy as np
 
 from ftc_gym._numba_cache import variant
+from ftc_gym._views import mat, vec
 from ftc_gym.config import EnvConfig
 from ftc_gym.dynamics import body_velocity_of, truth_substeps
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix
+from ftc_gym.noise import STATE_WORDS, STREAM_CAMERA, STREAM_ENCODER, STREAM_PROCESS, fill_normals
 from ftc_gym.paths import project_on_path
 from ftc_gym.sensors import camera_select, encoder_velocities, noisy_reading
 from ftc_gym.state import ITH, IX, IY, wrap_angle
 
 __all__ = [
     "SimModel",
-    "NoiseStreams",
     "control_step",
     "control_step_parallel",
     "sense",
@@ -35,6 +39,7 @@ __all__ = [
     "RAW_OBS_NAMES",
     "TASK_NAMES",
     "WORK_DIM",
+    "work_width",
 ]
 
 #: Layout of the raw sensor packet (the raw observation).
@@ -53,7 +58,11 @@ W_OBS = 10  # 7: raw sensor packet
 W_TASK = 17  # 5: TASK_NAMES
 W_PROGRESS = 22  # arc length along the path, in
 W_CAM = 23  # detected image index, -1 for none
-WORK_DIM = 24
+W_BV = 24  # 3: scratch, the commanded body velocity
+#: Width of the part of a work row the envs read; the row continues with this step's
+#: standard normals (:func:`noise_dim`), see :func:`work_width`.
+WORK_DIM = 27
+W_NOISE = WORK_DIM
 
 # Layout of the scalar parameters inside the packed model.
 (P_MAXW, P_DT, P_STD_POS, P_STD_VEL, P_ENC_SLOPE, P_ENC_FLOOR, P_CAM_SLOPE, P_CAM_FLOOR,
@@ -90,6 +99,11 @@ def sensor_limits(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
 def noise_dim(substeps: int) -> int:
     """Standard normals per robot per control step: process (6 per truth step), 3 + 3."""
     return 6 * substeps + 6
+
+
+def work_width(substeps: int) -> int:
+    """Columns of a work row: :data:`WORK_DIM`, then the step's normals (scratch)."""
+    return WORK_DIM + noise_dim(substeps)
 
 
 @dataclass(frozen=True)
@@ -147,13 +161,15 @@ class SimModel:
 def _unpack(model: np.ndarray):  # noqa: ANN202 - numba tuple
     k = int(model[0])
     n = int(model[1])
+    if model.shape[0] < M_IMAGES + 4 * k + 3 * n:
+        raise ValueError("packed model too short")
     p = model[M_PARAMS:M_WHEEL]
-    m = model[M_WHEEL:M_ENC].reshape((3, 4))
-    e = model[M_ENC:M_IMAGES].reshape((3, 3))
+    m = mat(model, M_WHEEL, 3, 4, 4)
+    e = mat(model, M_ENC, 3, 3, 3)
     o = M_IMAGES
-    images = model[o : o + 4 * k].reshape((k, 4))
+    images = mat(model, o, k, 4, 4)
     o += 4 * k
-    pts = model[o : o + 2 * n].reshape((n, 2))
+    pts = mat(model, o, n, 2, 2)
     o += 2 * n
     cum = model[o : o + n]
     return p, m, e, images, pts, cum
@@ -196,29 +212,37 @@ def sense_one(
     return k
 
 
-@nb.njit(cache=True)
-def sense(
-    work: np.ndarray, model: np.ndarray, noise: np.ndarray, index: np.ndarray,
-    select: np.ndarray,
-) -> None:  # fmt: skip
+@nb.njit(cache=True, _nrt=False)
+def sense(work: np.ndarray, model: np.ndarray, rng: np.ndarray, select: np.ndarray) -> None:
     """Sensor packets of the robots where ``select`` without moving them (at reset); see
-    :func:`sense_one`. Robot ``i`` uses the noise row ``index[i]`` and advances it by one.
-    """
+    :func:`sense_one`. Draws the encoder and camera normals from robot ``i``'s streams
+    ``rng[i]`` (:class:`ftc_gym.noise.NoiseStreams`)."""
     p, m, e, images, pts, cum = _unpack(model)
-    o = 6 * int(model[2])
+    nsub = int(model[2])
+    _check_shapes(work, rng, nsub)
+    o = 6 * nsub
     for i in range(work.shape[0]):
         if not select[i]:
             continue
         w = work[i]
-        w[W_CAM] = sense_one(
-            w[W_STATE:W_WHEELS], e, p, images, noise[i, index[i]], o, w[W_OBS:W_TASK]
-        )
-        index[i] += 1
+        st = rng[i]
+        fill_normals(st, 4 * STREAM_ENCODER, w, W_NOISE + o, 3)
+        fill_normals(st, 4 * STREAM_CAMERA, w, W_NOISE + o + 3, 3)
+        w[W_CAM] = sense_one(vec(w, W_STATE, 6), e, p, images, vec(w, W_NOISE, o + 6), o,
+                             vec(w, W_OBS, 7))  # fmt: skip
+
+
+@nb.njit(cache=True, inline="always")
+def _check_shapes(work: np.ndarray, rng: np.ndarray, nsub: int) -> None:
+    if work.shape[1] < WORK_DIM + 6 * nsub + 6:
+        raise ValueError("work rows are shorter than work_width(substeps)")
+    if rng.shape[0] < work.shape[0] or rng.shape[1] < STATE_WORDS:
+        raise ValueError("rng must have shape (N, 12): NoiseStreams.state")
 
 
 def _control_step(
-    work: np.ndarray, actions: np.ndarray, model: np.ndarray, noise: np.ndarray,
-    index: np.ndarray, chunks: int = 1,
+    work: np.ndarray, actions: np.ndarray, model: np.ndarray, rng: np.ndarray,
+    chunks: int = 1,
 ) -> int:  # fmt: skip
     """Advance N robots by one control step, in place. Returns -1, or the index of the
     first robot whose action is not finite (then nothing at all has changed).
@@ -226,37 +250,44 @@ def _control_step(
     ``actions`` is the flat ``(4 N,)`` float64 array of the N robots' commands. Per robot
     ``i`` (row ``work[i]``, layout ``W_*``): the action (fractions of the max wheel speed,
     ``actions[4 i : 4 i + 4]``) is clipped to [-1, 1] and scaled to rad/s; the truth
-    takes ``substeps`` steps of eq. 25-26 driven by the process normals of
-    ``noise[i, index[i]]``; the sensors read the new true state (:func:`sense_one`);
-    ``index[i]`` advances by one (the caller refills a used-up block); the path progress
-    is updated and the task quantities of :data:`TASK_NAMES` are written. ``chunks``:
-    the robots are split into this many contiguous chunks (run on numba's threads by
-    the parallel variant; pass its thread count).
+    takes ``substeps`` steps of eq. 25-26 driven by process normals drawn from the robot's
+    streams ``rng[i]`` (:class:`ftc_gym.noise.NoiseStreams`: process, encoder, camera);
+    the sensors read the new true state (:func:`sense_one`); the path progress is
+    updated and the task quantities of :data:`TASK_NAMES` are written. ``chunks``: the
+    robots are split into this many contiguous chunks (run on numba's threads by the
+    parallel variant; pass its thread count).
     """
     n = work.shape[0]
+    if actions.shape[0] < 4 * n:
+        raise ValueError("actions must have 4 N entries")
     for i in range(n):
         for j in range(4):
             if not math.isfinite(actions[4 * i + j]):
                 return i
     p, m, e, images, pts, cum = _unpack(model)
     nsub = int(model[2])
+    _check_shapes(work, rng, nsub)
+    o = 6 * nsub
     maxw = p[P_MAXW]
     win = p[P_WINDOW]
     last_seg = pts.shape[0] - 2
     nc = max(1, min(chunks, n))
     for c in nb.prange(nc):
-        bv = np.empty(3)
         for i in range(c * n // nc, (c + 1) * n // nc):
             w = work[i]
-            s = w[W_STATE:W_WHEELS]
-            wheels = w[W_WHEELS:W_OBS]
+            st = rng[i]
+            s = vec(w, W_STATE, 6)
+            wheels = vec(w, W_WHEELS, 4)
+            bv = vec(w, W_BV, 3)
+            z = vec(w, W_NOISE, o + 6)
             for j in range(4):
                 wheels[j] = min(max(actions[4 * i + j], -1.0), 1.0) * maxw
             body_velocity_of(m, wheels, bv)
-            z = noise[i, index[i]]
+            fill_normals(st, 4 * STREAM_PROCESS, z, 0, o)
+            fill_normals(st, 4 * STREAM_ENCODER, z, o, 3)
+            fill_normals(st, 4 * STREAM_CAMERA, z, o + 3, 3)
             truth_substeps(s, bv, p[P_DT], p[P_STD_POS], p[P_STD_VEL], z, nsub)
-            w[W_CAM] = sense_one(s, e, p, images, z, 6 * nsub, w[W_OBS:W_TASK])
-            index[i] += 1
+            w[W_CAM] = sense_one(s, e, p, images, z, o, vec(w, W_OBS, 7))
             s_new, ct, seg = project_on_path(pts, cum, s[IX], s[IY], w[W_PROGRESS], win, win)
             w[W_TASK + T_PROGRESS] = s_new - w[W_PROGRESS]
             w[W_PROGRESS] = s_new
@@ -272,45 +303,8 @@ def _control_step(
 
 
 #: The control step, single-threaded (the default everywhere).
-control_step = nb.njit(cache=True)(variant(_control_step, "control_step"))
+control_step = nb.njit(cache=True, _nrt=False)(variant(_control_step, "control_step"))
 #: The same step with the robots spread over numba's threads (opt-in, batched envs).
-control_step_parallel = nb.njit(cache=True, parallel=True)(
+control_step_parallel = nb.njit(cache=True, parallel=True, _nrt=False)(
     variant(_control_step, "control_step_parallel")
 )
-
-
-class NoiseStreams:
-    """Blocks of standard normals for N robots, three independent streams per robot.
-
-    Robot ``i`` draws from generators spawned from the ``np.random.Generator`` passed to
-    :meth:`reset_robot` (the env's ``np_random``): one each for process, encoder and
-    camera noise, so switching one source off does not change the others. Normals are
-    drawn ``block`` control steps at a time into ``noise[i]`` (``(block, NOISE_DIM)``:
-    process normals of each truth step, then 3 encoder, then 3 camera).
-    """
-
-    def __init__(self, n: int, substeps: int, block: int = 256) -> None:
-        self.block = int(block)
-        self.substeps = int(substeps)
-        self.noise = np.zeros((n, self.block, noise_dim(substeps)))
-        self.index = np.zeros(n, dtype=np.int64)
-        self._rngs: list[tuple[np.random.Generator, ...]] = [()] * n
-
-    def reset_robot(self, i: int, rng: np.random.Generator) -> None:
-        """Spawn robot ``i``'s three streams from ``rng`` and draw its first block."""
-        self._rngs[i] = tuple(rng.spawn(3))
-        self._refill(i)
-
-    def _refill(self, i: int) -> None:
-        rp, re, rc = self._rngs[i]
-        o = 6 * self.substeps
-        z = self.noise[i]
-        z[:, :o] = rp.standard_normal((self.block, o))
-        z[:, o : o + 3] = re.standard_normal((self.block, 3))
-        z[:, o + 3 :] = rc.standard_normal((self.block, 3))
-        self.index[i] = 0
-
-    def refill_used(self) -> None:
-        """Draw a new block for every robot that has used its block up."""
-        for i in np.flatnonzero(self.index >= self.block):
-            self._refill(int(i))

@@ -35,6 +35,7 @@ from ftc_gym.estimation.localizer import (
 from ftc_gym.estimation.metrics import ACC_DIM, summarize_batch
 from ftc_gym.estimation.modes import mode_id
 from ftc_gym.estimation.wrapper import observation_space as estimate_space
+from ftc_gym.noise import NoiseStreams
 from ftc_gym.registration import OBSERVATIONS
 from ftc_gym.simulator import (
     T_CROSS,
@@ -48,12 +49,11 @@ from ftc_gym.simulator import (
     W_STATE,
     W_TASK,
     W_WHEELS,
-    WORK_DIM,
-    NoiseStreams,
     SimModel,
     control_step,
     control_step_parallel,
     sense,
+    work_width,
 )
 from ftc_gym.state import STATE_DIM
 
@@ -148,8 +148,8 @@ class FTCMecanumVectorEnv(VectorEnv):
         self._substeps = c.timing.substeps
         self._max_ticks = c.timing.episode_ticks
         self._dt = c.timing.dt
-        self._noise = NoiseStreams(n, self._substeps, FTCMecanumEnv._noise_block)
-        self._work = np.zeros((n, WORK_DIM))
+        self._noise = NoiseStreams(n)
+        self._work = np.zeros((n, work_width(self._substeps)))
         self._work[:, W_CAM] = -1.0
         self._fw = np.zeros((n, FW_DIM))
         self._fobs = np.zeros((n, OBS_DIM))
@@ -222,7 +222,7 @@ class FTCMecanumVectorEnv(VectorEnv):
     def _reset_one(self, i: int, seed: int | None, seeded: bool, state: np.ndarray | None,
                    progress: float | None = None) -> None:  # fmt: skip
         # exactly as FTCMecanumEnv.reset: a seed (or the first reset) makes a new
-        # np_random; the start is drawn from it, then the noise streams are spawned
+        # np_random; the start is drawn from it, then the noise streams' states
         if seeded or self._rngs[i] is None:
             self._rngs[i], self._seeds[i] = seeding.np_random(seed)
         rng = self._rngs[i]
@@ -239,7 +239,7 @@ class FTCMecanumVectorEnv(VectorEnv):
     def _finish_resets(self, mask: np.ndarray) -> None:
         """Sense and start the filter of the sub-envs just reset (``mask``)."""
         n = self._noise
-        sense(self._work, self.model.packed, n.noise, n.index, mask)
+        sense(self._work, self.model.packed, n.state, mask)
         if self._filter:
             fm = self.filter_model.packed
             for i in np.flatnonzero(mask):
@@ -275,13 +275,11 @@ class FTCMecanumVectorEnv(VectorEnv):
             )
         nz = self._noise
         w = self._work
-        bad = self._control(w, a.reshape(-1), self.model.packed, nz.noise, nz.index,
-                            self._chunks)  # fmt: skip
+        bad = self._control(w, a.reshape(-1), self.model.packed, nz.state, self._chunks)
         if bad >= 0:
             raise ValueError(
                 f"actions must be finite (wheel commands in [-1, 1]); sub-env {bad} got {a[bad]!r}"
             )
-        nz.refill_used()
         self._ticks += self._substeps
         if self._filter:
             raw = w[:, W_OBS:W_TASK].astype(np.float32)

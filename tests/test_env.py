@@ -178,8 +178,8 @@ def assert_same(t1, t2):
         np.testing.assert_array_equal(s1, s2)
 
 
-def test_same_seed_same_actions_identical_across_noise_block_refills():
-    actions = random_actions(600, seed=1)  # 600 > 256: crosses the noise-block refills
+def test_same_seed_same_actions_identical_over_a_long_run():
+    actions = random_actions(600, seed=1)
     opts = {"state": CENTRE}
     t1 = trace(make(), 7, actions, opts)
     t2 = trace(make(), 7, actions, opts)
@@ -205,19 +205,6 @@ def test_reset_without_seed_continues_the_rng():
     t1 = trace(env, 5, actions, {"state": CENTRE})
     t2 = trace(env, None, actions, {"state": CENTRE})
     assert not np.array_equal(t1[-1][2], t2[-1][2])
-
-
-class SmallBlockEnv(FTCMecanumEnv):
-    _noise_block = 7
-
-
-def test_noise_block_size_does_not_change_the_trajectory():
-    actions = random_actions(50, seed=4)
-    small, default = SmallBlockEnv(), FTCMecanumEnv()
-    assert small._noise_block == 7 and default._noise_block > 50
-    assert_same(trace(small, 9, actions), trace(default, 9, actions))
-    # and again after a mid-stream reset with another seed (the block is redrawn)
-    assert_same(trace(small, 10, actions[:20]), trace(default, 10, actions[:20]))
 
 
 # --- the contract of reset / step ----------------------------------------------------

@@ -279,3 +279,110 @@ def test_streams_are_independent():
     # a different seed changes the truth (the check above is not vacuous)
     _, st_other = run_trace(seed=12)
     assert not np.array_equal(st_other, st_ref)
+
+
+# --- the in-kernel generator (ftc_gym.noise) ----------------------------------------
+
+M64 = (1 << 64) - 1
+
+
+def _xoshiro256pp(s, n):
+    """Reference xoshiro256++ on Python ints (Blackman & Vigna's published algorithm)."""
+
+    def rotl(x, k):
+        return ((x << k) | (x >> (64 - k))) & M64
+
+    s = [int(v) for v in s]
+    out = []
+    for _ in range(n):
+        out.append((rotl((s[0] + s[3]) & M64, 23) + s[0]) & M64)
+        t = (s[1] << 17) & M64
+        s[2] ^= s[0]
+        s[3] ^= s[1]
+        s[1] ^= s[2]
+        s[0] ^= s[3]
+        s[2] ^= t
+        s[3] = rotl(s[3], 45)
+    return out, s
+
+
+def test_generator_is_xoshiro256pp():
+    from ftc_gym.noise import next_outputs
+
+    st = np.array([1, 2, 3, 4, 0x9E3779B97F4A7C15, M64, 1 << 63, 12345], dtype=np.uint64)
+    for o in (0, 4):
+        ref, ref_state = _xoshiro256pp(st[o : o + 4], 1000)
+        got = next_outputs(st, o, 1000)
+        assert [int(v) for v in got] == ref
+        assert [int(v) for v in st[o : o + 4]] == ref_state
+    # by hand: the first output of the state (1, 2, 3, 4) is rotl(1 + 4, 23) + 1
+    assert int(next_outputs(np.array([1, 2, 3, 4], dtype=np.uint64), 0, 1)[0]) == (5 << 23) + 1
+
+
+def test_ziggurat_layers_have_equal_area():
+    from ftc_gym.noise import ZIGGURAT_R, ZIGGURAT_V, ziggurat_tables
+
+    x, k, f = ziggurat_tables()
+    assert x[1] == ZIGGURAT_R and x[256] == 0.0 and np.all(np.diff(x[1:]) < 0)
+    tail = math.sqrt(math.pi / 2) * math.erfc(ZIGGURAT_R / math.sqrt(2))
+    assert x[0] * f[1] == pytest.approx(ZIGGURAT_R * f[1] + tail, rel=1e-9)  # base + tail
+    areas = x[1:256] * (f[2:257] - f[1:256])  # layers 1..255 (the recursion's residue)
+    np.testing.assert_allclose(areas, ZIGGURAT_V, rtol=1e-8)
+    assert np.all(k < 2.0**52) and np.all(k[:255] > 0) and k[255] == 0.0  # top: all wedge
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_normals_are_standard_normal(seed):
+    from scipy import stats
+
+    from ftc_gym.noise import ZIGGURAT_R, NoiseStreams, draw_normals
+
+    ns = NoiseStreams(1)
+    ns.reset_robot(0, np.random.default_rng(seed))
+    n = 1_000_000
+    z = draw_normals(ns.state[0], 4 * seed, n)
+    assert np.isfinite(z).all()
+    se = 1.0 / math.sqrt(n)
+    assert abs(z.mean()) < K_SIGMA * se
+    assert abs(z.var() - 1.0) < K_SIGMA * math.sqrt(2.0) * se
+    assert stats.kstest(z, "norm").pvalue > 1e-4
+    q = stats.norm.ppf(np.linspace(0.0, 1.0, 101)[1:-1])
+    assert stats.chisquare(np.bincount(np.searchsorted(q, z), minlength=100)).pvalue > 1e-4
+    # the tail (beyond the ziggurat's base layer) has its exact probability
+    p = 2.0 * stats.norm.sf(ZIGGURAT_R)
+    tail = np.mean(np.abs(z) > ZIGGURAT_R)
+    assert abs(tail - p) < K_SIGMA * math.sqrt(p / n)
+    assert abs(np.mean(z > 0) - 0.5) < K_SIGMA * 0.5 * se
+    # consecutive draws are uncorrelated
+    assert abs(np.corrcoef(z[:-1], z[1:])[0, 1]) < K_SIGMA * se
+
+
+def test_draws_continue_the_stream_and_streams_differ():
+    from ftc_gym.noise import NoiseStreams, draw_normals
+
+    ns = NoiseStreams(2)
+    ns.reset_robot(0, np.random.default_rng(5))
+    ns.reset_robot(1, np.random.default_rng(5))
+    np.testing.assert_array_equal(ns.state[0], ns.state[1])  # a seed fixes the streams
+    a = ns.state[0].copy()
+    whole = draw_normals(a, 0, 20)
+    b = ns.state[1].copy()
+    parts = np.concatenate([draw_normals(b, 0, 7), draw_normals(b, 0, 13)])
+    np.testing.assert_array_equal(whole, parts)
+    np.testing.assert_array_equal(a, b)
+    other = draw_normals(ns.state[0].copy(), 4, 20)  # the encoder stream
+    assert not np.array_equal(whole, other)
+    ns.reset_robot(1, np.random.default_rng(6))
+    assert not np.array_equal(ns.state[0], ns.state[1])
+
+
+def test_an_all_zero_stream_state_is_replaced():
+    from ftc_gym.noise import NoiseStreams
+
+    class Zeros:
+        def integers(self, *a, **k):
+            return np.zeros(12, dtype=np.uint64)
+
+    ns = NoiseStreams(1)
+    ns.reset_robot(0, Zeros())  # type: ignore[arg-type]
+    assert all(ns.state[0, 4 * j : 4 * j + 4].any() for j in range(3))

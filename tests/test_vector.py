@@ -427,7 +427,7 @@ def test_bad_actions_raise_and_leave_state_unchanged() -> None:
     single.reset(seed=0)
     venv.step(np.zeros((n, 4)))
     before = (venv.states, venv.estimates, venv._work.copy(), venv._fw.copy(),
-              venv._noise.index.copy(), venv._ticks.copy())  # fmt: skip
+              venv._noise.state.copy(), venv._ticks.copy())  # fmt: skip
     nan = np.zeros((n, 4), np.float32)
     nan[1, 2] = np.nan
     inf = np.zeros((n, 4))
@@ -444,7 +444,7 @@ def test_bad_actions_raise_and_leave_state_unchanged() -> None:
     for bad in (np.array([0.0, np.nan, 0.0, 0.0]), np.zeros(3), "left"):
         with pytest.raises(ValueError):
             single.step(bad)
-    after = (venv.states, venv.estimates, venv._work, venv._fw, venv._noise.index, venv._ticks)
+    after = (venv.states, venv.estimates, venv._work, venv._fw, venv._noise.state, venv._ticks)
     for x, y in zip(before, after, strict=True):
         assert same(x, y)
     # still usable, and a list of lists is a valid action
