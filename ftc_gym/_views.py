@@ -23,7 +23,7 @@ from numba.core.imputils import impl_ret_borrowed
 from numba.extending import intrinsic
 from numba.np.arrayobj import make_array, populate_array
 
-__all__ = ["vec", "mat"]
+__all__ = ["vec", "mat", "stack"]
 
 
 def _check(a: Any) -> None:
@@ -86,6 +86,36 @@ def mat(typingctx: Any, a: Any, o: Any, r: Any, c: Any, ld: Any) -> Any:
     return sig, codegen
 
 
+@intrinsic
+def stack(typingctx: Any, n: Any) -> Any:
+    """A float64 scratch array of the literal length ``n`` on the calling kernel's stack
+    (uninitialised; valid until that kernel returns): per-thread scratch that allocates
+    nothing and stays in L1, for kernels compiled with ``_nrt=False``."""
+    if not isinstance(n, types.IntegerLiteral):
+        raise TypingError(f"stack(n) needs a literal int length, got {n}")
+    ret = types.Array(types.float64, 1, "C")
+    sig = ret(n)
+    size = int(n.literal_value)
+
+    def codegen(context: Any, builder: Any, sig: Any, args: Any) -> Any:
+        dty = context.get_data_type(types.float64)
+        ptr = cgutils.alloca_once(builder, dty, size=context.get_constant(types.intp, size))
+        out = make_array(sig.return_type)(context, builder)
+        itemsize = context.get_constant(types.intp, context.get_abi_sizeof(dty))
+        populate_array(
+            out,
+            data=ptr,
+            shape=cgutils.pack_array(builder, [context.get_constant(types.intp, size)]),
+            strides=cgutils.pack_array(builder, [itemsize]),
+            itemsize=itemsize,
+            meminfo=None,
+            parent=None,
+        )
+        return out._getvalue()
+
+    return sig, codegen
+
+
 if config.DISABLE_JIT:  # NUMBA_DISABLE_JIT=1 (debugging, coverage): plain numpy views
 
     def vec(a: np.ndarray, o: int, n: int) -> np.ndarray:  # type: ignore[no-redef]
@@ -96,3 +126,7 @@ if config.DISABLE_JIT:  # NUMBA_DISABLE_JIT=1 (debugging, coverage): plain numpy
         """The ``(r, c)`` matrix whose row ``i`` is ``a[o + i * ld : o + i * ld + c]``."""
         s = a.strides[0]
         return np.lib.stride_tricks.as_strided(a[o:], shape=(r, c), strides=(ld * s, s))
+
+    def stack(n: int) -> np.ndarray:  # type: ignore[no-redef]
+        """A float64 scratch array of length ``n``."""
+        return np.empty(n)

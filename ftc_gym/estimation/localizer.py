@@ -15,7 +15,7 @@ import numba as nb
 import numpy as np
 
 from ftc_gym._numba_cache import variant
-from ftc_gym._views import mat, vec
+from ftc_gym._views import mat, stack, vec
 from ftc_gym.config import EnvConfig, FilterConfig
 from ftc_gym.estimation.ekf import (
     cholesky_solve_inplace,
@@ -74,13 +74,17 @@ F_ACC = 96  # ACC_DIM: metric accumulators
 F_OUT = F_ACC + ACC_DIM
 OUT_DIM = 22
 F_BAD = F_OUT + OUT_DIM  # 1 when this step's estimate became non-finite
-# The filter step's scratch lives in the robot's own row, so the hot path allocates
-# nothing (an allocation costs ~50 ns): matrices and vectors, then 12 row flags.
-EKF_WORK = workspace_size(6, 6)
-SCRATCH_DIM = 6 * 36 + 5 * 6 + EKF_WORK
-F_SCR = F_BAD + 1
-F_FLAGS = F_SCR + SCRATCH_DIM
-FW_DIM = F_FLAGS + 12
+FW_DIM = F_BAD + 1
+# The filter step's scratch is on the kernel's stack (:func:`ftc_gym._views.stack`), so
+# the hot path allocates nothing and the scratch stays in L1: matrices A, R, S and a
+# Cholesky factor, vectors z, h(x), y, error and the NEES solve, the generic EKF's
+# workspace (3-state updates), then 12 row flags (row mask, angle rows).
+EKF_WORK = workspace_size(3, 3)
+S_A, S_R, S_S, S_L = 0, 36, 72, 108
+S_Z, S_ZP, S_Y, S_ERR, S_SOL = 144, 150, 156, 162, 168
+S_WORK = 174
+S_FLAGS = S_WORK + EKF_WORK
+SCRATCH_DIM = S_FLAGS + 12
 
 # Packed filter model: header, scalars, matrices, images, path.
 (H_K, H_N, H_MODE, H_TRUTH_OBS, H_DT, H_QPOS, H_QVEL, H_ESLOPE, H_EFLOOR, H_CSLOPE, H_CFLOOR,
@@ -218,33 +222,33 @@ def _localize_one(
     fm: np.ndarray, obs: np.ndarray,
 ) -> bool:  # fmt: skip
     """One filter step of one robot (see :func:`localize_step`); False if the estimate
-    became non-finite. ``fw`` is the robot's filter row (its scratch and row flags
-    included), ``u`` (4) its wheel speeds, ``r`` (7) its raw packet, ``tr`` (6) its truth.
-    All views have literal sizes (:mod:`ftc_gym._views`): the loops over them unroll."""
+    became non-finite. ``fw`` is the robot's filter row, ``u`` (4) its wheel speeds,
+    ``r`` (7) its raw packet, ``tr`` (6) its truth. All views have literal sizes
+    (:mod:`ftc_gym._views`): the loops over them unroll."""
     m, e, einv, images, pts, cum = _unpack(fm)
     mode = int(fm[H_MODE])
     dt = fm[H_DT]
     Q = mat(fm, O_QM, 6, 6, 6)
-    sc = F_SCR
-    A = mat(fw, sc, 6, 6, 6)
-    R = mat(fw, sc + 108, 6, 6, 6)
-    S_out = mat(fw, sc + 144, 6, 6, 6)
-    L = mat(fw, sc + 180, 6, 6, 6)
-    z = vec(fw, sc + 216, 6)
-    zp = vec(fw, sc + 222, 6)
-    y_out = vec(fw, sc + 228, 6)
-    err = vec(fw, sc + 234, 6)
-    sol = mat(fw, sc + 240, 6, 1, 1)
-    work = vec(fw, sc + 246, EKF_WORK)
-    mask = vec(fw, F_FLAGS, 6)
-    angle = vec(fw, F_FLAGS + 6, 6)
+    sc = stack(SCRATCH_DIM)
+    A = mat(sc, S_A, 6, 6, 6)
+    R = mat(sc, S_R, 6, 6, 6)
+    S_out = mat(sc, S_S, 6, 6, 6)
+    L = mat(sc, S_L, 6, 6, 6)
+    z = vec(sc, S_Z, 6)
+    zp = vec(sc, S_ZP, 6)
+    y_out = vec(sc, S_Y, 6)
+    err = vec(sc, S_ERR, 6)
+    sol = mat(sc, S_SOL, 6, 1, 1)
+    work = vec(sc, S_WORK, EKF_WORK)
+    mask = vec(sc, S_FLAGS, 6)
+    angle = vec(sc, S_FLAGS + 6, 6)
     for j in range(6):
         angle[j] = j == 2
     x = vec(fw, F_X, 6)
     P = mat(fw, F_P, 6, 6, 6)
     # -- predict (eq. 15, 9, 17): A at the old state
     state_jacobian(x, dt, A)
-    predict_state(x, u, m, dt, vec(fw, sc + 240, 3))  # sol's slots: free until the NEES
+    predict_state(x, u, m, dt, vec(sc, S_SOL, 3))  # sol's slots: free until the NEES
     ekf_predict(P, A, Q, work)
     # -- measurement z = [x_m, y_m, theta_m, E_L, E_R, E_a] (eq. 21)
     rejected = 0
@@ -307,15 +311,17 @@ def _localize_one(
         # (A's velocity rows are zero, Q is diagonal) and H (eq. 33) is block diagonal,
         # so the 6-row update splits exactly into two 3-state updates of the same
         # generic EKF: camera rows on the pose, encoder rows on the velocity.
-        kc, nis_c = ekf_update(vec(fw, F_X, 3), mat(fw, F_P, 3, 3, 6), vec(z, 0, 3),
-                               vec(zp, 0, 3), mat(fm, O_HM, 3, 3, 6),
-                               mat(fw, sc + 108, 3, 3, 6), vec(mask, 0, 3), vec(angle, 0, 3),
-                               vec(y_out, 0, 3), mat(fw, sc + 144, 3, 3, 6), work)  # fmt: skip
+        kc, nis_c = ekf_update(vec(fw, F_X, 3), mat(fw, F_P, 3, 3, 6), vec(sc, S_Z, 3),
+                               vec(sc, S_ZP, 3), mat(fm, O_HM, 3, 3, 6),
+                               mat(sc, S_R, 3, 3, 6), vec(sc, S_FLAGS, 3),
+                               vec(sc, S_FLAGS + 6, 3), vec(sc, S_Y, 3),
+                               mat(sc, S_S, 3, 3, 6), work)  # fmt: skip
         ke, nis_e = ekf_update(vec(fw, F_X + 3, 3), mat(fw, F_P + 21, 3, 3, 6),
-                               vec(z, 3, 3), vec(zp, 3, 3), mat(fm, O_HM + 21, 3, 3, 6),
-                               mat(fw, sc + 108 + 21, 3, 3, 6), vec(mask, 3, 3),
-                               vec(angle, 3, 3), vec(y_out, 3, 3),
-                               mat(fw, sc + 144 + 21, 3, 3, 6), work)  # fmt: skip
+                               vec(sc, S_Z + 3, 3), vec(sc, S_ZP + 3, 3),
+                               mat(fm, O_HM + 21, 3, 3, 6), mat(sc, S_R + 21, 3, 3, 6),
+                               vec(sc, S_FLAGS + 3, 3), vec(sc, S_FLAGS + 9, 3),
+                               vec(sc, S_Y + 3, 3), mat(sc, S_S + 21, 3, 3, 6),
+                               work)  # fmt: skip
         if kc < 0 or ke < 0:
             return False
         rows = kc + ke
