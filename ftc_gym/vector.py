@@ -368,9 +368,16 @@ class FTCMecanumVectorEnv(VectorEnv):
         for k in list(info):
             info["_" + k] = all_true
         if self._filter and ended.any():
-            acc = self._fw[:, F_ACC : F_ACC + ACC_DIM]
-            err = self._fw[:, F_ERR : F_ERR + 6]
-            info["localization"] = summarize_batch(acc, err)
+            # the metrics of the episodes that ended (zeros elsewhere, masked out)
+            idx = np.flatnonzero(ended)
+            fw = self._fw[idx]
+            sub = summarize_batch(fw[:, F_ACC : F_ACC + ACC_DIM], fw[:, F_ERR : F_ERR + 6])
+            loc = {}
+            for k, v in sub.items():
+                full = np.zeros(n, dtype=v.dtype)
+                full[idx] = v
+                loc[k] = full
+            info["localization"] = loc
             info["_localization"] = ended.copy()
         return info
 
