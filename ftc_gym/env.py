@@ -134,7 +134,9 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
     encoder velocities (eq. 30, noise eq. 32) and, when a wall image lies entirely inside
     the camera's 70-degree field of view from the *true* pose, a noisy pose fix
     (eq. 32). The task is to follow a waypoint path (default: the paper's accuracy-test
-    path, Figure 7) to its end.
+    path, Figure 7) to its end. The noise comes from three independent streams (process,
+    encoder, camera; :mod:`ftc_gym.noise`) whose states are drawn from ``np_random`` at
+    every reset, so a seed fixes the episode.
 
     ## Action Space
     ``Box(-1, 1, (4,), float32)``: the command of wheels m1..m4 as a fraction of the
