@@ -372,12 +372,12 @@ class FTCMecanumVectorEnv(VectorEnv):
             idx = np.flatnonzero(ended)
             fw = self._fw[idx]
             sub = summarize_batch(fw[:, F_ACC : F_ACC + ACC_DIM], fw[:, F_ERR : F_ERR + 6])
-            loc = {}
-            for k, v in sub.items():
-                full = np.zeros(n, dtype=v.dtype)
-                full[idx] = v
-                loc[k] = full
-            info["localization"] = loc
+            full = np.zeros((len(sub), n))
+            full[:, idx] = list(sub.values())  # one scatter (the counts are exact in float)
+            info["localization"] = {
+                k: full[j].astype(v.dtype) if v.dtype != np.float64 else full[j]
+                for j, (k, v) in enumerate(sub.items())
+            }
             info["_localization"] = ended.copy()
         return info
 

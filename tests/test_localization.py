@@ -454,3 +454,22 @@ def test_non_finite_readings_never_reach_the_observation():
             break
     assert rejected > 100 and bad.camera_hits > 10
     assert np.isfinite(list(env.metrics().values())).all()
+
+
+@pytest.mark.parametrize("mode", MODES)
+def test_nees_is_err_pinv_err_and_p_stays_block_diagonal(mode):
+    # The kernel computes the NEES as two 3x3 solves, which is exact only while P's
+    # pose/velocity cross-covariance is zero: check the invariant and the value.
+    env = LocalizationWrapper(FTCMecanumEnv(), mode)
+    pp = PurePursuit.for_env(env)
+    obs, _ = env.reset(seed=11)
+    for _ in range(300):
+        action, _ = pp.predict(obs)
+        obs, _, terminated, truncated, info = env.step(action)
+        P = env.covariance
+        assert not P[:3, 3:].any() and not P[3:, :3].any()
+        e = info["error"]
+        expect = float(e @ np.linalg.solve(P, e))
+        assert info["nees"] == pytest.approx(expect, rel=1e-9)
+        if terminated or truncated:
+            break

@@ -234,12 +234,10 @@ def _localize_one(
     A = mat(sc, S_A, 6, 6, 6)
     R = mat(sc, S_R, 6, 6, 6)
     S_out = mat(sc, S_S, 6, 6, 6)
-    L = mat(sc, S_L, 6, 6, 6)
     z = vec(sc, S_Z, 6)
     zp = vec(sc, S_ZP, 6)
     y_out = vec(sc, S_Y, 6)
     err = vec(sc, S_ERR, 6)
-    sol = mat(sc, S_SOL, 6, 1, 1)
     work = vec(sc, S_WORK, EKF_WORK)
     mask = vec(sc, S_FLAGS, 6)
     angle = vec(sc, S_FLAGS + 6, 6)
@@ -369,15 +367,28 @@ def _localize_one(
     for j in range(6):
         err[j] = x[j] - tr[j]
     err[2] = wrap_angle(err[2])
-    for a in range(6):
-        sol[a, 0] = err[a]
-        for b in range(6):
-            L[a, b] = P[a, b]
     nees = np.nan
-    if cholesky_solve_inplace(L, 6, sol):
+    # NEES = err^T P^-1 err. P is block diagonal here in every mode, by construction: the
+    # prediction zeroes the pose/velocity cross-covariance (eq. 27: A's velocity rows are
+    # zero; Q is diagonal), the updates are per block, odometry mode zeroes it. So two
+    # 3x3 solves (half the time of one 6x6 solve, and the same numbers: the 6x6 one's
+    # off-block terms are exact zeros). A test checks the invariant and the NEES.
+    l1 = mat(sc, S_L, 3, 3, 3)
+    l2 = mat(sc, S_L + 9, 3, 3, 3)
+    s1 = mat(sc, S_SOL, 3, 1, 1)
+    s2 = mat(sc, S_SOL + 3, 3, 1, 1)
+    for a in range(3):
+        s1[a, 0] = err[a]
+        s2[a, 0] = err[3 + a]
+        for b in range(3):
+            l1[a, b] = P[a, b]
+            l2[a, b] = P[3 + a, 3 + b]
+    if cholesky_solve_inplace(l1, 3, s1) and cholesky_solve_inplace(l2, 3, s2):
         nees = 0.0
-        for a in range(6):
-            nees += err[a] * sol[a, 0]
+        for a in range(3):
+            nees += err[a] * s1[a, 0]
+        for a in range(3):
+            nees += err[3 + a] * s2[a, 0]
     fw[F_NEES] = nees
     for j in range(6):
         fw[F_ERR + j] = err[j]
