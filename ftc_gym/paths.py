@@ -187,7 +187,7 @@ def get_path(path_or_name: Path | str) -> Path:
     raise ValueError(f"path must be a Path or one of {sorted(PATH_PRESETS)}, got {path_or_name!r}")
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def project_on_path(
     points: np.ndarray, cumlen: np.ndarray, px: float, py: float, s_prev: float,
     back: float, ahead: float,
@@ -235,7 +235,7 @@ def project_on_path(
     return best_s, best_ct, best_i
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def point_at_arclength(points: np.ndarray, cumlen: np.ndarray, s: float) -> tuple[float, float]:
     """The path point ``(x, y)`` (inches) at arc length ``s``, clamped to the path."""
     n = points.shape[0]

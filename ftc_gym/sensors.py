@@ -41,7 +41,7 @@ def noisy_reading(value: float, slope: float, floor: float, normal: float) -> fl
     return value + math.sqrt(slope * value * value + floor) * normal
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, inline="always")
 def camera_select(
     x: float, y: float, theta: float, images: np.ndarray, half_fov: float
 ) -> tuple[int, float]:
