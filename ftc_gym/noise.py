@@ -93,6 +93,14 @@ def _next(s0: np.uint64, s1: np.uint64, s2: np.uint64, s3: np.uint64):  # noqa: 
     return result, s0, s1, s2, s3
 
 
+if nb.config.DISABLE_JIT:  # plain Python (debugging): the same wrapping uint64 arithmetic
+    _next_jit = _next
+
+    def _next(s0: np.uint64, s1: np.uint64, s2: np.uint64, s3: np.uint64):  # noqa: ANN202
+        with np.errstate(over="ignore"):
+            return _next_jit(s0, s1, s2, s3)
+
+
 @nb.njit(cache=True, inline="always")
 def _unit(r: np.uint64) -> float:
     """A 64-bit output as a uniform double in [0, 1) (its top 53 bits)."""

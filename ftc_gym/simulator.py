@@ -220,6 +220,8 @@ def sense(work: np.ndarray, model: np.ndarray, rng: np.ndarray, select: np.ndarr
     p, m, e, images, pts, cum = _unpack(model)
     nsub = int(model[2])
     _check_shapes(work, rng, nsub)
+    if select.shape[0] < work.shape[0]:
+        raise ValueError("select must have N entries")
     o = 6 * nsub
     for i in range(work.shape[0]):
         if not select[i]:

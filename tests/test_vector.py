@@ -483,3 +483,55 @@ def test_unknown_override_and_step_before_reset() -> None:
     venv = make_vec(2)
     with pytest.raises(RuntimeError, match="reset"):
         venv.step(np.zeros((2, 4)))
+
+
+def test_kernels_check_their_array_sizes() -> None:
+    # The kernels view their arrays without bounds checks (ftc_gym._views): every size
+    # they rely on is checked once per call, and a short array raises, writing nothing.
+    from ftc_gym.config import EnvConfig
+    from ftc_gym.estimation.localizer import FW_DIM, OBS_DIM, localize_step
+    from ftc_gym.noise import NoiseStreams
+    from ftc_gym.simulator import SimModel, control_step, sense, work_width
+
+    n = 3
+    cfg = EnvConfig()
+    model = SimModel.from_config(cfg)
+    width = work_width(cfg.timing.substeps)
+    rng = NoiseStreams(n)
+    for i in range(n):
+        rng.reset_robot(i, np.random.default_rng(i))
+    acts = np.zeros(4 * n)
+    ok_work = np.zeros((n, width))
+    assert control_step(ok_work, acts, model.packed, rng.state) == -1
+    bad_cases = [
+        (np.zeros((n, width - 1)), acts, model.packed, rng.state),
+        (np.zeros((n, width)), acts[:-1], model.packed, rng.state),
+        (np.zeros((n, width)), acts, model.packed, rng.state[:, :11].copy()),
+        (np.zeros((n, width)), acts, model.packed, rng.state[: n - 1].copy()),
+        (np.zeros((n, width)), acts, model.packed[:-5].copy(), rng.state),
+    ]
+    for w, a, m, st in bad_cases:
+        before = st.copy()
+        with pytest.raises(ValueError):
+            control_step(w, a, m, st)
+        assert not w.any() and np.array_equal(st, before)
+    with pytest.raises(ValueError, match="select"):
+        sense(np.zeros((n, width)), model.packed, rng.state, np.ones(n - 1, dtype=np.bool_))
+
+    venv = make_vec(n)
+    venv.reset(seed=0)
+    fm = venv.filter_model.packed
+    args = dict(wheels=np.zeros(4 * n), raw=np.zeros(7 * n, np.float32),
+                cam=np.full(n, -1, np.int64), truth=np.zeros(6 * n),
+                out_obs=np.zeros((n, OBS_DIM)))  # fmt: skip
+    for key, short in [("wheels", np.zeros(4 * n - 1)), ("raw", np.zeros(7 * n - 1, np.float32)),
+                       ("cam", np.full(n - 1, -1, np.int64)), ("truth", np.zeros(6 * n - 1)),
+                       ("out_obs", np.zeros((n, OBS_DIM - 1)))]:  # fmt: skip
+        fw = venv._fw.copy()
+        kw = {**args, key: short}
+        with pytest.raises(ValueError):
+            localize_step(fw, kw["wheels"], kw["raw"], kw["cam"], kw["truth"], fm, kw["out_obs"])
+        np.testing.assert_array_equal(fw, venv._fw)
+    with pytest.raises(ValueError):
+        localize_step(np.zeros((n, FW_DIM - 1)), args["wheels"], args["raw"], args["cam"],
+                      args["truth"], fm, args["out_obs"])

@@ -423,8 +423,10 @@ def _localize_batch(
     n = fwork.shape[0]
     if fwork.shape[1] < FW_DIM:
         raise ValueError("fwork rows are shorter than FW_DIM")
+    # the views below do not check bounds: the sizes are checked here, once
     if (wheels.shape[0] < 4 * n or raw.shape[0] < 7 * n or cam.shape[0] < n
-            or truth.shape[0] < 6 * n or out_obs.shape[0] < n):  # fmt: skip
+            or truth.shape[0] < 6 * n or out_obs.shape[0] < n
+            or out_obs.shape[1] < OBS_DIM):  # fmt: skip
         raise ValueError("localize_step: input arrays shorter than N robots")
     nc = max(1, min(chunks, n))
     for c in nb.prange(nc):
