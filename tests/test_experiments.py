@@ -151,3 +151,22 @@ def test_cli_reproduce_quick(tmp_path, capsys) -> None:  # noqa: ANN001
     assert printed.err == ""  # --no-progress: no bar
     with open(out / "trials.csv", newline="") as fh:
         assert len(list(csv.DictReader(fh))) == 4 * 5
+
+
+def test_position_analysis_reports_this_runs_z_values():
+    from ftc_gym.experiments.paper import PAPER_CAMERA, PAPER_NO_CAMERA
+    from ftc_gym.experiments.reproduce import _position_analysis
+
+    summary: dict = {}
+    for table in (PAPER_NO_CAMERA, PAPER_CAMERA):
+        for mode, row in table.items():
+            for k, v in row.items():
+                summary.setdefault(mode, {})[k] = {"mean": v, "sem": 0.1}
+    summary["odometry"]["paper_xy"] = {"mean": PAPER_NO_CAMERA["odometry"]["paper_xy"] + 0.25,
+                                       "sem": 0.1}  # fmt: skip
+    summary["model+odometry+camera"]["rmse_x"]["mean"] -= 0.4
+    text = _position_analysis(summary)
+    assert "within 2.5 standard errors" in text
+    assert "rmse_x z = -4.0" in text and "paper_xy z = +0.0" in text
+    summary["model"]["rmse_theta"]["sem"] = 0.0  # no spread: no claim at all
+    assert _position_analysis(summary) == ""

@@ -358,11 +358,33 @@ def _velocity_analysis(summary: dict[str, Any]) -> str:
   differs: the reference code's controller details that the paper does not give), so our
   xdot and thetadot errors are larger and our ydot errors smaller, while the summed
   squared velocity error is within about 5 %.
-- **Positions and headings.** Without the camera every entry is within about 2 standard
-  errors of the paper's. With the camera our x and theta RMSEs are lower than the paper's
-  (a few standard errors): our camera is gated on the true pose and our heading residual
-  is wrapped, and the authors' robot spent its time at other distances from the images
-  (see the velocity point above), which sets the camera noise (0.001 d^2 + 0.001).
+{_position_analysis(summary)}"""
+
+
+def _z(summary: dict[str, Any], mode: str, metric: str, paper: float) -> float:
+    m = summary.get(mode, {}).get(metric)
+    if not m or not m["sem"] > 0.0:
+        return float("nan")
+    return (m["mean"] - paper) / m["sem"]
+
+
+def _position_analysis(summary: dict[str, Any]) -> str:
+    """The position and heading entries against the paper's, from this run's z values."""
+    no_cam = [abs(_z(summary, mode, k, v)) for mode, row in PAPER_NO_CAMERA.items()
+              for k, v in row.items() if k in ("paper_xy", "rmse_theta")]  # fmt: skip
+    no_cam += [abs(_z(summary, "model+odometry", k, PAPER_CAMERA["model+odometry"][k]))
+               for k in ("rmse_x", "rmse_y")]  # fmt: skip
+    cam = {k: _z(summary, "model+odometry+camera", k, v)
+           for k, v in PAPER_CAMERA["model+odometry+camera"].items()}  # fmt: skip
+    if not all(math.isfinite(z) for z in [*no_cam, *cam.values()]):
+        return ""
+    cam_txt = ", ".join(f"{k} z = {z:+.1f}" for k, z in cam.items())
+    return f"""- **Positions and headings.** Without the camera every position and heading entry is
+  within {max(no_cam):.1f} standard errors of the paper's. With the camera: {cam_txt}. Where
+  our camera-mode errors are lower than the paper's by several standard errors, the
+  reasons are above: our camera is gated on the true pose, our heading residual is
+  wrapped, and the authors' robot spent its time at other distances from the images (see
+  the velocity point), which sets the camera noise (0.001 d^2 + 0.001).
 """
 
 
@@ -385,8 +407,9 @@ DIFFERENCES = """## Why our numbers differ from the paper's (beyond chance)
   velocity (eq. 22); the 10 ms filter moves with the previous 10 ms estimate, so every
   change of wheel command leaves a small position lag in the estimate. This is the paper's
   model, kept as is.
-- **Random streams** differ from the authors' code (numpy Generator streams per noise
-  source), so individual trials differ; only the statistics are comparable.
+- **Random streams** differ from the authors' code (per robot, one xoshiro256++ stream per
+  noise source, seeded from the env's `np_random`: `ftc_gym.noise`), so individual trials
+  differ; only the statistics are comparable.
 - **Start uncertainty** P0 = 1e-4 I (the robot is placed at a known pose); the paper does not
   state its P0.
 """
