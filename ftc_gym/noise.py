@@ -3,7 +3,7 @@
 The simulator needs 66 standard normals per robot per 10 ms control step (6 per 1 ms
 truth step, 3 for the encoders, 3 for the camera). Drawn by NumPy in blocks they cost
 ~11 ns each here plus the copying, more than the whole physics; drawn in the kernel they
-cost ~3 ns and run on numba's threads with the rest of the step.
+cost ~2.5 ns and run on numba's threads with the rest of the step.
 
 Each robot has three independent streams (process, encoder, camera noise), so switching
 one source off does not change the others. A stream is xoshiro256++ (Blackman & Vigna,
@@ -41,7 +41,7 @@ STATE_WORDS = 4 * STREAMS
 
 _LAYERS = 256
 #: Start of the tail (the rightmost layer boundary) and the area of each layer, for 256
-#: layers under exp(-x^2 / 2) (Marsaglia & Tsang 2000, Table 1).
+#: layers under exp(-x^2 / 2) (Marsaglia & Tsang 2000).
 ZIGGURAT_R = 3.6541528853610088
 ZIGGURAT_V = 4.92867323399e-3
 _U52 = float(2**52)

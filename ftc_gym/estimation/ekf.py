@@ -144,7 +144,6 @@ def ekf_update(
     nothing; ``k = -1`` means S was not positive definite (nothing changed).
     ``work``: scratch of :func:`workspace_size` floats (no allocation on the hot path).
     """
-    n = x.shape[0]
     m = z.shape[0]
     for i in range(m):  # no slice assignment: it costs more than the loop
         y_out[i] = 0.0
@@ -156,6 +155,21 @@ def ekf_update(
             k += 1
     if k == 0:
         return 0, 0.0
+    if k == m:  # all rows: the same update with k the array's size, which the compiler
+        # knows when the caller's arrays have literal sizes (then it unrolls: ~2x faster)
+        return _update_rows(x, P, z, zp, H, R, mask, angle, y_out, S_out, work, m)
+    return _update_rows(x, P, z, zp, H, R, mask, angle, y_out, S_out, work, k)
+
+
+@nb.njit(cache=True, inline="always")
+def _update_rows(
+    x: np.ndarray, P: np.ndarray, z: np.ndarray, zp: np.ndarray, H: np.ndarray,
+    R: np.ndarray, mask: np.ndarray, angle: np.ndarray, y_out: np.ndarray, S_out: np.ndarray,
+    work: np.ndarray, k: int,
+) -> tuple[int, float]:  # fmt: skip
+    """The body of :func:`ekf_update` for its ``k`` (> 0) used rows."""
+    n = x.shape[0]
+    m = z.shape[0]
     w = work
     hs = 0  # Hs (k, n)
     rs = hs + k * n  # Rs (k, k)

@@ -82,8 +82,7 @@ FW_DIM = F_BAD + 1
 EKF_WORK = workspace_size(3, 3)
 S_A, S_R, S_S, S_L = 0, 36, 72, 108
 S_Z, S_ZP, S_Y, S_ERR, S_SOL = 144, 150, 156, 162, 168
-S_ONES = 174  # 3: a whole block's row mask (see the update)
-S_WORK = 177
+S_WORK = 174
 S_FLAGS = S_WORK + EKF_WORK
 SCRATCH_DIM = S_FLAGS + 12
 
@@ -310,36 +309,17 @@ def _localize_one(
         # (A's velocity rows are zero, Q is diagonal) and H (eq. 33) is block diagonal,
         # so the 6-row update splits exactly into two 3-state updates of the same
         # generic EKF: camera rows on the pose, encoder rows on the velocity.
-        # A sensor block is almost always whole (the camera's rows are all or none; an
-        # encoder row drops only on a non-finite reading): for a whole block the update
-        # gets a mask of literal ones, so the compiler knows its size (3) and unrolls
-        # it (~2x faster). Same generic update, same arithmetic, same results. (The ones
-        # are stored right before each call, where the compiler still sees them.)
-        ones = vec(sc, S_ONES, 3)
-        kc = 0
-        nis_c = 0.0
-        if mask[0] and mask[1] and mask[2]:
-            for j in range(3):
-                ones[j] = 1.0
-            kc, nis_c = ekf_update(vec(fw, F_X, 3), mat(fw, F_P, 3, 3, 6), vec(sc, S_Z, 3),
-                                   vec(sc, S_ZP, 3), mat(fm, O_HM, 3, 3, 6),
-                                   mat(sc, S_R, 3, 3, 6), ones, vec(sc, S_FLAGS + 6, 3),
-                                   vec(sc, S_Y, 3), mat(sc, S_S, 3, 3, 6), work)  # fmt: skip
-        pv = mat(fw, F_P + 21, 3, 3, 6)
-        if mask[3] and mask[4] and mask[5]:
-            for j in range(3):
-                ones[j] = 1.0
-            ke, nis_e = ekf_update(vec(fw, F_X + 3, 3), pv, vec(sc, S_Z + 3, 3),
-                                   vec(sc, S_ZP + 3, 3), mat(fm, O_HM + 21, 3, 3, 6),
-                                   mat(sc, S_R + 21, 3, 3, 6), ones, vec(sc, S_FLAGS + 9, 3),
-                                   vec(sc, S_Y + 3, 3), mat(sc, S_S + 21, 3, 3, 6),
-                                   work)  # fmt: skip
-        else:
-            ke, nis_e = ekf_update(vec(fw, F_X + 3, 3), pv, vec(sc, S_Z + 3, 3),
-                                   vec(sc, S_ZP + 3, 3), mat(fm, O_HM + 21, 3, 3, 6),
-                                   mat(sc, S_R + 21, 3, 3, 6), vec(sc, S_FLAGS + 3, 3),
-                                   vec(sc, S_FLAGS + 9, 3), vec(sc, S_Y + 3, 3),
-                                   mat(sc, S_S + 21, 3, 3, 6), work)  # fmt: skip
+        kc, nis_c = ekf_update(vec(fw, F_X, 3), mat(fw, F_P, 3, 3, 6), vec(sc, S_Z, 3),
+                               vec(sc, S_ZP, 3), mat(fm, O_HM, 3, 3, 6),
+                               mat(sc, S_R, 3, 3, 6), vec(sc, S_FLAGS, 3),
+                               vec(sc, S_FLAGS + 6, 3), vec(sc, S_Y, 3),
+                               mat(sc, S_S, 3, 3, 6), work)  # fmt: skip
+        ke, nis_e = ekf_update(vec(fw, F_X + 3, 3), mat(fw, F_P + 21, 3, 3, 6),
+                               vec(sc, S_Z + 3, 3), vec(sc, S_ZP + 3, 3),
+                               mat(fm, O_HM + 21, 3, 3, 6), mat(sc, S_R + 21, 3, 3, 6),
+                               vec(sc, S_FLAGS + 3, 3), vec(sc, S_FLAGS + 9, 3),
+                               vec(sc, S_Y + 3, 3), mat(sc, S_S + 21, 3, 3, 6),
+                               work)  # fmt: skip
         if kc < 0 or ke < 0:
             return False
         rows = kc + ke
