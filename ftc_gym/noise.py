@@ -178,6 +178,9 @@ def draw_normals(st: np.ndarray, o: int, n: int) -> np.ndarray:
     return out
 
 
+_ZERO_STATE = bytes(32)
+
+
 class NoiseStreams:
     """The generator states of N robots: ``state[i]`` holds robot ``i``'s three streams
     (:data:`STREAM_PROCESS`, :data:`STREAM_ENCODER`, :data:`STREAM_CAMERA`, 4 uint64 words
@@ -187,9 +190,14 @@ class NoiseStreams:
         self.state = np.zeros((n, STATE_WORDS), dtype=np.uint64)
 
     def reset_robot(self, i: int, rng: np.random.Generator) -> None:
-        """Draw robot ``i``'s three stream states from ``rng`` (the env's ``np_random``)."""
-        s = rng.integers(0, 2**64, size=STATE_WORDS, dtype=np.uint64)
+        """Draw robot ``i``'s three stream states from ``rng`` (the env's ``np_random``).
+
+        The words are ``rng``'s next 12 raw 64-bit outputs (the same numbers, and the same
+        advance of ``rng``, as ``rng.integers(0, 2**64, 12, dtype=np.uint64)``, ~10x
+        cheaper)."""
+        s = rng.bit_generator.random_raw(STATE_WORDS)
+        raw = s.tobytes()
         for j in range(STREAMS):  # xoshiro's one forbidden state (p = 2^-256)
-            if not s[4 * j : 4 * j + 4].any():
+            if raw[32 * j : 32 * j + 32] == _ZERO_STATE:
                 s[4 * j] = 1
         self.state[i] = s

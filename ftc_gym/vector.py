@@ -301,15 +301,16 @@ class FTCMecanumVectorEnv(VectorEnv):
         ended = terminated | truncated
         if self.autoreset_mode == AutoresetMode.NEXT_STEP and pending.any():
             # the sub-envs that ended last step start their next episode now
-            for i in np.flatnonzero(pending):
-                self._reset_one(int(i), None, False, None)
+            idx = np.flatnonzero(pending)  # few: integer indexing is the cheap kind
+            for i in idx.tolist():
+                self._reset_one(i, None, False, None)
             self._finish_resets(pending)
-            rewards[pending] = 0.0
-            terminated[pending] = False
-            truncated[pending] = False
+            rewards[idx] = 0.0
+            terminated[idx] = False
+            truncated[idx] = False
             for k in terms:
-                terms[k][pending] = 0.0
-            ended = ended & ~pending
+                terms[k][idx] = 0.0
+            ended[idx] = False
         info = self._info(terms, ended)
         obs = self._observation()
         if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
@@ -343,9 +344,10 @@ class FTCMecanumVectorEnv(VectorEnv):
         n = self.num_envs
         w = self._work
         cam = w[:, W_CAM].astype(np.int64)
+        sw = w[:, W_STATE:W_OBS].copy()  # state and wheel speeds: one copy, two views
         info: dict[str, Any] = {
-            "state": w[:, W_STATE:W_WHEELS].copy(),
-            "wheel_speeds": w[:, W_WHEELS:W_OBS].copy(),
+            "state": sw[:, : W_WHEELS - W_STATE],
+            "wheel_speeds": sw[:, W_WHEELS - W_STATE :],
             "camera_visible": cam >= 0,
             "camera_image": cam,
             "time": self._ticks * self._dt,

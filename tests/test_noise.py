@@ -379,10 +379,33 @@ def test_draws_continue_the_stream_and_streams_differ():
 def test_an_all_zero_stream_state_is_replaced():
     from ftc_gym.noise import NoiseStreams
 
-    class Zeros:
-        def integers(self, *a, **k):
-            return np.zeros(12, dtype=np.uint64)
+    class Raw:
+        def __init__(self, words):
+            self.words = np.asarray(words, dtype=np.uint64)
+
+        def random_raw(self, n):
+            return self.words[:n].copy()
+
+    class Fake:
+        def __init__(self, words):
+            self.bit_generator = Raw(words)
 
     ns = NoiseStreams(1)
-    ns.reset_robot(0, Zeros())  # type: ignore[arg-type]
+    ns.reset_robot(0, Fake(np.zeros(12)))  # type: ignore[arg-type]
     assert all(ns.state[0, 4 * j : 4 * j + 4].any() for j in range(3))
+    words = np.arange(1, 13, dtype=np.uint64)
+    words[4:8] = 0  # only the encoder stream is all zero: only it changes
+    ns.reset_robot(0, Fake(words))  # type: ignore[arg-type]
+    expect = words.copy()
+    expect[4] = 1
+    np.testing.assert_array_equal(ns.state[0], expect)
+
+
+def test_stream_states_are_the_generators_next_raw_outputs():
+    from ftc_gym.noise import NoiseStreams
+
+    ns = NoiseStreams(1)
+    a, b = np.random.default_rng(9), np.random.default_rng(9)
+    ns.reset_robot(0, a)
+    np.testing.assert_array_equal(ns.state[0], b.integers(0, 2**64, 12, dtype=np.uint64))
+    assert a.random() == b.random()  # and the generator advanced alike
