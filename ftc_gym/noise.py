@@ -135,37 +135,41 @@ def _normal(s0: np.uint64, s1: np.uint64, s2: np.uint64, s3: np.uint64):  # noqa
 
 
 @nb.njit(cache=True, inline="always")
-def fill_normals(st: np.ndarray, o: int, out: np.ndarray, oo: int, n: int) -> None:
-    """``out[oo : oo + n]`` <- ``n`` standard normals from the xoshiro256++ stream whose
-    state is ``st[o : o + 4]`` (uint64), advancing it."""
-    s0 = st[o]
-    s1 = st[o + 1]
-    s2 = st[o + 2]
-    s3 = st[o + 3]
-    for j in range(n):
-        z, s0, s1, s2, s3 = _normal(s0, s1, s2, s3)
-        out[oo + j] = z
+def _load(st: np.ndarray, o: int):  # noqa: ANN202
+    """A stream's four state words ``st[o : o + 4]``, into registers."""
+    return st[o], st[o + 1], st[o + 2], st[o + 3]
+
+
+@nb.njit(cache=True, inline="always")
+def _store(st: np.ndarray, o: int, s0: np.uint64, s1: np.uint64, s2: np.uint64,
+           s3: np.uint64) -> None:  # fmt: skip
+    """Write a stream's state back to ``st[o : o + 4]``."""
     st[o] = s0
     st[o + 1] = s1
     st[o + 2] = s2
     st[o + 3] = s3
+
+
+@nb.njit(cache=True, inline="always")
+def fill_normals(st: np.ndarray, o: int, out: np.ndarray, oo: int, n: int) -> None:
+    """``out[oo : oo + n]`` <- ``n`` standard normals from the xoshiro256++ stream whose
+    state is ``st[o : o + 4]`` (uint64), advancing it."""
+    s0, s1, s2, s3 = _load(st, o)
+    for j in range(n):
+        z, s0, s1, s2, s3 = _normal(s0, s1, s2, s3)
+        out[oo + j] = z
+    _store(st, o, s0, s1, s2, s3)
 
 
 @nb.njit(cache=True)
 def next_outputs(st: np.ndarray, o: int, n: int) -> np.ndarray:
     """The next ``n`` raw 64-bit outputs of the stream at ``st[o : o + 4]`` (advances it)."""
     out = np.empty(n, dtype=np.uint64)
-    s0 = st[o]
-    s1 = st[o + 1]
-    s2 = st[o + 2]
-    s3 = st[o + 3]
+    s0, s1, s2, s3 = _load(st, o)
     for j in range(n):
         r, s0, s1, s2, s3 = _next(s0, s1, s2, s3)
         out[j] = r
-    st[o] = s0
-    st[o + 1] = s1
-    st[o + 2] = s2
-    st[o + 3] = s3
+    _store(st, o, s0, s1, s2, s3)
     return out
 
 

@@ -96,6 +96,7 @@ def sensor_limits(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
+@nb.njit(cache=True, inline="always")
 def noise_dim(substeps: int) -> int:
     """Standard normals per robot per control step: process (6 per truth step), 3 + 3."""
     return 6 * substeps + 6
@@ -227,16 +228,21 @@ def sense(work: np.ndarray, model: np.ndarray, rng: np.ndarray, select: np.ndarr
         if not select[i]:
             continue
         w = work[i]
-        st = rng[i]
-        fill_normals(st, 4 * STREAM_ENCODER, w, W_NOISE + o, 3)
-        fill_normals(st, 4 * STREAM_CAMERA, w, W_NOISE + o + 3, 3)
+        _sensor_normals(rng[i], w, W_NOISE + o)
         w[W_CAM] = sense_one(vec(w, W_STATE, 6), e, p, images, vec(w, W_NOISE, o + 6), o,
                              vec(w, W_OBS, 7))  # fmt: skip
 
 
 @nb.njit(cache=True, inline="always")
+def _sensor_normals(st: np.ndarray, out: np.ndarray, oo: int) -> None:
+    """The sensors' normals of a step into ``out[oo : oo + 6]``: 3 encoder, 3 camera."""
+    fill_normals(st, 4 * STREAM_ENCODER, out, oo, 3)
+    fill_normals(st, 4 * STREAM_CAMERA, out, oo + 3, 3)
+
+
+@nb.njit(cache=True, inline="always")
 def _check_shapes(work: np.ndarray, rng: np.ndarray, nsub: int) -> None:
-    if work.shape[1] < WORK_DIM + 6 * nsub + 6:
+    if work.shape[1] < WORK_DIM + noise_dim(nsub):
         raise ValueError("work rows are shorter than work_width(substeps)")
     if rng.shape[0] < work.shape[0] or rng.shape[1] < STATE_WORDS:
         raise ValueError("rng must have shape (N, 12): NoiseStreams.state")
@@ -286,8 +292,7 @@ def _control_step(
                 wheels[j] = min(max(actions[4 * i + j], -1.0), 1.0) * maxw
             body_velocity_of(m, wheels, bv)
             fill_normals(st, 4 * STREAM_PROCESS, z, 0, o)
-            fill_normals(st, 4 * STREAM_ENCODER, z, o, 3)
-            fill_normals(st, 4 * STREAM_CAMERA, z, o + 3, 3)
+            _sensor_normals(st, z, o)
             truth_substeps(s, bv, p[P_DT], p[P_STD_POS], p[P_STD_VEL], z, nsub)
             w[W_CAM] = sense_one(s, e, p, images, z, o, vec(w, W_OBS, 7))
             s_new, ct, seg = project_on_path(pts, cum, s[IX], s[IY], w[W_PROGRESS], win, win)
