@@ -4,7 +4,8 @@ It reads the pose ``(x, y, theta)`` from the observation it is given (by default
 first three entries: the EKF wrapper's estimate, or the truth with
 ``observation="truth"``), chases the furthest intersection of a look-ahead circle with
 the path, and turns the PID outputs (a body-frame velocity) into wheel commands with the
-pseudo-inverse of the env's wheel matrix (:func:`ftc_gym.kinematics.wheel_mix`).
+pseudo-inverse of the env's wheel matrix (:func:`ftc_gym.kinematics.wheel_mix`); the
+heading PID's output is a wheel-rim speed (the paper's units, see :class:`PurePursuitConfig`).
 ``predict`` has Stable-Baselines3's signature, so SB3's ``evaluate_policy`` and our own
 evaluation treat it like a learned policy.
 """
@@ -20,7 +21,7 @@ import numpy as np
 from agents.pid import PID_STATE, PIDGains, pid_step
 from ftc_gym._validate import check_range
 from ftc_gym.config import RobotGeometry
-from ftc_gym.kinematics import wheel_mix
+from ftc_gym.kinematics import turn_rate_per_rim_speed, wheel_mix
 from ftc_gym.paths import Path, get_path
 from ftc_gym.state import wrap_angle
 
@@ -29,9 +30,27 @@ __all__ = ["PurePursuitConfig", "PurePursuit", "pure_pursuit_step"]
 
 @dataclass(frozen=True)
 class PurePursuitConfig:
-    """Look-ahead radius (in), the x / y / heading PID gains (reference-parameters.md),
-    whether the heading error is wrapped to (-pi, pi], and how many segments ahead of
-    the current one the look-ahead circle may reach."""
+    """Look-ahead radius (in), the PID gains, the heading wrap and the look-ahead's reach.
+
+    The gains are the paper's (P = 5, 5, 15) in the paper's units:
+
+    - ``x_gains`` / ``y_gains``: their output is a body velocity, in/s per inch of
+      body-frame position error;
+    - ``theta_gains``: its output is a wheel-rim speed, in/s per radian of heading error,
+      added to every wheel in the turning pattern (the reference mix
+      ``m1 = x - y - t, m2 = x + y + t, m3 = x + y - t, m4 = x - y + t``). The robot turns
+      at ``P r / (L + l)`` rad/s per radian (15 / 11.5 = 1.30 with the reference
+      geometry, :func:`ftc_gym.kinematics.turn_rate_per_rim_speed`), not ``P``.
+
+    ``wrap_heading``: wrap the heading error to (-pi, pi] (the reference code does not).
+    ``segments_ahead``: how many segments ahead of the current one the look-ahead circle
+    may reach (and the target advances at most one circle diameter of arc length per
+    step). ``reference_search``: the reference code's target search instead: every
+    segment from the path's end backwards, the first one the circle crosses wins, with
+    no limit on how far the target jumps; the heading target comes from the furthest
+    segment reached so far; the controller holds the end pose once the target lies
+    within 0.1 in of the path's end.
+    """
 
     follow_radius: float = 4.0
     x_gains: PIDGains = field(default_factory=lambda: PIDGains(5.0, 0.0, 0.0))
@@ -39,6 +58,7 @@ class PurePursuitConfig:
     theta_gains: PIDGains = field(default_factory=lambda: PIDGains(15.0, 0.0, 0.0))
     wrap_heading: bool = True
     segments_ahead: int = 2
+    reference_search: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(
@@ -51,10 +71,11 @@ class PurePursuitConfig:
                 raise ValueError(
                     f"PurePursuitConfig.{k} must be PIDGains, got {getattr(self, k)!r}"
                 )
-        if not isinstance(self.wrap_heading, bool):
-            raise ValueError(
-                f"PurePursuitConfig.wrap_heading must be a bool, got {self.wrap_heading!r}"
-            )
+        for k in ("wrap_heading", "reference_search"):
+            if not isinstance(getattr(self, k), bool):
+                raise ValueError(
+                    f"PurePursuitConfig.{k} must be a bool, got {getattr(self, k)!r}"
+                )
         if (
             isinstance(self.segments_ahead, bool)
             or not isinstance(self.segments_ahead, int)
@@ -108,13 +129,17 @@ def pure_pursuit_step(
     step, so on a path that doubles back (the cycle path) the circle cannot latch onto a
     later leg that passes nearby. ``cum`` (n,) is the path's cumulative length.
     ``headings`` (n,) waypoint headings, NaN for "face the direction of travel".
-    ``params``: [radius, kx(P, I, D), ky(P, I, D), kth(P, I, D), wrap, ahead, max_wheel].
+    ``params``: [radius, kx(P, I, D), ky(P, I, D), kth(P, I, D), wrap, ahead, max_wheel,
+    turn, reference search]: ``turn`` (rad/s per in/s) converts the heading PID's
+    wheel-rim speed into the body turn rate that goes through the wheel mix.
     Non-finite poses give zero commands (and do not touch the controller state).
     """
     r = params[0]
     wrap = params[10] > 0.0
     ahead = int(params[11])
     maxw = params[12]
+    turn = params[13]
+    ref = params[14] > 0.0
     nseg = pts.shape[0] - 1
     wheels = np.empty(4)
     for i in range(poses.shape[0]):
@@ -130,7 +155,32 @@ def pure_pursuit_step(
         tx = pts[nseg, 0]
         ty = pts[nseg, 1]
         seg_t = nseg - 1
-        if c[C_HOLD] == 0.0:
+        if c[C_HOLD] == 0.0 and ref:
+            # the reference code: from the last segment backwards, the first crossed wins
+            seg_t = -1
+            best_t = 0.0
+            for sgi in range(nseg - 1, -1, -1):
+                t = _circle_hit(pts[sgi, 0], pts[sgi, 1], pts[sgi + 1, 0], pts[sgi + 1, 1],
+                                px, py, r, sgi == nseg - 1)  # fmt: skip
+                if t >= 0.0:
+                    seg_t = sgi
+                    best_t = min(t, 1.0)  # beyond the end of the last segment: the end
+                    break
+            if seg_t >= 0:
+                c[C_SEG] = max(c[C_SEG], seg_t)
+                tx = pts[seg_t, 0] + best_t * (pts[seg_t + 1, 0] - pts[seg_t, 0])
+                ty = pts[seg_t, 1] + best_t * (pts[seg_t + 1, 1] - pts[seg_t, 1])
+            else:
+                tx = pts[cur + 1, 0]
+                ty = pts[cur + 1, 1]
+            ex0 = tx - pts[nseg, 0]
+            ey0 = ty - pts[nseg, 1]
+            if ex0 * ex0 + ey0 * ey0 < 0.01:
+                c[C_HOLD] = 1.0
+                tx = pts[nseg, 0]
+                ty = pts[nseg, 1]
+            seg_t = int(c[C_SEG])
+        elif c[C_HOLD] == 0.0:
             found = False
             last = min(cur + ahead, nseg - 1)
             s_max = c[C_S] + 2.0 * r
@@ -177,7 +227,7 @@ def pure_pursuit_step(
             eth = wrap_angle(eth)
         vx = pid_step(c[C_PID : C_PID + 3], bx, params[1], params[2], params[3])
         vy = pid_step(c[C_PID + 3 : C_PID + 6], by, params[4], params[5], params[6])
-        w = pid_step(c[C_PID + 6 : C_PID + 9], eth, params[7], params[8], params[9])
+        w = turn * pid_step(c[C_PID + 6 : C_PID + 9], eth, params[7], params[8], params[9])
         peak = 0.0
         for j in range(4):
             wheels[j] = mix[j, 0] * vx + mix[j, 1] * vy + mix[j, 2] * w
@@ -217,7 +267,8 @@ class PurePursuit:
             c.follow_radius, c.x_gains.P, c.x_gains.I, c.x_gains.D, c.y_gains.P, c.y_gains.I,
             c.y_gains.D, c.theta_gains.P, c.theta_gains.I, c.theta_gains.D,
             1.0 if c.wrap_heading else 0.0, float(c.segments_ahead),
-            self.geometry.max_wheel_speed,
+            self.geometry.max_wheel_speed, turn_rate_per_rim_speed(self.geometry),
+            1.0 if c.reference_search else 0.0,
         ])  # fmt: skip
         self._mix = np.ascontiguousarray(wheel_mix(self.geometry))
         self._pts = np.ascontiguousarray(self.path.points)

@@ -3,8 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from ftc_gym.experiments.profiles import Profile
 
 __all__ = ["main", "build_parser"]
 
@@ -20,6 +25,43 @@ def _positive_int(name: str, minimum: int = 1):  # noqa: ANN202 - argparse type
         return v
 
     return parse
+
+
+#: Profile option -> (flag, help): each reference-code behaviour on its own.
+_PROFILE_FLAGS = {
+    "wrap_heading": ("--no-wrap-heading", "do not wrap the controller's heading error"),
+    "reference_search": ("--reference-search",
+                         "the reference controller's look-ahead search (all segments from the "
+                         "end, no limit on the target's jump)"),
+    "camera_every_step": ("--camera-every-step",
+                          "the reference camera: a reading at every step, even with no image "
+                          "in view"),
+    "predicted_gating": ("--predicted-gating",
+                         "fuse a camera reading when an image is in view of the filter's "
+                         "predicted pose"),
+    "raw_heading_innovation": ("--raw-heading-innovation",
+                               "do not wrap the filter's heading innovation"),
+    "jacobian_at_prediction": ("--jacobian-at-prediction",
+                               "evaluate the state Jacobian A at the predicted heading"),
+    "zero_initial_covariance": ("--zero-initial-covariance", "start the filter with P0 = 0"),
+    "whole_ms_truth": ("--whole-ms-truth",
+                       "period sweep: advance the truth int(dt / 1 ms) ms per filter step"),
+    "no_walls": ("--no-walls", "a robot that leaves the field drives on (no walls)"),
+    "full_episode": ("--stop-at-goal",
+                     "end a trial when the robot reaches the goal (default: the full 15 s)"),
+}  # fmt: skip
+
+
+def profile_from_args(args: argparse.Namespace) -> Profile:
+    """The reproduction profile the ``reproduce`` flags ask for."""
+    from ftc_gym.experiments.profiles import Profile
+
+    base = Profile.reference_code() if args.reference_code else Profile()
+    changes = {}
+    for name, (flag, _) in _PROFILE_FLAGS.items():
+        if getattr(args, flag.lstrip("-").replace("-", "_")):
+            changes[name] = not getattr(Profile(), name)
+    return dataclasses.replace(base, **changes)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -47,13 +89,29 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--out", default="results", help="output folder (default ./results)")
     r.add_argument(
-        "--no-wrap-heading",
+        "--reference-code",
         action="store_true",
-        help="do not wrap the controller's heading error (the reference code)",
+        help="behave exactly like the paper's reference implementation: all of the "
+        "options below (see ftc_gym/experiments/profiles.py)",
     )
+    for flag, help_text in _PROFILE_FLAGS.values():
+        r.add_argument(flag, action="store_true", help=help_text)
     r.add_argument("--no-figures", action="store_true", help="the two tables only")
     r.add_argument("--quick", action="store_true", help="few trials, for a look in seconds")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    c = sub.add_parser("reference-check",
+                       help="the --reference-code profile against a plain-numpy "
+                       "transcription of the reference loop, statistically")
+    c.add_argument("--trials", type=_positive_int("--trials", 2), default=100,
+                   help="trials per localization mode (default 100)")
+    c.add_argument("--sweep-trials", type=_positive_int("--sweep-trials", 2), default=10,
+                   help="trials per filter period of the sweep (default 10)")
+    c.add_argument("--seed", type=_positive_int("--seed", 0), default=0)
+    c.add_argument("--workers", type=_positive_int("--workers", 1), default=None,
+                   help="worker processes (default: all cores)")
+    c.add_argument("--out", default=None, help="also write the report to this file")
+    c.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     t = sub.add_parser("train", help="train a Stable-Baselines3 policy (needs the rl extra)")
     t.add_argument("--algo", choices=("ppo", "sac"), default="ppo")
@@ -100,9 +158,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == "reproduce":
         from ftc_gym.experiments.reproduce import reproduce
 
-        res = reproduce(out=args.out, trials=args.trials, seed=args.seed, workers=args.workers,
-                        wrap_heading=not args.no_wrap_heading, figures_on=not args.no_figures,
-                        quick=args.quick, progress=not args.no_progress)  # fmt: skip
+        try:
+            res = reproduce(out=args.out, trials=args.trials, seed=args.seed,
+                            workers=args.workers, figures_on=not args.no_figures,
+                            quick=args.quick, progress=not args.no_progress,
+                            profile=profile_from_args(args))  # fmt: skip
+        except ValueError as exc:
+            print(f"ftc-gym reproduce: error: {exc}", file=sys.stderr)
+            return 2
         print(f"wrote {res['out']}/report.md, trials.csv, summary.json "
               f"in {res['elapsed_s']:.1f} s")  # fmt: skip
         s = res["summary"]
@@ -110,6 +173,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"  {m:24s} paper_xy {v['paper_xy']['mean']:.3f}  rmse_xy "
                   f"{v['rmse_xy']['mean']:.3f}  rmse_theta {v['rmse_theta']['mean']:.4f}  "
                   f"rmse_xdot {v['rmse_xdot']['mean']:.4f}")  # fmt: skip
+        return 0
+    if args.command == "reference-check":
+        import os
+
+        from ftc_gym.experiments.reference_loop import reference_check
+
+        text = reference_check(args.trials, args.sweep_trials, args.seed,
+                               args.workers or os.cpu_count() or 1,
+                               progress=not args.no_progress)  # fmt: skip
+        print(text)
+        if args.out:
+            with open(args.out, "w") as fh:
+                fh.write(text)
         return 0
     if args.command == "train":
         from agents.rl import train

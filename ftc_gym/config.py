@@ -29,6 +29,13 @@ __all__ = [
 ]
 
 
+#: Accepted values of :attr:`Camera.report`.
+CAMERA_REPORTS = ("visible", "always")
+#: Accepted values of :attr:`FilterConfig.camera_gating` and :attr:`FilterConfig.jacobian_at`.
+CAMERA_GATINGS = ("true", "predicted")
+JACOBIAN_POINTS = ("previous", "predicted")
+
+
 def _positive(obj: Any, cls: str, *names: str, unit: str = "in") -> None:
     for n in names:
         object.__setattr__(
@@ -97,12 +104,22 @@ class EncoderNoise:
 class Camera:
     """Landmark camera: horizontal field of view (degrees, centred on the heading) and the
     noise of each pose component (paper eq. 32): var = ``slope * d^2 + floor`` with ``d``
-    the distance (inches) from the robot to the centre of the detected image."""
+    the distance (inches) from the robot to the centre of the detected image.
+
+    ``report``: ``"visible"`` (default, a real camera) delivers a pose fix only when an
+    image lies wholly inside the field of view of the TRUE pose, with the heading wrapped
+    to (-pi, pi]. ``"always"`` is the reference code's camera: a reading at every step,
+    the true pose plus noise whose ``d`` is the distance to the centre of the image seen
+    from the true pose, or to the field origin (0, 0) when none is seen; its heading is
+    the true, unwrapped heading plus noise. ``camera_valid`` is then always 1, and
+    ``info["camera_image"]`` still says which image (if any) is truly in view.
+    """
 
     fov_deg: float = 70.0
     slope: float = 0.001
     floor: float = 0.001
     enabled: bool = True
+    report: str = "visible"
 
     def __post_init__(self) -> None:
         object.__setattr__(
@@ -114,6 +131,8 @@ class Camera:
         _nonnegative(self, "Camera", "slope", "floor")
         if not isinstance(self.enabled, bool):
             raise ValueError(f"Camera.enabled must be a bool, got {self.enabled!r}")
+        if self.report not in CAMERA_REPORTS:
+            raise ValueError(f"Camera.report must be one of {CAMERA_REPORTS}, got {self.report!r}")
 
     @property
     def half_fov(self) -> float:
@@ -189,7 +208,12 @@ class EnvConfig:
     the path the projection may jump in one step. ``random_start``: each episode starts
     at rest at a uniformly drawn point of the first ``random_start_fraction`` of the path
     with a uniformly drawn heading (a training curriculum; evaluation uses the path's
-    start).
+    start). ``goal_ends_episode``: reaching the path's end terminates the episode
+    (default); with False the goal reward is paid once and the episode runs on to its
+    time limit, the robot holding the end pose (the paper's fixed 15 s trials).
+    ``off_field_ends_episode``: leaving the field terminates the episode (default); with
+    False the off-field penalty is paid once and the episode runs on (the reference code
+    has no walls).
     """
 
     geometry: RobotGeometry = field(default_factory=RobotGeometry)
@@ -205,6 +229,8 @@ class EnvConfig:
     progress_window: float = 12.0
     random_start: bool = False
     random_start_fraction: float = 0.8
+    goal_ends_episode: bool = True
+    off_field_ends_episode: bool = True
 
     def __post_init__(self) -> None:
         for name, cls in (
@@ -220,8 +246,9 @@ class EnvConfig:
         object.__setattr__(self, "path", get_path(self.path))
         _nonnegative(self, "EnvConfig", "noise_scale")
         _positive(self, "EnvConfig", "goal_tolerance", "progress_window")
-        if not isinstance(self.random_start, bool):
-            raise ValueError(f"EnvConfig.random_start must be a bool, got {self.random_start!r}")
+        for name in ("random_start", "goal_ends_episode", "off_field_ends_episode"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"EnvConfig.{name} must be a bool, got {getattr(self, name)!r}")
         object.__setattr__(
             self, "random_start_fraction",
             check_range("EnvConfig.random_start_fraction", self.random_start_fraction, 0.0,
@@ -252,9 +279,27 @@ class FilterConfig:
 
     The defaults equal the world's (reference-parameters.md): the filter uses Q of eq. 26
     with its own dt (the control period) and R of eq. 32 computed from the readings.
-    ``initial_variance``: diagonal of P at reset (in^2, rad^2, (in/s)^2, (rad/s)^2); the
-    estimate starts at the true start pose (the robot is placed there).
+    ``initial_variance``: diagonal of P at reset (in^2, rad^2, (in/s)^2, (rad/s)^2, each
+    >= 0; the reference code starts from P = 0); the estimate starts at the true start
+    pose (the robot is placed there).
     ``lookahead`` (in): how far along the path the observation's look-ahead point lies.
+
+    Options that reproduce the reference code (the defaults are the paper's equations
+    and a physically sensible camera):
+
+    - ``camera_gating``: ``"true"`` fuses a camera fix when the camera delivered one (an
+      image in view of the true pose); ``"predicted"`` fuses the camera reading exactly
+      when an image lies inside the field of view of the filter's *predicted* pose, with
+      R from the predicted position's distance to that image (the reference code; it
+      needs a camera that reports, ``Camera(report="always")``, to fuse readings a real
+      camera would not deliver).
+    - ``wrap_innovation``: wrap the heading innovation to (-pi, pi] (default); False
+      subtracts headings as they are (the reference code).
+    - ``jacobian_at``: evaluate eq. 17's A at the ``"previous"`` estimate's heading (the
+      paper) or at the ``"predicted"`` heading (the reference code).
+    - ``period`` (s): the filter's prediction step, for Q and eq. 25; None (default) is
+      the control period. The reference code's period sweep advances the truth by whole
+      milliseconds per filter step while its filter integrates over the nominal period.
     """
 
     position_var_rate: float = 0.002
@@ -265,6 +310,10 @@ class FilterConfig:
     camera_floor: float = 0.001
     initial_variance: tuple[float, ...] = (1e-4, 1e-4, 1e-4, 1e-4, 1e-4, 1e-4)
     lookahead: float = 12.0
+    camera_gating: str = "true"
+    wrap_innovation: bool = True
+    jacobian_at: str = "previous"
+    period: float | None = None
 
     def __post_init__(self) -> None:
         _nonnegative(self, "FilterConfig", "position_var_rate", "velocity_var",
@@ -275,8 +324,28 @@ class FilterConfig:
         if len(iv) != 6:
             raise ValueError(f"FilterConfig.initial_variance needs 6 entries, got {len(iv)}")
         iv = tuple(
-            check_range(f"FilterConfig.initial_variance[{i}]", v, 0.0, low_open=True)
+            check_range(f"FilterConfig.initial_variance[{i}]", v, 0.0)
             for i, v in enumerate(iv)
         )
         object.__setattr__(self, "initial_variance", iv)
         _positive(self, "FilterConfig", "lookahead")
+        if self.camera_gating not in CAMERA_GATINGS:
+            raise ValueError(
+                f"FilterConfig.camera_gating must be one of {CAMERA_GATINGS}, "
+                f"got {self.camera_gating!r}"
+            )
+        if self.jacobian_at not in JACOBIAN_POINTS:
+            raise ValueError(
+                f"FilterConfig.jacobian_at must be one of {JACOBIAN_POINTS}, "
+                f"got {self.jacobian_at!r}"
+            )
+        if not isinstance(self.wrap_innovation, bool):
+            raise ValueError(
+                f"FilterConfig.wrap_innovation must be a bool, got {self.wrap_innovation!r}"
+            )
+        if self.period is not None:
+            _positive(self, "FilterConfig", "period", unit="s")
+
+    def period_for(self, control_period: float) -> float:
+        """The filter's prediction step (s): :attr:`period`, or the control period."""
+        return control_period if self.period is None else self.period

@@ -220,6 +220,8 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         self._obs_view = self._row[W_OBS:W_TASK]
         self._ticks = 0
         self._needs_reset = True
+        self._goal_done = False  # goal_ends_episode=False: the goal reward was paid
+        self._off_done = False  # off_field_ends_episode=False: the penalty was paid
         self._renderer: Any = None
         self._render_extra: dict[str, Any] = {}
         self._trail: list[tuple[float, float]] = []
@@ -241,6 +243,8 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         sense(w, self.model.packed, n.state, self._select)
         self._ticks = 0
         self._needs_reset = False
+        self._goal_done = False
+        self._off_done = False
         self._trail = [(float(start[0]), float(start[1]))]
         return self._obs_view.astype(np.float32), self._info(self._row.tolist(), {})
 
@@ -256,12 +260,18 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         vals = self._row.tolist()
         reached = vals[_I_REACHED] > 0.0
         off = vals[_I_OFF] > 0.0
+        goal_ends = self.config.goal_ends_episode
+        off_ends = self.config.off_field_ends_episode
+        if not goal_ends:  # the goal pays once; the episode runs on to its time limit
+            reached, self._goal_done = reached and not self._goal_done, self._goal_done or reached
+        if not off_ends:  # the penalty is paid once; the episode runs on
+            off, self._off_done = off and not self._off_done, self._off_done or off
         terms = reward_terms(
             vals[_I_PROGRESS], vals[_I_CROSS], reached, off, self.config
         )
         reward = terms["progress"] + terms["cross_track"] + terms["time"] + terms["goal"]
         reward += terms["off_field"]
-        terminated = reached or off
+        terminated = (reached and goal_ends) or (off and off_ends)
         truncated = (not terminated) and self._ticks >= self._max_ticks
         self._needs_reset = terminated or truncated
         if self.render_mode is not None:

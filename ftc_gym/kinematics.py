@@ -17,6 +17,7 @@ __all__ = [
     "body_velocity",
     "wheel_speeds_for",
     "desaturate",
+    "turn_rate_per_rim_speed",
 ]
 
 
@@ -44,6 +45,19 @@ def wheel_mix(geometry: RobotGeometry) -> np.ndarray:
     mix = np.linalg.pinv(wheel_matrix(geometry))
     mix.setflags(write=False)
     return mix
+
+
+def turn_rate_per_rim_speed(geometry: RobotGeometry) -> float:
+    """Body turn rate (rad/s) per unit of a heading command added to every wheel.
+
+    The reference controller adds its heading output ``t`` to each wheel with coefficient
+    +-1 in the turning pattern of :func:`wheel_mix`'s heading column (``m1 = x - y - t``,
+    ``m2 = x + y + t``, ...). Through :func:`wheel_matrix` that pattern turns the robot at
+    ``r / (L + l)`` rad/s per unit of ``t`` (1 / 11.5 with the reference geometry).
+    """
+    m = wheel_matrix(geometry)
+    pattern = np.sign(wheel_mix(geometry)[:, 2])
+    return float(m[2] @ pattern)
 
 
 def encoder_matrix(geometry: RobotGeometry) -> np.ndarray:

@@ -67,10 +67,13 @@ W_NOISE = WORK_DIM
 # Layout of the scalar parameters inside the packed model.
 (P_MAXW, P_DT, P_STD_POS, P_STD_VEL, P_ENC_SLOPE, P_ENC_FLOOR, P_CAM_SLOPE, P_CAM_FLOOR,
  P_HALF_FOV, P_CAM_ON, P_XMIN, P_XMAX, P_YMIN, P_YMAX, P_GOAL_TOL,
- P_WINDOW, P_ENC_LIM, P_CAM_XLO, P_CAM_XHI, P_CAM_YLO, P_CAM_YHI) = range(21)  # fmt: skip
-N_PARAMS = 21
-# Packed model: [n_images, n_path_points, substeps, params(16), M(12), E(9), images(4K),
-#                path points(2n), path cumulative length(n)]
+ P_WINDOW, P_ENC_LIM, P_CAM_XLO, P_CAM_XHI, P_CAM_YLO, P_CAM_YHI, P_CAM_ALWAYS,
+ P_CAM_THLIM) = range(23)  # fmt: skip
+N_PARAMS = 23
+#: Bound of the reference camera's unwrapped heading reading (rad), see :func:`sensor_limits`.
+UNWRAPPED_HEADING_LIMIT = 1000.0
+# Packed model: [n_images, n_path_points, substeps, params(N_PARAMS), M(12), E(9),
+#                images(4K), path points(2n), path cumulative length(n)]
 M_PARAMS = 3
 M_WHEEL = M_PARAMS + N_PARAMS
 M_ENC = M_WHEEL + 12
@@ -83,7 +86,10 @@ def sensor_limits(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
     The sensors saturate there, like real ones: an encoder reads at most ten times the
     fastest dead-wheel speed the drivetrain can produce (in/s); the camera reports
     positions at most one field size beyond the walls. Noise pushing a reading past
-    these bounds (a many-sigma event at the default noise) is clipped to them.
+    these bounds (a many-sigma event at the default noise) is clipped to them. The
+    heading reading is wrapped to [-pi, pi], except from the reference code's camera
+    (``Camera(report="always")``), whose unwrapped heading saturates at
+    +-:data:`UNWRAPPED_HEADING_LIMIT` rad.
     """
     g = config.geometry
     v = g.r * g.max_wheel_speed
@@ -91,8 +97,9 @@ def sensor_limits(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
     f = config.field
     sx = f.xmax - f.xmin
     sy = f.ymax - f.ymin
-    lo = np.array([-enc, -enc, -enc, f.xmin - sx, f.ymin - sy, -math.pi, 0.0])
-    hi = np.array([enc, enc, enc, f.xmax + sx, f.ymax + sy, math.pi, 1.0])
+    th = UNWRAPPED_HEADING_LIMIT if config.camera.report == "always" else math.pi
+    lo = np.array([-enc, -enc, -enc, f.xmin - sx, f.ymin - sy, -th, 0.0])
+    hi = np.array([enc, enc, enc, f.xmax + sx, f.ymax + sy, th, 1.0])
     return lo, hi
 
 
@@ -138,6 +145,7 @@ class SimModel:
         p[P_CAM_FLOOR] = k * c.camera.floor
         p[P_HALF_FOV] = c.camera.half_fov
         p[P_CAM_ON] = 1.0 if c.camera.enabled else 0.0
+        p[P_CAM_ALWAYS] = 1.0 if c.camera.report == "always" else 0.0
         p[P_XMIN], p[P_XMAX], p[P_YMIN], p[P_YMAX] = c.field.bounds
         p[P_GOAL_TOL] = c.goal_tolerance
         p[P_WINDOW] = c.progress_window
@@ -145,6 +153,7 @@ class SimModel:
         p[P_ENC_LIM] = hi[0]
         p[P_CAM_XLO], p[P_CAM_XHI] = lo[3], hi[3]
         p[P_CAM_YLO], p[P_CAM_YHI] = lo[4], hi[4]
+        p[P_CAM_THLIM] = hi[5]
         m = wheel_matrix(c.geometry)
         e = encoder_matrix(c.geometry)
         images = c.field.images_array
@@ -187,8 +196,10 @@ def sense_one(
     standard normals ``noise[o:o+3]``; the camera looks from the TRUE pose and, if it
     detects an image, reports ``(x, y, wrapped theta)`` with noise of variance
     ``slope * d^2 + floor`` (``d``: distance to the image centre) from ``noise[o+3:o+6]``.
-    An absent reading is zeros with ``camera_valid = 0``. Readings saturate at
-    :func:`sensor_limits`. Returns the image index or -1.
+    An absent reading is zeros with ``camera_valid = 0``. The reference code's camera
+    (``P_CAM_ALWAYS``) reads at every step: ``d`` is the distance to the field origin when
+    no image is in view, the heading is not wrapped. Readings saturate at
+    :func:`sensor_limits`. Returns the image index (in view of the true pose) or -1.
     """
     encoder_velocities(s, e, obs, O_ENC)
     lim = p[P_ENC_LIM]
@@ -199,11 +210,18 @@ def sense_one(
     d = 0.0
     if p[P_CAM_ON] > 0.0:
         k, d = camera_select(s[IX], s[IY], s[ITH], images, p[P_HALF_FOV])
-    if k >= 0:
+    always = p[P_CAM_ON] > 0.0 and p[P_CAM_ALWAYS] > 0.0
+    if k >= 0 or always:
+        if k < 0:
+            d = math.sqrt(s[IX] * s[IX] + s[IY] * s[IY])  # the reference: "image" at (0, 0)
         sd = math.sqrt(p[P_CAM_SLOPE] * d * d + p[P_CAM_FLOOR])
         obs[O_CAM] = min(max(s[IX] + sd * noise[o + 3], p[P_CAM_XLO]), p[P_CAM_XHI])
         obs[O_CAM + 1] = min(max(s[IY] + sd * noise[o + 4], p[P_CAM_YLO]), p[P_CAM_YHI])
-        obs[O_CAM + 2] = wrap_angle(s[ITH] + sd * noise[o + 5])
+        th = s[ITH] + sd * noise[o + 5]
+        if always:
+            obs[O_CAM + 2] = min(max(th, -p[P_CAM_THLIM]), p[P_CAM_THLIM])
+        else:
+            obs[O_CAM + 2] = wrap_angle(th)
         obs[O_VALID] = 1.0
     else:
         obs[O_CAM] = 0.0

@@ -154,6 +154,8 @@ class FTCMecanumVectorEnv(VectorEnv):
         self._fw = np.zeros((n, FW_DIM))
         self._fobs = np.zeros((n, OBS_DIM))
         self._ticks = np.zeros(n, dtype=np.int64)
+        self._goal_done = np.zeros(n, dtype=np.bool_)  # goal_ends_episode=False: goal paid
+        self._off_done = np.zeros(n, dtype=np.bool_)  # off_field_ends_episode=False: paid
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._seeds: list[int | None] = [None] * n
         self._autoreset = np.zeros(n, dtype=np.bool_)
@@ -235,6 +237,8 @@ class FTCMecanumVectorEnv(VectorEnv):
         w[W_STATE : W_STATE + STATE_DIM] = start
         w[W_PROGRESS] = s0
         self._ticks[i] = 0
+        self._goal_done[i] = False
+        self._off_done[i] = False
 
     def _finish_resets(self, mask: np.ndarray) -> None:
         """Sense and start the filter of the sub-envs just reset (``mask``)."""
@@ -293,10 +297,16 @@ class FTCMecanumVectorEnv(VectorEnv):
         t = w[:, W_TASK : W_TASK + 5]
         reached = t[:, T_REACHED] > 0.0
         off = t[:, T_OFF] > 0.0
+        goal_ends = self.config.goal_ends_episode
+        off_ends = self.config.off_field_ends_episode
+        if not goal_ends:  # the goal pays once; the episode runs on to its time limit
+            reached, self._goal_done = reached & ~self._goal_done, self._goal_done | reached
+        if not off_ends:  # the penalty is paid once; the episode runs on
+            off, self._off_done = off & ~self._off_done, self._off_done | off
         terms = reward_terms(t[:, T_PROGRESS], t[:, T_CROSS], reached, off, self.config)
         rewards = terms["progress"] + terms["cross_track"] + terms["time"] + terms["goal"]
         rewards = rewards + terms["off_field"]
-        terminated = reached | off
+        terminated = (reached & goal_ends) | (off & off_ends)
         truncated = (self._ticks >= self._max_ticks) & ~terminated
         ended = terminated | truncated
         if self.autoreset_mode == AutoresetMode.NEXT_STEP and pending.any():

@@ -108,6 +108,7 @@ def test_reproduce_quick_with_figures(tmp_path) -> None:  # noqa: ANN001
     for title in ("Fig. 7/10", "Fig. 8", "Fig. 9", "Fig. 11/12", "Fig. 13"):
         assert title in report
     assert res["extra"]["period"]["periods_s"] == filter_periods()
+    assert "How our numbers compare with the paper's" in report
     with open(tmp_path / "trials.csv", newline="") as fh:
         kinds = [r["experiment"] for r in csv.DictReader(fh)]
     # quick: 5 trials x 4 modes, 2 x 2 cycle runs, 3 per filter period
@@ -116,9 +117,10 @@ def test_reproduce_quick_with_figures(tmp_path) -> None:  # noqa: ANN001
 
 
 def test_filter_periods_are_the_authors_sweep() -> None:
-    # 0.01, then +0.01, +0.017, +0.0289, +0.04913, ... (increment x 1.7), rounded to ms
-    assert filter_periods() == [0.01, 0.02, 0.037, 0.066, 0.115, 0.199, 0.341, 0.582]
-    assert filter_periods(count=3) == [0.01, 0.02, 0.037]
+    # 0.01, then +0.001, +0.0017, +0.00289, ... (increment x 1.7), as the reference computes
+    np.testing.assert_allclose(filter_periods(count=5), [0.01, 0.011, 0.0127, 0.01559, 0.020503],
+                               rtol=1e-12)  # fmt: skip
+    assert len(filter_periods()) == 12
 
 
 @pytest.mark.parametrize(
@@ -153,20 +155,41 @@ def test_cli_reproduce_quick(tmp_path, capsys) -> None:  # noqa: ANN001
         assert len(list(csv.DictReader(fh))) == 4 * 5
 
 
-def test_position_analysis_reports_this_runs_z_values():
+def _paper_summary(sem: float = 0.1) -> dict:
     from ftc_gym.experiments.paper import PAPER_CAMERA, PAPER_NO_CAMERA
-    from ftc_gym.experiments.reproduce import _position_analysis
 
     summary: dict = {}
     for table in (PAPER_NO_CAMERA, PAPER_CAMERA):
         for mode, row in table.items():
             for k, v in row.items():
-                summary.setdefault(mode, {})[k] = {"mean": v, "sem": 0.1}
-    summary["odometry"]["paper_xy"] = {"mean": PAPER_NO_CAMERA["odometry"]["paper_xy"] + 0.25,
-                                       "sem": 0.1}  # fmt: skip
-    summary["model+odometry+camera"]["rmse_x"]["mean"] -= 0.4
-    text = _position_analysis(summary)
-    assert "within 2.5 standard errors" in text
-    assert "rmse_x z = -4.0" in text and "paper_xy z = +0.0" in text
+                summary.setdefault(mode, {})[k] = {"mean": v, "sem": sem}
+    for mode in summary:
+        for k in ("camera_fixes", "rmse_xy"):
+            summary[mode].setdefault(k, {"mean": 1.0, "sem": sem})
+    return summary
+
+
+def test_differences_report_this_runs_z_values_and_the_ablation() -> None:
+    from ftc_gym.experiments.profiles import Profile
+    from ftc_gym.experiments.reproduce import _differences
+
+    summary = _paper_summary()
+    text = _differences(summary, Profile(), {})
+    assert "Largest |z| over all 21 entries of both tables: 0.0" in text
+    assert "Every entry lies within 3 standard errors" in text
+    # odometry xdot 0.5 above the paper's: z = 0.5 / (sqrt(2) 0.1) = +3.5
+    summary["odometry"]["rmse_xdot"]["mean"] += 0.5
+    fixed = _paper_summary()
+    worse = _paper_summary()
+    worse["odometry"]["rmse_xdot"]["mean"] += 1.0
+    text = _differences(summary, Profile(), {"ablation": {"wrap_heading": fixed,
+                                                          "no_walls": worse}})  # fmt: skip
+    assert "odometry xdot: z = +3.5; within 3 with `wrap_heading` (z +0.0)" in text
+    assert "`no_walls` | odometry xdot +3.5 -> +7.1" in text
+    # the reference profile compares odometry ydot with the reference implementation's
+    ref = _paper_summary()
+    ref["odometry"]["rmse_ydot"]["mean"] = 0.421
+    text = _differences(ref, Profile.reference_code(), {})
+    assert "Every entry lies within 3" in text and "0.421" in text
     summary["model"]["rmse_theta"]["sem"] = 0.0  # no spread: no claim at all
-    assert _position_analysis(summary) == ""
+    assert "too few trials" in _differences(summary, Profile(), {})

@@ -17,6 +17,9 @@ from ftc_gym.paths import GAP, HUB_DROP, WAREHOUSE, Path, Waypoint
 
 GEOM = RobotGeometry()
 MAXW = GEOM.max_wheel_speed
+#: The heading loop's turn rate per radian of error (paper units, closed form):
+#: P r / (L + l) = 15 / 11.5 rad/s
+TURN = 15.0 * GEOM.r / (GEOM.L + GEOM.l)
 
 
 def body_of(cmd: np.ndarray) -> np.ndarray:
@@ -115,7 +118,8 @@ def test_wheel_mix_forward_left_rotate() -> None:
     cfg = PurePursuitConfig(x_gains=PIDGains(0.0), y_gains=PIDGains(0.0))
     rot = body_of(PurePursuit(straight(10.0, 0.0, 0.01), cfg).act(pose))
     assert rot[2] > 0 and abs(rot[0]) < 1e-9 and abs(rot[1]) < 1e-9
-    np.testing.assert_allclose(rot[2], 15.0 * 0.01, rtol=1e-12)  # unsaturated: exactly P e
+    # unsaturated: exactly P e as a wheel-rim speed, i.e. a turn rate of P e r / (L + l)
+    np.testing.assert_allclose(rot[2], TURN * 0.01, rtol=1e-12)
     # forward at 4 in of look-ahead: 5 * 4 = 20 in/s, inside the wheel limit
     np.testing.assert_allclose(fwd[0], 20.0, rtol=1e-12)
 
@@ -129,11 +133,12 @@ def test_wheel_commands_desaturated_together() -> None:
     assert np.all(np.abs(cmd) <= 1.0) and math.isclose(np.abs(cmd).max(), 1.0)
     # the unsaturated command, scaled down: same ratios, so the same body direction
     e = 4.0 / math.sqrt(2.0)
-    want = np.linalg.pinv(wheel_matrix(GEOM)) @ np.array([100.0 * e, 100.0 * e, 300.0 * 0.2])
+    w = 300.0 * 0.2 * GEOM.r / (GEOM.L + GEOM.l)  # the heading output as a turn rate
+    want = np.linalg.pinv(wheel_matrix(GEOM)) @ np.array([100.0 * e, 100.0 * e, w])
     np.testing.assert_allclose(cmd, want / np.abs(want).max(), rtol=1e-12)
     v = body_of(cmd)
-    np.testing.assert_allclose(v / np.linalg.norm(v), [100 * e, 100 * e, 60] / np.linalg.norm(
-        [100 * e, 100 * e, 60]), rtol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(v / np.linalg.norm(v), [100 * e, 100 * e, w] / np.linalg.norm(
+        [100 * e, 100 * e, w]), rtol=1e-12)  # fmt: skip
 
 
 def test_heading_error_wrapped_turns_the_short_way() -> None:
@@ -144,20 +149,45 @@ def test_heading_error_wrapped_turns_the_short_way() -> None:
     w_short = body_of(wrapped)[2]
     w_long = body_of(unwrapped)[2]
     err = 6.2 - 2.0 * math.pi  # wrap(3.1 - (-3.1)) = -0.0832 rad
-    # small and clockwise; desaturated with the forward command (measured -1.06 rad/s)
-    assert -15.0 * abs(err) - 1e-9 <= w_short < 0.0
-    # +6.2 rad the long way round: saturated (measured +2.56 rad/s)
-    assert w_long > 2.0 and w_long > 2.0 * abs(w_short)
+    # small and clockwise, unsaturated: exactly TURN * err
+    np.testing.assert_allclose(w_short, TURN * err, rtol=1e-9)
+    # +6.2 rad the long way round: TURN * 6.2 = 8.1 rad/s of wanted turn rate saturates
+    # together with the forward command
+    assert w_long > 1.0 and w_long > 10.0 * abs(w_short)
     assert np.all(np.abs(wrapped) <= 1.0) and np.all(np.abs(unwrapped) <= 1.0)
-    # the heading command alone (no position gains): exactly 15 * err when wrapped; the
-    # unwrapped 15 * 6.2 = 93 rad/s saturates at the robot's top turn rate
+    # the heading command alone (no position gains): exactly TURN * err when wrapped; the
+    # unwrapped 15 * 6.2 = 93 rad/s of rim speed saturates at the robot's top turn rate
     cfg = dict(x_gains=PIDGains(0.0), y_gains=PIDGains(0.0))
     w_short = body_of(PurePursuit(path, PurePursuitConfig(**cfg)).act(pose))[2]
     unw = PurePursuit(path, PurePursuitConfig(wrap_heading=False, **cfg)).act(pose)
-    np.testing.assert_allclose(w_short, 15.0 * err, rtol=1e-9)
+    np.testing.assert_allclose(w_short, TURN * err, rtol=1e-9)
     top_turn = MAXW * GEOM.r / (GEOM.L + GEOM.l)  # all four wheels at full speed
     np.testing.assert_allclose(body_of(unw)[2], top_turn, rtol=1e-9)
     np.testing.assert_allclose(np.abs(unw), 1.0, rtol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "geom", [RobotGeometry(), RobotGeometry(L=4.0, l=8.0, r=2.0, W=3.0, D=1.5)]
+)
+@pytest.mark.parametrize("err", [0.05, -0.3, 1.0])
+def test_heading_gain_in_paper_units_closed_form(geom: RobotGeometry, err: float) -> None:
+    """A pure heading error e gives a turn rate of P e r / (L + l) rad/s (the heading PID's
+    output is a wheel-rim speed added to every wheel, as in the reference mix), and the
+    wheels carry exactly +-P e in the mix's turning pattern."""
+    from ftc_gym.kinematics import turn_rate_per_rim_speed
+
+    assert math.isclose(turn_rate_per_rim_speed(geom), geom.r / (geom.L + geom.l), rel_tol=1e-12)
+    P = 15.0
+    cfg = PurePursuitConfig(x_gains=PIDGains(0.0), y_gains=PIDGains(0.0),
+                            theta_gains=PIDGains(P))  # fmt: skip
+    path = Path((Waypoint(0.0, 0.0, err), Waypoint(10.0, 0.0, err)), start=(0.0, 0.0, 0.0))
+    cmd = PurePursuit(path, cfg, geom).act(np.zeros((1, 3)))[0] * geom.max_wheel_speed
+    assert np.abs(cmd).max() < geom.max_wheel_speed  # unsaturated
+    body = wheel_matrix(geom) @ cmd
+    np.testing.assert_allclose(body[2], P * err * geom.r / (geom.L + geom.l), rtol=1e-12)
+    np.testing.assert_allclose(body[:2], 0.0, atol=1e-12)
+    # the reference mix m = (-t, t, -t, t) with t = P e (the sign pattern of eq. 24's turn)
+    np.testing.assert_allclose(cmd, P * err * np.array([-1.0, 1.0, -1.0, 1.0]), rtol=1e-12)
 
 
 # -- degenerate inputs and the SB3 interface ----------------------------------------------

@@ -31,10 +31,12 @@ from ftc_gym.estimation.models import (
     predict_state,
     process_covariance,
     state_jacobian,
+    state_jacobian_at,
 )
 from ftc_gym.estimation.modes import MODEL, MODEL_ODOMETRY_CAMERA, ODOMETRY, mode_id
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix
 from ftc_gym.paths import point_at_arclength, project_on_path
+from ftc_gym.sensors import camera_select
 from ftc_gym.state import wrap_angle
 
 __all__ = [
@@ -88,8 +90,9 @@ SCRATCH_DIM = S_FLAGS + 12
 
 # Packed filter model: header, scalars, matrices, images, path.
 (H_K, H_N, H_MODE, H_TRUTH_OBS, H_DT, H_QPOS, H_QVEL, H_ESLOPE, H_EFLOOR, H_CSLOPE, H_CFLOOR,
- H_LOOK, H_WINDOW, H_LEN) = range(14)  # fmt: skip
-H_DIM = 14
+ H_LOOK, H_WINDOW, H_LEN, H_GATE_PRED, H_WRAP_INNOV, H_JAC_PRED,
+ H_HALF_FOV) = range(18)  # fmt: skip
+H_DIM = 18
 O_M = H_DIM
 O_E = O_M + 12
 O_EINV = O_E + 9
@@ -114,7 +117,8 @@ class FilterModel:
         """Pack the world geometry (``env``), the filter's noise model (``flt``) and the mode."""
         e = encoder_matrix(env.geometry)
         q = np.zeros((6, 6))
-        process_covariance(env.timing.control_period, flt.position_var_rate, flt.velocity_var, q)
+        dt = flt.period_for(env.timing.control_period)
+        process_covariance(dt, flt.position_var_rate, flt.velocity_var, q)
         h = np.zeros((6, 6))
         measurement_jacobian(np.ascontiguousarray(e), h)
         header = np.zeros(H_DIM)
@@ -122,7 +126,7 @@ class FilterModel:
         header[H_N] = env.path.points.shape[0]
         header[H_MODE] = mode_id(mode)
         header[H_TRUTH_OBS] = 1.0 if truth_observation else 0.0
-        header[H_DT] = env.timing.control_period
+        header[H_DT] = dt
         header[H_QPOS] = flt.position_var_rate
         header[H_QVEL] = flt.velocity_var
         header[H_ESLOPE] = flt.encoder_slope
@@ -132,6 +136,10 @@ class FilterModel:
         header[H_LOOK] = flt.lookahead
         header[H_WINDOW] = env.progress_window
         header[H_LEN] = env.path.length
+        header[H_GATE_PRED] = 1.0 if flt.camera_gating == "predicted" else 0.0
+        header[H_WRAP_INNOV] = 1.0 if flt.wrap_innovation else 0.0
+        header[H_JAC_PRED] = 1.0 if flt.jacobian_at == "predicted" else 0.0
+        header[H_HALF_FOV] = env.camera.half_fov
         packed = np.concatenate([
             header, wheel_matrix(env.geometry).ravel(), e.ravel(), np.linalg.inv(e).ravel(),
             np.asarray(flt.initial_variance), q.ravel(), h.ravel(),
@@ -240,12 +248,17 @@ def _localize_one(
     work = vec(sc, S_WORK, EKF_WORK)
     mask = vec(sc, S_FLAGS, 6)
     angle = vec(sc, S_FLAGS + 6, 6)
+    wrap_innov = fm[H_WRAP_INNOV] > 0.0
     for j in range(6):
-        angle[j] = j == 2
+        angle[j] = j == 2 and wrap_innov
     x = vec(fw, F_X, 6)
     P = mat(fw, F_P, 6, 6, 6)
-    # -- predict (eq. 15, 9, 17): A at the old state
-    state_jacobian(x, dt, A)
+    # -- predict (eq. 15, 9, 17): A at the old state (or, as the reference code, at the
+    # predicted heading)
+    if fm[H_JAC_PRED] > 0.0:
+        state_jacobian_at(x, x[2] + dt * x[5], dt, A)
+    else:
+        state_jacobian(x, dt, A)
     predict_state(x, u, m, dt, vec(sc, S_SOL, 3))  # sol's slots: free until the NEES
     ekf_predict(P, A, Q, work)
     # -- measurement z = [x_m, y_m, theta_m, E_L, E_R, E_a] (eq. 21)
@@ -260,7 +273,12 @@ def _localize_one(
             mask[j] = True
         else:
             rejected += 1
-    cam_ok = mode == MODEL_ODOMETRY_CAMERA and r[6] > 0.5 and k_img >= 0
+    k_use = k_img
+    if fm[H_GATE_PRED] > 0.0 and mode == MODEL_ODOMETRY_CAMERA and r[6] > 0.5:
+        # the reference code: fuse the reading when an image is in view of the PREDICTED
+        # pose, whatever the true camera saw
+        k_use, _ = camera_select(x[0], x[1], x[2], images, fm[H_HALF_FOV])
+    cam_ok = mode == MODEL_ODOMETRY_CAMERA and r[6] > 0.5 and k_use >= 0
     if cam_ok:
         for j in range(3):
             if math.isfinite(z[j]):
@@ -296,8 +314,8 @@ def _localize_one(
     elif mode != MODEL:
         d = 0.0
         if cam_ok:
-            cx = 0.5 * (images[k_img, 0] + images[k_img, 2])
-            cy = 0.5 * (images[k_img, 1] + images[k_img, 3])
+            cx = 0.5 * (images[k_use, 0] + images[k_use, 2])
+            cy = 0.5 * (images[k_use, 1] + images[k_use, 3])
             d = math.hypot(x[0] - cx, x[1] - cy)
         measurement_covariance(z, d, fm[H_ESLOPE], fm[H_EFLOOR], fm[H_CSLOPE],
                                fm[H_CFLOOR], R)  # fmt: skip

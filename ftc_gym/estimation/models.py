@@ -20,6 +20,7 @@ from ftc_gym.state import ITH, IVX, IVY, IW, IX, IY
 __all__ = [
     "predict_state",
     "state_jacobian",
+    "state_jacobian_at",
     "measure",
     "measurement_jacobian",
     "process_covariance",
@@ -40,10 +41,20 @@ def predict_state(
 
 @nb.njit(cache=True, inline="always")
 def state_jacobian(x: np.ndarray, dt: float, A: np.ndarray) -> None:
-    """``A = df/dx`` of eq. 27 at ``x`` (the state before the prediction)."""
+    """``A = df/dx`` of eq. 27 at ``x`` (the state before the prediction, as eq. 17 says)."""
+    state_jacobian_at(x, x[ITH], dt, A)
+
+
+@nb.njit(cache=True, inline="always")
+def state_jacobian_at(x: np.ndarray, theta: float, dt: float, A: np.ndarray) -> None:
+    """Eq. 27's ``A`` with the velocities of ``x`` and the heading ``theta`` (rad).
+
+    ``theta = x[2]`` is eq. 17's Jacobian (:func:`state_jacobian`); the reference code
+    evaluates it at the predicted heading ``x[2] + dt x[5]``.
+    """
     A[:, :] = 0.0
-    c = math.cos(x[ITH])
-    s = math.sin(x[ITH])
+    c = math.cos(theta)
+    s = math.sin(theta)
     vx = x[IVX]
     vy = x[IVY]
     A[IX, IX] = 1.0

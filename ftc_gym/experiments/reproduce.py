@@ -11,6 +11,7 @@ PNGs in the output folder.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import os
@@ -31,28 +32,29 @@ from ftc_gym.experiments.paper import (
     TABLE_CAMERA,
     TABLE_NO_CAMERA,
 )
+from ftc_gym.experiments.profiles import Profile, reference_periods
 from ftc_gym.experiments.runner import Trial, mean_sem, run_trials
 from ftc_gym.paths import cycle_path
 
-__all__ = ["reproduce", "filter_periods", "SUMMARY_METRICS"]
+__all__ = ["reproduce", "filter_periods", "SUMMARY_METRICS", "Z_SEM_FACTOR"]
+
+#: z of an entry = (ours - paper) / (Z_SEM_FACTOR * our sem): the paper's own 100 trials
+#: have about the same spread as ours, so the difference of two means has sqrt(2) x sem.
+Z_SEM_FACTOR = math.sqrt(2.0)
 
 SUMMARY_METRICS = (
     "rmse_x", "rmse_y", "rmse_xy", "rmse_theta", "rmse_xdot", "rmse_ydot", "rmse_thetadot",
     "paper_xy", "mean_nees", "camera_fixes", "final_position_error",
 )  # fmt: skip
 CSV_FIELDS = ("experiment", "label", "mode", "seed", "period_s", *SUMMARY_METRICS, "mean_nis",
-              "steps", "success", "time_s", "mean_cross_track")  # fmt: skip
+              "steps", "success", "time_s", "goal_time_s", "mean_cross_track",
+              "ghost_fixes", "left_field")  # fmt: skip
 
 
-def filter_periods(start: float = 0.01, factor: float = 1.7, count: int = 8) -> list[float]:
-    """Fig. 13's periods (s): from ``start`` upward, the increment multiplied by ``factor``
-    each time (the authors' sweep), each rounded to whole milliseconds."""
-    out = [start]
-    inc = start
-    while len(out) < count:
-        out.append(out[-1] + inc)
-        inc *= factor
-    return [round(p, 3) for p in out]
+def filter_periods(count: int = 12) -> list[float]:
+    """Fig. 13's filter periods (s): the reference code's sweep (0.01, 0.011, 0.0127,
+    0.01559, ...: from 0.01 s, the increment 0.001 s multiplied by 1.7 each time)."""
+    return reference_periods(count)
 
 
 def _progress(enabled: bool, desc: str):  # noqa: ANN202 - returns a wrapper function
@@ -66,9 +68,20 @@ def _progress(enabled: bool, desc: str):  # noqa: ANN202 - returns a wrapper fun
     return wrap
 
 
+def z_value(ours: dict[str, float], paper: float | None) -> float | None:
+    """(ours - paper) / (sqrt(2) sem), or None without a paper value or a spread."""
+    if paper is None or not ours["sem"] > 0.0:
+        return None
+    return (ours["mean"] - paper) / (Z_SEM_FACTOR * ours["sem"])
+
+
 def _table(title: str, spec: dict[str, Any], paper: dict[str, dict[str, float]],
-           summary: dict[str, dict[str, dict[str, float]]]) -> str:  # fmt: skip
+           summary: dict[str, dict[str, dict[str, float]]],
+           substitute: dict[str, dict[str, float]] | None = None) -> str:  # fmt: skip
+    """A paper table beside ours; ``substitute`` (mode -> metric -> value) replaces a paper
+    value by the reference implementation's (marked with a dagger)."""
     modes = spec["modes"]
+    substitute = substitute or {}
     head = "| metric | " + " | ".join(f"{m}: ours | {m}: paper | z" for m in modes) + " |"
     lines = [f"### {title}", "", head, "|" + " --- |" * (1 + 3 * len(modes))]
     for metric in spec["metrics"]:
@@ -76,13 +89,22 @@ def _table(title: str, spec: dict[str, Any], paper: dict[str, dict[str, float]],
         for m in modes:
             s = summary[m][metric]
             p = paper.get(m, {}).get(metric)
+            sub = substitute.get(m, {}).get(metric)
             cells.append(f"{s['mean']:.4f} ± {s['sem']:.4f}")
-            cells.append("—" if p is None else f"{p:.4f}")
-            z = (s["mean"] - p) / s["sem"] if (p is not None and s["sem"] > 0) else None
+            if sub is not None:
+                cells.append(f"{p:.4f} ({sub:.4f}†)")
+                p = sub
+            else:
+                cells.append("—" if p is None else f"{p:.4f}")
+            z = z_value(s, p)
             cells.append("—" if z is None else f"{z:+.1f}")
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
-    lines.append("ours: mean ± standard error over the trials; z = (ours - paper) / sem.")
+    lines.append("ours: mean ± standard error over the trials; z = (ours - paper) / (sqrt(2) "
+                 "sem): the paper's 100 trials have about the same spread as ours.")
+    if substitute:
+        lines.append("† compared with the reference implementation's value instead of the "
+                     "paper's (see below).")
     return "\n".join(lines)
 
 
@@ -91,16 +113,30 @@ def reproduce(
     trials: int = 100,
     seed: int = 0,
     workers: int | None = None,
-    wrap_heading: bool = True,
+    wrap_heading: bool | None = None,
     figures_on: bool = True,
     quick: bool = False,
     progress: bool = True,
+    profile: Profile | None = None,
+    ablation: bool = True,
 ) -> dict[str, Any]:
     """Run the paper's experiments and write the report; returns the summary dict.
 
+    ``profile`` (:class:`~ftc_gym.experiments.profiles.Profile`): the default, or the
+    reference code's behaviours (``Profile.reference_code()``), or any mix of them;
+    ``wrap_heading=False`` is short for a profile with that one option switched.
     ``quick`` runs few trials (5 per mode, fewer for the figures) for a look in seconds.
+    ``ablation``: also run the accuracy trials once per reference-code option with just
+    that option switched (what each behaviour changes, in the report; off with
+    ``quick``).
     """
     t0 = time.perf_counter()
+    profile = Profile() if profile is None else profile
+    if not isinstance(profile, Profile):
+        raise ValueError(f"profile must be a Profile, got {profile!r}")
+    if wrap_heading is not None:
+        profile = dataclasses.replace(profile, wrap_heading=bool(wrap_heading))
+    wrap_heading = profile.wrap_heading
     if quick:
         trials = min(trials, 5)
     if isinstance(trials, bool) or not isinstance(trials, int) or trials < 2:
@@ -109,13 +145,16 @@ def reproduce(
         raise ValueError(f"seed must be an int >= 0, got {seed!r}")
     workers = workers or os.cpu_count() or 1
     outdir = FsPath(out)
+    if outdir.exists() and not outdir.is_dir():
+        raise ValueError(f"out must be a folder, got the existing file {str(outdir)!r}")
     outdir.mkdir(parents=True, exist_ok=True)
+    controller = profile.controller()
+    filter_config = profile.filter_config()
 
     # -- the two tables: every mode on seeds seed .. seed + trials - 1 ------------------
     acc_trials = [
-        Trial(
-            mode, seed + i, wrap_heading=wrap_heading, label=mode, record=figures_on and i == 0
-        )  # fmt: skip
+        Trial(mode, seed + i, profile.env_kwargs(), controller, label=mode,
+              record=figures_on and i == 0, filter_config=filter_config)  # fmt: skip
         for mode in MODES
         for i in range(trials)
     ]
@@ -153,20 +192,15 @@ def reproduce(
         # -- Fig. 11/12: cycles on the Freight Frenzy field, with and without camera -----
         n_cyc = 2 if quick else 10
         cyc_path = cycle_path(5)
-        cyc_kwargs = (("field", "freight_frenzy"), ("path", cyc_path),
+        # the cycles end at the goal (five cycles, not a fixed time)
+        cyc_kwargs = (*dataclasses.replace(profile, full_episode=False).env_kwargs(),
+                      ("field", "freight_frenzy"), ("path", cyc_path),
                       ("timing", Timing(episode_time=120.0)))  # fmt: skip
         cyc_trials = [
             # the controller drives on the true pose, so both modes drive the same robot
             # paths and the curves differ only by the localization (see the report)
-            Trial(
-                mode,
-                seed + i,
-                cyc_kwargs,
-                wrap_heading,
-                label=f"cycles/{mode}",
-                record=True,
-                observation="truth",
-            )
+            Trial(mode, seed + i, cyc_kwargs, controller, label=f"cycles/{mode}", record=True,
+                  observation="truth", filter_config=filter_config)  # fmt: skip
             for mode in ("model+odometry", "model+odometry+camera")
             for i in range(n_cyc)
         ]
@@ -216,26 +250,35 @@ def reproduce(
         periods = filter_periods()
         per_trials = []
         for p in periods:
-            ticks = round(p / 0.001)
-            ep = math.ceil(15.0 / p) * ticks * 0.001
-            kw = (("timing", Timing(dt=0.001, control_period=p, episode_time=round(ep, 3))),)
+            timing, flt_period = profile.period_setup(p)
             per_trials += [
-                Trial("model+odometry+camera", seed + i, kw, wrap_heading, label=f"period/{p:g}")
+                Trial("model+odometry+camera", seed + i, profile.env_kwargs(timing), controller,
+                      label=f"period/{p:g}", filter_config=profile.filter_config(flt_period))
                 for i in range(n_per)
-            ]
+            ]  # fmt: skip
         per_rows = run_trials(per_trials, workers, _progress(progress, "filter period"))
         stats: dict[str, list[dict[str, float]]] = {"rmse_xy (true)": [], "paper_xy": []}
+        reached, left = [], []
         for p in periods:
             sel = [r for r in per_rows if r["label"] == f"period/{p:g}"]
             stats["rmse_xy (true)"].append(mean_sem([r["rmse_xy"] for r in sel]))
             stats["paper_xy"].append(mean_sem([r["paper_xy"] for r in sel]))
-        for r, t in zip(per_rows, per_trials, strict=True):
+            reached.append(float(np.mean([r["success"] for r in sel])))
+            left.append(float(np.mean([r["left_field"] for r in sel])))
+        for r, p in zip(per_rows, [p for p in periods for _ in range(n_per)], strict=True):
             r["experiment"] = "period"
-            r["period_s"] = dict(t.env_kwargs)["timing"].control_period
+            r["period_s"] = p
         all_rows += per_rows
         f = figures.fig_period(outdir / "fig13_period.png", periods, stats)
         fig_files["Fig. 13: filter period"] = f.name
-        extra["period"] = {"periods_s": periods, "trials_per_period": n_per, **stats}
+        extra["period"] = {"periods_s": periods, "trials_per_period": n_per, **stats,
+                           "reached_end": reached, "left_field": left}  # fmt: skip
+
+    # -- one option at a time: what each reference-code behaviour changes ----------------
+    if ablation and not quick:
+        extra["ablation"] = _ablation(profile, trials, seed, workers, progress)
+    ghost = [r["ghost_fixes"] for r in rows if r["mode"] == "model+odometry+camera"]
+    extra["ghost_fixes_per_run"] = float(np.mean(ghost)) if ghost else 0.0
 
     # -- outputs -------------------------------------------------------------------------
     with open(outdir / "trials.csv", "w", newline="") as fh:
@@ -246,21 +289,66 @@ def reproduce(
     with open(outdir / "summary.json", "w") as fh:
         json.dump(summary, fh, indent=2)
     elapsed = time.perf_counter() - t0
-    report = _report(summary, success, trials, seed, wrap_heading, fig_files, extra, elapsed)
+    report = _report(summary, success, trials, seed, profile, fig_files, extra, elapsed)
     (outdir / "report.md").write_text(report)
     return {"summary": summary, "success": success, "extra": extra, "elapsed_s": elapsed,
             "out": str(outdir)}  # fmt: skip
 
 
+#: Options of the ablation: the reference-code behaviours that act on the accuracy path
+#: (``whole_ms_truth`` acts on the period sweep only).
+ABLATION_OPTIONS = tuple(o for o in Profile.reference_code().switched() if o != "whole_ms_truth")
+
+
+def _ablation(profile: Profile, trials: int, seed: int, workers: int, progress: bool
+              ) -> dict[str, dict[str, dict[str, dict[str, float]]]]:  # fmt: skip
+    """The accuracy trials once per option of :data:`ABLATION_OPTIONS`, that option alone
+    flipped from ``profile``: option -> mode -> metric -> mean/sem."""
+    out = {}
+    jobs = []
+    for opt in ABLATION_OPTIONS:
+        flipped = dataclasses.replace(profile, **{opt: not getattr(profile, opt)})
+        ctl, flt, kw = flipped.controller(), flipped.filter_config(), flipped.env_kwargs()
+        jobs += [Trial(mode, seed + i, kw, ctl, label=f"{opt}/{mode}", filter_config=flt)
+                 for mode in MODES for i in range(trials)]  # fmt: skip
+    rows = run_trials(jobs, workers, _progress(progress, "one option at a time"))
+    for opt in ABLATION_OPTIONS:
+        out[opt] = {
+            m: {k: mean_sem([r[k] for r in rows if r["label"] == f"{opt}/{m}"])
+                for k in SUMMARY_METRICS}
+            for m in MODES
+        }  # fmt: skip
+    return out
+
+
+#: Values of the reference implementation that differ from the paper's print, compared
+#: instead in the reference-code profile (100 trials of the reference code, run
+#: separately: mean ± sem).
+REFERENCE_IMPLEMENTATION = {"odometry": {"rmse_ydot": 0.421}}
+
+
+def _profile_text(profile: Profile) -> str:
+    if profile.is_reference_code:
+        return ("profile **reference code** (every behaviour of the reference implementation "
+                "the numbers depend on, `--reference-code`)")
+    sw = profile.switched()
+    if not sw:
+        return ("**default** profile (the paper's equations; heading errors wrapped; the "
+                "camera reports only what it sees from the true pose)")
+    return "default profile with " + ", ".join(f"`{o}` switched" for o in sw)
+
+
 def _report(summary: dict[str, Any], success: dict[str, float], trials: int, seed: int,
-            wrap_heading: bool, fig_files: dict[str, str], extra: dict[str, Any],
+            profile: Profile, fig_files: dict[str, str], extra: dict[str, Any],
             elapsed: float) -> str:  # fmt: skip
+    sub = REFERENCE_IMPLEMENTATION if profile.is_reference_code else None
     parts = [
         "# ftc_gym: reproduction of Kou & Haggenmiller, section 6",
         "",
         f"Accuracy-test path, pure-pursuit baseline, {trials} trials per localization mode "
-        f"(seeds {seed}..{seed + trials - 1}, the same seeds for every mode); heading error "
-        f"{'wrapped to (-pi, pi]' if wrap_heading else 'NOT wrapped (as the reference code)'}. "
+        f"(seeds {seed}..{seed + trials - 1}, the same seeds for every mode), "
+        f"{_profile_text(profile)}; each trial lasts "
+        f"{'the full 15 s' if profile.full_episode else 'until the goal or 15 s'}. "
         f"Wall time {elapsed:.1f} s.",
         "",
         _table(
@@ -268,6 +356,7 @@ def _report(summary: dict[str, Any], success: dict[str, float], trials: int, see
             TABLE_NO_CAMERA,
             PAPER_NO_CAMERA,
             summary,
+            sub,
         ),  # fmt: skip
         "",
         _table(
@@ -303,113 +392,158 @@ def _report(summary: dict[str, Any], success: dict[str, float], trials: int, see
         parts += [
             "### Error against the filter period (paper Fig. 13)",
             "",
-            f"{p['trials_per_period']} trials per period, model+odometry+camera.",
+            f"{p['trials_per_period']} trials per period, model+odometry+camera, the "
+            "reference code's periods. "
+            + ("As the reference: the truth advances int(dt / 1 ms) ms per filter step of dt, "
+               "the robot drives on when it leaves the field. "
+               if profile.whole_ms_truth else
+               "Each period rounded to whole ms (filter = control period); a trial ends when "
+               "the robot leaves the field (which caps its error at long periods). ")
+            + "`ftc-gym reference-check` holds the reference profile's sweep against a "
+            "transcription of the reference loop.",
             "",
-            "| period (s) | (x, y) RMSE, true (in) | paper metric (in) |",
-            "| --- | --- | --- |",
+            "| period (s) | (x, y) RMSE, true (in) | paper metric (in) | reached the end | "
+            "left the field |",
+            "| --- | --- | --- | --- | --- |",
         ]
         for k, per in enumerate(p["periods_s"]):
             a = p["rmse_xy (true)"][k]
             b = p["paper_xy"][k]
             parts.append(
-                f"| {per:g} | {a['mean']:.3f} ± {a['sem']:.3f} | {b['mean']:.3f} ± {b['sem']:.3f} |"
+                f"| {per:g} | {a['mean']:.3f} ± {a['sem']:.3f} | {b['mean']:.3f} ± "
+                f"{b['sem']:.3f} | {100 * p['reached_end'][k]:.0f} % | "
+                f"{100 * p['left_field'][k]:.0f} % |"
             )
         parts.append("")
     if fig_files:
         parts += ["## Figures", ""]
         for title, name in fig_files.items():
             parts += [f"**{title}**", "", f"![{title}]({name})", ""]
-    parts += [DIFFERENCES, _velocity_analysis(summary)]
+    parts += [_differences(summary, profile, extra)]
     return "\n".join(parts)
 
 
-def _velocity_analysis(summary: dict[str, Any]) -> str:
-    """Where the odometry velocity errors differ, read back into encoder speeds.
-
-    In "odometry" mode the velocity error is the encoder noise alone (eq. 29, 32):
-    var(xdot) = (v_L + v_R) / 4, var(thetadot) = (v_L + v_R) / (4 W^2),
-    var(ydot) = v_a + D^2 var(thetadot), v_i = 0.002 E_i^2 + 0.001. Both the paper's
-    numbers and ours satisfy var(thetadot) = var(xdot) / W^2, so the filter is the same
-    model; solving for the mean squared encoder speeds shows how the robots moved.
-    """
-    W, D = 2.0, 1.0
-
-    def speeds(xd: float, yd: float) -> tuple[float, float]:
-        vlr = 4.0 * xd**2  # v_L + v_R
-        va = yd**2 - D**2 * vlr / (4.0 * W**2)
-        return (vlr - 0.002) / 0.002, (va - 0.001) / 0.002  # E_L^2 + E_R^2, E_a^2
-
-    ours = summary["odometry"]
-    paper = PAPER_NO_CAMERA["odometry"]
-    # var(thetadot) / (var(xdot) / W^2): 1 under eq. 29-32
-    o_lr, o_a = speeds(ours["rmse_xdot"]["mean"], ours["rmse_ydot"]["mean"])
-    p_lr, p_a = speeds(paper["rmse_xdot"], paper["rmse_ydot"])
-    o_xd = ours["rmse_xdot"]["mean"]
-    o_chk = ours["rmse_thetadot"]["mean"] ** 2 / (o_xd**2 / W**2)
-    p_chk = paper["rmse_thetadot"] ** 2 / (paper["rmse_xdot"] ** 2 / W**2)
-    return f"""- **Velocity RMSEs (the large z above).** They differ by many standard errors,
-  but not because of the filter: in "odometry" mode the velocity error is the encoder noise alone,
-  and var(thetadot) / (var(xdot) / W^2) is {p_chk:.3f} in the paper's table and {o_chk:.3f} in
-  ours (1 for the model of eq. 29-32). Solving eq. 32 for the encoder speeds, the paper's
-  robot had an RMS forward dead-wheel speed sqrt((E_L^2 + E_R^2) / 2) of
-  {(p_lr / 2) ** 0.5:.1f} in/s and a sideways one (E_a) of {max(p_a, 0.0) ** 0.5:.1f} in/s;
-  ours {(o_lr / 2) ** 0.5:.1f} and {max(o_a, 0.0) ** 0.5:.1f} in/s. The authors' robot drove the
-  path more sideways and less forward than ours (its heading profile along the path
-  differs: the reference code's controller details that the paper does not give), so our
-  xdot and thetadot errors are larger and our ydot errors smaller, while the summed
-  squared velocity error is within about 5 %.
-{_position_analysis(summary)}"""
+#: The entries of the two paper tables: (mode, metric, paper value), each once.
+def paper_entries() -> list[tuple[str, str, float]]:
+    """Every (mode, metric, paper value) of the two tables, the shared column once."""
+    out: list[tuple[str, str, float]] = []
+    for table in (PAPER_NO_CAMERA, PAPER_CAMERA):
+        for mode, row in table.items():
+            for k, v in row.items():
+                if (mode, k) not in {(m, kk) for m, kk, _ in out}:
+                    out.append((mode, k, v))
+    return out
 
 
-def _z(summary: dict[str, Any], mode: str, metric: str, paper: float) -> float:
-    m = summary.get(mode, {}).get(metric)
-    if not m or not m["sem"] > 0.0:
-        return float("nan")
-    return (m["mean"] - paper) / m["sem"]
+def entry_z(summary: dict[str, Any], mode: str, metric: str, paper: float,
+            substitute: dict[str, dict[str, float]] | None = None) -> float:  # fmt: skip
+    """z of one table entry (NaN without a spread); ``substitute`` replaces paper values."""
+    ref = (substitute or {}).get(mode, {}).get(metric, paper)
+    z = z_value(summary[mode][metric], ref)
+    return float("nan") if z is None else z
 
 
-def _position_analysis(summary: dict[str, Any]) -> str:
-    """The position and heading entries against the paper's, from this run's z values."""
-    no_cam = [abs(_z(summary, mode, k, v)) for mode, row in PAPER_NO_CAMERA.items()
-              for k, v in row.items() if k in ("paper_xy", "rmse_theta")]  # fmt: skip
-    no_cam += [abs(_z(summary, "model+odometry", k, PAPER_CAMERA["model+odometry"][k]))
-               for k in ("rmse_x", "rmse_y")]  # fmt: skip
-    cam = {k: _z(summary, "model+odometry+camera", k, v)
-           for k, v in PAPER_CAMERA["model+odometry+camera"].items()}  # fmt: skip
-    if not all(math.isfinite(z) for z in [*no_cam, *cam.values()]):
-        return ""
-    cam_txt = ", ".join(f"{k} z = {z:+.1f}" for k, z in cam.items())
-    return f"""- **Positions and headings.** Without the camera every position and heading entry is
-  within {max(no_cam):.1f} standard errors of the paper's. With the camera: {cam_txt}. Where
-  our camera-mode errors are lower than the paper's by several standard errors, the
-  reasons are above: our camera is gated on the true pose, our heading residual is
-  wrapped, and the authors' robot spent its time at other distances from the images (see
-  the velocity point), which sets the camera noise (0.001 d^2 + 0.001).
-"""
+def _name(mode: str, metric: str) -> str:
+    return f"{mode} {metric.removeprefix('rmse_')}"
 
 
-DIFFERENCES = """## Why our numbers differ from the paper's (beyond chance)
+def _differences(summary: dict[str, Any], profile: Profile, extra: dict[str, Any]) -> str:
+    """Why our numbers differ from the paper's, from this run's z values and ablation."""
+    sub = REFERENCE_IMPLEMENTATION if profile.is_reference_code else None
+    lines = ["## How our numbers compare with the paper's", ""]
+    zs = {(m, k): entry_z(summary, m, k, v, sub) for m, k, v in paper_entries()}
+    if not all(math.isfinite(z) for z in zs.values()):
+        return "\n".join([*lines, "(too few trials for standard errors)", ""])
+    off = {e: z for e, z in zs.items() if abs(z) > 3.0}
+    lines.append(f"Largest |z| over all {len(zs)} entries of both tables: "
+                 f"{max(abs(z) for z in zs.values()):.1f}.")  # fmt: skip
+    if not off:
+        lines.append("Every entry lies within 3 standard errors (z as in the tables) of the "
+                     + ("paper's value (the reference implementation's where marked)."
+                        if sub else "paper's value."))  # fmt: skip
+    else:
+        lines += ["", "Entries more than 3 standard errors from the paper's value, and the "
+                  "single options that (switched alone, same seeds) bring them within 3:", ""]
+        abl = extra.get("ablation", {})
+        paper = paper_entries_map()
+        for (m, k), z in off.items():
+            alt = {o: entry_z(a, m, k, paper[(m, k)], sub) for o, a in abl.items()}
+            fixes = [f"`{o}` (z {za:+.1f})" for o, za in alt.items() if abs(za) <= 3.0]
+            why = ", ".join(fixes) if fixes else ("none of the single options" if abl
+                                                  else "(run without the ablation)")
+            lines.append(f"- {_name(m, k)}: z = {z:+.1f}; within 3 with {why}")
+    if sub:
+        lines += ["", "† odometry ydot: the reference implementation itself gives "
+                  "0.421 ± 0.001 in/s over 100 trials where the paper prints 0.412, so that "
+                  "entry is compared with 0.421."]  # fmt: skip
+    abl = extra.get("ablation")
+    if abl:
+        lines += ["", "### One option at a time", "",
+                  "Each reference-code option switched alone from this run's profile (same "
+                  "seeds, the same trials): the entries "
+                  "whose z moves by more than 2.", "",
+                  "| option switched | entries (z here -> z with the option) |", "| --- | --- |"]
+        for o, a in abl.items():
+            moved = []
+            for m, k, v in paper_entries():
+                z0, z1 = zs[(m, k)], entry_z(a, m, k, v, sub)
+                if abs(z1 - z0) > 2.0:
+                    moved.append(f"{_name(m, k)} {z0:+.1f} -> {z1:+.1f}")
+            lines.append(f"| `{o}` | {'; '.join(moved) if moved else 'no entry moves by 2'} |")
+        if "predicted_gating" in abl:
+            g = abl["predicted_gating"]["model+odometry+camera"]
+            h = summary["model+odometry+camera"]
+            lines += ["", f"Camera fixes: this profile's camera-mode filter fused "
+                      f"{h['camera_fixes']['mean']:.0f} fixes per run "
+                      f"({extra.get('ghost_fixes_per_run', 0.0):.0f} of them readings that "
+                      "no real camera delivers: no image in view of the true pose); with "
+                      f"`predicted_gating` switched it fused {g['camera_fixes']['mean']:.0f}, "
+                      f"and its true (x, y) RMSE went from {h['rmse_xy']['mean']:.2f} to "
+                      f"{g['rmse_xy']['mean']:.2f} in."]  # fmt: skip
+    lines += ["", NOTES]
+    return "\n".join(lines)
+
+
+def paper_entries_map() -> dict[tuple[str, str], float]:
+    """(mode, metric) -> the paper's value, for every entry of both tables."""
+    return {(m, k): v for m, k, v in paper_entries()}
+
+
+NOTES = """### Notes
 
 - **Metric.** The paper's "(x, y) RMSE" is sqrt(mean(distance)) (the authors' code), not an
   RMSE; we report it as `paper_xy` and also the true RMSE `rmse_xy` = sqrt(mean(dx^2 + dy^2)).
   Compare the paper's (x, y) column with `paper_xy`.
-- **Heading wrap.** By default the controller wraps the heading error to (-pi, pi]. The
-  reference code does not: about 11.7 s into the accuracy path it turns about 5 rad the long
-  way in every run, which changes the trajectory, the velocities and so every error.
-  `--no-wrap-heading` reproduces that behaviour.
-- **Camera visibility** is decided from the TRUE pose (what a real camera sees), not from the
-  filter's prediction.
-- **Camera noise on theta.** Eq. 32 gives the heading fix the same variance as the position
-  (0.001 d^2 + 0.001): at 60 in from an image its standard deviation is about 1.9 rad. We
-  follow the paper; a wrapped angle residual keeps such fixes from flipping the estimate
-  through 2 pi.
-- **Filter/truth mismatch at velocity changes.** The truth moves with the previous 1 ms
-  velocity (eq. 22); the 10 ms filter moves with the previous 10 ms estimate, so every
-  change of wheel command leaves a small position lag in the estimate. This is the paper's
-  model, kept as is.
+- **Heading loop units.** The pure pursuit's heading gain (P = 15) is a wheel-rim speed per
+  radian, as in the reference mix (m1 = x - y - t, ...): the robot turns at
+  15 r / (L + l) = 1.30 rad/s per radian of error. Before this was fixed, our heading loop
+  was 11.5 times stiffer and every velocity RMSE of the encoder modes was 15 to 48 standard
+  errors from the paper's.
+- **Heading wrap.** The reference controller does not wrap its heading error: about 11.7 s
+  into the path it turns about 5 rad the long way in every run, slowing the robot's forward
+  motion over the last seconds. That turn is in the paper's velocity RMSEs; the default
+  profile wraps the error (the short turn) and keeps driving forward there (see the
+  one-option table: `wrap_heading` moves the velocity entries).
+- **The reference camera** returns a reading at every step, and its filter fuses it whenever
+  an image is in view of the *predicted* pose, R from there; so it fuses readings no real
+  camera would deliver (counted above). The default profile gates the camera on the true
+  pose (what a camera sees). This qualifies the paper's camera table.
+- **Checked against the reference loop.** `ftc-gym reference-check` runs a plain-numpy
+  transcription of the reference implementation's loop (`ftc_gym/experiments/reference_loop.py`)
+  beside `--reference-code`: noise-free the two agree step for step (tested), and with noise
+  every entry of both tables and every period of the sweep agree statistically.
+- **Soft skips.** Where no image is fused the reference filter uses R = 1e25, in model mode
+  encoder R = 1e8, in odometry mode a velocity Q of 1e10; we drop the rows (or take the exact
+  limit). A test holds our compiled filter (with every reference option) against a numpy
+  transcription of the reference filter with its soft values on recorded packets: the
+  estimates agree to 1e-9 relative per step (model mode 1.1e-7: its R = 1e8 is that soft),
+  and R = 1e25 equals dropping the camera rows to 1e-12.
+- **Trials** last the full 15 s (1500 filter steps), as the paper's: after reaching the goal
+  the robot holds the end pose ("success" counts the trials that reached it at any time).
 - **Random streams** differ from the authors' code (per robot, one xoshiro256++ stream per
   noise source, seeded from the env's `np_random`: `ftc_gym.noise`), so individual trials
   differ; only the statistics are comparable.
-- **Start uncertainty** P0 = 1e-4 I (the robot is placed at a known pose); the paper does not
-  state its P0.
+- **Fig. 13 in the reference code** plots, per period, the sum of two runs' sqrt(mean
+  distance) (one without images, one with: both append to the list it sums), in the stored
+  version of its `main.py`; our figure shows each quantity for the camera mode alone.
 """

@@ -19,6 +19,7 @@ import numpy as np
 
 import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
 from agents.pure_pursuit import PurePursuit, PurePursuitConfig
+from ftc_gym.config import FilterConfig
 
 __all__ = ["Trial", "EpisodeLog", "run_episode", "run_trial", "run_trials", "mean_sem"]
 
@@ -60,19 +61,28 @@ class _RawRecorder(gym.Wrapper):
 
 @dataclass(frozen=True)
 class Trial:
-    """One Monte Carlo trial: a localization mode, a seed and the env's keyword overrides."""
+    """One Monte Carlo trial: a localization mode, a seed, the env's keyword overrides, the
+    controller's and the filter's configuration."""
 
     mode: str
     seed: int
     env_kwargs: tuple[tuple[str, Any], ...] = ()
-    wrap_heading: bool = True
+    controller: PurePursuitConfig = field(default_factory=PurePursuitConfig)
     label: str = ""
     record: bool = False
     observation: str = "estimate"
+    filter_config: FilterConfig | None = None
+
+    @property
+    def batch_key(self) -> tuple[Any, ...]:
+        """Trials with equal keys can run as one batch of robots."""
+        return (self.mode, self.env_kwargs, self.controller, self.observation,
+                self.filter_config)  # fmt: skip
 
 
 def make_env(mode: str, env_kwargs: dict[str, Any], record_raw: bool = False,
-             observation: str = "estimate") -> gym.Env:  # fmt: skip
+             observation: str = "estimate", filter_config: FilterConfig | None = None
+             ) -> gym.Env:  # fmt: skip
     """The wrapped env in a localization mode (optionally recording the raw packets);
     ``observation="truth"`` lets the controller drive on the true pose while the filter
     runs alongside and is scored."""
@@ -82,7 +92,8 @@ def make_env(mode: str, env_kwargs: dict[str, Any], record_raw: bool = False,
     base: gym.Env = FTCMecanumEnv(**env_kwargs)
     if record_raw:
         base = _RawRecorder(base)
-    return LocalizationWrapper(base, localization=mode, observation=observation)
+    return LocalizationWrapper(base, localization=mode, observation=observation,
+                               filter_config=filter_config)  # fmt: skip
 
 
 def run_episode(
@@ -92,18 +103,29 @@ def run_episode(
     """Run one episode of ``policy`` (SB3 ``predict``) from ``reset(seed=seed)``.
 
     Returns the end-of-episode ``info["localization"]`` metrics plus ``success`` (reached
-    the path's end), ``time_s``, ``mean_cross_track`` (in, |error| of the true position).
+    the path's end at some step), ``time_s`` (the episode's length), ``goal_time_s`` (when
+    it reached the end, NaN if never), ``mean_cross_track`` (in, |error| of the true
+    position), ``ghost_fixes`` (camera readings fused while no image was in view of the
+    true pose: only with ``FilterConfig(camera_gating="predicted")``) and ``left_field``
+    (the robot left the field at some step).
     """
     obs, info = env.reset(seed=seed)
     start = np.ones(1, dtype=bool)
     ct_sum = 0.0
     n = 0
+    goal_time = math.nan
+    ghosts = 0
+    left = False
     while True:
         action, _ = policy.predict(obs, episode_start=start)
         start[0] = False
         obs, _, terminated, truncated, info = env.step(action)
         ct_sum += abs(info["cross_track"])
         n += 1
+        if info["reward_terms"]["goal"] > 0.0 and not math.isfinite(goal_time):
+            goal_time = float(info["time"])
+        ghosts += bool(info["camera_fused"] and not info["camera_visible"])
+        left |= info["reward_terms"]["off_field"] < 0.0
         if log is not None:
             log.time.append(info["time"])
             log.state.append(info["state"])
@@ -116,17 +138,21 @@ def run_episode(
         if terminated or truncated:
             break
     out = dict(info["localization"])
-    out["success"] = bool(info["reward_terms"].get("goal", 0.0) > 0.0)
+    out["success"] = math.isfinite(goal_time)
     out["time_s"] = float(info["time"])
+    out["goal_time_s"] = goal_time
     out["mean_cross_track"] = ct_sum / max(n, 1)
+    out["ghost_fixes"] = ghosts
+    out["left_field"] = bool(left)
     return out
 
 
 def run_trial(trial: Trial) -> dict[str, Any]:
     """Run one :class:`Trial` with the pure-pursuit baseline; a flat result row."""
     kwargs = dict(trial.env_kwargs)
-    env = make_env(trial.mode, kwargs, record_raw=trial.record, observation=trial.observation)
-    pp = PurePursuit.for_env(env, PurePursuitConfig(wrap_heading=trial.wrap_heading))
+    env = make_env(trial.mode, kwargs, record_raw=trial.record, observation=trial.observation,
+                   filter_config=trial.filter_config)  # fmt: skip
+    pp = PurePursuit.for_env(env, trial.controller)
     log = EpisodeLog() if trial.record else None
     raw = env.env if trial.record else None
     res = run_episode(env, pp, trial.seed, log, raw)  # type: ignore[arg-type]
@@ -149,21 +175,21 @@ def run_batch(trials: Sequence[Trial]) -> list[dict[str, Any]]:
     from ftc_gym.vector import FTCMecanumVectorEnv
 
     t0 = trials[0]
-    key = (t0.mode, t0.env_kwargs, t0.wrap_heading, t0.observation)
-    if any((t.mode, t.env_kwargs, t.wrap_heading, t.observation) != key or t.record
-           for t in trials):  # fmt: skip
+    if any(t.batch_key != t0.batch_key or t.record for t in trials):
         raise ValueError("run_batch needs unrecorded trials with one mode, env and controller")
     n = len(trials)
     venv = FTCMecanumVectorEnv(n, localization=t0.mode, observation=t0.observation,
-                               **dict(t0.env_kwargs))  # fmt: skip
+                               filter_config=t0.filter_config, **dict(t0.env_kwargs))  # fmt: skip
     cfg = venv.config
-    pp = PurePursuit(cfg.path, PurePursuitConfig(wrap_heading=t0.wrap_heading), cfg.geometry,
-                     n_envs=n)  # fmt: skip
+    pp = PurePursuit(cfg.path, t0.controller, cfg.geometry, n_envs=n)
     obs, _ = venv.reset(seed=[t.seed for t in trials])
     start = np.ones(n, dtype=bool)
     done = np.zeros(n, dtype=bool)
     ct_sum = np.zeros(n)
     steps = np.zeros(n, dtype=np.int64)
+    goal_time = np.full(n, np.nan)
+    ghosts = np.zeros(n, dtype=np.int64)
+    left = np.zeros(n, dtype=bool)
     rows: list[dict[str, Any]] = [{} for _ in range(n)]
     while not done.all():
         action, _ = pp.predict(obs, episode_start=start)
@@ -172,13 +198,20 @@ def run_batch(trials: Sequence[Trial]) -> list[dict[str, Any]]:
         live = ~done
         ct_sum[live] += np.abs(info["cross_track"][live])
         steps[live] += 1
+        first = live & (info["reward_terms"]["goal"] > 0.0) & np.isnan(goal_time)
+        goal_time[first] = info["time"][first]
+        ghosts += live & info["camera_fused"] & ~info["camera_visible"]
+        left |= live & (info["reward_terms"]["off_field"] < 0.0)
         ended = (terminated | truncated) & live
         for i in np.flatnonzero(ended):
             t = trials[i]
             res = {k: v[i].item() for k, v in info["localization"].items()}
-            res["success"] = bool(info["reward_terms"]["goal"][i] > 0.0)
+            res["success"] = bool(np.isfinite(goal_time[i]))
             res["time_s"] = float(info["time"][i])
+            res["goal_time_s"] = float(goal_time[i])
             res["mean_cross_track"] = float(ct_sum[i] / max(steps[i], 1))
+            res["ghost_fixes"] = int(ghosts[i])
+            res["left_field"] = bool(left[i])
             rows[i] = {"label": t.label or t.mode, "mode": t.mode, "seed": t.seed, **res}
         done |= ended
     return rows
@@ -208,8 +241,7 @@ def run_trials(
             if t.record:
                 jobs.append([k])
             else:
-                key = (t.mode, t.env_kwargs, t.wrap_heading, t.observation)
-                groups.setdefault(key, []).append(k)
+                groups.setdefault(t.batch_key, []).append(k)
         # split each group so that every worker gets a share of it
         for idx in groups.values():
             parts = min(workers, len(idx))
@@ -246,8 +278,8 @@ def _run_jobs(jt: list[Trial]) -> list[dict[str, Any]]:
 
 def _warm_up(trial: Trial) -> None:
     """One step of the trial's env and controller, so numba compiles (or loads) them."""
-    env = make_env(trial.mode, dict(trial.env_kwargs))
-    pp = PurePursuit.for_env(env)
+    env = make_env(trial.mode, dict(trial.env_kwargs), filter_config=trial.filter_config)
+    pp = PurePursuit.for_env(env, trial.controller)
     obs, _ = env.reset(seed=0)
     env.step(pp.predict(obs)[0])
     env.close()

@@ -1,0 +1,364 @@
+"""An independent, slow transcription of the reference implementation's simulation loop.
+
+Written from reading the paper's reference code (BubblyBingBong/EKF: ``run_iteration.py``,
+``robot_actual.py``, ``robot_ekf.py``, ``pure_pursuit.py``), in plain numpy and plain
+Python loops, sharing nothing with the compiled simulator, filter and controller except
+the kinematics (:mod:`ftc_gym.kinematics`, so that the strafe sign is the paper's, as
+everywhere in this project). It is the oracle that ``--reference-code`` is held against:
+
+- noise-free, it must give the same trajectory and estimate as the compiled env with
+  :meth:`~ftc_gym.experiments.profiles.Profile.reference_code` (tested);
+- with noise, ``ftc-gym reference-check`` compares the two statistically.
+
+One trial, as the reference's ``runIteration(dt, mode)``: ``int(15 / dt)`` filter steps;
+each, the controller acts on the last estimate, the truth advances ``int(dt / 1 ms)``
+steps of 1 ms (eq. 22-26 with process noise), the sensors read the truth (a camera
+reading at every step, noise from the distance to the image in view, or to (0, 0)), and
+the EKF predicts over ``dt`` (A at the predicted heading) and updates with all six rows
+(R = 1e25 on the camera rows without an image in the predicted view; model mode: encoder
+R = 1e8; odometry mode: velocity Q = 1e10; no angle wrap). Errors are accumulated at
+every filter step. Randomness comes from a ``numpy.random.Generator`` made from the seed.
+Units: inches, radians, seconds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ftc_gym.config import RobotGeometry
+from ftc_gym.field import get_field
+from ftc_gym.kinematics import encoder_matrix, wheel_matrix, wheel_mix
+from ftc_gym.paths import get_path
+
+__all__ = ["ReferenceWorld", "reference_filter_step", "run_reference_trial", "FOLLOW_RADIUS"]
+
+FOLLOW_RADIUS = 4.0
+GAINS = (5.0, 5.0, 15.0)
+MAX_WHEEL = 30.0
+
+
+@dataclass(frozen=True)
+class ReferenceWorld:
+    """The reference code's constants: geometry, images, path, noise scale."""
+
+    geometry: RobotGeometry
+    images: np.ndarray  # (K, 4): x1, y1, x2, y2
+    path: np.ndarray  # (n, 3): x, y, heading (NaN: face the travel direction)
+    half_fov: float = math.radians(70.0) / 2.0
+    noise_scale: float = 1.0
+
+    @classmethod
+    def accuracy(cls, noise_scale: float = 1.0) -> ReferenceWorld:
+        """The accuracy-test field and path (paper Figure 7)."""
+        p = get_path("accuracy")
+        path = np.column_stack([p.points, p.headings])
+        return cls(RobotGeometry(), get_field("accuracy").images_array, path,
+                   noise_scale=noise_scale)  # fmt: skip
+
+
+def _sees(x: float, y: float, th: float, px: float, py: float, half_fov: float) -> bool:
+    a = math.atan2(py - y, px - x) - th
+    return abs(math.remainder(a, 2.0 * math.pi)) <= half_fov
+
+
+def _best_image(world: ReferenceWorld, x: float, y: float, th: float) -> float | None:
+    """Distance to the centre of the nearest image wholly in view, or None."""
+    best = None
+    for x1, y1, x2, y2 in world.images:
+        if _sees(x, y, th, x1, y1, world.half_fov) and _sees(x, y, th, x2, y2, world.half_fov):
+            d = math.hypot(0.5 * (x1 + x2) - x, 0.5 * (y1 + y2) - y)
+            if best is None or d < best:
+                best = d
+    return best
+
+
+def reference_filter_step(
+    x: np.ndarray, P: np.ndarray, u: np.ndarray, z: np.ndarray, mode: str, dt: float,
+    world: ReferenceWorld, soft: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """One step of the reference EKF on wheel speeds ``u`` (rad/s) and the reading
+    ``z = [x_m, y_m, theta_m, E_L, E_R, E_a]``; ``soft=False`` drops the camera rows
+    where the reference puts R = 1e25. Returns the new mean and covariance."""
+    g = world.geometry
+    M, E = wheel_matrix(g), encoder_matrix(g)
+    c, s = math.cos(x[2]), math.sin(x[2])
+    xp = x.copy()
+    xp[0] += dt * (x[3] * c - x[4] * s)
+    xp[1] += dt * (x[3] * s + x[4] * c)
+    xp[2] += dt * x[5]
+    xp[3:] = M @ u
+    cp, sp = math.cos(xp[2]), math.sin(xp[2])  # A at the predicted heading
+    A = np.eye(6)
+    A[3:, 3:] = 0.0
+    A[0, 2] = dt * (-x[3] * sp - x[4] * cp)
+    A[1, 2] = dt * (x[3] * cp - x[4] * sp)
+    A[0, 3], A[0, 4], A[1, 3], A[1, 4], A[2, 5] = dt * cp, -dt * sp, dt * sp, dt * cp, dt
+    Q = np.diag([0.002 * dt] * 3 + [0.45] * 3)
+    if mode == "odometry":
+        Q[3:, 3:] = np.eye(3) * 9999999999.0
+    Pp = A @ P @ A.T + Q
+    d = None
+    if mode == "model+odometry+camera":
+        d = _best_image(world, xp[0], xp[1], xp[2])
+    dd = 1e25 if d is None else d
+    R = np.diag([0.001 * dd * dd + 0.001] * 3 + list(0.002 * z[3:] ** 2 + 0.001))
+    if mode == "model":
+        R[3:, 3:] = np.eye(3) * 99999999.0
+    H = np.zeros((6, 6))
+    H[:3, :3] = np.eye(3)
+    H[3:, 3:] = E
+    rows = np.arange(6) if (soft or d is not None) else np.arange(3, 6)
+    Hr, Rr = H[rows], R[np.ix_(rows, rows)]
+    y = z[rows] - Hr @ xp  # no angle wrap
+    S = Hr @ Pp @ Hr.T + Rr
+    K = np.linalg.solve(S.T, (Pp @ Hr.T).T).T
+    return xp + K @ y, Pp - K @ Hr @ Pp
+
+
+def _circle_hits(ax: float, ay: float, bx: float, by: float, cx: float, cy: float, r: float,
+                 ray: bool) -> list[float]:  # fmt: skip
+    """Parameters t of the circle's intersections with a + t (b - a): t in [0, 1], or for
+    the path's last segment t >= 0 (a point past the end counts as the end, t = 1)."""
+    dx, dy = bx - ax, by - ay
+    fx, fy = ax - cx, ay - cy
+    a = dx * dx + dy * dy
+    b = 2.0 * (fx * dx + fy * dy)
+    cc = fx * fx + fy * fy - r * r
+    disc = b * b - 4.0 * a * cc
+    if disc < 0.0:
+        return []
+    out = []
+    for t in ((-b + math.sqrt(disc)) / (2 * a), (-b - math.sqrt(disc)) / (2 * a)):
+        if 0.0 <= t <= 1.0:
+            out.append(t)
+        elif ray and t > 1.0:
+            out.append(1.0)
+    return out
+
+
+class _Controller:
+    """The reference pure pursuit: all segments from the end backwards, the first the
+    circle crosses wins (its point closest to the segment's end), P-only PIDs in the
+    body frame, heading error not wrapped, heading output a wheel-rim speed."""
+
+    def __init__(self, world: ReferenceWorld) -> None:
+        self.w = world
+        self.index = 1  # end point of the current segment
+        self.following_end = False
+        g = world.geometry
+        self.mix = wheel_mix(g)
+        self.turn = g.r / (g.L + g.l)
+
+    def step(self, est: np.ndarray) -> np.ndarray:
+        path = self.w.path
+        n = len(path)
+        target = None
+        for i in range(n - 1, 0, -1):
+            a, b = path[i - 1], path[i]
+            ts = _circle_hits(a[0], a[1], b[0], b[1], est[0], est[1], FOLLOW_RADIUS, i == n - 1)
+            if ts:
+                t = max(ts)
+                target = (a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]))
+                self.index = max(self.index, i)
+                break
+        if target is None:
+            target = (path[self.index][0], path[self.index][1])
+        end = path[-1]
+        if (not self.following_end and (end[0] - target[0]) ** 2 + (end[1] - target[1]) ** 2
+                < 0.01):  # fmt: skip
+            self.following_end = True
+        heading = path[self.index][2]
+        if self.following_end:
+            target, heading = (end[0], end[1]), end[2]
+        if math.isnan(heading):
+            heading = math.atan2(target[1] - est[1], target[0] - est[0])
+        ex, ey, eth = target[0] - est[0], target[1] - est[1], heading - est[2]
+        c, s = math.cos(est[2]), math.sin(est[2])
+        vx = GAINS[0] * (c * ex + s * ey)
+        vy = GAINS[1] * (-s * ex + c * ey)
+        w = GAINS[2] * eth * self.turn
+        u = self.mix @ np.array([vx, vy, w])
+        peak = max(MAX_WHEEL, float(np.max(np.abs(u))))
+        return u * (MAX_WHEEL / peak)
+
+
+def run_reference_trial(seed: int, mode: str, period: float = 0.01,
+                        world: ReferenceWorld | None = None, episode_time: float = 15.0,
+                        log: bool = False, float32_io: bool = False
+                        ) -> dict[str, object]:  # fmt: skip
+    """One trial of the reference loop; returns the metrics (``paper_xy``, ``rmse_xy``,
+    ``rmse_x`` ... ``rmse_thetadot``, ``camera_fixes``) and with ``log`` the per-filter-
+    step truth and estimate (arrays ``(steps, 6)``). ``float32_io``: round the readings,
+    the controller's pose and its wheel commands to float32 and wrap that heading, as the
+    Gymnasium env hands them over (for a step-for-step comparison with it)."""
+    w = ReferenceWorld.accuracy() if world is None else world
+    rng = np.random.default_rng(seed)
+    g = w.geometry
+    M, E = wheel_matrix(g), encoder_matrix(g)
+    k = w.noise_scale
+    dt_true = 0.001
+    q_std = np.sqrt(k * np.array([0.002 * dt_true] * 3 + [0.45] * 3))
+    steps = int(episode_time / period)
+    sub = int(period / dt_true)
+    truth = np.array(get_path("accuracy").start + (0.0, 0.0, 0.0), dtype=np.float64)
+    est = truth.copy()
+    P = np.zeros((6, 6))
+    ctl = _Controller(w)
+    acc = np.zeros(8)  # sums: dist, dx2, dy2, dth2, dvx2, dvy2, dw2, fused
+    logs_t, logs_e = [], []
+    for _ in range(steps):
+        pose = est
+        if float32_io:
+            pose = est.astype(np.float32).astype(np.float64)
+            pose[2] = float(np.float32(math.remainder(est[2], 2.0 * math.pi)))
+        u = ctl.step(pose)
+        if float32_io:  # the env's action: float32 fractions of the top wheel speed
+            u = (u / MAX_WHEEL).astype(np.float32).astype(np.float64) * MAX_WHEEL
+        bv = M @ u
+        for _ in range(sub):
+            c, s = math.cos(truth[2]), math.sin(truth[2])
+            nxt = truth.copy()
+            nxt[0] += dt_true * (truth[3] * c - truth[4] * s)
+            nxt[1] += dt_true * (truth[3] * s + truth[4] * c)
+            nxt[2] += dt_true * truth[5]
+            nxt[3:] = bv
+            truth = nxt + q_std * rng.standard_normal(6)
+        enc = E @ truth[3:]
+        d = _best_image(w, truth[0], truth[1], truth[2])
+        if d is None:
+            d = math.hypot(truth[0], truth[1])  # the reference: the "image" at (0, 0)
+        cam_std = math.sqrt(k * (0.001 * d * d + 0.001))
+        enc_std = np.sqrt(k * (0.002 * enc**2 + 0.001))
+        z = np.concatenate([truth[:3] + cam_std * rng.standard_normal(3),
+                            enc + enc_std * rng.standard_normal(3)])  # fmt: skip
+        if float32_io:
+            z = z.astype(np.float32).astype(np.float64)
+        est_new, P = reference_filter_step(est, P, u, z, mode, period, w)
+        xp_pose = _predicted_pose(est, period)
+        fused = mode == "model+odometry+camera" and _best_image(w, *xp_pose) is not None
+        est = est_new
+        e = est - truth
+        acc[0] += math.hypot(e[0], e[1])
+        acc[1:7] += e * e
+        acc[7] += fused
+        if log:
+            logs_t.append(truth.copy())
+            logs_e.append(est.copy())
+    m = acc / steps
+    out: dict[str, object] = {
+        "paper_xy": math.sqrt(m[0]), "rmse_xy": math.sqrt(m[1] + m[2]),
+        "rmse_x": math.sqrt(m[1]), "rmse_y": math.sqrt(m[2]), "rmse_theta": math.sqrt(m[3]),
+        "rmse_xdot": math.sqrt(m[4]), "rmse_ydot": math.sqrt(m[5]),
+        "rmse_thetadot": math.sqrt(m[6]), "camera_fixes": int(acc[7]),
+    }  # fmt: skip
+    if log:
+        out["truth"] = np.array(logs_t)
+        out["estimate"] = np.array(logs_e)
+    return out
+
+
+def _predicted_pose(x: np.ndarray, dt: float) -> tuple[float, float, float]:
+    """The pose of eq. 25's prediction from ``x`` over ``dt`` (where the reference looks
+    for images)."""
+    c, s = math.cos(x[2]), math.sin(x[2])
+    return (x[0] + dt * (x[3] * c - x[4] * s), x[1] + dt * (x[3] * s + x[4] * c),
+            x[2] + dt * x[5])  # fmt: skip
+
+
+def _port_job(job: tuple[str, float, list[int]]) -> list[dict[str, object]]:
+    mode, period, seeds = job
+    return [run_reference_trial(s, mode, period) for s in seeds]
+
+
+def reference_check(trials: int = 100, sweep_trials: int = 10, seed: int = 0,
+                    workers: int = 1, progress: bool = True) -> str:  # fmt: skip
+    """``ftc-gym reference-check``: the reference loop (this module, its own random
+    draws) against ``reproduce --reference-code`` (the compiled env), statistically.
+
+    Both run ``trials`` trials per localization mode on the accuracy path and
+    ``sweep_trials`` per period of Fig. 13's sweep (camera mode); returns a markdown
+    report with the two-sample z of every entry, (a - b) / sqrt(sem_a^2 + sem_b^2).
+    """
+    from concurrent.futures import ProcessPoolExecutor
+
+    from ftc_gym.estimation.modes import MODES
+    from ftc_gym.experiments.profiles import Profile, reference_periods
+    from ftc_gym.experiments.reproduce import _progress
+    from ftc_gym.experiments.runner import Trial, mean_sem, run_trials
+
+    for name, v, lo in (("trials", trials, 2), ("sweep_trials", sweep_trials, 2),
+                        ("seed", seed, 0), ("workers", workers, 1)):  # fmt: skip
+        if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+            raise ValueError(f"{name} must be an int >= {lo}, got {v!r}")
+    prof = Profile.reference_code()
+    metrics = ("paper_xy", "rmse_xy", "rmse_x", "rmse_y", "rmse_theta", "rmse_xdot",
+               "rmse_ydot", "rmse_thetadot")  # fmt: skip
+    periods = reference_periods()
+    cases = [(m, 0.01, trials) for m in MODES]
+    cases += [("model+odometry+camera", p, sweep_trials) for p in periods]
+    # the port: chunks of seeds over processes
+    jobs = []
+    for mode, p, n in cases:
+        seeds = list(range(seed, seed + n))
+        parts = max(1, min(workers * 2, n))
+        jobs += [(mode, p, seeds[k * n // parts : (k + 1) * n // parts]) for k in range(parts)]
+    port: dict[tuple[str, float], list[dict[str, object]]] = {}
+    bar = _progress(progress, "reference loop")
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        results = pool.map(_port_job, jobs)
+
+        def rows():  # noqa: ANN202
+            for job, res in zip(jobs, results, strict=True):
+                port.setdefault((job[0], job[1]), []).extend(res)
+                yield from res
+
+        for _ in bar(rows(), sum(n for _, _, n in cases)):
+            pass
+    ours_trials = []
+    for mode, p, n in cases:
+        timing, flt = prof.period_setup(p)
+        ours_trials += [Trial(mode, seed + i, prof.env_kwargs(timing), prof.controller(),
+                              label=f"{mode}/{p!r}", filter_config=prof.filter_config(flt))
+                        for i in range(n)]  # fmt: skip
+    ours_rows = run_trials(ours_trials, workers, _progress(progress, "reference profile"))
+    ours: dict[tuple[str, float], list[dict[str, object]]] = {}
+    for r, t in zip(ours_rows, ours_trials, strict=True):
+        mode, p = t.label.split("/")
+        ours.setdefault((mode, float(p)), []).append(r)
+
+    def stat(rows: list[dict[str, object]], k: str) -> dict[str, float]:
+        return mean_sem([float(r[k]) for r in rows])  # type: ignore[arg-type]
+
+    def z(a: dict[str, float], b: dict[str, float]) -> float:
+        s = math.hypot(a["sem"], b["sem"])
+        return (a["mean"] - b["mean"]) / s if s > 0 else float("nan")
+
+    lines = ["# The compiled reference profile against the reference loop", "",
+             f"{trials} trials per mode (accuracy path, 10 ms) and {sweep_trials} per period "
+             "of the sweep; each side its own random draws (seeds "
+             f"{seed}..). z = (ours - loop) / sqrt(sem_ours^2 + sem_loop^2).", "",
+             "| mode | metric | reference loop | ours (--reference-code) | z |",
+             "| --- | --- | --- | --- | --- |"]  # fmt: skip
+    worst = 0.0
+    for mode in MODES:
+        for k in metrics:
+            a, b = stat(ours[(mode, 0.01)], k), stat(port[(mode, 0.01)], k)
+            zz = z(a, b)
+            worst = max(worst, abs(zz))
+            lines.append(f"| {mode} | {k} | {b['mean']:.4f} ± {b['sem']:.4f} | "
+                         f"{a['mean']:.4f} ± {a['sem']:.4f} | {zz:+.1f} |")  # fmt: skip
+    lines += ["", "Fig. 13 sweep, camera mode, true (x, y) RMSE (in):", "",
+              "| period (s) | reference loop | ours | z |", "| --- | --- | --- | --- |"]
+    for p in periods:
+        a, b = stat(ours[("model+odometry+camera", p)], "rmse_xy"), stat(
+            port[("model+odometry+camera", p)], "rmse_xy")
+        zz = z(a, b)
+        worst = max(worst, abs(zz))
+        lines.append(f"| {p:.6g} | {b['mean']:.3f} ± {b['sem']:.3f} | "
+                     f"{a['mean']:.3f} ± {a['sem']:.3f} | {zz:+.1f} |")  # fmt: skip
+    n_entries = len(MODES) * len(metrics) + len(periods)
+    lines += ["", f"Largest |z| over the {n_entries} entries: {worst:.1f}.", ""]
+    return "\n".join(lines)
