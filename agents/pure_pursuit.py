@@ -258,8 +258,12 @@ class PurePursuit:
         pose_slice: slice = slice(0, 3),
         n_envs: int = 1,
     ) -> None:
+        if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
+            raise ValueError(f"n_envs must be an int >= 1, got {n_envs!r}")
         self.path = get_path(path)
         self.config = PurePursuitConfig() if config is None else config
+        if not isinstance(self.config, PurePursuitConfig):
+            raise ValueError(f"config must be a PurePursuitConfig, got {self.config!r}")
         self.geometry = RobotGeometry() if geometry is None else geometry
         self.pose_slice = pose_slice
         c = self.config

@@ -10,6 +10,7 @@ default where it is faster) or on SB3's ``SubprocVecEnv`` over the registered id
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path as FsPath
@@ -21,7 +22,7 @@ import yaml
 import ftc_gym  # noqa: F401  (registers the env)
 
 __all__ = ["ALGOS", "load_hyperparams", "make_vec_env_for", "train", "LearnedPolicy",
-           "SHIPPED_DIR"]  # fmt: skip
+           "SHIPPED_DIR", "save_policy", "POLICY_FORMAT"]  # fmt: skip
 
 HYPERPARAMS = FsPath(__file__).with_name("hyperparams.yml")
 SHIPPED_DIR = FsPath(__file__).with_name("shipped")
@@ -150,16 +151,124 @@ def train(
             "policy_period": (env_kwargs or {}).get("policy_period"),
             "env_kwargs": {k: repr(v) for k, v in (env_kwargs or {}).items()}}  # fmt: skip
     (outdir / "training.json").write_text(json.dumps(meta, indent=2))
+    # the project's own format beside SB3's: what `ftc-gym evaluate` loads without pickle
+    rms = env.obs_rms if norm and env.norm_obs else None
+    save_policy(outdir, model.policy, rms, env.clip_obs if rms is not None else 10.0,
+                env.epsilon if rms is not None else 1e-8, meta)  # fmt: skip
     env.close()
     return TrainResult(str(model_path), str(stats_path) if norm else "", wall, total,
                        total / wall)  # fmt: skip
 
 
-class LearnedPolicy:
-    """A saved SB3 model plus its ``VecNormalize`` statistics, with SB3's ``predict``.
+#: The project's own policy format: weights and settings that loading cannot run code from.
+POLICY_FORMAT = "ftc_gym.policy/1"
+POLICY_JSON = "policy.json"
+POLICY_WEIGHTS = "policy.pt"
 
-    ``LearnedPolicy.load("agents/shipped")`` reads ``model.zip``, ``vecnormalize.pkl``
-    (if present) and ``training.json`` from a folder.
+
+def _policy_registry() -> dict[str, Any]:
+    """The SB3 classes a policy file may name (loading never imports anything else)."""
+    import torch.nn as nn
+    from stable_baselines3.common.policies import ActorCriticPolicy
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+    from stable_baselines3.sac.policies import SACPolicy
+    from torch.optim import Adam
+
+    return {
+        "ActorCriticPolicy": ActorCriticPolicy, "SACPolicy": SACPolicy,
+        "FlattenExtractor": FlattenExtractor, "Adam": Adam,
+        "Tanh": nn.Tanh, "ReLU": nn.ReLU, "ELU": nn.ELU, "LeakyReLU": nn.LeakyReLU,
+    }  # fmt: skip
+
+
+def _box_json(space: Any) -> dict[str, Any]:
+    """A Box as strict JSON (infinite bounds as the strings "inf" / "-inf")."""
+
+    def vals(a: Any) -> list[Any]:
+        return [float(x) if math.isfinite(x) else ("inf" if x > 0 else "-inf")
+                for x in np.asarray(a, dtype=np.float64).ravel()]  # fmt: skip
+
+    return {"low": vals(space.low), "high": vals(space.high), "shape": list(space.shape),
+            "dtype": str(np.dtype(space.dtype))}  # fmt: skip
+
+
+def _box_of(d: dict[str, Any]) -> Any:
+    from gymnasium import spaces
+
+    dt = np.dtype(d["dtype"])
+    low = np.array([float(x) for x in d["low"]], dtype=dt).reshape(d["shape"])
+    high = np.array([float(x) for x in d["high"]], dtype=dt).reshape(d["shape"])
+    return spaces.Box(low, high, dtype=dt)
+
+
+def _json_value(v: Any, names: dict[type, str]) -> Any:
+    """Constructor arguments as JSON: classes by registry name, the rest as data."""
+    if isinstance(v, type):
+        if v not in names:
+            raise ValueError(f"cannot save a policy built with {v!r} (not in the registry)")
+        return {"class": names[v]}
+    if isinstance(v, dict):
+        return {k: _json_value(x, names) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_json_value(x, names) for x in v]
+    if v is None or isinstance(v, (bool, int, float, str)):
+        return v
+    raise ValueError(f"cannot save a policy argument {v!r} as data")
+
+
+def _from_json(v: Any, reg: dict[str, Any]) -> Any:
+    if isinstance(v, dict) and set(v) == {"class"}:
+        if v["class"] not in reg:
+            raise ValueError(f"policy file names an unknown class {v['class']!r}")
+        return reg[v["class"]]
+    if isinstance(v, dict):
+        return {k: _from_json(x, reg) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_from_json(x, reg) for x in v]
+    return v
+
+
+def save_policy(folder: str | FsPath, policy: Any, obs_rms: Any = None, clip_obs: float = 10.0,
+                epsilon: float = 1e-8, meta: dict[str, Any] | None = None) -> FsPath:  # fmt: skip
+    """Save an SB3 policy (``model.policy``) in the project's format, which loading cannot
+    execute code from: ``policy.pt`` (the weights, read back with ``torch.load(...,
+    weights_only=True)``) and ``policy.json`` (the network's settings by name, the
+    observation normalisation's statistics and the training settings, as data)."""
+    import torch
+
+    reg = _policy_registry()
+    names = {cls: name for name, cls in reg.items()}
+    params = dict(policy._get_constructor_parameters())  # noqa: SLF001 - SB3's own API
+    obs_space, act_space = params.pop("observation_space"), params.pop("action_space")
+    params.pop("lr_schedule", None)
+    if type(policy) not in names:
+        raise ValueError(f"cannot save a {type(policy).__name__} (not in the registry)")
+    doc = {
+        "format": POLICY_FORMAT,
+        "policy_class": names[type(policy)],
+        "policy_kwargs": _json_value(params, names),
+        "observation_space": _box_json(obs_space),
+        "action_space": _box_json(act_space),
+        "normalization": None if obs_rms is None else {
+            "mean": np.asarray(obs_rms.mean, dtype=np.float64).tolist(),
+            "var": np.asarray(obs_rms.var, dtype=np.float64).tolist(),
+            "clip_obs": float(clip_obs), "epsilon": float(epsilon)},
+        "training": meta or {},
+    }  # fmt: skip
+    out = FsPath(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.save(policy.state_dict(), out / POLICY_WEIGHTS)
+    (out / POLICY_JSON).write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
+    return out
+
+
+class LearnedPolicy:
+    """A trained policy plus its observation normalisation, with SB3's ``predict``.
+
+    ``LearnedPolicy.load("agents/shipped")`` reads the project's own format
+    (``policy.json`` + ``policy.pt``: nothing in them can run code). SB3's own files
+    (``model.zip``, ``vecnormalize.pkl``, checkpoints) are pickles: loading one runs
+    whatever code it holds, so it needs ``trust_pickle=True`` (``--trust-pickle``).
     """
 
     def __init__(self, model: Any, obs_rms: Any = None, clip_obs: float = 10.0,
@@ -171,27 +280,84 @@ class LearnedPolicy:
         self.meta = meta or {}
 
     @classmethod
-    def load(cls, folder: str | FsPath) -> LearnedPolicy:
-        """Load a policy saved by :func:`train` (a folder, or a path to ``model.zip``)."""
-        import pickle
+    def load(cls, path: str | FsPath, trust_pickle: bool = False) -> LearnedPolicy:
+        """Load a policy: a folder in the project's format (``policy.json``), or, with
+        ``trust_pickle``, an SB3 ``.zip`` file (that very file; its normalisation from a
+        ``vecnormalize.pkl`` beside it or the checkpoint's ``*_vecnormalize_<N>_steps.pkl``)
+        or a folder of ``model.zip`` (+ ``vecnormalize.pkl``)."""
+        p = FsPath(path)
+        if p.is_dir() and (p / POLICY_JSON).is_file():
+            return cls._load_safe(p)
+        if p.is_file() and p.suffix == ".zip":
+            zip_path, folder = p, p.parent
+        elif p.is_dir() and (p / "model.zip").is_file():
+            zip_path, folder = p / "model.zip", p
+        elif p.is_dir():
+            raise FileNotFoundError(f"no {POLICY_JSON} (or model.zip) in {p}")
+        else:
+            raise FileNotFoundError(f"no policy at {p} (a folder or an SB3 .zip file)")
+        if not trust_pickle:
+            raise ValueError(
+                f"{zip_path} is an SB3 zip: loading it unpickles and may RUN CODE from the "
+                "file. Only if you trust it, pass trust_pickle=True (ftc-gym evaluate "
+                "--trust-pickle); or convert it once with agents.rl.save_policy"
+            )
+        return cls._load_pickled(zip_path, folder)
 
-        p = FsPath(folder)
-        if p.suffix == ".zip":
-            p = p.parent
-        if not (p / "model.zip").is_file():
-            raise FileNotFoundError(f"no model.zip in {p}")
-        tj = p / "training.json"
+    @classmethod
+    def _load_safe(cls, folder: FsPath) -> LearnedPolicy:
+        import torch
+
+        doc = json.loads((folder / POLICY_JSON).read_text())
+        if doc.get("format") != POLICY_FORMAT:
+            raise ValueError(f"{folder / POLICY_JSON}: format must be {POLICY_FORMAT!r}, "
+                             f"got {doc.get('format')!r}")  # fmt: skip
+        reg = _policy_registry()
+        if doc["policy_class"] not in ("ActorCriticPolicy", "SACPolicy"):
+            raise ValueError(f"unknown policy_class {doc['policy_class']!r}")
+        policy_cls = reg[doc["policy_class"]]
+        kwargs = _from_json(doc["policy_kwargs"], reg)
+        policy = policy_cls(_box_of(doc["observation_space"]), _box_of(doc["action_space"]),
+                            lambda _: 0.0, **kwargs)  # fmt: skip
+        state = torch.load(folder / POLICY_WEIGHTS, map_location="cpu", weights_only=True)
+        policy.load_state_dict(state)
+        policy.set_training_mode(False)
+        obs_rms, clip, eps = None, 10.0, 1e-8
+        nz = doc.get("normalization")
+        if nz:
+            from stable_baselines3.common.running_mean_std import RunningMeanStd
+
+            obs_rms = RunningMeanStd(shape=(len(nz["mean"]),))
+            obs_rms.mean = np.array(nz["mean"], dtype=np.float64)
+            obs_rms.var = np.array(nz["var"], dtype=np.float64)
+            clip, eps = float(nz["clip_obs"]), float(nz["epsilon"])
+        return cls(policy, obs_rms, clip, eps, meta=doc.get("training", {}))
+
+    @classmethod
+    def _load_pickled(cls, zip_path: FsPath, folder: FsPath) -> LearnedPolicy:
+        import pickle
+        import re
+
+        tj = folder / "training.json"
         meta = json.loads(tj.read_text()) if tj.is_file() else {}
         algo = meta.get("algo", "ppo")
-        model = _algo_class(algo).load(p / "model.zip", device="cpu")
+        m = re.match(r"(.*)_(\d+)_steps$", zip_path.stem)
+        model = _algo_class(algo).load(zip_path, device="cpu")
         obs_rms, clip, eps = None, 10.0, 1e-8
-        if (p / "vecnormalize.pkl").is_file():
-            with open(p / "vecnormalize.pkl", "rb") as fh:
+        stats = folder / "vecnormalize.pkl"
+        if m:  # an SB3 checkpoint: its own statistics
+            stats = folder / f"{m.group(1)}_vecnormalize_{m.group(2)}_steps.pkl"
+        if stats.is_file():
+            with open(stats, "rb") as fh:
                 vn = pickle.load(fh)
             if vn.norm_obs:  # without norm_obs VecNormalize has no obs_rms
                 obs_rms, clip, eps = vn.obs_rms, vn.clip_obs, vn.epsilon
         return cls(model, obs_rms, clip, eps, meta=meta)
 
+    def save(self, folder: str | FsPath) -> FsPath:
+        """Save in the project's format (:func:`save_policy`)."""
+        policy = getattr(self.model, "policy", self.model)
+        return save_policy(folder, policy, self.obs_rms, self.clip_obs, self.epsilon, self.meta)
     @property
     def observation(self) -> str:
         """The observation mode the policy was trained on."""

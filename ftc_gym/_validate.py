@@ -51,13 +51,22 @@ def check_range(
     return v
 
 
+#: Largest accepted coordinate of a field, image, obstacle or waypoint (inches).
+COORD_LIMIT = 1e6
+
+
+def check_coord(name: str, value: Any) -> float:
+    """Return ``value`` as a float coordinate in [-COORD_LIMIT, COORD_LIMIT] inches."""
+    return check_range(name, value, -COORD_LIMIT, COORD_LIMIT, unit="in")
+
+
 def check_point(name: str, value: Any) -> tuple[float, float]:
-    """Return ``value`` as a finite ``(x, y)`` pair of floats (inches)."""
+    """Return ``value`` as a finite ``(x, y)`` pair of coordinates (inches)."""
     try:
         x, y = value
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be a pair (x, y) in inches, got {value!r}") from None
-    return (check_real(f"{name}[0]", x), check_real(f"{name}[1]", y))
+    return (check_coord(f"{name}[0]", x), check_coord(f"{name}[1]", y))
 
 
 def ticks_of(

@@ -148,6 +148,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="first seed (default 100000: never used in training)",
     )
     e.add_argument("--out", default="eval")
+    e.add_argument("--trust-pickle", action="store_true",
+                   help="allow SB3 .zip / .pkl files: loading them RUNS CODE from the file "
+                   "(only for files you trust); the project's own format needs no trust")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p  # fmt: skip
 
@@ -200,7 +203,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         try:
             results = evaluate(args.policy, args.episodes, args.seed, args.out,
-                               progress=not args.no_progress)  # fmt: skip
+                               progress=not args.no_progress,
+                               trust_pickle=args.trust_pickle)  # fmt: skip
         except (ValueError, FileNotFoundError) as exc:
             print(f"ftc-gym evaluate: error: {exc}", file=sys.stderr)
             return 2

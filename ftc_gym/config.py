@@ -36,16 +36,22 @@ CAMERA_GATINGS = ("true", "predicted")
 JACOBIAN_POINTS = ("previous", "predicted")
 
 
-def _positive(obj: Any, cls: str, *names: str, unit: str = "in") -> None:
+def _positive(obj: Any, cls: str, *names: str, unit: str = "in", high: float = 1e6,
+              low: float = 0.0) -> None:  # fmt: skip
+    """Each field in (low, high] (or [low, high] for low > 0), converted to float.
+
+    The upper bounds keep every accepted value from overflowing anything downstream
+    (observations, rewards, metrics stay finite).
+    """
     for n in names:
-        object.__setattr__(
-            obj, n, check_range(f"{cls}.{n}", getattr(obj, n), 0.0, low_open=True, unit=unit)
-        )
+        v = check_range(f"{cls}.{n}", getattr(obj, n), low, high, low_open=low == 0.0, unit=unit)
+        object.__setattr__(obj, n, v)
 
 
-def _nonnegative(obj: Any, cls: str, *names: str) -> None:
+def _nonnegative(obj: Any, cls: str, *names: str, high: float = 1e6, unit: str = "") -> None:
     for n in names:
-        object.__setattr__(obj, n, check_range(f"{cls}.{n}", getattr(obj, n), 0.0))
+        object.__setattr__(obj, n, check_range(f"{cls}.{n}", getattr(obj, n), 0.0, high,
+                                               unit=unit))  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -68,9 +74,9 @@ class RobotGeometry:
     width: float = 16.0
 
     def __post_init__(self) -> None:
-        _positive(self, "RobotGeometry", "L", "l", "r", "W", "length", "width")
-        _nonnegative(self, "RobotGeometry", "D")
-        _positive(self, "RobotGeometry", "max_wheel_speed", unit="rad/s")
+        _positive(self, "RobotGeometry", "L", "l", "r", "W", "length", "width", high=1e3)
+        _nonnegative(self, "RobotGeometry", "D", high=1e3, unit="in")
+        _positive(self, "RobotGeometry", "max_wheel_speed", unit="rad/s", high=1e4)
 
 
 @dataclass(frozen=True)
@@ -86,7 +92,7 @@ class ProcessNoise:
     velocity_var: float = 0.45
 
     def __post_init__(self) -> None:
-        _nonnegative(self, "ProcessNoise", "position_var_rate", "velocity_var")
+        _nonnegative(self, "ProcessNoise", "position_var_rate", "velocity_var")  # <= 1e6
 
 
 @dataclass(frozen=True)
@@ -97,7 +103,8 @@ class EncoderNoise:
     floor: float = 0.001
 
     def __post_init__(self) -> None:
-        _nonnegative(self, "EncoderNoise", "slope", "floor")
+        _nonnegative(self, "EncoderNoise", "slope", high=1e3)
+        _nonnegative(self, "EncoderNoise", "floor")
 
 
 @dataclass(frozen=True)
@@ -128,7 +135,8 @@ class Camera:
             check_range("Camera.fov_deg", self.fov_deg, 0.0, 180.0, low_open=True,
                         high_open=True, unit="degrees"),
         )  # fmt: skip
-        _nonnegative(self, "Camera", "slope", "floor")
+        _nonnegative(self, "Camera", "slope", high=1e3)
+        _nonnegative(self, "Camera", "floor")
         if not isinstance(self.enabled, bool):
             raise ValueError(f"Camera.enabled must be a bool, got {self.enabled!r}")
         if self.report not in CAMERA_REPORTS:
@@ -152,7 +160,8 @@ class Timing:
     episode_time: float = 15.0
 
     def __post_init__(self) -> None:
-        _positive(self, "Timing", "dt", "control_period", "episode_time", unit="s")
+        _positive(self, "Timing", "dt", "control_period", unit="s", high=10.0)
+        _positive(self, "Timing", "episode_time", unit="s", high=1e6)
         ticks_of("Timing.control_period", self.control_period, self.dt)
         ticks_of("Timing.episode_time", self.episode_time, self.dt)
         if self.episode_ticks % self.substeps:
@@ -244,7 +253,7 @@ class EnvConfig:
                 )
         object.__setattr__(self, "field", get_field(self.field))
         object.__setattr__(self, "path", get_path(self.path))
-        _nonnegative(self, "EnvConfig", "noise_scale")
+        _nonnegative(self, "EnvConfig", "noise_scale", high=1e3)
         _positive(self, "EnvConfig", "goal_tolerance", "progress_window")
         for name in ("random_start", "goal_ends_episode", "off_field_ends_episode"):
             if not isinstance(getattr(self, name), bool):
@@ -316,15 +325,24 @@ class FilterConfig:
     period: float | None = None
 
     def __post_init__(self) -> None:
-        _nonnegative(self, "FilterConfig", "position_var_rate", "velocity_var",
-                     "encoder_slope", "camera_slope")  # fmt: skip
-        # R's floors keep S positive definite: they must be > 0
-        _positive(self, "FilterConfig", "encoder_floor", "camera_floor", unit="")
-        iv = tuple(self.initial_variance)
+        # Q's variances keep P positive definite (NEES defined) even with P0 = 0
+        _positive(self, "FilterConfig", "position_var_rate", "velocity_var", unit="",
+                  high=1e12, low=1e-12)  # fmt: skip
+        _nonnegative(self, "FilterConfig", "encoder_slope", "camera_slope", high=1e3)
+        # R's floors keep S positive definite and well conditioned: at least 1e-12
+        _positive(self, "FilterConfig", "encoder_floor", "camera_floor", unit="", high=1e12,
+                  low=1e-12)  # fmt: skip
+        try:
+            iv = tuple(self.initial_variance)
+        except TypeError:
+            raise ValueError(
+                "FilterConfig.initial_variance must be 6 variances >= 0 (in^2, rad^2, "
+                f"(in/s)^2, (rad/s)^2), got {self.initial_variance!r}"
+            ) from None
         if len(iv) != 6:
             raise ValueError(f"FilterConfig.initial_variance needs 6 entries, got {len(iv)}")
         iv = tuple(
-            check_range(f"FilterConfig.initial_variance[{i}]", v, 0.0)
+            check_range(f"FilterConfig.initial_variance[{i}]", v, 0.0, 1e12)
             for i, v in enumerate(iv)
         )
         object.__setattr__(self, "initial_variance", iv)

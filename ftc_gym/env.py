@@ -29,11 +29,89 @@ from ftc_gym.simulator import (
     control_step,
     sense,
     sensor_limits,
+    task_at_reset,
     work_width,
 )
-from ftc_gym.state import STATE_DIM
+from ftc_gym.state import STATE_DIM, wrap_angle
 
-__all__ = ["FTCMecanumEnv", "validate_action", "reward_terms", "start_state"]
+__all__ = [
+    "FTCMecanumEnv",
+    "ResetNeeded",
+    "validate_action",
+    "reward_terms",
+    "start_state",
+    "parse_reset_options",
+    "check_seed",
+    "STATE_LIMITS",
+]
+
+#: Bounds of an accepted start state (``reset(options={"state": ...})``): |x|, |y| in
+#: inches, |xdot|, |ydot| in in/s, |thetadot| in rad/s (the heading may be any finite
+#: angle). Beyond them the 1 ms integration of a single step could overflow.
+STATE_LIMITS = (1e6, 1e6, None, 1e4, 1e4, 1e3)
+
+
+class ResetNeeded(gym.error.ResetNeeded, RuntimeError):
+    """``step()`` before ``reset()`` or after the episode ended: Gymnasium's
+    ``ResetNeeded``, and a ``RuntimeError`` (what earlier versions raised)."""
+
+
+def _real_array(name: str, value: Any, what: str) -> np.ndarray:
+    """``value`` as a float64 array if it holds real numbers (no bools, strings or complex
+    numbers), else ``ValueError`` naming ``name``."""
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError):
+        raw = np.asarray(None)
+    if raw.dtype.kind not in "fiu":
+        raise ValueError(f"{name} must be real numbers ({what}), got {value!r}")
+    return raw.astype(np.float64)
+
+
+def check_seed(seed: Any, name: str = "seed") -> int | None:
+    """``seed`` as an int >= 0 or None, else ``ValueError`` (what ``np_random`` accepts)."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"{name} must be None or an int >= 0, got {seed!r}")
+    return int(seed)
+
+
+def parse_reset_options(
+    config: EnvConfig, options: dict[str, Any] | None, n: int | None = None,
+    extra: tuple[str, ...] = (),
+) -> tuple[np.ndarray | None, float | None]:  # fmt: skip
+    """Validate ``reset``'s options before anything changes; returns ``(state, progress)``.
+
+    ``state``: a finite 6-vector ``[x, y, theta, xdot, ydot, thetadot]`` (in, rad, in/s,
+    rad/s) inside :data:`STATE_LIMITS` (or ``(n, 6)`` for a batch of ``n``); ``progress``:
+    an arc length in [0, path length] (in). Other keys (beyond ``extra``) raise.
+    """
+    opts = dict(options or {})
+    known = ("state", "progress", *extra)
+    unknown = sorted(set(opts) - set(known))
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {unknown}; accepted: {list(known)}")
+    state = None
+    if opts.get("state") is not None:
+        shapes = ((STATE_DIM,),) if n is None else ((STATE_DIM,), (n, STATE_DIM))
+        want = "shape (6,)" if n is None else f"shape (6,) or ({n}, 6)"
+        what = f"a finite {want} [x, y, theta, xdot, ydot, thetadot] (in, rad, in/s, rad/s)"
+        s = _real_array("options['state']", opts["state"], what)
+        if s.shape not in shapes or not np.isfinite(s).all():
+            raise ValueError(f"options['state'] must be {what}, got {opts['state']!r}")
+        for j, lim in enumerate(STATE_LIMITS):
+            if lim is not None and np.abs(s[..., j]).max() > lim:
+                raise ValueError(
+                    f"options['state'][{j}] must be in [-{lim:g}, {lim:g}] "
+                    f"({('in', 'in', 'rad', 'in/s', 'in/s', 'rad/s')[j]}), got {opts['state']!r}"
+                )
+        state = s
+    progress = None
+    if opts.get("progress") is not None:
+        progress = check_range("options['progress']", opts["progress"], 0.0,
+                               config.path.length, unit="in")  # fmt: skip
+    return state, progress
 
 
 _FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
@@ -47,22 +125,22 @@ _I_PROGRESS, _I_CROSS, _I_REACHED, _I_OFF, _I_GOALDIST = (
 def validate_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
     """``action`` as a float64 array of ``shape``, or ``ValueError`` saying what is wrong.
 
-    Finiteness is checked by the kernel (cheaper there); this checks type and shape.
-    A float32/float64 ndarray is passed through without a copy (the kernel reads it).
+    Finiteness is checked by the kernel (cheaper there); this checks type and shape:
+    real numbers only (no bools, strings or complex numbers). A float32/float64 ndarray
+    is passed through without a copy (the kernel reads it).
     """
     if type(action) is np.ndarray and action.dtype in _FLOATS:
         if action.shape != shape:
             raise ValueError(f"action must have shape {shape}, got shape {action.shape}")
         return action
-    try:
-        a = np.asarray(action, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"action must be numeric with shape {shape} (wheel commands in [-1, 1]), got {action!r}"
-        ) from None
+    a = _real_array("action", action, f"shape {shape}, wheel commands in [-1, 1]")
     if a.shape != shape:
         raise ValueError(f"action must have shape {shape}, got shape {a.shape}")
     return a
+
+
+#: The reward terms of a reset (all zero), the same keys as a step's.
+ZERO_TERMS = {"progress": 0.0, "cross_track": 0.0, "time": 0.0, "goal": 0.0, "off_field": 0.0}
 
 
 def reward_terms(
@@ -85,12 +163,13 @@ def reward_terms(
 
 
 def start_state(
-    config: EnvConfig, rng: np.random.Generator, options: dict[str, Any] | None = None
-) -> tuple[np.ndarray, float]:
+    config: EnvConfig, rng: np.random.Generator, state: np.ndarray | None = None,
+    progress: float | None = None,
+) -> tuple[np.ndarray, float]:  # fmt: skip
     """The start state of an episode and its arc length along the path (in).
 
-    ``options["state"]`` (a finite 6-vector) and ``options["progress"]`` (arc length in
-    [0, path length]) override; otherwise the path's start at rest, or with
+    ``state`` (a validated 6-vector, :func:`parse_reset_options`) and ``progress`` (arc
+    length) override; otherwise the path's start at rest, or with
     ``config.random_start`` a point drawn from ``rng`` (uniform arc length in the first
     ``random_start_fraction`` of the path, uniform heading).
     """
@@ -98,24 +177,14 @@ def start_state(
     start = np.zeros(STATE_DIM)
     start[:3] = path.start
     s0 = 0.0
-    opts = options or {}
-    if opts.get("state") is not None:
-        try:
-            s = np.asarray(opts["state"], dtype=np.float64)
-        except (TypeError, ValueError):
-            s = np.full(1, np.nan)
-        if s.shape != (STATE_DIM,) or not np.isfinite(s).all():
-            raise ValueError(
-                "options['state'] must be a finite 6-vector [x, y, theta, xdot, ydot, "
-                f"thetadot] (in, rad, in/s, rad/s), got {opts['state']!r}"
-            )
-        start = s
+    if state is not None:
+        start = np.array(state, dtype=np.float64)
     elif config.random_start:
         s0 = float(rng.uniform(0.0, config.random_start_fraction * path.length))
         start[0], start[1] = path.point_at(s0)
         start[2] = float(rng.uniform(-np.pi, np.pi))
-    if opts.get("progress") is not None:
-        s0 = check_range("options['progress']", opts["progress"], 0.0, path.length, unit="in")
+    if progress is not None:
+        s0 = progress
     return start, s0
 
 
@@ -175,6 +244,8 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
     path="cycle"``, ``camera=Camera(fov_deg=90)``.
 
     ## Info
+    Every heading in ``info`` is wrapped to (-pi, pi] (the truth's, and with the filter
+    the estimate's and the error's); :attr:`state` has the continuous one.
     ``state`` (true state), ``wheel_speeds`` (applied, rad/s), ``camera_visible``,
     ``camera_image`` (index into ``field.images`` or -1), ``time`` (s), ``progress``
     (arc length, in), ``cross_track`` (in), ``distance_to_goal`` (in), ``reward_terms``.
@@ -213,11 +284,7 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         self._work = np.zeros((1, work_width(self._substeps)))
         self._work[0, W_CAM] = -1.0
         self._select = np.ones(1, dtype=np.bool_)
-        # views of the one robot's row, made once (indexing costs on the hot path)
-        self._row = self._work[0, :WORK_DIM]  # (the row goes on with the noise scratch)
-        self._state_view = self._row[W_STATE:W_WHEELS]
-        self._wheels_view = self._row[W_WHEELS:W_OBS]
-        self._obs_view = self._row[W_OBS:W_TASK]
+        self._bind_views()
         self._ticks = 0
         self._needs_reset = True
         self._goal_done = False  # goal_ends_episode=False: the goal reward was paid
@@ -226,14 +293,39 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         self._render_extra: dict[str, Any] = {}
         self._trail: list[tuple[float, float]] = []
 
+    _VIEWS = ("_row", "_state_view", "_wheels_view", "_obs_view")
+
+    def _bind_views(self) -> None:
+        # views of the one robot's row, made once (indexing costs on the hot path)
+        self._row = self._work[0, :WORK_DIM]  # (the row goes on with the noise scratch)
+        self._state_view = self._row[W_STATE:W_WHEELS]
+        self._wheels_view = self._row[W_WHEELS:W_OBS]
+        self._obs_view = self._row[W_OBS:W_TASK]
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickling and ``copy.deepcopy``: the views are rebuilt on the copy's own arrays
+        (a copied env continues exactly as the original would); the renderer is not
+        copied (the copy makes its own on ``render()``)."""
+        d = {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
+        d["_renderer"] = None
+        return d
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._bind_views()
+
     # -- Gymnasium API -------------------------------------------------------------
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode; ``options={"state": s, "progress": arc length}`` sets the start
         (see :func:`start_state`)."""
+        # everything is validated before anything changes: a reset that raises leaves the
+        # env exactly as it was (its generator included)
+        check_seed(seed)
+        state, progress = parse_reset_options(self.config, options)
         super().reset(seed=seed)
-        start, s0 = start_state(self.config, self.np_random, options)
+        start, s0 = start_state(self.config, self.np_random, state, progress)
         n = self._noise
         n.reset_robot(0, self.np_random)
         w = self._work
@@ -241,17 +333,18 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         w[0, W_STATE : W_STATE + STATE_DIM] = start
         w[0, W_PROGRESS] = s0
         sense(w, self.model.packed, n.state, self._select)
+        task_at_reset(w, self.model)
         self._ticks = 0
         self._needs_reset = False
         self._goal_done = False
         self._off_done = False
         self._trail = [(float(start[0]), float(start[1]))]
-        return self._obs_view.astype(np.float32), self._info(self._row.tolist(), {})
+        return self._obs_view.astype(np.float32), self._info(self._row.tolist(), ZERO_TERMS.copy())
 
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         """Advance one control step (10 truth steps of 1 ms by default)."""
         if self._needs_reset:
-            raise RuntimeError("call reset() before step() (and after an episode ends)")
+            raise ResetNeeded("call reset() before step() (and after an episode ends)")
         a = validate_action(action, (4,))
         n = self._noise
         if control_step(self._work, a, self.model.packed, n.state) >= 0:
@@ -283,8 +376,10 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def _info(self, vals: list[float], terms: dict[str, float]) -> dict[str, Any]:
         k = int(vals[W_CAM])
+        state = self._state_view.copy()
+        state[2] = wrap_angle(state[2])
         return {
-            "state": self._state_view.copy(),
+            "state": state,
             "wheel_speeds": self._wheels_view.copy(),
             "camera_visible": k >= 0,
             "camera_image": k,
@@ -298,7 +393,8 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
     # -- accessors used by wrappers, renderer and tests ------------------------------
     @property
     def state(self) -> np.ndarray:
-        """A copy of the true state ``[x, y, theta, xdot, ydot, thetadot]``."""
+        """A copy of the true state ``[x, y, theta, xdot, ydot, thetadot]``, its heading
+        continuous (as integrated; ``info["state"]``'s is wrapped to (-pi, pi])."""
         return self._work[0, W_STATE:W_WHEELS].copy()
 
     @property

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ftc_gym._validate import check_point, check_range, check_real
+from ftc_gym._validate import check_coord, check_point, check_range
 
 __all__ = [
     "Image",
@@ -76,7 +76,7 @@ class RectObstacle:
 
     def __post_init__(self) -> None:
         for k in ("xmin", "xmax", "ymin", "ymax"):
-            object.__setattr__(self, k, check_real(f"RectObstacle.{k}", getattr(self, k)))
+            object.__setattr__(self, k, check_coord(f"RectObstacle.{k}", getattr(self, k)))
         if not (self.xmax > self.xmin and self.ymax > self.ymin):
             raise ValueError(
                 f"RectObstacle {self.name!r} needs xmax > xmin and ymax > ymin, got "
@@ -93,6 +93,15 @@ class RectObstacle:
 
 
 Obstacle = CircleObstacle | RectObstacle
+
+
+def _as_tuple(name: str, value: object, what: str) -> tuple:
+    """``value`` as a tuple, or ``ValueError`` naming ``name`` (e.g. for None)."""
+    try:
+        return tuple(value)  # type: ignore[arg-type]
+    except TypeError:
+        raise ValueError(f"{name} must be a sequence of {what} (may be empty), got {value!r}"
+                         ) from None
 
 
 @dataclass(frozen=True)
@@ -114,17 +123,17 @@ class Field:
 
     def __post_init__(self) -> None:
         for k in ("xmin", "xmax", "ymin", "ymax"):
-            object.__setattr__(self, k, check_real(f"Field.{k}", getattr(self, k)))
+            object.__setattr__(self, k, check_coord(f"Field.{k}", getattr(self, k)))
         if not (self.xmax > self.xmin and self.ymax > self.ymin):
             raise ValueError(
                 "Field walls need xmax > xmin and ymax > ymin, got "
                 f"x in [{self.xmin}, {self.xmax}], y in [{self.ymin}, {self.ymax}]"
             )
-        images = tuple(self.images)
+        images = _as_tuple("Field.images", self.images, "Image")
         for i, im in enumerate(images):
             if not isinstance(im, Image):
                 raise ValueError(f"Field.images[{i}] must be an Image, got {type(im).__name__}")
-        obstacles = tuple(self.obstacles)
+        obstacles = _as_tuple("Field.obstacles", self.obstacles, "CircleObstacle / RectObstacle")
         for i, ob in enumerate(obstacles):
             if not isinstance(ob, (CircleObstacle, RectObstacle)):
                 raise ValueError(

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
-from ftc_gym._validate import check_real
+from ftc_gym._validate import check_coord, check_real
 
 __all__ = [
     "Waypoint",
@@ -35,8 +35,8 @@ class Waypoint:
     heading: float | None = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "x", check_real("Waypoint.x", self.x))
-        object.__setattr__(self, "y", check_real("Waypoint.y", self.y))
+        object.__setattr__(self, "x", check_coord("Waypoint.x", self.x))
+        object.__setattr__(self, "y", check_coord("Waypoint.y", self.y))
         if self.heading is not None:
             object.__setattr__(self, "heading", check_real("Waypoint.heading", self.heading))
 
@@ -57,7 +57,14 @@ class Path:
 
     def __post_init__(self) -> None:
         wps = []
-        for i, w in enumerate(self.waypoints):
+        try:
+            given = list(self.waypoints)
+        except TypeError:
+            raise ValueError(
+                "Path.waypoints must be a sequence of at least 2 Waypoint or (x, y[, heading]) "
+                f"(in, in, rad), got {self.waypoints!r}"
+            ) from None
+        for i, w in enumerate(given):
             if isinstance(w, Waypoint):
                 wps.append(w)
             else:
@@ -89,7 +96,8 @@ class Path:
                 raise ValueError(
                     f"Path.start must be (x, y, theta) in inches/radians, got {self.start!r}"
                 ) from None
-            start = tuple(check_real(f"Path.start[{k}]", v) for k, v in enumerate((sx, sy, sth)))
+            start = (check_coord("Path.start[0]", sx), check_coord("Path.start[1]", sy),
+                     check_real("Path.start[2]", sth))  # fmt: skip
         pts.setflags(write=False)
         cum.setflags(write=False)
         object.__setattr__(self, "waypoints", tuple(wps))

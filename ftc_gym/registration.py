@@ -34,6 +34,13 @@ def make_ftc_env(
     """
     if observation not in OBSERVATIONS:
         raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
+    from ftc_gym.estimation.modes import mode_id
+
+    mode_id(localization)  # checked even where unused (observation="raw")
+    if policy_period is not None:
+        from ftc_gym._validate import check_range
+
+        check_range("policy_period", policy_period, 0.0, low_open=True, unit="s")
     env: gym.Env = FTCMecanumEnv(**kwargs)
     if observation != "raw":
         from ftc_gym.estimation.wrapper import LocalizationWrapper

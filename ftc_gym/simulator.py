@@ -35,6 +35,7 @@ __all__ = [
     "control_step",
     "control_step_parallel",
     "sense",
+    "task_at_reset",
     "RAW_OBS_DIM",
     "RAW_OBS_NAMES",
     "TASK_NAMES",
@@ -249,6 +250,21 @@ def sense(work: np.ndarray, model: np.ndarray, rng: np.ndarray, select: np.ndarr
         _sensor_normals(rng[i], w, W_NOISE + o)
         w[W_CAM] = sense_one(vec(w, W_STATE, 6), e, p, images, vec(w, W_NOISE, o + 6), o,
                              vec(w, W_OBS, 7))  # fmt: skip
+
+
+def task_at_reset(work: np.ndarray, model: SimModel, select: np.ndarray | None = None) -> None:
+    """The task quantities a step reports, at a reset: cross-track error (in) and distance
+    to the path's end (in) of each robot where ``select`` (all by default), from its start
+    pose and start arc length; progress gained, goal and off-field flags stay 0."""
+    pts, cum = model.path_points, model.path_cumlen
+    win = model.params[P_WINDOW]
+    rows = range(work.shape[0]) if select is None else np.flatnonzero(select)
+    for i in rows:
+        w = work[i]
+        x, y = w[W_STATE], w[W_STATE + 1]
+        _, ct, _ = project_on_path(pts, cum, x, y, w[W_PROGRESS], win, win)
+        w[W_TASK + T_CROSS] = ct
+        w[W_TASK + T_GOALDIST] = math.hypot(pts[-1, 0] - x, pts[-1, 1] - y)
 
 
 @nb.njit(cache=True, inline="always")

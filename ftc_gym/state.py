@@ -52,11 +52,21 @@ _TWO_PI = 2.0 * math.pi
 
 @nb.njit(cache=True, inline="always")
 def wrap_angle(a: float) -> float:
-    """Wrap an angle (radians) to the half-open interval (-pi, pi]."""
-    return a - _TWO_PI * math.ceil((a - math.pi) / _TWO_PI)
+    """Wrap an angle (radians) to the half-open interval (-pi, pi].
+
+    Correct for every finite angle: ``fmod`` is exact, so even 1e20 rad wraps to the
+    remainder of the nearest multiple of (the float) 2 pi, as ``math.remainder`` does.
+    """
+    r = np.fmod(a, _TWO_PI)
+    if r > math.pi:
+        r -= _TWO_PI
+    elif r <= -math.pi:
+        r += _TWO_PI
+    return r
 
 
 def wrap_angle_array(a: np.ndarray) -> np.ndarray:
     """Vectorised :func:`wrap_angle` (radians, to (-pi, pi]) for numpy arrays."""
-    a = np.asarray(a, dtype=np.float64)
-    return a - _TWO_PI * np.ceil((a - np.pi) / _TWO_PI)
+    r = np.fmod(np.asarray(a, dtype=np.float64), _TWO_PI)
+    r = np.where(r > np.pi, r - _TWO_PI, r)
+    return np.where(r <= -np.pi, r + _TWO_PI, r)

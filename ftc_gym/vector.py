@@ -20,7 +20,15 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ftc_gym.config import EnvConfig, FilterConfig, make_config
-from ftc_gym.env import FTCMecanumEnv, reward_terms, start_state
+from ftc_gym.env import (
+    ZERO_TERMS,
+    FTCMecanumEnv,
+    ResetNeeded,
+    check_seed,
+    parse_reset_options,
+    reward_terms,
+    start_state,
+)
 from ftc_gym.estimation.localizer import (
     F_ACC,
     F_ERR,
@@ -53,9 +61,10 @@ from ftc_gym.simulator import (
     control_step,
     control_step_parallel,
     sense,
+    task_at_reset,
     work_width,
 )
-from ftc_gym.state import STATE_DIM
+from ftc_gym.state import STATE_DIM, wrap_angle_array
 
 __all__ = ["FTCMecanumVectorEnv"]
 
@@ -141,7 +150,7 @@ class FTCMecanumVectorEnv(VectorEnv):
         proto = FTCMecanumEnv(c)  # the single env's spaces, built in one place
         self.single_action_space = proto.action_space
         self.single_observation_space = (
-            proto.observation_space if observation == "raw" else estimate_space()
+            proto.observation_space if observation == "raw" else estimate_space(self.config)
         )
         self.action_space = batch_space(self.single_action_space, n)
         self.observation_space = batch_space(self.single_observation_space, n)
@@ -175,51 +184,47 @@ class FTCMecanumVectorEnv(VectorEnv):
         ``options={"state": s}``: start states, ``(6,)`` for all or ``(N, 6)``.
         """
         n = self.num_envs
+        # everything is validated before any sub-env changes: a reset that raises leaves
+        # the vector env exactly as it was
         if seed is None:
             seeds: list[int | None] = [None] * n
         elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            seeds = [int(seed) + i for i in range(n)]
+            seeds = [check_seed(int(seed) + i) for i in range(n)]
         else:
-            seeds = list(seed)
+            try:
+                seeds = list(seed)
+            except TypeError:
+                raise ValueError(
+                    f"seed must be None, an int >= 0 or a list of {n}, got {seed!r}"
+                ) from None
             if len(seeds) != n:
                 raise ValueError(f"seed list must have num_envs={n} entries, got {len(seeds)}")
+            seeds = [check_seed(s, f"seed[{i}]") for i, s in enumerate(seeds)]
         opts = dict(options or {})
         mask = opts.pop("reset_mask", None)
         if mask is None:
             mask = np.ones(n, dtype=np.bool_)
         else:
-            mask = np.asarray(mask, dtype=np.bool_)
-            if mask.shape != (n,):
-                raise ValueError(f"options['reset_mask'] must have shape ({n},), got {mask.shape}")
-        starts = self._start_states(opts.get("state"))
+            m = np.asarray(mask)
+            if m.shape != (n,) or m.dtype.kind not in "biu":
+                raise ValueError(
+                    f"options['reset_mask'] must be a boolean array of shape ({n},), got {mask!r}"
+                )
+            mask = m.astype(np.bool_)
+        state, progress = parse_reset_options(self.config, opts, n)
+        starts = None
+        if state is not None:
+            starts = np.zeros((n, STATE_DIM))
+            starts[:] = state
         for i in np.flatnonzero(mask):
             st = None if starts is None else starts[i]
             # as gymnasium.Env.reset: seed None keeps the sub-env's generator
-            self._reset_one(int(i), seeds[i], seeds[i] is not None, st, opts.get("progress"))
+            self._reset_one(int(i), seeds[i], seeds[i] is not None, st, progress)
         self._finish_resets(mask)
         self._ready = True
         self._autoreset[mask] = False
         obs = self._observation()
         return obs, self._info(None, np.zeros(n, dtype=np.bool_))
-
-    def _start_states(self, state: Any) -> np.ndarray | None:
-        """Start states ``(N, 6)`` given in ``options["state"]``, or None."""
-        n = self.num_envs
-        if state is None:
-            return None
-        # validated for all sub-envs before any is reset, so a bad option changes nothing
-        try:
-            s = np.asarray(state, dtype=np.float64)
-        except (TypeError, ValueError):
-            s = np.full(1, np.nan)
-        if s.shape not in ((STATE_DIM,), (n, STATE_DIM)) or not np.isfinite(s).all():
-            raise ValueError(
-                f"options['state'] must be finite, shape (6,) or ({n}, 6) "
-                f"[x, y, theta, xdot, ydot, thetadot], got {state!r}"
-            )
-        start = np.zeros((n, STATE_DIM))
-        start[:] = s
-        return start
 
     def _reset_one(self, i: int, seed: int | None, seeded: bool, state: np.ndarray | None,
                    progress: float | None = None) -> None:  # fmt: skip
@@ -229,8 +234,7 @@ class FTCMecanumVectorEnv(VectorEnv):
             self._rngs[i], self._seeds[i] = seeding.np_random(seed)
         rng = self._rngs[i]
         assert rng is not None
-        opts = {"state": state, "progress": progress}
-        start, s0 = start_state(self.config, rng, opts)
+        start, s0 = start_state(self.config, rng, state, progress)
         self._noise.reset_robot(i, rng)
         w = self._work[i]
         w[:] = 0.0
@@ -244,6 +248,7 @@ class FTCMecanumVectorEnv(VectorEnv):
         """Sense and start the filter of the sub-envs just reset (``mask``)."""
         n = self._noise
         sense(self._work, self.model.packed, n.state, mask)
+        task_at_reset(self._work, self.model, mask)
         if self._filter:
             fm = self.filter_model.packed
             for i in np.flatnonzero(mask):
@@ -257,10 +262,13 @@ class FTCMecanumVectorEnv(VectorEnv):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Step all sub-envs (autoresetting those that ended, per ``autoreset_mode``)."""
         if not self._ready:
-            raise RuntimeError("call reset() before step()")
+            raise ResetNeeded("call reset() before step()")
         n = self.num_envs
         try:
-            a = np.array(actions, dtype=np.float64)  # a copy: ignored slots are zeroed
+            raw = np.asarray(actions)
+            if raw.dtype.kind not in "fiu":  # no strings, bools or complex numbers
+                raise TypeError
+            a = np.array(raw, dtype=np.float64)  # a copy: ignored slots are zeroed
         except (TypeError, ValueError):
             raise ValueError(
                 f"actions must be numeric with shape ({n}, 4) (wheel commands in [-1, 1]), "
@@ -338,7 +346,8 @@ class FTCMecanumVectorEnv(VectorEnv):
             # as Gymnasium's SAME_STEP: the returned info of a reset sub-env is its reset info
             fresh = self._info(None, np.zeros(n, dtype=np.bool_))
             for k, v in fresh.items():
-                if not k.startswith("_"):
+                # (the reward terms stay the final step's, as the returned rewards)
+                if not k.startswith("_") and not isinstance(v, dict):
                     info[k][ended] = v[ended]
             self._autoreset[:] = False
         else:
@@ -355,6 +364,7 @@ class FTCMecanumVectorEnv(VectorEnv):
         w = self._work
         cam = w[:, W_CAM].astype(np.int64)
         sw = w[:, W_STATE:W_OBS].copy()  # state and wheel speeds: one copy, two views
+        sw[:, 2] = wrap_angle_array(sw[:, 2])  # info headings wrapped, as the single env's
         info: dict[str, Any] = {
             "state": sw[:, : W_WHEELS - W_STATE],
             "wheel_speeds": sw[:, W_WHEELS - W_STATE :],
@@ -365,10 +375,12 @@ class FTCMecanumVectorEnv(VectorEnv):
             "cross_track": w[:, W_TASK + T_CROSS].copy(),
             "distance_to_goal": w[:, W_TASK + T_GOALDIST].copy(),
         }
-        if terms is not None:
-            info["reward_terms"] = terms
+        if terms is None:  # a reset: the same keys as a step, all zero
+            terms = {k: np.zeros(n) for k in ZERO_TERMS}
+        info["reward_terms"] = terms
         if self._filter:
             out = self._fw[:, F_OUT : F_OUT + 22].copy()
+            out[:, 2] = wrap_angle_array(out[:, 2])
             info["estimate"] = out[:, 0:6]
             info["covariance_diag"] = out[:, 6:12]
             info["error"] = out[:, 12:18]

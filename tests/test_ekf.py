@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 
-import gymnasium
 import numpy as np
 import pytest
 from filterpy.kalman import KalmanFilter
@@ -19,7 +18,6 @@ from ftc_gym.estimation.ekf import (
     ekf_update,
     workspace_size,
 )
-from ftc_gym.estimation.wrapper import LocalizationWrapper
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix
 
 DT = 0.01
@@ -344,42 +342,34 @@ def test_non_finite_z_on_used_rows_raises_and_changes_nothing(bad):
 # -- the paper's filter over a long run ----------------------------------------------------
 
 
-def _localization_wrapper(env: gymnasium.Env) -> LocalizationWrapper:
-    e = env
-    while not isinstance(e, LocalizationWrapper):
-        e = e.env
-    return e
+def test_covariance_stays_symmetric_positive_definite_over_100k_robot_steps():
+    """64 robots x 1600 steps on the vector env through autoresets: half under pure
+    pursuit, half under random commands (spinning, skidding); P checked every 100 steps."""
+    from ftc_gym.estimation.localizer import F_P
+    from ftc_gym.vector import FTCMecanumVectorEnv
 
-
-def test_covariance_stays_symmetric_positive_definite_over_100k_steps():
-    env = gymnasium.make("FTCMecanum-v0")
-    loc = _localization_wrapper(env)
-    pp = PurePursuit.for_env(env)
+    n = 64
+    venv = FTCMecanumVectorEnv(n)
+    pp = PurePursuit(venv.config.path, n_envs=n)
     rng = np.random.default_rng(2024)
-    obs, _ = env.reset(seed=123)
-    episodes = 0
+    obs, _ = venv.reset(seed=123)
+    start = np.ones(n, dtype=bool)
+    ends = 0
     checked = 0
-    min_eigs = []
-    for t in range(1, 100_001):
-        # mostly pure pursuit, every third episode random commands (spinning, skidding)
-        if episodes % 3 == 2:
-            action = rng.uniform(-1.0, 1.0, 4).astype(np.float32)
-        else:
-            action, _ = pp.predict(obs)
-        obs, _, terminated, truncated, info = env.step(action)
-        if t % 1000 == 0:
-            P = loc.covariance
+    for t in range(1, 1601):
+        action, _ = pp.predict(obs, episode_start=start)
+        action[n // 2 :] = rng.uniform(-1.0, 1.0, (n - n // 2, 4))
+        obs, _, term, trunc, info = venv.step(action)
+        start = term | trunc
+        ends += int(start.sum())
+        if t % 100 == 0:
+            P = venv._fw[:, F_P : F_P + 36].reshape(n, 6, 6)
             assert np.isfinite(P).all()
-            assert np.abs(P - P.T).max() < 1e-12
-            ev = np.linalg.eigvalsh(0.5 * (P + P.T))
-            assert ev.min() > 0.0, (t, ev)
-            min_eigs.append(ev.min())
-            np.testing.assert_array_equal(np.diag(P), info["covariance_diag"])
+            assert np.abs(P - P.transpose(0, 2, 1)).max() < 1e-12
+            ev = np.linalg.eigvalsh(0.5 * (P + P.transpose(0, 2, 1)))
+            assert ev.min() > 0.0, (t, ev.min())
+            np.testing.assert_array_equal(np.diagonal(P, axis1=1, axis2=2),
+                                          info["covariance_diag"])  # fmt: skip
             checked += 1
-        if terminated or truncated:
-            episodes += 1
-            pp.reset()
-            obs, _ = env.reset()
-    assert checked == 100
-    assert episodes >= 20
-    env.close()
+    assert checked == 16
+    assert ends >= 40  # episodes ended and the filters restarted along the way

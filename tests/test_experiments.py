@@ -84,12 +84,13 @@ def test_reproduce_qualitative_results(reproduced) -> None:  # noqa: ANN001
         return summary[mode][metric]["mean"]
 
     # fusing model and odometry beats either alone on every velocity (measured, 6 trials:
-    # xdot 0.40 vs 0.67 / 0.53, ydot 0.28 vs 0.67 / 0.35, thetadot 0.23 vs 0.68 / 0.27)
+    # xdot 0.364 vs 0.667 / 0.467, ydot 0.316 vs 0.669 / 0.416, thetadot 0.203 vs 0.676 /
+    # 0.233)
     for v in ("rmse_xdot", "rmse_ydot", "rmse_thetadot"):
         assert mean("model+odometry", v) < mean("model", v), v
         assert mean("model+odometry", v) < mean("odometry", v), v
-    # the camera bounds the position error (measured 8.1 -> 1.76 in, 4.6x)
-    assert mean("model+odometry", "rmse_xy") >= 2.5 * mean("model+odometry+camera", "rmse_xy")
+    # the camera bounds the position error (measured 3.89x with these 6 trials; bound 3.5x)
+    assert mean("model+odometry", "rmse_xy") >= 3.5 * mean("model+odometry+camera", "rmse_xy")
     assert mean("model+odometry+camera", "camera_fixes") > 0
     assert all(mean(m, "camera_fixes") == 0 for m in MODES if "camera" not in m)
 

@@ -73,14 +73,9 @@ def test_check_env_on_the_wrapper():
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env, skip_render_check=True)  # rendering: the raw env's tests
-    # Expected: check_env notes that it was given a wrapper, and (as for the raw env) that
-    # the Box has infinite bounds -- positions, velocities and log-variances are
-    # unbounded by design. Nothing else may be reported.
-    allowed = (
-        "is different from the unwrapped version",
-        "observation space minimum value is -infinity",
-        "observation space maximum value is infinity",
-    )
+    # Expected: check_env notes that it was given a wrapper (a Gymnasium note on any
+    # wrapper). Nothing else may be reported: the Box has finite bounds.
+    allowed = ("is different from the unwrapped version",)
     other = [str(w.message) for w in caught if not any(a in str(w.message) for a in allowed)]
     assert not other, other
     assert any(allowed[0] in str(w.message) for w in caught)
@@ -144,39 +139,45 @@ def test_missing_camera_equals_no_camera_rows():
 
 # -- statistical consistency --------------------------------------------------------------
 
-RUNS = 40
+RUNS = 200
 INSTANTS = (500, 1000, 2000, 2999)  # step indices (1 ms steps) of a 3 s episode
 
 
-def _consistent_world():
+def _consistent_kwargs() -> dict:
     """Filter model == truth: the truth step is the control period (no 1 ms substeps the
     filter would not see) and R does not depend on the readings (slopes 0 in the world
     and in the filter: the filter's R from the noisy reading would otherwise differ
     from the world's R from the true value)."""
-    return FTCMecanumEnv(
-        timing=Timing(dt=0.001, control_period=0.001, episode_time=3.0),
-        encoder_noise=EncoderNoise(slope=0.0),
-        camera=Camera(slope=0.0),
-    )
+    return dict(timing=Timing(dt=0.001, control_period=0.001, episode_time=3.0),
+                encoder_noise=EncoderNoise(slope=0.0), camera=Camera(slope=0.0))  # fmt: skip
 
 
 @pytest.mark.parametrize("mode", ["model+odometry+camera", "model+odometry"])
 def test_nees_is_chi_square_when_the_model_matches_the_truth(mode):
-    env = LocalizationWrapper(
-        _consistent_world(), mode, filter_config=FilterConfig(encoder_slope=0.0, camera_slope=0.0)
-    )
+    """RUNS robots at once on the vector env (batched pure pursuit)."""
+    from ftc_gym.vector import FTCMecanumVectorEnv
+
+    venv = FTCMecanumVectorEnv(RUNS, localization=mode,
+                               filter_config=FilterConfig(encoder_slope=0.0, camera_slope=0.0),
+                               **_consistent_kwargs())  # fmt: skip
+    pp = PurePursuit(venv.config.path, n_envs=RUNS)
+    obs, _ = venv.reset(seed=[1000 + r for r in range(RUNS)])
     nees = np.empty((RUNS, len(INSTANTS)))
     fused = 0
-    for r in range(RUNS):
-        _, infos = run_episode(env, seed=1000 + r)
-        assert len(infos) == 3000
-        nees[r] = [infos[k]["nees"] for k in INSTANTS]
-        fused += sum(i["camera_fused"] for i in infos)
+    start = np.ones(RUNS, dtype=bool)
+    for k in range(3000):
+        action, _ = pp.predict(obs, episode_start=start)
+        start[:] = False
+        obs, _, term, trunc, info = venv.step(action)
+        assert not (term | trunc).any() or k == 2999
+        fused += int(info["camera_fused"].sum())
+        if k in INSTANTS:
+            nees[:, INSTANTS.index(k)] = info["nees"]
     # The NEES of one run is strongly correlated in time, so the N x M values of a run
     # cannot be treated as independent (the band for their mean would be far too
     # tight). Across runs they are independent: at a fixed instant, the sum over the
     # RUNS runs of a consistent filter's NEES is chi-square with 6 * RUNS dof. Each
-    # instant's mean must lie in the two-sided 99.9 % interval.
+    # instant's mean must lie in the two-sided 99.9 % interval (200 runs: [5.2, 6.9]).
     lo, hi = chi2.ppf([0.0005, 0.9995], 6 * RUNS) / RUNS
     means = nees.mean(axis=0)
     print(
@@ -190,17 +191,18 @@ def test_nees_is_chi_square_when_the_model_matches_the_truth(mode):
         assert fused == 0
 
 
-def test_default_configuration_nees_is_reported(record_property):
+def test_default_configuration_nees():
     """The default world (1 ms truth, 10 ms filter, reading-dependent R) is not matched
-    by the filter's model; its NEES is reported, not asserted to be chi-square."""
+    by the filter's model: its NEES is above the consistent 6. Seeds 0-4, deterministic:
+    measured 10.80 (per seed 9.3-12.5); the band is that +-10 %."""
     values = [episode_metrics("model+odometry+camera", seed)["mean_nees"] for seed in range(5)]
     mean_nees = float(np.mean(values))
-    print(
-        f"\ndefault config, pure pursuit, 5 seeds: mean_nees = {mean_nees:.3f} "
-        f"(per seed {np.round(values, 3)})"
-    )
-    record_property("mean_nees", mean_nees)
-    assert math.isfinite(mean_nees) and mean_nees > 0.0
+    print(f"\ndefault config, 5 seeds: mean_nees = {mean_nees:.3f} ({np.round(values, 3)})")
+    assert 0.9 * MEASURED_DEFAULT_NEES < mean_nees < 1.1 * MEASURED_DEFAULT_NEES
+    assert mean_nees > 7.0  # clearly above a consistent filter's 6
+
+
+MEASURED_DEFAULT_NEES = 10.80
 
 
 # -- metrics ------------------------------------------------------------------------------
@@ -286,7 +288,7 @@ def test_truth_observation_is_the_true_state():
     for _ in range(200):
         # spin (thetadot > 0) while creeping forward: the heading passes +pi
         obs, _, _, _, info = env.step(np.array([-0.4, 0.6, -0.4, 0.6]))
-        s = info["state"]
+        s = env.unwrapped.state  # the continuous heading (info's is wrapped)
         expected = s.copy()
         expected[2] = wrap(s[2])
         np.testing.assert_allclose(obs[:6], expected.astype(np.float32), rtol=1e-6, atol=1e-5)
@@ -374,25 +376,8 @@ def test_odometry_mode_velocity_is_the_inverted_encoder_reading():
             break
 
 
-def test_model_plus_odometry_beats_either_alone_on_velocity():
-    keys = ("rmse_xdot", "rmse_ydot", "rmse_thetadot")
-    res = {
-        mode: np.array([[episode_metrics(mode, s)[k] for k in keys] for s in range(5)]).mean(0)
-        for mode in ("model", "odometry", "model+odometry")
-    }
-    print("\nvelocity RMSE (xdot, ydot, thetadot):", {k: np.round(v, 3) for k, v in res.items()})
-    assert np.all(res["model+odometry"] < res["model"])
-    assert np.all(res["model+odometry"] < res["odometry"])
-
-
-def test_camera_lowers_the_position_rmse_several_fold():
-    with_cam = np.mean([episode_metrics("model+odometry+camera", s)["rmse_xy"] for s in range(10)])
-    without = np.mean([episode_metrics("model+odometry", s)["rmse_xy"] for s in range(10)])
-    print(
-        f"\nrmse_xy: model+odometry {without:.3f}, +camera {with_cam:.3f}, "
-        f"ratio {without / with_cam:.2f}"
-    )
-    assert without / with_cam >= 2.5
+# (model+odometry beating either alone, and the camera's gain on the position RMSE, are
+# tested on the reproduction's batched trials: tests/test_experiments.py)
 
 
 # -- bad readings -------------------------------------------------------------------------

@@ -49,9 +49,10 @@ def finished(res: dict) -> bool:
 
 
 # -- closed loop on the env ---------------------------------------------------------------
-# Measured (seeds 0-4): mean |cross-track| 0.238-0.243 in on the truth, 0.2386 in noise-free,
-# finishing in ~12.6 s. Bound: 0.5 in (about 2x).
-CT_BOUND = 0.5
+# Measured (seeds 0-4, the heading gain in the paper's units): mean |cross-track|
+# 0.220-0.228 in on the truth, 0.2222 in noise-free, finishing in ~12.3 s. Bound: 0.25 in
+# (the measured values + about 10 %).
+CT_BOUND = 0.25
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
@@ -77,7 +78,7 @@ def test_finishes_on_the_estimate_with_camera() -> None:
     env = gymnasium.make("FTCMecanum-v0")  # EKF estimate, model+odometry+camera
     pp = PurePursuit.for_env(env)
     ok = sum(finished(run(env, pp, s)) for s in range(20))
-    assert ok >= 18  # measured: 20 / 20
+    assert ok == 20  # measured: 20 / 20 (seeds 0-19, deterministic)
 
 
 def test_finishes_all_five_cycles() -> None:

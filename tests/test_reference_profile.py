@@ -60,7 +60,7 @@ def test_camera_report_validated() -> None:
         FilterConfig(jacobian_at="next")
     with pytest.raises(ValueError, match="wrap_innovation"):
         FilterConfig(wrap_innovation=0)
-    with pytest.raises(ValueError, match=r"FilterConfig.period must be in \(0, inf\) s"):
+    with pytest.raises(ValueError, match=r"FilterConfig.period must be in \(0, 1e\+06\] s"):
         FilterConfig(period=0.0)
     with pytest.raises(ValueError, match="initial_variance"):
         FilterConfig(initial_variance=(0.0, 0.0, -1e-9, 0.0, 0.0, 0.0))

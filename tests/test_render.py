@@ -12,7 +12,7 @@ from matplotlib.colors import to_rgb
 
 import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
 from ftc_gym.config import Camera, EnvConfig, RobotGeometry, Timing
-from ftc_gym.render import DPI, FIGSIZE, HIGHLIGHT_COLOR, Renderer
+from ftc_gym.render import DPI, ESTIMATE_COLOR, FIGSIZE, HIGHLIGHT_COLOR, Renderer
 
 SHAPE = (round(FIGSIZE[1] * DPI), round(FIGSIZE[0] * DPI), 3)
 FORWARD = np.array([0.6, 0.6, 0.6, 0.6], dtype=np.float32)
@@ -63,7 +63,9 @@ def test_rgb_array_frames_have_a_fixed_shape_and_follow_the_robot():
         assert isinstance(f, np.ndarray)
         assert f.dtype == np.uint8 and f.ndim == 3 and f.shape[-1] == 3
     assert first.shape == later.shape == SHAPE
-    assert not np.array_equal(first, later)
+    # the field itself changed (not just the status text above it): the robot moved
+    r = env.unwrapped._renderer if env.unwrapped._renderer is not None else Renderer(EnvConfig())
+    assert not np.array_equal(_field_area(r, first), _field_area(r, later))
 
 
 def test_the_image_in_view_is_highlighted(renderer):
@@ -182,11 +184,14 @@ def test_the_estimate_is_drawn_and_unknown_keywords_are_refused(renderer):
 
 
 def test_the_env_passes_the_estimate_through_render_extra():
-    env = gymnasium.make("FTCMecanum-v0", render_mode="rgb_array")
+    env = gymnasium.make("FTCMecanum-v0", render_mode="rgb_array", observation="raw")
     env.reset(seed=0)
     plain = env.render()
     env.unwrapped.set_render_overlay(estimate=_pose(10.0, 10.0, 1.0))
-    assert not np.array_equal(env.render(), plain)
+    drawn = env.render()
+    r = env.unwrapped._renderer
+    # the estimate's outline is drawn in the field (its colour appears there), nothing else
+    assert _count(r, drawn, ESTIMATE_COLOR) > 20 and _count(r, plain, ESTIMATE_COLOR) == 0
     env.unwrapped.set_render_overlay(nonsense=1)
     with pytest.raises(TypeError):
         env.render()
@@ -287,6 +292,9 @@ def test_the_localization_wrapper_draws_its_estimate():
     base = wrapped.unwrapped
     assert base._render_extra["estimate"].shape == (6,)
     assert len(base._render_extra["estimate_trail"]) == 31  # reset + 30 steps
-    assert not np.array_equal(wrapped.render(), raw.render())
+    fw, fr = wrapped.render(), raw.render()
+    r = base._renderer
+    assert _count(r, fw, ESTIMATE_COLOR) > 20  # the estimate and its trail are drawn
+    assert _count(r, fr, ESTIMATE_COLOR) == 0  # the raw env has no estimate to draw
     wrapped.close()
     raw.close()

@@ -133,21 +133,23 @@ def test_ppo_smoke_run_writes_model_stats_and_metadata(ppo_run: Any) -> None:
 def test_sac_smoke_run_on_dummy_vec_env(tmp_path: FsPath) -> None:
     res = train("sac", timesteps=300, seed=0, out=tmp_path, vec="dummy", n_envs=1,
                 checkpoint_freq=0, progress_bar=False, hyperparams=SAC_HP)  # fmt: skip
-    for name in ("model.zip", "vecnormalize.pkl", "training.json"):
+    for name in ("model.zip", "vecnormalize.pkl", "training.json", "policy.json", "policy.pt"):
         assert (tmp_path / name).is_file(), name
     assert res.timesteps == 300
     meta = json.loads((tmp_path / "training.json").read_text())
     assert set(meta) == TRAINING_KEYS
     assert (meta["algo"], meta["vec"], meta["n_envs"], meta["timesteps"]) == ("sac", "dummy", 1,
                                                                               300)  # fmt: skip
-    pol = LearnedPolicy.load(tmp_path)
-    assert isinstance(pol.model, SAC)
-    assert pol.model.num_timesteps >= 300
-    assert pol.model._n_updates > 0  # gradient steps ran after learning_starts
+    sb3 = LearnedPolicy.load(tmp_path / "model.zip", trust_pickle=True)
+    assert isinstance(sb3.model, SAC)
+    assert sb3.model.num_timesteps >= 300
+    assert sb3.model._n_updates > 0  # gradient steps ran after learning_starts
+    pol = LearnedPolicy.load(tmp_path)  # the project's format: no pickle
     obs = sample_obs(2)
     act, _ = pol.predict(obs)
     assert act.shape == (len(obs), 4)
     assert np.all(np.abs(act) <= 1.0)
+    np.testing.assert_array_equal(act, sb3.predict(obs)[0])
 
 
 def test_saved_policy_predicts_as_the_in_memory_model(ppo_run: Any) -> None:
@@ -158,14 +160,15 @@ def test_saved_policy_predicts_as_the_in_memory_model(ppo_run: Any) -> None:
     assert norm.dtype == np.float32
     assert not np.allclose(norm, obs)  # the normalisation is not the identity
     expected, _ = model.predict(norm, deterministic=True)
-    pol = LearnedPolicy.load(out)
-    assert isinstance(pol.model, PPO)
+    pol = LearnedPolicy.load(out)  # policy.json + policy.pt: loads without pickle
+    assert type(pol.model).__name__ == "ActorCriticPolicy"
     assert pol.observation == "estimate"
     np.testing.assert_array_equal(pol.normalize(obs), norm)
     got, _ = pol.predict(obs)  # deterministic by default
     np.testing.assert_array_equal(got, expected)
-    again, _ = LearnedPolicy.load(out / "model.zip").predict(obs, deterministic=True)
-    np.testing.assert_array_equal(again, expected)
+    again = LearnedPolicy.load(out / "model.zip", trust_pickle=True)
+    assert isinstance(again.model, PPO)
+    np.testing.assert_array_equal(again.predict(obs, deterministic=True)[0], expected)
     # one observation at a time (as evaluate's single env) gives the same actions
     single, _ = pol.predict(obs[0])
     assert single.shape == (4,)
@@ -304,15 +307,17 @@ def test_native_sb3_vec_env_equals_native_vector_env() -> None:
 
 # -- evaluation and the CLI --------------------------------------------------------------
 def test_shipped_policy_succeeds_on_held_out_seeds(tmp_path: FsPath) -> None:
-    if not (rl.SHIPPED_DIR / "model.zip").is_file():
-        pytest.xfail("shipped policy not committed yet")
+    for d in (rl.SHIPPED_DIR, rl.SHIPPED_DIR.with_name("shipped_truth")):
+        assert (d / "policy.json").is_file() and (d / "policy.pt").is_file(), d
+        assert not list(d.glob("*.pkl")) and not list(d.glob("*.zip")), d  # nothing pickled
+    # measured: 100 / 100 on seeds 100000-100099 (README), so all of the first 5
     res = evaluate(["shipped"], episodes=5, seed=100_000, out=tmp_path, progress=False)
-    assert res["shipped"]["success_rate"] >= 0.8
+    assert res["shipped"]["success_rate"] == 1.0
     saved = json.loads((tmp_path / "evaluation.json").read_text())
     r = saved["shipped"]
     for k in ("success_rate", "mean_time_s", "mean_cross_track", "rmse_xy"):
         assert isinstance(r[k], float) and np.isfinite(r[k]), k
-    assert r["success_rate"] >= 0.8
+    assert r["success_rate"] == 1.0
 
 
 def test_cli_evaluate_pure_pursuit(tmp_path: FsPath, capsys: pytest.CaptureFixture[str]) -> None:
@@ -324,7 +329,9 @@ def test_cli_evaluate_pure_pursuit(tmp_path: FsPath, capsys: pytest.CaptureFixtu
     assert (tmp_path / "evaluation.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     r = json.loads((tmp_path / "evaluation.json").read_text())["pure-pursuit"]
     assert r["episodes"] == 2.0
-    assert 0.0 <= r["success_rate"] <= 1.0
+    # seeds 100000-1 (deterministic): both reach the end, in 12-13.5 s (measured 12.5, 12.8)
+    assert r["success_rate"] == 1.0
+    assert 12.0 <= r["mean_time_s"] <= 13.5
     assert "pure-pursuit" in (tmp_path / "evaluation.md").read_text()
     assert "pure-pursuit" in capsys.readouterr().out
 
@@ -348,3 +355,88 @@ def test_import_stays_light(module: str) -> None:
     proc = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True,
                           text=True, timeout=60)  # fmt: skip
     assert proc.returncode == 0, proc.stderr
+
+
+# -- loading cannot run code from the files (issue 13) ----------------------------------
+class _Payload:
+    """Unpickling this writes a marker file: proof that loading ran code."""
+
+    def __init__(self, marker: FsPath) -> None:
+        self.marker = str(marker)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (FsPath.write_text, (FsPath(self.marker), "ran"))
+
+
+def test_pickled_files_are_refused_without_trust(
+    ppo_run: Any, tmp_path: FsPath, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import pickle
+    import shutil
+
+    out, _, _ = ppo_run
+    marker = tmp_path / "pwned"
+    bad = tmp_path / "crafted"
+    bad.mkdir()
+    shutil.copy(out / "model.zip", bad / "model.zip")
+    (bad / "vecnormalize.pkl").write_bytes(pickle.dumps(_Payload(marker)))
+    with pytest.raises(ValueError, match="trust_pickle"):
+        LearnedPolicy.load(bad)
+    with pytest.raises(ValueError, match="RUN CODE"):
+        LearnedPolicy.load(bad / "model.zip")
+    rc = main(["evaluate", "--policy", str(bad), "--episodes", "1", "--out",
+               str(tmp_path / "ev"), "--no-progress"])  # fmt: skip
+    assert rc == 2 and "--trust-pickle" in capsys.readouterr().err
+    assert not marker.exists()  # nothing ran
+    # with explicit trust the file is loaded (and its payload runs: what the flag says)
+    with pytest.raises(AttributeError):  # the payload is not a VecNormalize
+        LearnedPolicy.load(bad, trust_pickle=True)
+    assert marker.read_text() == "ran"
+
+
+def test_project_format_rejects_code_in_its_files(ppo_run: Any, tmp_path: FsPath) -> None:
+    import shutil
+
+    out, _, _ = ppo_run
+    marker = tmp_path / "pwned"
+    d = tmp_path / "p"
+    d.mkdir()
+    shutil.copy(out / "policy.json", d / "policy.json")
+    torch.save({"x": _Payload(marker)}, d / "policy.pt")  # a pickle where weights belong
+    with pytest.raises(Exception, match="(?i)weights only|unsupported|global"):
+        LearnedPolicy.load(d)
+    assert not marker.exists()
+    doc = json.loads((out / "policy.json").read_text())
+    doc["policy_kwargs"]["activation_fn"] = {"class": "os.system"}
+    (d / "policy.json").write_text(json.dumps(doc))
+    shutil.copy(out / "policy.pt", d / "policy.pt")
+    with pytest.raises(ValueError, match="unknown class"):
+        LearnedPolicy.load(d)
+
+
+def test_a_zip_path_loads_that_file(ppo_run: Any, tmp_path: FsPath) -> None:
+    """``d/ppo_estimate.zip`` loads that file (not ``d/model.zip``); an SB3 checkpoint
+    ``ppo_<N>_steps.zip`` loads with its own ``ppo_vecnormalize_<N>_steps.pkl``."""
+    import shutil
+
+    out, _, model = ppo_run
+    obs = sample_obs(2)
+    d = tmp_path / "d"
+    d.mkdir()
+    shutil.copy(out / "model.zip", d / "ppo_estimate.zip")
+    shutil.copy(out / "vecnormalize.pkl", d / "vecnormalize.pkl")
+    other = PPO("MlpPolicy", FTCSB3VecEnv(1), seed=123, device="cpu",
+                policy_kwargs={"net_arch": [8]})  # fmt: skip
+    other.save(d / "model.zip")  # a different model beside it
+    want = LearnedPolicy.load(out / "model.zip", trust_pickle=True).predict(obs)[0]
+    got = LearnedPolicy.load(d / "ppo_estimate.zip", trust_pickle=True).predict(obs)[0]
+    np.testing.assert_array_equal(got, want)
+    ck = tmp_path / "checkpoints"
+    ck.mkdir()
+    shutil.copy(out / "model.zip", ck / "ppo_100000_steps.zip")
+    shutil.copy(out / "vecnormalize.pkl", ck / "ppo_vecnormalize_100000_steps.pkl")
+    pol = LearnedPolicy.load(ck / "ppo_100000_steps.zip", trust_pickle=True)
+    assert pol.obs_rms is not None
+    np.testing.assert_array_equal(pol.predict(obs)[0], want)
+    with pytest.raises(FileNotFoundError, match="no policy"):
+        LearnedPolicy.load(ck / "ppo_200000_steps.zip", trust_pickle=True)

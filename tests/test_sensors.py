@@ -171,7 +171,7 @@ def test_noise_free_camera_is_true_pose_with_wrapped_theta():
         assert obs[5] == np.float32(wrap_angle(float(s[2])))
         assert -math.pi < obs[5] <= np.float32(math.pi)
         if t == 0:
-            assert s[2] > math.pi  # the true heading is not wrapped, the reading is
+            assert env.unwrapped.state[2] > math.pi  # the truth is not wrapped, the reading is
         obs, _, _, _, info = env.step(np.array([-0.1, 0.1, -0.1, 0.1], dtype=np.float32))
     env.close()
 

@@ -260,6 +260,17 @@ def _update_rows(
     return k, nis
 
 
+def _matrix(name: str, value: object, shape: tuple[int, ...]) -> np.ndarray:
+    """``value`` as a contiguous float64 array of ``shape``, else ``ValueError``."""
+    try:
+        a = np.ascontiguousarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a real array of shape {shape}, got {value!r}") from None
+    if a.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got shape {a.shape}")
+    return a.copy() if a is value else a
+
+
 class ExtendedKalmanFilter:
     """A generic EKF over ``dim_x`` states and ``dim_z`` measurement rows.
 
@@ -297,9 +308,11 @@ class ExtendedKalmanFilter:
         Q: np.ndarray | None = None,
     ) -> None:
         """``x <- fx(x, u)``, ``P <- A P A^T + Q`` with ``A = FJacobian(x, u)`` at the old x."""
-        A = np.ascontiguousarray(FJacobian(self.x, u), dtype=np.float64)
-        Qm = self.Q if Q is None else np.asarray(Q, dtype=np.float64)
-        self.x = np.asarray(fx(self.x, u), dtype=np.float64).copy()
+        n = self.dim_x
+        A = _matrix("FJacobian(x, u)", FJacobian(self.x, u), (n, n))
+        Qm = _matrix("Q", self.Q if Q is None else Q, (n, n))
+        x_new = _matrix("fx(x, u)", fx(self.x, u), (n,))
+        self.x = x_new
         ekf_predict(self.P, A, np.ascontiguousarray(Qm), self._work)
 
     def update(
@@ -321,13 +334,16 @@ class ExtendedKalmanFilter:
             self.K = np.zeros((self.dim_x, 0))
             self.nis = 0.0
             return
-        z = np.asarray(z, dtype=np.float64).reshape(self.dim_z)
+        z = _matrix("z", z, (self.dim_z,))
         msk = np.ones(self.dim_z, np.bool_) if mask is None else np.asarray(mask, np.bool_)
         if not np.isfinite(z[msk]).all():
             raise ValueError(f"z must be finite on the used rows, got {z}")
-        Rm = self.R if R is None else np.asarray(R, dtype=np.float64)
-        H = np.ascontiguousarray(HJacobian(self.x), dtype=np.float64)
-        zp = np.asarray(Hx(self.x), dtype=np.float64)
+        m, n = self.dim_z, self.dim_x
+        Rm = _matrix("R", self.R if R is None else R, (m, m))
+        H = _matrix("HJacobian(x)", HJacobian(self.x), (m, n))
+        zp = _matrix("Hx(x)", Hx(self.x), (m,))
+        if msk.shape != (m,):
+            raise ValueError(f"mask must have shape ({m},), got {msk.shape}")
         P_prior = self.P.copy()
         y_out = np.zeros(self.dim_z)
         S_out = np.zeros((self.dim_z, self.dim_z))

@@ -47,6 +47,7 @@ __all__ = [
     "OBS_NAMES",
     "OBS_DIM",
     "FW_DIM",
+    "observation_bounds",
 ]
 
 #: Layout of the policy observation (estimate, or truth for the oracle).
@@ -99,7 +100,30 @@ O_EINV = O_E + 9
 O_P0 = O_EINV + 9
 O_QM = O_P0 + 6  # 36: Q of eq. 26 with the filter's dt (constant)
 O_HM = O_QM + 36  # 36: H of eq. 33 (constant)
-O_IMAGES = O_HM + 36
+O_OBS_LO = O_HM + 36  # OBS_DIM: the observation's bounds (it saturates there)
+O_OBS_HI = O_OBS_LO + OBS_DIM
+O_IMAGES = O_OBS_HI + OBS_DIM
+
+
+def observation_bounds(env: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Low and high bounds of the policy observation (:data:`OBS_NAMES`); it saturates
+    there, like the raw sensors (:func:`ftc_gym.simulator.sensor_limits`).
+
+    Position: one field size beyond the walls (in); heading: [-pi, pi]; body velocity:
+    ten times the fastest the drivetrain can go (in/s, rad/s); log-variances: [-710, 710]
+    (the variances are floored at 1e-300); the look-ahead point and the distance to the
+    end: three field diagonals (in); progress: [0, 1].
+    """
+    f = env.field
+    g = env.geometry
+    sx, sy = f.xmax - f.xmin, f.ymax - f.ymin
+    v = 10.0 * g.r * g.max_wheel_speed
+    far = 3.0 * math.hypot(sx, sy)
+    hi = np.array([f.xmax + sx, f.ymax + sy, math.pi, v, v, v / (g.L + g.l), *([710.0] * 6),
+                   far, far, 1.0, far])  # fmt: skip
+    lo = np.array([f.xmin - sx, f.ymin - sy, -math.pi, -v, -v, -v / (g.L + g.l),
+                   *([-710.0] * 6), -far, -far, 0.0, 0.0])  # fmt: skip
+    return lo, hi
 
 
 @dataclass(frozen=True)
@@ -143,7 +167,7 @@ class FilterModel:
         packed = np.concatenate([
             header, wheel_matrix(env.geometry).ravel(), e.ravel(), np.linalg.inv(e).ravel(),
             np.asarray(flt.initial_variance), q.ravel(), h.ravel(),
-            env.field.images_array.ravel(),
+            *observation_bounds(env), env.field.images_array.ravel(),
             env.path.points.ravel(), env.path.cumulative_length,
         ])  # fmt: skip
         packed.setflags(write=False)
@@ -193,6 +217,8 @@ def _observe(fw: np.ndarray, src: np.ndarray, fm: np.ndarray, pts: np.ndarray,
     obs[14] = s_new / fm[H_LEN]
     n = pts.shape[0]
     obs[15] = math.hypot(pts[n - 1, 0] - src[0], pts[n - 1, 1] - src[1])
+    for j in range(OBS_DIM):  # saturate at observation_bounds (never NaN here)
+        obs[j] = min(max(obs[j], fm[O_OBS_LO + j]), fm[O_OBS_HI + j])
 
 
 @nb.njit(cache=True, inline="always")

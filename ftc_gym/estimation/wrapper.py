@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ftc_gym.config import FilterConfig
+from ftc_gym.config import EnvConfig, FilterConfig
 from ftc_gym.env import FTCMecanumEnv
 from ftc_gym.estimation.localizer import (
     F_ACC,
@@ -23,9 +23,11 @@ from ftc_gym.estimation.localizer import (
     FilterModel,
     localize_reset,
     localize_step,
+    observation_bounds,
 )
 from ftc_gym.estimation.metrics import ACC_DIM, summarize
 from ftc_gym.estimation.modes import MODES, mode_id
+from ftc_gym.state import wrap_angle
 
 __all__ = ["LocalizationWrapper", "OBSERVATION_MODES", "observation_space"]
 
@@ -33,12 +35,13 @@ __all__ = ["LocalizationWrapper", "OBSERVATION_MODES", "observation_space"]
 OBSERVATION_MODES = ("estimate", "truth")
 
 
-def observation_space() -> spaces.Box:
-    """The ``(16,)`` float32 space of :data:`~ftc_gym.estimation.localizer.OBS_NAMES`."""
-    pi32 = np.float32(np.pi)
-    low = np.full(OBS_DIM, -np.inf, dtype=np.float32)
-    high = np.full(OBS_DIM, np.inf, dtype=np.float32)
-    low[2], high[2] = -pi32, pi32
+def observation_space(config: EnvConfig) -> spaces.Box:
+    """The ``(16,)`` float32 space of :data:`~ftc_gym.estimation.localizer.OBS_NAMES`:
+    finite bounds, where the observation saturates (:func:`observation_bounds`)."""
+    lo, hi = observation_bounds(config)
+    # float32 rounding must not push an in-range float64 value outside the box
+    low = np.nextafter(lo.astype(np.float32), np.float32(-np.inf))
+    high = np.nextafter(hi.astype(np.float32), np.float32(np.inf))
     low[14], high[14] = 0.0, 1.0
     low[15] = 0.0
     return spaces.Box(low, high, dtype=np.float32)
@@ -99,11 +102,19 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.filter_config = fc
         self.filter_model = FilterModel.from_config(base.config, fc, localization,
                                                     observation == "truth")  # fmt: skip
-        self.observation_space = observation_space()
+        self.observation_space = observation_space(base.config)
         self.obs_names = OBS_NAMES
         self._fw = np.zeros((1, FW_DIM))
         self._obs = np.zeros((1, OBS_DIM))
         self._cam = np.full(1, -1, dtype=np.int64)
+        self._bind_views()
+        self._packed = self.filter_model.packed
+        self._rendering = base.render_mode is not None
+        self._est_trail: list[tuple[float, float]] = []
+
+    _VIEWS = ("_row", "_x_view", "_err_view", "_out_view", "_acc_view", "_obs_view")
+
+    def _bind_views(self) -> None:
         row = self._fw[0]
         self._row = row
         self._x_view = row[F_X : F_X + 6]
@@ -111,9 +122,14 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._out_view = row[F_OUT : F_OUT + OUT_DIM]
         self._acc_view = row[F_ACC : F_ACC + ACC_DIM]
         self._obs_view = self._obs[0]
-        self._packed = self.filter_model.packed
-        self._rendering = base.render_mode is not None
-        self._est_trail: list[tuple[float, float]] = []
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickling and ``copy.deepcopy``: the views are rebuilt on the copy's arrays."""
+        return {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._bind_views()
 
     @property
     def modes(self) -> tuple[str, ...]:
@@ -125,7 +141,9 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset the env, start the filter at the true start state, clear the metrics."""
         _, info = self.env.reset(seed=seed, options=options)
-        localize_reset(self._fw, 0, info["state"], self._packed, self._obs, info["progress"])
+        base = self.env.unwrapped
+        # the continuous truth (info's heading is wrapped), exactly as the vector env
+        localize_reset(self._fw, 0, base._state_view, self._packed, self._obs, info["progress"])
         self._add_info(info)
         if self._rendering:
             self._est_trail = []
@@ -136,8 +154,8 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         """Step the env, run one filter step, return the filter's observation."""
         raw, reward, terminated, truncated, info = self.env.step(action)
         self._cam[0] = info["camera_image"]
-        bad = localize_step(self._fw, info["wheel_speeds"], raw, self._cam, info["state"],
-                            self._packed, self._obs)  # fmt: skip
+        bad = localize_step(self._fw, info["wheel_speeds"], raw, self._cam,
+                            self.env.unwrapped._state_view, self._packed, self._obs)  # fmt: skip
         if bad >= 0:
             raise RuntimeError(
                 f"the EKF estimate became non-finite: {self._x_view!r} (raw packet {raw!r})"
@@ -152,6 +170,7 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def _add_info(self, info: dict[str, Any]) -> None:
         # one fresh copy of the kernel's summary block; the info arrays are views of it
         out = self._out_view.copy()
+        out[2] = wrap_angle(out[2])  # info headings wrapped (the filter's own is continuous)
         nees, nis, fused, rejected = out[18:22].tolist()
         info["estimate"] = out[0:6]
         info["covariance_diag"] = out[6:12]
@@ -173,7 +192,8 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     @property
     def estimate(self) -> np.ndarray:
-        """A copy of the current estimate ``[x, y, theta, xdot, ydot, thetadot]``."""
+        """A copy of the filter's current state ``[x, y, theta, xdot, ydot, thetadot]``
+        (its heading continuous, as integrated; ``info["estimate"]``'s is wrapped)."""
         return self._x_view.copy()
 
     @property

@@ -27,27 +27,29 @@ __all__ = ["load_policy", "evaluate", "POLICY_NAMES"]
 POLICY_NAMES = ("shipped", "shipped-truth", "pure-pursuit")
 
 
-def load_policy(name: str) -> tuple[Any, dict[str, Any]]:
-    """``(policy, gymnasium.make keywords)`` for a policy name or a saved-model folder/zip
-    (the keywords give the observation and policy period it was trained with)."""
+def load_policy(name: str, trust_pickle: bool = False) -> tuple[Any, dict[str, Any]]:
+    """``(policy, gymnasium.make keywords)`` for a policy name, a folder saved by
+    ``ftc-gym train`` (the project's format) or, with ``trust_pickle`` (it runs code from
+    the file), an SB3 ``.zip``; the keywords give the observation and policy period it
+    was trained with."""
     if name == "pure-pursuit":
         return PurePursuit("accuracy"), {"observation": "estimate"}
     from agents.rl import SHIPPED_DIR, LearnedPolicy
 
     folder = {"shipped": SHIPPED_DIR, "shipped-truth": SHIPPED_DIR.with_name("shipped_truth")}
     path = folder.get(name, FsPath(name))
-    if not (path.is_dir() or path.suffix == ".zip"):
+    if not (path.is_dir() or (path.is_file() and path.suffix == ".zip")):
         raise ValueError(
             f"policy must be one of {POLICY_NAMES} or a folder/zip saved by `ftc-gym train`, "
             f"got {name!r}"
         )
-    pol = LearnedPolicy.load(path)
+    pol = LearnedPolicy.load(path, trust_pickle=trust_pickle)
     return pol, pol.make_kwargs
 
 
 def evaluate(
     policies: list[str], episodes: int = 100, seed: int = 100_000, out: str | FsPath = "eval",
-    progress: bool = True,
+    progress: bool = True, trust_pickle: bool = False,
 ) -> dict[str, dict[str, float]]:  # fmt: skip
     """Evaluate each policy on the same seeds; returns ``evaluation.json``'s mapping.
 
@@ -63,7 +65,7 @@ def evaluate(
     results: dict[str, dict[str, float]] = {}
     logs: dict[str, dict[str, np.ndarray]] = {}
     for name in policies:
-        pol, make_kwargs = load_policy(name)
+        pol, make_kwargs = load_policy(name, trust_pickle)
         obs_mode = make_kwargs["observation"]
         env = gym.make("FTCMecanum-v0", **make_kwargs)
         rows = []

@@ -1,0 +1,35 @@
+"""Pinned numbers: seeded rollouts (single env in all four modes, the vector env through
+autoresets) and a small reproduction summary are bit-identical to ``tests/golden``.
+
+Regenerate only when a change is meant to alter results:
+``.venv/bin/python tests/golden_rollouts.py --write`` (see that module).
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from golden_rollouts import CASES, GOLDEN, compare
+
+
+@pytest.fixture(scope="module")
+def golden() -> dict:
+    return json.loads(GOLDEN.read_text())
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_golden(name: str, golden: dict) -> None:
+    got = CASES[name]()
+    msg = compare(name, got, golden[name])
+    assert msg is None, msg
+
+
+def test_compare_reports_a_change(golden: dict) -> None:
+    """The comparison itself can fail: a perturbed sample and digest are reported."""
+    want = golden["single/model"]
+    bad = {"sha256": "0" * 64,
+           "sample": {k: [x + 1e-3 for x in v] for k, v in want["sample"].items()}}  # fmt: skip
+    msg = compare("single/model", bad, want)
+    assert msg is not None and "digest differs" in msg and "--write" in msg
+    assert compare("single/model", want, want) is None
