@@ -86,6 +86,11 @@ class PurePursuitConfig:
             )
 
 
+#: Back at the path's start (within 1 in) from farther than this (in) at the last call: a
+#: new episode; the controller resets itself, also when the caller forgot ``reset()`` /
+#: ``episode_start``.
+NEW_EPISODE_JUMP = 24.0
+
 # Per-robot controller state: [segment, holding, target arc length, 3 PIDs x PID_STATE]
 C_SEG, C_HOLD, C_S, C_PID = 0, 1, 2, 3
 CTRL_DIM = C_PID + 3 * PID_STATE
@@ -279,6 +284,7 @@ class PurePursuit:
         self._cum = np.ascontiguousarray(self.path.cumulative_length)
         self._headings = self.path.headings
         self._ctrl = np.zeros((int(n_envs), CTRL_DIM))
+        self._last = np.full((int(n_envs), 2), np.nan)  # the last position acted on (in)
 
     @classmethod
     def for_env(cls, env: object, config: PurePursuitConfig | None = None, n_envs: int = 1
@@ -291,14 +297,25 @@ class PurePursuit:
         """Forget the progress and PID states (all robots, or robot ``index``)."""
         if index is None:
             self._ctrl[:] = 0.0
+            self._last[:] = np.nan
         else:
             self._ctrl[index] = 0.0
+            self._last[index] = np.nan
 
     def act(self, poses: np.ndarray) -> np.ndarray:
         """Wheel commands ``(N, 4)`` in [-1, 1] for poses ``(N, 3)`` (in, in, rad)."""
         poses = np.ascontiguousarray(poses, dtype=np.float64).reshape(-1, 3)
         if poses.shape[0] != self._ctrl.shape[0]:
             raise ValueError(f"expected {self._ctrl.shape[0]} poses (n_envs), got {poses.shape[0]}")
+        # a new episode without reset() / episode_start: the robot is back at the path's
+        # start, from more than NEW_EPISODE_JUMP away at the last call (at top speed it
+        # covers 0.3 in per 10 ms step)
+        start = np.asarray(self.path.start[:2])
+        at_start = np.hypot(*(poses[:, :2] - start).T) <= 1.0
+        was_away = np.hypot(*(self._last - start).T) > NEW_EPISODE_JUMP
+        for i in np.flatnonzero(at_start & was_away):
+            self._ctrl[i] = 0.0
+        self._last[:] = poses[:, :2]
         out = np.empty((poses.shape[0], 4))
         pure_pursuit_step(poses, self._ctrl, self._pts, self._cum, self._headings,
                           self._params, self._mix, out)  # fmt: skip
@@ -313,7 +330,8 @@ class PurePursuit:
     ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
         """SB3's ``predict``: actions (float32) for one observation or a batch.
 
-        ``episode_start[i]`` True resets robot i's controller before acting. A single
+        ``episode_start[i]`` True resets robot i's controller before acting (and it resets
+        itself when the robot is back at the path's start, :data:`NEW_EPISODE_JUMP`). A single
         observation ``(d,)`` gives a ``(4,)`` action, a batch ``(N, d)`` gives ``(N, 4)``.
         """
         obs = np.asarray(observation)

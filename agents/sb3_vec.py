@@ -63,12 +63,12 @@ class FTCSB3VecEnv(VecEnv):
             final_obs = info["final_obs"]
             fin = info["final_info"]
             loc = fin.get("localization")
-            goal = fin["reward_terms"]["goal"]
             for i in np.flatnonzero(dones):
                 d = infos[i]
                 d["terminal_observation"] = final_obs[i]
                 d["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-                d["is_success"] = bool(goal[i] > 0.0)
+                d["is_success"] = bool(fin["is_success"][i])
+                d["episode_end"] = str(fin["episode_end"][i])
                 if loc is not None:
                     d["localization"] = {k: v[i].item() for k, v in loc.items()}
         return obs, rewards.astype(np.float32), dones, infos

@@ -1,6 +1,9 @@
-"""Render an episode of the raw env to PNG frames (every 50th control step).
+"""Render one episode to PNG frames: the paper's pure pursuit drives the accuracy path on
+the true pose (``observation="truth"``, seed 0) while the EKF runs alongside; every 50th
+control step (0.5 s) is written as a frame showing the true robot, its trail, the camera's
+field of view, the images (the one in view highlighted) and the filter's estimate.
 
-python examples/render_episode.py --out frames/
+    python examples/render_episode.py --out frames/ [--every 50]
 """
 
 from __future__ import annotations

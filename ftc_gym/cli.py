@@ -1,4 +1,4 @@
-"""``ftc-gym``: the command line (``reproduce``, ``train``, ``evaluate``)."""
+"""ftc-gym: reproduce the paper's experiments, train and evaluate policies."""
 
 from __future__ import annotations
 

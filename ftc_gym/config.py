@@ -265,6 +265,31 @@ class EnvConfig:
         )  # fmt: skip
 
 
+#: The nested settings of :class:`EnvConfig`: field name -> its dataclass.
+NESTED = {"geometry": RobotGeometry, "process_noise": ProcessNoise,
+          "encoder_noise": EncoderNoise, "camera": Camera, "timing": Timing,
+          "reward": RewardWeights}  # fmt: skip
+
+
+def _hints(unknown: list[str], known: set[str]) -> str:
+    """" (did you mean ...)" for misspelt names, or where a nested setting lives."""
+    import difflib
+
+    out = []
+    for name in unknown:
+        owners = [k for k, cls in NESTED.items()
+                  if name in {f.name for f in dataclasses.fields(cls)}]  # fmt: skip
+        if owners:
+            o = owners[0]
+            out.append(f"{name} is a field of {NESTED[o].__name__}: pass "
+                       f"{o}={NESTED[o].__name__}({name}=...)")  # fmt: skip
+            continue
+        close = difflib.get_close_matches(name, sorted(known), n=1)
+        if close:
+            out.append(f"{name}: did you mean {close[0]!r}?")
+    return f" ({'; '.join(out)})" if out else ""
+
+
 def make_config(config: EnvConfig | None = None, **overrides: Any) -> EnvConfig:
     """``config`` (default :class:`EnvConfig`) with top-level fields replaced by ``overrides``.
 
@@ -278,7 +303,8 @@ def make_config(config: EnvConfig | None = None, **overrides: Any) -> EnvConfig:
     known = {f.name for f in dataclasses.fields(EnvConfig)}
     unknown = sorted(set(overrides) - known)
     if unknown:
-        raise TypeError(f"unknown EnvConfig option(s) {unknown}; accepted: {sorted(known)}")
+        raise TypeError(f"unknown EnvConfig option(s) {unknown}{_hints(unknown, known)}; "
+                        f"accepted: {sorted(known)}")  # fmt: skip
     return dataclasses.replace(base, **overrides)
 
 

@@ -139,6 +139,11 @@ def validate_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
     return a
 
 
+def episode_end(goal: bool, off_field: bool) -> str:
+    """Why an episode ended: ``"goal"``, ``"off_field"`` or ``"time_limit"``."""
+    return "goal" if goal else ("off_field" if off_field else "time_limit")
+
+
 #: The reward terms of a reset (all zero), the same keys as a step's.
 ZERO_TERMS = {"progress": 0.0, "cross_track": 0.0, "time": 0.0, "goal": 0.0, "off_field": 0.0}
 
@@ -248,7 +253,10 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
     the estimate's and the error's); :attr:`state` has the continuous one.
     ``state`` (true state), ``wheel_speeds`` (applied, rad/s), ``camera_visible``,
     ``camera_image`` (index into ``field.images`` or -1), ``time`` (s), ``progress``
-    (arc length, in), ``cross_track`` (in), ``distance_to_goal`` (in), ``reward_terms``.
+    (arc length, in), ``cross_track`` (in), ``distance_to_goal`` (in), ``reward_terms``;
+    on the step that ends an episode ``is_success`` (the robot reached the path's end, on
+    its true pose, at some step: what SB3's ``Monitor`` / ``EvalCallback`` read) and
+    ``episode_end`` (``"goal"``, ``"off_field"`` or ``"time_limit"``).
 
     ## Version History
     * v0: initial version.
@@ -355,7 +363,9 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         off = vals[_I_OFF] > 0.0
         goal_ends = self.config.goal_ends_episode
         off_ends = self.config.off_field_ends_episode
-        if not goal_ends:  # the goal pays once; the episode runs on to its time limit
+        if goal_ends:
+            self._goal_done = self._goal_done or reached
+        else:  # the goal pays once; the episode runs on to its time limit
             reached, self._goal_done = reached and not self._goal_done, self._goal_done or reached
         if not off_ends:  # the penalty is paid once; the episode runs on
             off, self._off_done = off and not self._off_done, self._off_done or off
@@ -370,6 +380,9 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         if self.render_mode is not None:
             self._trail.append((vals[W_STATE], vals[W_STATE + 1]))
         info = self._info(vals, terms)
+        if terminated or truncated:
+            info["is_success"] = self._goal_done
+            info["episode_end"] = episode_end(reached and goal_ends, off and off_ends)
         if self.render_mode == "human":
             self.render()
         return self._obs_view.astype(np.float32), reward, terminated, truncated, info

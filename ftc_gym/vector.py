@@ -25,6 +25,7 @@ from ftc_gym.env import (
     FTCMecanumEnv,
     ResetNeeded,
     check_seed,
+    episode_end,
     parse_reset_options,
     reward_terms,
     start_state,
@@ -307,7 +308,9 @@ class FTCMecanumVectorEnv(VectorEnv):
         off = t[:, T_OFF] > 0.0
         goal_ends = self.config.goal_ends_episode
         off_ends = self.config.off_field_ends_episode
-        if not goal_ends:  # the goal pays once; the episode runs on to its time limit
+        if goal_ends:
+            self._goal_done |= reached
+        else:  # the goal pays once; the episode runs on to its time limit
             reached, self._goal_done = reached & ~self._goal_done, self._goal_done | reached
         if not off_ends:  # the penalty is paid once; the episode runs on
             off, self._off_done = off & ~self._off_done, self._off_done | off
@@ -330,6 +333,14 @@ class FTCMecanumVectorEnv(VectorEnv):
                 terms[k][idx] = 0.0
             ended[idx] = False
         info = self._info(terms, ended)
+        if ended.any():  # as the single env: why the episodes that ended did, masked
+            info["is_success"] = self._goal_done & ended
+            info["_is_success"] = ended.copy()
+            why = np.full(n, "", dtype=object)
+            for i in np.flatnonzero(ended):
+                why[i] = episode_end(bool(reached[i] and goal_ends), bool(off[i] and off_ends))
+            info["episode_end"] = why
+            info["_episode_end"] = ended.copy()
         obs = self._observation()
         if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
             final_obs = np.empty(n, dtype=object)  # Gymnasium: an object array of obs

@@ -239,10 +239,10 @@ def test_episode_start_resets_that_robot() -> None:
             break
     assert pp.holding.all()  # both robots' targets reached the path's end
     fresh, _ = PurePursuit.for_env(env).predict(obs0)
-    stale, _ = pp.predict(np.stack([obs0, obs0]), episode_start=np.array([True, False]))
-    np.testing.assert_array_equal(stale[0], fresh)  # robot 0 was reset
-    assert not np.array_equal(stale[1], fresh)  # robot 1 still holds the path's end
-    assert pp.holding.tolist() == [False, True]
+    # robot 0 starts over (episode_start); robot 1 stays where it is, at the path's end
+    out, _ = pp.predict(np.stack([obs0, obs]), episode_start=np.array([True, False]))
+    np.testing.assert_array_equal(out[0], fresh)  # robot 0 was reset
+    assert pp.holding.tolist() == [False, True]  # robot 1 still holds the path's end
     pp.reset()
     assert not pp.holding.any()
 
@@ -304,3 +304,21 @@ def test_pid_terms_closed_form() -> None:
         np.testing.assert_allclose([pid(e) for e in errors], want, atol=1e-12)
     pid.reset()
     assert pid(5.0) == 0.0  # D only, first update after reset: no previous error
+
+
+def test_reused_without_reset_resets_itself_at_a_new_episode() -> None:
+    """A plain loop that never passes episode_start nor calls reset(): the second episode
+    drives as the first (the controller notices the robot is back at the path's start)."""
+    env = gymnasium.make("FTCMecanum-v0", observation="truth")
+    pp = PurePursuit.for_env(env)
+    results = []
+    for _ in range(2):
+        obs, _ = env.reset(seed=0)
+        while True:
+            obs, _, term, trunc, info = env.step(pp.predict(obs)[0])
+            if term or trunc:
+                break
+        results.append((term, info["time"], info["state"].copy()))
+    assert results[0][0] and results[1][0]  # both reach the goal
+    assert results[0][1] == results[1][1]
+    np.testing.assert_array_equal(results[0][2], results[1][2])

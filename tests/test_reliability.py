@@ -354,3 +354,53 @@ def test_accepted_inputs_give_finite_values_inside_the_space(cfg, state, actions
 def test_rejected_inputs_name_the_parameter(name: str, value: object) -> None:
     with pytest.raises((ValueError, TypeError), match=f"RobotGeometry.{name}"):
         RobotGeometry(**{name: value})
+
+
+# -- issue 10, item 8: is_success and the reason the episode ended ------------------------
+def test_is_success_and_episode_end_single_and_vector() -> None:
+    env = gymnasium.make("FTCMecanum-v0", observation="truth")
+    pp = PurePursuit.for_env(env)
+    obs, info = env.reset(seed=0)
+    assert "is_success" not in info
+    while True:
+        obs, _, term, trunc, info = env.step(pp.predict(obs)[0])
+        if term or trunc:
+            break
+        assert "is_success" not in info  # only on the step that ends the episode
+    assert info["is_success"] is True and info["episode_end"] == "goal"
+    short = gymnasium.make("FTCMecanum-v0", timing=Timing(episode_time=0.05))
+    short.reset(seed=0)
+    for _ in range(5):
+        *_, info = short.step(A)
+    assert info["is_success"] is False and info["episode_end"] == "time_limit"
+    off = gymnasium.make("FTCMecanum-v0")
+    off.reset(seed=0, options={"state": [129.9, 40.0, 0, 0, 0, 0]})
+    _, _, term, _, info = off.step(np.ones(4, dtype=np.float32))
+    assert term and info["is_success"] is False and info["episode_end"] == "off_field"
+    v = FTCMecanumVectorEnv(2, timing=Timing(episode_time=0.05))
+    v.reset(seed=0, options={"state": np.array([[129.9, 40, 0, 0, 0, 0], [60, 40, 0, 0, 0, 0]])})
+    _, _, term, trunc, vi = v.step(np.ones((2, 4)))
+    assert term.tolist() == [True, False]
+    assert vi["_is_success"].tolist() == [True, False] and vi["episode_end"][0] == "off_field"
+    for _ in range(4):
+        _, _, term, trunc, vi = v.step(np.zeros((2, 4)))
+    assert vi["episode_end"][1] == "time_limit" and not vi["is_success"][1]
+
+
+# -- issue 10, item 14: smaller things ----------------------------------------------------
+def test_nested_setting_at_top_level_gets_a_hint() -> None:
+    with pytest.raises(TypeError, match=r"fov_deg is a field of Camera: pass camera=Camera"):
+        gymnasium.make("FTCMecanum-v0", fov_deg=90)
+    with pytest.raises(TypeError, match="did you mean 'noise_scale'"):
+        gymnasium.make("FTCMecanum-v0", noise_scal=0.5)
+
+
+def test_py_typed_and_plain_help(capsys) -> None:  # noqa: ANN001
+    from pathlib import Path as FsPath
+
+    from ftc_gym.cli import main
+
+    assert (FsPath(ftc_gym.__file__).parent / "py.typed").is_file()
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    assert "``" not in capsys.readouterr().out
