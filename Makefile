@@ -16,7 +16,7 @@ $(VENV)/.installed: pyproject.toml
 	python3 -m venv $(VENV)
 	$(PIP) install --quiet --upgrade pip
 	$(PIP) install --quiet $(FIND_LINKS) "$(TORCH)"
-	$(PIP) install --quiet $(FIND_LINKS) -e ".[rl,dev]"
+	$(PIP) install --quiet $(FIND_LINKS) -e ".[rl,zoo,video,dev]"
 	touch $@
 
 reproduce: $(VENV)/.installed

@@ -1,7 +1,7 @@
 """Stable-Baselines3 training and loading for ``FTCMecanum-v0`` (PPO and SAC).
 
 Policies act on the observation the env gives (the EKF estimate by default, or the
-truth for an oracle). Training runs on the native vector env (:mod:`agents.sb3_vec`,
+truth for an oracle). Training runs on the native vector env (:mod:`ftc_gym.agents.sb3_vec`,
 default where it is faster) or on SB3's ``SubprocVecEnv`` over the registered id
 ``ftc_gym:FTCMecanum-v0``; observations (and, for PPO, rewards) are normalised with
 ``VecNormalize``, whose statistics are saved beside the model.
@@ -65,7 +65,7 @@ def make_vec_env_for(
     kw = dict(env_kwargs or {})
     kw["observation"] = observation
     if vec == "native":
-        from agents.sb3_vec import FTCSB3VecEnv
+        from ftc_gym.agents.sb3_vec import FTCSB3VecEnv
 
         env = VecMonitor(FTCSB3VecEnv(n_envs, **kw), info_keywords=("is_success",))
         env.seed(seed)
@@ -300,7 +300,7 @@ class LearnedPolicy:
             raise ValueError(
                 f"{zip_path} is an SB3 zip: loading it unpickles and may RUN CODE from the "
                 "file. Only if you trust it, pass trust_pickle=True (ftc-gym evaluate "
-                "--trust-pickle); or convert it once with agents.rl.save_policy"
+                "--trust-pickle); or convert it once with ftc_gym.agents.rl.save_policy"
             )
         return cls._load_pickled(zip_path, folder)
 

@@ -87,7 +87,7 @@ def time_reproduce(extra: Sequence[str]) -> dict[str, Any]:
 
 
 def cache_dir() -> str:
-    """numba's cache folder for the current sources (a hash of ftc_gym/ and agents/)."""
+    """numba's cache folder for the current sources (a hash of the kernel sources)."""
     code = "import ftc_gym, numba; print(numba.config.CACHE_DIR)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     return out.stdout.strip()

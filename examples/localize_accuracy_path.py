@@ -11,7 +11,7 @@ import argparse
 import gymnasium as gym
 
 import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
-from agents.pure_pursuit import PurePursuit
+from ftc_gym.agents.pure_pursuit import PurePursuit
 from ftc_gym.estimation.modes import MODES
 
 

@@ -15,7 +15,7 @@ import gymnasium as gym
 import matplotlib.image as mpimg
 
 import ftc_gym  # noqa: F401
-from agents.pure_pursuit import PurePursuit
+from ftc_gym.agents.pure_pursuit import PurePursuit
 
 
 def main() -> None:

@@ -12,7 +12,7 @@ import gymnasium as gym
 import numpy as np
 
 import ftc_gym  # noqa: F401
-from agents.pure_pursuit import PurePursuit
+from ftc_gym.agents.pure_pursuit import PurePursuit
 
 
 def main() -> None:

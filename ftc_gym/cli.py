@@ -191,7 +191,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 fh.write(text)
         return 0
     if args.command == "train":
-        from agents.rl import train
+        from ftc_gym.agents.rl import train
 
         res = train(args.algo, args.timesteps, args.seed, args.out, args.vec, args.observation,
                     args.n_envs, progress_bar=not args.no_progress)  # fmt: skip

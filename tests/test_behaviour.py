@@ -74,7 +74,7 @@ def test_policy_period_holds_the_action() -> None:
 
 def test_hyperparams_env_kwargs_reach_the_training_env() -> None:
     pytest.importorskip("stable_baselines3")
-    from agents.rl import _env_kwargs, load_hyperparams
+    from ftc_gym.agents.rl import _env_kwargs, load_hyperparams
 
     kw = _env_kwargs(load_hyperparams("ppo")["env_kwargs"])
     env = gymnasium.make("FTCMecanum-v0", **kw)
@@ -153,7 +153,7 @@ def test_summary_json_is_recomputed_from_trials_csv(tmp_path) -> None:  # noqa: 
 
 def test_evaluate_seed_and_policy_path(tmp_path) -> None:  # noqa: ANN001
     pytest.importorskip("stable_baselines3")
-    from agents.rl import SHIPPED_DIR
+    from ftc_gym.agents.rl import SHIPPED_DIR
     from ftc_gym.experiments.evaluation import evaluate
 
     a = evaluate(["pure-pursuit"], episodes=2, seed=5, out=tmp_path / "a", progress=False)

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
-from agents.pure_pursuit import PurePursuit, PurePursuitConfig
+from ftc_gym.agents.pure_pursuit import PurePursuit, PurePursuitConfig
 from ftc_gym.config import Camera, EnvConfig, FilterConfig, RobotGeometry
 from ftc_gym.env import FTCMecanumEnv
 from ftc_gym.estimation.localizer import H_DT, FilterModel

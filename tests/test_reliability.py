@@ -16,7 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
-from agents.pure_pursuit import PurePursuit
+from ftc_gym.agents.pure_pursuit import PurePursuit
 from ftc_gym.config import (
     Camera,
     EncoderNoise,

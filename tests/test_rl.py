@@ -27,9 +27,9 @@ from stable_baselines3.common.vec_env import (  # noqa: E402
 )
 
 import ftc_gym  # noqa: E402
-from agents import rl  # noqa: E402
-from agents.rl import LearnedPolicy, load_hyperparams, make_vec_env_for, train  # noqa: E402
-from agents.sb3_vec import FTCSB3VecEnv  # noqa: E402
+from ftc_gym.agents import rl  # noqa: E402
+from ftc_gym.agents.rl import LearnedPolicy, load_hyperparams, make_vec_env_for, train  # noqa: E402
+from ftc_gym.agents.sb3_vec import FTCSB3VecEnv  # noqa: E402
 from ftc_gym.cli import main  # noqa: E402
 from ftc_gym.experiments.evaluation import POLICY_NAMES, evaluate  # noqa: E402
 from ftc_gym.vector import FTCMecanumVectorEnv  # noqa: E402
@@ -347,7 +347,7 @@ def test_cli_evaluate_unknown_policy(tmp_path: FsPath, capsys: pytest.CaptureFix
     assert not (tmp_path / "evaluation.json").exists()
 
 
-@pytest.mark.parametrize("module", ["ftc_gym", "agents.pure_pursuit"])
+@pytest.mark.parametrize("module", ["ftc_gym", "ftc_gym.agents.pure_pursuit"])
 def test_import_stays_light(module: str) -> None:
     code = (f"import {module}, sys; "
             "heavy = [m for m in ('torch', 'stable_baselines3') if m in sys.modules]; "

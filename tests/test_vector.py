@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
 
-from agents.pure_pursuit import PurePursuit
+from ftc_gym.agents.pure_pursuit import PurePursuit
 from ftc_gym import Path, Timing
 from ftc_gym.vector import FTCMecanumVectorEnv
 

@@ -17,7 +17,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from agents.pure_pursuit import PurePursuit
+from ftc_gym.agents.pure_pursuit import PurePursuit
 from ftc_gym.config import EnvConfig
 from ftc_gym.experiments.figures import draw_field
 from ftc_gym.experiments.runner import EpisodeLog, run_episode
@@ -34,7 +34,7 @@ def load_policy(name: str, trust_pickle: bool = False) -> tuple[Any, dict[str, A
     was trained with."""
     if name == "pure-pursuit":
         return PurePursuit("accuracy"), {"observation": "estimate"}
-    from agents.rl import SHIPPED_DIR, LearnedPolicy
+    from ftc_gym.agents.rl import SHIPPED_DIR, LearnedPolicy
 
     folder = {"shipped": SHIPPED_DIR, "shipped-truth": SHIPPED_DIR.with_name("shipped_truth")}
     path = folder.get(name, FsPath(name))

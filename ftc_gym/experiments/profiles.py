@@ -36,7 +36,7 @@ trials run the full 15 s, the robot holding     both profiles (``full_episode``)
 the end pose (no stop at the goal)              paper's trials are 15 s long
 no walls: a robot off the field drives on       ``no_walls``
 heading gain in wheel-rim units                 both profiles (the controller's units,
-                                                :class:`agents.pure_pursuit.PurePursuitConfig`)
+                                                :class:`ftc_gym.agents.pure_pursuit.PurePursuitConfig`)
 =============================================  ========================================
 """
 
@@ -47,7 +47,7 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from agents.pure_pursuit import PurePursuitConfig
+from ftc_gym.agents.pure_pursuit import PurePursuitConfig
 from ftc_gym.config import Camera, FilterConfig, Timing
 
 __all__ = ["Profile", "reference_periods"]

@@ -18,7 +18,7 @@ import gymnasium as gym
 import numpy as np
 
 import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
-from agents.pure_pursuit import PurePursuit, PurePursuitConfig
+from ftc_gym.agents.pure_pursuit import PurePursuit, PurePursuitConfig
 from ftc_gym.config import FilterConfig
 
 __all__ = ["Trial", "EpisodeLog", "run_episode", "run_trial", "run_trials", "mean_sem"]
