@@ -3,10 +3,10 @@
 numba's ``cache=True`` keys a compiled function on its own file only, so a kernel that
 inlines functions from other modules keeps running their old code after those change.
 We point numba's cache at a folder named after a hash of every source file a kernel can
-depend on: the modules that import numba and, transitively, every ``ftc_gym`` (and ``ftc_gym.agents``)
-module they import (a kernel reads its module's globals, which may come from any of
-them). Any edit of those gives a fresh cache (a one-off recompile); editing the CLI, the
-experiments or the RL training code does not.
+depend on: the modules that import numba and, transitively, every ``ftc_gym`` (and
+``ftc_gym.agents``) module they import (a kernel reads its module's globals, which may
+come from any of them). Any edit of those gives a fresh cache (a one-off recompile);
+editing the CLI, the experiments or the RL training code does not.
 """
 
 from __future__ import annotations

@@ -5,6 +5,7 @@ Every check raises :class:`ValueError` naming the parameter and the accepted ran
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import numbers
 from typing import Any
@@ -82,3 +83,19 @@ def ticks_of(
             f"{name} must be a positive whole multiple of the {dt:g} s {step}, got {period!r}"
         )
     return int(n)
+
+
+def from_dict(cls: type, value: dict[str, Any], name: str) -> Any:
+    """``cls(**value)`` for a plain dict of a dataclass's fields (e.g. from JSON or YAML);
+    unknown keys raise ``ValueError`` naming ``name`` and the closest accepted key."""
+    import difflib
+
+    known = [f.name for f in dataclasses.fields(cls) if f.init]
+    unknown = [k for k in value if k not in known]
+    if unknown:
+        hints = []
+        for k in unknown:
+            close = difflib.get_close_matches(str(k), known, n=1)
+            hints.append(f"{k!r}" + (f" (did you mean {close[0]!r}?)" if close else ""))
+        raise ValueError(f"{name}: unknown key(s) {', '.join(hints)}; accepted: {known}")
+    return cls(**value)

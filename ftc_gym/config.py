@@ -12,8 +12,10 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from ftc_gym._validate import check_range, ticks_of
-from ftc_gym.field import Field, get_field
+import numpy as np
+
+from ftc_gym._validate import check_range, from_dict, ticks_of
+from ftc_gym.field import CircleObstacle, Field, get_field
 from ftc_gym.paths import Path, get_path
 
 __all__ = [
@@ -26,6 +28,7 @@ __all__ = [
     "EnvConfig",
     "FilterConfig",
     "make_config",
+    "filter_config_of",
 ]
 
 
@@ -34,6 +37,12 @@ CAMERA_REPORTS = ("visible", "always")
 #: Accepted values of :attr:`FilterConfig.camera_gating` and :attr:`FilterConfig.jacobian_at`.
 CAMERA_GATINGS = ("true", "predicted")
 JACOBIAN_POINTS = ("previous", "predicted")
+
+#: What a preset name implies when the rest is not given: a path's field, a field's path,
+#: and an episode long enough for the path (s).
+PATH_FIELD = {"accuracy": "accuracy", "cycle": "freight_frenzy"}
+FIELD_PATH = {"accuracy": "accuracy", "freight_frenzy": "cycle"}
+PATH_EPISODE_TIME = {"accuracy": 15.0, "cycle": 60.0}
 
 
 def _positive(obj: Any, cls: str, *names: str, unit: str = "in", high: float = 1e6,
@@ -223,16 +232,25 @@ class EnvConfig:
     ``off_field_ends_episode``: leaving the field terminates the episode (default); with
     False the off-field penalty is paid once and the episode runs on (the reference code
     has no walls).
+
+    Presets carry what they need: ``path="cycle"`` alone implies
+    ``field="freight_frenzy"`` and a 60 s episode, ``field="freight_frenzy"`` alone the
+    cycle path; ``path`` also takes a plain list of waypoints ``[(x, y[, heading]), ...]``.
+    The path's start, its waypoints and the segments between them must lie inside the
+    field's walls and clear of its obstacles (a clear ``ValueError`` otherwise). Nested
+    settings (``camera``, ``timing``, ...) take their dataclass or a plain dict of its
+    fields (``camera={"fov_deg": 90}``), validated the same way, so configurations
+    round-trip through JSON and YAML.
     """
 
     geometry: RobotGeometry = field(default_factory=RobotGeometry)
     process_noise: ProcessNoise = field(default_factory=ProcessNoise)
     encoder_noise: EncoderNoise = field(default_factory=EncoderNoise)
     camera: Camera = field(default_factory=Camera)
-    timing: Timing = field(default_factory=Timing)
+    timing: Timing = None  # type: ignore[assignment]  # None: Timing() with the path's episode time
     reward: RewardWeights = field(default_factory=RewardWeights)
-    field: Field | str = "accuracy"
-    path: Path | str = "accuracy"
+    field: Field = None  # type: ignore[assignment]  # None: the path preset's field
+    path: Path = None  # type: ignore[assignment]  # None: the field preset's path
     noise_scale: float = 1.0
     goal_tolerance: float = 3.0
     progress_window: float = 12.0
@@ -242,17 +260,33 @@ class EnvConfig:
     off_field_ends_episode: bool = True
 
     def __post_init__(self) -> None:
-        for name, cls in (
-            ("geometry", RobotGeometry), ("process_noise", ProcessNoise),
-            ("encoder_noise", EncoderNoise), ("camera", Camera), ("timing", Timing),
-            ("reward", RewardWeights),
-        ):  # fmt: skip
-            if not isinstance(getattr(self, name), cls):
+        path, fld, timing = self.path, self.field, self.timing
+        # which of path / field / timing were left to the presets (make_config keeps
+        # them so when it replaces the others); a plain attribute, not a field
+        object.__setattr__(self, "_implied", frozenset(
+            k for k, v in (("path", path), ("field", fld), ("timing", timing)) if v is None))
+        if path is None:
+            path = FIELD_PATH.get(fld, "accuracy") if isinstance(fld, str) else "accuracy"
+        if fld is None:
+            fld = PATH_FIELD.get(path, "accuracy") if isinstance(path, str) else "accuracy"
+        preset_time = PATH_EPISODE_TIME.get(path) if isinstance(path, str) else None
+        if timing is None:
+            timing = {}
+        if isinstance(timing, dict) and preset_time is not None:
+            timing = {"episode_time": preset_time, **timing}
+        object.__setattr__(self, "timing", timing)
+        for name, cls in NESTED.items():
+            v = getattr(self, name)
+            if isinstance(v, dict):
+                v = from_dict(cls, v, f"EnvConfig.{name}")
+                object.__setattr__(self, name, v)
+            if not isinstance(v, cls):
                 raise ValueError(
-                    f"EnvConfig.{name} must be a {cls.__name__}, got {getattr(self, name)!r}"
+                    f"EnvConfig.{name} must be a {cls.__name__} or a dict of its fields, got {v!r}"
                 )
-        object.__setattr__(self, "field", get_field(self.field))
-        object.__setattr__(self, "path", get_path(self.path))
+        object.__setattr__(self, "field", get_field(fld))
+        object.__setattr__(self, "path", get_path(path))
+        _check_path_fits(self.path, self.field)
         _nonnegative(self, "EnvConfig", "noise_scale", high=1e3)
         _positive(self, "EnvConfig", "goal_tolerance", "progress_window")
         for name in ("random_start", "goal_ends_episode", "off_field_ends_episode"):
@@ -263,6 +297,41 @@ class EnvConfig:
             check_range("EnvConfig.random_start_fraction", self.random_start_fraction, 0.0,
                         1.0, low_open=True),
         )  # fmt: skip
+
+
+def _check_path_fits(path: Path, fld: Field, step: float = 1.0) -> None:
+    """``ValueError`` unless the path's start, waypoints and the segments between them
+    (sampled every ``step`` in) lie inside the walls and clear of every obstacle."""
+    pts = path.points
+    seg = np.diff(pts, axis=0)
+    n = np.maximum(np.ceil(np.hypot(seg[:, 0], seg[:, 1]) / step), 1).astype(np.int64)
+    idx = np.repeat(np.arange(len(seg)), n)
+    frac = np.concatenate([np.arange(m) / m for m in n])
+    samples = pts[idx] + frac[:, None] * seg[idx]
+    checks = (
+        (lambda k: "its start", np.array([path.start[:2]], dtype=np.float64)),
+        (lambda k: f"its waypoint {k}", pts),
+        (lambda k: f"its segment from waypoint {idx[k]} to {idx[k] + 1}, at", samples),
+    )
+    for label, xy in checks:
+        k = fld.first_blocked(xy)
+        if k < 0:
+            continue
+        x, y = float(xy[k, 0]), float(xy[k, 1])
+        why = "is outside the walls"
+        for ob in fld.obstacles if fld.contains(x, y) else ():
+            if ob.distance(x, y) < 0.0:
+                kind = "circle" if isinstance(ob, CircleObstacle) else "rectangle"
+                why = f"is inside the obstacle {ob.name or kind!r}"
+                break
+        preset = path.name.rstrip("0123456789")
+        hint = (f" (the {preset!r} path's field is {PATH_FIELD[preset]!r})"
+                if preset in PATH_FIELD else "")  # fmt: skip
+        raise ValueError(
+            f"path {path.name!r} does not fit field {fld.name!r}: {label(k)} "
+            f"({x:g}, {y:g}) {why} (walls x in [{fld.xmin:g}, {fld.xmax:g}], y in "
+            f"[{fld.ymin:g}, {fld.ymax:g}] in); pass a field that holds the path{hint}"
+        )
 
 
 #: The nested settings of :class:`EnvConfig`: field name -> its dataclass.
@@ -290,14 +359,20 @@ def _hints(unknown: list[str], known: set[str]) -> str:
     return f" ({'; '.join(out)})" if out else ""
 
 
-def make_config(config: EnvConfig | None = None, **overrides: Any) -> EnvConfig:
-    """``config`` (default :class:`EnvConfig`) with top-level fields replaced by ``overrides``.
+def make_config(config: EnvConfig | dict[str, Any] | None = None, **overrides: Any
+                ) -> EnvConfig:  # fmt: skip
+    """``config`` (default :class:`EnvConfig`; or a dict of its fields, as a spec's JSON
+    holds it) with top-level fields replaced by ``overrides``.
 
-    Unknown names raise ``TypeError`` listing the accepted ones.
+    Unknown names raise ``TypeError`` listing the accepted ones. What ``config`` left to
+    the presets stays so: ``make_config(EnvConfig(), path="cycle")`` gets the cycle
+    path's field and episode time.
     """
+    if isinstance(config, dict):
+        config = from_dict(EnvConfig, config, "config")
     base = EnvConfig() if config is None else config
     if not isinstance(base, EnvConfig):
-        raise ValueError(f"config must be an EnvConfig, got {type(base).__name__}")
+        raise ValueError(f"config must be an EnvConfig or a dict, got {type(base).__name__}")
     if not overrides:
         return base
     known = {f.name for f in dataclasses.fields(EnvConfig)}
@@ -305,7 +380,8 @@ def make_config(config: EnvConfig | None = None, **overrides: Any) -> EnvConfig:
     if unknown:
         raise TypeError(f"unknown EnvConfig option(s) {unknown}{_hints(unknown, known)}; "
                         f"accepted: {sorted(known)}")  # fmt: skip
-    return dataclasses.replace(base, **overrides)
+    implied = {k: None for k in getattr(base, "_implied", ()) if k not in overrides}
+    return dataclasses.replace(base, **implied, **overrides)
 
 
 @dataclass(frozen=True)
@@ -393,3 +469,14 @@ class FilterConfig:
     def period_for(self, control_period: float) -> float:
         """The filter's prediction step (s): :attr:`period`, or the control period."""
         return control_period if self.period is None else self.period
+
+
+def filter_config_of(value: FilterConfig | dict[str, Any] | None) -> FilterConfig:
+    """A :class:`FilterConfig` from itself, a dict of its fields (a spec's JSON) or None."""
+    if value is None:
+        return FilterConfig()
+    if isinstance(value, dict):
+        return from_dict(FilterConfig, value, "filter_config")
+    if not isinstance(value, FilterConfig):
+        raise ValueError(f"filter_config must be a FilterConfig or a dict, got {value!r}")
+    return value

@@ -240,13 +240,15 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Episode End
     Terminated when the robot is within ``goal_tolerance`` (3 in) of the path's end on
     its last segment, or when its centre leaves the field. Truncated at the time limit
-    (``timing.episode_time``, 15 s = 1500 steps).
+    (``timing.episode_time``: 15 s = 1500 steps on the accuracy path, 60 s on the cycle
+    path); ``gymnasium.make(..., max_episode_steps=N)`` sets that same limit.
 
     ## Arguments
     ``gymnasium.make("FTCMecanum-v0", observation="raw", config=EnvConfig(...),
     render_mode=None, **overrides)``; overrides are :class:`~ftc_gym.config.EnvConfig`
-    fields, e.g. ``noise_scale=0`` (an exactly noise-free world), ``field="freight_frenzy",
-    path="cycle"``, ``camera=Camera(fov_deg=90)``.
+    fields, e.g. ``noise_scale=0`` (an exactly noise-free world), ``path="cycle"`` (with
+    its field and episode time), ``camera=Camera(fov_deg=90)`` or ``camera={"fov_deg":
+    90}``, ``path=[(0, 0), (40, 0), (40, 30)]``.
 
     ## Info
     Every heading in ``info`` is wrapped to (-pi, pi] (the truth's, and with the filter

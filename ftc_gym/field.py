@@ -6,11 +6,12 @@ Units: inches. Field frame: x right, y up (paper Figure 5 and 7).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from ftc_gym._validate import check_coord, check_point, check_range
+from ftc_gym._validate import check_coord, check_point, check_range, from_dict
 
 __all__ = [
     "Image",
@@ -95,6 +96,14 @@ class RectObstacle:
 Obstacle = CircleObstacle | RectObstacle
 
 
+def _obstacle(value: Any, name: str) -> Any:
+    """An obstacle, or one from a dict (``centre``/``radius``: circle; ``xmin``..: rect)."""
+    if isinstance(value, dict):
+        cls = CircleObstacle if "centre" in value or "radius" in value else RectObstacle
+        return from_dict(cls, value, name)
+    return value
+
+
 def _as_tuple(name: str, value: object, what: str) -> tuple:
     """``value`` as a tuple, or ``ValueError`` naming ``name`` (e.g. for None)."""
     try:
@@ -119,7 +128,6 @@ class Field:
     images: tuple[Image, ...] = ()
     obstacles: tuple[Obstacle, ...] = ()
     name: str = "custom"
-    _images_array: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for k in ("xmin", "xmax", "ymin", "ymax"):
@@ -129,11 +137,18 @@ class Field:
                 "Field walls need xmax > xmin and ymax > ymin, got "
                 f"x in [{self.xmin}, {self.xmax}], y in [{self.ymin}, {self.ymax}]"
             )
-        images = _as_tuple("Field.images", self.images, "Image")
+        images = tuple(
+            from_dict(Image, im, f"Field.images[{i}]") if isinstance(im, dict) else im
+            for i, im in enumerate(_as_tuple("Field.images", self.images, "Image"))
+        )
         for i, im in enumerate(images):
             if not isinstance(im, Image):
                 raise ValueError(f"Field.images[{i}] must be an Image, got {type(im).__name__}")
-        obstacles = _as_tuple("Field.obstacles", self.obstacles, "CircleObstacle / RectObstacle")
+        obstacles = tuple(
+            _obstacle(ob, f"Field.obstacles[{i}]")
+            for i, ob in enumerate(_as_tuple("Field.obstacles", self.obstacles,
+                                             "CircleObstacle / RectObstacle"))
+        )  # fmt: skip
         for i, ob in enumerate(obstacles):
             if not isinstance(ob, (CircleObstacle, RectObstacle)):
                 raise ValueError(
@@ -144,6 +159,8 @@ class Field:
         object.__setattr__(self, "obstacles", obstacles)
         arr = np.array([[*im.p1, *im.p2] for im in images], dtype=np.float64).reshape(-1, 4)
         arr.setflags(write=False)
+        # a plain attribute, not a dataclass field: asdict() (and so a gymnasium spec's
+        # JSON) holds the field's settings only
         object.__setattr__(self, "_images_array", arr)
 
     @property
@@ -166,6 +183,20 @@ class Field:
         for ob in self.obstacles:
             d = min(d, ob.distance(x, y))
         return d
+
+    def first_blocked(self, xy: np.ndarray) -> int:
+        """Index of the first point of ``xy`` ``(n, 2)`` (inches) outside the walls or
+        inside an obstacle, or -1 if every point is clear."""
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        x, y = xy[:, 0], xy[:, 1]
+        bad = (x < self.xmin) | (x > self.xmax) | (y < self.ymin) | (y > self.ymax)
+        for ob in self.obstacles:
+            if isinstance(ob, CircleObstacle):
+                bad |= np.hypot(x - ob.centre[0], y - ob.centre[1]) < ob.radius
+            else:
+                bad |= (x > ob.xmin) & (x < ob.xmax) & (y > ob.ymin) & (y < ob.ymax)
+        hit = np.flatnonzero(bad)
+        return int(hit[0]) if hit.size else -1
 
 
 def accuracy_field() -> Field:
@@ -209,13 +240,17 @@ def freight_frenzy_field() -> Field:
 FIELD_PRESETS = {"accuracy": accuracy_field, "freight_frenzy": freight_frenzy_field}
 
 
-def get_field(field_or_name: Field | str) -> Field:
-    """A :class:`Field` itself, or the preset of that name (``"accuracy"``,
-    ``"freight_frenzy"``)."""
+def get_field(field_or_name: Field | str | dict[str, Any]) -> Field:
+    """A :class:`Field` itself, the preset of that name (``"accuracy"``,
+    ``"freight_frenzy"``), or a field from a dict of its settings (images and obstacles
+    as dicts too, as ``dataclasses.asdict`` and JSON give them)."""
     if isinstance(field_or_name, Field):
         return field_or_name
+    if isinstance(field_or_name, dict):
+        return from_dict(Field, field_or_name, "field")
     if isinstance(field_or_name, str) and field_or_name in FIELD_PRESETS:
         return FIELD_PRESETS[field_or_name]()
     raise ValueError(
-        f"field must be a Field or one of {sorted(FIELD_PRESETS)}, got {field_or_name!r}"
+        f"field must be a Field, a dict of its settings or one of {sorted(FIELD_PRESETS)}, "
+        f"got {field_or_name!r}"
     )

@@ -7,12 +7,13 @@ travel" (the authors' code writes 99999 for it).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import Any
 
 import numba as nb
 import numpy as np
 
-from ftc_gym._validate import check_coord, check_real
+from ftc_gym._validate import check_coord, check_real, from_dict
 
 __all__ = [
     "Waypoint",
@@ -52,8 +53,6 @@ class Path:
     waypoints: tuple[Waypoint, ...]
     start: tuple[float, float, float] | None = None
     name: str = "custom"
-    _points: np.ndarray = field(init=False, repr=False, compare=False)
-    _cumlen: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         wps = []
@@ -67,6 +66,8 @@ class Path:
         for i, w in enumerate(given):
             if isinstance(w, Waypoint):
                 wps.append(w)
+            elif isinstance(w, dict):
+                wps.append(from_dict(Waypoint, w, f"Path.waypoints[{i}]"))
             else:
                 try:
                     wps.append(Waypoint(*w))
@@ -102,6 +103,8 @@ class Path:
         cum.setflags(write=False)
         object.__setattr__(self, "waypoints", tuple(wps))
         object.__setattr__(self, "start", start)
+        # plain attributes, not dataclass fields: asdict() (and a gymnasium spec's JSON)
+        # holds the path's settings only
         object.__setattr__(self, "_points", pts)
         object.__setattr__(self, "_cumlen", cum)
 
@@ -186,13 +189,23 @@ def cycle_path(cycles: int = 5) -> Path:
 PATH_PRESETS = {"accuracy": accuracy_path, "cycle": cycle_path}
 
 
-def get_path(path_or_name: Path | str) -> Path:
-    """A :class:`Path` itself, or the preset of that name (``"accuracy"``, ``"cycle"``)."""
+def get_path(path_or_name: Path | str | dict[str, Any] | list[Any]) -> Path:
+    """A :class:`Path` itself; the preset of that name (``"accuracy"``, ``"cycle"``); a
+    plain list of waypoints ``[(x, y[, heading]), ...]`` (in, in, rad; the start is the
+    first waypoint); or a dict of the path's settings (``waypoints``, ``start``, ``name``,
+    as ``dataclasses.asdict`` and JSON give them)."""
     if isinstance(path_or_name, Path):
         return path_or_name
+    if isinstance(path_or_name, dict):
+        return from_dict(Path, path_or_name, "path")
+    if isinstance(path_or_name, (list, tuple)):
+        return Path(tuple(path_or_name))
     if isinstance(path_or_name, str) and path_or_name in PATH_PRESETS:
         return PATH_PRESETS[path_or_name]()
-    raise ValueError(f"path must be a Path or one of {sorted(PATH_PRESETS)}, got {path_or_name!r}")
+    raise ValueError(
+        f"path must be a Path, a list of waypoints (x, y[, heading]), a dict of its settings "
+        f"or one of {sorted(PATH_PRESETS)}, got {path_or_name!r}"
+    )
 
 
 @nb.njit(cache=True, inline="always")

@@ -19,7 +19,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from ftc_gym.config import EnvConfig, FilterConfig, make_config
+from ftc_gym.config import EnvConfig, FilterConfig, filter_config_of, make_config
 from ftc_gym.env import (
     ZERO_TERMS,
     FTCMecanumEnv,
@@ -36,6 +36,7 @@ from ftc_gym.estimation.localizer import (
     F_OUT,
     FW_DIM,
     OBS_DIM,
+    OBS_NAMES,
     FilterModel,
     localize_reset,
     localize_step,
@@ -45,8 +46,9 @@ from ftc_gym.estimation.metrics import ACC_DIM, summarize_batch
 from ftc_gym.estimation.modes import mode_id
 from ftc_gym.estimation.wrapper import observation_space as estimate_space
 from ftc_gym.noise import NoiseStreams
-from ftc_gym.registration import OBSERVATIONS
+from ftc_gym.registration import OBSERVATIONS, episode_settings
 from ftc_gym.simulator import (
+    RAW_OBS_NAMES,
     T_CROSS,
     T_GOALDIST,
     T_OFF,
@@ -91,6 +93,13 @@ class FTCMecanumVectorEnv(VectorEnv):
             ``info["final_info"]``) or ``DISABLED`` (reset with
             ``reset(options={"reset_mask": mask})``).
         threads: run the kernels on numba's threads (opt-in; the single env never does).
+        policy_period: hold each action for this long (s, a whole multiple of the control
+            period) while the EKF runs every control step, as ``gymnasium.make``'s
+            ``policy_period`` (:class:`ftc_gym.wrappers.PolicyPeriod`): rewards and reward
+            terms are summed over the held steps, a sub-env whose episode ends inside the
+            period takes no further steps.
+        max_episode_steps: the episode's length in (policy) steps, as ``gymnasium.make``'s
+            (sets ``Timing.episode_time``).
 
     ``info`` is batched the Gymnasium way: every key holds an array over sub-envs with a
     boolean ``"_key"`` mask; ``info["localization"]`` (a dict of arrays, masked by
@@ -106,10 +115,12 @@ class FTCMecanumVectorEnv(VectorEnv):
         config: EnvConfig | None = None,
         observation: str = "estimate",
         localization: str = "model+odometry+camera",
-        filter_config: FilterConfig | None = None,
+        filter_config: FilterConfig | dict[str, Any] | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         threads: bool = False,
         render_mode: str | None = None,
+        policy_period: float | None = None,
+        max_episode_steps: int | None = None,
         **overrides: Any,
     ) -> None:
         if (
@@ -132,10 +143,10 @@ class FTCMecanumVectorEnv(VectorEnv):
             raise ValueError("FTCMecanumVectorEnv does not render; use the single env")
         if not isinstance(threads, bool):
             raise ValueError(f"threads must be a bool, got {threads!r}")
-        fc = FilterConfig() if filter_config is None else filter_config
-        if not isinstance(fc, FilterConfig):
-            raise ValueError(f"filter_config must be a FilterConfig, got {fc!r}")
-        self.config = make_config(config, **overrides)
+        fc = filter_config_of(filter_config)
+        self.config, self._repeat = episode_settings(make_config(config, **overrides),
+                                                     policy_period, max_episode_steps)  # fmt: skip
+        self.policy_period = policy_period
         self.num_envs = int(num_envs)
         self.observation = observation
         self.localization = localization
@@ -153,6 +164,8 @@ class FTCMecanumVectorEnv(VectorEnv):
         self.single_observation_space = (
             proto.observation_space if observation == "raw" else estimate_space(self.config)
         )
+        #: the name of each entry of a sub-env's observation
+        self.obs_names = RAW_OBS_NAMES if observation == "raw" else OBS_NAMES
         self.action_space = batch_space(self.single_action_space, n)
         self.observation_space = batch_space(self.single_observation_space, n)
         self._substeps = c.timing.substeps
@@ -286,6 +299,64 @@ class FTCMecanumVectorEnv(VectorEnv):
                 f"{np.flatnonzero(pending).tolist()} ended: reset them with "
                 "reset(options={'reset_mask': mask}) (autoreset_mode=DISABLED)"
             )
+        rewards, terms, reached, off, terminated, truncated = self._advance(a)
+        restart = None
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP and pending.any():
+            # the sub-envs that ended last step start their next episode now
+            restart = pending
+            idx = np.flatnonzero(pending)  # few: integer indexing is the cheap kind
+            for i in idx.tolist():
+                self._reset_one(i, None, False, None)
+            self._finish_resets(pending)
+            rewards[idx] = 0.0
+            terminated[idx] = False
+            truncated[idx] = False
+            for k in terms:
+                terms[k][idx] = 0.0
+        if self._repeat > 1:
+            rewards, terms, reached, off, terminated, truncated = self._hold(
+                a, restart, rewards, terms, reached, off, terminated, truncated
+            )
+        ended = terminated | truncated
+        goal_ends = self.config.goal_ends_episode
+        off_ends = self.config.off_field_ends_episode
+        info = self._info(terms, ended)
+        if ended.any():  # as the single env: why the episodes that ended did, masked
+            info["is_success"] = self._goal_done & ended
+            info["_is_success"] = ended.copy()
+            why = np.full(n, "", dtype=object)
+            for i in np.flatnonzero(ended):
+                why[i] = episode_end(bool(reached[i] and goal_ends), bool(off[i] and off_ends))
+            info["episode_end"] = why
+            info["_episode_end"] = ended.copy()
+        obs = self._observation()
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
+            final_obs = np.empty(n, dtype=object)  # Gymnasium: an object array of obs
+            for i in np.flatnonzero(ended):
+                final_obs[i] = obs[i]
+            info["final_obs"] = final_obs
+            info["_final_obs"] = ended.copy()
+            info["final_info"] = _select(info, ended)
+            info["_final_info"] = ended.copy()
+            for i in np.flatnonzero(ended):
+                self._reset_one(int(i), None, False, None)
+            self._finish_resets(ended)
+            obs = self._observation()
+            # as Gymnasium's SAME_STEP: the returned info of a reset sub-env is its reset info
+            fresh = self._info(None, np.zeros(n, dtype=np.bool_))
+            for k, v in fresh.items():
+                # (the reward terms stay the final step's, as the returned rewards)
+                if not k.startswith("_") and not isinstance(v, dict):
+                    info[k][ended] = v[ended]
+            self._autoreset[:] = False
+        else:
+            self._autoreset = ended
+        return obs, rewards.astype(np.float64), terminated, truncated, info
+
+    def _advance(self, a: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray,
+                                               np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+        """One control step of every sub-env: ``(rewards, terms, reached, off, terminated,
+        truncated)``."""
         nz = self._noise
         w = self._work
         bad = self._control(w, a.reshape(-1), self.model.packed, nz.state, self._chunks)
@@ -319,51 +390,48 @@ class FTCMecanumVectorEnv(VectorEnv):
         rewards = rewards + terms["off_field"]
         terminated = (reached & goal_ends) | (off & off_ends)
         truncated = (self._ticks >= self._max_ticks) & ~terminated
-        ended = terminated | truncated
-        if self.autoreset_mode == AutoresetMode.NEXT_STEP and pending.any():
-            # the sub-envs that ended last step start their next episode now
-            idx = np.flatnonzero(pending)  # few: integer indexing is the cheap kind
-            for i in idx.tolist():
-                self._reset_one(i, None, False, None)
-            self._finish_resets(pending)
-            rewards[idx] = 0.0
-            terminated[idx] = False
-            truncated[idx] = False
+        return rewards, terms, reached, off, terminated, truncated
+
+    def _hold(
+        self, a: np.ndarray, restart: np.ndarray | None, rewards: np.ndarray,
+        terms: dict[str, np.ndarray], reached: np.ndarray, off: np.ndarray,
+        terminated: np.ndarray, truncated: np.ndarray,
+    ) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray,
+               np.ndarray]:  # fmt: skip
+        """The remaining ``repeat - 1`` control steps of a policy period, after the first.
+
+        Every kernel step advances all robots, so a sub-env whose episode ended (or that
+        just restarted, ``restart``) is saved when it stops and put back afterwards: each
+        sub-env ends exactly where a single env under ``PolicyPeriod`` does, with the
+        rewards and terms summed in the same order.
+        """
+        live = ~(terminated | truncated)
+        if restart is not None:
+            live &= ~restart
+        rows = (self._work, self._fw, self._fobs, self._ticks, self._goal_done,
+                self._off_done, self._noise.state)  # fmt: skip
+        saved = [r.copy() for r in rows]
+        for _ in range(self._repeat - 1):
+            if not live.any():
+                break
+            r2, t2, g2, o2, te2, tr2 = self._advance(a)
+            rewards = np.where(live, rewards + r2, rewards)
             for k in terms:
-                terms[k][idx] = 0.0
-            ended[idx] = False
-        info = self._info(terms, ended)
-        if ended.any():  # as the single env: why the episodes that ended did, masked
-            info["is_success"] = self._goal_done & ended
-            info["_is_success"] = ended.copy()
-            why = np.full(n, "", dtype=object)
-            for i in np.flatnonzero(ended):
-                why[i] = episode_end(bool(reached[i] and goal_ends), bool(off[i] and off_ends))
-            info["episode_end"] = why
-            info["_episode_end"] = ended.copy()
-        obs = self._observation()
-        if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
-            final_obs = np.empty(n, dtype=object)  # Gymnasium: an object array of obs
-            for i in np.flatnonzero(ended):
-                final_obs[i] = obs[i]
-            info["final_obs"] = final_obs
-            info["_final_obs"] = ended.copy()
-            info["final_info"] = _select(info, ended)
-            info["_final_info"] = ended.copy()
-            for i in np.flatnonzero(ended):
-                self._reset_one(int(i), None, False, None)
-            self._finish_resets(ended)
-            obs = self._observation()
-            # as Gymnasium's SAME_STEP: the returned info of a reset sub-env is its reset info
-            fresh = self._info(None, np.zeros(n, dtype=np.bool_))
-            for k, v in fresh.items():
-                # (the reward terms stay the final step's, as the returned rewards)
-                if not k.startswith("_") and not isinstance(v, dict):
-                    info[k][ended] = v[ended]
-            self._autoreset[:] = False
-        else:
-            self._autoreset = ended
-        return obs, rewards.astype(np.float64), terminated, truncated, info
+                terms[k] = np.where(live, terms[k] + t2[k], terms[k])
+            reached = np.where(live, g2, reached)
+            off = np.where(live, o2, off)
+            terminated = np.where(live, te2, terminated)
+            truncated = np.where(live, tr2, truncated)
+            stop = live & (te2 | tr2)
+            if stop.any():
+                idx = np.flatnonzero(stop)
+                for r, sv in zip(rows, saved, strict=True):
+                    sv[idx] = r[idx]
+                live &= ~stop
+        frozen = np.flatnonzero(~live)
+        for r, sv in zip(rows, saved, strict=True):
+            r[frozen] = sv[frozen]
+        return rewards, terms, reached, off, terminated, truncated
 
     def _observation(self) -> np.ndarray:
         if self._filter:

@@ -14,9 +14,9 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import pytest
+from ftc_gym.agents.pure_pursuit import PurePursuit
 from gymnasium.vector import AutoresetMode
 
-from ftc_gym.agents.pure_pursuit import PurePursuit
 from ftc_gym import Path, Timing
 from ftc_gym.vector import FTCMecanumVectorEnv
 
@@ -535,3 +535,57 @@ def test_kernels_check_their_array_sizes() -> None:
     with pytest.raises(ValueError):
         localize_step(np.zeros((n, FW_DIM - 1)), args["wheels"], args["raw"], args["cam"],
                       args["truth"], fm, args["out_obs"])
+
+
+# -- options gymnasium.make takes work in make_vec too ------------------------------
+def test_policy_period_equals_single_envs_with_ends_inside_the_period() -> None:
+    """Held actions (5 control steps): the short path's goal and the 2 s time limit end
+    episodes, goals inside a period; each sub-env equals a single env under
+    ``PolicyPeriod`` step for step through NEXT_STEP resets."""
+    n = 3
+    pp = PurePursuit(SHORT_PATH, n_envs=n)
+
+    def act(obs: np.ndarray, fresh: np.ndarray) -> np.ndarray:
+        return pp.predict(obs, episode_start=fresh)[0]
+
+    c = lockstep(n, 11, 140, act, timing=Timing(episode_time=2.0), path=SHORT_PATH,
+                 policy_period=0.05)  # fmt: skip
+    assert c["ends"] >= n * 2 and c["goals"] >= n and c["localization"] == c["ends"]
+
+
+def test_policy_period_same_step_equals_sync_vector_env() -> None:
+    n = 2
+    kw = {"timing": Timing(episode_time=1.0), "policy_period": 0.03}
+    mode = AutoresetMode.SAME_STEP
+    venv = make_vec(n, autoreset_mode=mode, **kw)
+    sync = gym.vector.SyncVectorEnv([lambda: gym.make(ENV_ID, **kw) for _ in range(n)],
+                                    autoreset_mode=mode)  # fmt: skip
+    vo, _ = venv.reset(seed=8)
+    so, _ = sync.reset(seed=8)
+    rng = np.random.default_rng(4)
+    ends = 0
+    for k in range(80):
+        a = rng.uniform(-1, 1, (n, 4)).astype(np.float32)
+        vo, vr, vt, vtr, vi = venv.step(a)
+        so, sr, st, s_tr, si = sync.step(a)
+        assert same(vo, so) and same(vr, sr) and same(vt, st) and same(vtr, s_tr), k
+        for key in ("estimate", "time", "progress"):
+            assert same(vi[key], si[key]), (k, key)
+        ends += int((st | s_tr).sum())
+    assert ends >= 2 * n  # 34 policy steps per 1 s episode
+
+
+def test_make_vec_takes_max_episode_steps_and_policy_period() -> None:
+    venv = make_vec(2, max_episode_steps=30, policy_period=0.02)
+    assert venv.config.timing.episode_time == pytest.approx(0.6)
+    venv.reset(seed=0)
+    for _ in range(30):
+        _, _, term, trunc, info = venv.step(np.zeros((2, 4), dtype=np.float32))
+    assert trunc.all() and not term.any() and info["_localization"].all()
+    assert np.allclose(info["time"], 0.6)
+    with pytest.raises(ValueError, match="policy_period"):
+        make_vec(2, policy_period=0.015)
+    with pytest.raises(ValueError, match="max_episode_steps"):
+        make_vec(2, max_episode_steps=0)
+    assert make_vec(1, observation="raw").obs_names[-1] == "camera_valid"
+    assert make_vec(1).obs_names[-1] == "distance_to_goal"

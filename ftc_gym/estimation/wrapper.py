@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ftc_gym.config import EnvConfig, FilterConfig
+from ftc_gym.config import EnvConfig, FilterConfig, filter_config_of
 from ftc_gym.env import FTCMecanumEnv
 from ftc_gym.estimation.localizer import (
     F_ACC,
@@ -77,10 +79,14 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         env: gym.Env,
         localization: str = "model+odometry+camera",
         observation: str = "estimate",
-        filter_config: FilterConfig | None = None,
+        filter_config: FilterConfig | dict[str, Any] | None = None,
     ) -> None:
+        fc = filter_config_of(filter_config)
+        # recorded as JSON data (None for the default), so that a spec's JSON recreates
+        # this wrapper with equal arguments
+        recorded = None if fc == FilterConfig() else json.loads(json.dumps(dataclasses.asdict(fc)))
         gym.utils.RecordConstructorArgs.__init__(
-            self, localization=localization, observation=observation, filter_config=filter_config
+            self, localization=localization, observation=observation, filter_config=recorded
         )
         gym.Wrapper.__init__(self, env)
         mode_id(localization)
@@ -94,9 +100,6 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             raise ValueError(
                 f"LocalizationWrapper needs an FTCMecanumEnv underneath, got {type(base).__name__}"
             )
-        fc = FilterConfig() if filter_config is None else filter_config
-        if not isinstance(fc, FilterConfig):
-            raise ValueError(f"filter_config must be a FilterConfig, got {fc!r}")
         self.localization = localization
         self.observation = observation
         self.filter_config = fc
