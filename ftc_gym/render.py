@@ -4,13 +4,19 @@ Draws on an off-screen Agg canvas (object-oriented API, no pyplot state) and ret
 RGB ``uint8`` frames of a fixed size (600 x 600). The field, path, labels and legend are
 drawn once; each frame restores that background and draws only the moving artists
 (blitting, ~5x faster than redrawing the figure). In ``human`` mode the frame is also
-shown in a pyplot window; with a non-interactive backend (e.g. Agg on a headless
-machine) no window is opened and only the frame is made. Units: inches, radians, seconds.
+shown in a pyplot window. Where matplotlib cannot open one (no display, e.g. a headless
+CI machine or a container, where matplotlib falls back to Agg), ``human`` mode warns once
+(:class:`HeadlessRenderWarning`) and shows nothing: use ``render_mode="rgb_array"`` or
+``gymnasium.wrappers.RecordVideo`` there (``examples/record_video.py``). Units: inches,
+radians, seconds.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import sys
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -25,7 +31,8 @@ from ftc_gym.config import EnvConfig
 from ftc_gym.field import CircleObstacle, RectObstacle
 from ftc_gym.state import S
 
-__all__ = ["Renderer", "FIGSIZE", "DPI", "IMAGE_COLOR", "HIGHLIGHT_COLOR"]
+__all__ = ["Renderer", "HeadlessRenderWarning", "FIGSIZE", "DPI", "IMAGE_COLOR",
+           "HIGHLIGHT_COLOR"]
 
 #: Figure size (inches) and resolution (dots per inch): frames are 600 x 600 pixels.
 FIGSIZE = (6.0, 6.0)
@@ -37,10 +44,33 @@ TRUE_COLOR = "#d62728"
 ESTIMATE_COLOR = "#1f77b4"
 WEDGE_COLOR = "#ffbf00"
 GOAL_COLOR = "#2ca02c"
+#: The true robot's heading line (from its centre out past its front edge) and its legend.
+HEADING_COLOR = "black"
+HEADING_LW = 1.5
 
 _ARC_POINTS = 24  # points on the far arc of the camera's FOV wedge
 
 Trail = Sequence[tuple[float, float]] | np.ndarray | None
+
+
+class HeadlessRenderWarning(UserWarning):
+    """``render_mode="human"`` where matplotlib cannot open a window: nothing is shown."""
+
+
+def _headless_message(backend: str) -> str:
+    """What went wrong in ``human`` mode without a window, and what to use instead."""
+    no_display = sys.platform.startswith("linux") and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    )
+    why = "no display: $DISPLAY is not set" if no_display else "a non-interactive backend"
+    return (
+        f"render_mode='human' cannot show frames here: matplotlib's backend is {backend!r} "
+        f"({why}), so no window opens and nothing is shown (the frames are still drawn, "
+        "which takes time). Use render_mode='rgb_array' and env.render() for frames as "
+        "arrays, or gymnasium.wrappers.RecordVideo(env, folder) to write an mp4 (needs "
+        "moviepy; see examples/record_video.py). On a machine with a display, choose an "
+        "interactive backend, e.g. MPLBACKEND=TkAgg or MPLBACKEND=QtAgg."
+    )
 
 
 def _transform(x: float, y: float, theta: float, local: np.ndarray) -> np.ndarray:
@@ -76,8 +106,11 @@ class Renderer:
 
     ``config``: the env's :class:`~ftc_gym.config.EnvConfig` (field, path, robot footprint,
     camera). ``human=True`` also shows each frame in a pyplot window (made on the first
-    :meth:`draw`, remade if the user closes it). ``blit=False`` redraws the whole figure
-    every frame (slower, the same picture).
+    :meth:`draw`, remade if the user closes it); where matplotlib cannot open a window
+    (no display, a non-interactive backend such as Agg) the first :meth:`draw` warns
+    once (:class:`HeadlessRenderWarning`) and no window is made, and a backend that fails
+    to open one raises ``RuntimeError`` saying what to use instead. ``blit=False`` redraws
+    the whole figure every frame (slower, the same picture).
     """
 
     def __init__(self, config: EnvConfig, human: bool = False, blit: bool = True) -> None:
@@ -99,6 +132,7 @@ class Renderer:
         self._plt: Any = None
         self._human_fig: Any = None
         self._human_im: Any = None
+        self._no_window = False  # human mode, but matplotlib cannot open a window
         self._closed = False
 
         self.fig = Figure(figsize=FIGSIZE, dpi=DPI)
@@ -155,6 +189,7 @@ class Renderer:
             Line2D([], [], color=GOAL_COLOR, marker="*", ms=10, mec="black", mew=0.6,
                    ls="none", label="goal"),
             Patch(facecolor=TRUE_COLOR, alpha=0.5, edgecolor=TRUE_COLOR, label="robot (true)"),
+            Line2D([], [], color=HEADING_COLOR, lw=HEADING_LW, label="heading"),
             Line2D([], [], color=ESTIMATE_COLOR, lw=1.4, ls="--", label="estimate"),
             Line2D([], [], color=IMAGE_COLOR, lw=4, label="image"),
             Line2D([], [], color=HIGHLIGHT_COLOR, lw=4, label="image in view"),
@@ -186,7 +221,7 @@ class Renderer:
                                   zorder=6.5)  # fmt: skip
         self._head = Polygon(tri, closed=True, facecolor=TRUE_COLOR, edgecolor="none",
                              zorder=7.5)  # fmt: skip
-        (self._heading_line,) = ax.plot([], [], color="black", lw=1.5, zorder=7)
+        (self._heading_line,) = ax.plot([], [], color=HEADING_COLOR, lw=HEADING_LW, zorder=7)
         self._est_body = Polygon(quad, closed=True, fill=False, edgecolor=ESTIMATE_COLOR,
                                  lw=1.6, ls="--", zorder=8, visible=False)  # fmt: skip
         (self._est_heading,) = ax.plot([], [], color=ESTIMATE_COLOR, lw=1.4, ls="--",
@@ -297,21 +332,36 @@ class Renderer:
         return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
     def _show(self, frame: np.ndarray) -> None:
-        """Show ``frame`` in a pyplot window; no window with a non-interactive backend."""
+        """Show ``frame`` in a pyplot window; without one possible, warn once (no window)."""
+        if self._no_window:
+            return
         if self._plt is None:
             import matplotlib.pyplot as plt
 
             self._plt = plt
         plt = self._plt
         if self._human_fig is None or not plt.fignum_exists(self._human_fig.number):
-            self._human_fig = plt.figure(figsize=FIGSIZE, dpi=DPI)
-            ax = self._human_fig.add_axes((0.0, 0.0, 1.0, 1.0))
+            try:
+                fig = plt.figure(figsize=FIGSIZE, dpi=DPI)
+            except Exception as e:  # e.g. a GUI toolkit that cannot reach a display
+                raise RuntimeError(
+                    f"render_mode='human' could not open a matplotlib window ({e}). "
+                    + _headless_message(plt.get_backend())
+                ) from e
+            if fig.canvas.required_interactive_framework is None:
+                # e.g. Agg, which matplotlib picks on a machine without a display
+                plt.close(fig)
+                self._no_window = True
+                warnings.warn(
+                    _headless_message(plt.get_backend()), HeadlessRenderWarning, stacklevel=3
+                )
+                return
+            self._human_fig = fig
+            ax = fig.add_axes((0.0, 0.0, 1.0, 1.0))
             ax.set_axis_off()
             self._human_im = ax.imshow(frame, interpolation="nearest")
         else:
             self._human_im.set_data(frame)
-        if self._human_fig.canvas.required_interactive_framework is None:
-            return  # e.g. Agg on a headless machine: the frame is made, nothing is shown
         self._human_fig.canvas.draw_idle()
         plt.pause(1e-3)
 

@@ -1,8 +1,13 @@
-"""Tests of ``ftc_gym.render``: frames, the highlighted image, the FOV wedge, modes, close."""
+"""Tests of ``ftc_gym.render``: frames, the highlighted image, the FOV wedge, the legend,
+modes (``human`` without a display), close."""
 
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
+import warnings
 
 import gymnasium
 import matplotlib
@@ -12,7 +17,14 @@ from matplotlib.colors import to_rgb
 
 import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
 from ftc_gym.config import Camera, EnvConfig, RobotGeometry, Timing
-from ftc_gym.render import DPI, ESTIMATE_COLOR, FIGSIZE, HIGHLIGHT_COLOR, Renderer
+from ftc_gym.render import (
+    DPI,
+    ESTIMATE_COLOR,
+    FIGSIZE,
+    HIGHLIGHT_COLOR,
+    HeadlessRenderWarning,
+    Renderer,
+)
 
 SHAPE = (round(FIGSIZE[1] * DPI), round(FIGSIZE[0] * DPI), 3)
 FORWARD = np.array([0.6, 0.6, 0.6, 0.6], dtype=np.float32)
@@ -249,34 +261,107 @@ def test_freight_frenzy_cycle_renders_its_obstacles():
     r.close()
 
 
-def test_human_mode_under_agg_does_not_crash(monkeypatch):
+@pytest.fixture
+def headless(monkeypatch):
+    """matplotlib's Agg backend and no display, as on a headless CI machine."""
     import matplotlib.pyplot as plt
 
     monkeypatch.setenv("MPLBACKEND", "Agg")
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     old = matplotlib.get_backend()
     plt.switch_backend("Agg")
-    try:
-        figs = set(plt.get_fignums())
-        r = Renderer(EnvConfig(), human=True)
-        frame = r.draw(_pose(10.0, 5.0, 0.2), 0, [(0.0, 0.0), (10.0, 5.0)], 0.1)
-        assert frame.shape == SHAPE and frame.dtype == np.uint8
-        assert len(set(plt.get_fignums()) - figs) == 1  # one window, made lazily
-        r.draw(_pose(12.0, 5.0, 0.2), 0, [(0.0, 0.0), (12.0, 5.0)], 0.2)
-        assert len(set(plt.get_fignums()) - figs) == 1  # reused, not one per frame
-        r.close()
-        r.close()
-        assert set(plt.get_fignums()) == figs
+    yield plt
+    plt.switch_backend(old)
 
-        env = gymnasium.make("FTCMecanum-v0", render_mode="human")
+
+def _headless_warnings(record: list[warnings.WarningMessage]) -> list[str]:
+    return [str(w.message) for w in record if issubclass(w.category, HeadlessRenderWarning)]
+
+
+def test_human_mode_without_a_display_warns_once_and_opens_no_window(headless):
+    plt = headless
+    figs = set(plt.get_fignums())
+    r = Renderer(EnvConfig(), human=True)
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("always")  # count every warning, not once per location
+        frame = r.draw(_pose(10.0, 5.0, 0.2), 0, [(0.0, 0.0), (10.0, 5.0)], 0.1)
+        r.draw(_pose(12.0, 5.0, 0.2), 0, [(0.0, 0.0), (12.0, 5.0)], 0.2)
+    assert frame.shape == SHAPE and frame.dtype == np.uint8  # the frame is still made
+    (msg,) = _headless_warnings(record)  # once, not once per frame
+    # it says what is wrong and what to do instead
+    for words in ("render_mode='human'", "backend is 'Agg'", "$DISPLAY is not set",
+                  "nothing is shown", "render_mode='rgb_array'", "RecordVideo",
+                  "examples/record_video.py", "MPLBACKEND"):  # fmt: skip
+        assert words in msg, words
+    assert set(plt.get_fignums()) == figs  # no (invisible) pyplot figure is left behind
+    r.close()
+    r.close()
+
+    env = gymnasium.make("FTCMecanum-v0", render_mode="human")
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("always")
         env.reset(seed=0)
-        env.step(FORWARD)  # renders inside step
-        assert len(set(plt.get_fignums()) - figs) == 1
+        for _ in range(3):
+            env.step(FORWARD)  # renders inside step
         assert env.render() is None  # Gymnasium: human mode shows, returns nothing
-        env.close()
-        env.close()
-        assert set(plt.get_fignums()) == figs
-    finally:
-        plt.switch_backend(old)
+    assert len(_headless_warnings(record)) == 1
+    assert set(plt.get_fignums()) == figs
+    env.close()
+    env.close()
+
+
+def test_human_mode_whose_window_cannot_open_says_what_to_do(headless, monkeypatch):
+    def no_window(*args, **kwargs):
+        raise RuntimeError("cannot connect to X server")
+
+    monkeypatch.setattr(headless, "figure", no_window)
+    r = Renderer(EnvConfig(), human=True)
+    with pytest.raises(RuntimeError, match="could not open a matplotlib window") as e:
+        r.draw(_pose(10.0, 5.0, 0.2), 0, [], 0.1)
+    assert "cannot connect to X server" in str(e.value)
+    assert "render_mode='rgb_array'" in str(e.value) and "RecordVideo" in str(e.value)
+    r.close()
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="$DISPLAY is X11/Wayland's")
+def test_human_mode_in_a_headless_process_warns(tmp_path):
+    """A fresh process without a display and without MPLBACKEND: matplotlib picks Agg by
+    itself, and the env says so once."""
+    code = (
+        "import warnings, gymnasium, numpy as np, ftc_gym\n"
+        "warnings.simplefilter('always')\n"
+        "env = gymnasium.make('FTCMecanum-v0', render_mode='human')\n"
+        "env.reset(seed=0)\n"
+        "for _ in range(3):\n"
+        "    env.step(np.full(4, 0.5, dtype=np.float32))\n"
+        "env.close()\n"
+    )
+    environ = {k: v for k, v in os.environ.items()
+               if k not in ("DISPLAY", "WAYLAND_DISPLAY", "MPLBACKEND")}  # fmt: skip
+    environ["MPLCONFIGDIR"] = str(tmp_path)  # no user matplotlibrc choosing a backend
+    out = subprocess.run([sys.executable, "-c", code], env=environ, capture_output=True,
+                         text=True, timeout=300)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert out.stderr.count("HeadlessRenderWarning") == 1, out.stderr
+    assert "render_mode='rgb_array'" in out.stderr
+
+
+def test_the_legend_names_every_kind_of_line(renderer):
+    (legend,) = renderer.fig.legends
+    labels = [t.get_text() for t in legend.get_texts()]
+    assert labels == ["path", "goal", "robot (true)", "heading", "estimate", "image",
+                      "image in view", "camera FOV"]  # fmt: skip
+    # the heading entry looks like the heading line drawn on the robot
+    handle = legend.legend_handles[labels.index("heading")]
+    line = renderer._heading_line
+    assert to_rgb(handle.get_color()) == to_rgb(line.get_color())
+    assert handle.get_linewidth() == line.get_linewidth()
+    assert handle.get_linestyle() == line.get_linestyle()
+    # without a camera there is no FOV entry, the rest stays
+    r = Renderer(EnvConfig(camera=Camera(enabled=False)))
+    assert [t.get_text() for t in r.fig.legends[0].get_texts()] == labels[:-1]
+    r.close()
 
 
 def test_the_localization_wrapper_draws_its_estimate():
