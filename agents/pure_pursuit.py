@@ -17,12 +17,12 @@ from dataclasses import dataclass, field
 
 import numba as nb
 import numpy as np
-
 from ftc_gym.agents.pid import PID_STATE, PIDGains, pid_step
+
 from ftc_gym._validate import check_range
 from ftc_gym.config import RobotGeometry
 from ftc_gym.kinematics import turn_rate_per_rim_speed, wheel_mix
-from ftc_gym.paths import Path, get_path
+from ftc_gym.paths import Path, get_path, project_on_path
 from ftc_gym.state import wrap_angle
 
 __all__ = ["PurePursuitConfig", "PurePursuit", "pure_pursuit_step"]
@@ -132,7 +132,10 @@ def pure_pursuit_step(
     ``ctrl`` (N, CTRL_DIM) holds each robot's segment, hold flag, target arc length and
     PID states. The target may advance at most one circle diameter of arc length per
     step, so on a path that doubles back (the cycle path) the circle cannot latch onto a
-    later leg that passes nearby. ``cum`` (n,) is the path's cumulative length.
+    later leg that passes nearby; while the circle crosses no segment in reach (the pose
+    more than ``radius`` off the path) the target heads for the current segment's end and
+    its arc length follows the pose's nearest path point, so the window moves with the
+    robot. ``cum`` (n,) is the path's cumulative length.
     ``headings`` (n,) waypoint headings, NaN for "face the direction of travel".
     ``params``: [radius, kx(P, I, D), ky(P, I, D), kth(P, I, D), wrap, ahead, max_wheel,
     turn, reference search]: ``turn`` (rad/s per in/s) converts the heading PID's
@@ -210,6 +213,17 @@ def pure_pursuit_step(
                     tx = pts[seg_t, 0] + best_t * (pts[seg_t + 1, 0] - pts[seg_t, 0])
                     ty = pts[seg_t, 1] + best_t * (pts[seg_t + 1, 1] - pts[seg_t, 1])
             else:
+                # No crossing in the window: the pose is more than r off the path (e.g. a
+                # camera fix moved the estimate sideways). Head for the current segment's
+                # end (the reference rule) and keep the window with the robot: the target
+                # arc length follows the pose's nearest path point (at most 2 r further per
+                # step). Otherwise the robot travels on while the window stays behind, and
+                # back on the path every crossing lies beyond it: the target stays at the
+                # segment's end and the robot stops there, turning on the spot.
+                s_p, _, seg_p = project_on_path(pts, cum, px, py, c[C_S], 0.0, 2.0 * r)
+                c[C_S] = max(c[C_S], s_p)
+                cur = min(max(cur, seg_p), nseg - 1)
+                c[C_SEG] = cur
                 seg_t = cur
                 tx = pts[cur + 1, 0]
                 ty = pts[cur + 1, 1]

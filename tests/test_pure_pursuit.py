@@ -7,10 +7,10 @@ import math
 import gymnasium
 import numpy as np
 import pytest
-
-import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
 from ftc_gym.agents.pid import PID, PIDGains
 from ftc_gym.agents.pure_pursuit import PurePursuit, PurePursuitConfig
+
+import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
 from ftc_gym.config import RobotGeometry, Timing
 from ftc_gym.kinematics import wheel_matrix
 from ftc_gym.paths import GAP, HUB_DROP, WAREHOUSE, Path, Waypoint
@@ -322,3 +322,49 @@ def test_reused_without_reset_resets_itself_at_a_new_episode() -> None:
     assert results[0][0] and results[1][0]  # both reach the goal
     assert results[0][1] == results[1][1]
     np.testing.assert_array_equal(results[0][2], results[1][2])
+
+
+# -- the estimate more than one look-ahead radius off the path (issue 10, item 5) ---------
+def test_target_recovers_after_the_pose_left_the_look_ahead_circle() -> None:
+    """A camera fix can move the estimate sideways by more than the look-ahead radius; the
+    circle then crosses no segment. The controller heads for the segment's end, and its
+    progress window moves along with the pose, so back on the path it follows the path
+    on. (Before, the window stayed where the circle last crossed the path: at the gap
+    every crossing lay beyond it, the target stayed at the gap itself, under the robot,
+    and the robot stopped there turning on the spot.)"""
+    pp = PurePursuit("cycle")
+    x0, down = WAREHOUSE[0], -math.pi / 2
+    poses = [(x0, y, down) for y in np.arange(130.0, 120.0, -0.3)]  # on the path
+    poses += [(x0 + 4.6, y, down) for y in np.arange(120.0, 82.0, -0.3)]  # 4.6 in off
+    poses += [(x, 81.0, down) for x in np.arange(x0 + 4.6, x0, -0.3)]  # back
+    for p in poses:
+        pp.act(np.array([p]))
+    cmd = pp.act(np.array([(x0, GAP[1], down)]))  # at the gap, facing down the lane
+    v = body_of(cmd)
+    c, s = math.cos(down), math.sin(down)
+    vx, vy = c * v[0] - s * v[1], s * v[0] + c * v[1]  # field frame (in/s)
+    to_hub = math.atan2(HUB_DROP[1] - GAP[1], HUB_DROP[0] - GAP[0])
+    # drives on (measured 14.4 in/s; before the fix 0: the target was the gap itself)
+    assert math.hypot(vx, vy) > 10.0
+    assert abs(math.atan2(vy, vx) - to_hub) < 0.2  # towards the hub drop, along the path
+
+
+@pytest.mark.parametrize("theta_p", [15.0, 172.5])
+def test_cycle_path_on_the_estimate_never_stalls_before_the_end(theta_p: float) -> None:
+    """Acting on the EKF estimate over the five cycles (60 s), no episode stops short of
+    the path's end: each reaches the goal, leaves the field, or holds the end pose.
+    Before the fix, with the heading gain 11.5 times stiffer (P = 172.5, the controller
+    before issue 12) seeds 0, 2 and 3 of these stalled at the gap (6.9, 80) turning on
+    the spot; with the paper's gain seeds 37, 71 and 131 stalled at the warehouse and
+    161 at the gap (4 of seeds 0-199). Whether a run *succeeds* is another matter: the
+    estimate's error in the warehouse lane (no image in view driving up it) often
+    exceeds the lane's 6.9 in to the wall or, at the end, the 3 in goal tolerance."""
+    seeds = (0, 1, 2, 3, 4) if theta_p > 100.0 else (37, 71, 131, 161)
+    env = gymnasium.make("FTCMecanum-v0", field="freight_frenzy", path="cycle",
+                         timing=Timing(episode_time=60.0))  # fmt: skip
+    pp = PurePursuit.for_env(env, PurePursuitConfig(theta_gains=PIDGains(theta_p)))
+    for seed in seeds:
+        res = run(env, pp, seed)
+        end = res["info"]["episode_end"]
+        assert end in ("goal", "off_field") or bool(pp.holding[0]), (seed, end)
+    env.close()
