@@ -17,9 +17,9 @@ from dataclasses import dataclass, field
 
 import numba as nb
 import numpy as np
-from ftc_gym.agents.pid import PID_STATE, PIDGains, pid_step
 
 from ftc_gym._validate import check_range
+from ftc_gym.agents.pid import PID_STATE, PIDGains, pid_step
 from ftc_gym.config import RobotGeometry
 from ftc_gym.kinematics import turn_rate_per_rim_speed, wheel_mix
 from ftc_gym.paths import Path, get_path, project_on_path

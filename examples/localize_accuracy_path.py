@@ -9,9 +9,9 @@ from __future__ import annotations
 import argparse
 
 import gymnasium as gym
-from ftc_gym.agents.pure_pursuit import PurePursuit
 
 import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
+from ftc_gym.agents.pure_pursuit import PurePursuit
 from ftc_gym.estimation.modes import MODES
 
 

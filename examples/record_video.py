@@ -28,10 +28,10 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from ftc_gym.agents.pure_pursuit import PurePursuit
 from gymnasium.wrappers import RecordVideo
 
 from ftc_gym import Timing
+from ftc_gym.agents.pure_pursuit import PurePursuit
 
 NAME_PREFIX = "pure-pursuit"
 

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import gymnasium as gym
 import matplotlib.image as mpimg
-from ftc_gym.agents.pure_pursuit import PurePursuit
 
 import ftc_gym  # noqa: F401
+from ftc_gym.agents.pure_pursuit import PurePursuit
 
 
 def main() -> None:

@@ -10,9 +10,9 @@ import time
 
 import gymnasium as gym
 import numpy as np
-from ftc_gym.agents.pure_pursuit import PurePursuit
 
 import ftc_gym  # noqa: F401
+from ftc_gym.agents.pure_pursuit import PurePursuit
 
 
 def main() -> None:

@@ -154,7 +154,6 @@ def test_summary_json_is_recomputed_from_trials_csv(tmp_path) -> None:  # noqa: 
 def test_evaluate_seed_and_policy_path(tmp_path) -> None:  # noqa: ANN001
     pytest.importorskip("stable_baselines3")
     from ftc_gym.agents.rl import SHIPPED_DIR
-
     from ftc_gym.experiments.evaluation import evaluate
 
     a = evaluate(["pure-pursuit"], episodes=2, seed=5, out=tmp_path / "a", progress=False)

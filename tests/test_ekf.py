@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 from filterpy.kalman import KalmanFilter
-from ftc_gym.agents.pure_pursuit import PurePursuit
 
 import ftc_gym  # noqa: F401 - registers FTCMecanum-v0
+from ftc_gym.agents.pure_pursuit import PurePursuit
 from ftc_gym.config import RobotGeometry
 from ftc_gym.estimation import models
 from ftc_gym.estimation.ekf import (

@@ -8,11 +8,11 @@ import warnings
 import gymnasium
 import numpy as np
 import pytest
-from ftc_gym.agents.pure_pursuit import PurePursuit
 from gymnasium.utils.env_checker import check_env
 from scipy.stats import chi2
 
 import ftc_gym  # noqa: F401 - registers FTCMecanum-v0
+from ftc_gym.agents.pure_pursuit import PurePursuit
 from ftc_gym.config import Camera, EncoderNoise, FilterConfig, Timing
 from ftc_gym.env import FTCMecanumEnv
 from ftc_gym.estimation.modes import MODES

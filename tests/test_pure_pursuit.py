@@ -7,10 +7,10 @@ import math
 import gymnasium
 import numpy as np
 import pytest
-from ftc_gym.agents.pid import PID, PIDGains
-from ftc_gym.agents.pure_pursuit import PurePursuit, PurePursuitConfig
 
 import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
+from ftc_gym.agents.pid import PID, PIDGains
+from ftc_gym.agents.pure_pursuit import PurePursuit, PurePursuitConfig
 from ftc_gym.config import RobotGeometry, Timing
 from ftc_gym.kinematics import wheel_matrix
 from ftc_gym.paths import GAP, HUB_DROP, WAREHOUSE, Path, Waypoint

@@ -11,9 +11,9 @@ import math
 import gymnasium
 import numpy as np
 import pytest
-from ftc_gym.agents.pure_pursuit import PurePursuit, PurePursuitConfig
 
 import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
+from ftc_gym.agents.pure_pursuit import PurePursuit, PurePursuitConfig
 from ftc_gym.config import Camera, EnvConfig, FilterConfig, RobotGeometry
 from ftc_gym.env import FTCMecanumEnv
 from ftc_gym.estimation.localizer import H_DT, FilterModel

@@ -12,11 +12,11 @@ import warnings
 import gymnasium
 import numpy as np
 import pytest
-from ftc_gym.agents.pure_pursuit import PurePursuit
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
+from ftc_gym.agents.pure_pursuit import PurePursuit
 from ftc_gym.config import (
     Camera,
     EncoderNoise,

@@ -18,9 +18,6 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 import torch  # noqa: E402
-from ftc_gym.agents import rl  # noqa: E402
-from ftc_gym.agents.rl import LearnedPolicy, load_hyperparams, make_vec_env_for, train  # noqa: E402
-from ftc_gym.agents.sb3_vec import FTCSB3VecEnv  # noqa: E402
 from stable_baselines3 import PPO, SAC  # noqa: E402
 from stable_baselines3.common.vec_env import (  # noqa: E402
     DummyVecEnv,
@@ -30,6 +27,9 @@ from stable_baselines3.common.vec_env import (  # noqa: E402
 )
 
 import ftc_gym  # noqa: E402
+from ftc_gym.agents import rl  # noqa: E402
+from ftc_gym.agents.rl import LearnedPolicy, load_hyperparams, make_vec_env_for, train  # noqa: E402
+from ftc_gym.agents.sb3_vec import FTCSB3VecEnv  # noqa: E402
 from ftc_gym.cli import main  # noqa: E402
 from ftc_gym.experiments.evaluation import POLICY_NAMES, evaluate  # noqa: E402
 from ftc_gym.vector import FTCMecanumVectorEnv  # noqa: E402

@@ -14,10 +14,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import pytest
-from ftc_gym.agents.pure_pursuit import PurePursuit
 from gymnasium.vector import AutoresetMode
 
 from ftc_gym import Path, Timing
+from ftc_gym.agents.pure_pursuit import PurePursuit
 from ftc_gym.vector import FTCMecanumVectorEnv
 
 ENV_ID = "FTCMecanum-v0"
