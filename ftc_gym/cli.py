@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import sys
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from ftc_gym.experiments.profiles import Profile
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "parse_env_kwargs"]
 
 
 def _positive_int(name: str, minimum: int = 1):  # noqa: ANN202 - argparse type
@@ -119,10 +120,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--timesteps",
         type=_positive_int("--timesteps", 1),
         default=None,
-        help="total env steps (default: hyperparams.yml's n_timesteps)",
+        help="total env steps (default: the conf file's n_timesteps); rounded up to whole "
+        "rollouts (PPO: n_envs x n_steps), announced before training",
     )
     t.add_argument("--seed", type=_positive_int("--seed", 0), default=0)
-    t.add_argument("--out", default="runs/ppo", help="folder for model.zip, vecnormalize.pkl")
+    t.add_argument("--out", default="runs/ppo",
+                   help="run folder: model.zip, vecnormalize.pkl, policy.json + policy.pt, "
+                   "training.json, Monitor CSVs (default runs/ppo)")
     t.add_argument(
         "--vec",
         choices=("native", "subproc", "dummy"),
@@ -130,8 +134,27 @@ def build_parser() -> argparse.ArgumentParser:
         help="native vector env (default, fastest), SubprocVecEnv or DummyVecEnv",
     )
     t.add_argument("--observation", choices=("estimate", "truth"), default="estimate")
-    t.add_argument("--n-envs", type=_positive_int("--n-envs", 1), default=None)
-    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.add_argument("--n-envs", type=_positive_int("--n-envs", 1), default=None,
+                   help="envs stepped together (default: the conf file's n_envs)")
+    t.add_argument("--conf-file", default=None,
+                   help="rl-baselines3-zoo hyperparameter file (default "
+                   "agents/zoo/<algo>.yml)")
+    _env_kwargs_flag(t, "training env settings on top of the conf file's env_kwargs")
+    t.add_argument("--tensorboard", metavar="DIR", default=None,
+                   help="write TensorBoard logs to DIR/<ALGO>_<k> (tensorboard --logdir DIR)")
+    t.add_argument("--eval-freq", type=_positive_int("--eval-freq", 0), default=0,
+                   help="evaluate every N env steps on a separate env (default 0: never); "
+                   "the best policy goes to OUT/best")
+    t.add_argument("--eval-episodes", type=_positive_int("--eval-episodes", 1), default=10,
+                   help="episodes per periodic evaluation (default 10)")
+    t.add_argument("--eval-seed", type=_positive_int("--eval-seed", 0), default=200_000,
+                   help="periodic evaluation episode k uses seed EVAL_SEED + k (default "
+                   "200000: neither training's nor ftc-gym evaluate's seeds)")
+    t.add_argument("--checkpoint-freq", type=_positive_int("--checkpoint-freq", 0),
+                   default=100_000, help="save SB3 checkpoints every N env steps "
+                   "(default 100000; 0: none)")
+    t.add_argument("--no-progress", action="store_true",
+                   help="no progress bar: a line per tenth of the run instead")
 
     e = sub.add_parser("evaluate", help="evaluate policies on the same held-out seeds")
     e.add_argument(
@@ -151,8 +174,93 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--trust-pickle", action="store_true",
                    help="allow SB3 .zip / .pkl files: loading them RUNS CODE from the file "
                    "(only for files you trust); the project's own format needs no trust")
+    e.add_argument("--conf-file", default=None,
+                   help="evaluate every policy on this zoo file's env_kwargs (without its "
+                   "curriculum and reward weights)")
+    _env_kwargs_flag(e, "env settings for every policy, on top of what each was trained on")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p  # fmt: skip
+
+
+_ENV_KWARGS_FORMS = ("KEY=VALUE or KEY:VALUE pairs (rl-zoo style; VALUE read as YAML: 0.05, "
+                     "true, cycle, [1, 2], {fov_deg: 90}; a dotted KEY sets one nested field, "
+                     "timing.episode_time=30) or one YAML/JSON mapping")  # fmt: skip
+
+
+def _env_kwargs_flag(parser: argparse.ArgumentParser, what: str) -> None:
+    parser.add_argument("--env-kwargs", nargs="+", default=None, metavar="KEY=VALUE",
+                        help=f"{what}: {_ENV_KWARGS_FORMS}")  # fmt: skip
+
+
+def parse_env_kwargs(tokens: Sequence[str] | None) -> dict[str, Any]:
+    """``--env-kwargs`` tokens as a dict of ``gymnasium.make`` keywords.
+
+    Each token is ``KEY=VALUE`` or ``KEY:VALUE`` (rl-baselines3-zoo's separator; the zoo
+    evaluates VALUE as Python, here it is read as YAML, so JSON works too, and never run:
+    ``None`` is None, a ``dict(a=1)`` string is read as a literal), or a whole mapping
+    (``'{"path": "cycle"}'``). A dotted key sets a nested field (``timing.episode_time=30``
+    gives ``{"timing": {"episode_time": 30}}``). Raises ``ValueError`` naming the token.
+    """
+    import re
+
+    try:
+        import yaml
+
+        def load(text: str) -> Any:
+            return yaml.safe_load(text)
+    except ImportError:  # pyyaml comes with the rl extra; JSON without it
+        def load(text: str) -> Any:
+            try:
+                return json.loads(text)
+            except json.JSONDecodeError:
+                return text
+
+    out: dict[str, Any] = {}
+    for tok in tokens or ():
+        if tok.lstrip().startswith("{"):
+            try:
+                value = load(tok)
+            except Exception as exc:  # noqa: BLE001 - yaml's and json's errors alike
+                raise ValueError(f"--env-kwargs: cannot read {tok!r} as a mapping: {exc}"
+                                 ) from None  # fmt: skip
+            if not isinstance(value, dict) or not all(isinstance(k, str) for k in value):
+                raise ValueError(f"--env-kwargs: {tok!r} is not a mapping of names")
+            _set_all(out, value)
+            continue
+        m = re.fullmatch(r"\s*([A-Za-z_]\w*(?:\.[A-Za-z_]\w*)*)\s*[=:](.*)", tok, re.S)
+        if m is None:
+            raise ValueError(f"--env-kwargs: {tok!r} must be {_ENV_KWARGS_FORMS}")
+        key, text = m.group(1), m.group(2).strip()
+        try:
+            value = load(text) if text else None
+        except Exception as exc:  # noqa: BLE001
+            raise ValueError(f"--env-kwargs: cannot read the value of {key} ({text!r}): {exc}"
+                             ) from None  # fmt: skip
+        if value == "None":
+            value = None
+        elif isinstance(value, str) and value.replace(" ", "").startswith("dict("):
+            from ftc_gym.agents.rl import _literal
+
+            value = _literal(value, f"--env-kwargs {key}")
+        _set_all(out, {key: value})
+    return out
+
+
+def _set_all(out: dict[str, Any], items: dict[str, Any]) -> None:
+    """Set ``items`` in ``out``; a dotted key goes one dict deeper per dot."""
+    for key, value in items.items():
+        *parents, last = key.split(".")
+        d = out
+        for part in parents:
+            nxt = d.setdefault(part, {})
+            if not isinstance(nxt, dict):
+                raise ValueError(f"--env-kwargs: {key} sets a field of {part}, which is "
+                                 f"already {nxt!r}")  # fmt: skip
+            d = nxt
+        if isinstance(value, dict) and isinstance(d.get(last), dict):
+            d[last].update(value)
+        else:
+            d[last] = value
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -193,18 +301,34 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command == "train":
         from ftc_gym.agents.rl import train
 
-        res = train(args.algo, args.timesteps, args.seed, args.out, args.vec, args.observation,
-                    args.n_envs, progress_bar=not args.no_progress)  # fmt: skip
-        print(f"saved {res.model_path} after {res.timesteps} steps in {res.wall_time_s:.0f} s "
-              f"({res.fps:.0f} steps/s)")  # fmt: skip
+        try:
+            env_kwargs = parse_env_kwargs(args.env_kwargs)
+            res = train(args.algo, args.timesteps, args.seed, args.out, args.vec,
+                        args.observation, args.n_envs, checkpoint_freq=args.checkpoint_freq,
+                        progress_bar=not args.no_progress, env_kwargs=env_kwargs,
+                        conf_file=args.conf_file, tensorboard_log=args.tensorboard,
+                        eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
+                        eval_seed=args.eval_seed)  # fmt: skip
+        except (ValueError, FileNotFoundError) as exc:
+            print(f"ftc-gym train: error: {exc}", file=sys.stderr)
+            return 2
+        print(f"saved {res.model_path} after {res.timesteps} steps in {res.wall_time_s:.1f} s "
+              f"({res.fps:.0f} steps/s)" + (f"; best evaluated policy in {res.best_path}"
+                                            if res.best_path else ""))  # fmt: skip
         return 0
     if args.command == "evaluate":
         from ftc_gym.experiments.evaluation import evaluate, table
 
         try:
+            env_kwargs = parse_env_kwargs(args.env_kwargs)
+            if args.conf_file is not None:
+                from ftc_gym.agents.rl import conf_env_kwargs, evaluation_env_kwargs, merge_settings
+
+                env_kwargs = merge_settings(
+                    evaluation_env_kwargs(conf_env_kwargs(args.conf_file)), env_kwargs)
             results = evaluate(args.policy, args.episodes, args.seed, args.out,
                                progress=not args.no_progress,
-                               trust_pickle=args.trust_pickle)  # fmt: skip
+                               trust_pickle=args.trust_pickle, env_kwargs=env_kwargs)  # fmt: skip
         except (ValueError, FileNotFoundError) as exc:
             print(f"ftc-gym evaluate: error: {exc}", file=sys.stderr)
             return 2

@@ -54,8 +54,10 @@ SAC_HP: dict[str, Any] = {
     "normalize": {"norm_obs": True, "norm_reward": False, "clip_obs": 10.0},
     "policy_kwargs": {"net_arch": [32, 32]},
 }
-TRAINING_KEYS = {"algo", "timesteps", "seed", "vec", "n_envs", "observation", "wall_time_s",
-                 "fps", "env_kwargs", "policy_period"}  # fmt: skip
+TRAINING_KEYS = {"algo", "timesteps", "timesteps_requested", "seed", "vec", "n_envs",
+                 "observation", "wall_time_s", "fps", "env_kwargs", "env_kwargs_format",
+                 "policy_period", "conf_file", "hyperparams", "mean_return",
+                 "success_rate"}  # fmt: skip
 
 
 def train_ppo(out: FsPath, seed: int = 0) -> tuple[rl.TrainResult, Any]:
@@ -108,10 +110,11 @@ def test_ppo_smoke_run_writes_model_stats_and_metadata(ppo_run: Any) -> None:
         assert (out / name).is_file(), name
     assert res.model_path == str(out / "model.zip")
     assert res.stats_path == str(out / "vecnormalize.pkl")
-    assert res.timesteps == 2048
+    assert res.timesteps == res.timesteps_requested == 2048
     assert res.wall_time_s > 0 and res.fps > 0
     meta = json.loads((out / "training.json").read_text())
     assert set(meta) == TRAINING_KEYS
+    assert meta["env_kwargs_format"] == "data" and meta["conf_file"] is None
     assert meta["algo"] == "ppo"
     assert meta["timesteps"] == 2048
     assert meta["seed"] == 0
@@ -121,7 +124,7 @@ def test_ppo_smoke_run_writes_model_stats_and_metadata(ppo_run: Any) -> None:
     assert meta["env_kwargs"] == {}
     assert meta["wall_time_s"] > 0 and meta["fps"] > 0
     model = PPO.load(out / "model.zip", device="cpu")
-    assert model.num_timesteps >= 2048
+    assert model.num_timesteps == 2048
     assert model.observation_space.shape == OBS_SHAPE
     assert model.action_space.shape == (4,)
     vn = VecNormalize.load(str(out / "vecnormalize.pkl"), FTCSB3VecEnv(1))
@@ -135,14 +138,14 @@ def test_sac_smoke_run_on_dummy_vec_env(tmp_path: FsPath) -> None:
                 checkpoint_freq=0, progress_bar=False, hyperparams=SAC_HP)  # fmt: skip
     for name in ("model.zip", "vecnormalize.pkl", "training.json", "policy.json", "policy.pt"):
         assert (tmp_path / name).is_file(), name
-    assert res.timesteps == 300
+    assert (res.timesteps, res.timesteps_requested) == (304, 300)  # whole train_freq chunks
     meta = json.loads((tmp_path / "training.json").read_text())
     assert set(meta) == TRAINING_KEYS
     assert (meta["algo"], meta["vec"], meta["n_envs"], meta["timesteps"]) == ("sac", "dummy", 1,
-                                                                              300)  # fmt: skip
+                                                                              304)  # fmt: skip
     sb3 = LearnedPolicy.load(tmp_path / "model.zip", trust_pickle=True)
     assert isinstance(sb3.model, SAC)
-    assert sb3.model.num_timesteps >= 300
+    assert sb3.model.num_timesteps == 304
     assert sb3.model._n_updates > 0  # gradient steps ran after learning_starts
     pol = LearnedPolicy.load(tmp_path)  # the project's format: no pickle
     obs = sample_obs(2)

@@ -1,9 +1,14 @@
 """``ftc-gym evaluate``: policies (learned or pure pursuit) on the same held-out seeds.
 
-Every policy runs episodes ``seed .. seed + episodes - 1`` of ``FTCMecanum-v0`` on the
-observation it was trained on, through the one evaluation path
-(:func:`ftc_gym.experiments.runner.run_episode`). Writes ``evaluation.json`` (policy
-name -> metrics), ``evaluation.md`` (a table) and ``evaluation.png`` (trajectories).
+Every policy runs episodes ``seed .. seed + episodes - 1`` of ``FTCMecanum-v0`` through
+the one evaluation path (:func:`ftc_gym.experiments.runner.run_episode`), by default on
+what it was trained on: its observation and its training env's settings (path, field,
+timing, camera, policy period, ...; ``training.json``), without the training curriculum
+(episodes start at the path's start) and the reward weights (the metrics do not depend
+on them). ``env_kwargs`` override those settings for every policy. Pure pursuit runs on
+the default env (the accuracy path, 15 s) unless overridden. Writes ``evaluation.json``
+(policy name -> metrics and the env settings used), ``evaluation.md`` (a table) and
+``evaluation.png`` (trajectories).
 """
 
 from __future__ import annotations
@@ -18,20 +23,25 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from ftc_gym.agents.pure_pursuit import PurePursuit
-from ftc_gym.config import EnvConfig
+from ftc_gym.agents.rl import merge_settings, settings_as_data
 from ftc_gym.experiments.figures import draw_field
 from ftc_gym.experiments.runner import EpisodeLog, run_episode
 
-__all__ = ["load_policy", "evaluate", "POLICY_NAMES"]
+__all__ = ["load_policy", "evaluate", "POLICY_NAMES", "TRACE_COLOURS"]
 
 POLICY_NAMES = ("shipped", "shipped-truth", "pure-pursuit")
+#: Trajectory colours of ``evaluation.png``, in policy order: none is the wall images'
+#: green (:func:`~ftc_gym.experiments.figures.draw_field`) or the path's and walls' greys.
+TRACE_COLOURS = ("tab:blue", "tab:orange", "tab:purple", "tab:red", "tab:brown", "tab:pink",
+                 "tab:cyan", "tab:olive", "black")  # fmt: skip
 
 
 def load_policy(name: str, trust_pickle: bool = False) -> tuple[Any, dict[str, Any]]:
     """``(policy, gymnasium.make keywords)`` for a policy name, a folder saved by
     ``ftc-gym train`` (the project's format) or, with ``trust_pickle`` (it runs code from
-    the file), an SB3 ``.zip``; the keywords give the observation and policy period it
-    was trained with."""
+    the file), an SB3 ``.zip``. The keywords are what the policy was trained on
+    (:attr:`~ftc_gym.agents.rl.LearnedPolicy.make_kwargs`: its observation and training
+    env settings); pure pursuit's are the default env's."""
     if name == "pure-pursuit":
         return PurePursuit("accuracy"), {"observation": "estimate"}
     from ftc_gym.agents.rl import SHIPPED_DIR, LearnedPolicy
@@ -49,25 +59,45 @@ def load_policy(name: str, trust_pickle: bool = False) -> tuple[Any, dict[str, A
 
 def evaluate(
     policies: list[str], episodes: int = 100, seed: int = 100_000, out: str | FsPath = "eval",
-    progress: bool = True, trust_pickle: bool = False,
-) -> dict[str, dict[str, float]]:  # fmt: skip
+    progress: bool = True, trust_pickle: bool = False, env_kwargs: dict[str, Any] | None = None,
+) -> dict[str, dict[str, Any]]:  # fmt: skip
     """Evaluate each policy on the same seeds; returns ``evaluation.json``'s mapping.
 
-    Metrics: ``success_rate`` (reached the path's end), ``mean_time_s`` (mean episode
-    duration; failures count their full 15 s), ``mean_time_to_finish_s`` (successes
-    only, None if none), ``mean_cross_track`` (in, true position), ``rmse_xy`` (in, the
-    localization's true RMSE), ``paper_xy``.
+    Each policy runs on ``gymnasium.make`` keywords :func:`load_policy` gives (what it was
+    trained on) with ``env_kwargs`` on top (nested dicts merged key by key, e.g.
+    ``{"timing": {"episode_time": 30.0}}``). Metrics: ``success_rate`` (reached the path's
+    end), ``mean_time_s`` (mean episode duration; failures count their full time limit),
+    ``mean_time_to_finish_s`` (successes only, None if none), ``mean_cross_track`` (in,
+    true position), ``rmse_xy`` (in, the localization's true RMSE), ``paper_xy``; and
+    ``env_kwargs``, the keywords the episodes ran with.
     """
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an int >= 1, got {episodes!r}")
+    override = settings_as_data(dict(env_kwargs or {}), "env_kwargs")
+    loaded: list[tuple[str, Any, dict[str, Any], gym.Env]] = []
+    try:  # every policy and its settings are checked before any episode runs
+        for name in policies:
+            pol, make_kwargs = load_policy(name, trust_pickle)
+            kw = merge_settings(make_kwargs, override)
+            try:
+                env = gym.make("FTCMecanum-v0", **kw)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"policy {name!r}: cannot make FTCMecanum-v0 with {kw}: "
+                                 f"{exc}") from exc  # fmt: skip
+            if isinstance(pol, PurePursuit):
+                pol = PurePursuit.for_env(env)  # the env's path and geometry
+            loaded.append((name, pol, kw, env))
+    except BaseException:
+        for *_, env in loaded:
+            env.close()
+        raise
     outdir = FsPath(out)
     outdir.mkdir(parents=True, exist_ok=True)
-    results: dict[str, dict[str, float]] = {}
+    results: dict[str, dict[str, Any]] = {}
     logs: dict[str, dict[str, np.ndarray]] = {}
-    for name in policies:
-        pol, make_kwargs = load_policy(name, trust_pickle)
-        obs_mode = make_kwargs["observation"]
-        env = gym.make("FTCMecanum-v0", **make_kwargs)
+    configs: dict[str, Any] = {}
+    for name, pol, kw, env in loaded:
+        configs[name] = env.unwrapped.config
         rows = []
         it = range(episodes)
         if progress:
@@ -90,11 +120,12 @@ def evaluate(
             "rmse_xy": float(np.mean([r["rmse_xy"] for r in rows])),
             "paper_xy": float(np.mean([r["paper_xy"] for r in rows])),
             "episodes": float(episodes),
-            "observation": obs_mode,  # type: ignore[dict-item]
+            "observation": kw.get("observation", "estimate"),
+            "env_kwargs": kw,
         }
     (outdir / "evaluation.json").write_text(json.dumps(results, indent=2, allow_nan=False))
     (outdir / "evaluation.md").write_text(table(results, seed, episodes))
-    _plot(outdir / "evaluation.png", logs)
+    plot_trajectories(outdir / "evaluation.png", logs, configs)
     return results
 
 
@@ -112,21 +143,47 @@ def table(results: dict[str, dict[str, Any]], seed: int, episodes: int) -> str:
             f"{r['mean_time_s']:.2f} | {_fmt(r['mean_time_to_finish_s'])} | "
             f"{r['mean_cross_track']:.2f} | {r['rmse_xy']:.2f} |"
         )
+    notes = [f"- {name}: `{json.dumps(_settings(r))}`" for name, r in results.items()
+             if _settings(r)]  # fmt: skip
+    if notes:
+        lines += ["", "Env settings (beyond the defaults of FTCMecanum-v0):", *notes]
     return "\n".join(lines) + "\n"
+
+
+def _settings(r: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in (r.get("env_kwargs") or {}).items() if k != "observation"}
 
 
 def _fmt(v: float | None) -> str:
     return "—" if v is None else f"{v:.2f}"
 
 
-def _plot(path: FsPath, logs: dict[str, dict[str, np.ndarray]]) -> None:
-    cfg = EnvConfig()
-    fig = Figure(figsize=(6.5, 5.5))
+def plot_trajectories(path: FsPath, logs: dict[str, dict[str, np.ndarray]],
+                      configs: dict[str, Any]) -> Figure:  # fmt: skip
+    """``evaluation.png``: each policy's true trajectory on the first seed, one panel per
+    field and path the policies ran on, each policy in its own colour
+    (:data:`TRACE_COLOURS`, never the wall images' green)."""
+    panels: list[tuple[Any, list[str]]] = []
+    for name in logs:
+        cfg = configs[name]
+        for key, names in panels:
+            if key.field == cfg.field and key.path == cfg.path:
+                names.append(name)
+                break
+        else:
+            panels.append((cfg, [name]))
+    colour = {name: TRACE_COLOURS[i % len(TRACE_COLOURS)] for i, name in enumerate(logs)}
+    fig = Figure(figsize=(6.5 * max(len(panels), 1), 5.5))
     FigureCanvasAgg(fig)
-    ax = fig.add_subplot(1, 1, 1)
-    draw_field(ax, cfg.field, cfg.path)
-    for name, lg in logs.items():
-        ax.plot(lg["state"][:, 0], lg["state"][:, 1], lw=1.2, label=f"{name} (true)")
-    ax.legend(fontsize=7, loc="upper left")
-    ax.set_title("Trajectories on the first evaluation seed")
+    for j, (cfg, names) in enumerate(panels):
+        ax = fig.add_subplot(1, len(panels), j + 1)
+        draw_field(ax, cfg.field, cfg.path)
+        for name in names:
+            lg = logs[name]
+            ax.plot(lg["state"][:, 0], lg["state"][:, 1], lw=1.2, color=colour[name],
+                    label=f"{name} (true)")  # fmt: skip
+        ax.legend(fontsize=7, loc="upper left")
+        ax.set_title(f"{cfg.path.name} path: trajectories on the first evaluation seed",
+                     fontsize=9)  # fmt: skip
     fig.savefig(path, dpi=110, bbox_inches="tight")
+    return fig
