@@ -603,8 +603,6 @@ def train(
                          f"the training seeds {seed}..{seed + n - 1}: choose another")  # fmt: skip
     kw = merge_settings(_env_kwargs(plan.env_kwargs), settings_as_data(env_kwargs or {}))
     planned, why = planned_timesteps(algo, total, n, plan.algo_kwargs)
-    if verbose and planned != total:
-        print(f"{why}: {total:,d} steps asked, {planned:,d} will be done", flush=True)
     outdir = FsPath(out)
     outdir.mkdir(parents=True, exist_ok=True)
     meta: dict[str, Any] = {
@@ -616,6 +614,8 @@ def train(
         "hyperparams": _description(raw_hp),
     }  # fmt: skip
     env = make_vec_env_for(n, seed, vec, observation, kw, monitor_dir=outdir)
+    if verbose and planned != total:  # the settings are valid: the env was built
+        print(f"{why}: {total:,d} steps asked, {planned:,d} will be done", flush=True)
     gamma = plan.algo_kwargs.get("gamma", 0.99)
     if plan.normalize is not None:
         env = VecNormalize(env, **{"gamma": gamma, **plan.normalize})

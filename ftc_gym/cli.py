@@ -309,7 +309,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         conf_file=args.conf_file, tensorboard_log=args.tensorboard,
                         eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
                         eval_seed=args.eval_seed)  # fmt: skip
-        except (ValueError, FileNotFoundError) as exc:
+        except (ValueError, TypeError, FileNotFoundError) as exc:  # TypeError: unknown options
             print(f"ftc-gym train: error: {exc}", file=sys.stderr)
             return 2
         print(f"saved {res.model_path} after {res.timesteps} steps in {res.wall_time_s:.1f} s "
@@ -329,7 +329,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             results = evaluate(args.policy, args.episodes, args.seed, args.out,
                                progress=not args.no_progress,
                                trust_pickle=args.trust_pickle, env_kwargs=env_kwargs)  # fmt: skip
-        except (ValueError, FileNotFoundError) as exc:
+        except (ValueError, TypeError, FileNotFoundError) as exc:
             print(f"ftc-gym evaluate: error: {exc}", file=sys.stderr)
             return 2
         print(table(results, args.seed, args.episodes))

@@ -396,6 +396,11 @@ def test_cli_train_reads_a_conf_file_and_env_kwargs(tmp_path: FsPath,
     assert pol.model.net_arch == [16]
     rc = main(["train", "--conf-file", str(tmp_path / "none.yml"), "--out", str(out)])
     assert rc == 2 and "no hyperparameter file" in capsys.readouterr().err
+    rc = main(["train", "--timesteps", "100", "--out", str(tmp_path / "bad"),
+               "--env-kwargs", "fov_deg=80"])  # fmt: skip
+    out_err = capsys.readouterr()
+    assert rc == 2 and "fov_deg is a field of Camera" in out_err.err
+    assert "will be done" not in out_err.out  # nothing announced for settings that fail
 
 
 def test_cli_defaults_match_the_library() -> None:
