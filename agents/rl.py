@@ -602,6 +602,9 @@ def train(
         raise ValueError(f"eval_seed {eval_seed}..{eval_seed + eval_episodes - 1} overlaps "
                          f"the training seeds {seed}..{seed + n - 1}: choose another")  # fmt: skip
     kw = merge_settings(_env_kwargs(plan.env_kwargs), settings_as_data(env_kwargs or {}))
+    if "observation" in kw:
+        raise ValueError("env_kwargs must not set observation: pass observation= "
+                         "(ftc-gym train --observation)")  # fmt: skip
     planned, why = planned_timesteps(algo, total, n, plan.algo_kwargs)
     outdir = FsPath(out)
     outdir.mkdir(parents=True, exist_ok=True)

@@ -225,6 +225,8 @@ def test_training_json_holds_env_settings_as_data(tmp_path: FsPath) -> None:
     assert meta["hyperparams"]["policy_kwargs"] == {"net_arch": [16]}
     with pytest.raises(ValueError, match=r"env_kwargs\.bad must be data"):
         tiny_ppo(tmp_path / "x", 1024, env_kwargs={"bad": object()})
+    with pytest.raises(ValueError, match="must not set observation"):
+        tiny_ppo(tmp_path / "x", 1024, env_kwargs={"observation": "truth"})
 
 
 def test_evaluate_defaults_to_the_training_settings(cycle_run: FsPath, tmp_path: FsPath) -> None:
