@@ -23,13 +23,13 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 import yaml  # noqa: E402
-from ftc_gym.agents import rl  # noqa: E402
-from ftc_gym.agents.rl import LearnedPolicy, load_hyperparams, train  # noqa: E402
-from ftc_gym.agents.sb3_vec import FTCSB3VecEnv  # noqa: E402
 from stable_baselines3 import PPO  # noqa: E402
 from stable_baselines3.common.vec_env import VecMonitor  # noqa: E402
 
 import ftc_gym  # noqa: E402
+from ftc_gym.agents import rl  # noqa: E402
+from ftc_gym.agents.rl import LearnedPolicy, load_hyperparams, train  # noqa: E402
+from ftc_gym.agents.sb3_vec import FTCSB3VecEnv  # noqa: E402
 from ftc_gym.cli import build_parser, main, parse_env_kwargs  # noqa: E402
 from ftc_gym.experiments.evaluation import (  # noqa: E402
     TRACE_COLOURS,
