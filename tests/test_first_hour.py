@@ -165,3 +165,28 @@ def test_path_accepts_a_plain_list_of_waypoints() -> None:
     cfg = make_config(path=[(0, 0), (20, 0), (20, 20, np.pi / 2)])
     assert len(cfg.path.waypoints) == 3 and cfg.path.start == (0.0, 0.0, 0.0)
     assert cfg.path.waypoints[2].heading == pytest.approx(np.pi / 2)
+
+
+def test_success_is_judged_by_the_env_whatever_the_reward_weights() -> None:
+    from ftc_gym.agents.pure_pursuit import PurePursuit
+    from ftc_gym.experiments.runner import run_episode
+
+    env = gym.make(ENV_ID, reward={"goal": 0.0}, noise_scale=0.0)
+    row = run_episode(env, PurePursuit.for_env(env), seed=0)
+    assert row["success"] and np.isnan(row["goal_time_s"])
+
+
+def test_every_data_folder_of_agents_is_installed() -> None:
+    """A non-editable install must carry the zoo files and the shipped policies."""
+    from pathlib import Path as FsPath
+
+    tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
+
+    root = FsPath(__file__).resolve().parent.parent
+    cfg = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"]
+    for folder in ("shipped", "shipped_truth", "zoo"):
+        pkg = f"ftc_gym.agents.{folder}"
+        assert pkg in cfg["packages"], pkg
+        files = {f.suffix for f in (root / "agents" / folder).iterdir() if f.is_file()}
+        patterns = {pat.lstrip("*") for pat in cfg["package-data"][pkg]}
+        assert files <= patterns, (pkg, files, patterns)

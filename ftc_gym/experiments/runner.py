@@ -103,8 +103,9 @@ def run_episode(
     """Run one episode of ``policy`` (SB3 ``predict``) from ``reset(seed=seed)``.
 
     Returns the end-of-episode ``info["localization"]`` metrics plus ``success`` (reached
-    the path's end at some step), ``time_s`` (the episode's length), ``goal_time_s`` (when
-    it reached the end, NaN if never), ``mean_cross_track`` (in, |error| of the true
+    the path's end at some step: ``info["is_success"]``), ``time_s`` (the episode's
+    length), ``goal_time_s`` (when it reached the end, from the goal reward term: NaN if
+    never, or if the goal's reward weight is 0), ``mean_cross_track`` (in, |error| of the true
     position), ``ghost_fixes`` (camera readings fused while no image was in view of the
     true pose: only with ``FilterConfig(camera_gating="predicted")``) and ``left_field``
     (the robot left the field at some step).
@@ -138,7 +139,7 @@ def run_episode(
         if terminated or truncated:
             break
     out = dict(info["localization"])
-    out["success"] = math.isfinite(goal_time)
+    out["success"] = bool(info["is_success"])  # the env's own judgement (any reward weights)
     out["time_s"] = float(info["time"])
     out["goal_time_s"] = goal_time
     out["mean_cross_track"] = ct_sum / max(n, 1)
@@ -206,7 +207,7 @@ def run_batch(trials: Sequence[Trial]) -> list[dict[str, Any]]:
         for i in np.flatnonzero(ended):
             t = trials[i]
             res = {k: v[i].item() for k, v in info["localization"].items()}
-            res["success"] = bool(np.isfinite(goal_time[i]))
+            res["success"] = bool(info["is_success"][i])
             res["time_s"] = float(info["time"][i])
             res["goal_time_s"] = float(goal_time[i])
             res["mean_cross_track"] = float(ct_sum[i] / max(steps[i], 1))
