@@ -1,0 +1,292 @@
+# cython: language_level=3, boundscheck=False, wraparound=False, initializedcheck=False
+"""The thin binding of the C core (``core.h``): struct layouts, checked entry points and
+:class:`Batch`, the fast path (arrays checked once, then one C call per control step).
+
+Structs are numpy structured dtypes built from the offsets and sizes the C compiler
+reports (:func:`layout`), so Python and C cannot disagree on a field. Units are the
+paper's: inches, radians, seconds, rad/s.
+"""
+
+from libc.stdint cimport int64_t, uint8_t, uintptr_t
+
+import numpy as np
+
+cdef extern from "core.h" nogil:
+    ctypedef struct ftc_params:
+        int64_t n_images
+        int64_t n_path_points
+        int64_t substeps
+    ctypedef struct ftc_image:
+        pass
+    ctypedef struct ftc_path_point:
+        pass
+    ctypedef struct ftc_robot:
+        pass
+    ctypedef struct ftc_packet:
+        pass
+    ctypedef struct ftc_task:
+        pass
+    ctypedef struct ftc_field_info:
+        const char *type_name
+        const char *name
+        size_t offset
+        size_t size
+        char kind
+        int64_t shape[2]
+    ctypedef struct ftc_type_info:
+        const char *type_name
+        size_t size
+    const ftc_field_info ftc_fields[]
+    const ftc_type_info ftc_types[]
+    int64_t ftc_step(const ftc_params *p, const ftc_image *images,
+                     const ftc_path_point *path, ftc_robot *robots, ftc_packet *packets,
+                     ftc_task *tasks, const double *actions, int64_t n)
+    void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_point *path,
+                   ftc_robot *robots, ftc_packet *packets, ftc_task *tasks,
+                   const uint8_t *select, int64_t n)
+    int64_t ftc_camera_select(const ftc_params *p, const ftc_image *images, double x,
+                              double y, double theta, double *d)
+    int64_t ftc_project_on_path(const ftc_path_point *path, int64_t n, double px, double py,
+                                double s_prev, double back, double ahead, double *s,
+                                double *ct)
+    double ftc_wrap_angle(double a)
+    void ftc_draw_normals(ftc_robot *r, int64_t stream, double *out, int64_t n)
+
+cdef extern from "ziggurat.h" nogil:
+    const double ftc_zig_w[256]
+    const int64_t ftc_zig_k[256]
+    const double ftc_zig_f[257]
+    const double FTC_ZIG_R
+
+
+def layout():
+    """``{struct name: (sizeof, [(field, offset, size, kind, shape), ...])}`` as compiled.
+
+    ``kind`` is ``"f"`` (double), ``"i"`` (int64) or ``"u"`` (uint64); ``shape`` is
+    ``()`` for a scalar field, else the C array's dimensions."""
+    out = {}
+    cdef int k = 0
+    while ftc_types[k].type_name != NULL:
+        out[ftc_types[k].type_name.decode()] = (ftc_types[k].size, [])
+        k += 1
+    k = 0
+    while ftc_fields[k].type_name != NULL:
+        f = ftc_fields[k]
+        shape = tuple(int(d) for d in f.shape[:2] if d > 0)
+        out[f.type_name.decode()][1].append(
+            (f.name.decode(), f.offset, f.size, chr(f.kind), shape))
+        k += 1
+    return out
+
+
+def _dtype(size, fields):
+    kinds = {"f": np.float64, "i": np.int64, "u": np.uint64}
+    return np.dtype({
+        "names": [f[0] for f in fields],
+        "formats": [(kinds[f[3]], f[4]) if f[4] else kinds[f[3]] for f in fields],
+        "offsets": [f[1] for f in fields],
+        "itemsize": size,
+    })
+
+
+#: The structured dtype of each struct of ``core.h``, by its C name.
+DTYPES = {name: _dtype(size, fields) for name, (size, fields) in layout().items()}
+
+
+def ziggurat_tables():
+    """The C ziggurat's ``(R, w, k, f)``: tail start, per-layer scale (256), thresholds
+    (256, int64), curve values (257), for the test against :mod:`ftc_gym.noise`."""
+    w = np.array([ftc_zig_w[i] for i in range(256)])
+    k = np.array([ftc_zig_k[i] for i in range(256)], dtype=np.int64)
+    f = np.array([ftc_zig_f[i] for i in range(257)])
+    return float(FTC_ZIG_R), w, k, f
+
+
+cdef uintptr_t _ptr(object a, str name, str type_name, object n, bint writable) except 0:
+    """The data address of ``a``, a C-contiguous array of struct ``type_name``; ``n``: the
+    required length (None: one struct, any shape of size 1)."""
+    dt = DTYPES[type_name]
+    if not isinstance(a, np.ndarray):
+        raise TypeError(f"{name} must be a numpy array of dtype {type_name}, got {type(a)}")
+    if a.dtype != dt:
+        raise TypeError(f"{name} must have the dtype of {type_name} (ftc_gym.core), "
+                        f"got {a.dtype}")
+    if not a.flags.c_contiguous:
+        raise ValueError(f"{name} must be C-contiguous")
+    if writable and not a.flags.writeable:
+        raise ValueError(f"{name} must be writeable")
+    if n is None:
+        if a.size != 1:
+            raise ValueError(f"{name} must hold one {type_name}, got shape {a.shape}")
+    elif a.ndim != 1 or a.shape[0] != n:
+        raise ValueError(f"{name} must have shape ({n},), got {a.shape}")
+    cdef uintptr_t p = a.__array_interface__["data"][0]
+    if p == 0:  # an empty array: any non-null address, never dereferenced
+        p = <uintptr_t>&ftc_types[0]
+    return p
+
+
+cdef uintptr_t _plain_ptr(object a, str name, object dtype, tuple shape, bint writable) except 0:
+    if not isinstance(a, np.ndarray) or a.dtype != dtype:
+        raise TypeError(f"{name} must be a numpy array of dtype {np.dtype(dtype)}")
+    if a.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
+    if not a.flags.c_contiguous:
+        raise ValueError(f"{name} must be C-contiguous")
+    if writable and not a.flags.writeable:
+        raise ValueError(f"{name} must be writeable")
+    cdef uintptr_t p = a.__array_interface__["data"][0]
+    if p == 0:
+        p = <uintptr_t>&ftc_types[0]
+    return p
+
+
+cdef const ftc_params *_model(object params, object images, object path,
+                              const ftc_image **im, const ftc_path_point **pp) except NULL:
+    cdef const ftc_params *p = <const ftc_params *><uintptr_t>_ptr(
+        params, "params", "ftc_params", None, False)
+    if p.substeps < 1:
+        raise ValueError(f"params.substeps must be >= 1 (truth steps per control step), "
+                         f"got {p.substeps}")
+    if p.n_path_points < 2:
+        raise ValueError(f"params.n_path_points must be >= 2, got {p.n_path_points}")
+    if p.n_images < 0:
+        raise ValueError(f"params.n_images must be >= 0, got {p.n_images}")
+    im[0] = <const ftc_image *><uintptr_t>_ptr(images, "images", "ftc_image", p.n_images,
+                                              False)
+    pp[0] = <const ftc_path_point *><uintptr_t>_ptr(path, "path", "ftc_path_point",
+                                                   p.n_path_points, False)
+    return p
+
+
+def step(params, images, path, robots, packets, tasks, actions):
+    """One control step of the N robots, in place (checked; see :class:`Batch` for the
+    fast path). ``actions``: ``(N, 4)`` float64 wheel commands (fractions of the max wheel
+    speed). Returns -1, or the first robot whose action is not finite (nothing changed)."""
+    cdef const ftc_image *im
+    cdef const ftc_path_point *pp
+    cdef const ftc_params *p = _model(params, images, path, &im, &pp)
+    n = robots.shape[0] if isinstance(robots, np.ndarray) and robots.ndim == 1 else -1
+    cdef ftc_robot *r = <ftc_robot *>_ptr(robots, "robots", "ftc_robot", n, True)
+    cdef ftc_packet *k = <ftc_packet *>_ptr(packets, "packets", "ftc_packet", n, True)
+    cdef ftc_task *t = <ftc_task *>_ptr(tasks, "tasks", "ftc_task", n, True)
+    cdef const double *a = <const double *>_plain_ptr(actions, "actions", np.float64,
+                                                      (n, 4), False)
+    cdef int64_t nn = n
+    cdef int64_t res
+    with nogil:
+        res = ftc_step(p, im, pp, r, k, t, a, nn)
+    return res
+
+
+def reset(params, images, path, robots, packets, tasks, select):
+    """At a reset of the robots where ``select`` (``(N,)`` bool): their packets at the
+    current true state (not moving) and their task state at the current progress."""
+    cdef const ftc_image *im
+    cdef const ftc_path_point *pp
+    cdef const ftc_params *p = _model(params, images, path, &im, &pp)
+    n = robots.shape[0] if isinstance(robots, np.ndarray) and robots.ndim == 1 else -1
+    cdef ftc_robot *r = <ftc_robot *>_ptr(robots, "robots", "ftc_robot", n, True)
+    cdef ftc_packet *k = <ftc_packet *>_ptr(packets, "packets", "ftc_packet", n, True)
+    cdef ftc_task *t = <ftc_task *>_ptr(tasks, "tasks", "ftc_task", n, True)
+    cdef const uint8_t *s = <const uint8_t *>_plain_ptr(select, "select", np.bool_, (n,),
+                                                        False)
+    cdef int64_t nn = n
+    with nogil:
+        ftc_reset(p, im, pp, r, k, t, s, nn)
+
+
+def camera_select(params, images, double x, double y, double theta):
+    """``(image index, distance to its centre in in)`` seen from the pose ``(x, y, theta)``
+    (in, in, rad); ``(-1, nan)`` when no image is in view."""
+    cdef const ftc_params *p = <const ftc_params *><uintptr_t>_ptr(
+        params, "params", "ftc_params", None, False)
+    cdef const ftc_image *im = <const ftc_image *><uintptr_t>_ptr(
+        images, "images", "ftc_image", p.n_images, False)
+    cdef double d = float("nan")
+    k = ftc_camera_select(p, im, x, y, theta, &d)
+    return int(k), float(d)
+
+
+def project_on_path(path, double px, double py, double s_prev, double back, double ahead):
+    """``(s, cross_track, segment)`` of the path point nearest ``(px, py)`` (in) within the
+    arc-length window ``[s_prev - back, s_prev + ahead]`` (in)."""
+    n = path.shape[0] if isinstance(path, np.ndarray) and path.ndim == 1 else -1
+    if n < 2:
+        raise ValueError("path must be a 1-D array of at least 2 ftc_path_point")
+    cdef const ftc_path_point *pp = <const ftc_path_point *><uintptr_t>_ptr(
+        path, "path", "ftc_path_point", n, False)
+    cdef double s = 0.0, ct = 0.0
+    seg = ftc_project_on_path(pp, n, px, py, s_prev, back, ahead, &s, &ct)
+    return float(s), float(ct), int(seg)
+
+
+def wrap_angle(double a):
+    """``a`` (rad) wrapped to (-pi, pi]."""
+    return ftc_wrap_angle(a)
+
+
+def draw_normals(robots, Py_ssize_t i, int64_t stream, Py_ssize_t n):
+    """``n`` standard normals from stream ``stream`` (0 process, 1 encoder, 2 camera) of
+    robot ``robots[i]``, advancing it."""
+    m = robots.shape[0] if isinstance(robots, np.ndarray) and robots.ndim == 1 else -1
+    cdef ftc_robot *r = <ftc_robot *>_ptr(robots, "robots", "ftc_robot", m, True)
+    if not 0 <= i < m:
+        raise IndexError(f"robot index {i} out of range for {m} robots")
+    if not 0 <= stream < 3:
+        raise ValueError(f"stream must be 0, 1 or 2, got {stream}")
+    if n < 0:
+        raise ValueError(f"n must be >= 0, got {n}")
+    out = np.empty(n)
+    cdef double[::1] o = out
+    if n:
+        ftc_draw_normals(r + i, stream, &o[0], n)
+    return out
+
+
+cdef class Batch:
+    """N robots' arrays, checked once, stepped by one C call (~tens of ns of overhead).
+
+    Holds references to every array it was given (they stay alive and are never
+    reallocated while it lives). Write the actions into :attr:`actions` (``(N, 4)``
+    float64) before :meth:`step`. The params' ``n_images``, ``n_path_points`` and
+    ``substeps`` must not change afterwards (they are checked against the arrays once).
+    """
+
+    cdef readonly object params, images, path, robots, packets, tasks, actions
+    cdef const ftc_params *_p
+    cdef const ftc_image *_im
+    cdef const ftc_path_point *_pp
+    cdef ftc_robot *_r
+    cdef ftc_packet *_k
+    cdef ftc_task *_t
+    cdef const double *_a
+    cdef readonly Py_ssize_t n
+
+    def __init__(self, params, images, path, robots, packets, tasks, actions):
+        self._p = _model(params, images, path, &self._im, &self._pp)
+        n = robots.shape[0] if isinstance(robots, np.ndarray) and robots.ndim == 1 else -1
+        self._r = <ftc_robot *>_ptr(robots, "robots", "ftc_robot", n, True)
+        self._k = <ftc_packet *>_ptr(packets, "packets", "ftc_packet", n, True)
+        self._t = <ftc_task *>_ptr(tasks, "tasks", "ftc_task", n, True)
+        self._a = <const double *>_plain_ptr(actions, "actions", np.float64, (n, 4), False)
+        self.n = n
+        self.params, self.images, self.path = params, images, path
+        self.robots, self.packets, self.tasks, self.actions = robots, packets, tasks, actions
+
+    def step(self):
+        """One control step of all robots from :attr:`actions`; -1, or the first robot
+        whose action is not finite (then nothing changed)."""
+        cdef int64_t res
+        with nogil:
+            res = ftc_step(self._p, self._im, self._pp, self._r, self._k, self._t, self._a,
+                           self.n)
+        return res
+
+    def reset(self, select):
+        """Packets and task state of the robots where ``select`` (``(N,)`` bool) at their
+        current true state and progress (see :func:`reset`)."""
+        cdef const uint8_t *s = <const uint8_t *>_plain_ptr(select, "select", np.bool_,
+                                                            (self.n,), False)
+        with nogil:
+            ftc_reset(self._p, self._im, self._pp, self._r, self._k, self._t, s, self.n)

@@ -1,0 +1,110 @@
+/* The batched entry points (one call per control step for all robots) and the layout
+ * tables the binding reports to Python. */
+#include <math.h>
+#include <stddef.h>
+
+#include "core.h"
+#include "kernels.h"
+#include "noise.h"
+
+int64_t ftc_step(const ftc_params *p, const ftc_image *images, const ftc_path_point *path,
+                 ftc_robot *robots, ftc_packet *packets, ftc_task *tasks,
+                 const double *actions, int64_t n) {
+    for (int64_t i = 0; i < n; i++)
+        for (int j = 0; j < FTC_WHEELS; j++)
+            if (!isfinite(actions[FTC_WHEELS * i + j])) return i;
+    for (int64_t i = 0; i < n; i++) {
+        ftc_robot *r = &robots[i];
+        ftc_simulate(p, r, &actions[FTC_WHEELS * i]);
+        ftc_sense(p, images, r, &packets[i]);
+        ftc_task_update(p, path, r, &tasks[i]);
+    }
+    return -1;
+}
+
+void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_point *path,
+               ftc_robot *robots, ftc_packet *packets, ftc_task *tasks,
+               const uint8_t *select, int64_t n) {
+    for (int64_t i = 0; i < n; i++) {
+        if (!select[i]) continue;
+        ftc_sense(p, images, &robots[i], &packets[i]);
+        ftc_task_reset(p, path, &robots[i], &tasks[i]);
+    }
+}
+
+double ftc_wrap_angle(double a) { return ftc_wrap(a); }
+
+void ftc_draw_normals(ftc_robot *r, int64_t stream, double *out, int64_t n) {
+    ftc_stream_state st = ftc_stream_load(r->rng[stream]);
+    for (int64_t j = 0; j < n; j++) out[j] = ftc_normal(&st);
+    ftc_stream_store(r->rng[stream], st);
+}
+
+/* --- layout tables ---------------------------------------------------------------- */
+#define FIELD(T, f, kind, d0, d1) {#T, #f, offsetof(T, f), sizeof(((T *)0)->f), kind, {d0, d1}}
+
+const ftc_field_info ftc_fields[] = {
+    FIELD(ftc_params, n_images, 'i', 0, 0),
+    FIELD(ftc_params, n_path_points, 'i', 0, 0),
+    FIELD(ftc_params, substeps, 'i', 0, 0),
+    FIELD(ftc_params, camera_enabled, 'i', 0, 0),
+    FIELD(ftc_params, camera_always, 'i', 0, 0),
+    FIELD(ftc_params, max_wheel_speed, 'f', 0, 0),
+    FIELD(ftc_params, dt, 'f', 0, 0),
+    FIELD(ftc_params, std_pos, 'f', 0, 0),
+    FIELD(ftc_params, std_vel, 'f', 0, 0),
+    FIELD(ftc_params, encoder_slope, 'f', 0, 0),
+    FIELD(ftc_params, encoder_floor, 'f', 0, 0),
+    FIELD(ftc_params, camera_slope, 'f', 0, 0),
+    FIELD(ftc_params, camera_floor, 'f', 0, 0),
+    FIELD(ftc_params, half_fov, 'f', 0, 0),
+    FIELD(ftc_params, xmin, 'f', 0, 0),
+    FIELD(ftc_params, xmax, 'f', 0, 0),
+    FIELD(ftc_params, ymin, 'f', 0, 0),
+    FIELD(ftc_params, ymax, 'f', 0, 0),
+    FIELD(ftc_params, goal_tolerance, 'f', 0, 0),
+    FIELD(ftc_params, progress_window, 'f', 0, 0),
+    FIELD(ftc_params, encoder_limit, 'f', 0, 0),
+    FIELD(ftc_params, camera_xlo, 'f', 0, 0),
+    FIELD(ftc_params, camera_xhi, 'f', 0, 0),
+    FIELD(ftc_params, camera_ylo, 'f', 0, 0),
+    FIELD(ftc_params, camera_yhi, 'f', 0, 0),
+    FIELD(ftc_params, camera_theta_limit, 'f', 0, 0),
+    FIELD(ftc_params, wheel_matrix, 'f', FTC_BODY, FTC_WHEELS),
+    FIELD(ftc_params, encoder_matrix, 'f', FTC_ENCODERS, FTC_BODY),
+    FIELD(ftc_image, x1, 'f', 0, 0),
+    FIELD(ftc_image, y1, 'f', 0, 0),
+    FIELD(ftc_image, x2, 'f', 0, 0),
+    FIELD(ftc_image, y2, 'f', 0, 0),
+    FIELD(ftc_path_point, x, 'f', 0, 0),
+    FIELD(ftc_path_point, y, 'f', 0, 0),
+    FIELD(ftc_path_point, s, 'f', 0, 0),
+    FIELD(ftc_robot, state, 'f', FTC_STATE_DIM, 0),
+    FIELD(ftc_robot, wheels, 'f', FTC_WHEELS, 0),
+    FIELD(ftc_robot, rng, 'u', FTC_STREAMS, FTC_STREAM_WORDS),
+    FIELD(ftc_robot, tick, 'i', 0, 0),
+    FIELD(ftc_packet, time, 'f', 0, 0),
+    FIELD(ftc_packet, wheels, 'f', FTC_WHEELS, 0),
+    FIELD(ftc_packet, encoders, 'f', FTC_ENCODERS, 0),
+    FIELD(ftc_packet, camera, 'f', 3, 0),
+    FIELD(ftc_packet, camera_time, 'f', 0, 0),
+    FIELD(ftc_packet, camera_valid, 'i', 0, 0),
+    FIELD(ftc_packet, image, 'i', 0, 0),
+    FIELD(ftc_task, progress, 'f', 0, 0),
+    FIELD(ftc_task, progress_delta, 'f', 0, 0),
+    FIELD(ftc_task, cross_track, 'f', 0, 0),
+    FIELD(ftc_task, distance_to_goal, 'f', 0, 0),
+    FIELD(ftc_task, reached_goal, 'i', 0, 0),
+    FIELD(ftc_task, off_field, 'i', 0, 0),
+    {NULL, NULL, 0, 0, 0, {0, 0}},
+};
+
+const ftc_type_info ftc_types[] = {
+    {"ftc_params", sizeof(ftc_params)},
+    {"ftc_image", sizeof(ftc_image)},
+    {"ftc_path_point", sizeof(ftc_path_point)},
+    {"ftc_robot", sizeof(ftc_robot)},
+    {"ftc_packet", sizeof(ftc_packet)},
+    {"ftc_task", sizeof(ftc_task)},
+    {NULL, 0},
+};

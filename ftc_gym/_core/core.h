@@ -1,0 +1,160 @@
+/* ftc_gym core: every struct the C kernels share, declared once.
+ *
+ * Units are the paper's (Kou & Haggenmiller): inches, radians, seconds, rad/s for the
+ * wheels, in/s for the encoders. Python sees each struct as a numpy structured dtype
+ * built from the offsets this module reports (ftc_layout, core.c), never by hand.
+ *
+ * One control step of a robot (ftc_step): saturate the action, take `substeps` truth
+ * steps of `dt` (eq. 22-26, process noise eq. 26), read the encoders (eq. 30, noise
+ * eq. 32) and the camera (gated on the TRUE pose, noise eq. 32) into its packet, and
+ * update its task state (path progress, cross-track, goal and off-field flags).
+ */
+#ifndef FTC_CORE_H
+#define FTC_CORE_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+/* State s = [x, y, theta, xdot, ydot, thetadot] (eq. 19): field-frame position (in,
+ * rad), body-frame velocity (in/s, rad/s). The only statement of this order in C. */
+enum ftc_state_index { FTC_X, FTC_Y, FTC_THETA, FTC_XDOT, FTC_YDOT, FTC_THETADOT,
+                       FTC_STATE_DIM };
+/* Noise streams of a robot (ftc_gym.noise): one xoshiro256++ generator per source. */
+enum ftc_stream { FTC_STREAM_PROCESS, FTC_STREAM_ENCODER, FTC_STREAM_CAMERA, FTC_STREAMS };
+enum { FTC_WHEELS = 4, FTC_ENCODERS = 3, FTC_BODY = 3, FTC_STREAM_WORDS = 4 };
+
+/* Constants of a world (one per batch). Standard deviations include noise_scale. */
+typedef struct ftc_params {
+    int64_t n_images;        /* images in the ftc_image array */
+    int64_t n_path_points;   /* points in the ftc_path_point array (>= 2) */
+    int64_t substeps;        /* truth steps per control step */
+    int64_t camera_enabled;  /* 0 / 1 */
+    int64_t camera_always;   /* 1: the reference code's camera, reading at every step */
+    double max_wheel_speed;  /* rad/s: an action of 1 */
+    double dt;               /* s: one truth step */
+    double std_pos;          /* in (rad): process noise of x, y, theta per truth step (eq. 26) */
+    double std_vel;          /* in/s (rad/s): process noise of the body velocity (eq. 26) */
+    double encoder_slope;    /* encoder variance = slope * E^2 + floor (eq. 32), 1 */
+    double encoder_floor;    /* in^2/s^2 */
+    double camera_slope;     /* camera variance = slope * d^2 + floor (eq. 32), 1 */
+    double camera_floor;     /* in^2 */
+    double half_fov;         /* rad: half the camera's horizontal field of view */
+    double xmin, xmax, ymin, ymax;  /* in: the field's walls */
+    double goal_tolerance;   /* in: distance to the path's end that counts as reached */
+    double progress_window;  /* in: arc-length window of the path projection, each way */
+    double encoder_limit;    /* in/s: encoder readings saturate at +-this */
+    double camera_xlo, camera_xhi, camera_ylo, camera_yhi;  /* in: camera saturation */
+    double camera_theta_limit;  /* rad: saturation of the unwrapped reference heading */
+    double wheel_matrix[FTC_BODY][FTC_WHEELS];  /* eq. 23: body velocity = M wheels */
+    double encoder_matrix[FTC_ENCODERS][FTC_BODY];  /* eq. 30: encoders = E body velocity */
+} ftc_params;
+
+/* A camera image: a wall segment from (x1, y1) to (x2, y2), in. */
+typedef struct ftc_image {
+    double x1, y1, x2, y2;
+} ftc_image;
+
+/* A path point (in) and the arc length from the path's start to it (in). */
+typedef struct ftc_path_point {
+    double x, y, s;
+} ftc_path_point;
+
+/* A simulated robot: what the truth integration and the sensors change. */
+typedef struct ftc_robot {
+    double state[FTC_STATE_DIM];  /* true state (enum ftc_state_index) */
+    double wheels[FTC_WHEELS];    /* applied wheel speeds, rad/s */
+    uint64_t rng[FTC_STREAMS][FTC_STREAM_WORDS];  /* xoshiro256++ states (enum ftc_stream) */
+    int64_t tick;                 /* truth steps since the reset */
+} ftc_robot;
+
+/* What the simulator hands to estimation: one robot's readings of a control step. */
+typedef struct ftc_packet {
+    double time;                     /* s since the reset */
+    double wheels[FTC_WHEELS];       /* applied wheel speeds, rad/s */
+    double encoders[FTC_ENCODERS];   /* E_L, E_R, E_a, in/s (eq. 30, 32) */
+    double camera[3];                /* fix x, y (in), theta (rad); zeros when invalid */
+    double camera_time;              /* s: capture time of the fix; 0 when invalid */
+    int64_t camera_valid;            /* 1: the camera fix is a reading */
+    int64_t image;                   /* detected image index, -1 for none */
+} ftc_packet;
+
+/* The path-following task's state of a robot. */
+typedef struct ftc_task {
+    double progress;          /* in: arc length of the robot's projection on the path */
+    double progress_delta;    /* in: progress gained in the last control step */
+    double cross_track;       /* in: signed distance to the path (positive: left) */
+    double distance_to_goal;  /* in: to the path's last point */
+    int64_t reached_goal;     /* 1: on the last segment within goal_tolerance of its end */
+    int64_t off_field;        /* 1: the true position is outside the walls */
+} ftc_task;
+
+/* One field of a struct, as the binding reports it to Python. */
+typedef struct ftc_field_info {
+    const char *type_name;  /* "ftc_robot", ... */
+    const char *name;       /* the field's name, the same in Python */
+    size_t offset;          /* offsetof */
+    size_t size;            /* sizeof the field */
+    char kind;              /* 'f': double, 'i': int64_t, 'u': uint64_t */
+    int64_t shape[2];       /* array dimensions, 0 where absent: {0, 0} is a scalar */
+} ftc_field_info;
+
+typedef struct ftc_type_info {
+    const char *type_name;
+    size_t size;
+} ftc_type_info;
+
+/* The layout tables (core.c), each ending with a NULL type_name. */
+extern const ftc_field_info ftc_fields[];
+extern const ftc_type_info ftc_types[];
+
+/* --- the batched entry points (core.c) -------------------------------------------- */
+
+/* One control step of robots[0..n), in place; actions is n x 4 (fractions of the max
+ * wheel speed). Returns -1, or the index of the first robot whose action is not finite
+ * (then nothing has changed). Reproduces ftc_gym.simulator.control_step. */
+int64_t ftc_step(const ftc_params *p, const ftc_image *images, const ftc_path_point *path,
+                 ftc_robot *robots, ftc_packet *packets, ftc_task *tasks,
+                 const double *actions, int64_t n);
+
+/* At a reset, for the robots where select[i]: the packet of the current state without
+ * moving (ftc_gym.simulator.sense) and the task state at the current progress
+ * (ftc_gym.simulator.task_at_reset); progress_delta and the flags become 0. */
+void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_point *path,
+               ftc_robot *robots, ftc_packet *packets, ftc_task *tasks,
+               const uint8_t *select, int64_t n);
+
+/* --- the layers, per robot (noise.h, simulate.c, sense.c, task.c) ----------------- */
+
+/* Saturate the action, then `substeps` truth steps (eq. 22-26); tick += substeps. */
+void ftc_simulate(const ftc_params *p, ftc_robot *r, const double action[FTC_WHEELS]);
+
+/* The packet of the robot's current true state (eq. 30-32; camera select). Draws 3
+ * encoder and 3 camera normals. */
+void ftc_sense(const ftc_params *p, const ftc_image *images, ftc_robot *r, ftc_packet *out);
+
+/* The camera's image in view from pose (x, y, theta) and the distance to its centre
+ * (*d, in); -1 (and *d untouched) when none is. */
+int64_t ftc_camera_select(const ftc_params *p, const ftc_image *images, double x, double y,
+                          double theta, double *d);
+
+/* Nearest point of the path to (px, py) within the arc-length window
+ * [s_prev - back, s_prev + ahead]: its arc length *s, the signed cross-track *ct; returns
+ * its segment. Reproduces ftc_gym.paths.project_on_path. */
+int64_t ftc_project_on_path(const ftc_path_point *path, int64_t n, double px, double py,
+                            double s_prev, double back, double ahead, double *s, double *ct);
+
+/* The task state after a control step from the robot's new true position. */
+void ftc_task_update(const ftc_params *p, const ftc_path_point *path, const ftc_robot *r,
+                     ftc_task *t);
+
+/* The task state at a reset (progress as set, nothing gained, flags 0). */
+void ftc_task_reset(const ftc_params *p, const ftc_path_point *path, const ftc_robot *r,
+                    ftc_task *t);
+
+/* Angle wrapped to (-pi, pi], radians: as ftc_gym.state.wrap_angle. */
+double ftc_wrap_angle(double a);
+
+/* n standard normals from stream `stream` of robot r (for tests and offline use). */
+void ftc_draw_normals(ftc_robot *r, int64_t stream, double *out, int64_t n);
+
+#endif

@@ -1,0 +1,83 @@
+/* The sensing layer: three dead-wheel encoders (paper eq. 30, noise eq. 32) and the
+ * camera, gated on the TRUE pose (noise eq. 32), as ftc_gym.simulator.sense_one and
+ * ftc_gym.sensors do it, in the same order. */
+#include <math.h>
+
+#include "core.h"
+#include "kernels.h"
+#include "noise.h"
+
+/* value plus noise of variance slope * value^2 + floor (eq. 32) from a N(0, 1) draw */
+static inline double noisy_reading(double value, double slope, double floor_,
+                                   double normal) {
+    return value + sqrt(slope * value * value + floor_) * normal;
+}
+
+int64_t ftc_camera_select(const ftc_params *p, const ftc_image *images, double x, double y,
+                          double theta, double *d) {
+    int64_t best = -1;
+    double best_d = NAN;
+    for (int64_t k = 0; k < p->n_images; k++) {
+        const ftc_image *im = &images[k];
+        double b1 = ftc_wrap(atan2(im->y1 - y, im->x1 - x) - theta);
+        double b2 = ftc_wrap(atan2(im->y2 - y, im->x2 - x) - theta);
+        if (fabs(b1) <= p->half_fov && fabs(b2) <= p->half_fov) {
+            double cx = 0.5 * (im->x1 + im->x2);
+            double cy = 0.5 * (im->y1 + im->y2);
+            double dk = hypot(cx - x, cy - y);
+            if (best < 0 || dk < best_d) {
+                best = k;
+                best_d = dk;
+            }
+        }
+    }
+    if (best >= 0) *d = best_d;
+    return best;
+}
+
+void ftc_sense(const ftc_params *p, const ftc_image *images, ftc_robot *r, ftc_packet *out) {
+    const double *s = r->state;
+    double z[FTC_ENCODERS];
+    ftc_stream_state st = ftc_stream_load(r->rng[FTC_STREAM_ENCODER]);
+    for (int j = 0; j < FTC_ENCODERS; j++) z[j] = ftc_normal(&st);
+    ftc_stream_store(r->rng[FTC_STREAM_ENCODER], st);
+    double zc[3];
+    st = ftc_stream_load(r->rng[FTC_STREAM_CAMERA]);
+    for (int j = 0; j < 3; j++) zc[j] = ftc_normal(&st);
+    ftc_stream_store(r->rng[FTC_STREAM_CAMERA], st);
+
+    const double lim = p->encoder_limit;
+    for (int i = 0; i < FTC_ENCODERS; i++) {
+        const double *e = p->encoder_matrix[i];
+        double v = e[0] * s[FTC_XDOT] + e[1] * s[FTC_YDOT] + e[2] * s[FTC_THETADOT];
+        double rd = noisy_reading(v, p->encoder_slope, p->encoder_floor, z[i]);
+        out->encoders[i] = ftc_clip(rd, -lim, lim);
+    }
+
+    int64_t k = -1;
+    double d = 0.0;
+    if (p->camera_enabled) k = ftc_camera_select(p, images, s[FTC_X], s[FTC_Y], s[FTC_THETA], &d);
+    const int always = p->camera_enabled && p->camera_always;
+    if (k >= 0 || always) {
+        if (k < 0) /* the reference code's camera: its "image" at the origin */
+            d = sqrt(s[FTC_X] * s[FTC_X] + s[FTC_Y] * s[FTC_Y]);
+        double sd = sqrt(p->camera_slope * d * d + p->camera_floor);
+        out->camera[0] = ftc_clip(s[FTC_X] + sd * zc[0], p->camera_xlo, p->camera_xhi);
+        out->camera[1] = ftc_clip(s[FTC_Y] + sd * zc[1], p->camera_ylo, p->camera_yhi);
+        double th = s[FTC_THETA] + sd * zc[2];
+        if (always)
+            out->camera[2] = ftc_clip(th, -p->camera_theta_limit, p->camera_theta_limit);
+        else
+            out->camera[2] = ftc_wrap(th);
+        out->camera_valid = 1;
+    } else {
+        out->camera[0] = 0.0;
+        out->camera[1] = 0.0;
+        out->camera[2] = 0.0;
+        out->camera_valid = 0;
+    }
+    out->image = k;
+    out->time = (double)r->tick * p->dt;
+    out->camera_time = out->camera_valid ? out->time : 0.0;
+    for (int j = 0; j < FTC_WHEELS; j++) out->wheels[j] = r->wheels[j];
+}

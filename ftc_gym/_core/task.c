@@ -1,0 +1,89 @@
+/* The task layer: path progress, cross-track error, goal and off-field flags, as
+ * ftc_gym.simulator.control_step / task_at_reset and ftc_gym.paths.project_on_path do
+ * them, in the same order. */
+#include <math.h>
+
+#include "core.h"
+#include "kernels.h"
+
+int64_t ftc_project_on_path(const ftc_path_point *path, int64_t n, double px, double py,
+                            double s_prev, double back, double ahead, double *s, double *ct) {
+    const double lo = s_prev - back;
+    const double hi = s_prev + ahead;
+    double best_d2 = INFINITY;
+    double best_s = s_prev;
+    double best_ct = 0.0;
+    int64_t best_i = 0;
+    for (int64_t i = 0; i < n - 1; i++) {
+        const double s0 = path[i].s;
+        const double s1 = path[i + 1].s;
+        if (s1 < lo || s0 > hi) continue;
+        const double ax = path[i].x;
+        const double ay = path[i].y;
+        const double dx = path[i + 1].x - ax;
+        const double dy = path[i + 1].y - ay;
+        const double seg_len = s1 - s0;
+        double t = ((px - ax) * dx + (py - ay) * dy) / (seg_len * seg_len);
+        /* clamp to the part of this segment inside the window */
+        const double tmin = ftc_max(0.0, (lo - s0) / seg_len);
+        const double tmax = ftc_min(1.0, (hi - s0) / seg_len);
+        t = ftc_min(ftc_max(t, tmin), tmax);
+        const double qx = ax + t * dx;
+        const double qy = ay + t * dy;
+        const double ex = px - qx;
+        const double ey = py - qy;
+        const double d2 = ex * ex + ey * ey;
+        /* ties (legs that overlap, e.g. a path doubling back) go to the later segment */
+        if (d2 <= best_d2 + 1e-9) {
+            best_d2 = d2;
+            best_s = s0 + t * seg_len;
+            const double cross = (dx * (py - ay) - dy * (px - ax)) / seg_len;
+            best_ct = cross != 0.0 ? copysign(sqrt(d2), cross) : sqrt(d2);
+            best_i = i;
+        }
+    }
+    *s = best_s;
+    *ct = best_ct;
+    return best_i;
+}
+
+/* Distance (in) from (x, y) to the path's last point. */
+static inline double goal_distance(const ftc_params *p, const ftc_path_point *path, double x,
+                                   double y) {
+    const ftc_path_point *g = &path[p->n_path_points - 1];
+    const double gx = g->x - x;
+    const double gy = g->y - y;
+    return sqrt(gx * gx + gy * gy);
+}
+
+void ftc_task_update(const ftc_params *p, const ftc_path_point *path, const ftc_robot *r,
+                     ftc_task *t) {
+    const double x = r->state[FTC_X];
+    const double y = r->state[FTC_Y];
+    const double win = p->progress_window;
+    double s_new, ct;
+    int64_t seg =
+        ftc_project_on_path(path, p->n_path_points, x, y, t->progress, win, win, &s_new, &ct);
+    t->progress_delta = s_new - t->progress;
+    t->progress = s_new;
+    t->cross_track = ct;
+    const double gd = goal_distance(p, path, x, y);
+    t->distance_to_goal = gd;
+    t->reached_goal = (seg == p->n_path_points - 2 && gd <= p->goal_tolerance) ? 1 : 0;
+    const int inside = p->xmin <= x && x <= p->xmax && p->ymin <= y && y <= p->ymax;
+    t->off_field = inside ? 0 : 1;
+}
+
+void ftc_task_reset(const ftc_params *p, const ftc_path_point *path, const ftc_robot *r,
+                    ftc_task *t) {
+    const double x = r->state[FTC_X];
+    const double y = r->state[FTC_Y];
+    const double win = p->progress_window;
+    double s_new, ct;
+    ftc_project_on_path(path, p->n_path_points, x, y, t->progress, win, win, &s_new, &ct);
+    t->progress_delta = 0.0;
+    t->cross_track = ct;
+    t->distance_to_goal = goal_distance(p, path, x, y);
+    t->reached_goal = 0;
+    t->off_field = 0;
+}

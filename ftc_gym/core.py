@@ -1,0 +1,165 @@
+"""The C core's simulation layer from Python: its structs as numpy dtypes, a world's
+constants packed for it, and :class:`CoreSimulator` (N robots stepped by one C call).
+
+The structs are declared once, in ``ftc_gym/_core/core.h``; their dtypes here are built
+from the offsets and sizes the compiled module reports (:func:`ftc_gym._ftc_core.layout`),
+so no offset is written in Python. Fields keep their C names:
+
+- :data:`ROBOT_DTYPE`: ``state`` (6: x, y in, theta rad, xdot, ydot in/s, thetadot rad/s;
+  indices :class:`ftc_gym.state.S`), ``wheels`` (4, rad/s), ``rng`` (3 streams x 4 uint64
+  words: process, encoder, camera; :mod:`ftc_gym.noise`), ``tick`` (1 ms truth steps).
+- :data:`PACKET_DTYPE`: what the simulator hands to estimation: ``time`` (s), ``wheels``
+  (4, applied, rad/s), ``encoders`` (E_L, E_R, E_a in in/s, eq. 30-32), ``camera``
+  (x, y in, theta rad; eq. 32), ``camera_time`` (s), ``camera_valid``, ``image`` (-1: none).
+- :data:`TASK_DTYPE`: ``progress`` (arc length, in), ``progress_delta`` (in),
+  ``cross_track`` (in, positive left), ``distance_to_goal`` (in), ``reached_goal``,
+  ``off_field``.
+- :data:`PARAMS_DTYPE`, :data:`IMAGE_DTYPE`, :data:`PATH_POINT_DTYPE`: a world's constants.
+
+This layer reproduces :func:`ftc_gym.simulator.control_step` and
+:func:`ftc_gym.simulator.sense` bit for bit (``tests/test_core.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ftc_gym import _ftc_core
+from ftc_gym.config import EnvConfig
+from ftc_gym.kinematics import encoder_matrix, wheel_matrix
+from ftc_gym.noise import NoiseStreams
+from ftc_gym.simulator import RAW_OBS_NAMES, sensor_limits
+
+__all__ = [
+    "PARAMS_DTYPE",
+    "IMAGE_DTYPE",
+    "PATH_POINT_DTYPE",
+    "ROBOT_DTYPE",
+    "PACKET_DTYPE",
+    "TASK_DTYPE",
+    "CoreModel",
+    "CoreSimulator",
+]
+
+PARAMS_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_params"]
+IMAGE_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_image"]
+PATH_POINT_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_path_point"]
+ROBOT_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_robot"]
+PACKET_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_packet"]
+TASK_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_task"]
+
+# the readings of sensor_limits() whose bounds the params carry
+_LIMIT_NAMES = ("E_L", "camera_x", "camera_y", "camera_theta")
+
+
+@dataclass(frozen=True)
+class CoreModel:
+    """A world's constants for the C core: one ``params`` struct (0-d array), the camera
+    images ``(K,)`` and the path points ``(n,)`` with their arc lengths; read-only."""
+
+    params: np.ndarray
+    images: np.ndarray
+    path: np.ndarray
+
+    @classmethod
+    def from_config(cls, config: EnvConfig) -> CoreModel:
+        """Pack ``config``; the noise standard deviations include ``noise_scale`` (which
+        multiplies variances), as :meth:`ftc_gym.simulator.SimModel.from_config` does."""
+        c = config
+        k = c.noise_scale
+        dt = c.timing.dt
+        p = np.zeros((), dtype=PARAMS_DTYPE)
+        imgs = c.field.images_array
+        pts = c.path.points
+        p["n_images"] = imgs.shape[0]
+        p["n_path_points"] = pts.shape[0]
+        p["substeps"] = c.timing.substeps
+        p["camera_enabled"] = 1 if c.camera.enabled else 0
+        p["camera_always"] = 1 if c.camera.report == "always" else 0
+        p["max_wheel_speed"] = c.geometry.max_wheel_speed
+        p["dt"] = dt
+        p["std_pos"] = math.sqrt(k * c.process_noise.position_var_rate * dt)  # eq. 26
+        p["std_vel"] = math.sqrt(k * c.process_noise.velocity_var)
+        p["encoder_slope"] = k * c.encoder_noise.slope  # eq. 32
+        p["encoder_floor"] = k * c.encoder_noise.floor
+        p["camera_slope"] = k * c.camera.slope
+        p["camera_floor"] = k * c.camera.floor
+        p["half_fov"] = c.camera.half_fov
+        p["xmin"], p["xmax"], p["ymin"], p["ymax"] = c.field.bounds
+        p["goal_tolerance"] = c.goal_tolerance
+        p["progress_window"] = c.progress_window
+        lo, hi = sensor_limits(c)
+        enc, cam_x, cam_y, cam_th = (RAW_OBS_NAMES.index(f) for f in _LIMIT_NAMES)
+        p["encoder_limit"] = hi[enc]
+        p["camera_xlo"], p["camera_xhi"] = lo[cam_x], hi[cam_x]
+        p["camera_ylo"], p["camera_yhi"] = lo[cam_y], hi[cam_y]
+        p["camera_theta_limit"] = hi[cam_th]
+        p["wheel_matrix"] = wheel_matrix(c.geometry)  # eq. 23
+        p["encoder_matrix"] = encoder_matrix(c.geometry)  # eq. 30
+        images = np.zeros(imgs.shape[0], dtype=IMAGE_DTYPE)
+        images["x1"], images["y1"], images["x2"], images["y2"] = imgs.T
+        path = np.zeros(pts.shape[0], dtype=PATH_POINT_DTYPE)
+        path["x"], path["y"] = pts.T
+        path["s"] = c.path.cumulative_length
+        for a in (p, images, path):
+            a.setflags(write=False)
+        return cls(p, images, path)
+
+
+class CoreSimulator:
+    """N robots of one world, stepped by the C core in one call per control step.
+
+    ``robots``, ``packets`` and ``tasks`` are structured arrays (:data:`ROBOT_DTYPE`,
+    :data:`PACKET_DTYPE`, :data:`TASK_DTYPE`) that the core updates in place.
+    """
+
+    def __init__(self, config: EnvConfig, n: int) -> None:
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"n (robots) must be an int >= 1, got {n!r}")
+        self.config = config
+        self.model = CoreModel.from_config(config)
+        self.n = int(n)
+        self.robots = np.zeros(self.n, dtype=ROBOT_DTYPE)
+        self.packets = np.zeros(self.n, dtype=PACKET_DTYPE)
+        self.tasks = np.zeros(self.n, dtype=TASK_DTYPE)
+        self.actions = np.zeros((self.n, 4))
+        m = self.model
+        self._batch = _ftc_core.Batch(m.params, m.images, m.path, self.robots, self.packets,
+                                      self.tasks, self.actions)  # fmt: skip
+        self._streams = NoiseStreams(1)
+
+    def start_robot(self, i: int, state: np.ndarray, progress: float,
+                    rng: np.random.Generator) -> None:  # fmt: skip
+        """Put robot ``i`` at the true ``state`` (6, see :class:`ftc_gym.state.S`) with path
+        progress ``progress`` (in), at rest (wheels 0, tick 0), its noise streams drawn
+        from ``rng`` as :meth:`ftc_gym.noise.NoiseStreams.reset_robot` draws them. Call
+        :meth:`reset` after to sense it."""
+        r = self.robots[i]
+        r["state"] = state
+        r["wheels"] = 0.0
+        self._streams.reset_robot(0, rng)
+        r["rng"] = self._streams.state[0].reshape(r["rng"].shape)
+        r["tick"] = 0
+        self.tasks[i] = np.zeros((), dtype=TASK_DTYPE)
+        self.tasks[i]["progress"] = progress
+
+    def reset(self, select: np.ndarray | None = None) -> None:
+        """Sense the robots where ``select`` (``(N,)`` bool, all by default) at their
+        current state without moving them, and set their task state (nothing gained)."""
+        mask = np.ones(self.n, dtype=np.bool_) if select is None else select
+        self._batch.reset(mask)
+
+    def step(self, actions: np.ndarray) -> None:
+        """One control step of all robots; ``actions``: ``(N, 4)`` wheel commands
+        (fractions of the max wheel speed, clipped to [-1, 1]). Raises ``ValueError``
+        naming the first robot whose action is not finite (then nothing changed)."""
+        np.copyto(self.actions, actions)
+        bad = self._batch.step()
+        if bad >= 0:
+            raise ValueError(
+                f"actions[{bad}] must be finite (wheel commands in [-1, 1]), "
+                f"got {self.actions[bad]!r}"
+            )

@@ -1,0 +1,23 @@
+"""Build of the C core (``ftc_gym/_core``) as the extension ``ftc_gym._ftc_core``.
+
+Everything else about the package is in ``pyproject.toml``. Flags: ``-O3``; no
+``-ffast-math`` (NaN checks and bit-identity with the reference kernels need IEEE
+arithmetic); ``-ffp-contract=off`` (no fused multiply-add: ``a * b + c`` rounds twice, as
+in the Python source); nothing machine-specific.
+"""
+
+from Cython.Build import cythonize
+from setuptools import Extension, setup
+
+CORE = "ftc_gym/_core"
+ext = Extension(
+    "ftc_gym._ftc_core",
+    sources=[f"{CORE}/_ftc_core.pyx"]
+    + [f"{CORE}/{n}.c" for n in ("core", "simulate", "sense", "task")],
+    include_dirs=[CORE],
+    depends=[f"{CORE}/{n}.h" for n in ("core", "kernels", "noise", "ziggurat")],
+    extra_compile_args=["-O3", "-std=c11", "-ffp-contract=off", "-fno-fast-math"],
+    libraries=["m"],
+)
+
+setup(ext_modules=cythonize([ext], language_level=3))

@@ -1,0 +1,456 @@
+"""The C core's simulation layer (``ftc_gym/_core``) against the numba kernels.
+
+The structs' dtypes must agree with the compiled layout, and one C step of a batch must
+give bit-identical truth, wheel speeds, packets, image indices, task values and noise
+stream states to :func:`ftc_gym.simulator.control_step` (and :func:`sense` at a reset),
+compared as raw float64 bits, not within a tolerance.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ftc_gym import _ftc_core
+from ftc_gym.config import Camera, EnvConfig, make_config
+from ftc_gym.core import (
+    IMAGE_DTYPE,
+    PACKET_DTYPE,
+    PARAMS_DTYPE,
+    PATH_POINT_DTYPE,
+    ROBOT_DTYPE,
+    TASK_DTYPE,
+    CoreModel,
+    CoreSimulator,
+)
+from ftc_gym.noise import _ZF, _ZK, _ZW, ZIGGURAT_R, NoiseStreams, draw_normals
+from ftc_gym.paths import project_on_path
+from ftc_gym.sensors import camera_select
+from ftc_gym.simulator import (
+    O_CAM,
+    O_ENC,
+    O_VALID,
+    P_CAM_ALWAYS,
+    P_CAM_FLOOR,
+    P_CAM_ON,
+    P_CAM_SLOPE,
+    P_CAM_THLIM,
+    P_CAM_XHI,
+    P_CAM_XLO,
+    P_CAM_YHI,
+    P_CAM_YLO,
+    P_DT,
+    P_ENC_FLOOR,
+    P_ENC_LIM,
+    P_ENC_SLOPE,
+    P_GOAL_TOL,
+    P_HALF_FOV,
+    P_MAXW,
+    P_STD_POS,
+    P_STD_VEL,
+    P_WINDOW,
+    P_XMAX,
+    P_XMIN,
+    P_YMAX,
+    P_YMIN,
+    T_CROSS,
+    T_GOALDIST,
+    T_OFF,
+    T_PROGRESS,
+    T_REACHED,
+    W_CAM,
+    W_OBS,
+    W_PROGRESS,
+    W_STATE,
+    W_TASK,
+    W_WHEELS,
+    SimModel,
+    control_step,
+    sense,
+    task_at_reset,
+    work_width,
+)
+from ftc_gym.state import STATE_DIM, S, wrap_angle
+
+DTYPES = {
+    "ftc_params": PARAMS_DTYPE,
+    "ftc_image": IMAGE_DTYPE,
+    "ftc_path_point": PATH_POINT_DTYPE,
+    "ftc_robot": ROBOT_DTYPE,
+    "ftc_packet": PACKET_DTYPE,
+    "ftc_task": TASK_DTYPE,
+}
+KIND = {"f": np.float64, "i": np.int64, "u": np.uint64}
+
+# the packed numba params, by the name of the C field that holds the same number
+PARAM_INDEX = {
+    "max_wheel_speed": P_MAXW, "dt": P_DT, "std_pos": P_STD_POS, "std_vel": P_STD_VEL,
+    "encoder_slope": P_ENC_SLOPE, "encoder_floor": P_ENC_FLOOR, "camera_slope": P_CAM_SLOPE,
+    "camera_floor": P_CAM_FLOOR, "half_fov": P_HALF_FOV, "xmin": P_XMIN, "xmax": P_XMAX,
+    "ymin": P_YMIN, "ymax": P_YMAX, "goal_tolerance": P_GOAL_TOL,
+    "progress_window": P_WINDOW, "encoder_limit": P_ENC_LIM, "camera_xlo": P_CAM_XLO,
+    "camera_xhi": P_CAM_XHI, "camera_ylo": P_CAM_YLO, "camera_yhi": P_CAM_YHI,
+    "camera_theta_limit": P_CAM_THLIM,
+}  # fmt: skip
+FLAG_INDEX = {"camera_enabled": P_CAM_ON, "camera_always": P_CAM_ALWAYS}
+
+CONFIGS = {
+    "accuracy": lambda: EnvConfig(),
+    "freight_frenzy_cycle": lambda: make_config(field="freight_frenzy", path="cycle"),
+    "camera_always": lambda: EnvConfig(camera=Camera(report="always")),
+    "noise_free": lambda: EnvConfig(noise_scale=0.0),
+    "camera_off": lambda: EnvConfig(camera=Camera(enabled=False)),
+}
+
+
+def bits(a: np.ndarray) -> np.ndarray:
+    """The raw bits of a float64 array (so -0.0 != 0.0 and no tolerance hides anything)."""
+    return np.ascontiguousarray(a, dtype=np.float64).view(np.uint64)
+
+
+def assert_bits_equal(c: np.ndarray, ref: np.ndarray, what: str) -> None:
+    c = np.asarray(c, dtype=np.float64)
+    ref = np.asarray(ref, dtype=np.float64)
+    assert c.shape == ref.shape, what
+    if not np.array_equal(bits(c), bits(ref)):
+        bad = np.argwhere(bits(c) != bits(ref))
+        i = tuple(bad[0])
+        pytest.fail(f"{what}: {len(bad)} values differ, first at {i}: C {c[i]!r} vs "
+                    f"numba {ref[i]!r}")
+
+
+# --- layout ---------------------------------------------------------------------------
+
+
+def test_dtypes_match_the_compiled_layout() -> None:
+    layout = _ftc_core.layout()
+    assert set(layout) == set(DTYPES)
+    for name, (size, fields) in layout.items():
+        dt = DTYPES[name]
+        assert dt.itemsize == size, name
+        assert list(dt.names) == [f[0] for f in fields], name
+        for fname, offset, fsize, kind, shape in fields:
+            sub, off = dt.fields[fname][:2]
+            assert off == offset, f"{name}.{fname}"
+            assert sub.itemsize == fsize, f"{name}.{fname}"
+            assert sub.shape == shape, f"{name}.{fname}"
+            assert sub.base == np.dtype(KIND[kind]), f"{name}.{fname}"
+            assert np.dtype(KIND[kind]).itemsize * math.prod(shape) == fsize, f"{name}.{fname}"
+        # every byte belongs to exactly one field: a field missing from the layout table
+        # (or two overlapping) would leave a hole (or double count)
+        spans = sorted((f[1], f[1] + f[2]) for f in fields)
+        assert spans[0][0] == 0 and spans[-1][1] == size, name
+        assert all(a[1] == b[0] for a, b in zip(spans, spans[1:], strict=False)), name
+
+
+def test_c_writes_where_numpy_reads() -> None:
+    """A value set by name in numpy is the value C uses, and C's outputs land in the
+    fields numpy reads: a robot at a known pose and velocity senses its known encoder
+    velocities (noise-free), its packet carries its time and wheels."""
+    sim = CoreSimulator(EnvConfig(noise_scale=0.0), 2)
+    g = sim.config.geometry
+    sim.robots["state"][1] = [1.0, 2.0, 0.3, 4.0, -1.5, 0.25]
+    sim.robots["wheels"][1] = [1.0, 2.0, 3.0, 4.0]
+    sim.robots["tick"][1] = 70
+    sim.reset(np.array([False, True]))
+    p = sim.packets[1]
+    vx, vy, w = 4.0, -1.5, 0.25
+    assert p["encoders"].tolist() == [vx - g.W * w, vx + g.W * w, vy - g.D * w]
+    assert p["wheels"].tolist() == [1.0, 2.0, 3.0, 4.0]
+    assert p["time"] == 70 * sim.config.timing.dt
+    assert sim.packets[0]["time"] == 0.0 and sim.packets[0]["image"] == 0  # untouched
+
+
+def test_ziggurat_tables_match_noise() -> None:
+    r, w, k, f = _ftc_core.ziggurat_tables()
+    assert r == ZIGGURAT_R
+    assert_bits_equal(w, _ZW, "w")
+    assert np.array_equal(k, _ZK)
+    assert_bits_equal(f, _ZF, "f")
+
+
+# --- the pieces -----------------------------------------------------------------------
+
+
+def test_normals_bit_identical_to_numba() -> None:
+    """A million normals per stream, so the tail (p ~ 2.5e-4) and the wedges are hit."""
+    ns = NoiseStreams(1)
+    ns.reset_robot(0, np.random.default_rng(2024))
+    robots = np.zeros(1, dtype=ROBOT_DTYPE)
+    robots["rng"][0] = ns.state[0].reshape(3, 4)
+    n = 1_000_000
+    for stream in range(3):
+        c = _ftc_core.draw_normals(robots, 0, stream, n)
+        ref = draw_normals(ns.state[0], 4 * stream, n)
+        assert_bits_equal(c, ref, f"stream {stream}")
+        assert np.abs(ref).max() > 3.6541528853610088  # the tail was drawn
+    assert np.array_equal(robots["rng"][0].ravel(), ns.state[0])
+
+
+def test_wrap_angle_bit_identical() -> None:
+    rng = np.random.default_rng(3)
+    vals = np.concatenate([
+        rng.uniform(-20, 20, 20000), rng.uniform(-1e6, 1e6, 2000),
+        [math.pi, -math.pi, 2 * math.pi, -2 * math.pi, 3 * math.pi, 0.0, -0.0, 1e20, -1e20,
+         np.nextafter(math.pi, 4), np.nextafter(-math.pi, -4)],
+    ])  # fmt: skip
+    assert_bits_equal([_ftc_core.wrap_angle(v) for v in vals],
+                      [wrap_angle(v) for v in vals], "wrap_angle")  # fmt: skip
+
+
+@pytest.mark.parametrize("cfg", ["accuracy", "freight_frenzy_cycle"])
+def test_project_on_path_bit_identical(cfg: str) -> None:
+    config = CONFIGS[cfg]()
+    m = CoreModel.from_config(config)
+    pts, cum = config.path.points, config.path.cumulative_length
+    rng = np.random.default_rng(5)
+    f = config.field
+    for _ in range(3000):
+        px = rng.uniform(f.xmin - 10, f.xmax + 10)
+        py = rng.uniform(f.ymin - 10, f.ymax + 10)
+        s_prev = rng.uniform(-5, cum[-1] + 5)
+        back, ahead = rng.uniform(0.5, 30, 2)
+        c = _ftc_core.project_on_path(m.path, px, py, s_prev, back, ahead)
+        ref = project_on_path(pts, cum, px, py, s_prev, back, ahead)
+        assert c[2] == ref[2]
+        assert_bits_equal(c[:2], ref[:2], f"project_on_path({px}, {py}, {s_prev})")
+
+
+@pytest.mark.parametrize("cfg", ["accuracy", "freight_frenzy_cycle"])
+def test_camera_select_bit_identical(cfg: str) -> None:
+    config = CONFIGS[cfg]()
+    m = CoreModel.from_config(config)
+    images = config.field.images_array
+    rng = np.random.default_rng(6)
+    f = config.field
+    seen = 0
+    for _ in range(5000):
+        x, y = rng.uniform(f.xmin, f.xmax), rng.uniform(f.ymin, f.ymax)
+        th = rng.uniform(-4, 4)
+        k, d = _ftc_core.camera_select(m.params, m.images, x, y, th)
+        rk, rd = camera_select(x, y, th, images, config.camera.half_fov)
+        assert k == rk
+        if k >= 0:
+            seen += 1
+            assert_bits_equal(d, rd, "camera distance")
+        else:
+            assert math.isnan(d) and math.isnan(rd)
+    assert seen > 100
+
+
+@pytest.mark.parametrize("cfg", sorted(CONFIGS))
+def test_params_match_simmodel(cfg: str) -> None:
+    config = CONFIGS[cfg]()
+    c = CoreModel.from_config(config)
+    ref = SimModel.from_config(config)
+    for name, i in PARAM_INDEX.items():
+        assert_bits_equal(c.params[name], ref.params[i], name)
+    for name, i in FLAG_INDEX.items():
+        assert c.params[name] == ref.params[i], name
+    assert c.params["substeps"] == ref.substeps
+    assert_bits_equal(c.params["wheel_matrix"], ref.wheel_matrix, "wheel_matrix")
+    assert_bits_equal(c.params["encoder_matrix"], ref.encoder_matrix, "encoder_matrix")
+    im = np.stack([c.images[k] for k in ("x1", "y1", "x2", "y2")], axis=-1)
+    assert_bits_equal(im.reshape(-1, 4), ref.images, "images")
+    assert_bits_equal(np.stack([c.path["x"], c.path["y"]], axis=-1), ref.path_points, "path")
+    assert_bits_equal(c.path["s"], ref.path_cumlen, "path s")
+
+
+# --- the batched step against control_step / sense ----------------------------------
+
+
+class Pair:
+    """N robots in the numba work array and the same N in the C core, started alike."""
+
+    def __init__(self, config: EnvConfig, n: int, seed: int) -> None:
+        self.config = config
+        self.model = SimModel.from_config(config)
+        self.n = n
+        self.work = np.zeros((n, work_width(self.model.substeps)))
+        self.work[:, W_CAM] = -1.0
+        self.noise = NoiseStreams(n)
+        self.sim = CoreSimulator(config, n)
+        self.rng = np.random.default_rng(seed)
+        self.reset_ulps: list[int] = []  # goal distances at a reset 1 ulp off math.hypot
+        self.reset_rel = 0.0
+        self.start(np.ones(n, dtype=np.bool_))
+
+    def start(self, select: np.ndarray) -> None:
+        """Random starts for the robots where ``select``: a quarter at the path's start, a
+        quarter at its end (they reach the goal), the rest anywhere on the field."""
+        c, rng = self.config, self.rng
+        f, path = c.field, c.path
+        for i in np.flatnonzero(select):
+            kind = i % 4
+            state = np.zeros(STATE_DIM)
+            if kind == 0:
+                state[[S.X, S.Y, S.THETA]] = path.start
+                progress = 0.0
+            elif kind == 1:
+                state[[S.X, S.Y]] = path.end
+                state[S.THETA] = rng.uniform(-math.pi, math.pi)
+                progress = path.length
+            else:
+                state[S.X] = rng.uniform(f.xmin, f.xmax)
+                state[S.Y] = rng.uniform(f.ymin, f.ymax)
+                state[S.THETA] = rng.uniform(-math.pi, math.pi)
+                state[[S.XDOT, S.YDOT, S.THETADOT]] = rng.normal(0, 5, 3)
+                progress = rng.uniform(0, path.length)
+            w = self.work[i]
+            w[:] = 0.0
+            w[W_STATE : W_STATE + STATE_DIM] = state
+            w[W_PROGRESS] = progress
+            self.sim.start_robot(int(i), state, progress, rng)
+            self.noise.state[i] = self.sim.robots["rng"][i].ravel()
+        sense(self.work, self.model.packed, self.noise.state, select)
+        task_at_reset(self.work, self.model, select)
+        self.sim.reset(select)
+
+    def step(self, actions: np.ndarray) -> None:
+        assert control_step(self.work, actions.ravel(), self.model.packed,
+                            self.noise.state) == -1  # fmt: skip
+        self.sim.step(actions)
+
+    def compare(self, what: str, reset: np.ndarray | None = None) -> None:
+        """Everything bit for bit; ``reset``: the robots just (re)started."""
+        w, r, p, t = self.work, self.sim.robots, self.sim.packets, self.sim.tasks
+        assert_bits_equal(r["state"], w[:, W_STATE : W_STATE + STATE_DIM], f"{what}: state")
+        assert_bits_equal(r["wheels"], w[:, W_WHEELS : W_WHEELS + 4], f"{what}: wheels")
+        assert np.array_equal(r["rng"].reshape(self.n, -1), self.noise.state), what
+        assert_bits_equal(p["wheels"], r["wheels"], f"{what}: packet wheels")
+        assert_bits_equal(p["encoders"], w[:, W_OBS + O_ENC : W_OBS + O_ENC + 3],
+                          f"{what}: encoders")  # fmt: skip
+        assert_bits_equal(p["camera"], w[:, W_OBS + O_CAM : W_OBS + O_CAM + 3],
+                          f"{what}: camera")  # fmt: skip
+        assert_bits_equal(p["camera_valid"], w[:, W_OBS + O_VALID], f"{what}: valid")
+        assert_bits_equal(p["image"], w[:, W_CAM], f"{what}: image")
+        time = r["tick"] * self.config.timing.dt
+        assert_bits_equal(p["time"], time, f"{what}: time")
+        assert_bits_equal(p["camera_time"], np.where(p["camera_valid"] == 1, time, 0.0),
+                          f"{what}: camera time")  # fmt: skip
+        assert_bits_equal(t["progress"], w[:, W_PROGRESS], f"{what}: progress")
+        assert_bits_equal(t["cross_track"], w[:, W_TASK + T_CROSS], f"{what}: cross-track")
+        # task_at_reset measures the goal distance with CPython's math.hypot (its own
+        # algorithm, not libm's hypot): it and the step's sqrt(gx^2 + gy^2), which the
+        # core uses at a reset too, differ in the last bit for ~0.6 % of poses.
+        g = np.asarray(self.config.path.end)
+        gx = g[0] - r["state"][:, S.X]
+        gy = g[1] - r["state"][:, S.Y]
+        d, ref = t["distance_to_goal"], w[:, W_TASK + T_GOALDIST]
+        stepped = np.ones(self.n, dtype=np.bool_) if reset is None else ~reset
+        assert_bits_equal(d[stepped], ref[stepped], f"{what}: goal distance")
+        if reset is not None:
+            assert_bits_equal(d[reset], np.sqrt(gx * gx + gy * gy)[reset],
+                              f"{what}: goal distance at reset")  # fmt: skip
+            err = np.abs(d[reset] - ref[reset])
+            assert np.all(err <= np.spacing(ref[reset])), what
+            self.reset_ulps.append(int((err > 0).sum()))
+            rel = err / np.where(ref[reset] > 0.0, ref[reset], 1.0)
+            self.reset_rel = max(self.reset_rel, float(rel.max()))
+            assert self.reset_rel <= 1e-12
+            assert np.all(t["progress_delta"][reset] == 0), what
+            assert np.all(t["reached_goal"][reset] == 0), what
+            assert np.all(t["off_field"][reset] == 0), what
+        for name, col in (("progress_delta", T_PROGRESS), ("reached_goal", T_REACHED),
+                          ("off_field", T_OFF)):  # fmt: skip
+            assert_bits_equal(t[name][stepped], w[stepped, W_TASK + col], f"{what}: {name}")
+
+
+def driving_actions(k: int, n: int) -> np.ndarray:
+    """Smooth commands: robot i drives curves of its own (some straight out of the field,
+    some turning on the spot past the images), a quarter stands still."""
+    i = np.arange(n)[:, None]
+    t = 0.02 * k + 0.37 * i
+    a = 0.5 * np.sin(t + np.arange(4) * 0.7 + 0.1 * i) + 0.4 * np.cos(0.3 * i)
+    a[i[:, 0] % 4 == 1] = 0.0  # the robots started at the goal stay there
+    a[i[:, 0] % 8 == 2] = 1.1  # full speed ahead, clipped to 1
+    a[i[:, 0] % 8 == 3] = [-0.6, 0.6, -0.6, 0.6]  # turn on the spot
+    return a
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("workload", ["random", "driving"])
+@pytest.mark.parametrize("cfg", sorted(CONFIGS))
+def test_step_bit_identical_to_control_step(cfg: str, workload: str, seed: int) -> None:
+    n, steps = 64, 300
+    pair = Pair(CONFIGS[cfg](), n, seed)
+    pair.compare("reset", np.ones(n, dtype=np.bool_))
+    act_rng = np.random.default_rng(100 + seed)
+    valid = off = reached = 0
+    for k in range(steps):
+        if workload == "random":
+            a = act_rng.uniform(-1.3, 1.3, (n, 4))
+        else:
+            a = driving_actions(k, n)
+        pair.step(a)
+        pair.compare(f"step {k}")
+        valid += int(pair.sim.packets["camera_valid"].sum())
+        off += int(pair.sim.tasks["off_field"].sum())
+        reached += int(pair.sim.tasks["reached_goal"].sum())
+        if k == steps // 2:  # re-start a third of the robots mid-run, as autoreset does
+            sel = np.arange(n) % 3 == 0
+            pair.start(sel)
+            pair.compare(f"restart at step {k}", sel)
+    # the run exercised what it compares: camera fixes, leaving the field, the goal
+    camera = CONFIGS[cfg]().camera
+    assert (valid > 100) == camera.enabled
+    assert off > 0 and reached > 0
+
+
+def test_non_finite_action_changes_nothing() -> None:
+    pair = Pair(EnvConfig(), 8, 9)
+    before = (pair.sim.robots.copy(), pair.sim.packets.copy(), pair.sim.tasks.copy())
+    a = np.zeros((8, 4))
+    a[5, 2] = np.nan
+    a[6, 0] = np.inf
+    with pytest.raises(ValueError, match=r"actions\[5\] must be finite"):
+        pair.sim.step(a)
+    assert control_step(pair.work, a.ravel(), pair.model.packed, pair.noise.state) == 5
+    for x, y in zip(before, (pair.sim.robots, pair.sim.packets, pair.sim.tasks), strict=True):
+        assert x.tobytes() == y.tobytes()
+
+
+# --- the binding's checks -------------------------------------------------------------
+
+
+def test_binding_rejects_bad_arrays() -> None:
+    m = CoreModel.from_config(EnvConfig())
+    n = 4
+    robots = np.zeros(n, dtype=ROBOT_DTYPE)
+    packets = np.zeros(n, dtype=PACKET_DTYPE)
+    tasks = np.zeros(n, dtype=TASK_DTYPE)
+    actions = np.zeros((n, 4))
+    args = [m.params, m.images, m.path, robots, packets, tasks, actions]
+    assert _ftc_core.step(*args) == -1
+    cases = [
+        (3, np.zeros(n, dtype=TASK_DTYPE), TypeError, "robots must have the dtype"),
+        (4, np.zeros(n + 1, dtype=PACKET_DTYPE), ValueError, r"packets must have shape \(4,\)"),
+        (6, np.zeros((n, 4), dtype=np.float32), TypeError, "actions must be"),
+        (6, np.zeros((n, 3)), ValueError, r"actions must have shape \(4, 4\)"),
+        (6, np.zeros((4, n)).T, ValueError, "actions must be C-contiguous"),
+        (1, m.images[:1], ValueError, r"images must have shape \(2,\)"),
+        (2, m.images, TypeError, "path must have the dtype"),
+        (0, [1.0], TypeError, "params must be a numpy array"),
+        (5, np.zeros(2 * n, dtype=TASK_DTYPE)[::2], ValueError, "tasks must be C-contiguous"),
+        (5, np.zeros((n, 1), dtype=TASK_DTYPE), ValueError, r"tasks must have shape \(4,\)"),
+    ]
+    for pos, bad, exc, msg in cases:
+        a = list(args)
+        a[pos] = bad
+        with pytest.raises(exc, match=msg):
+            _ftc_core.step(*a)
+    ro = robots.copy()
+    ro.setflags(write=False)
+    with pytest.raises(ValueError, match="robots must be writeable"):
+        _ftc_core.step(m.params, m.images, m.path, ro, packets, tasks, actions)
+    p = m.params.copy()
+    p["substeps"] = 0
+    with pytest.raises(ValueError, match="params.substeps must be >= 1"):
+        _ftc_core.step(p, m.images, m.path, robots, packets, tasks, actions)
+    with pytest.raises(ValueError, match=r"select must have shape \(4,\)"):
+        _ftc_core.reset(m.params, m.images, m.path, robots, packets, tasks,
+                        np.ones(3, dtype=np.bool_))  # fmt: skip
+    with pytest.raises(ValueError, match="n .robots. must be an int >= 1"):
+        CoreSimulator(EnvConfig(), 0)
