@@ -8,6 +8,7 @@
 
 #include <math.h>
 #include <stdint.h>
+#include <string.h>
 
 #include "core.h"
 #include "ziggurat.h"
@@ -48,15 +49,25 @@ static inline double ftc_unit(uint64_t r) {
     return (double)(int64_t)(r >> 11) * (1.0 / 9007199254740992.0);
 }
 
+/* x with its sign bit flipped when neg is 1: exactly -x (IEEE negation), without the
+ * unpredictable branch `neg ? -x : x` compiles to (half the normals are negative). */
+static inline double ftc_signed(double x, uint64_t neg) {
+    uint64_t b;
+    memcpy(&b, &x, sizeof b);
+    b ^= neg << 63;
+    memcpy(&x, &b, sizeof x);
+    return x;
+}
+
 /* One standard normal by the ziggurat (ftc_gym.noise._normal). */
 static inline double ftc_normal(ftc_stream_state *st) {
     for (;;) {
         uint64_t r = ftc_next(st);
         int64_t i = (int64_t)(r & 0xFFu);
-        int neg = (int)((r >> 8) & 1u);
+        uint64_t neg = (r >> 8) & 1u;
         int64_t u = (int64_t)(r >> 12); /* 52 bits */
         double x = (double)u * ftc_zig_w[i];
-        if (u < ftc_zig_k[i]) return neg ? -x : x;
+        if (u < ftc_zig_k[i]) return ftc_signed(x, neg);
         if (i == 0) { /* the tail beyond R (Marsaglia 1964): exact */
             for (;;) {
                 uint64_t r1 = ftc_next(st);
@@ -65,14 +76,14 @@ static inline double ftc_normal(ftc_stream_state *st) {
                 double yy = -log1p(-ftc_unit(r2));
                 if (yy + yy > xx * xx) {
                     double t = FTC_ZIG_R + xx;
-                    return neg ? -t : t;
+                    return ftc_signed(t, neg);
                 }
             }
         }
         /* the wedge of layer i: a uniform height between f(x[i]) and f(x[i+1]) */
         uint64_t r1 = ftc_next(st);
         double y = ftc_zig_f[i] + ftc_unit(r1) * (ftc_zig_f[i + 1] - ftc_zig_f[i]);
-        if (y < exp(-0.5 * x * x)) return neg ? -x : x;
+        if (y < exp(-0.5 * x * x)) return ftc_signed(x, neg);
     }
 }
 

@@ -6,6 +6,11 @@
 #include "kernels.h"
 #include "noise.h"
 
+/* truth steps whose process normals are drawn together (stack scratch: 6 per step) */
+#define FTC_SUBSTEP_BLOCK 32
+
+static inline int64_t ftc_min_i64(int64_t a, int64_t b) { return a < b ? a : b; }
+
 /* out = M wheels: the body velocity (in/s, rad/s) of wheel speeds (rad/s), eq. 24. */
 static inline void body_velocity_of(const double m[FTC_BODY][FTC_WHEELS],
                                     const double wheels[FTC_WHEELS], double out[FTC_BODY]) {
@@ -39,18 +44,25 @@ void ftc_simulate(const ftc_params *p, ftc_robot *r, const double action[FTC_WHE
     double *s = r->state;
     const double dt = p->dt, sp = p->std_pos, sv = p->std_vel;
     ftc_stream_state st = ftc_stream_load(r->rng[FTC_STREAM_PROCESS]);
-    for (int64_t k = 0; k < p->substeps; k++) {
-        /* eq. 25 plus the process noise of eq. 26 (six normals per truth step, drawn in
-         * the order numba draws the step's block of 6 * substeps) */
-        double z[FTC_STATE_DIM];
-        for (int j = 0; j < FTC_STATE_DIM; j++) z[j] = ftc_normal(&st);
-        transition(s, bv, dt);
-        s[FTC_X] += sp * z[0];
-        s[FTC_Y] += sp * z[1];
-        s[FTC_THETA] += sp * z[2];
-        s[FTC_XDOT] += sv * z[3];
-        s[FTC_YDOT] += sv * z[4];
-        s[FTC_THETADOT] += sv * z[5];
+    /* The process normals (six per truth step) are drawn a block of truth steps at a
+     * time, then the block is integrated: the same numbers in the same order as numba's
+     * one block of 6 * substeps, and the integration's sin/cos calls overlap without
+     * the draws' branch mispredictions between them (~1.6x faster than interleaved). */
+    double z[FTC_STATE_DIM * FTC_SUBSTEP_BLOCK];
+    for (int64_t k0 = 0; k0 < p->substeps; k0 += FTC_SUBSTEP_BLOCK) {
+        const int64_t nk = ftc_min_i64(FTC_SUBSTEP_BLOCK, p->substeps - k0);
+        for (int64_t j = 0; j < FTC_STATE_DIM * nk; j++) z[j] = ftc_normal(&st);
+        for (int64_t k = 0; k < nk; k++) {
+            /* eq. 25 plus the process noise of eq. 26 */
+            const double *zk = &z[FTC_STATE_DIM * k];
+            transition(s, bv, dt);
+            s[FTC_X] += sp * zk[0];
+            s[FTC_Y] += sp * zk[1];
+            s[FTC_THETA] += sp * zk[2];
+            s[FTC_XDOT] += sv * zk[3];
+            s[FTC_YDOT] += sv * zk[4];
+            s[FTC_THETADOT] += sv * zk[5];
+        }
     }
     ftc_stream_store(r->rng[FTC_STREAM_PROCESS], st);
     r->tick += p->substeps;
