@@ -12,7 +12,8 @@ OUT ?= results
 
 .PHONY: reproduce test lint bench clean
 
-$(VENV)/.installed: pyproject.toml
+# the C core is built by the install: an edit of its sources reinstalls
+$(VENV)/.installed: pyproject.toml setup.py $(wildcard ftc_gym/_core/*.[ch] ftc_gym/_core/*.pyx)
 	python3 -m venv $(VENV)
 	$(PIP) install --quiet --upgrade pip
 	$(PIP) install --quiet $(FIND_LINKS) "$(TORCH)"
