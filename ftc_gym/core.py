@@ -16,8 +16,21 @@ so no offset is written in Python. Fields keep their C names:
   ``off_field``.
 - :data:`PARAMS_DTYPE`, :data:`IMAGE_DTYPE`, :data:`PATH_POINT_DTYPE`: a world's constants.
 
-This layer reproduces :func:`ftc_gym.simulator.control_step` and
-:func:`ftc_gym.simulator.sense` bit for bit (``tests/test_core.py``).
+Estimation, scoring and policy features (:class:`CoreLocalizer`):
+
+- :data:`FILTER_PARAMS_DTYPE`: the EKF's constants (mode, options, Q of eq. 26, H of
+  eq. 33, R's slopes and floors of eq. 32, the wheel and encoder matrices).
+- :data:`EKF_DTYPE`: a robot's filter state: ``mean`` (6), ``cov`` (6x6), the last
+  ``innovation`` and ``innovation_cov`` (compacted to the rows used), ``nis``, ``rows``,
+  ``fused``, ``rejected``, ``bad``.
+- :data:`SCORE_DTYPE`: ``error`` (estimate - truth, heading wrapped), ``nees`` and the
+  episode accumulators of :mod:`ftc_gym.estimation.metrics` (:func:`score_accumulators`).
+- :data:`FEATURE_PARAMS_DTYPE`, :data:`FEATURES_DTYPE`: the policy observation
+  (:data:`ftc_gym.estimation.localizer.OBS_NAMES`) and its progress tracker.
+
+This layer reproduces :func:`ftc_gym.simulator.control_step`,
+:func:`ftc_gym.simulator.sense` and :func:`ftc_gym.estimation.localizer.localize_step`
+bit for bit (``tests/test_core.py``, ``tests/test_core_filter.py``).
 """
 
 from __future__ import annotations
@@ -28,7 +41,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ftc_gym import _ftc_core
-from ftc_gym.config import EnvConfig
+from ftc_gym.config import EnvConfig, FilterConfig
+from ftc_gym.estimation.localizer import OBS_DIM, observation_bounds
+from ftc_gym.estimation.metrics import ACC_DIM
+from ftc_gym.estimation.models import measurement_jacobian, process_covariance
+from ftc_gym.estimation.modes import mode_id
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix
 from ftc_gym.noise import NoiseStreams
 from ftc_gym.simulator import RAW_OBS_NAMES, sensor_limits
@@ -40,8 +57,16 @@ __all__ = [
     "ROBOT_DTYPE",
     "PACKET_DTYPE",
     "TASK_DTYPE",
+    "FILTER_PARAMS_DTYPE",
+    "EKF_DTYPE",
+    "SCORE_DTYPE",
+    "FEATURE_PARAMS_DTYPE",
+    "FEATURES_DTYPE",
     "CoreModel",
     "CoreSimulator",
+    "CoreFilterModel",
+    "CoreLocalizer",
+    "score_accumulators",
 ]
 
 PARAMS_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_params"]
@@ -50,6 +75,16 @@ PATH_POINT_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_path_point"]
 ROBOT_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_robot"]
 PACKET_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_packet"]
 TASK_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_task"]
+FILTER_PARAMS_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_filter_params"]
+EKF_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_ekf"]
+SCORE_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_score"]
+FEATURE_PARAMS_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_feature_params"]
+FEATURES_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_features"]
+
+#: The score's accumulator fields in the order of :mod:`ftc_gym.estimation.metrics`
+#: (``A_SQ`` .. ``A_NIS_N``), for :func:`ftc_gym.estimation.metrics.summarize_batch`.
+ACCUMULATOR_FIELDS = ("sq_error", "distance", "nees_sum", "steps", "fixes", "nis_sum",
+                      "nis_dof", "nis_steps")  # fmt: skip
 
 # the readings of sensor_limits() whose bounds the params carry
 _LIMIT_NAMES = ("E_L", "camera_x", "camera_y", "camera_theta")
@@ -163,3 +198,137 @@ class CoreSimulator:
                 f"actions[{bad}] must be finite (wheel commands in [-1, 1]), "
                 f"got {self.actions[bad]!r}"
             )
+
+
+def score_accumulators(score: np.ndarray) -> np.ndarray:
+    """The metric accumulators ``(N, ACC_DIM)`` of scores ``(N,)`` (:data:`SCORE_DTYPE`),
+    laid out as :func:`ftc_gym.estimation.metrics.summarize_batch` reads them."""
+    cols = [np.asarray(score[f], dtype=np.float64).reshape(score.shape[0], -1)
+            for f in ACCUMULATOR_FIELDS]  # fmt: skip
+    out = np.concatenate(cols, axis=1)
+    assert out.shape[1] == ACC_DIM
+    return out
+
+
+@dataclass(frozen=True)
+class CoreFilterModel:
+    """The estimator's and the task features' constants for the C core, read-only: one
+    ``filter_params`` struct (the EKF: noise model of eq. 26 and 32, mode, options), the
+    camera ``images`` (for ``camera_gating="predicted"``), one ``feature_params`` struct
+    and the ``path`` (the policy observation's look-ahead and progress)."""
+
+    filter_params: np.ndarray
+    images: np.ndarray
+    feature_params: np.ndarray
+    path: np.ndarray
+
+    @classmethod
+    def from_config(
+        cls, env: EnvConfig, flt: FilterConfig, mode: str, truth_observation: bool = False,
+        readings_float32: bool = True,
+    ) -> CoreFilterModel:  # fmt: skip
+        """Pack as :meth:`ftc_gym.estimation.localizer.FilterModel.from_config` does.
+
+        ``mode``: one of :data:`ftc_gym.estimation.modes.MODES`. ``readings_float32``: the
+        filter reads the packet's encoder and camera readings rounded to float32, as the
+        envs hand their (float32) raw observation to the numba filter today.
+        """
+        world = CoreModel.from_config(env)
+        fp = np.zeros((), dtype=FILTER_PARAMS_DTYPE)
+        fp["mode"] = mode_id(mode)
+        fp["n_images"] = world.images.shape[0]
+        if flt.camera_gating not in ("true", "predicted"):
+            raise ValueError(f"flt.camera_gating must be 'true' or 'predicted', "
+                             f"got {flt.camera_gating!r}")  # fmt: skip
+        if flt.jacobian_at not in ("previous", "predicted"):
+            raise ValueError(f"flt.jacobian_at must be 'previous' or 'predicted', "
+                             f"got {flt.jacobian_at!r}")  # fmt: skip
+        fp["gate_predicted"] = 1 if flt.camera_gating == "predicted" else 0
+        fp["wrap_innovation"] = 1 if flt.wrap_innovation else 0
+        fp["jacobian_predicted"] = 1 if flt.jacobian_at == "predicted" else 0
+        fp["readings_float32"] = 1 if readings_float32 else 0
+        dt = flt.period_for(env.timing.control_period)
+        fp["dt"] = dt
+        fp["encoder_slope"] = flt.encoder_slope
+        fp["encoder_floor"] = flt.encoder_floor
+        fp["camera_slope"] = flt.camera_slope
+        fp["camera_floor"] = flt.camera_floor
+        fp["half_fov"] = env.camera.half_fov
+        fp["initial_variance"] = np.asarray(flt.initial_variance, dtype=np.float64)
+        q = np.zeros((6, 6))
+        process_covariance(dt, flt.position_var_rate, flt.velocity_var, q)  # eq. 26
+        fp["process_cov"] = q
+        e = np.ascontiguousarray(encoder_matrix(env.geometry))
+        h = np.zeros((6, 6))
+        measurement_jacobian(e, h)  # eq. 33
+        fp["measurement_jacobian"] = h
+        fp["wheel_matrix"] = wheel_matrix(env.geometry)  # eq. 23
+        fp["encoder_matrix"] = e  # eq. 30
+        fp["encoder_inverse"] = np.linalg.inv(e)
+        tp = np.zeros((), dtype=FEATURE_PARAMS_DTYPE)
+        tp["n_path_points"] = world.path.shape[0]
+        tp["truth_observation"] = 1 if truth_observation else 0
+        tp["lookahead"] = flt.lookahead
+        tp["progress_window"] = env.progress_window
+        tp["path_length"] = env.path.length
+        lo, hi = observation_bounds(env)
+        assert lo.shape == (OBS_DIM,)
+        tp["obs_lo"], tp["obs_hi"] = lo, hi
+        for a in (fp, tp):
+            a.setflags(write=False)
+        return cls(fp, world.images, tp, world.path)
+
+
+class CoreLocalizer:
+    """The paper's EKF, its score and the policy features of a :class:`CoreSimulator`'s N
+    robots, stepped by one C call per control step from the simulator's packets.
+
+    ``ekf`` (:data:`EKF_DTYPE`), ``score`` (:data:`SCORE_DTYPE`) and ``features``
+    (:data:`FEATURES_DTYPE`) are ``(N,)`` struct arrays updated in place; the filter reads
+    only the packets, scoring and (with ``truth_observation``) the features read the
+    simulator's true states.
+    """
+
+    def __init__(self, sim: CoreSimulator, model: CoreFilterModel) -> None:
+        self.sim = sim
+        self.model = model
+        self.n = sim.n
+        self.ekf = np.zeros(self.n, dtype=EKF_DTYPE)
+        self.score = np.zeros(self.n, dtype=SCORE_DTYPE)
+        self.features = np.zeros(self.n, dtype=FEATURES_DTYPE)
+        m = model
+        self._loc = _ftc_core.Localizer(m.filter_params, m.images, m.feature_params, m.path,
+                                        sim.packets, sim.robots, self.ekf, self.score,
+                                        self.features)  # fmt: skip
+
+    def reset(
+        self,
+        select: np.ndarray | None = None,
+        mean0: np.ndarray | None = None,
+        cov0: np.ndarray | None = None,
+        progress0: np.ndarray | None = None,
+    ) -> None:
+        """Start the filters of the robots where ``select`` (all by default) at ``mean0``
+        (``(N, 6)``; default: the true states) with ``cov0`` (``(N, 6, 6)``; default: the
+        diagonal ``initial_variance``), scores cleared, the features' progress tracker at
+        ``progress0`` (``(N,)`` in; default: the simulator's task progress)."""
+        n = self.n
+        mask = np.ones(n, dtype=np.bool_) if select is None else select
+        m0 = np.array(self.sim.robots["state"] if mean0 is None else mean0, dtype=np.float64)
+        if cov0 is None:
+            c0 = np.zeros((n, 6, 6))
+            c0[:] = np.diag(self.model.filter_params["initial_variance"])
+        else:
+            c0 = np.ascontiguousarray(cov0, dtype=np.float64)
+        p0 = np.array(self.sim.tasks["progress"] if progress0 is None else progress0,
+                      dtype=np.float64)  # fmt: skip
+        self._loc.reset(mask, m0, c0, p0)
+
+    def step(self) -> None:
+        """One filter step, score and features of all robots from the current packets
+        (call after :meth:`CoreSimulator.step`). Raises ``RuntimeError`` naming the first
+        robot whose estimate became non-finite."""
+        bad = self._loc.step()
+        if bad >= 0:
+            raise RuntimeError(f"the EKF estimate of robot {bad} became non-finite: "
+                               f"{self.ekf['mean'][bad]!r}")  # fmt: skip

@@ -16,11 +16,16 @@ import pytest
 from ftc_gym import _ftc_core
 from ftc_gym.config import Camera, EnvConfig, make_config
 from ftc_gym.core import (
+    EKF_DTYPE,
+    FEATURE_PARAMS_DTYPE,
+    FEATURES_DTYPE,
+    FILTER_PARAMS_DTYPE,
     IMAGE_DTYPE,
     PACKET_DTYPE,
     PARAMS_DTYPE,
     PATH_POINT_DTYPE,
     ROBOT_DTYPE,
+    SCORE_DTYPE,
     TASK_DTYPE,
     CoreModel,
     CoreSimulator,
@@ -81,6 +86,11 @@ DTYPES = {
     "ftc_robot": ROBOT_DTYPE,
     "ftc_packet": PACKET_DTYPE,
     "ftc_task": TASK_DTYPE,
+    "ftc_filter_params": FILTER_PARAMS_DTYPE,
+    "ftc_ekf": EKF_DTYPE,
+    "ftc_score": SCORE_DTYPE,
+    "ftc_feature_params": FEATURE_PARAMS_DTYPE,
+    "ftc_features": FEATURES_DTYPE,
 }
 KIND = {"f": np.float64, "i": np.int64, "u": np.uint64}
 

@@ -26,6 +26,18 @@ cdef extern from "core.h" nogil:
         pass
     ctypedef struct ftc_task:
         pass
+    ctypedef struct ftc_filter_params:
+        int64_t mode
+        int64_t n_images
+    ctypedef struct ftc_ekf:
+        pass
+    ctypedef struct ftc_score:
+        pass
+    ctypedef struct ftc_feature_params:
+        int64_t n_path_points
+        double path_length
+    ctypedef struct ftc_features:
+        pass
     ctypedef struct ftc_field_info:
         const char *type_name
         const char *name
@@ -49,6 +61,14 @@ cdef extern from "core.h" nogil:
     int64_t ftc_project_on_path(const ftc_path_point *path, int64_t n, double px, double py,
                                 double s_prev, double back, double ahead, double *s,
                                 double *ct)
+    int64_t ftc_localize(const ftc_filter_params *fp, const ftc_image *images,
+                         const ftc_feature_params *tp, const ftc_path_point *path,
+                         const ftc_packet *packets, const ftc_robot *truth, ftc_ekf *ekf,
+                         ftc_score *score, ftc_features *feat, int64_t n)
+    void ftc_localize_reset(const ftc_feature_params *tp, const ftc_path_point *path,
+                            const double *mean0, const double *cov0, const double *progress0,
+                            const uint8_t *select, ftc_ekf *ekf, ftc_score *score,
+                            ftc_features *feat, int64_t n)
     double ftc_wrap_angle(double a)
     void ftc_draw_normals(ftc_robot *r, int64_t stream, double *out, int64_t n)
 
@@ -290,3 +310,89 @@ cdef class Batch:
                                                             (self.n,), False)
         with nogil:
             ftc_reset(self._p, self._im, self._pp, self._r, self._k, self._t, s, self.n)
+
+
+cdef class Localizer:
+    """The paper's EKF, its score and the policy features of N robots: one C call per
+    control step (:meth:`step`), after :class:`Batch` has written the packets.
+
+    ``filter_params`` (``ftc_filter_params``) and ``images`` are the estimator's constants,
+    ``feature_params`` (``ftc_feature_params``) and ``path`` the task's; ``packets`` and
+    ``robots`` (read: the packets are the filter's only input, the robots' true state
+    only scoring and the oracle observation see) and ``ekf``, ``score``, ``features`` (the
+    outputs, updated in place) are ``(N,)`` struct arrays. All are checked once and
+    referenced while this object lives; the params' counts must not change afterwards.
+    """
+
+    cdef readonly object filter_params, images, feature_params, path
+    cdef readonly object packets, robots, ekf, score, features
+    cdef const ftc_filter_params *_fp
+    cdef const ftc_image *_im
+    cdef const ftc_feature_params *_tp
+    cdef const ftc_path_point *_pp
+    cdef const ftc_packet *_k
+    cdef const ftc_robot *_r
+    cdef ftc_ekf *_f
+    cdef ftc_score *_s
+    cdef ftc_features *_ft
+    cdef readonly Py_ssize_t n
+
+    def __init__(self, filter_params, images, feature_params, path, packets, robots, ekf,
+                 score, features):
+        self._fp = <const ftc_filter_params *><uintptr_t>_ptr(
+            filter_params, "filter_params", "ftc_filter_params", None, False)
+        if not 0 <= self._fp.mode <= 3:
+            raise ValueError(f"filter_params.mode must be 0-3 (model, odometry, "
+                             f"model+odometry, model+odometry+camera), got {self._fp.mode}")
+        if self._fp.n_images < 0:
+            raise ValueError(f"filter_params.n_images must be >= 0, got {self._fp.n_images}")
+        self._im = <const ftc_image *><uintptr_t>_ptr(images, "images", "ftc_image",
+                                                     self._fp.n_images, False)
+        self._tp = <const ftc_feature_params *><uintptr_t>_ptr(
+            feature_params, "feature_params", "ftc_feature_params", None, False)
+        if self._tp.n_path_points < 2:
+            raise ValueError(f"feature_params.n_path_points must be >= 2, got "
+                             f"{self._tp.n_path_points}")
+        if not self._tp.path_length > 0.0:
+            raise ValueError(f"feature_params.path_length must be > 0 (in), got "
+                             f"{self._tp.path_length}")
+        self._pp = <const ftc_path_point *><uintptr_t>_ptr(
+            path, "path", "ftc_path_point", self._tp.n_path_points, False)
+        n = packets.shape[0] if isinstance(packets, np.ndarray) and packets.ndim == 1 else -1
+        self._k = <const ftc_packet *><uintptr_t>_ptr(packets, "packets", "ftc_packet", n,
+                                                     False)
+        self._r = <const ftc_robot *><uintptr_t>_ptr(robots, "robots", "ftc_robot", n, False)
+        self._f = <ftc_ekf *>_ptr(ekf, "ekf", "ftc_ekf", n, True)
+        self._s = <ftc_score *>_ptr(score, "score", "ftc_score", n, True)
+        self._ft = <ftc_features *>_ptr(features, "features", "ftc_features", n, True)
+        self.n = n
+        self.filter_params, self.images = filter_params, images
+        self.feature_params, self.path = feature_params, path
+        self.packets, self.robots = packets, robots
+        self.ekf, self.score, self.features = ekf, score, features
+
+    def step(self):
+        """One filter step, score and features of all robots from their packets; -1, or the
+        first robot whose estimate became non-finite (its ``ekf["bad"]`` is 1)."""
+        cdef int64_t res
+        with nogil:
+            res = ftc_localize(self._fp, self._im, self._tp, self._pp, self._k, self._r,
+                               self._f, self._s, self._ft, self.n)
+        return res
+
+    def reset(self, select, mean0, cov0, progress0):
+        """Start the robots where ``select`` (``(N,)`` bool): filter at ``mean0`` (``(N, 6)``)
+        with covariance ``cov0`` (``(N, 6, 6)``), score cleared, features from ``progress0``
+        (``(N,)``, in: arc length where the observation's progress tracker begins)."""
+        n = self.n
+        cdef const uint8_t *s = <const uint8_t *>_plain_ptr(select, "select", np.bool_, (n,),
+                                                            False)
+        cdef const double *m = <const double *>_plain_ptr(mean0, "mean0", np.float64, (n, 6),
+                                                          False)
+        cdef const double *c = <const double *>_plain_ptr(cov0, "cov0", np.float64,
+                                                          (n, 6, 6), False)
+        cdef const double *p = <const double *>_plain_ptr(progress0, "progress0", np.float64,
+                                                          (n,), False)
+        with nogil:
+            ftc_localize_reset(self._tp, self._pp, m, c, p, s, self._f, self._s, self._ft,
+                               self.n)

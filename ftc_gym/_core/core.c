@@ -2,6 +2,7 @@
  * tables the binding reports to Python. */
 #include <math.h>
 #include <stddef.h>
+#include <string.h>
 
 #include "core.h"
 #include "kernels.h"
@@ -29,6 +30,41 @@ void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_poin
         if (!select[i]) continue;
         ftc_sense(p, images, &robots[i], &packets[i]);
         ftc_task_reset(p, path, &robots[i], &tasks[i]);
+    }
+}
+
+int64_t ftc_localize(const ftc_filter_params *fp, const ftc_image *images,
+                     const ftc_feature_params *tp, const ftc_path_point *path,
+                     const ftc_packet *packets, const ftc_robot *truth, ftc_ekf *ekf,
+                     ftc_score *score, ftc_features *feat, int64_t n) {
+    int64_t first_bad = -1;
+    for (int64_t i = 0; i < n; i++) {
+        ftc_ekf *f = &ekf[i];
+        ftc_ekf_step(fp, images, &packets[i], f);
+        if (f->bad) {
+            if (first_bad < 0) first_bad = i;
+            continue;
+        }
+        const double *tr = truth[i].state;
+        ftc_score_update(f, tr, &score[i]);
+        const double *src = tp->truth_observation ? tr : f->mean;
+        ftc_features_update(tp, path, src, &f->cov[0][0], &feat[i]);
+    }
+    return first_bad;
+}
+
+void ftc_localize_reset(const ftc_feature_params *tp, const ftc_path_point *path,
+                        const double *mean0, const double *cov0, const double *progress0,
+                        const uint8_t *select, ftc_ekf *ekf, ftc_score *score,
+                        ftc_features *feat, int64_t n) {
+    for (int64_t i = 0; i < n; i++) {
+        if (!select[i]) continue;
+        const double *m = &mean0[FTC_STATE_DIM * i];
+        ftc_ekf_reset(&ekf[i], m, &cov0[FTC_STATE_DIM * FTC_STATE_DIM * i]);
+        memset(&score[i], 0, sizeof(ftc_score));
+        memset(&feat[i], 0, sizeof(ftc_features));
+        feat[i].progress = progress0[i];
+        ftc_features_update(tp, path, m, &ekf[i].cov[0][0], &feat[i]);
     }
 }
 
@@ -96,6 +132,52 @@ const ftc_field_info ftc_fields[] = {
     FIELD(ftc_task, distance_to_goal, 'f', 0, 0),
     FIELD(ftc_task, reached_goal, 'i', 0, 0),
     FIELD(ftc_task, off_field, 'i', 0, 0),
+    FIELD(ftc_filter_params, mode, 'i', 0, 0),
+    FIELD(ftc_filter_params, n_images, 'i', 0, 0),
+    FIELD(ftc_filter_params, gate_predicted, 'i', 0, 0),
+    FIELD(ftc_filter_params, wrap_innovation, 'i', 0, 0),
+    FIELD(ftc_filter_params, jacobian_predicted, 'i', 0, 0),
+    FIELD(ftc_filter_params, readings_float32, 'i', 0, 0),
+    FIELD(ftc_filter_params, dt, 'f', 0, 0),
+    FIELD(ftc_filter_params, encoder_slope, 'f', 0, 0),
+    FIELD(ftc_filter_params, encoder_floor, 'f', 0, 0),
+    FIELD(ftc_filter_params, camera_slope, 'f', 0, 0),
+    FIELD(ftc_filter_params, camera_floor, 'f', 0, 0),
+    FIELD(ftc_filter_params, half_fov, 'f', 0, 0),
+    FIELD(ftc_filter_params, initial_variance, 'f', FTC_STATE_DIM, 0),
+    FIELD(ftc_filter_params, process_cov, 'f', FTC_STATE_DIM, FTC_STATE_DIM),
+    FIELD(ftc_filter_params, measurement_jacobian, 'f', FTC_STATE_DIM, FTC_STATE_DIM),
+    FIELD(ftc_filter_params, wheel_matrix, 'f', FTC_BODY, FTC_WHEELS),
+    FIELD(ftc_filter_params, encoder_matrix, 'f', FTC_ENCODERS, FTC_BODY),
+    FIELD(ftc_filter_params, encoder_inverse, 'f', FTC_BODY, FTC_ENCODERS),
+    FIELD(ftc_ekf, mean, 'f', FTC_STATE_DIM, 0),
+    FIELD(ftc_ekf, cov, 'f', FTC_STATE_DIM, FTC_STATE_DIM),
+    FIELD(ftc_ekf, innovation, 'f', 6, 0),
+    FIELD(ftc_ekf, innovation_cov, 'f', 6, 6),
+    FIELD(ftc_ekf, nis, 'f', 0, 0),
+    FIELD(ftc_ekf, rows, 'i', 0, 0),
+    FIELD(ftc_ekf, fused, 'i', 0, 0),
+    FIELD(ftc_ekf, rejected, 'i', 0, 0),
+    FIELD(ftc_ekf, bad, 'i', 0, 0),
+    FIELD(ftc_score, error, 'f', FTC_STATE_DIM, 0),
+    FIELD(ftc_score, nees, 'f', 0, 0),
+    FIELD(ftc_score, sq_error, 'f', FTC_STATE_DIM, 0),
+    FIELD(ftc_score, distance, 'f', 0, 0),
+    FIELD(ftc_score, nees_sum, 'f', 0, 0),
+    FIELD(ftc_score, steps, 'f', 0, 0),
+    FIELD(ftc_score, fixes, 'f', 0, 0),
+    FIELD(ftc_score, nis_sum, 'f', 0, 0),
+    FIELD(ftc_score, nis_dof, 'f', 0, 0),
+    FIELD(ftc_score, nis_steps, 'f', 0, 0),
+    FIELD(ftc_feature_params, n_path_points, 'i', 0, 0),
+    FIELD(ftc_feature_params, truth_observation, 'i', 0, 0),
+    FIELD(ftc_feature_params, lookahead, 'f', 0, 0),
+    FIELD(ftc_feature_params, progress_window, 'f', 0, 0),
+    FIELD(ftc_feature_params, path_length, 'f', 0, 0),
+    FIELD(ftc_feature_params, obs_lo, 'f', FTC_OBS_DIM, 0),
+    FIELD(ftc_feature_params, obs_hi, 'f', FTC_OBS_DIM, 0),
+    FIELD(ftc_features, progress, 'f', 0, 0),
+    FIELD(ftc_features, obs, 'f', FTC_OBS_DIM, 0),
     {NULL, NULL, 0, 0, 0, {0, 0}},
 };
 
@@ -106,5 +188,10 @@ const ftc_type_info ftc_types[] = {
     {"ftc_robot", sizeof(ftc_robot)},
     {"ftc_packet", sizeof(ftc_packet)},
     {"ftc_task", sizeof(ftc_task)},
+    {"ftc_filter_params", sizeof(ftc_filter_params)},
+    {"ftc_ekf", sizeof(ftc_ekf)},
+    {"ftc_score", sizeof(ftc_score)},
+    {"ftc_feature_params", sizeof(ftc_feature_params)},
+    {"ftc_features", sizeof(ftc_features)},
     {NULL, 0},
 };

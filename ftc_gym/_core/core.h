@@ -88,6 +88,84 @@ typedef struct ftc_task {
     int64_t off_field;        /* 1: the true position is outside the walls */
 } ftc_task;
 
+/* --- estimation: the paper's EKF (ekf.c). It knows neither the path nor the truth. --- */
+
+/* Localization modes (ftc_gym.estimation.modes), in its order. */
+enum ftc_mode { FTC_MODE_MODEL, FTC_MODE_ODOMETRY, FTC_MODE_MODEL_ODOMETRY,
+                FTC_MODE_MODEL_ODOMETRY_CAMERA };
+
+/* The filter's constants (one per batch): its noise model, mode and options. */
+typedef struct ftc_filter_params {
+    int64_t mode;                /* enum ftc_mode */
+    int64_t n_images;            /* images in the ftc_image array (predicted gating) */
+    int64_t gate_predicted;      /* 1: camera_gating "predicted" (the reference code) */
+    int64_t wrap_innovation;     /* 1: wrap the heading innovation to (-pi, pi] */
+    int64_t jacobian_predicted;  /* 1: eq. 17's A at the predicted heading */
+    int64_t readings_float32;    /* 1: round the readings to float32 first (the envs' raw
+                                    observation, which the numba filter reads) */
+    double dt;                   /* s: the filter's prediction period (eq. 25, 26) */
+    double encoder_slope;        /* R's encoder rows: slope * E^2 + floor (eq. 32), 1 */
+    double encoder_floor;        /* in^2/s^2 */
+    double camera_slope;         /* R's camera rows: slope * d^2 + floor (eq. 32), 1 */
+    double camera_floor;         /* in^2 */
+    double half_fov;             /* rad: the camera's half field of view (predicted gating) */
+    double initial_variance[FTC_STATE_DIM];  /* P's diagonal at a reset */
+    double process_cov[FTC_STATE_DIM][FTC_STATE_DIM];  /* Q of eq. 26 with dt */
+    double measurement_jacobian[FTC_STATE_DIM][FTC_STATE_DIM];  /* H of eq. 33 */
+    double wheel_matrix[FTC_BODY][FTC_WHEELS];          /* eq. 23 */
+    double encoder_matrix[FTC_ENCODERS][FTC_BODY];      /* eq. 30 */
+    double encoder_inverse[FTC_BODY][FTC_ENCODERS];     /* E^-1 (odometry mode) */
+} ftc_filter_params;
+
+/* One robot's filter state: the estimate and what its last step did. */
+typedef struct ftc_ekf {
+    double mean[FTC_STATE_DIM];                 /* estimate (enum ftc_state_index) */
+    double cov[FTC_STATE_DIM][FTC_STATE_DIM];   /* its covariance P */
+    double innovation[6];       /* last y, compacted: used camera rows, then encoder rows */
+    double innovation_cov[6][6];  /* its S, compacted the same way (rest zero) */
+    double nis;                 /* y^T S^-1 y of the last update (0 without one) */
+    int64_t rows;               /* measurement rows the last update used */
+    int64_t fused;              /* 1: the last step fused a camera fix */
+    int64_t rejected;           /* non-finite readings dropped by the last step */
+    int64_t bad;                /* 1: the last step made the estimate non-finite */
+} ftc_ekf;
+
+/* --- scoring (score.c): the only layer that sees truth and estimate ----------------- */
+
+/* One robot's localization score: this step's error and the episode's accumulators
+ * (ftc_gym.estimation.metrics). Errors are estimate minus truth, heading wrapped. */
+typedef struct ftc_score {
+    double error[FTC_STATE_DIM];  /* in, rad, in/s, rad/s */
+    double nees;                  /* error^T P^-1 error; NaN when P is not pos. definite */
+    double sq_error[FTC_STATE_DIM];  /* sums of squared errors */
+    double distance;              /* sum of the position error distances, in */
+    double nees_sum;
+    double steps;                 /* filter steps scored */
+    double fixes;                 /* steps that fused a camera fix */
+    double nis_sum;               /* sum of NIS over steps with an update */
+    double nis_dof;               /* sum of the rows those updates used */
+    double nis_steps;             /* steps with an update */
+} ftc_score;
+
+/* --- policy features (task.c): the observation's pose, log-variances and path terms -- */
+
+enum { FTC_OBS_DIM = 16 };  /* ftc_gym.estimation.localizer.OBS_NAMES */
+
+typedef struct ftc_feature_params {
+    int64_t n_path_points;       /* points in the ftc_path_point array (>= 2) */
+    int64_t truth_observation;   /* 1: observe the truth (the oracle), else the estimate */
+    double lookahead;            /* in: the look-ahead point's arc length ahead */
+    double progress_window;      /* in: the projection's arc-length window, each way */
+    double path_length;          /* in */
+    double obs_lo[FTC_OBS_DIM];  /* the observation saturates at these bounds */
+    double obs_hi[FTC_OBS_DIM];
+} ftc_feature_params;
+
+typedef struct ftc_features {
+    double progress;           /* in: arc length of the observed pose's projection */
+    double obs[FTC_OBS_DIM];   /* the policy observation (OBS_NAMES) */
+} ftc_features;
+
 /* One field of a struct, as the binding reports it to Python. */
 typedef struct ftc_field_info {
     const char *type_name;  /* "ftc_robot", ... */
@@ -122,6 +200,55 @@ int64_t ftc_step(const ftc_params *p, const ftc_image *images, const ftc_path_po
 void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_point *path,
                ftc_robot *robots, ftc_packet *packets, ftc_task *tasks,
                const uint8_t *select, int64_t n);
+
+/* --- estimation, scoring and features, batched (core.c) ---------------------------- */
+
+/* One filter step (ftc_ekf_step), then the score (ftc_score_update) and the policy
+ * features (ftc_features_update) of robots[0..n), in place; `truth` is the robots' true
+ * state (only scoring and the oracle observation read it). Returns -1, or the first robot
+ * whose estimate became non-finite (its ekf.bad is 1; its score and features are not
+ * updated). Reproduces ftc_gym.estimation.localizer.localize_step. */
+int64_t ftc_localize(const ftc_filter_params *fp, const ftc_image *images,
+                     const ftc_feature_params *tp, const ftc_path_point *path,
+                     const ftc_packet *packets, const ftc_robot *truth, ftc_ekf *ekf,
+                     ftc_score *score, ftc_features *feat, int64_t n);
+
+/* At a reset of the robots where select[i]: the filter starts at mean0[i] (6) with
+ * covariance cov0[i] (36, row-major), the score is cleared, the features start at
+ * progress0[i] (in) and observe mean0[i]. Reproduces localize_reset. */
+void ftc_localize_reset(const ftc_feature_params *tp, const ftc_path_point *path,
+                        const double *mean0, const double *cov0, const double *progress0,
+                        const uint8_t *select, ftc_ekf *ekf, ftc_score *score,
+                        ftc_features *feat, int64_t n);
+
+/* The layers, per robot (ekf.c, score.c, task.c). */
+
+/* Start the filter at mean (6) with covariance cov (6x6, row-major); clear the rest. */
+void ftc_ekf_reset(ftc_ekf *f, const double mean[FTC_STATE_DIM], const double *cov);
+
+/* One filter step from the packet: predict with its wheel speeds (eq. 15, 9, 17, 25-27),
+ * update with its encoder readings and camera fix as the mode says (eq. 10-12, 16, 18,
+ * 31-33). Non-finite readings are dropped (counted in f->rejected). Sets f->bad. */
+void ftc_ekf_step(const ftc_filter_params *fp, const ftc_image *images, const ftc_packet *pk,
+                  ftc_ekf *f);
+
+/* Score the filter's estimate against the true state (6): error, NEES, accumulators. */
+void ftc_score_update(const ftc_ekf *f, const double truth[FTC_STATE_DIM], ftc_score *s);
+
+/* The policy features of pose/velocity src (6; the estimate or the truth) with the
+ * filter's covariance cov (6x6, row-major): updates ft->progress and ft->obs. */
+void ftc_features_update(const ftc_feature_params *tp, const ftc_path_point *path,
+                         const double src[FTC_STATE_DIM], const double *cov,
+                         ftc_features *ft);
+
+/* The camera's image in view of pose (x, y, theta) among images[0..n_images) with half
+ * field of view half_fov (rad); *d: the distance to its centre (in). -1 when none. */
+int64_t ftc_camera_select_in(const ftc_image *images, int64_t n_images, double half_fov,
+                             double x, double y, double theta, double *d);
+
+/* The path point at arc length s (in), clamped to the path (ftc_gym.paths). */
+void ftc_point_at_arclength(const ftc_path_point *path, int64_t n, double s, double *x,
+                            double *y);
 
 /* --- the layers, per robot (noise.h, simulate.c, sense.c, task.c) ----------------- */
 

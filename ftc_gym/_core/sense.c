@@ -13,15 +13,15 @@ static inline double noisy_reading(double value, double slope, double floor_,
     return value + sqrt(slope * value * value + floor_) * normal;
 }
 
-int64_t ftc_camera_select(const ftc_params *p, const ftc_image *images, double x, double y,
-                          double theta, double *d) {
+int64_t ftc_camera_select_in(const ftc_image *images, int64_t n_images, double half_fov,
+                             double x, double y, double theta, double *d) {
     int64_t best = -1;
     double best_d = NAN;
-    for (int64_t k = 0; k < p->n_images; k++) {
+    for (int64_t k = 0; k < n_images; k++) {
         const ftc_image *im = &images[k];
         double b1 = ftc_wrap(atan2(im->y1 - y, im->x1 - x) - theta);
         double b2 = ftc_wrap(atan2(im->y2 - y, im->x2 - x) - theta);
-        if (fabs(b1) <= p->half_fov && fabs(b2) <= p->half_fov) {
+        if (fabs(b1) <= half_fov && fabs(b2) <= half_fov) {
             double cx = 0.5 * (im->x1 + im->x2);
             double cy = 0.5 * (im->y1 + im->y2);
             double dk = hypot(cx - x, cy - y);
@@ -33,6 +33,11 @@ int64_t ftc_camera_select(const ftc_params *p, const ftc_image *images, double x
     }
     if (best >= 0) *d = best_d;
     return best;
+}
+
+int64_t ftc_camera_select(const ftc_params *p, const ftc_image *images, double x, double y,
+                          double theta, double *d) {
+    return ftc_camera_select_in(images, p->n_images, p->half_fov, x, y, theta, d);
 }
 
 void ftc_sense(const ftc_params *p, const ftc_image *images, ftc_robot *r, ftc_packet *out) {

@@ -87,3 +87,53 @@ void ftc_task_reset(const ftc_params *p, const ftc_path_point *path, const ftc_r
     t->reached_goal = 0;
     t->off_field = 0;
 }
+
+/* --- policy features (ftc_gym.estimation.localizer._observe) ------------------------ */
+
+void ftc_point_at_arclength(const ftc_path_point *path, int64_t n, double s, double *x,
+                            double *y) {
+    if (s <= 0.0) {
+        *x = path[0].x;
+        *y = path[0].y;
+        return;
+    }
+    if (s >= path[n - 1].s) {
+        *x = path[n - 1].x;
+        *y = path[n - 1].y;
+        return;
+    }
+    int64_t i = 0;
+    while (i < n - 2 && path[i + 1].s <= s) i++;
+    const double t = (s - path[i].s) / (path[i + 1].s - path[i].s);
+    *x = path[i].x + t * (path[i + 1].x - path[i].x);
+    *y = path[i].y + t * (path[i + 1].y - path[i].y);
+}
+
+void ftc_features_update(const ftc_feature_params *tp, const ftc_path_point *path,
+                         const double src[FTC_STATE_DIM], const double *cov,
+                         ftc_features *ft) {
+    double *obs = ft->obs;
+    const double th = ftc_wrap(src[FTC_THETA]);
+    obs[0] = src[FTC_X];
+    obs[1] = src[FTC_Y];
+    obs[2] = th;
+    for (int j = 3; j < 6; j++) obs[j] = src[j];
+    for (int j = 0; j < 6; j++) obs[6 + j] = log(ftc_max(cov[7 * j], 1e-300));
+    const double w = tp->progress_window;
+    const int64_t n = tp->n_path_points;
+    double s_new, ct;
+    ftc_project_on_path(path, n, src[FTC_X], src[FTC_Y], ft->progress, w, w, &s_new, &ct);
+    ft->progress = s_new;
+    double lx, ly;
+    ftc_point_at_arclength(path, n, s_new + tp->lookahead, &lx, &ly);
+    const double dx = lx - src[FTC_X];
+    const double dy = ly - src[FTC_Y];
+    const double c = cos(th);
+    const double s = sin(th);
+    obs[12] = c * dx + s * dy;
+    obs[13] = -s * dx + c * dy;
+    obs[14] = s_new / tp->path_length;
+    obs[15] = hypot(path[n - 1].x - src[FTC_X], path[n - 1].y - src[FTC_Y]);
+    for (int j = 0; j < FTC_OBS_DIM; j++) /* saturate at the observation's bounds */
+        obs[j] = ftc_min(ftc_max(obs[j], tp->obs_lo[j]), tp->obs_hi[j]);
+}
