@@ -1,4 +1,5 @@
-"""Microseconds per robot-step of the C core's step against the numba control step.
+"""Microseconds per robot-step of the C core against the numba kernels: the simulation
+step alone, and simulation + the paper's EKF (with its score and policy features).
 
 Both step the same N robots of the default world (accuracy field and path) in one call:
 the C core through :class:`ftc_gym._ftc_core.Batch` (arrays checked once; the actions
@@ -8,6 +9,11 @@ copied into its buffer, then one C call), numba through
 some robots standing, some at full speed out of the field, some turning past the images;
 :func:`tests.test_core.driving_actions`' pattern). 16 precomputed action batches are
 cycled; nobody is reset during a round (a robot that leaves the field drives on).
+
+The ``+filter`` rows add the filter in its default mode (model+odometry+camera): the C
+core's :class:`ftc_gym._ftc_core.Localizer` (filter, score, features from the packets,
+one more C call), against :func:`ftc_gym.estimation.localizer.localize_step` fed as the
+vector env feeds it (the raw readings cast to float32, the image indices to int64).
 
 Method: warm-up (numba's cache load and first-call checks excluded), then ``--repeats``
 rounds of ``--steps`` steps, C and numba alternating (``gc.collect()`` before each), so
@@ -29,10 +35,28 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ftc_gym.config import EnvConfig
-from ftc_gym.core import CoreSimulator
+from ftc_gym.config import EnvConfig, FilterConfig
+from ftc_gym.core import CoreFilterModel, CoreLocalizer, CoreSimulator
+from ftc_gym.estimation.localizer import (
+    FW_DIM,
+    OBS_DIM,
+    FilterModel,
+    localize_reset,
+    localize_step,
+)
 from ftc_gym.noise import NoiseStreams
-from ftc_gym.simulator import W_CAM, W_PROGRESS, W_STATE, SimModel, control_step, sense, work_width
+from ftc_gym.simulator import (
+    W_CAM,
+    W_OBS,
+    W_PROGRESS,
+    W_STATE,
+    W_TASK,
+    W_WHEELS,
+    SimModel,
+    control_step,
+    sense,
+    work_width,
+)
 from ftc_gym.state import STATE_DIM, S
 
 
@@ -98,7 +122,7 @@ def main() -> None:
         "driving": [driving(k, n) for k in range(16)],
     }
     print(f"N = {n} robots, {args.steps} steps per round, {args.repeats} rounds, one thread")
-    print(f"{'workload':<9} {'kernel':<7} {'median us':>10} {'best us':>9}  (per robot-step)")
+    print(f"{'workload':<9} {'kernel':<13} {'median us':>10} {'best us':>9}  (per robot-step)")
     for wname, batches in workloads.items():
         sim, work, noise, model = build(config, n, args.seed)
         flat = [b.ravel() for b in batches]
@@ -112,17 +136,43 @@ def main() -> None:
         def nb_step(k: int, work=work, model=model, noise=noise, flat=flat) -> None:
             control_step(work, flat[k & 15], model.packed, noise.state)
 
-        cases = {"C": c_step, "numba": nb_step}
+        mode = "model+odometry+camera"
+        loc = CoreLocalizer(sim, CoreFilterModel.from_config(config, FilterConfig(), mode))
+        loc.reset()
+        fm = FilterModel.from_config(config, FilterConfig(), mode).packed
+        fw = np.zeros((n, FW_DIM))
+        fobs = np.zeros((n, OBS_DIM))
+        for i in range(n):
+            localize_reset(fw, i, work[i, W_STATE:W_WHEELS].copy(), fm, fobs, 0.0)
+        cloc = loc._loc
+
+        def c_filter(k: int, c_step=c_step, cloc=cloc) -> None:
+            c_step(k)
+            cloc.step()
+
+        def nb_filter(k: int, nb_step=nb_step, work=work, fw=fw, fm=fm, fobs=fobs) -> None:
+            nb_step(k)
+            w = work
+            raw = w[:, W_OBS:W_TASK].astype(np.float32)
+            localize_step(fw, w[:, W_WHEELS:W_OBS].reshape(-1), raw.reshape(-1),
+                          w[:, W_CAM].astype(np.int64), w[:, W_STATE:W_WHEELS].reshape(-1),
+                          fm, fobs, 1)  # fmt: skip
+
+        cases = {"C": c_step, "numba": nb_step, "C+filter": c_filter,
+                 "numba+filter": nb_filter}  # fmt: skip
         for fn in cases.values():  # warm-up
             for k in range(20):
                 fn(k)
         res = rounds(cases, args.steps, args.repeats)
         per = {k: [t / (n * args.steps) * 1e6 for t in v] for k, v in res.items()}
         for k, v in per.items():
-            print(f"{wname:<9} {k:<7} {statistics.median(v):>10.4f} {min(v):>9.4f}")
-        ratio = statistics.median(per["numba"]) / statistics.median(per["C"])
-        best = min(per["numba"]) / min(per["C"])
-        print(f"{wname:<9} numba / C: {ratio:.2f} (median), {best:.2f} (best)")
+            print(f"{wname:<9} {k:<13} {statistics.median(v):>10.4f} {min(v):>9.4f}")
+        for suffix in ("", "+filter"):
+            nb_t, c_t = per["numba" + suffix], per["C" + suffix]
+            ratio = statistics.median(nb_t) / statistics.median(c_t)
+            best = min(nb_t) / min(c_t)
+            print(f"{wname:<9} numba{suffix} / C{suffix}: {ratio:.2f} (median), "
+                  f"{best:.2f} (best)")
 
 
 if __name__ == "__main__":

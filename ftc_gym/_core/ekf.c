@@ -134,19 +134,35 @@ static inline int chol_solve(double *S, int k, double *B, int c) {
  * K = P H^T S^-1, x += K y, Joseph-form P, symmetrised. Writes the used rows' y and S
  * compacted to y_out (3) and S_out (3x3 in 6x6, rest zero). Returns the rows used (0:
  * nothing changed; -1: S not positive definite) and *nis = y^T S^-1 y. */
+static inline __attribute__((always_inline)) int update_rows(
+    double *x, double *P, const double *z, const double *zp, const double *H,
+    const double *R, const int *mask, const int *angle, double *y_out, double *S_out,
+    double *nis, const int k);
+
 static int ekf_update3(double *x, double *P, const double *z, const double *zp,
                        const double *H, const double *R, const int *mask, const int *angle,
                        double *y_out, double *S_out, double *nis) {
-    enum { n = N3, m = N3, c = N3 + 1 };
-    for (int i = 0; i < m; i++) {
+    for (int i = 0; i < N3; i++) {
         y_out[i] = 0.0;
-        for (int j = 0; j < m; j++) AT(S_out, i, j) = 0.0;
+        for (int j = 0; j < N3; j++) AT(S_out, i, j) = 0.0;
     }
     int k = 0;
-    for (int i = 0; i < m; i++)
+    for (int i = 0; i < N3; i++)
         if (mask[i]) k++;
     *nis = 0.0;
     if (k == 0) return 0;
+    /* all rows: the same body with k a constant, which the compiler unrolls (as numba's
+     * ekf_update does with its literal sizes) */
+    if (k == N3) return update_rows(x, P, z, zp, H, R, mask, angle, y_out, S_out, nis, N3);
+    return update_rows(x, P, z, zp, H, R, mask, angle, y_out, S_out, nis, k);
+}
+
+/* The body of ekf_update3 for its k (> 0) used rows (_update_rows). */
+static inline __attribute__((always_inline)) int update_rows(
+    double *x, double *P, const double *z, const double *zp, const double *H,
+    const double *R, const int *mask, const int *angle, double *y_out, double *S_out,
+    double *nis, const int k) {
+    enum { n = N3, m = N3, c = N3 + 1 };
     double hs[N3 * n], rs[N3 * N3], y[N3], po[n * N3], so[N3 * N3], ro[N3 * c];
     double io[n * n], to[n * n], ko[n * N3];
     int a = 0;
