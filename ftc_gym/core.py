@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -161,10 +162,22 @@ class CoreSimulator:
         self.packets = np.zeros(self.n, dtype=PACKET_DTYPE)
         self.tasks = np.zeros(self.n, dtype=TASK_DTYPE)
         self.actions = np.zeros((self.n, 4))
+        self._streams = NoiseStreams(1)
+        self._bind()
+
+    def _bind(self) -> None:
         m = self.model
         self._batch = _ftc_core.Batch(m.params, m.images, m.path, self.robots, self.packets,
                                       self.tasks, self.actions)  # fmt: skip
-        self._streams = NoiseStreams(1)
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickling and ``copy.deepcopy``: the arrays are copied, the C binding is rebuilt
+        on the copy's own arrays (a copy continues exactly as the original would)."""
+        return {k: v for k, v in self.__dict__.items() if k != "_batch"}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._bind()
 
     def start_robot(self, i: int, state: np.ndarray, progress: float,
                     rng: np.random.Generator) -> None:  # fmt: skip
@@ -191,13 +204,18 @@ class CoreSimulator:
         """One control step of all robots; ``actions``: ``(N, 4)`` wheel commands
         (fractions of the max wheel speed, clipped to [-1, 1]). Raises ``ValueError``
         naming the first robot whose action is not finite (then nothing changed)."""
-        np.copyto(self.actions, actions)
-        bad = self._batch.step()
+        bad = self.try_step(actions)
         if bad >= 0:
             raise ValueError(
                 f"actions[{bad}] must be finite (wheel commands in [-1, 1]), "
                 f"got {self.actions[bad]!r}"
             )
+
+    def try_step(self, actions: np.ndarray) -> int:
+        """As :meth:`step`, but returns -1, or the first robot whose action is not finite
+        (then nothing changed), instead of raising."""
+        np.copyto(self.actions, actions)
+        return int(self._batch.step())
 
 
 def score_accumulators(score: np.ndarray) -> np.ndarray:
@@ -296,10 +314,22 @@ class CoreLocalizer:
         self.ekf = np.zeros(self.n, dtype=EKF_DTYPE)
         self.score = np.zeros(self.n, dtype=SCORE_DTYPE)
         self.features = np.zeros(self.n, dtype=FEATURES_DTYPE)
-        m = model
+        self._bind()
+
+    def _bind(self) -> None:
+        m, sim = self.model, self.sim
         self._loc = _ftc_core.Localizer(m.filter_params, m.images, m.feature_params, m.path,
                                         sim.packets, sim.robots, self.ekf, self.score,
                                         self.features)  # fmt: skip
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickling and ``copy.deepcopy`` (with its simulator: the copy reads the copied
+        simulator's arrays); the C binding is rebuilt on the copy's arrays."""
+        return {k: v for k, v in self.__dict__.items() if k != "_loc"}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._bind()
 
     def reset(
         self,
@@ -328,7 +358,12 @@ class CoreLocalizer:
         """One filter step, score and features of all robots from the current packets
         (call after :meth:`CoreSimulator.step`). Raises ``RuntimeError`` naming the first
         robot whose estimate became non-finite."""
-        bad = self._loc.step()
+        bad = self.try_step()
         if bad >= 0:
             raise RuntimeError(f"the EKF estimate of robot {bad} became non-finite: "
                                f"{self.ekf['mean'][bad]!r}")  # fmt: skip
+
+    def try_step(self) -> int:
+        """As :meth:`step`, but returns -1, or the first robot whose estimate became
+        non-finite (its ``ekf["bad"]`` is 1), instead of raising."""
+        return int(self._loc.step())

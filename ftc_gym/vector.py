@@ -1,10 +1,12 @@
-"""``FTCMecanumVectorEnv``: N robots per step through the same compiled kernels.
+"""``FTCMecanumVectorEnv``: N robots per step through the C core.
 
 ``gymnasium.make_vec("FTCMecanum-v0", num_envs=N, vectorization_mode="vector_entry_point")``.
-The physics, sensors and path tracking are :func:`ftc_gym.simulator.control_step`, the
-filter is :func:`ftc_gym.estimation.localizer.localize_step` -- the very kernels the
-single env runs with N = 1 -- and the noise of sub-env ``i`` comes from its own
-generator exactly as a single env seeded with the same seed draws it. So sub-env ``i``
+The physics, sensors and path tracking are one call of :class:`ftc_gym.core.CoreSimulator`
+per control step, the filter, its score and the policy features one call of
+:class:`ftc_gym.core.CoreLocalizer`; both reproduce the numba kernels the single env runs
+(:func:`ftc_gym.simulator.control_step`, :func:`ftc_gym.estimation.localizer.localize_step`)
+bit for bit, and the noise of sub-env ``i`` comes from its own generator exactly as a
+single env seeded with the same seed draws it. So sub-env ``i``
 seeded ``s + i`` equals ``gymnasium.make("FTCMecanum-v0")`` reset with seed ``s + i``,
 step for step, through resets.
 """
@@ -13,13 +15,13 @@ from __future__ import annotations
 
 from typing import Any
 
-import numba as nb
 import numpy as np
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ftc_gym.config import EnvConfig, FilterConfig, filter_config_of, make_config
+from ftc_gym.core import CoreFilterModel, CoreLocalizer, CoreSimulator, score_accumulators
 from ftc_gym.env import (
     ZERO_TERMS,
     FTCMecanumEnv,
@@ -30,44 +32,13 @@ from ftc_gym.env import (
     reward_terms,
     start_state,
 )
-from ftc_gym.estimation.localizer import (
-    F_ACC,
-    F_ERR,
-    F_OUT,
-    FW_DIM,
-    OBS_DIM,
-    OBS_NAMES,
-    FilterModel,
-    localize_reset,
-    localize_step,
-    localize_step_parallel,
-)
-from ftc_gym.estimation.metrics import ACC_DIM, summarize_batch
+from ftc_gym.estimation.localizer import OBS_NAMES
+from ftc_gym.estimation.metrics import summarize_batch
 from ftc_gym.estimation.modes import mode_id
 from ftc_gym.estimation.wrapper import observation_space as estimate_space
-from ftc_gym.noise import NoiseStreams
 from ftc_gym.registration import OBSERVATIONS, episode_settings
-from ftc_gym.simulator import (
-    RAW_OBS_NAMES,
-    T_CROSS,
-    T_GOALDIST,
-    T_OFF,
-    T_PROGRESS,
-    T_REACHED,
-    W_CAM,
-    W_OBS,
-    W_PROGRESS,
-    W_STATE,
-    W_TASK,
-    W_WHEELS,
-    SimModel,
-    control_step,
-    control_step_parallel,
-    sense,
-    task_at_reset,
-    work_width,
-)
-from ftc_gym.state import STATE_DIM, wrap_angle_array
+from ftc_gym.simulator import O_CAM, O_ENC, O_VALID, RAW_OBS_DIM, RAW_OBS_NAMES
+from ftc_gym.state import STATE_DIM, S, wrap_angle_array
 
 __all__ = ["FTCMecanumVectorEnv"]
 
@@ -92,7 +63,8 @@ class FTCMecanumVectorEnv(VectorEnv):
             step; the final observation and info are in ``info["final_obs"]`` and
             ``info["final_info"]``) or ``DISABLED`` (reset with
             ``reset(options={"reset_mask": mask})``).
-        threads: run the kernels on numba's threads (opt-in; the single env never does).
+        threads: accepted for compatibility; the C core has no threads yet, so ``True``
+            runs the same single-threaded C path as ``False`` (identical results).
         policy_period: hold each action for this long (s, a whole multiple of the control
             period) while the EKF runs every control step, as ``gymnasium.make``'s
             ``policy_period`` (:class:`ftc_gym.wrappers.PolicyPeriod`): rewards and reward
@@ -157,8 +129,12 @@ class FTCMecanumVectorEnv(VectorEnv):
         self.threads = threads
         c = self.config
         n = self.num_envs
-        self.model = SimModel.from_config(c)
-        self.filter_model = FilterModel.from_config(c, fc, localization, observation == "truth")
+        self._filter = observation != "raw"
+        self._sim = CoreSimulator(c, n)
+        self.model = self._sim.model
+        self.filter_model = CoreFilterModel.from_config(c, fc, localization,
+                                                        observation == "truth")  # fmt: skip
+        self._loc = CoreLocalizer(self._sim, self.filter_model) if self._filter else None
         proto = FTCMecanumEnv(c)  # the single env's spaces, built in one place
         self.single_action_space = proto.action_space
         self.single_observation_space = (
@@ -168,25 +144,14 @@ class FTCMecanumVectorEnv(VectorEnv):
         self.obs_names = RAW_OBS_NAMES if observation == "raw" else OBS_NAMES
         self.action_space = batch_space(self.single_action_space, n)
         self.observation_space = batch_space(self.single_observation_space, n)
-        self._substeps = c.timing.substeps
         self._max_ticks = c.timing.episode_ticks
         self._dt = c.timing.dt
-        self._noise = NoiseStreams(n)
-        self._work = np.zeros((n, work_width(self._substeps)))
-        self._work[:, W_CAM] = -1.0
-        self._fw = np.zeros((n, FW_DIM))
-        self._fobs = np.zeros((n, OBS_DIM))
-        self._ticks = np.zeros(n, dtype=np.int64)
         self._goal_done = np.zeros(n, dtype=np.bool_)  # goal_ends_episode=False: goal paid
         self._off_done = np.zeros(n, dtype=np.bool_)  # off_field_ends_episode=False: paid
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._seeds: list[int | None] = [None] * n
         self._autoreset = np.zeros(n, dtype=np.bool_)
         self._ready = False
-        self._chunks = nb.get_num_threads() if threads else 1
-        self._control = control_step_parallel if threads else control_step
-        self._localize = localize_step_parallel if threads else localize_step
-        self._filter = observation != "raw"
 
     # -- reset -----------------------------------------------------------------------
     def reset(
@@ -249,26 +214,15 @@ class FTCMecanumVectorEnv(VectorEnv):
         rng = self._rngs[i]
         assert rng is not None
         start, s0 = start_state(self.config, rng, state, progress)
-        self._noise.reset_robot(i, rng)
-        w = self._work[i]
-        w[:] = 0.0
-        w[W_STATE : W_STATE + STATE_DIM] = start
-        w[W_PROGRESS] = s0
-        self._ticks[i] = 0
+        self._sim.start_robot(i, start, s0, rng)
         self._goal_done[i] = False
         self._off_done[i] = False
 
     def _finish_resets(self, mask: np.ndarray) -> None:
         """Sense and start the filter of the sub-envs just reset (``mask``)."""
-        n = self._noise
-        sense(self._work, self.model.packed, n.state, mask)
-        task_at_reset(self._work, self.model, mask)
-        if self._filter:
-            fm = self.filter_model.packed
-            for i in np.flatnonzero(mask):
-                w = self._work[i]
-                localize_reset(self._fw, int(i), w[W_STATE:W_WHEELS].copy(), fm, self._fobs,
-                               w[W_PROGRESS])  # fmt: skip
+        self._sim.reset(mask)
+        if self._loc is not None:
+            self._loc.reset(mask)
 
     # -- step ------------------------------------------------------------------------
     def step(
@@ -357,26 +311,18 @@ class FTCMecanumVectorEnv(VectorEnv):
                                                np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
         """One control step of every sub-env: ``(rewards, terms, reached, off, terminated,
         truncated)``."""
-        nz = self._noise
-        w = self._work
-        bad = self._control(w, a.reshape(-1), self.model.packed, nz.state, self._chunks)
+        bad = self._sim.try_step(a)
         if bad >= 0:
             raise ValueError(
                 f"actions must be finite (wheel commands in [-1, 1]); sub-env {bad} got {a[bad]!r}"
             )
-        self._ticks += self._substeps
-        if self._filter:
-            raw = w[:, W_OBS:W_TASK].astype(np.float32)
-            bad = self._localize(
-                self._fw, w[:, W_WHEELS:W_OBS].reshape(-1), raw.reshape(-1),
-                w[:, W_CAM].astype(np.int64), w[:, W_STATE:W_WHEELS].reshape(-1),
-                self.filter_model.packed, self._fobs, self._chunks,
-            )  # fmt: skip
+        if self._loc is not None:
+            bad = self._loc.try_step()
             if bad >= 0:
                 raise RuntimeError(f"the EKF estimate of sub-env {bad} became non-finite")
-        t = w[:, W_TASK : W_TASK + 5]
-        reached = t[:, T_REACHED] > 0.0
-        off = t[:, T_OFF] > 0.0
+        t = self._sim.tasks
+        reached = t["reached_goal"] > 0
+        off = t["off_field"] > 0
         goal_ends = self.config.goal_ends_episode
         off_ends = self.config.off_field_ends_episode
         if goal_ends:
@@ -385,11 +331,11 @@ class FTCMecanumVectorEnv(VectorEnv):
             reached, self._goal_done = reached & ~self._goal_done, self._goal_done | reached
         if not off_ends:  # the penalty is paid once; the episode runs on
             off, self._off_done = off & ~self._off_done, self._off_done | off
-        terms = reward_terms(t[:, T_PROGRESS], t[:, T_CROSS], reached, off, self.config)
+        terms = reward_terms(t["progress_delta"], t["cross_track"], reached, off, self.config)
         rewards = terms["progress"] + terms["cross_track"] + terms["time"] + terms["goal"]
         rewards = rewards + terms["off_field"]
         terminated = (reached & goal_ends) | (off & off_ends)
-        truncated = (self._ticks >= self._max_ticks) & ~terminated
+        truncated = (self._sim.robots["tick"] >= self._max_ticks) & ~terminated
         return rewards, terms, reached, off, terminated, truncated
 
     def _hold(
@@ -408,8 +354,7 @@ class FTCMecanumVectorEnv(VectorEnv):
         live = ~(terminated | truncated)
         if restart is not None:
             live &= ~restart
-        rows = (self._work, self._fw, self._fobs, self._ticks, self._goal_done,
-                self._off_done, self._noise.state)  # fmt: skip
+        rows = self._state_arrays()
         saved = [r.copy() for r in rows]
         for _ in range(self._repeat - 1):
             if not live.any():
@@ -434,66 +379,85 @@ class FTCMecanumVectorEnv(VectorEnv):
         return rewards, terms, reached, off, terminated, truncated
 
     def _observation(self) -> np.ndarray:
-        if self._filter:
-            return self._fobs.astype(np.float32)
-        return self._work[:, W_OBS:W_TASK].astype(np.float32)
+        if self._loc is not None:
+            return self._loc.features["obs"].astype(np.float32)
+        k = self._sim.packets
+        obs = np.empty((self.num_envs, RAW_OBS_DIM), dtype=np.float32)  # RAW_OBS_NAMES
+        obs[:, O_ENC : O_ENC + 3] = k["encoders"]
+        obs[:, O_CAM : O_CAM + 3] = k["camera"]
+        obs[:, O_VALID] = k["camera_valid"]
+        return obs
 
     def _info(self, terms: dict[str, np.ndarray] | None, ended: np.ndarray) -> dict[str, Any]:
         n = self.num_envs
-        w = self._work
-        cam = w[:, W_CAM].astype(np.int64)
-        sw = w[:, W_STATE:W_OBS].copy()  # state and wheel speeds: one copy, two views
-        sw[:, 2] = wrap_angle_array(sw[:, 2])  # info headings wrapped, as the single env's
+        r, k, t = self._sim.robots, self._sim.packets, self._sim.tasks
+        cam = k["image"].copy()
+        state = r["state"].copy()
+        state[:, S.THETA] = wrap_angle_array(state[:, S.THETA])  # wrapped, as the single env's
         info: dict[str, Any] = {
-            "state": sw[:, : W_WHEELS - W_STATE],
-            "wheel_speeds": sw[:, W_WHEELS - W_STATE :],
+            "state": state,
+            "wheel_speeds": r["wheels"].copy(),
             "camera_visible": cam >= 0,
             "camera_image": cam,
-            "time": self._ticks * self._dt,
-            "progress": w[:, W_PROGRESS].copy(),
-            "cross_track": w[:, W_TASK + T_CROSS].copy(),
-            "distance_to_goal": w[:, W_TASK + T_GOALDIST].copy(),
+            "time": r["tick"] * self._dt,
+            "progress": t["progress"].copy(),
+            "cross_track": t["cross_track"].copy(),
+            "distance_to_goal": t["distance_to_goal"].copy(),
         }
         if terms is None:  # a reset: the same keys as a step, all zero
             terms = {k: np.zeros(n) for k in ZERO_TERMS}
         info["reward_terms"] = terms
-        if self._filter:
-            out = self._fw[:, F_OUT : F_OUT + 22].copy()
-            out[:, 2] = wrap_angle_array(out[:, 2])
-            info["estimate"] = out[:, 0:6]
-            info["covariance_diag"] = out[:, 6:12]
-            info["error"] = out[:, 12:18]
-            info["nees"] = out[:, 18]
-            info["nis"] = out[:, 19]
-            info["camera_fused"] = out[:, 20] > 0.0
-            info["rejected_readings"] = out[:, 21].astype(np.int64)
+        loc = self._loc
+        if loc is not None:
+            e, sc = loc.ekf, loc.score
+            est = e["mean"].copy()
+            est[:, S.THETA] = wrap_angle_array(est[:, S.THETA])
+            info["estimate"] = est
+            info["covariance_diag"] = np.diagonal(e["cov"], axis1=1, axis2=2).copy()
+            info["error"] = sc["error"].copy()
+            info["nees"] = sc["nees"].copy()
+            info["nis"] = e["nis"].copy()
+            info["camera_fused"] = e["fused"] > 0
+            info["rejected_readings"] = e["rejected"].copy()
         all_true = np.ones(n, dtype=np.bool_)
-        for k in list(info):
-            info["_" + k] = all_true
-        if self._filter and ended.any():
+        for key in list(info):
+            info["_" + key] = all_true
+        if loc is not None and ended.any():
             # the metrics of the episodes that ended (zeros elsewhere, masked out)
             idx = np.flatnonzero(ended)
-            fw = self._fw[idx]
-            sub = summarize_batch(fw[:, F_ACC : F_ACC + ACC_DIM], fw[:, F_ERR : F_ERR + 6])
+            sc = loc.score[idx]
+            sub = summarize_batch(score_accumulators(sc), sc["error"])
             full = np.zeros((len(sub), n))
             full[:, idx] = list(sub.values())  # one scatter (the counts are exact in float)
             info["localization"] = {
-                k: full[j].astype(v.dtype) if v.dtype != np.float64 else full[j]
-                for j, (k, v) in enumerate(sub.items())
+                key: full[j].astype(v.dtype) if v.dtype != np.float64 else full[j]
+                for j, (key, v) in enumerate(sub.items())
             }
             info["_localization"] = ended.copy()
         return info
+
+    def _state_arrays(self) -> tuple[np.ndarray, ...]:
+        """Every per-sub-env array a step changes (``(N,)`` each: the C core's robots,
+        packets, tasks and, with a filter, its EKF, score and features; the paid-once
+        flags), for saving and restoring sub-envs (:meth:`_hold`) and tests."""
+        sim, loc = self._sim, self._loc
+        rows = [sim.robots, sim.packets, sim.tasks, self._goal_done, self._off_done]
+        if loc is not None:
+            rows += [loc.ekf, loc.score, loc.features]
+        return tuple(rows)
 
     # -- accessors -------------------------------------------------------------------
     @property
     def states(self) -> np.ndarray:
         """A copy of the N true states ``(N, 6)``."""
-        return self._work[:, W_STATE:W_WHEELS].copy()
+        return self._sim.robots["state"].copy()
 
     @property
     def estimates(self) -> np.ndarray:
         """A copy of the N filter estimates ``(N, 6)``."""
-        return self._fw[:, 0:6].copy()
+        if self._loc is None:  # observation="raw" runs no filter
+            return np.zeros((self.num_envs, STATE_DIM))
+        return self._loc.ekf["mean"].copy()
 
     @property
     def np_random_seeds(self) -> tuple[int | None, ...]:

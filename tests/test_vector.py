@@ -48,6 +48,15 @@ def same(a: Any, b: Any) -> bool:
     return bool(np.array_equal(a, b, equal_nan=nan))
 
 
+def same_state(a: FTCMecanumVectorEnv, b: FTCMecanumVectorEnv) -> bool:
+    """The two vector envs' whole internal state is equal bit for bit (the C core's
+    structs, NaN included)."""
+    sa, sb = a._state_arrays(), b._state_arrays()
+    return len(sa) == len(sb) and all(
+        x.dtype == y.dtype and x.tobytes() == y.tobytes() for x, y in zip(sa, sb, strict=True)
+    )
+
+
 def assert_sub_env_equals(vinfo: dict[str, Any], i: int, info: dict[str, Any],
                           keys: tuple[str, ...], where: str) -> None:  # fmt: skip
     for k in keys:
@@ -338,7 +347,7 @@ def test_threads_bit_identical() -> None:
                 assert same(v, rb[4]["localization"][k]), k
         ended += int((ra[2] | ra[3]).sum())
     assert ended >= n  # every robot ended at least once
-    assert same(a_env._fw, b_env._fw) and same(a_env._work, b_env._work)
+    assert same_state(a_env, b_env)
 
 
 # -- vector-env contract ----------------------------------------------------------------
@@ -379,8 +388,8 @@ def test_vector_contract(observation: str) -> None:
             assert not np.shares_memory(obs, p)
         previous = [obs]
         if observation != "raw":
-            assert not np.shares_memory(info["estimate"], venv._fw)
-        assert not np.shares_memory(info["state"], venv._work)
+            assert not any(np.shares_memory(info["estimate"], r) for r in venv._state_arrays())
+        assert not any(np.shares_memory(info["state"], r) for r in venv._state_arrays())
     assert np.all(info["time"] >= 0.0)
     # a returned array modified by the caller changes nothing inside
     obs[:] = 1e6
@@ -426,8 +435,7 @@ def test_bad_actions_raise_and_leave_state_unchanged() -> None:
     venv.reset(seed=0)
     single.reset(seed=0)
     venv.step(np.zeros((n, 4)))
-    before = (venv.states, venv.estimates, venv._work.copy(), venv._fw.copy(),
-              venv._noise.state.copy(), venv._ticks.copy())  # fmt: skip
+    before = (venv.states, venv.estimates, *(r.copy() for r in venv._state_arrays()))
     nan = np.zeros((n, 4), np.float32)
     nan[1, 2] = np.nan
     inf = np.zeros((n, 4))
@@ -444,9 +452,9 @@ def test_bad_actions_raise_and_leave_state_unchanged() -> None:
     for bad in (np.array([0.0, np.nan, 0.0, 0.0]), np.zeros(3), "left"):
         with pytest.raises(ValueError):
             single.step(bad)
-    after = (venv.states, venv.estimates, venv._work, venv._fw, venv._noise.state, venv._ticks)
+    after = (venv.states, venv.estimates, *venv._state_arrays())
     for x, y in zip(before, after, strict=True):
-        assert same(x, y)
+        assert x.tobytes() == y.tobytes()  # bit for bit (NaN included)
     # still usable, and a list of lists is a valid action
     obs, *_ = venv.step([[0.1, 0.1, 0.1, 0.1]] * n)
     assert obs.shape == (n, 16)
@@ -518,20 +526,25 @@ def test_kernels_check_their_array_sizes() -> None:
     with pytest.raises(ValueError, match="select"):
         sense(np.zeros((n, width)), model.packed, rng.state, np.ones(n - 1, dtype=np.bool_))
 
-    venv = make_vec(n)
-    venv.reset(seed=0)
-    fm = venv.filter_model.packed
+    # (the single env's numba filter; the vector env runs the C core, ftc_gym.core)
+    from ftc_gym.config import filter_config_of
+    from ftc_gym.estimation.localizer import FilterModel, localize_reset
+
+    fm = FilterModel.from_config(cfg, filter_config_of(None), "model+odometry+camera").packed
+    fw0 = np.zeros((n, FW_DIM))
+    for i in range(n):
+        localize_reset(fw0, i, np.zeros(6), fm, np.zeros((n, OBS_DIM)))
     args = dict(wheels=np.zeros(4 * n), raw=np.zeros(7 * n, np.float32),
                 cam=np.full(n, -1, np.int64), truth=np.zeros(6 * n),
                 out_obs=np.zeros((n, OBS_DIM)))  # fmt: skip
     for key, short in [("wheels", np.zeros(4 * n - 1)), ("raw", np.zeros(7 * n - 1, np.float32)),
                        ("cam", np.full(n - 1, -1, np.int64)), ("truth", np.zeros(6 * n - 1)),
                        ("out_obs", np.zeros((n, OBS_DIM - 1)))]:  # fmt: skip
-        fw = venv._fw.copy()
+        fw = fw0.copy()
         kw = {**args, key: short}
         with pytest.raises(ValueError):
             localize_step(fw, kw["wheels"], kw["raw"], kw["cam"], kw["truth"], fm, kw["out_obs"])
-        np.testing.assert_array_equal(fw, venv._fw)
+        np.testing.assert_array_equal(fw, fw0)
     with pytest.raises(ValueError):
         localize_step(np.zeros((n, FW_DIM - 1)), args["wheels"], args["raw"], args["cam"],
                       args["truth"], fm, args["out_obs"])
