@@ -460,6 +460,13 @@ class FTCMecanumVectorEnv(VectorEnv):
         return self._loc.ekf["mean"].copy()
 
     @property
+    def covariances(self) -> np.ndarray:
+        """A copy of the N filter covariances ``(N, 6, 6)`` (units of the state's)."""
+        if self._loc is None:  # observation="raw" runs no filter
+            return np.zeros((self.num_envs, STATE_DIM, STATE_DIM))
+        return self._loc.ekf["cov"].copy()
+
+    @property
     def np_random_seeds(self) -> tuple[int | None, ...]:
         """The seed each sub-env's generator was made from (``None``: entropy)."""
         return tuple(self._seeds)
