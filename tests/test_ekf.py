@@ -345,7 +345,6 @@ def test_non_finite_z_on_used_rows_raises_and_changes_nothing(bad):
 def test_covariance_stays_symmetric_positive_definite_over_100k_robot_steps():
     """64 robots x 1600 steps on the vector env through autoresets: half under pure
     pursuit, half under random commands (spinning, skidding); P checked every 100 steps."""
-    from ftc_gym.estimation.localizer import F_P
     from ftc_gym.vector import FTCMecanumVectorEnv
 
     n = 64
@@ -363,7 +362,7 @@ def test_covariance_stays_symmetric_positive_definite_over_100k_robot_steps():
         start = term | trunc
         ends += int(start.sum())
         if t % 100 == 0:
-            P = venv._fw[:, F_P : F_P + 36].reshape(n, 6, 6)
+            P = venv.covariances
             assert np.isfinite(P).all()
             assert np.abs(P - P.transpose(0, 2, 1)).max() < 1e-12
             ev = np.linalg.eigvalsh(0.5 * (P + P.transpose(0, 2, 1)))
