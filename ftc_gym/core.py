@@ -16,7 +16,8 @@ so no offset is written in Python. Fields keep their C names:
   ``off_field``.
 - :data:`PARAMS_DTYPE`, :data:`IMAGE_DTYPE`, :data:`PATH_POINT_DTYPE`: a world's constants.
 
-Estimation, scoring and policy features (:class:`CoreLocalizer`):
+Estimation, scoring and policy features (:class:`ftc_gym.estimation.paper_ekf.PaperEKF`,
+:class:`ftc_gym.estimation.localization.Localization`):
 
 - :data:`FILTER_PARAMS_DTYPE`: the EKF's constants (mode, options, Q of eq. 26, H of
   eq. 33, R's slopes and floors of eq. 32, the wheel and encoder matrices).
@@ -66,7 +67,6 @@ __all__ = [
     "CoreModel",
     "CoreSimulator",
     "CoreFilterModel",
-    "CoreLocalizer",
     "score_accumulators",
 ]
 
@@ -162,13 +162,16 @@ class CoreSimulator:
         self.packets = np.zeros(self.n, dtype=PACKET_DTYPE)
         self.tasks = np.zeros(self.n, dtype=TASK_DTYPE)
         self.actions = np.zeros((self.n, 4))
+        #: ``(N, 7)`` float32: the packets' readings as the raw observation
+        #: (:data:`ftc_gym.simulator.RAW_OBS_NAMES`), written by every step and reset
+        self.readings = np.zeros((self.n, len(RAW_OBS_NAMES)), dtype=np.float32)
         self._streams = NoiseStreams(1)
         self._bind()
 
     def _bind(self) -> None:
         m = self.model
         self._batch = _ftc_core.Batch(m.params, m.images, m.path, self.robots, self.packets,
-                                      self.tasks, self.actions)  # fmt: skip
+                                      self.tasks, self.actions, self.readings)  # fmt: skip
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickling and ``copy.deepcopy``: the arrays are copied, the C binding is rebuilt
@@ -295,75 +298,3 @@ class CoreFilterModel:
         for a in (fp, tp):
             a.setflags(write=False)
         return cls(fp, world.images, tp, world.path)
-
-
-class CoreLocalizer:
-    """The paper's EKF, its score and the policy features of a :class:`CoreSimulator`'s N
-    robots, stepped by one C call per control step from the simulator's packets.
-
-    ``ekf`` (:data:`EKF_DTYPE`), ``score`` (:data:`SCORE_DTYPE`) and ``features``
-    (:data:`FEATURES_DTYPE`) are ``(N,)`` struct arrays updated in place; the filter reads
-    only the packets, scoring and (with ``truth_observation``) the features read the
-    simulator's true states.
-    """
-
-    def __init__(self, sim: CoreSimulator, model: CoreFilterModel) -> None:
-        self.sim = sim
-        self.model = model
-        self.n = sim.n
-        self.ekf = np.zeros(self.n, dtype=EKF_DTYPE)
-        self.score = np.zeros(self.n, dtype=SCORE_DTYPE)
-        self.features = np.zeros(self.n, dtype=FEATURES_DTYPE)
-        self._bind()
-
-    def _bind(self) -> None:
-        m, sim = self.model, self.sim
-        self._loc = _ftc_core.Localizer(m.filter_params, m.images, m.feature_params, m.path,
-                                        sim.packets, sim.robots, self.ekf, self.score,
-                                        self.features)  # fmt: skip
-
-    def __getstate__(self) -> dict[str, Any]:
-        """Pickling and ``copy.deepcopy`` (with its simulator: the copy reads the copied
-        simulator's arrays); the C binding is rebuilt on the copy's arrays."""
-        return {k: v for k, v in self.__dict__.items() if k != "_loc"}
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(state)
-        self._bind()
-
-    def reset(
-        self,
-        select: np.ndarray | None = None,
-        mean0: np.ndarray | None = None,
-        cov0: np.ndarray | None = None,
-        progress0: np.ndarray | None = None,
-    ) -> None:
-        """Start the filters of the robots where ``select`` (all by default) at ``mean0``
-        (``(N, 6)``; default: the true states) with ``cov0`` (``(N, 6, 6)``; default: the
-        diagonal ``initial_variance``), scores cleared, the features' progress tracker at
-        ``progress0`` (``(N,)`` in; default: the simulator's task progress)."""
-        n = self.n
-        mask = np.ones(n, dtype=np.bool_) if select is None else select
-        m0 = np.array(self.sim.robots["state"] if mean0 is None else mean0, dtype=np.float64)
-        if cov0 is None:
-            c0 = np.zeros((n, 6, 6))
-            c0[:] = np.diag(self.model.filter_params["initial_variance"])
-        else:
-            c0 = np.ascontiguousarray(cov0, dtype=np.float64)
-        p0 = np.array(self.sim.tasks["progress"] if progress0 is None else progress0,
-                      dtype=np.float64)  # fmt: skip
-        self._loc.reset(mask, m0, c0, p0)
-
-    def step(self) -> None:
-        """One filter step, score and features of all robots from the current packets
-        (call after :meth:`CoreSimulator.step`). Raises ``RuntimeError`` naming the first
-        robot whose estimate became non-finite."""
-        bad = self.try_step()
-        if bad >= 0:
-            raise RuntimeError(f"the EKF estimate of robot {bad} became non-finite: "
-                               f"{self.ekf['mean'][bad]!r}")  # fmt: skip
-
-    def try_step(self) -> int:
-        """As :meth:`step`, but returns -1, or the first robot whose estimate became
-        non-finite (its ``ekf["bad"]`` is 1), instead of raising."""
-        return int(self._loc.step())

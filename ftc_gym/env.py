@@ -10,28 +10,8 @@ from gymnasium import spaces
 
 from ftc_gym._validate import check_range
 from ftc_gym.config import EnvConfig, make_config
-from ftc_gym.noise import NoiseStreams
-from ftc_gym.simulator import (
-    RAW_OBS_NAMES,
-    T_CROSS,
-    T_GOALDIST,
-    T_OFF,
-    T_PROGRESS,
-    T_REACHED,
-    W_CAM,
-    W_OBS,
-    W_PROGRESS,
-    W_STATE,
-    W_TASK,
-    W_WHEELS,
-    WORK_DIM,
-    SimModel,
-    control_step,
-    sense,
-    sensor_limits,
-    task_at_reset,
-    work_width,
-)
+from ftc_gym.core import TASK_DTYPE, CoreSimulator
+from ftc_gym.simulator import RAW_OBS_NAMES, sensor_limits
 from ftc_gym.state import STATE_DIM, wrap_angle
 
 __all__ = [
@@ -115,19 +95,22 @@ def parse_reset_options(
 
 
 _FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
-# positions in a work row's tolist(), folded once (global lookups cost on the hot path)
-_I_PROGRESS, _I_CROSS, _I_REACHED, _I_OFF, _I_GOALDIST = (
-    W_TASK + T_PROGRESS, W_TASK + T_CROSS, W_TASK + T_REACHED, W_TASK + T_OFF,
-    W_TASK + T_GOALDIST,
+
+
+# positions of TASK_DTYPE's fields in a task row's tolist(), folded once (a global lookup
+# costs less than a field access on the hot path)
+_T_PROGRESS, _T_DELTA, _T_CROSS, _T_GOALDIST, _T_REACHED, _T_OFF = (
+    TASK_DTYPE.names.index(f) for f in ("progress", "progress_delta", "cross_track",
+                                        "distance_to_goal", "reached_goal", "off_field")
 )  # fmt: skip
 
 
 def validate_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
     """``action`` as a float64 array of ``shape``, or ``ValueError`` saying what is wrong.
 
-    Finiteness is checked by the kernel (cheaper there); this checks type and shape:
+    Finiteness is checked by the C core (cheaper there); this checks type and shape:
     real numbers only (no bools, strings or complex numbers). A float32/float64 ndarray
-    is passed through without a copy (the kernel reads it).
+    is passed through without a copy.
     """
     if type(action) is np.ndarray and action.dtype in _FLOATS:
         if action.shape != shape:
@@ -191,6 +174,17 @@ def start_state(
     if progress is not None:
         s0 = progress
     return start, s0
+
+
+def start_episode(sim: CoreSimulator, i: int, config: EnvConfig, rng: np.random.Generator,
+                  state: np.ndarray | None = None, progress: float | None = None
+                  ) -> np.ndarray:  # fmt: skip
+    """Put robot ``i`` of ``sim`` at its episode's start (:func:`start_state`, drawn from
+    ``rng``, then its noise streams' states from the same ``rng``): the reset sequence the
+    single and the vector env share. Returns the start state; call ``sim.reset`` after."""
+    start, s0 = start_state(config, rng, state, progress)
+    sim.start_robot(i, start, s0, rng)
+    return start
 
 
 class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -278,7 +272,6 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         self.render_mode = render_mode
         c = self.config
         self.metadata = {**self.metadata, "render_fps": round(1.0 / c.timing.control_period)}
-        self.model = SimModel.from_config(c)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
         lo, hi = sensor_limits(c)
         low, high = lo.astype(np.float32), hi.astype(np.float32)
@@ -290,10 +283,9 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         self._substeps = c.timing.substeps
         self._max_ticks = c.timing.episode_ticks
         self._dt = c.timing.dt
-        self._noise = NoiseStreams(1)
-        self._work = np.zeros((1, work_width(self._substeps)))
-        self._work[0, W_CAM] = -1.0
-        self._select = np.ones(1, dtype=np.bool_)
+        #: the C core's one robot: ``sim.robots``, ``sim.packets``, ``sim.tasks`` (1,)
+        self.sim = CoreSimulator(c, 1)
+        self.model = self.sim.model
         self._bind_views()
         self._ticks = 0
         self._needs_reset = True
@@ -303,14 +295,18 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         self._render_extra: dict[str, Any] = {}
         self._trail: list[tuple[float, float]] = []
 
-    _VIEWS = ("_row", "_state_view", "_wheels_view", "_obs_view")
+    _VIEWS = ("_state_view", "_wheels_view", "_image_view", "_task_row", "_readings_view",
+              "_action_view")
 
     def _bind_views(self) -> None:
-        # views of the one robot's row, made once (indexing costs on the hot path)
-        self._row = self._work[0, :WORK_DIM]  # (the row goes on with the noise scratch)
-        self._state_view = self._row[W_STATE:W_WHEELS]
-        self._wheels_view = self._row[W_WHEELS:W_OBS]
-        self._obs_view = self._row[W_OBS:W_TASK]
+        # views of the one robot's structs, made once (indexing costs on the hot path)
+        sim = self.sim
+        self._state_view = sim.robots["state"][0]
+        self._wheels_view = sim.robots["wheels"][0]
+        self._image_view = sim.packets["image"]
+        self._task_row = sim.tasks[0]
+        self._readings_view = sim.readings[0]
+        self._action_view = sim.actions[0]
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickling and ``copy.deepcopy``: the views are rebuilt on the copy's own arrays
@@ -335,34 +331,27 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         check_seed(seed)
         state, progress = parse_reset_options(self.config, options)
         super().reset(seed=seed)
-        start, s0 = start_state(self.config, self.np_random, state, progress)
-        n = self._noise
-        n.reset_robot(0, self.np_random)
-        w = self._work
-        w[:] = 0.0
-        w[0, W_STATE : W_STATE + STATE_DIM] = start
-        w[0, W_PROGRESS] = s0
-        sense(w, self.model.packed, n.state, self._select)
-        task_at_reset(w, self.model)
+        start = start_episode(self.sim, 0, self.config, self.np_random, state, progress)
+        self.sim.reset()
         self._ticks = 0
         self._needs_reset = False
         self._goal_done = False
         self._off_done = False
         self._trail = [(float(start[0]), float(start[1]))]
-        return self._obs_view.astype(np.float32), self._info(self._row.tolist(), ZERO_TERMS.copy())
+        return self._readings_view.copy(), self._info(self._task_row.tolist(), ZERO_TERMS.copy())
 
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         """Advance one control step (10 truth steps of 1 ms by default)."""
         if self._needs_reset:
             raise ResetNeeded("call reset() before step() (and after an episode ends)")
         a = validate_action(action, (4,))
-        n = self._noise
-        if control_step(self._work, a, self.model.packed, n.state) >= 0:
+        self._action_view[:] = a
+        if self.sim._batch.step() >= 0:
             raise ValueError(f"action must be finite (wheel commands in [-1, 1]), got {a!r}")
         self._ticks += self._substeps
-        vals = self._row.tolist()
-        reached = vals[_I_REACHED] > 0.0
-        off = vals[_I_OFF] > 0.0
+        vals = self._task_row.tolist()  # TASK_DTYPE's fields, in order
+        reached = vals[_T_REACHED] > 0
+        off = vals[_T_OFF] > 0
         goal_ends = self.config.goal_ends_episode
         off_ends = self.config.off_field_ends_episode
         if goal_ends:
@@ -371,26 +360,24 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
             reached, self._goal_done = reached and not self._goal_done, self._goal_done or reached
         if not off_ends:  # the penalty is paid once; the episode runs on
             off, self._off_done = off and not self._off_done, self._off_done or off
-        terms = reward_terms(
-            vals[_I_PROGRESS], vals[_I_CROSS], reached, off, self.config
-        )
+        terms = reward_terms(vals[_T_DELTA], vals[_T_CROSS], reached, off, self.config)
         reward = terms["progress"] + terms["cross_track"] + terms["time"] + terms["goal"]
         reward += terms["off_field"]
         terminated = (reached and goal_ends) or (off and off_ends)
         truncated = (not terminated) and self._ticks >= self._max_ticks
         self._needs_reset = terminated or truncated
         if self.render_mode is not None:
-            self._trail.append((vals[W_STATE], vals[W_STATE + 1]))
+            self._trail.append((float(self._state_view[0]), float(self._state_view[1])))
         info = self._info(vals, terms)
         if terminated or truncated:
             info["is_success"] = self._goal_done
             info["episode_end"] = episode_end(reached and goal_ends, off and off_ends)
         if self.render_mode == "human":
             self.render()
-        return self._obs_view.astype(np.float32), reward, terminated, truncated, info
+        return self._readings_view.copy(), reward, terminated, truncated, info
 
-    def _info(self, vals: list[float], terms: dict[str, float]) -> dict[str, Any]:
-        k = int(vals[W_CAM])
+    def _info(self, vals: tuple, terms: dict[str, float]) -> dict[str, Any]:
+        k = int(self._image_view[0])
         state = self._state_view.copy()
         state[2] = wrap_angle(state[2])
         return {
@@ -399,9 +386,9 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
             "camera_visible": k >= 0,
             "camera_image": k,
             "time": self._ticks * self._dt,
-            "progress": vals[W_PROGRESS],
-            "cross_track": vals[_I_CROSS],
-            "distance_to_goal": vals[_I_GOALDIST],
+            "progress": vals[_T_PROGRESS],
+            "cross_track": vals[_T_CROSS],
+            "distance_to_goal": vals[_T_GOALDIST],
             "reward_terms": terms,
         }
 
@@ -410,12 +397,22 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
     def state(self) -> np.ndarray:
         """A copy of the true state ``[x, y, theta, xdot, ydot, thetadot]``, its heading
         continuous (as integrated; ``info["state"]``'s is wrapped to (-pi, pi])."""
-        return self._work[0, W_STATE:W_WHEELS].copy()
+        return self._state_view.copy()
+
+    @property
+    def packet(self) -> np.ndarray:
+        """A copy of this control step's sensor packet (a 0-d
+        :data:`ftc_gym.core.PACKET_DTYPE` array): ``time`` (s), ``wheels`` (applied wheel
+        speeds, rad/s), ``encoders`` (E_L, E_R, E_a in in/s), ``camera`` (the fix: x, y in,
+        theta rad; zeros without one), ``camera_time`` (s), ``camera_valid``, ``image``
+        (-1: none). What an estimator reads (:mod:`ftc_gym.estimation.base`); the raw
+        observation holds the same readings as float32."""
+        return self.sim.packets[0].copy()
 
     @property
     def camera_image(self) -> int:
         """Index of the image seen at the last step, or -1."""
-        return int(self._work[0, W_CAM])
+        return int(self._image_view[0])
 
     @property
     def sim_time(self) -> float:

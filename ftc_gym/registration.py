@@ -75,6 +75,7 @@ def make_ftc_env(
     max_episode_steps: int | None = None,
     config: EnvConfig | dict[str, Any] | None = None,
     render_mode: str | None = None,
+    estimator: Any = None,
     **overrides: Any,
 ) -> gym.Env:
     """Build ``FTCMecanum-v0``.
@@ -89,7 +90,10 @@ def make_ftc_env(
     env's own time limit (``Timing.episode_time``) and gymnasium's ``TimeLimit`` agree and
     the episode's summary is in the last step's info whichever ends it. ``config`` (an
     :class:`~ftc_gym.config.EnvConfig` or a dict of its fields), ``render_mode`` and
-    EnvConfig fields as keywords go to :class:`~ftc_gym.env.FTCMecanumEnv`.
+    EnvConfig fields as keywords go to :class:`~ftc_gym.env.FTCMecanumEnv`. ``estimator``:
+    your own :class:`~ftc_gym.estimation.base.Estimator` (for one robot) or a factory
+    ``(config, n) -> Estimator`` instead of the paper's EKF (see the README's "Adding an
+    estimator"); a spec holding one does not round-trip through JSON.
     """
     if observation not in OBSERVATIONS:
         raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
@@ -105,7 +109,10 @@ def make_ftc_env(
     if observation != "raw":
         from ftc_gym.estimation.wrapper import LocalizationWrapper
 
-        env = LocalizationWrapper(env, localization, observation, fc)
+        env = LocalizationWrapper(env, localization, observation, fc, estimator)
+    elif estimator is not None:
+        raise ValueError("estimator needs observation='estimate' or 'truth' (the raw "
+                         "observation runs no estimator)")
     if policy_period is not None:
         from ftc_gym.wrappers import PolicyPeriod
 

@@ -21,7 +21,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ftc_gym.config import EnvConfig, FilterConfig, filter_config_of, make_config
-from ftc_gym.core import CoreFilterModel, CoreLocalizer, CoreSimulator, score_accumulators
+from ftc_gym.core import CoreSimulator, score_accumulators
 from ftc_gym.env import (
     ZERO_TERMS,
     FTCMecanumEnv,
@@ -32,12 +32,14 @@ from ftc_gym.env import (
     reward_terms,
     start_state,
 )
+from ftc_gym.estimation.base import Estimator, EstimatorFactory, NonFiniteEstimate
+from ftc_gym.estimation.localization import Localization
 from ftc_gym.estimation.localizer import OBS_NAMES
 from ftc_gym.estimation.metrics import summarize_batch
 from ftc_gym.estimation.modes import mode_id
 from ftc_gym.estimation.wrapper import observation_space as estimate_space
 from ftc_gym.registration import OBSERVATIONS, episode_settings
-from ftc_gym.simulator import O_CAM, O_ENC, O_VALID, RAW_OBS_DIM, RAW_OBS_NAMES
+from ftc_gym.simulator import RAW_OBS_NAMES
 from ftc_gym.state import STATE_DIM, S, wrap_angle_array
 
 __all__ = ["FTCMecanumVectorEnv"]
@@ -72,6 +74,11 @@ class FTCMecanumVectorEnv(VectorEnv):
             period takes no further steps.
         max_episode_steps: the episode's length in (policy) steps, as ``gymnasium.make``'s
             (sets ``Timing.episode_time``).
+        estimator: the estimator behind the observation: an
+            :class:`~ftc_gym.estimation.base.Estimator` for ``num_envs`` robots or a factory
+            ``(config, n) -> Estimator`` (default: the paper's EKF in ``localization``
+            mode, :class:`~ftc_gym.estimation.paper_ekf.PaperEKF`). It reads the packets
+            only; scoring and the policy features come from its mean and covariance.
 
     ``info`` is batched the Gymnasium way: every key holds an array over sub-envs with a
     boolean ``"_key"`` mask; ``info["localization"]`` (a dict of arrays, masked by
@@ -93,6 +100,7 @@ class FTCMecanumVectorEnv(VectorEnv):
         render_mode: str | None = None,
         policy_period: float | None = None,
         max_episode_steps: int | None = None,
+        estimator: Estimator | EstimatorFactory | None = None,
         **overrides: Any,
     ) -> None:
         if (
@@ -132,9 +140,22 @@ class FTCMecanumVectorEnv(VectorEnv):
         self._filter = observation != "raw"
         self._sim = CoreSimulator(c, n)
         self.model = self._sim.model
-        self.filter_model = CoreFilterModel.from_config(c, fc, localization,
-                                                        observation == "truth")  # fmt: skip
-        self._loc = CoreLocalizer(self._sim, self.filter_model) if self._filter else None
+        if estimator is not None and not self._filter:
+            raise ValueError("estimator needs observation='estimate' or 'truth' (the raw "
+                             "observation runs no estimator)")  # fmt: skip
+        self._loc = (
+            Localization(self._sim, fc, localization, observation == "truth", estimator)
+            if self._filter
+            else None
+        )
+        if self._repeat > 1 and self._loc is not None and not self._loc.native:
+            # a sub-env whose episode ends inside a policy period is put back where it
+            # stopped (_hold): the core's arrays can be, a Python estimator's state cannot
+            raise ValueError("policy_period > control period needs the built-in estimator in "
+                             "the vector env; with your own estimator, use the single env "
+                             "(gymnasium.make(..., policy_period=...)) or no policy_period")
+        #: the estimator behind the observation (None with observation="raw")
+        self.estimator = None if self._loc is None else self._loc.estimator
         proto = FTCMecanumEnv(c)  # the single env's spaces, built in one place
         self.single_action_space = proto.action_space
         self.single_observation_space = (
@@ -317,9 +338,10 @@ class FTCMecanumVectorEnv(VectorEnv):
                 f"actions must be finite (wheel commands in [-1, 1]); sub-env {bad} got {a[bad]!r}"
             )
         if self._loc is not None:
-            bad = self._loc.try_step()
-            if bad >= 0:
-                raise RuntimeError(f"the EKF estimate of sub-env {bad} became non-finite")
+            try:
+                self._loc.step()
+            except NonFiniteEstimate as e:
+                raise NonFiniteEstimate(f"sub-env {e.robot}: {e}", e.robot) from None
         t = self._sim.tasks
         reached = t["reached_goal"] > 0
         off = t["off_field"] > 0
@@ -381,12 +403,7 @@ class FTCMecanumVectorEnv(VectorEnv):
     def _observation(self) -> np.ndarray:
         if self._loc is not None:
             return self._loc.features["obs"].astype(np.float32)
-        k = self._sim.packets
-        obs = np.empty((self.num_envs, RAW_OBS_DIM), dtype=np.float32)  # RAW_OBS_NAMES
-        obs[:, O_ENC : O_ENC + 3] = k["encoders"]
-        obs[:, O_CAM : O_CAM + 3] = k["camera"]
-        obs[:, O_VALID] = k["camera_valid"]
-        return obs
+        return self._sim.readings.copy()  # RAW_OBS_NAMES, written by the core
 
     def _info(self, terms: dict[str, np.ndarray] | None, ended: np.ndarray) -> dict[str, Any]:
         n = self.num_envs
@@ -441,7 +458,8 @@ class FTCMecanumVectorEnv(VectorEnv):
         packets, tasks and, with a filter, its EKF, score and features; the paid-once
         flags), for saving and restoring sub-envs (:meth:`_hold`) and tests."""
         sim, loc = self._sim, self._loc
-        rows = [sim.robots, sim.packets, sim.tasks, self._goal_done, self._off_done]
+        rows = [sim.robots, sim.packets, sim.tasks, sim.readings, self._goal_done,
+                self._off_done]
         if loc is not None:
             rows += [loc.ekf, loc.score, loc.features]
         return tuple(rows)

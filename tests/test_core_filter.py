@@ -25,10 +25,11 @@ from ftc_gym.core import (
     FILTER_PARAMS_DTYPE,
     SCORE_DTYPE,
     CoreFilterModel,
-    CoreLocalizer,
     CoreSimulator,
     score_accumulators,
 )
+from ftc_gym.estimation.base import NonFiniteEstimate
+from ftc_gym.estimation.localization import Localization
 from ftc_gym.estimation.localizer import (
     F_ACC,
     F_BAD,
@@ -56,6 +57,7 @@ from ftc_gym.estimation.localizer import (
 )
 from ftc_gym.estimation.metrics import ACC_DIM, summarize_batch
 from ftc_gym.estimation.modes import MODES
+from ftc_gym.estimation.paper_ekf import PaperEKF
 from ftc_gym.state import STATE_DIM, S
 
 ENVS = {
@@ -86,7 +88,8 @@ class FilterPair:
         self.sim = CoreSimulator(self.config, n)
         self.fm = FilterModel.from_config(self.config, flt, mode, truth_obs).packed
         self.model = CoreFilterModel.from_config(self.config, flt, mode, truth_obs, float32)
-        self.loc = CoreLocalizer(self.sim, self.model)
+        est = PaperEKF(self.config, n, mode, flt, readings_float32=float32)
+        self.loc = Localization(self.sim, flt, mode, truth_obs, est)
         self.fw = np.zeros((n, FW_DIM))
         self.obs = np.zeros((n, OBS_DIM))
         self.rng = np.random.default_rng(seed)
@@ -126,7 +129,11 @@ class FilterPair:
                             raw.reshape(-1), np.ascontiguousarray(p["image"]),
                             np.ascontiguousarray(self.sim.robots["state"]).reshape(-1),
                             self.fm, self.obs, 1)  # fmt: skip
-        return bad, self.loc._loc.step()
+        try:
+            self.loc.step()
+        except NonFiniteEstimate as e:
+            return bad, e.robot
+        return bad, -1
 
     def compare(self, what: str, rows: np.ndarray | None = None) -> None:
         """Every output bit for bit (``rows``: only these robots)."""
@@ -186,18 +193,23 @@ def test_binding_names_the_bad_parameter() -> None:
 
     pair = FilterPair("accuracy", "model", False, 2, 0)
     m, sim, loc = pair.model, pair.sim, pair.loc
-    args = [m.filter_params, m.images, m.feature_params, m.path, sim.packets, sim.robots,
-            loc.ekf, loc.score, loc.features]  # fmt: skip
     bad_fp = m.filter_params.copy()
     bad_fp["mode"] = 7
     with pytest.raises(ValueError, match="filter_params.mode"):
-        _ftc_core.Localizer(bad_fp, *args[1:])
-    with pytest.raises(ValueError, match="score must have shape"):
-        _ftc_core.Localizer(*args[:7], np.zeros(3, dtype=SCORE_DTYPE), args[8])
+        _ftc_core.Filter(bad_fp, m.images, sim.packets, loc.ekf)
     with pytest.raises(TypeError, match="ekf must have the dtype"):
-        _ftc_core.Localizer(*args[:6], np.zeros(2, dtype=SCORE_DTYPE), *args[7:])
+        _ftc_core.Filter(m.filter_params, m.images, sim.packets, np.zeros(2, dtype=SCORE_DTYPE))
+    with pytest.raises(ValueError, match="ekf must have shape"):
+        _ftc_core.Filter(m.filter_params, m.images, sim.packets, np.zeros(3, dtype=EKF_DTYPE))
+    args = [m.feature_params, m.path, loc.ekf, sim.robots, loc.score, loc.features]
+    with pytest.raises(ValueError, match="score must have shape"):
+        _ftc_core.Assessor(*args[:4], np.zeros(3, dtype=SCORE_DTYPE), args[5])
     with pytest.raises(ValueError, match="cov0 must have shape"):
-        loc._loc.reset(np.ones(2, np.bool_), np.zeros((2, 6)), np.zeros((2, 6)), np.zeros(2))
+        loc.estimator._filter.reset(np.arange(2), np.zeros((2, 6)), np.zeros((2, 6)))
+    with pytest.raises(ValueError, match=r"rows must lie in \[0, 2\)"):
+        loc.estimator._filter.reset(np.array([2]), np.zeros((1, 6)), np.zeros((1, 6, 6)))
+    with pytest.raises(TypeError, match="rows must be a 1-D numpy int64"):
+        loc._assess.reset(np.ones(2, np.bool_), np.zeros(2))
 
 
 # --- THE test: batches of robots, every mode and option, bit for bit --------------------

@@ -384,7 +384,8 @@ def test_odometry_mode_velocity_is_the_inverted_encoder_reading():
 
 
 class CorruptReadings(gymnasium.Wrapper):
-    """Replaces some raw sensor entries with NaN / inf (camera ones only on valid fixes)."""
+    """Replaces some readings of the raw env's sensor packet (what the estimator reads)
+    with NaN / inf (camera ones only on valid fixes)."""
 
     def __init__(self, env):
         super().__init__(env)
@@ -398,23 +399,24 @@ class CorruptReadings(gymnasium.Wrapper):
 
     def step(self, action):
         obs, r, te, tr, info = self.env.step(action)
-        obs = obs.copy()
+        pk = self.env.unwrapped.sim.packets
+        enc, cam = pk["encoders"][0], pk["camera"][0]
         self.t += 1
         t = self.t
         if t % 7 == 3:
-            obs[0] = np.nan
+            enc[0] = np.nan
         if t % 11 == 5:
-            obs[1] = np.inf
-            obs[2] = -np.inf
+            enc[1] = np.inf
+            enc[2] = -np.inf
         if t % 13 == 0:
-            obs[:3] = np.nan  # all encoders at once
-        if obs[6] == 1.0 and t % 5 == 1:
-            obs[3] = np.nan
+            enc[:] = np.nan  # all encoders at once
+        if pk["camera_valid"][0] == 1 and t % 5 == 1:
+            cam[0] = np.nan
             if t % 10 == 1:
-                obs[5] = np.inf
+                cam[2] = np.inf
             self.camera_hits += 1
-        enc_bad = int((~np.isfinite(obs[:3])).sum())
-        cam_bad = int((~np.isfinite(obs[3:6])).sum()) if info["camera_image"] >= 0 else 0
+        enc_bad = int((~np.isfinite(enc)).sum())
+        cam_bad = int((~np.isfinite(cam)).sum()) if info["camera_image"] >= 0 else 0
         self.expected = enc_bad + cam_bad
         return obs, r, te, tr, info
 

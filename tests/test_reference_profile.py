@@ -15,8 +15,9 @@ import pytest
 import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
 from ftc_gym.agents.pure_pursuit import PurePursuit, PurePursuitConfig
 from ftc_gym.config import Camera, EnvConfig, FilterConfig, RobotGeometry
+from ftc_gym.core import PACKET_DTYPE
 from ftc_gym.env import FTCMecanumEnv
-from ftc_gym.estimation.localizer import H_DT, FilterModel
+from ftc_gym.estimation.paper_ekf import PaperEKF
 from ftc_gym.estimation.wrapper import LocalizationWrapper
 from ftc_gym.experiments.profiles import Profile, reference_periods
 from ftc_gym.experiments.reference_loop import ReferenceWorld, reference_filter_step
@@ -76,7 +77,7 @@ def _gated(gating: str, truth_theta: float, est_theta: float) -> bool:
     env = LocalizationWrapper(FTCMecanumEnv(camera=Camera(report="always"), noise_scale=0),
                               filter_config=FilterConfig(camera_gating=gating))  # fmt: skip
     env.reset(seed=0, options={"state": np.array([60.0, 40.0, truth_theta, 0, 0, 0])})
-    env._x_view[2] = est_theta  # noqa: SLF001 - the test puts the prediction off
+    env.estimator.mean[0, 2] = est_theta  # the test puts the prediction off
     _, _, _, _, info = env.step(np.zeros(4, dtype=np.float32))
     return bool(info["camera_fused"]), bool(info["camera_visible"])
 
@@ -96,29 +97,26 @@ def test_predicted_gating_follows_the_prediction_not_the_truth() -> None:
 
 # -- heading innovation, Jacobian, P0, period ---------------------------------------------
 def _one_filter_step(flt: FilterConfig, est: np.ndarray, cam_theta: float,
-                     mode: str = "model+odometry+camera") -> LocalizationWrapper:  # fmt: skip
-    """A filter step on a crafted packet: rest, camera fix (60, 40, cam_theta)."""
-    env = LocalizationWrapper(FTCMecanumEnv(camera=Camera(report="always"), noise_scale=0),
-                              localization=mode, filter_config=flt)  # fmt: skip
-    env.reset(seed=0, options={"state": np.array([60.0, 40.0, math.pi / 2, 0, 0, 0])})
-    from ftc_gym.estimation.localizer import localize_step
-
-    env._x_view[:] = est  # noqa: SLF001
-    raw = np.array([0.0, 0.0, 0.0, 60.0, 40.0, cam_theta, 1.0], dtype=np.float32)
-    cam = np.zeros(1, dtype=np.int64)  # an image in view (which one sets R only)
-    bad = localize_step(env._fw, np.zeros(4), raw, cam, np.array([60.0, 40.0, 0, 0, 0, 0]),  # noqa: SLF001
-                        env._packed, env._obs)  # fmt: skip  # noqa: SLF001
-    assert bad < 0
-    return env
+                     mode: str = "model+odometry+camera") -> PaperEKF:  # fmt: skip
+    """A filter step on a crafted packet: rest, camera fix (60, 40, cam_theta) of image 0
+    (which one sets R only), from the estimate ``est`` with P0 from ``flt``."""
+    ekf = PaperEKF(EnvConfig(camera=Camera(report="always"), noise_scale=0), 1, mode, flt)
+    ekf.reset(np.array([0]), est[None], ekf.initial_covariance(1))
+    pk = np.zeros(1, dtype=PACKET_DTYPE)
+    pk["camera"] = (60.0, 40.0, cam_theta)
+    pk["camera_valid"] = 1
+    pk["image"] = 0
+    ekf.step(pk)
+    return ekf
 
 
 def test_heading_innovation_wrapped_or_not() -> None:
     est = np.array([60.0, 40.0, -math.pi + 0.05, 0.0, 0.0, 0.0])
     cam = math.pi - 0.05  # 0.1 rad clockwise of the estimate, across the +-pi seam
     p0 = (1.0, 1.0, 100.0, 1.0, 1.0, 1.0)  # an uncertain heading: the fix dominates
-    wrapped = _one_filter_step(FilterConfig(initial_variance=p0), est, cam).estimate[2]
+    wrapped = _one_filter_step(FilterConfig(initial_variance=p0), est, cam).mean[0, 2]
     raw = _one_filter_step(FilterConfig(initial_variance=p0, wrap_innovation=False), est,
-                           cam).estimate[2]  # fmt: skip
+                           cam).mean[0, 2]  # fmt: skip
     assert -math.pi + 0.05 - 0.1 <= wrapped < -math.pi + 0.05  # a small step clockwise
     assert raw > 0.0  # subtracting as they are: +6.18 rad of innovation pulls it round
 
@@ -130,7 +128,7 @@ def test_jacobian_at_predicted_heading_enters_the_covariance() -> None:
     p0 = (1.0, 2.0, 0.5, 3.0, 1.5, 0.7)
     for at, heading in (("previous", th), ("predicted", th + dt * w)):
         flt = FilterConfig(initial_variance=p0, jacobian_at=at)
-        env = _one_filter_step(flt, est, 0.0, mode="model")
+        ekf = _one_filter_step(flt, est, 0.0, mode="model")
         c, s = math.cos(heading), math.sin(heading)
         A = np.eye(6)
         A[3:, 3:] = 0.0
@@ -139,7 +137,7 @@ def test_jacobian_at_predicted_heading_enters_the_covariance() -> None:
         A[0, 3], A[0, 4], A[1, 3], A[1, 4] = dt * c, -dt * s, dt * s, dt * c
         A[2, 5] = dt
         Q = np.diag([0.002 * dt] * 3 + [0.45] * 3)
-        np.testing.assert_allclose(env.covariance, A @ np.diag(p0) @ A.T + Q, rtol=1e-12,
+        np.testing.assert_allclose(ekf.covariance[0], A @ np.diag(p0) @ A.T + Q, rtol=1e-12,
                                    atol=1e-15)  # fmt: skip
 
 
@@ -159,9 +157,9 @@ def test_period_setup_whole_ms_truth_like_the_reference(period: float) -> None:
     assert timing.max_control_steps == int(15.0 / period)
     if abs(ticks * 0.001 - period) > 1e-12:
         assert flt == period
-        fm = FilterModel.from_config(EnvConfig(timing=timing), REF.filter_config(flt),
-                                     "model+odometry+camera")  # fmt: skip
-        assert fm.packed[H_DT] == period  # the filter predicts over the nominal period
+        ekf = PaperEKF(EnvConfig(timing=timing), 1, filter_config=REF.filter_config(flt))
+        # the filter predicts over the nominal period
+        assert ekf.model.filter_params["dt"] == period
     else:
         assert flt is None
     # the default profile rounds to whole truth steps and keeps filter = control period

@@ -23,7 +23,9 @@ cdef extern from "core.h" nogil:
     ctypedef struct ftc_robot:
         pass
     ctypedef struct ftc_packet:
-        pass
+        double encoders[3]
+        double camera[3]
+        int64_t camera_valid
     ctypedef struct ftc_task:
         pass
     ctypedef struct ftc_filter_params:
@@ -61,14 +63,16 @@ cdef extern from "core.h" nogil:
     int64_t ftc_project_on_path(const ftc_path_point *path, int64_t n, double px, double py,
                                 double s_prev, double back, double ahead, double *s,
                                 double *ct)
-    int64_t ftc_localize(const ftc_filter_params *fp, const ftc_image *images,
-                         const ftc_feature_params *tp, const ftc_path_point *path,
-                         const ftc_packet *packets, const ftc_robot *truth, ftc_ekf *ekf,
-                         ftc_score *score, ftc_features *feat, int64_t n)
-    void ftc_localize_reset(const ftc_feature_params *tp, const ftc_path_point *path,
-                            const double *mean0, const double *cov0, const double *progress0,
-                            const uint8_t *select, ftc_ekf *ekf, ftc_score *score,
-                            ftc_features *feat, int64_t n)
+    int64_t ftc_filter_step(const ftc_filter_params *fp, const ftc_image *images,
+                            const ftc_packet *packets, ftc_ekf *ekf, int64_t n)
+    void ftc_filter_reset(const int64_t *rows, int64_t k, const double *mean0,
+                          const double *cov0, ftc_ekf *ekf)
+    void ftc_assess(const ftc_feature_params *tp, const ftc_path_point *path,
+                    const ftc_ekf *ekf, const ftc_robot *truth, ftc_score *score,
+                    ftc_features *feat, int64_t n)
+    void ftc_assess_reset(const ftc_feature_params *tp, const ftc_path_point *path,
+                          const ftc_ekf *ekf, const int64_t *rows, int64_t k,
+                          const double *progress0, ftc_score *score, ftc_features *feat)
     double ftc_wrap_angle(double a)
     void ftc_draw_normals(ftc_robot *r, int64_t stream, double *out, int64_t n)
 
@@ -269,11 +273,13 @@ cdef class Batch:
 
     Holds references to every array it was given (they stay alive and are never
     reallocated while it lives). Write the actions into :attr:`actions` (``(N, 4)``
-    float64) before :meth:`step`. The params' ``n_images``, ``n_path_points`` and
+    float64) before :meth:`step`. With ``readings`` (``(N, 7)`` float32), each step and
+    reset also writes the packets' readings there (the raw observation: encoders, camera
+    fix, camera valid). The params' ``n_images``, ``n_path_points`` and
     ``substeps`` must not change afterwards (they are checked against the arrays once).
     """
 
-    cdef readonly object params, images, path, robots, packets, tasks, actions
+    cdef readonly object params, images, path, robots, packets, tasks, actions, readings
     cdef const ftc_params *_p
     cdef const ftc_image *_im
     cdef const ftc_path_point *_pp
@@ -281,15 +287,20 @@ cdef class Batch:
     cdef ftc_packet *_k
     cdef ftc_task *_t
     cdef const double *_a
+    cdef float *_o
     cdef readonly Py_ssize_t n
 
-    def __init__(self, params, images, path, robots, packets, tasks, actions):
+    def __init__(self, params, images, path, robots, packets, tasks, actions, readings=None):
         self._p = _model(params, images, path, &self._im, &self._pp)
         n = robots.shape[0] if isinstance(robots, np.ndarray) and robots.ndim == 1 else -1
         self._r = <ftc_robot *>_ptr(robots, "robots", "ftc_robot", n, True)
         self._k = <ftc_packet *>_ptr(packets, "packets", "ftc_packet", n, True)
         self._t = <ftc_task *>_ptr(tasks, "tasks", "ftc_task", n, True)
         self._a = <const double *>_plain_ptr(actions, "actions", np.float64, (n, 4), False)
+        self._o = NULL
+        if readings is not None:
+            self._o = <float *>_plain_ptr(readings, "readings", np.float32, (n, 7), True)
+        self.readings = readings
         self.n = n
         self.params, self.images, self.path = params, images, path
         self.robots, self.packets, self.tasks, self.actions = robots, packets, tasks, actions
@@ -301,7 +312,24 @@ cdef class Batch:
         with nogil:
             res = ftc_step(self._p, self._im, self._pp, self._r, self._k, self._t, self._a,
                            self.n)
+            if res < 0:
+                self._fill_readings()
         return res
+
+    cdef void _fill_readings(self) noexcept nogil:
+        # the raw observation (RAW_OBS_NAMES): encoders, camera fix, valid, as float32
+        cdef Py_ssize_t i
+        cdef int j
+        cdef float *o = self._o
+        cdef const ftc_packet *k
+        if o == NULL:
+            return
+        for i in range(self.n):
+            k = &self._k[i]
+            for j in range(3):
+                o[7 * i + j] = <float>k.encoders[j]
+                o[7 * i + 3 + j] = <float>k.camera[j]
+            o[7 * i + 6] = <float>k.camera_valid
 
     def reset(self, select):
         """Packets and task state of the robots where ``select`` (``(N,)`` bool) at their
@@ -310,35 +338,40 @@ cdef class Batch:
                                                             (self.n,), False)
         with nogil:
             ftc_reset(self._p, self._im, self._pp, self._r, self._k, self._t, s, self.n)
+            self._fill_readings()
 
 
-cdef class Localizer:
-    """The paper's EKF, its score and the policy features of N robots: one C call per
-    control step (:meth:`step`), after :class:`Batch` has written the packets.
+cdef const int64_t *_rows(object rows, Py_ssize_t n, Py_ssize_t *k) except NULL:
+    """The data of ``rows``: a 1-D C-contiguous int64 array of robot indices in [0, n)."""
+    if not isinstance(rows, np.ndarray) or rows.dtype != np.int64 or rows.ndim != 1:
+        raise TypeError("rows must be a 1-D numpy int64 array of robot indices")
+    if not rows.flags.c_contiguous:
+        raise ValueError("rows must be C-contiguous")
+    if rows.shape[0] and not (0 <= rows.min() and rows.max() < n):
+        raise ValueError(f"rows must lie in [0, {n}), got {rows!r}")
+    k[0] = rows.shape[0]
+    cdef uintptr_t p = rows.__array_interface__["data"][0]
+    if p == 0:
+        p = <uintptr_t>&ftc_types[0]
+    return <const int64_t *>p
 
-    ``filter_params`` (``ftc_filter_params``) and ``images`` are the estimator's constants,
-    ``feature_params`` (``ftc_feature_params``) and ``path`` the task's; ``packets`` and
-    ``robots`` (read: the packets are the filter's only input, the robots' true state
-    only scoring and the oracle observation see) and ``ekf``, ``score``, ``features`` (the
-    outputs, updated in place) are ``(N,)`` struct arrays. All are checked once and
-    referenced while this object lives; the params' counts must not change afterwards.
+
+cdef class Filter:
+    """The paper's EKF over N robots: one C call per control step (:meth:`step`) from the
+    ``(N,)`` ``packets`` (``ftc_packet``), the filter's only input; ``ekf`` (``(N,)``
+    ``ftc_ekf``) is updated in place. ``filter_params`` (``ftc_filter_params``) and
+    ``images`` are its constants. All are checked once and referenced while this object
+    lives; the params' counts must not change afterwards.
     """
 
-    cdef readonly object filter_params, images, feature_params, path
-    cdef readonly object packets, robots, ekf, score, features
+    cdef readonly object filter_params, images, packets, ekf
     cdef const ftc_filter_params *_fp
     cdef const ftc_image *_im
-    cdef const ftc_feature_params *_tp
-    cdef const ftc_path_point *_pp
     cdef const ftc_packet *_k
-    cdef const ftc_robot *_r
     cdef ftc_ekf *_f
-    cdef ftc_score *_s
-    cdef ftc_features *_ft
     cdef readonly Py_ssize_t n
 
-    def __init__(self, filter_params, images, feature_params, path, packets, robots, ekf,
-                 score, features):
+    def __init__(self, filter_params, images, packets, ekf):
         self._fp = <const ftc_filter_params *><uintptr_t>_ptr(
             filter_params, "filter_params", "ftc_filter_params", None, False)
         if not 0 <= self._fp.mode <= 3:
@@ -348,6 +381,54 @@ cdef class Localizer:
             raise ValueError(f"filter_params.n_images must be >= 0, got {self._fp.n_images}")
         self._im = <const ftc_image *><uintptr_t>_ptr(images, "images", "ftc_image",
                                                      self._fp.n_images, False)
+        n = packets.shape[0] if isinstance(packets, np.ndarray) and packets.ndim == 1 else -1
+        self._k = <const ftc_packet *><uintptr_t>_ptr(packets, "packets", "ftc_packet", n,
+                                                     False)
+        self._f = <ftc_ekf *>_ptr(ekf, "ekf", "ftc_ekf", n, True)
+        self.n = n
+        self.filter_params, self.images, self.packets, self.ekf = (filter_params, images,
+                                                                   packets, ekf)
+
+    def step(self):
+        """One filter step of all robots from their packets; -1, or the first robot whose
+        estimate became non-finite (its ``ekf["bad"]`` is 1)."""
+        cdef int64_t res
+        with nogil:
+            res = ftc_filter_step(self._fp, self._im, self._k, self._f, self.n)
+        return res
+
+    def reset(self, rows, mean0, cov0):
+        """Start the filters of ``rows`` (int64 indices, ``(k,)``) at ``mean0`` (``(k, 6)``)
+        with covariance ``cov0`` (``(k, 6, 6)``)."""
+        cdef Py_ssize_t k = 0
+        cdef const int64_t *r = _rows(rows, self.n, &k)
+        cdef const double *m = <const double *>_plain_ptr(mean0, "mean0", np.float64, (k, 6),
+                                                          False)
+        cdef const double *c = <const double *>_plain_ptr(cov0, "cov0", np.float64,
+                                                          (k, 6, 6), False)
+        with nogil:
+            ftc_filter_reset(r, k, m, c, self._f)
+
+
+cdef class Assessor:
+    """Scoring (error, NEES, NIS and the episode's accumulators: the only layer that sees
+    truth and estimate) and the policy features of N robots, one C call per control step.
+
+    ``ekf`` (``(N,)`` ``ftc_ekf``) holds the estimate to assess: the paper's filter's own
+    array, or one a Python estimator's mean and covariance are copied into; ``robots``
+    (``ftc_robot``) the truth. ``score`` and ``features`` are updated in place.
+    """
+
+    cdef readonly object feature_params, path, ekf, robots, score, features
+    cdef const ftc_feature_params *_tp
+    cdef const ftc_path_point *_pp
+    cdef const ftc_ekf *_f
+    cdef const ftc_robot *_r
+    cdef ftc_score *_s
+    cdef ftc_features *_ft
+    cdef readonly Py_ssize_t n
+
+    def __init__(self, feature_params, path, ekf, robots, score, features):
         self._tp = <const ftc_feature_params *><uintptr_t>_ptr(
             feature_params, "feature_params", "ftc_feature_params", None, False)
         if self._tp.n_path_points < 2:
@@ -358,41 +439,27 @@ cdef class Localizer:
                              f"{self._tp.path_length}")
         self._pp = <const ftc_path_point *><uintptr_t>_ptr(
             path, "path", "ftc_path_point", self._tp.n_path_points, False)
-        n = packets.shape[0] if isinstance(packets, np.ndarray) and packets.ndim == 1 else -1
-        self._k = <const ftc_packet *><uintptr_t>_ptr(packets, "packets", "ftc_packet", n,
-                                                     False)
+        n = ekf.shape[0] if isinstance(ekf, np.ndarray) and ekf.ndim == 1 else -1
+        self._f = <const ftc_ekf *><uintptr_t>_ptr(ekf, "ekf", "ftc_ekf", n, False)
         self._r = <const ftc_robot *><uintptr_t>_ptr(robots, "robots", "ftc_robot", n, False)
-        self._f = <ftc_ekf *>_ptr(ekf, "ekf", "ftc_ekf", n, True)
         self._s = <ftc_score *>_ptr(score, "score", "ftc_score", n, True)
         self._ft = <ftc_features *>_ptr(features, "features", "ftc_features", n, True)
         self.n = n
-        self.filter_params, self.images = filter_params, images
-        self.feature_params, self.path = feature_params, path
-        self.packets, self.robots = packets, robots
-        self.ekf, self.score, self.features = ekf, score, features
+        self.feature_params, self.path, self.ekf, self.robots = (feature_params, path, ekf,
+                                                                 robots)
+        self.score, self.features = score, features
 
     def step(self):
-        """One filter step, score and features of all robots from their packets; -1, or the
-        first robot whose estimate became non-finite (its ``ekf["bad"]`` is 1)."""
-        cdef int64_t res
+        """Score and features of all robots whose ``ekf["bad"]`` is 0."""
         with nogil:
-            res = ftc_localize(self._fp, self._im, self._tp, self._pp, self._k, self._r,
-                               self._f, self._s, self._ft, self.n)
-        return res
+            ftc_assess(self._tp, self._pp, self._f, self._r, self._s, self._ft, self.n)
 
-    def reset(self, select, mean0, cov0, progress0):
-        """Start the robots where ``select`` (``(N,)`` bool): filter at ``mean0`` (``(N, 6)``)
-        with covariance ``cov0`` (``(N, 6, 6)``), score cleared, features from ``progress0``
-        (``(N,)``, in: arc length where the observation's progress tracker begins)."""
-        n = self.n
-        cdef const uint8_t *s = <const uint8_t *>_plain_ptr(select, "select", np.bool_, (n,),
-                                                            False)
-        cdef const double *m = <const double *>_plain_ptr(mean0, "mean0", np.float64, (n, 6),
-                                                          False)
-        cdef const double *c = <const double *>_plain_ptr(cov0, "cov0", np.float64,
-                                                          (n, 6, 6), False)
+    def reset(self, rows, progress0):
+        """Clear the score of ``rows`` (int64 indices, ``(k,)``) and start their features at
+        ``progress0`` (``(k,)``, in) from the (just reset) estimate."""
+        cdef Py_ssize_t k = 0
+        cdef const int64_t *r = _rows(rows, self.n, &k)
         cdef const double *p = <const double *>_plain_ptr(progress0, "progress0", np.float64,
-                                                          (n,), False)
+                                                          (k,), False)
         with nogil:
-            ftc_localize_reset(self._tp, self._pp, m, c, p, s, self._f, self._s, self._ft,
-                               self.n)
+            ftc_assess_reset(self._tp, self._pp, self._f, r, k, p, self._s, self._ft)

@@ -33,38 +33,45 @@ void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_poin
     }
 }
 
-int64_t ftc_localize(const ftc_filter_params *fp, const ftc_image *images,
-                     const ftc_feature_params *tp, const ftc_path_point *path,
-                     const ftc_packet *packets, const ftc_robot *truth, ftc_ekf *ekf,
-                     ftc_score *score, ftc_features *feat, int64_t n) {
+int64_t ftc_filter_step(const ftc_filter_params *fp, const ftc_image *images,
+                        const ftc_packet *packets, ftc_ekf *ekf, int64_t n) {
     int64_t first_bad = -1;
     for (int64_t i = 0; i < n; i++) {
-        ftc_ekf *f = &ekf[i];
-        ftc_ekf_step(fp, images, &packets[i], f);
-        if (f->bad) {
-            if (first_bad < 0) first_bad = i;
-            continue;
-        }
+        ftc_ekf_step(fp, images, &packets[i], &ekf[i]);
+        if (ekf[i].bad && first_bad < 0) first_bad = i;
+    }
+    return first_bad;
+}
+
+void ftc_filter_reset(const int64_t *rows, int64_t k, const double *mean0,
+                      const double *cov0, ftc_ekf *ekf) {
+    for (int64_t j = 0; j < k; j++)
+        ftc_ekf_reset(&ekf[rows[j]], &mean0[FTC_STATE_DIM * j],
+                      &cov0[FTC_STATE_DIM * FTC_STATE_DIM * j]);
+}
+
+void ftc_assess(const ftc_feature_params *tp, const ftc_path_point *path,
+                const ftc_ekf *ekf, const ftc_robot *truth, ftc_score *score,
+                ftc_features *feat, int64_t n) {
+    for (int64_t i = 0; i < n; i++) {
+        const ftc_ekf *f = &ekf[i];
+        if (f->bad) continue;
         const double *tr = truth[i].state;
         ftc_score_update(f, tr, &score[i]);
         const double *src = tp->truth_observation ? tr : f->mean;
         ftc_features_update(tp, path, src, &f->cov[0][0], &feat[i]);
     }
-    return first_bad;
 }
 
-void ftc_localize_reset(const ftc_feature_params *tp, const ftc_path_point *path,
-                        const double *mean0, const double *cov0, const double *progress0,
-                        const uint8_t *select, ftc_ekf *ekf, ftc_score *score,
-                        ftc_features *feat, int64_t n) {
-    for (int64_t i = 0; i < n; i++) {
-        if (!select[i]) continue;
-        const double *m = &mean0[FTC_STATE_DIM * i];
-        ftc_ekf_reset(&ekf[i], m, &cov0[FTC_STATE_DIM * FTC_STATE_DIM * i]);
+void ftc_assess_reset(const ftc_feature_params *tp, const ftc_path_point *path,
+                      const ftc_ekf *ekf, const int64_t *rows, int64_t k,
+                      const double *progress0, ftc_score *score, ftc_features *feat) {
+    for (int64_t j = 0; j < k; j++) {
+        int64_t i = rows[j];
         memset(&score[i], 0, sizeof(ftc_score));
         memset(&feat[i], 0, sizeof(ftc_features));
-        feat[i].progress = progress0[i];
-        ftc_features_update(tp, path, m, &ekf[i].cov[0][0], &feat[i]);
+        feat[i].progress = progress0[j];
+        ftc_features_update(tp, path, ekf[i].mean, &ekf[i].cov[0][0], &feat[i]);
     }
 }
 

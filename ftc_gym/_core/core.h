@@ -203,23 +203,30 @@ void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_poin
 
 /* --- estimation, scoring and features, batched (core.c) ---------------------------- */
 
-/* One filter step (ftc_ekf_step), then the score (ftc_score_update) and the policy
- * features (ftc_features_update) of robots[0..n), in place; `truth` is the robots' true
- * state (only scoring and the oracle observation read it). Returns -1, or the first robot
- * whose estimate became non-finite (its ekf.bad is 1; its score and features are not
- * updated). Reproduces ftc_gym.estimation.localizer.localize_step. */
-int64_t ftc_localize(const ftc_filter_params *fp, const ftc_image *images,
-                     const ftc_feature_params *tp, const ftc_path_point *path,
-                     const ftc_packet *packets, const ftc_robot *truth, ftc_ekf *ekf,
-                     ftc_score *score, ftc_features *feat, int64_t n);
+/* Estimation (the paper's EKF as an estimator): one filter step of ekf[0..n) from
+ * packets[0..n) (ftc_ekf_step). Returns -1, or the first robot whose estimate became
+ * non-finite (its ekf.bad is 1). Knows neither the truth, the path nor the task. */
+int64_t ftc_filter_step(const ftc_filter_params *fp, const ftc_image *images,
+                        const ftc_packet *packets, ftc_ekf *ekf, int64_t n);
 
-/* At a reset of the robots where select[i]: the filter starts at mean0[i] (6) with
- * covariance cov0[i] (36, row-major), the score is cleared, the features start at
- * progress0[i] (in) and observe mean0[i]. Reproduces localize_reset. */
-void ftc_localize_reset(const ftc_feature_params *tp, const ftc_path_point *path,
-                        const double *mean0, const double *cov0, const double *progress0,
-                        const uint8_t *select, ftc_ekf *ekf, ftc_score *score,
-                        ftc_features *feat, int64_t n);
+/* Start the filters ekf[rows[j]] (j < k) at mean0[j] (6) with covariance cov0[j] (36,
+ * row-major); their other fields are cleared. */
+void ftc_filter_reset(const int64_t *rows, int64_t k, const double *mean0,
+                      const double *cov0, ftc_ekf *ekf);
+
+/* Scoring and policy features of robots[0..n) from any estimator's mean and covariance
+ * (held in ekf[i].mean / .cov, with .nis, .rows, .fused when the estimator has them):
+ * ftc_score_update against the true state, then ftc_features_update of the estimate
+ * (or, with tp->truth_observation, of the truth). Robots whose ekf.bad is 1 are skipped. */
+void ftc_assess(const ftc_feature_params *tp, const ftc_path_point *path,
+                const ftc_ekf *ekf, const ftc_robot *truth, ftc_score *score,
+                ftc_features *feat, int64_t n);
+
+/* At a reset of robots rows[0..k): the score cleared, the features start at arc length
+ * progress0[j] (in) and observe ekf[rows[j]]'s (just reset) mean. */
+void ftc_assess_reset(const ftc_feature_params *tp, const ftc_path_point *path,
+                      const ftc_ekf *ekf, const int64_t *rows, int64_t k,
+                      const double *progress0, ftc_score *score, ftc_features *feat);
 
 /* The layers, per robot (ekf.c, score.c, task.c). */
 

@@ -11,23 +11,12 @@ import numpy as np
 from gymnasium import spaces
 
 from ftc_gym.config import EnvConfig, FilterConfig, filter_config_of
+from ftc_gym.core import score_accumulators
 from ftc_gym.env import FTCMecanumEnv
-from ftc_gym.estimation.localizer import (
-    F_ACC,
-    F_ERR,
-    F_OUT,
-    F_P,
-    F_X,
-    FW_DIM,
-    OBS_DIM,
-    OBS_NAMES,
-    OUT_DIM,
-    FilterModel,
-    localize_reset,
-    localize_step,
-    observation_bounds,
-)
-from ftc_gym.estimation.metrics import ACC_DIM, summarize
+from ftc_gym.estimation.base import Estimator, EstimatorFactory, NonFiniteEstimate
+from ftc_gym.estimation.localization import Localization
+from ftc_gym.estimation.localizer import OBS_NAMES, observation_bounds
+from ftc_gym.estimation.metrics import summarize_batch
 from ftc_gym.estimation.modes import MODES, mode_id
 from ftc_gym.state import wrap_angle
 
@@ -50,28 +39,35 @@ def observation_space(config: EnvConfig) -> spaces.Box:
 
 
 class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
-    """Run the paper's EKF (eq. 15-18, 27, 33) on the raw env's sensor packets.
+    """Run an estimator (default: the paper's EKF, eq. 15-18, 27, 33) on the raw env's
+    sensor packets.
 
-    Every control step the filter predicts with the applied wheel speeds
-    (``info["wheel_speeds"]``) and updates with the encoders, and with the camera when it
+    Every control step the estimator reads the raw env's packet
+    (``env.unwrapped.packet``: the applied wheel speeds, the encoder readings and the
+    camera fix; :mod:`ftc_gym.estimation.base`) and nothing else. The paper's EKF predicts
+    with the wheel speeds and updates with the encoders, and with the camera when it
     reported an image, as the localization mode says (:mod:`ftc_gym.estimation.modes`).
 
     Observation (``(16,)`` float32, :data:`OBS_NAMES`): the estimated state (heading
-    wrapped to (-pi, pi]), the log of P's diagonal, the point ``lookahead`` inches further
-    along the path in the body frame (in), the progress along the path (fraction) and the
-    distance to the path's end (in) -- all from the estimate only. With
-    ``observation="truth"`` the same layout is computed from the true state (an oracle,
-    for ablations; the log-variances are still the filter's).
+    wrapped to (-pi, pi]), the log of the covariance's diagonal, the point ``lookahead``
+    inches further along the path in the body frame (in), the progress along the path
+    (fraction) and the distance to the path's end (in) -- all from the estimate only.
+    With ``observation="truth"`` the same layout is computed from the true state (an
+    oracle, for ablations; the log-variances are still the estimator's).
 
     ``info`` adds ``estimate``, ``covariance_diag``, ``error`` (estimate minus truth,
-    heading wrapped), ``nees``, ``nis``, ``camera_fused``, ``rejected_readings``, and on
-    the step that ends an episode ``localization`` (:func:`ftc_gym.estimation.metrics.summarize`).
+    heading wrapped), ``nees``, ``nis``, ``camera_fused``, ``rejected_readings`` (the last
+    three from the estimator when it has them, else 0), and on the step that ends an
+    episode ``localization`` (:func:`ftc_gym.estimation.metrics.summarize`).
 
     Args:
         env: an env whose ``unwrapped`` is :class:`~ftc_gym.env.FTCMecanumEnv`.
-        localization: one of :data:`~ftc_gym.estimation.modes.MODES`.
+        localization: the paper's EKF's mode, one of :data:`~ftc_gym.estimation.modes.MODES`.
         observation: ``"estimate"`` or ``"truth"``.
-        filter_config: the filter's noise model (default: the paper's).
+        filter_config: the paper's EKF's noise model (default: the paper's), and the
+            observation's look-ahead distance.
+        estimator: your own :class:`~ftc_gym.estimation.base.Estimator` for one robot, or a
+            factory ``(config, n) -> Estimator``, instead of the paper's EKF.
     """
 
     def __init__(
@@ -80,13 +76,15 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         localization: str = "model+odometry+camera",
         observation: str = "estimate",
         filter_config: FilterConfig | dict[str, Any] | None = None,
+        estimator: Estimator | EstimatorFactory | None = None,
     ) -> None:
         fc = filter_config_of(filter_config)
         # recorded as JSON data (None for the default), so that a spec's JSON recreates
         # this wrapper with equal arguments
         recorded = None if fc == FilterConfig() else json.loads(json.dumps(dataclasses.asdict(fc)))
         gym.utils.RecordConstructorArgs.__init__(
-            self, localization=localization, observation=observation, filter_config=recorded
+            self, localization=localization, observation=observation, filter_config=recorded,
+            **({} if estimator is None else {"estimator": estimator}),
         )
         gym.Wrapper.__init__(self, env)
         mode_id(localization)
@@ -103,28 +101,25 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.localization = localization
         self.observation = observation
         self.filter_config = fc
-        self.filter_model = FilterModel.from_config(base.config, fc, localization,
-                                                    observation == "truth")  # fmt: skip
+        self._loc = Localization(base.sim, fc, localization, observation == "truth", estimator)
+        #: the estimator behind the observation (default: a PaperEKF for one robot)
+        self.estimator = self._loc.estimator
         self.observation_space = observation_space(base.config)
         self.obs_names = OBS_NAMES
-        self._fw = np.zeros((1, FW_DIM))
-        self._obs = np.zeros((1, OBS_DIM))
-        self._cam = np.full(1, -1, dtype=np.int64)
         self._bind_views()
-        self._packed = self.filter_model.packed
         self._rendering = base.render_mode is not None
         self._est_trail: list[tuple[float, float]] = []
 
-    _VIEWS = ("_row", "_x_view", "_err_view", "_out_view", "_acc_view", "_obs_view")
+    _VIEWS = ("_mean_view", "_cov_view", "_err_view", "_obs_view", "_ekf_row", "_nees_view")
 
     def _bind_views(self) -> None:
-        row = self._fw[0]
-        self._row = row
-        self._x_view = row[F_X : F_X + 6]
-        self._err_view = row[F_ERR : F_ERR + 6]
-        self._out_view = row[F_OUT : F_OUT + OUT_DIM]
-        self._acc_view = row[F_ACC : F_ACC + ACC_DIM]
-        self._obs_view = self._obs[0]
+        loc = self._loc
+        self._mean_view = loc.ekf["mean"][0]
+        self._cov_view = loc.ekf["cov"][0]
+        self._err_view = loc.score["error"][0]
+        self._nees_view = loc.score["nees"]
+        self._obs_view = loc.features["obs"][0]
+        self._ekf_row = loc.ekf[["nis", "fused", "rejected"]][0]
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickling and ``copy.deepcopy``: the views are rebuilt on the copy's arrays."""
@@ -132,6 +127,9 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
+        # the copied raw env has its own simulator: the copied Localization must read it
+        self._loc.sim = self.env.unwrapped.sim
+        self._loc._bind()
         self._bind_views()
 
     @property
@@ -142,11 +140,10 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Reset the env, start the filter at the true start state, clear the metrics."""
+        """Reset the env, start the estimator at the true start state (its heading
+        continuous) with the configured initial covariance, clear the metrics."""
         _, info = self.env.reset(seed=seed, options=options)
-        base = self.env.unwrapped
-        # the continuous truth (info's heading is wrapped), exactly as the vector env
-        localize_reset(self._fw, 0, base._state_view, self._packed, self._obs, info["progress"])
+        self._loc.reset()
         self._add_info(info)
         if self._rendering:
             self._est_trail = []
@@ -154,15 +151,12 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return self._obs_view.astype(np.float32), info
 
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
-        """Step the env, run one filter step, return the filter's observation."""
+        """Step the env, run one estimator step on its packet, return the observation."""
         raw, reward, terminated, truncated, info = self.env.step(action)
-        self._cam[0] = info["camera_image"]
-        bad = localize_step(self._fw, info["wheel_speeds"], raw, self._cam,
-                            self.env.unwrapped._state_view, self._packed, self._obs)  # fmt: skip
-        if bad >= 0:
-            raise RuntimeError(
-                f"the EKF estimate became non-finite: {self._x_view!r} (raw packet {raw!r})"
-            )
+        try:
+            self._loc.step()
+        except NonFiniteEstimate as e:
+            raise NonFiniteEstimate(f"{e} (raw observation {raw!r})", e.robot) from None
         self._add_info(info)
         if self._rendering:
             self._overlay()
@@ -171,35 +165,36 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return self._obs_view.astype(np.float32), reward, terminated, truncated, info
 
     def _add_info(self, info: dict[str, Any]) -> None:
-        # one fresh copy of the kernel's summary block; the info arrays are views of it
-        out = self._out_view.copy()
-        out[2] = wrap_angle(out[2])  # info headings wrapped (the filter's own is continuous)
-        nees, nis, fused, rejected = out[18:22].tolist()
-        info["estimate"] = out[0:6]
-        info["covariance_diag"] = out[6:12]
-        info["error"] = out[12:18]
-        info["nees"] = nees
+        est = self._mean_view.copy()
+        est[2] = wrap_angle(est[2])  # info headings wrapped (the filter's own is continuous)
+        nis, fused, rejected = self._ekf_row.tolist()
+        info["estimate"] = est
+        info["covariance_diag"] = self._cov_view.diagonal().copy()
+        info["error"] = self._err_view.copy()
+        info["nees"] = float(self._nees_view[0])
         info["nis"] = nis
-        info["camera_fused"] = fused > 0.0
-        info["rejected_readings"] = int(rejected)
+        info["camera_fused"] = fused > 0
+        info["rejected_readings"] = rejected
 
     def _overlay(self) -> None:
         """Hand the estimate to the raw env's renderer (only when rendering)."""
-        x = self._x_view
+        x = self._mean_view
         self._est_trail.append((float(x[0]), float(x[1])))
         self.env.unwrapped.set_render_overlay(estimate=x.copy(), estimate_trail=self._est_trail)
 
     def metrics(self) -> dict[str, Any]:
         """The episode's localization metrics so far (``info["localization"]``'s dict)."""
-        return summarize(self._acc_view, self._err_view)
+        sc = self._loc.score
+        return {k: v[0].item() for k, v in summarize_batch(score_accumulators(sc),
+                                                           sc["error"]).items()}  # fmt: skip
 
     @property
     def estimate(self) -> np.ndarray:
-        """A copy of the filter's current state ``[x, y, theta, xdot, ydot, thetadot]``
+        """A copy of the estimator's current state ``[x, y, theta, xdot, ydot, thetadot]``
         (its heading continuous, as integrated; ``info["estimate"]``'s is wrapped)."""
-        return self._x_view.copy()
+        return self._mean_view.copy()
 
     @property
     def covariance(self) -> np.ndarray:
-        """A copy of the current 6x6 covariance P."""
-        return self._row[F_P : F_P + 36].reshape(6, 6).copy()
+        """A copy of the current 6x6 covariance."""
+        return self._cov_view.copy()

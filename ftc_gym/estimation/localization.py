@@ -1,0 +1,158 @@
+"""An estimator in front of a :class:`~ftc_gym.core.CoreSimulator`'s N robots, with the
+scoring and policy features the envs report: what the wrapper (N = 1) and the vector env
+(N) both run, the same calls at any N.
+
+Per control step: ``estimator.step(sim.packets)`` (the estimator sees the packets only),
+then one C call (:class:`ftc_gym._ftc_core.Assessor`) that scores the estimate against
+the truth (error, NEES, NIS, the episode's accumulators: :mod:`ftc_gym.estimation.metrics`)
+and computes the policy observation (:data:`ftc_gym.estimation.localizer.OBS_NAMES`) from
+the estimate (or, for the oracle, the truth). The paper's EKF (:class:`PaperEKF`) is
+assessed on its own C arrays; any other :class:`~ftc_gym.estimation.base.Estimator` has
+its mean and covariance copied into an array of the same layout first.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ftc_gym import _ftc_core
+from ftc_gym.config import FilterConfig
+from ftc_gym.core import (
+    EKF_DTYPE,
+    FEATURES_DTYPE,
+    SCORE_DTYPE,
+    CoreFilterModel,
+    CoreSimulator,
+)
+from ftc_gym.estimation.base import Estimator, NonFiniteEstimate, check_estimator
+from ftc_gym.estimation.paper_ekf import PaperEKF
+
+__all__ = ["Localization"]
+
+# the optional per-robot diagnostics an estimator may carry, and the ftc_ekf fields they fill
+_OPTIONAL = ("nis", "rows", "fused", "rejected")
+
+
+class Localization:
+    """``estimator`` (default: the paper's EKF in ``localization`` mode) on ``sim``'s
+    robots, scored, with the policy features.
+
+    Args:
+        sim: the simulator whose packets the estimator reads and whose truth scoring sees.
+        filter_config: the built-in filter's noise model, and the look-ahead of the
+            policy features (``FilterConfig.lookahead``, in).
+        localization: the built-in filter's mode (:data:`ftc_gym.estimation.modes.MODES`).
+        truth_observation: the policy features from the true state (the oracle).
+        estimator: an :class:`~ftc_gym.estimation.base.Estimator` for ``sim.n`` robots, or
+            a factory ``(config, n) -> Estimator``; None: :class:`PaperEKF`.
+
+    ``ekf`` (:data:`~ftc_gym.core.EKF_DTYPE`: ``mean``, ``cov``, ``nis``, ``fused`` ...),
+    ``score`` (:data:`~ftc_gym.core.SCORE_DTYPE`) and ``features``
+    (:data:`~ftc_gym.core.FEATURES_DTYPE`: ``obs``, ``progress``) are ``(N,)`` arrays.
+    """
+
+    def __init__(
+        self,
+        sim: CoreSimulator,
+        filter_config: FilterConfig,
+        localization: str = "model+odometry+camera",
+        truth_observation: bool = False,
+        estimator: Estimator | Any = None,
+    ) -> None:
+        self.sim = sim
+        self.n = sim.n
+        self.model = CoreFilterModel.from_config(sim.config, filter_config, localization,
+                                                 truth_observation)  # fmt: skip
+        if estimator is None:
+            estimator = PaperEKF(sim.config, self.n, localization, filter_config)
+        self.estimator = check_estimator(estimator, sim.config, self.n, "estimator")
+        self.native = isinstance(self.estimator, PaperEKF)
+        self.ekf = self.estimator.ekf if self.native else np.zeros(self.n, dtype=EKF_DTYPE)
+        self.score = np.zeros(self.n, dtype=SCORE_DTYPE)
+        self.features = np.zeros(self.n, dtype=FEATURES_DTYPE)
+        self._initial_variance = np.asarray(filter_config.initial_variance, dtype=np.float64)
+        self._bind()
+
+    def _bind(self) -> None:
+        m = self.model
+        self._assess = _ftc_core.Assessor(m.feature_params, m.path, self.ekf, self.sim.robots,
+                                          self.score, self.features)  # fmt: skip
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickling and ``copy.deepcopy`` (with its simulator and estimator): the binding
+        is rebuilt on the copy's arrays."""
+        return {k: v for k, v in self.__dict__.items() if k != "_assess"}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        if self.native:  # the copied estimator's array, not the original's
+            self.ekf = self.estimator.ekf
+        self._bind()
+
+    def reset(
+        self,
+        select: np.ndarray | None = None,
+        mean0: np.ndarray | None = None,
+        cov0: np.ndarray | None = None,
+        progress0: np.ndarray | None = None,
+    ) -> None:
+        """Start the robots where ``select`` (``(N,)`` bool; all by default): the estimator
+        at ``mean0`` (``(N, 6)``; default: the true states) with ``cov0`` (``(N, 6, 6)``;
+        default: ``FilterConfig.initial_variance`` on the diagonal), the scores cleared,
+        the features' progress at ``progress0`` (``(N,)`` in; default: the task's)."""
+        rows = np.arange(self.n) if select is None else np.flatnonzero(select)
+        k = rows.shape[0]
+        if mean0 is None:
+            m0 = self.sim.robots["state"][rows]
+        else:
+            m0 = np.ascontiguousarray(np.asarray(mean0, dtype=np.float64)[rows])
+        if cov0 is None:
+            c0 = np.zeros((k, 6, 6))
+            c0[:, range(6), range(6)] = self._initial_variance
+        else:
+            c0 = np.ascontiguousarray(np.asarray(cov0, dtype=np.float64)[rows])
+        src = self.sim.tasks["progress"] if progress0 is None else progress0
+        p0 = np.ascontiguousarray(np.asarray(src, dtype=np.float64)[rows])
+        self.estimator.reset(rows, m0, c0)
+        if not self.native:
+            self._copy_in(rows)
+        self._assess.reset(rows, p0)
+
+    def step(self) -> None:
+        """The estimator's step on the simulator's packets, then scoring and features.
+        Raises :class:`~ftc_gym.estimation.base.NonFiniteEstimate` naming the first robot
+        whose estimate became non-finite (no NaN goes on silently)."""
+        try:
+            self.estimator.step(self.sim.packets)
+            if not self.native:
+                self._copy_in(None)
+        finally:  # the robots whose estimate is finite are scored even so
+            self._assess.step()
+
+    def _copy_in(self, rows: np.ndarray | None) -> None:
+        """A Python estimator's mean and covariance (and its optional diagnostics) into
+        ``ekf``, checked: shapes, and finite values."""
+        est, n = self.estimator, self.n
+        mean = np.asarray(est.mean, dtype=np.float64)
+        cov = np.asarray(est.covariance, dtype=np.float64)
+        if mean.shape != (n, 6) or cov.shape != (n, 6, 6):
+            raise ValueError(f"estimator.mean must have shape ({n}, 6) and estimator.covariance "
+                             f"({n}, 6, 6), got {mean.shape} and {cov.shape}")  # fmt: skip
+        e = self.ekf
+        sel = slice(None) if rows is None else rows
+        ok = np.isfinite(mean[sel]).all(axis=-1) & np.isfinite(cov[sel]).all(axis=(-2, -1))
+        e["bad"][sel] = ~ok  # scoring skips these robots
+        e["mean"][sel] = mean[sel]
+        e["cov"][sel] = cov[sel]
+        for name in _OPTIONAL:
+            v = getattr(est, name, None)
+            if v is not None:
+                e[name][sel] = np.asarray(v).reshape(n)[sel]
+        if not ok.all():
+            bad = int(np.arange(n)[sel][np.flatnonzero(~ok)[0]])
+            raise NonFiniteEstimate(
+                f"the estimate of robot {bad} ({type(est).__name__}) is not finite: mean "
+                f"{mean[bad]!r}", bad
+            )

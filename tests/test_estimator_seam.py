@@ -1,0 +1,176 @@
+"""The estimator seam: a numpy estimator (examples/numpy_estimator.py) through the
+wrapper, ``gymnasium.make`` and the vector env, and what the seam refuses."""
+
+from __future__ import annotations
+
+import importlib.util
+import pickle
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import ftc_gym  # noqa: F401
+from ftc_gym.config import EnvConfig
+from ftc_gym.core import PACKET_DTYPE
+from ftc_gym.env import FTCMecanumEnv
+from ftc_gym.estimation.base import Estimator, NonFiniteEstimate
+from ftc_gym.estimation.paper_ekf import PaperEKF
+from ftc_gym.estimation.wrapper import LocalizationWrapper
+from ftc_gym.vector import FTCMecanumVectorEnv
+
+_spec = importlib.util.spec_from_file_location(
+    "numpy_estimator", Path(__file__).parents[1] / "examples" / "numpy_estimator.py"
+)
+assert _spec is not None and _spec.loader is not None
+numpy_estimator = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(numpy_estimator)
+NumpyEKF = numpy_estimator.NumpyEKF
+
+
+def _factory(config: EnvConfig, n: int) -> Estimator:
+    return NumpyEKF(config, n)
+
+
+def _actions(k: int) -> np.ndarray:
+    return (0.5 + 0.3 * np.sin(0.01 * k + np.arange(4))).astype(np.float32)
+
+
+def _run(env: gym.Env, steps: int) -> tuple[list[np.ndarray], list[np.ndarray], dict]:
+    obs, info = env.reset(seed=11)
+    obs_l, est_l = [obs], [info["estimate"]]
+    for k in range(steps):
+        obs, _, term, trunc, info = env.step(_actions(k))
+        obs_l.append(obs)
+        est_l.append(info["estimate"])
+        if term or trunc:
+            break
+    return obs_l, est_l, info
+
+
+def test_the_example_is_an_estimator() -> None:
+    est = NumpyEKF(EnvConfig(), 3)
+    assert isinstance(est, Estimator)
+    assert isinstance(PaperEKF(EnvConfig(), 3), Estimator)
+
+
+def test_numpy_ekf_through_make_tracks_the_builtin_filter() -> None:
+    """The same equations in numpy and in C, on the same packets: the estimates agree to
+    float32 rounding of the readings (the C filter reads them rounded) over a whole
+    episode; the episode's scores come from the numpy filter's mean and covariance."""
+    ours = gym.make("FTCMecanum-v0", estimator=_factory)
+    ref = gym.make("FTCMecanum-v0")
+    o1, e1, i1 = _run(ours, 1500)
+    o2, e2, i2 = _run(ref, 1500)
+    assert len(e1) == len(e2) > 800
+    diff = np.abs(np.array(e1) - np.array(e2)).max(axis=0)
+    assert diff[:2].max() < 1e-3 and diff[2] < 1e-4, diff
+    assert np.abs(np.array(o1) - np.array(o2)).max() < 1e-2
+    m1, m2 = i1["localization"], i2["localization"]
+    assert m1["camera_fixes"] == m2["camera_fixes"] > 100
+    assert m1["steps"] == m2["steps"]
+    assert m1["rmse_xy"] == pytest.approx(m2["rmse_xy"], rel=1e-3)
+    assert m1["mean_nees"] == pytest.approx(m2["mean_nees"], rel=1e-2)
+    assert i1["camera_fused"] == i2["camera_fused"]
+    # the estimator's own diagnostics reach info
+    assert i1["nis"] == pytest.approx(i2["nis"], rel=1e-2, abs=1e-6)
+
+
+def test_wrapper_takes_an_instance_and_reads_only_packets() -> None:
+    seen: list[np.ndarray] = []
+
+    class Spy(NumpyEKF):
+        def step(self, packets: np.ndarray) -> None:
+            seen.append(packets.copy())
+            super().step(packets)
+
+    base = FTCMecanumEnv()
+    env = LocalizationWrapper(base, estimator=Spy(base.config, 1))
+    env.reset(seed=2)
+    for k in range(20):
+        env.step(_actions(k))
+    assert len(seen) == 20
+    assert all(p.dtype == PACKET_DTYPE and p.shape == (1,) for p in seen)
+    np.testing.assert_array_equal(seen[-1], base.packet[None])  # the raw env's packet
+    assert env.estimator is env._loc.estimator  # noqa: SLF001
+    np.testing.assert_array_equal(env.estimate, env.estimator.mean[0])
+
+
+def test_vector_env_runs_a_numpy_estimator_like_single_envs() -> None:
+    """Sub-env i of the vector env with the numpy estimator equals a single env seeded
+    s + i with it, through autoresets (robots driving off the field)."""
+    n, steps = 4, 900
+    venv = FTCMecanumVectorEnv(n, estimator=_factory)
+    obs, _ = venv.reset(seed=20)
+    singles = [gym.make("FTCMecanum-v0", estimator=_factory) for _ in range(n)]
+    sobs = [e.reset(seed=20 + i)[0] for i, e in enumerate(singles)]
+    acts = np.tile(np.array([0.9, 0.9, 0.9, 0.9], np.float32), (n, 1))
+    acts[0] = [0.4, 0.5, 0.4, 0.5]
+    ends = 0
+    pending = [False] * n
+    for k in range(steps):
+        obs, _, term, trunc, info = venv.step(acts)
+        for i, e in enumerate(singles):
+            if pending[i]:  # NEXT_STEP autoreset: the vector env reset this sub-env now
+                sobs[i], _ = e.reset()
+                pending[i] = False
+            else:
+                sobs[i], _, t, tr, _ = e.step(acts[i])
+                pending[i] = t or tr
+            np.testing.assert_allclose(obs[i], sobs[i], rtol=1e-6, atol=1e-6,
+                                       err_msg=f"sub-env {i}, step {k}")  # fmt: skip
+        ends += int((term | trunc).sum())
+    assert ends >= 3
+    assert venv.estimator.num_robots == n
+
+
+def test_seam_refuses_what_it_cannot_use() -> None:
+    with pytest.raises(ValueError, match="num_robots must be 1"):
+        gym.make("FTCMecanum-v0", estimator=NumpyEKF(EnvConfig(), 2))
+    with pytest.raises(ValueError, match="must implement ftc_gym.estimation.Estimator"):
+        gym.make("FTCMecanum-v0", estimator=object())
+    with pytest.raises(ValueError, match="observation='estimate' or 'truth'"):
+        gym.make("FTCMecanum-v0", observation="raw", estimator=_factory)
+    with pytest.raises(ValueError, match="observation='estimate' or 'truth'"):
+        FTCMecanumVectorEnv(2, observation="raw", estimator=_factory)
+    with pytest.raises(ValueError, match="policy_period"):
+        FTCMecanumVectorEnv(2, estimator=_factory, policy_period=0.05)
+
+
+def test_a_non_finite_estimate_raises_naming_the_robot() -> None:
+    class Diverges(NumpyEKF):
+        def step(self, packets: np.ndarray) -> None:
+            super().step(packets)
+            self._x[1, 0] = np.nan
+
+    venv = FTCMecanumVectorEnv(3, estimator=lambda c, n: Diverges(c, n))
+    venv.reset(seed=0)
+    with pytest.raises(NonFiniteEstimate, match="sub-env 1") as err:
+        venv.step(np.zeros((3, 4), np.float32))
+    assert err.value.robot == 1
+
+    class WrongShape(NumpyEKF):
+        @property
+        def mean(self) -> np.ndarray:
+            return self._x[:, :3]
+
+    env = gym.make("FTCMecanum-v0", estimator=lambda c, n: WrongShape(c, n))
+    with pytest.raises(ValueError, match=r"estimator.mean must have shape \(1, 6\)"):
+        env.reset(seed=0)
+
+
+def test_builtin_filter_is_the_default_estimator_and_pickles() -> None:
+    env = gym.make("FTCMecanum-v0", localization="model+odometry")
+    wrapper = env.env
+    while not isinstance(wrapper, LocalizationWrapper):
+        wrapper = wrapper.env
+    assert isinstance(wrapper.estimator, PaperEKF)
+    assert wrapper.estimator.localization == "model+odometry"
+    env.reset(seed=5)
+    for k in range(30):
+        env.step(_actions(k))
+    copy = pickle.loads(pickle.dumps(wrapper))
+    a = [wrapper.step(_actions(k))[0] for k in range(30)]
+    b = [copy.step(_actions(k))[0] for k in range(30)]
+    np.testing.assert_array_equal(np.array(a), np.array(b))
