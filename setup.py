@@ -13,9 +13,9 @@ CORE = "ftc_gym/_core"
 ext = Extension(
     "ftc_gym._ftc_core",
     sources=[f"{CORE}/_ftc_core.pyx"]
-    + [f"{CORE}/{n}.c" for n in ("core", "simulate", "sense", "task", "ekf", "score")],
+    + [f"{CORE}/{n}.c" for n in ("core", "simulate", "sense", "task", "ekf", "score", "pursuit")],
     include_dirs=[CORE],
-    depends=[f"{CORE}/{n}.h" for n in ("core", "kernels", "noise", "ziggurat")],
+    depends=[f"{CORE}/{n}.h" for n in ("core", "kernels", "noise", "ziggurat", "pursuit")],
     extra_compile_args=["-O3", "-std=c11", "-ffp-contract=off", "-fno-fast-math"],
     libraries=["m"],
 )

@@ -396,3 +396,85 @@ cdef class Localizer:
         with nogil:
             ftc_localize_reset(self._tp, self._pp, m, c, p, s, self._f, self._s, self._ft,
                                self.n)
+
+
+# --- pure pursuit (pursuit.h) ------------------------------------------------------------
+
+cdef extern from "pursuit.h" nogil:
+    ctypedef struct ftc_pursuit_params:
+        int64_t n_path_points
+        int64_t segments_ahead
+        int64_t wrap_heading
+        int64_t reference_search
+        double radius
+        double max_wheel_speed
+    ctypedef struct ftc_pursuit:
+        int64_t segment
+    void ftc_pursuit_step(const ftc_pursuit_params *p, const ftc_path_point *path,
+                          const double *headings, const double *poses, ftc_pursuit *ctrl,
+                          double *out, int64_t n)
+
+
+cdef class Pursuit:
+    """Pure pursuit of N robots on one path (``ftc_pursuit_step``): the arrays checked once,
+    then one C call per control step.
+
+    ``params``: one ``ftc_pursuit_params``; ``path``: its ``n_path_points``
+    ``ftc_path_point``; ``headings``: ``(n_path_points,)`` float64 waypoint headings (rad,
+    NaN: face the direction of travel); ``ctrl``: ``(N,)`` ``ftc_pursuit``, the robots'
+    controller states (all zeros: a fresh start), updated in place. Write the poses into
+    :attr:`poses` (``(N, 3)`` float64: x, y in, theta rad) before :meth:`step`, which writes
+    the wheel commands into :attr:`out` (``(N, 4)`` float64, fractions of the max wheel
+    speed). Holds references to every array; the params must not change afterwards.
+    """
+
+    cdef readonly object params, path, headings, ctrl, poses, out
+    cdef const ftc_pursuit_params *_p
+    cdef const ftc_path_point *_pp
+    cdef const double *_h
+    cdef ftc_pursuit *_c
+    cdef const double *_x
+    cdef double *_o
+    cdef readonly Py_ssize_t n
+
+    def __init__(self, params, path, headings, ctrl, poses, out):
+        cdef const ftc_pursuit_params *p = <const ftc_pursuit_params *><uintptr_t>_ptr(
+            params, "params", "ftc_pursuit_params", None, False)
+        if p.n_path_points < 2:
+            raise ValueError(f"params.n_path_points must be >= 2, got {p.n_path_points}")
+        if p.segments_ahead < 0:
+            raise ValueError(f"params.segments_ahead must be >= 0, got {p.segments_ahead}")
+        for name, v in (("wrap_heading", p.wrap_heading),
+                        ("reference_search", p.reference_search)):
+            if v not in (0, 1):
+                raise ValueError(f"params.{name} must be 0 or 1, got {v}")
+        if not 0.0 < p.radius < float("inf"):
+            raise ValueError(f"params.radius must be finite and > 0 (in), got {p.radius}")
+        if not 0.0 < p.max_wheel_speed < float("inf"):
+            raise ValueError(f"params.max_wheel_speed must be finite and > 0 (rad/s), got "
+                             f"{p.max_wheel_speed}")
+        m = p.n_path_points
+        self._pp = <const ftc_path_point *><uintptr_t>_ptr(path, "path", "ftc_path_point",
+                                                          m, False)
+        self._h = <const double *>_plain_ptr(headings, "headings", np.float64, (m,), False)
+        n = ctrl.shape[0] if isinstance(ctrl, np.ndarray) and ctrl.ndim == 1 else -1
+        self._c = <ftc_pursuit *>_ptr(ctrl, "ctrl", "ftc_pursuit", n, True)
+        self._x = <const double *>_plain_ptr(poses, "poses", np.float64, (n, 3), False)
+        self._o = <double *>_plain_ptr(out, "out", np.float64, (n, 4), True)
+        self._p = p
+        self.n = n
+        self.params, self.path, self.headings = params, path, headings
+        self.ctrl, self.poses, self.out = ctrl, poses, out
+
+    def step(self):
+        """Wheel commands :attr:`out` for :attr:`poses`, updating :attr:`ctrl`. Raises
+        ValueError (and changes nothing) if a robot's ``segment`` is not a segment of the
+        path."""
+        cdef Py_ssize_t i
+        cdef int64_t nseg = self._p.n_path_points - 1
+        for i in range(self.n):
+            if not 0 <= self._c[i].segment < nseg:
+                raise ValueError(f"ctrl[{i}].segment must be in [0, {nseg}), got "
+                                 f"{self._c[i].segment}")
+        with nogil:
+            ftc_pursuit_step(self._p, self._pp, self._h, self._x, self._c, self._o, self.n)

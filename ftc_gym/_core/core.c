@@ -7,6 +7,7 @@
 #include "core.h"
 #include "kernels.h"
 #include "noise.h"
+#include "pursuit.h"
 
 int64_t ftc_step(const ftc_params *p, const ftc_image *images, const ftc_path_point *path,
                  ftc_robot *robots, ftc_packet *packets, ftc_task *tasks,
@@ -178,6 +179,21 @@ const ftc_field_info ftc_fields[] = {
     FIELD(ftc_feature_params, obs_hi, 'f', FTC_OBS_DIM, 0),
     FIELD(ftc_features, progress, 'f', 0, 0),
     FIELD(ftc_features, obs, 'f', FTC_OBS_DIM, 0),
+    FIELD(ftc_pursuit_params, n_path_points, 'i', 0, 0),
+    FIELD(ftc_pursuit_params, segments_ahead, 'i', 0, 0),
+    FIELD(ftc_pursuit_params, wrap_heading, 'i', 0, 0),
+    FIELD(ftc_pursuit_params, reference_search, 'i', 0, 0),
+    FIELD(ftc_pursuit_params, radius, 'f', 0, 0),
+    FIELD(ftc_pursuit_params, gains, 'f', FTC_PIDS, FTC_GAINS),
+    FIELD(ftc_pursuit_params, max_wheel_speed, 'f', 0, 0),
+    FIELD(ftc_pursuit_params, turn_rate, 'f', 0, 0),
+    FIELD(ftc_pursuit_params, wheel_mix, 'f', FTC_WHEELS, FTC_BODY),
+    FIELD(ftc_pursuit, segment, 'i', 0, 0),
+    FIELD(ftc_pursuit, hold, 'i', 0, 0),
+    FIELD(ftc_pursuit, target_s, 'f', 0, 0),
+    FIELD(ftc_pursuit, pid_integral, 'f', FTC_PIDS, 0),
+    FIELD(ftc_pursuit, pid_prev, 'f', FTC_PIDS, 0),
+    FIELD(ftc_pursuit, pid_has_prev, 'i', FTC_PIDS, 0),
     {NULL, NULL, 0, 0, 0, {0, 0}},
 };
 
@@ -193,5 +209,7 @@ const ftc_type_info ftc_types[] = {
     {"ftc_score", sizeof(ftc_score)},
     {"ftc_feature_params", sizeof(ftc_feature_params)},
     {"ftc_features", sizeof(ftc_features)},
+    {"ftc_pursuit_params", sizeof(ftc_pursuit_params)},
+    {"ftc_pursuit", sizeof(ftc_pursuit)},
     {NULL, 0},
 };
