@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
+from ftc_gym import _ftc_core
 from ftc_gym._validate import check_range
 from ftc_gym.agents.pid import PID_STATE, PIDGains, pid_step
 from ftc_gym.config import RobotGeometry
@@ -25,7 +26,17 @@ from ftc_gym.kinematics import turn_rate_per_rim_speed, wheel_mix
 from ftc_gym.paths import Path, get_path, project_on_path
 from ftc_gym.state import wrap_angle
 
-__all__ = ["PurePursuitConfig", "PurePursuit", "pure_pursuit_step"]
+__all__ = ["PurePursuitConfig", "PurePursuit", "PARAMS_DTYPE", "CTRL_DTYPE", "pursuit_params",
+           "pure_pursuit_step"]
+
+#: The C kernel's structs (``ftc_gym/_core/pursuit.h``) as numpy dtypes, from the offsets
+#: the compiled module reports: the controller's constants (``ftc_pursuit_params``) and a
+#: robot's controller state (``ftc_pursuit``: ``segment``, ``hold``, ``target_s`` in, and
+#: the x, y, heading PIDs' ``pid_integral``, ``pid_prev``, ``pid_has_prev``).
+PARAMS_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_pursuit_params"]
+CTRL_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_pursuit"]
+_PATH_POINT: np.dtype = _ftc_core.DTYPES["ftc_path_point"]
+_FRESH = np.zeros((), dtype=CTRL_DTYPE)  # a robot's state at a (re)start
 
 
 @dataclass(frozen=True)
@@ -258,6 +269,25 @@ def pure_pursuit_step(
             out[i, j] = wheels[j] * scale
 
 
+def pursuit_params(path: Path | str, config: PurePursuitConfig, geometry: RobotGeometry
+                   ) -> np.ndarray:  # fmt: skip
+    """The C kernel's constants (a 0-d ``PARAMS_DTYPE`` array) for ``config`` on ``path``
+    with ``geometry``'s wheel mix (:func:`ftc_gym.kinematics.wheel_mix`) and turn rate per
+    rim speed (:func:`ftc_gym.kinematics.turn_rate_per_rim_speed`)."""
+    c = config
+    p = np.zeros((), dtype=PARAMS_DTYPE)
+    p["n_path_points"] = get_path(path).points.shape[0]
+    p["segments_ahead"] = c.segments_ahead
+    p["wrap_heading"] = 1 if c.wrap_heading else 0
+    p["reference_search"] = 1 if c.reference_search else 0
+    p["radius"] = c.follow_radius
+    p["gains"] = [[g.P, g.I, g.D] for g in (c.x_gains, c.y_gains, c.theta_gains)]
+    p["max_wheel_speed"] = geometry.max_wheel_speed
+    p["turn_rate"] = turn_rate_per_rim_speed(geometry)
+    p["wheel_mix"] = wheel_mix(geometry)
+    return p
+
+
 class PurePursuit:
     """Pure pursuit over a path (paper section 5), for one or N robots at once.
 
@@ -285,20 +315,21 @@ class PurePursuit:
             raise ValueError(f"config must be a PurePursuitConfig, got {self.config!r}")
         self.geometry = RobotGeometry() if geometry is None else geometry
         self.pose_slice = pose_slice
-        c = self.config
-        self._params = np.array([
-            c.follow_radius, c.x_gains.P, c.x_gains.I, c.x_gains.D, c.y_gains.P, c.y_gains.I,
-            c.y_gains.D, c.theta_gains.P, c.theta_gains.I, c.theta_gains.D,
-            1.0 if c.wrap_heading else 0.0, float(c.segments_ahead),
-            self.geometry.max_wheel_speed, turn_rate_per_rim_speed(self.geometry),
-            1.0 if c.reference_search else 0.0,
-        ])  # fmt: skip
-        self._mix = np.ascontiguousarray(wheel_mix(self.geometry))
-        self._pts = np.ascontiguousarray(self.path.points)
-        self._cum = np.ascontiguousarray(self.path.cumulative_length)
-        self._headings = self.path.headings
-        self._ctrl = np.zeros((int(n_envs), CTRL_DIM))
-        self._last = np.full((int(n_envs), 2), np.nan)  # the last position acted on (in)
+        self._params = pursuit_params(self.path, self.config, self.geometry)
+        pts = self.path.points
+        self._path = np.zeros(pts.shape[0], dtype=_PATH_POINT)
+        self._path["x"], self._path["y"] = pts.T
+        self._path["s"] = self.path.cumulative_length
+        self._headings = np.ascontiguousarray(self.path.headings)
+        for a in (self._params, self._path, self._headings):
+            a.setflags(write=False)
+        n = int(n_envs)
+        self._ctrl = np.zeros(n, dtype=CTRL_DTYPE)  # per robot (ftc_pursuit); never reallocated
+        self._poses = np.zeros((n, 3))  # the kernel's input and output buffers
+        self._out = np.zeros((n, 4))
+        self._kernel = _ftc_core.Pursuit(self._params, self._path, self._headings, self._ctrl,
+                                         self._poses, self._out)  # fmt: skip
+        self._last = np.full((n, 2), np.nan)  # the last position acted on (in)
 
     @classmethod
     def for_env(cls, env: object, config: PurePursuitConfig | None = None, n_envs: int = 1
@@ -310,10 +341,10 @@ class PurePursuit:
     def reset(self, index: int | None = None) -> None:
         """Forget the progress and PID states (all robots, or robot ``index``)."""
         if index is None:
-            self._ctrl[:] = 0.0
+            self._ctrl[:] = _FRESH
             self._last[:] = np.nan
         else:
-            self._ctrl[index] = 0.0
+            self._ctrl[index] = _FRESH
             self._last[index] = np.nan
 
     def act(self, poses: np.ndarray) -> np.ndarray:
@@ -328,12 +359,11 @@ class PurePursuit:
         at_start = np.hypot(*(poses[:, :2] - start).T) <= 1.0
         was_away = np.hypot(*(self._last - start).T) > NEW_EPISODE_JUMP
         for i in np.flatnonzero(at_start & was_away):
-            self._ctrl[i] = 0.0
+            self._ctrl[i] = _FRESH
         self._last[:] = poses[:, :2]
-        out = np.empty((poses.shape[0], 4))
-        pure_pursuit_step(poses, self._ctrl, self._pts, self._cum, self._headings,
-                          self._params, self._mix, out)  # fmt: skip
-        return out
+        self._poses[:] = poses
+        self._kernel.step()
+        return self._out.copy()
 
     def predict(
         self,
@@ -361,4 +391,4 @@ class PurePursuit:
     @property
     def holding(self) -> np.ndarray:
         """Per robot: True once the target reached the path's end (holding the final pose)."""
-        return self._ctrl[:, C_HOLD] > 0.0
+        return self._ctrl["hold"] > 0
