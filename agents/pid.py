@@ -1,10 +1,12 @@
-"""A PID controller (paper eq. 34-37), as a compiled step function and a small class."""
+"""A PID controller (paper eq. 34-37), as a step function on a state array and a small class.
+
+The pure pursuit runs its three PIDs in C (``ftc_gym/_core/pursuit.c``), the same update.
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba as nb
 import numpy as np
 
 from ftc_gym._validate import check_real
@@ -28,7 +30,6 @@ class PIDGains:
             object.__setattr__(self, k, check_real(f"PIDGains.{k}", getattr(self, k)))
 
 
-@nb.njit(cache=True, inline="always")
 def pid_step(state: np.ndarray, error: float, kp: float, ki: float, kd: float) -> float:
     """One update of eq. 34-37 on ``state`` (``[i, p_prev, has_prev]``), returns ``u``.
 

@@ -3,31 +3,39 @@
 It reads the pose ``(x, y, theta)`` from the observation it is given (by default the
 first three entries: the EKF wrapper's estimate, or the truth with
 ``observation="truth"``), chases the furthest intersection of a look-ahead circle with
-the path, and turns the PID outputs (a body-frame velocity) into wheel commands with the
-pseudo-inverse of the env's wheel matrix (:func:`ftc_gym.kinematics.wheel_mix`); the
+the path, and turns the PID outputs (eq. 34-37; a body-frame velocity) into wheel commands
+with the pseudo-inverse of the env's wheel matrix (:func:`ftc_gym.kinematics.wheel_mix`),
+all wheels scaled down together where one would exceed the max wheel speed; the
 heading PID's output is a wheel-rim speed (the paper's units, see :class:`PurePursuitConfig`).
 ``predict`` has Stable-Baselines3's signature, so SB3's ``evaluate_policy`` and our own
 evaluation treat it like a learned policy.
+
+The controller runs in the C core (``ftc_gym/_core/pursuit.c`` through
+:class:`ftc_gym._ftc_core.Pursuit`), all robots in one call. The target may advance at
+most one circle diameter of arc length per step, so on a path that doubles back (the
+cycle path) the circle cannot latch onto a later leg that passes nearby; while the circle
+crosses no segment in reach (the pose more than the radius off the path) the target is
+the current segment's end and its arc length follows the pose's nearest path point, so
+the window moves with the robot. A non-finite pose gives zero commands and leaves that
+robot's controller state alone. Each robot's state is one :data:`CTRL_DTYPE` record
+(all zeros: a fresh start), the constants one :data:`PARAMS_DTYPE` record
+(:func:`pursuit_params`).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
-import numba as nb
 import numpy as np
 
 from ftc_gym import _ftc_core
 from ftc_gym._validate import check_range
-from ftc_gym.agents.pid import PID_STATE, PIDGains, pid_step
+from ftc_gym.agents.pid import PIDGains
 from ftc_gym.config import RobotGeometry
 from ftc_gym.kinematics import turn_rate_per_rim_speed, wheel_mix
-from ftc_gym.paths import Path, get_path, project_on_path
-from ftc_gym.state import wrap_angle
+from ftc_gym.paths import Path, get_path
 
-__all__ = ["PurePursuitConfig", "PurePursuit", "PARAMS_DTYPE", "CTRL_DTYPE", "pursuit_params",
-           "pure_pursuit_step"]
+__all__ = ["PurePursuitConfig", "PurePursuit", "PARAMS_DTYPE", "CTRL_DTYPE", "pursuit_params"]
 
 #: The C kernel's structs (``ftc_gym/_core/pursuit.h``) as numpy dtypes, from the offsets
 #: the compiled module reports: the controller's constants (``ftc_pursuit_params``) and a
@@ -101,172 +109,6 @@ class PurePursuitConfig:
 #: new episode; the controller resets itself, also when the caller forgot ``reset()`` /
 #: ``episode_start``.
 NEW_EPISODE_JUMP = 24.0
-
-# Per-robot controller state: [segment, holding, target arc length, 3 PIDs x PID_STATE]
-C_SEG, C_HOLD, C_S, C_PID = 0, 1, 2, 3
-CTRL_DIM = C_PID + 3 * PID_STATE
-
-
-@nb.njit(cache=True, inline="always")
-def _circle_hit(ax: float, ay: float, bx: float, by: float, px: float, py: float, r: float,
-                ray: bool) -> float:  # fmt: skip
-    """Largest t (in [0, 1], or [0, inf) for a ray) where a + t (b - a) is at distance r
-    from p; -1 when there is none."""
-    dx = bx - ax
-    dy = by - ay
-    fx = ax - px
-    fy = ay - py
-    a = dx * dx + dy * dy
-    b = 2.0 * (fx * dx + fy * dy)
-    c = fx * fx + fy * fy - r * r
-    disc = b * b - 4.0 * a * c
-    if disc < 0.0:
-        return -1.0
-    sq = math.sqrt(disc)
-    t2 = (-b + sq) / (2.0 * a)
-    t1 = (-b - sq) / (2.0 * a)
-    hi = np.inf if ray else 1.0
-    if 0.0 <= t2 <= hi:
-        return t2
-    if 0.0 <= t1 <= hi:
-        return t1
-    return -1.0
-
-
-@nb.njit(cache=True)
-def pure_pursuit_step(
-    poses: np.ndarray, ctrl: np.ndarray, pts: np.ndarray, cum: np.ndarray,
-    headings: np.ndarray, params: np.ndarray, mix: np.ndarray, out: np.ndarray,
-) -> None:  # fmt: skip
-    """Wheel commands ``out`` (N, 4, fractions of the max wheel speed) for poses (N, 3).
-
-    ``ctrl`` (N, CTRL_DIM) holds each robot's segment, hold flag, target arc length and
-    PID states. The target may advance at most one circle diameter of arc length per
-    step, so on a path that doubles back (the cycle path) the circle cannot latch onto a
-    later leg that passes nearby; while the circle crosses no segment in reach (the pose
-    more than ``radius`` off the path) the target heads for the current segment's end and
-    its arc length follows the pose's nearest path point, so the window moves with the
-    robot. ``cum`` (n,) is the path's cumulative length.
-    ``headings`` (n,) waypoint headings, NaN for "face the direction of travel".
-    ``params``: [radius, kx(P, I, D), ky(P, I, D), kth(P, I, D), wrap, ahead, max_wheel,
-    turn, reference search]: ``turn`` (rad/s per in/s) converts the heading PID's
-    wheel-rim speed into the body turn rate that goes through the wheel mix.
-    Non-finite poses give zero commands (and do not touch the controller state).
-    """
-    r = params[0]
-    wrap = params[10] > 0.0
-    ahead = int(params[11])
-    maxw = params[12]
-    turn = params[13]
-    ref = params[14] > 0.0
-    nseg = pts.shape[0] - 1
-    wheels = np.empty(4)
-    for i in range(poses.shape[0]):
-        px = poses[i, 0]
-        py = poses[i, 1]
-        th = poses[i, 2]
-        c = ctrl[i]
-        if not (math.isfinite(px) and math.isfinite(py) and math.isfinite(th)):
-            for j in range(4):
-                out[i, j] = 0.0
-            continue
-        cur = int(c[C_SEG])
-        tx = pts[nseg, 0]
-        ty = pts[nseg, 1]
-        seg_t = nseg - 1
-        if c[C_HOLD] == 0.0 and ref:
-            # the reference code: from the last segment backwards, the first crossed wins
-            seg_t = -1
-            best_t = 0.0
-            for sgi in range(nseg - 1, -1, -1):
-                t = _circle_hit(pts[sgi, 0], pts[sgi, 1], pts[sgi + 1, 0], pts[sgi + 1, 1],
-                                px, py, r, sgi == nseg - 1)  # fmt: skip
-                if t >= 0.0:
-                    seg_t = sgi
-                    best_t = min(t, 1.0)  # beyond the end of the last segment: the end
-                    break
-            if seg_t >= 0:
-                c[C_SEG] = max(c[C_SEG], seg_t)
-                tx = pts[seg_t, 0] + best_t * (pts[seg_t + 1, 0] - pts[seg_t, 0])
-                ty = pts[seg_t, 1] + best_t * (pts[seg_t + 1, 1] - pts[seg_t, 1])
-            else:
-                tx = pts[cur + 1, 0]
-                ty = pts[cur + 1, 1]
-            ex0 = tx - pts[nseg, 0]
-            ey0 = ty - pts[nseg, 1]
-            if ex0 * ex0 + ey0 * ey0 < 0.01:
-                c[C_HOLD] = 1.0
-                tx = pts[nseg, 0]
-                ty = pts[nseg, 1]
-            seg_t = int(c[C_SEG])
-        elif c[C_HOLD] == 0.0:
-            found = False
-            last = min(cur + ahead, nseg - 1)
-            s_max = c[C_S] + 2.0 * r
-            best_s = -1.0
-            best_t = 0.0
-            for sgi in range(cur, last + 1):
-                t = _circle_hit(pts[sgi, 0], pts[sgi, 1], pts[sgi + 1, 0], pts[sgi + 1, 1],
-                                px, py, r, sgi == nseg - 1)  # fmt: skip
-                if t >= 0.0:
-                    s_c = cum[sgi] + t * (cum[sgi + 1] - cum[sgi])
-                    if s_c <= s_max and s_c >= best_s:
-                        found = True
-                        best_s = s_c
-                        best_t = t
-                        seg_t = sgi
-            if found:
-                c[C_SEG] = seg_t
-                c[C_S] = max(c[C_S], best_s)
-                if seg_t == nseg - 1 and best_t >= 1.0:
-                    c[C_HOLD] = 1.0
-                else:
-                    tx = pts[seg_t, 0] + best_t * (pts[seg_t + 1, 0] - pts[seg_t, 0])
-                    ty = pts[seg_t, 1] + best_t * (pts[seg_t + 1, 1] - pts[seg_t, 1])
-            else:
-                # No crossing in the window: the pose is more than r off the path (e.g. a
-                # camera fix moved the estimate sideways). Head for the current segment's
-                # end (the reference rule) and keep the window with the robot: the target
-                # arc length follows the pose's nearest path point (at most 2 r further per
-                # step). Otherwise the robot travels on while the window stays behind, and
-                # back on the path every crossing lies beyond it: the target stays at the
-                # segment's end and the robot stops there, turning on the spot.
-                s_p, _, seg_p = project_on_path(pts, cum, px, py, c[C_S], 0.0, 2.0 * r)
-                c[C_S] = max(c[C_S], s_p)
-                cur = min(max(cur, seg_p), nseg - 1)
-                c[C_SEG] = cur
-                seg_t = cur
-                tx = pts[cur + 1, 0]
-                ty = pts[cur + 1, 1]
-        hd = headings[seg_t + 1]
-        if c[C_HOLD] > 0.0:
-            hd = headings[nseg]
-            if not math.isfinite(hd):
-                hd = math.atan2(pts[nseg, 1] - pts[nseg - 1, 1], pts[nseg, 0] - pts[nseg - 1, 0])
-        elif not math.isfinite(hd):
-            hd = math.atan2(ty - py, tx - px)
-        # errors in the body frame (global error rotated by -theta)
-        ex = tx - px
-        ey = ty - py
-        cs = math.cos(th)
-        sn = math.sin(th)
-        bx = cs * ex + sn * ey
-        by = -sn * ex + cs * ey
-        eth = hd - th
-        if wrap:
-            eth = wrap_angle(eth)
-        vx = pid_step(c[C_PID : C_PID + 3], bx, params[1], params[2], params[3])
-        vy = pid_step(c[C_PID + 3 : C_PID + 6], by, params[4], params[5], params[6])
-        w = turn * pid_step(c[C_PID + 6 : C_PID + 9], eth, params[7], params[8], params[9])
-        peak = 0.0
-        for j in range(4):
-            wheels[j] = mix[j, 0] * vx + mix[j, 1] * vy + mix[j, 2] * w
-            peak = max(peak, abs(wheels[j]))
-        scale = 1.0 / maxw
-        if peak > maxw:
-            scale = 1.0 / peak  # desaturate: all wheels down together
-        for j in range(4):
-            out[i, j] = wheels[j] * scale
 
 
 def pursuit_params(path: Path | str, config: PurePursuitConfig, geometry: RobotGeometry

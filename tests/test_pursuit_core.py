@@ -4,9 +4,11 @@ Bit-identity: seeded closed-loop scenarios (every preset and a plain waypoint li
 with five controller settings) drive eight robots of different kinds (followers, noisy
 and off-path followers, random poses near and far from the path, NaN poses, jumps) and
 digest the wheel commands and the controller state after every step. The digests in
-``tests/golden/pursuit.npz`` were recorded from the numba kernel the C one replaced (and
-checked against it step by step while both existed). Regenerate only when a change is
-meant to alter results: ``.venv/bin/python tests/test_pursuit_core.py --write``.
+``tests/golden/pursuit.npz`` were recorded from the numba kernel the C one replaced,
+after this file had checked the C commands and state against numba's, bit for bit, after
+every step of every scenario (the numba kernel left the package after that). Regenerate
+only when a change is meant to alter results:
+``.venv/bin/python tests/test_pursuit_core.py --write``.
 """
 
 from __future__ import annotations
@@ -24,12 +26,10 @@ import pytest
 from ftc_gym import _ftc_core
 from ftc_gym.agents.pid import PIDGains
 from ftc_gym.agents.pure_pursuit import (
-    CTRL_DIM,
     CTRL_DTYPE,
     PARAMS_DTYPE,
     PurePursuit,
     PurePursuitConfig,
-    pure_pursuit_step,
     pursuit_params,
 )
 from ftc_gym.config import RobotGeometry
@@ -95,32 +95,6 @@ def c_stepper(path: object, cfg: PurePursuitConfig, n: int = N) -> Stepper:
         pp._poses[:] = poses
         pp._kernel.step()
         return pp._out.copy(), ctrl_rows(pp._ctrl)
-
-    return step
-
-
-def numba_stepper(path: object, cfg: PurePursuitConfig, n: int = N) -> Stepper:
-    """The numba kernel with the packing PurePursuit used for it."""
-    p = get_path(path)
-    c = cfg
-    params = np.array([
-        c.follow_radius, c.x_gains.P, c.x_gains.I, c.x_gains.D, c.y_gains.P, c.y_gains.I,
-        c.y_gains.D, c.theta_gains.P, c.theta_gains.I, c.theta_gains.D,
-        1.0 if c.wrap_heading else 0.0, float(c.segments_ahead),
-        GEOM.max_wheel_speed, turn_rate_per_rim_speed(GEOM),
-        1.0 if c.reference_search else 0.0,
-    ])  # fmt: skip
-    mix = np.ascontiguousarray(wheel_mix(GEOM))
-    pts = np.ascontiguousarray(p.points)
-    cum = np.ascontiguousarray(p.cumulative_length)
-    headings = p.headings
-    ctrl = np.zeros((n, CTRL_DIM))
-
-    def step(poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        out = np.empty((n, 4))
-        pure_pursuit_step(np.ascontiguousarray(poses), ctrl, pts, cum, headings, params, mix,
-                          out)  # fmt: skip
-        return out, ctrl.copy()
 
     return step
 
@@ -215,25 +189,6 @@ def check_coverage(scenario: str, res: dict) -> None:
 
 
 # --- bit-identity --------------------------------------------------------------------
-
-
-@pytest.mark.parametrize("scenario", SCENARIOS)
-def test_c_equals_numba_every_step(scenario: str) -> None:
-    path_name, cfg_name = scenario.split(".")
-    path, cfg = PATHS[path_name], CONFIGS[cfg_name]
-    c_step, nb_step = c_stepper(path, cfg), numba_stepper(path, cfg)
-
-    def both(poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        out_c, rows_c = c_step(poses)
-        out_n, rows_n = nb_step(poses.copy())
-        for what, a, b in (("commands", out_c, out_n), ("state", rows_c, rows_n)):
-            if not np.array_equal(bits(a), bits(b)):
-                i = tuple(np.argwhere(bits(a) != bits(b))[0])
-                pytest.fail(f"{scenario}: {what} differ at {i}: C {a[i]!r}, numba {b[i]!r}")
-        return out_c, rows_c
-
-    res = drive(both, scenario)
-    check_coverage(scenario, res)
 
 
 @pytest.fixture(scope="module")
@@ -481,11 +436,11 @@ def test_a_segment_off_the_path_is_refused() -> None:
 
 
 def write_golden() -> None:
-    """Record the digests of every scenario (from the numba kernel while it exists)."""
+    """Record the digests of every scenario from the C kernel."""
     out = {}
     for s in SCENARIOS:
         p, c = s.split(".")
-        res = drive(numba_stepper(PATHS[p], CONFIGS[c]), s)
+        res = drive(c_stepper(PATHS[p], CONFIGS[c]), s)
         check_coverage(s, res)
         out[s] = res["marks"]
         print(s, len(res["marks"]), "digests")
