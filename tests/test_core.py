@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from _digest import Digest, sampled
 
 from ftc_gym import _ftc_core
 from ftc_gym.config import Camera, EnvConfig, make_config
@@ -30,6 +31,7 @@ from ftc_gym.core import (
     CoreModel,
     CoreSimulator,
 )
+from ftc_gym.kinematics import encoder_matrix, wheel_matrix
 from ftc_gym.noise import _ZF, _ZK, _ZW, ZIGGURAT_R, NoiseStreams, draw_normals
 from ftc_gym.paths import project_on_path
 from ftc_gym.sensors import camera_select
@@ -184,76 +186,104 @@ def test_ziggurat_tables_match_noise() -> None:
 # --- the pieces -----------------------------------------------------------------------
 
 
-def test_normals_bit_identical_to_numba() -> None:
+def test_normals_bit_identical_to_numba(request: pytest.FixtureRequest) -> None:
     """A million normals per stream, so the tail (p ~ 2.5e-4) and the wedges are hit."""
     ns = NoiseStreams(1)
     ns.reset_robot(0, np.random.default_rng(2024))
     robots = np.zeros(1, dtype=ROBOT_DTYPE)
     robots["rng"][0] = ns.state[0].reshape(3, 4)
     n = 1_000_000
+    digest = Digest()
     for stream in range(3):
         c = _ftc_core.draw_normals(robots, 0, stream, n)
+        digest.add(f"stream {stream}", c)
         ref = draw_normals(ns.state[0], 4 * stream, n)
         assert_bits_equal(c, ref, f"stream {stream}")
-        assert np.abs(ref).max() > 3.6541528853610088  # the tail was drawn
+        assert np.abs(c).max() > ZIGGURAT_R  # the tail was drawn
+    digest.add("rng", robots["rng"][0])
     assert np.array_equal(robots["rng"][0].ravel(), ns.state[0])
+    digest.check(request)
 
 
-def test_wrap_angle_bit_identical() -> None:
+def test_wrap_angle_bit_identical(request: pytest.FixtureRequest) -> None:
     rng = np.random.default_rng(3)
     vals = np.concatenate([
         rng.uniform(-20, 20, 20000), rng.uniform(-1e6, 1e6, 2000),
         [math.pi, -math.pi, 2 * math.pi, -2 * math.pi, 3 * math.pi, 0.0, -0.0, 1e20, -1e20,
          np.nextafter(math.pi, 4), np.nextafter(-math.pi, -4)],
     ])  # fmt: skip
-    assert_bits_equal([_ftc_core.wrap_angle(v) for v in vals],
-                      [wrap_angle(v) for v in vals], "wrap_angle")  # fmt: skip
+    c = np.array([_ftc_core.wrap_angle(v) for v in vals])
+    assert np.all(np.abs(c) <= math.pi)
+    assert_bits_equal(c, [wrap_angle(v) for v in vals], "wrap_angle")
+    digest = Digest()
+    digest.add("wrap_angle", c)
+    digest.check(request)
 
 
 @pytest.mark.parametrize("cfg", ["accuracy", "freight_frenzy_cycle"])
-def test_project_on_path_bit_identical(cfg: str) -> None:
+def test_project_on_path_bit_identical(cfg: str, request: pytest.FixtureRequest) -> None:
     config = CONFIGS[cfg]()
     m = CoreModel.from_config(config)
     pts, cum = config.path.points, config.path.cumulative_length
     rng = np.random.default_rng(5)
     f = config.field
+    out = []
     for _ in range(3000):
         px = rng.uniform(f.xmin - 10, f.xmax + 10)
         py = rng.uniform(f.ymin - 10, f.ymax + 10)
         s_prev = rng.uniform(-5, cum[-1] + 5)
         back, ahead = rng.uniform(0.5, 30, 2)
         c = _ftc_core.project_on_path(m.path, px, py, s_prev, back, ahead)
+        out.append(c)
         ref = project_on_path(pts, cum, px, py, s_prev, back, ahead)
         assert c[2] == ref[2]
         assert_bits_equal(c[:2], ref[:2], f"project_on_path({px}, {py}, {s_prev})")
+    digest = Digest()
+    digest.add("s, d", np.array([c[:2] for c in out], dtype=np.float64))
+    digest.add("segment", np.array([c[2] for c in out], dtype=np.int64))
+    digest.check(request)
 
 
 @pytest.mark.parametrize("cfg", ["accuracy", "freight_frenzy_cycle"])
-def test_camera_select_bit_identical(cfg: str) -> None:
+def test_camera_select_bit_identical(cfg: str, request: pytest.FixtureRequest) -> None:
     config = CONFIGS[cfg]()
     m = CoreModel.from_config(config)
     images = config.field.images_array
     rng = np.random.default_rng(6)
     f = config.field
     seen = 0
+    ks, ds = [], []
     for _ in range(5000):
         x, y = rng.uniform(f.xmin, f.xmax), rng.uniform(f.ymin, f.ymax)
         th = rng.uniform(-4, 4)
         k, d = _ftc_core.camera_select(m.params, m.images, x, y, th)
+        ks.append(k)
+        ds.append(d)
         rk, rd = camera_select(x, y, th, images, config.camera.half_fov)
         assert k == rk
         if k >= 0:
             seen += 1
             assert_bits_equal(d, rd, "camera distance")
+            assert d >= 0.0
         else:
             assert math.isnan(d) and math.isnan(rd)
     assert seen > 100
+    digest = Digest()
+    ks, ds = np.array(ks, dtype=np.int64), np.array(ds, dtype=np.float64)
+    digest.add("image", ks)
+    digest.add("distance", ds[ks >= 0])  # NaN elsewhere, asserted above
+    digest.check(request)
 
 
 @pytest.mark.parametrize("cfg", sorted(CONFIGS))
-def test_params_match_simmodel(cfg: str) -> None:
+def test_params_match_simmodel(cfg: str, request: pytest.FixtureRequest) -> None:
     config = CONFIGS[cfg]()
     c = CoreModel.from_config(config)
+    check_params_against_config(c, config)
+    digest = Digest()
+    for name in ("params", "images", "path"):  # the packed structs, byte for byte
+        digest.add(name, getattr(c, name))
+    digest.check(request)
     ref = SimModel.from_config(config)
     for name, i in PARAM_INDEX.items():
         assert_bits_equal(c.params[name], ref.params[i], name)
@@ -268,7 +298,38 @@ def test_params_match_simmodel(cfg: str) -> None:
     assert_bits_equal(c.path["s"], ref.path_cumlen, "path s")
 
 
+def check_params_against_config(c: CoreModel, config: EnvConfig) -> None:
+    """The packed values that are the config's numbers as they are."""
+    p = c.params
+    assert p["dt"] == config.timing.dt and p["substeps"] == config.timing.substeps
+    assert p["max_wheel_speed"] == config.geometry.max_wheel_speed
+    assert (p["xmin"], p["xmax"], p["ymin"], p["ymax"]) == tuple(config.field.bounds)
+    assert p["camera_enabled"] == config.camera.enabled
+    assert p["camera_always"] == (config.camera.report == "always")
+    assert p["half_fov"] == config.camera.half_fov
+    assert p["goal_tolerance"] == config.goal_tolerance
+    assert p["progress_window"] == config.progress_window
+    k = config.noise_scale  # multiplies the variances (eq. 26, 32)
+    assert p["std_vel"] == math.sqrt(k * config.process_noise.velocity_var)
+    assert p["encoder_slope"] == k * config.encoder_noise.slope
+    assert p["camera_floor"] == k * config.camera.floor
+    assert_bits_equal(p["wheel_matrix"], wheel_matrix(config.geometry), "wheel_matrix")
+    assert_bits_equal(p["encoder_matrix"], encoder_matrix(config.geometry), "encoder_matrix")
+    assert p["n_images"] == len(c.images) and p["n_path_points"] == len(c.path)
+    im = np.stack([c.images[k] for k in ("x1", "y1", "x2", "y2")], axis=-1)
+    assert_bits_equal(im, config.field.images_array, "images")
+    assert_bits_equal(np.stack([c.path["x"], c.path["y"]], axis=-1), config.path.points,
+                      "path")  # fmt: skip
+    assert_bits_equal(c.path["s"], config.path.cumulative_length, "path s")
+
+
 # --- the batched step against control_step / sense ----------------------------------
+
+
+ROBOT_FIELDS = ("state", "wheels", "rng", "tick")
+PACKET_FIELDS = ("wheels", "encoders", "camera", "camera_valid", "image", "time", "camera_time")
+TASK_FIELDS = ("progress", "cross_track", "distance_to_goal", "progress_delta", "reached_goal",
+               "off_field")  # fmt: skip
 
 
 class Pair:
@@ -322,6 +383,16 @@ class Pair:
         assert control_step(self.work, actions.ravel(), self.model.packed,
                             self.noise.state) == -1  # fmt: skip
         self.sim.step(actions)
+
+    def record(self, digest: Digest, sample: bool) -> None:
+        """The C outputs that are compared with numba, into ``digest``."""
+        r, p, t = self.sim.robots, self.sim.packets, self.sim.tasks
+        for name in ROBOT_FIELDS:
+            digest.add(name, r[name], sample)
+        for name in PACKET_FIELDS:
+            digest.add(f"packet {name}", p[name], sample)
+        for name in TASK_FIELDS:
+            digest.add(name, t[name], sample)
 
     def compare(self, what: str, reset: np.ndarray | None = None) -> None:
         """Everything bit for bit; ``reset``: the robots just (re)started."""
@@ -383,10 +454,13 @@ def driving_actions(k: int, n: int) -> np.ndarray:
 @pytest.mark.parametrize("seed", [0, 1])
 @pytest.mark.parametrize("workload", ["random", "driving"])
 @pytest.mark.parametrize("cfg", sorted(CONFIGS))
-def test_step_bit_identical_to_control_step(cfg: str, workload: str, seed: int) -> None:
+def test_step_bit_identical_to_control_step(cfg: str, workload: str, seed: int,
+                                            request: pytest.FixtureRequest) -> None:  # fmt: skip
     n, steps = 64, 300
     pair = Pair(CONFIGS[cfg](), n, seed)
+    digest = Digest()
     pair.compare("reset", np.ones(n, dtype=np.bool_))
+    pair.record(digest, True)
     act_rng = np.random.default_rng(100 + seed)
     valid = off = reached = 0
     for k in range(steps):
@@ -396,6 +470,7 @@ def test_step_bit_identical_to_control_step(cfg: str, workload: str, seed: int) 
             a = driving_actions(k, n)
         pair.step(a)
         pair.compare(f"step {k}")
+        pair.record(digest, sampled(k, steps))
         valid += int(pair.sim.packets["camera_valid"].sum())
         off += int(pair.sim.tasks["off_field"].sum())
         reached += int(pair.sim.tasks["reached_goal"].sum())
@@ -403,10 +478,12 @@ def test_step_bit_identical_to_control_step(cfg: str, workload: str, seed: int) 
             sel = np.arange(n) % 3 == 0
             pair.start(sel)
             pair.compare(f"restart at step {k}", sel)
+            pair.record(digest, True)
     # the run exercised what it compares: camera fixes, leaving the field, the goal
     camera = CONFIGS[cfg]().camera
     assert (valid > 100) == camera.enabled
     assert off > 0 and reached > 0
+    digest.check(request)
 
 
 def test_non_finite_action_changes_nothing() -> None:

@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 import pytest
+from _digest import Digest, sampled
 from test_core import DTYPES, assert_bits_equal, driving_actions
 
 from ftc_gym.config import Camera, EnvConfig, FilterConfig, make_config
@@ -54,10 +55,12 @@ from ftc_gym.estimation.localizer import (
     FilterModel,
     localize_reset,
     localize_step,
+    observation_bounds,
 )
 from ftc_gym.estimation.metrics import ACC_DIM, summarize_batch
 from ftc_gym.estimation.modes import MODES
 from ftc_gym.estimation.paper_ekf import PaperEKF
+from ftc_gym.kinematics import encoder_matrix, wheel_matrix
 from ftc_gym.state import STATE_DIM, S
 
 ENVS = {
@@ -74,6 +77,10 @@ FILTERS = {
                                       jacobian_at="predicted", initial_variance=(0.0,) * 6,
                                       period=0.0117),  # fmt: skip
 }
+
+
+EKF_FIELDS = ("mean", "cov", "innovation", "innovation_cov", "nis", "rows", "fused", "rejected",
+              "bad")  # fmt: skip
 
 
 class FilterPair:
@@ -135,6 +142,17 @@ class FilterPair:
             return bad, e.robot
         return bad, -1
 
+    def record(self, digest: Digest, sample: bool) -> None:
+        """The C outputs that are compared with numba, into ``digest``."""
+        e, s, ft = self.loc.ekf, self.loc.score, self.loc.features
+        for name in EKF_FIELDS:
+            digest.add(name, e[name], sample)
+        digest.add("error", s["error"], sample)
+        digest.add("nees", s["nees"], sample)
+        digest.add("accumulators", score_accumulators(s), sample)
+        digest.add("obs progress", ft["progress"], sample)
+        digest.add("observation", ft["obs"], sample)
+
     def compare(self, what: str, rows: np.ndarray | None = None) -> None:
         """Every output bit for bit (``rows``: only these robots)."""
         sel = np.ones(self.n, dtype=np.bool_) if rows is None else rows
@@ -175,17 +193,51 @@ def test_filter_dtypes_are_the_compiled_layout() -> None:
 
 
 @pytest.mark.parametrize("cfg", sorted(ENVS))
-def test_filter_params_match_the_packed_model(cfg: str) -> None:
+def test_filter_params_match_the_packed_model(cfg: str, request: pytest.FixtureRequest) -> None:
     env, flt = ENVS[cfg](), FILTERS[cfg]()
     fm = FilterModel.from_config(env, flt, "model+odometry+camera").packed
     m = CoreFilterModel.from_config(env, flt, "model+odometry+camera")
     p, t = m.filter_params, m.feature_params
+    check_filter_params_against_config(m, env, flt)
+    digest = Digest()
+    digest.add("filter_params", p)  # the packed structs, byte for byte
+    digest.add("feature_params", t)
+    digest.check(request)
     assert_bits_equal(p["process_cov"].ravel(), fm[O_QM : O_QM + 36], "Q")
     assert_bits_equal(p["measurement_jacobian"].ravel(), fm[O_HM : O_HM + 36], "H")
     assert_bits_equal(p["encoder_inverse"].ravel(), fm[O_EINV : O_EINV + 9], "E^-1")
     assert_bits_equal(t["obs_lo"], fm[O_OBS_LO : O_OBS_LO + OBS_DIM], "obs lo")
     assert_bits_equal(t["obs_hi"], fm[O_OBS_HI : O_OBS_HI + OBS_DIM], "obs hi")
     assert p["mode"] == 3 and p["gate_predicted"] == (flt.camera_gating == "predicted")
+
+
+def check_filter_params_against_config(m: CoreFilterModel, env: EnvConfig,
+                                       flt: FilterConfig) -> None:  # fmt: skip
+    """The packed values that are the configs' numbers, or eq. 26 / 33 of them."""
+    p, t = m.filter_params, m.feature_params
+    dt = flt.period_for(env.timing.control_period)
+    assert p["dt"] == dt
+    q = np.diag([flt.position_var_rate * dt] * 3 + [flt.velocity_var] * 3)  # eq. 26
+    assert_bits_equal(p["process_cov"], q, "Q")
+    e = encoder_matrix(env.geometry)  # eq. 30
+    h = np.zeros((6, 6))
+    h[:3, :3] = np.eye(3)
+    h[3:, 3:] = e  # eq. 33
+    assert_bits_equal(p["measurement_jacobian"], h, "H")
+    assert_bits_equal(p["encoder_matrix"], e, "E")
+    assert_bits_equal(p["encoder_inverse"], np.linalg.inv(e), "E^-1")
+    assert_bits_equal(p["wheel_matrix"], wheel_matrix(env.geometry), "wheel matrix")
+    assert_bits_equal(p["initial_variance"], flt.initial_variance, "P0")
+    for name in ("encoder_slope", "encoder_floor", "camera_slope", "camera_floor"):
+        assert p[name] == getattr(flt, name), name
+    assert p["half_fov"] == env.camera.half_fov
+    assert p["wrap_innovation"] == flt.wrap_innovation
+    assert p["jacobian_predicted"] == (flt.jacobian_at == "predicted")
+    lo, hi = observation_bounds(env)
+    assert_bits_equal(t["obs_lo"], lo, "obs lo")
+    assert_bits_equal(t["obs_hi"], hi, "obs hi")
+    assert t["lookahead"] == flt.lookahead and t["path_length"] == env.path.length
+    assert t["progress_window"] == env.progress_window
 
 
 def test_binding_names_the_bad_parameter() -> None:
@@ -220,10 +272,13 @@ def test_binding_names_the_bad_parameter() -> None:
 @pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("cfg", sorted(ENVS))
 def test_filter_bit_identical_to_localize_step(cfg: str, mode: str, observation: str,
-                                               workload: str) -> None:  # fmt: skip
+                                               workload: str,
+                                               request: pytest.FixtureRequest) -> None:  # fmt: skip
     n, steps = 64, 300
     pair = FilterPair(cfg, mode, observation == "truth", n, seed=len(cfg) + len(mode))
+    digest = Digest()
     pair.compare("reset")
+    pair.record(digest, True)
     act_rng = np.random.default_rng(7)
     fused = rejected = 0
     for k in range(steps):
@@ -238,13 +293,17 @@ def test_filter_bit_identical_to_localize_step(cfg: str, mode: str, observation:
         bad, bad_c = pair.filter_step()
         assert bad == bad_c == -1, f"step {k}"
         pair.compare(f"step {k}")
+        pair.record(digest, sampled(k, steps))
         fused += int(pair.loc.ekf["fused"].sum())
         rejected += int(pair.loc.ekf["rejected"].sum())
         if k == steps // 2:  # re-start a third of the robots, as autoreset does
             sel = np.arange(n) % 3 == 0
             pair.start(sel)
             pair.compare(f"restart at step {k}")
+            pair.record(digest, True)
     c, ref = pair.summaries()
+    for key in sorted(c):
+        digest.add(f"summary {key}", c[key])
     assert c.keys() == ref.keys()
     for key in ref:
         if ref[key].dtype.kind == "f":
@@ -255,21 +314,27 @@ def test_filter_bit_identical_to_localize_step(cfg: str, mode: str, observation:
     assert (fused > 100) == (mode == "model+odometry+camera")
     assert rejected > 0
     assert np.all(np.isfinite(pair.loc.score["nees"]))
+    digest.check(request)
 
 
 @pytest.mark.parametrize("cfg", ["accuracy", "reference"])
-def test_filter_bit_identical_with_float64_readings(cfg: str) -> None:
+def test_filter_bit_identical_with_float64_readings(
+    cfg: str, request: pytest.FixtureRequest
+) -> None:
     """The packet's float64 readings as they are (``readings_float32=False``)."""
-    n = 32
+    n, steps = 32, 200
     pair = FilterPair(cfg, "model+odometry+camera", False, n, seed=3, float32=False)
     act_rng = np.random.default_rng(8)
-    for k in range(200):
+    digest = Digest()
+    for k in range(steps):
         pair.sim.step(act_rng.uniform(-1.3, 1.3, (n, 4)))
         assert pair.filter_step() == (-1, -1)
         pair.compare(f"step {k}")
+        pair.record(digest, sampled(k, steps))
+    digest.check(request)
 
 
-def test_non_finite_estimate_is_reported_alike() -> None:
+def test_non_finite_estimate_is_reported_alike(request: pytest.FixtureRequest) -> None:
     """An infinite wheel speed in a packet makes the estimate non-finite: both filters name
     the same first robot, leave the same row behind and skip its score and features."""
     n = 8
@@ -281,6 +346,8 @@ def test_non_finite_estimate_is_reported_alike() -> None:
     pair.sim.packets["wheels"][[3, 6], 1] = np.inf
     assert pair.filter_step() == (3, 3)
     pair.compare("bad step")
+    digest = Digest()
+    pair.record(digest, True)
     assert pair.loc.ekf["bad"].tolist() == [0, 0, 0, 1, 0, 0, 1, 0]
     sel = np.zeros(n, dtype=np.bool_)
     sel[[3, 6]] = True
@@ -288,3 +355,5 @@ def test_non_finite_estimate_is_reported_alike() -> None:
     pair.sim.step(driving_actions(6, n))
     assert pair.filter_step() == (-1, -1)
     pair.compare("after the restart")
+    pair.record(digest, True)
+    digest.check(request)
