@@ -1,9 +1,13 @@
-"""The C core's simulation layer (``ftc_gym/_core``) against the numba kernels.
+"""The C core's simulation layer (``ftc_gym/_core``), bit for bit as the numba kernels.
 
 The structs' dtypes must agree with the compiled layout, and one C step of a batch must
 give bit-identical truth, wheel speeds, packets, image indices, task values and noise
-stream states to :func:`ftc_gym.simulator.control_step` (and :func:`sense` at a reset),
-compared as raw float64 bits, not within a tolerance.
+stream states to what the numba ``ftc_gym.simulator.control_step`` (and ``sense`` at a
+reset) computed, and so must the pieces (normals, ``wrap_angle``, ``project_on_path``,
+``camera_select``, the packed constants). The numba kernels are gone: their results are
+SHA-256 digests in ``tests/golden/core.json``, recorded while every bit-for-bit
+comparison with them held (``tests/_digest.py``), and each test case checks the digest of
+the same C arrays, raw bytes, no tolerance.
 """
 
 from __future__ import annotations
@@ -32,54 +36,8 @@ from ftc_gym.core import (
     CoreSimulator,
 )
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix
-from ftc_gym.noise import _ZF, _ZK, _ZW, ZIGGURAT_R, NoiseStreams, draw_normals
-from ftc_gym.paths import project_on_path
-from ftc_gym.sensors import camera_select
-from ftc_gym.simulator import (
-    O_CAM,
-    O_ENC,
-    O_VALID,
-    P_CAM_ALWAYS,
-    P_CAM_FLOOR,
-    P_CAM_ON,
-    P_CAM_SLOPE,
-    P_CAM_THLIM,
-    P_CAM_XHI,
-    P_CAM_XLO,
-    P_CAM_YHI,
-    P_CAM_YLO,
-    P_DT,
-    P_ENC_FLOOR,
-    P_ENC_LIM,
-    P_ENC_SLOPE,
-    P_GOAL_TOL,
-    P_HALF_FOV,
-    P_MAXW,
-    P_STD_POS,
-    P_STD_VEL,
-    P_WINDOW,
-    P_XMAX,
-    P_XMIN,
-    P_YMAX,
-    P_YMIN,
-    T_CROSS,
-    T_GOALDIST,
-    T_OFF,
-    T_PROGRESS,
-    T_REACHED,
-    W_CAM,
-    W_OBS,
-    W_PROGRESS,
-    W_STATE,
-    W_TASK,
-    W_WHEELS,
-    SimModel,
-    control_step,
-    sense,
-    task_at_reset,
-    work_width,
-)
-from ftc_gym.state import STATE_DIM, S, wrap_angle
+from ftc_gym.noise import _ZF, _ZK, _ZW, ZIGGURAT_R, NoiseStreams
+from ftc_gym.state import STATE_DIM, S
 
 DTYPES = {
     "ftc_params": PARAMS_DTYPE,
@@ -95,18 +53,6 @@ DTYPES = {
     "ftc_features": FEATURES_DTYPE,
 }
 KIND = {"f": np.float64, "i": np.int64, "u": np.uint64}
-
-# the packed numba params, by the name of the C field that holds the same number
-PARAM_INDEX = {
-    "max_wheel_speed": P_MAXW, "dt": P_DT, "std_pos": P_STD_POS, "std_vel": P_STD_VEL,
-    "encoder_slope": P_ENC_SLOPE, "encoder_floor": P_ENC_FLOOR, "camera_slope": P_CAM_SLOPE,
-    "camera_floor": P_CAM_FLOOR, "half_fov": P_HALF_FOV, "xmin": P_XMIN, "xmax": P_XMAX,
-    "ymin": P_YMIN, "ymax": P_YMAX, "goal_tolerance": P_GOAL_TOL,
-    "progress_window": P_WINDOW, "encoder_limit": P_ENC_LIM, "camera_xlo": P_CAM_XLO,
-    "camera_xhi": P_CAM_XHI, "camera_ylo": P_CAM_YLO, "camera_yhi": P_CAM_YHI,
-    "camera_theta_limit": P_CAM_THLIM,
-}  # fmt: skip
-FLAG_INDEX = {"camera_enabled": P_CAM_ON, "camera_always": P_CAM_ALWAYS}
 
 CONFIGS = {
     "accuracy": lambda: EnvConfig(),
@@ -130,7 +76,7 @@ def assert_bits_equal(c: np.ndarray, ref: np.ndarray, what: str) -> None:
         bad = np.argwhere(bits(c) != bits(ref))
         i = tuple(bad[0])
         pytest.fail(f"{what}: {len(bad)} values differ, first at {i}: C {c[i]!r} vs "
-                    f"numba {ref[i]!r}")
+                    f"expected {ref[i]!r}")
 
 
 # --- layout ---------------------------------------------------------------------------
@@ -197,11 +143,9 @@ def test_normals_bit_identical_to_numba(request: pytest.FixtureRequest) -> None:
     for stream in range(3):
         c = _ftc_core.draw_normals(robots, 0, stream, n)
         digest.add(f"stream {stream}", c)
-        ref = draw_normals(ns.state[0], 4 * stream, n)
-        assert_bits_equal(c, ref, f"stream {stream}")
         assert np.abs(c).max() > ZIGGURAT_R  # the tail was drawn
+    assert not np.array_equal(robots["rng"][0].ravel(), ns.state[0])  # advanced
     digest.add("rng", robots["rng"][0])
-    assert np.array_equal(robots["rng"][0].ravel(), ns.state[0])
     digest.check(request)
 
 
@@ -214,7 +158,6 @@ def test_wrap_angle_bit_identical(request: pytest.FixtureRequest) -> None:
     ])  # fmt: skip
     c = np.array([_ftc_core.wrap_angle(v) for v in vals])
     assert np.all(np.abs(c) <= math.pi)
-    assert_bits_equal(c, [wrap_angle(v) for v in vals], "wrap_angle")
     digest = Digest()
     digest.add("wrap_angle", c)
     digest.check(request)
@@ -224,7 +167,7 @@ def test_wrap_angle_bit_identical(request: pytest.FixtureRequest) -> None:
 def test_project_on_path_bit_identical(cfg: str, request: pytest.FixtureRequest) -> None:
     config = CONFIGS[cfg]()
     m = CoreModel.from_config(config)
-    pts, cum = config.path.points, config.path.cumulative_length
+    cum = config.path.cumulative_length
     rng = np.random.default_rng(5)
     f = config.field
     out = []
@@ -235,9 +178,6 @@ def test_project_on_path_bit_identical(cfg: str, request: pytest.FixtureRequest)
         back, ahead = rng.uniform(0.5, 30, 2)
         c = _ftc_core.project_on_path(m.path, px, py, s_prev, back, ahead)
         out.append(c)
-        ref = project_on_path(pts, cum, px, py, s_prev, back, ahead)
-        assert c[2] == ref[2]
-        assert_bits_equal(c[:2], ref[:2], f"project_on_path({px}, {py}, {s_prev})")
     digest = Digest()
     digest.add("s, d", np.array([c[:2] for c in out], dtype=np.float64))
     digest.add("segment", np.array([c[2] for c in out], dtype=np.int64))
@@ -248,7 +188,6 @@ def test_project_on_path_bit_identical(cfg: str, request: pytest.FixtureRequest)
 def test_camera_select_bit_identical(cfg: str, request: pytest.FixtureRequest) -> None:
     config = CONFIGS[cfg]()
     m = CoreModel.from_config(config)
-    images = config.field.images_array
     rng = np.random.default_rng(6)
     f = config.field
     seen = 0
@@ -259,14 +198,11 @@ def test_camera_select_bit_identical(cfg: str, request: pytest.FixtureRequest) -
         k, d = _ftc_core.camera_select(m.params, m.images, x, y, th)
         ks.append(k)
         ds.append(d)
-        rk, rd = camera_select(x, y, th, images, config.camera.half_fov)
-        assert k == rk
         if k >= 0:
             seen += 1
-            assert_bits_equal(d, rd, "camera distance")
             assert d >= 0.0
         else:
-            assert math.isnan(d) and math.isnan(rd)
+            assert math.isnan(d)
     assert seen > 100
     digest = Digest()
     ks, ds = np.array(ks, dtype=np.int64), np.array(ds, dtype=np.float64)
@@ -277,6 +213,8 @@ def test_camera_select_bit_identical(cfg: str, request: pytest.FixtureRequest) -
 
 @pytest.mark.parametrize("cfg", sorted(CONFIGS))
 def test_params_match_simmodel(cfg: str, request: pytest.FixtureRequest) -> None:
+    """The packed world constants, byte for byte as ``SimModel`` packed them, and the
+    config's numbers where they are packed as they are."""
     config = CONFIGS[cfg]()
     c = CoreModel.from_config(config)
     check_params_against_config(c, config)
@@ -284,18 +222,6 @@ def test_params_match_simmodel(cfg: str, request: pytest.FixtureRequest) -> None
     for name in ("params", "images", "path"):  # the packed structs, byte for byte
         digest.add(name, getattr(c, name))
     digest.check(request)
-    ref = SimModel.from_config(config)
-    for name, i in PARAM_INDEX.items():
-        assert_bits_equal(c.params[name], ref.params[i], name)
-    for name, i in FLAG_INDEX.items():
-        assert c.params[name] == ref.params[i], name
-    assert c.params["substeps"] == ref.substeps
-    assert_bits_equal(c.params["wheel_matrix"], ref.wheel_matrix, "wheel_matrix")
-    assert_bits_equal(c.params["encoder_matrix"], ref.encoder_matrix, "encoder_matrix")
-    im = np.stack([c.images[k] for k in ("x1", "y1", "x2", "y2")], axis=-1)
-    assert_bits_equal(im.reshape(-1, 4), ref.images, "images")
-    assert_bits_equal(np.stack([c.path["x"], c.path["y"]], axis=-1), ref.path_points, "path")
-    assert_bits_equal(c.path["s"], ref.path_cumlen, "path s")
 
 
 def check_params_against_config(c: CoreModel, config: EnvConfig) -> None:
@@ -323,29 +249,23 @@ def check_params_against_config(c: CoreModel, config: EnvConfig) -> None:
     assert_bits_equal(c.path["s"], config.path.cumulative_length, "path s")
 
 
-# --- the batched step against control_step / sense ----------------------------------
+# --- the batched step, as control_step / sense computed it ----------------------------
 
-
+#: the C outputs the digest covers (numba's ``control_step`` computed them all)
 ROBOT_FIELDS = ("state", "wheels", "rng", "tick")
 PACKET_FIELDS = ("wheels", "encoders", "camera", "camera_valid", "image", "time", "camera_time")
 TASK_FIELDS = ("progress", "cross_track", "distance_to_goal", "progress_delta", "reached_goal",
                "off_field")  # fmt: skip
 
 
-class Pair:
-    """N robots in the numba work array and the same N in the C core, started alike."""
+class Batch:
+    """N robots in the C core, started at random (as the numba comparison started them)."""
 
     def __init__(self, config: EnvConfig, n: int, seed: int) -> None:
         self.config = config
-        self.model = SimModel.from_config(config)
         self.n = n
-        self.work = np.zeros((n, work_width(self.model.substeps)))
-        self.work[:, W_CAM] = -1.0
-        self.noise = NoiseStreams(n)
         self.sim = CoreSimulator(config, n)
         self.rng = np.random.default_rng(seed)
-        self.reset_ulps: list[int] = []  # goal distances at a reset 1 ulp off math.hypot
-        self.reset_rel = 0.0
         self.start(np.ones(n, dtype=np.bool_))
 
     def start(self, select: np.ndarray) -> None:
@@ -369,23 +289,11 @@ class Pair:
                 state[S.THETA] = rng.uniform(-math.pi, math.pi)
                 state[[S.XDOT, S.YDOT, S.THETADOT]] = rng.normal(0, 5, 3)
                 progress = rng.uniform(0, path.length)
-            w = self.work[i]
-            w[:] = 0.0
-            w[W_STATE : W_STATE + STATE_DIM] = state
-            w[W_PROGRESS] = progress
             self.sim.start_robot(int(i), state, progress, rng)
-            self.noise.state[i] = self.sim.robots["rng"][i].ravel()
-        sense(self.work, self.model.packed, self.noise.state, select)
-        task_at_reset(self.work, self.model, select)
         self.sim.reset(select)
 
-    def step(self, actions: np.ndarray) -> None:
-        assert control_step(self.work, actions.ravel(), self.model.packed,
-                            self.noise.state) == -1  # fmt: skip
-        self.sim.step(actions)
-
     def record(self, digest: Digest, sample: bool) -> None:
-        """The C outputs that are compared with numba, into ``digest``."""
+        """The C outputs, into ``digest``."""
         r, p, t = self.sim.robots, self.sim.packets, self.sim.tasks
         for name in ROBOT_FIELDS:
             digest.add(name, r[name], sample)
@@ -394,49 +302,27 @@ class Pair:
         for name in TASK_FIELDS:
             digest.add(name, t[name], sample)
 
-    def compare(self, what: str, reset: np.ndarray | None = None) -> None:
-        """Everything bit for bit; ``reset``: the robots just (re)started."""
-        w, r, p, t = self.work, self.sim.robots, self.sim.packets, self.sim.tasks
-        assert_bits_equal(r["state"], w[:, W_STATE : W_STATE + STATE_DIM], f"{what}: state")
-        assert_bits_equal(r["wheels"], w[:, W_WHEELS : W_WHEELS + 4], f"{what}: wheels")
-        assert np.array_equal(r["rng"].reshape(self.n, -1), self.noise.state), what
+    def check(self, what: str, reset: np.ndarray | None = None) -> None:
+        """What the outputs must satisfy among themselves; ``reset``: the robots just
+        (re)started."""
+        r, p, t = self.sim.robots, self.sim.packets, self.sim.tasks
         assert_bits_equal(p["wheels"], r["wheels"], f"{what}: packet wheels")
-        assert_bits_equal(p["encoders"], w[:, W_OBS + O_ENC : W_OBS + O_ENC + 3],
-                          f"{what}: encoders")  # fmt: skip
-        assert_bits_equal(p["camera"], w[:, W_OBS + O_CAM : W_OBS + O_CAM + 3],
-                          f"{what}: camera")  # fmt: skip
-        assert_bits_equal(p["camera_valid"], w[:, W_OBS + O_VALID], f"{what}: valid")
-        assert_bits_equal(p["image"], w[:, W_CAM], f"{what}: image")
         time = r["tick"] * self.config.timing.dt
         assert_bits_equal(p["time"], time, f"{what}: time")
         assert_bits_equal(p["camera_time"], np.where(p["camera_valid"] == 1, time, 0.0),
                           f"{what}: camera time")  # fmt: skip
-        assert_bits_equal(t["progress"], w[:, W_PROGRESS], f"{what}: progress")
-        assert_bits_equal(t["cross_track"], w[:, W_TASK + T_CROSS], f"{what}: cross-track")
-        # task_at_reset measures the goal distance with CPython's math.hypot (its own
-        # algorithm, not libm's hypot): it and the step's sqrt(gx^2 + gy^2), which the
-        # core uses at a reset too, differ in the last bit for ~0.6 % of poses.
-        g = np.asarray(self.config.path.end)
-        gx = g[0] - r["state"][:, S.X]
-        gy = g[1] - r["state"][:, S.Y]
-        d, ref = t["distance_to_goal"], w[:, W_TASK + T_GOALDIST]
-        stepped = np.ones(self.n, dtype=np.bool_) if reset is None else ~reset
-        assert_bits_equal(d[stepped], ref[stepped], f"{what}: goal distance")
         if reset is not None:
-            assert_bits_equal(d[reset], np.sqrt(gx * gx + gy * gy)[reset],
+            # at a reset the core measures the goal distance as the step does,
+            # sqrt(gx^2 + gy^2) (numba's task_at_reset used math.hypot: 1 ulp apart for
+            # ~0.6 % of poses)
+            g = np.asarray(self.config.path.end)
+            gx = g[0] - r["state"][:, S.X]
+            gy = g[1] - r["state"][:, S.Y]
+            assert_bits_equal(t["distance_to_goal"][reset], np.sqrt(gx * gx + gy * gy)[reset],
                               f"{what}: goal distance at reset")  # fmt: skip
-            err = np.abs(d[reset] - ref[reset])
-            assert np.all(err <= np.spacing(ref[reset])), what
-            self.reset_ulps.append(int((err > 0).sum()))
-            rel = err / np.where(ref[reset] > 0.0, ref[reset], 1.0)
-            self.reset_rel = max(self.reset_rel, float(rel.max()))
-            assert self.reset_rel <= 1e-12
             assert np.all(t["progress_delta"][reset] == 0), what
             assert np.all(t["reached_goal"][reset] == 0), what
             assert np.all(t["off_field"][reset] == 0), what
-        for name, col in (("progress_delta", T_PROGRESS), ("reached_goal", T_REACHED),
-                          ("off_field", T_OFF)):  # fmt: skip
-            assert_bits_equal(t[name][stepped], w[stepped, W_TASK + col], f"{what}: {name}")
 
 
 def driving_actions(k: int, n: int) -> np.ndarray:
@@ -457,10 +343,10 @@ def driving_actions(k: int, n: int) -> np.ndarray:
 def test_step_bit_identical_to_control_step(cfg: str, workload: str, seed: int,
                                             request: pytest.FixtureRequest) -> None:  # fmt: skip
     n, steps = 64, 300
-    pair = Pair(CONFIGS[cfg](), n, seed)
+    batch = Batch(CONFIGS[cfg](), n, seed)
     digest = Digest()
-    pair.compare("reset", np.ones(n, dtype=np.bool_))
-    pair.record(digest, True)
+    batch.check("reset", np.ones(n, dtype=np.bool_))
+    batch.record(digest, True)
     act_rng = np.random.default_rng(100 + seed)
     valid = off = reached = 0
     for k in range(steps):
@@ -468,17 +354,17 @@ def test_step_bit_identical_to_control_step(cfg: str, workload: str, seed: int,
             a = act_rng.uniform(-1.3, 1.3, (n, 4))
         else:
             a = driving_actions(k, n)
-        pair.step(a)
-        pair.compare(f"step {k}")
-        pair.record(digest, sampled(k, steps))
-        valid += int(pair.sim.packets["camera_valid"].sum())
-        off += int(pair.sim.tasks["off_field"].sum())
-        reached += int(pair.sim.tasks["reached_goal"].sum())
+        batch.sim.step(a)
+        batch.check(f"step {k}")
+        batch.record(digest, sampled(k, steps))
+        valid += int(batch.sim.packets["camera_valid"].sum())
+        off += int(batch.sim.tasks["off_field"].sum())
+        reached += int(batch.sim.tasks["reached_goal"].sum())
         if k == steps // 2:  # re-start a third of the robots mid-run, as autoreset does
             sel = np.arange(n) % 3 == 0
-            pair.start(sel)
-            pair.compare(f"restart at step {k}", sel)
-            pair.record(digest, True)
+            batch.start(sel)
+            batch.check(f"restart at step {k}", sel)
+            batch.record(digest, True)
     # the run exercised what it compares: camera fixes, leaving the field, the goal
     camera = CONFIGS[cfg]().camera
     assert (valid > 100) == camera.enabled
@@ -487,15 +373,14 @@ def test_step_bit_identical_to_control_step(cfg: str, workload: str, seed: int,
 
 
 def test_non_finite_action_changes_nothing() -> None:
-    pair = Pair(EnvConfig(), 8, 9)
-    before = (pair.sim.robots.copy(), pair.sim.packets.copy(), pair.sim.tasks.copy())
+    sim = Batch(EnvConfig(), 8, 9).sim
+    before = (sim.robots.copy(), sim.packets.copy(), sim.tasks.copy())
     a = np.zeros((8, 4))
     a[5, 2] = np.nan
     a[6, 0] = np.inf
     with pytest.raises(ValueError, match=r"actions\[5\] must be finite"):
-        pair.sim.step(a)
-    assert control_step(pair.work, a.ravel(), pair.model.packed, pair.noise.state) == 5
-    for x, y in zip(before, (pair.sim.robots, pair.sim.packets, pair.sim.tasks), strict=True):
+        sim.step(a)
+    for x, y in zip(before, (sim.robots, sim.packets, sim.tasks), strict=True):
         assert x.tobytes() == y.tobytes()
 
 
