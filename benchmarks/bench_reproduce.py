@@ -2,13 +2,12 @@
 
 What it measures, in one run:
 
-0. first, untimed for the verdict, ``reproduce --quick --no-figures``: it fills numba's
-   on-disk cache (``~/.cache/ftc_gym/numba/<hash of the sources>``) as a user's first run
-   does; its wall time is printed as the "cold start". A compile is a one-off per source
-   version, of about 25-45 s per process on this machine;
+0. first, untimed for the verdict, ``reproduce --quick --no-figures``, as a user's first
+   run (the C core is compiled at install: nothing is compiled here); its wall time is
+   printed as the "cold start";
 1. ``ftc-gym reproduce`` with the defaults (100 trials per mode, figures on, all cores),
    as a user runs it: a fresh ``python -m ftc_gym.cli reproduce --out TMP --no-progress``
-   subprocess, so interpreter start-up, imports and numba cache loading are counted;
+   subprocess, so interpreter start-up and imports are counted;
 2. the same with ``--no-figures`` (the two tables only);
 3. per run: the number of episodes (rows of ``trials.csv``), the simulated time (sum of
    its ``time_s``), the wall time per episode and per 15 s of simulated time;
@@ -24,11 +23,9 @@ episode on one core, as the authors' code ran.
 
 Target: the whole default run under 30 s on this 2-core machine; the last line says
 ``RESULT: PASS`` or ``FAIL``. ``--quick`` passes ``--quick`` through (a fast check; the
-target is for the full run). ``--no-warmup`` skips step 0. The numba cache folder is
-checked before and after: if the package's sources changed during the run (a new cache
-folder), the numbers include recompiles: it measures once more, and if they changed again
-a warning says so. ``--json [PATH]`` writes the numbers as JSON to PATH (or to stdout
-when no PATH is given). The exit code is 0 regardless: this is a benchmark, not a test.
+target is for the full run). ``--no-warmup`` skips step 0. ``--json [PATH]`` writes the
+numbers as JSON to PATH (or to stdout when no PATH is given). The exit code is 0
+regardless: this is a benchmark, not a test.
 
 Run: ``.venv/bin/python benchmarks/bench_reproduce.py [--quick] [--no-warmup] [--json [PATH]]``.
 """
@@ -86,13 +83,6 @@ def time_reproduce(extra: Sequence[str]) -> dict[str, Any]:
     }
 
 
-def cache_dir() -> str:
-    """numba's cache folder for the current sources (a hash of the kernel sources)."""
-    code = "import ftc_gym, numba; print(numba.config.CACHE_DIR)"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    return out.stdout.strip()
-
-
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     """``--quick`` (pass ``--quick`` through), ``--no-warmup`` and ``--json [PATH]``."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -113,19 +103,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     log = sys.stderr if args.json == "-" else sys.stdout
     print(f"python {platform.python_version()}, {os.cpu_count()} CPUs, "
           f"load average {os.getloadavg()[0]:.2f}", file=log)  # fmt: skip
-    for attempt in (1, 2):  # once more if the sources changed under us (a recompile)
-        cache_before = cache_dir()
-        print(f"numba cache: {cache_before}", file=log)
-        warm = None
-        if not args.no_warmup:
-            warm = time_reproduce(["--quick", "--no-figures"])
-            print(f"cold start (untimed warm-up, reproduce --quick --no-figures): "
-                  f"{warm['wall_s']:.1f} s", file=log)  # fmt: skip
-        runs = [time_reproduce(quick), time_reproduce([*quick, "--no-figures"])]
-        cache_after = cache_dir()
-        if cache_after == cache_before or attempt == 2:
-            break
-        print("the sources changed during the run (new numba cache): measuring again", file=log)
+    warm = None
+    if not args.no_warmup:
+        warm = time_reproduce(["--quick", "--no-figures"])
+        print(f"cold start (untimed warm-up, reproduce --quick --no-figures): "
+              f"{warm['wall_s']:.1f} s", file=log)  # fmt: skip
+    runs = [time_reproduce(quick), time_reproduce([*quick, "--no-figures"])]
     base = [paper_style_baseline.run_episode(seed) for seed in range(3)]
     base_ep = statistics.median(base)
     print("", file=log)
@@ -151,15 +134,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     note = " (a --quick run; the target is for the full default run)" if args.quick else ""
     verdict = (f"RESULT: {'PASS' if ok else 'FAIL'} -- default reproduce {wall:.1f} s "
                f"{'<' if ok else '>='} {TARGET_S:.0f} s{note}")  # fmt: skip
-    if cache_after != cache_before:
-        print(f"WARNING: the package's sources changed during the run (numba cache "
-              f"{cache_before} -> {cache_after}): the times include recompiles",
-              file=log)  # fmt: skip
     print(verdict, file=log)
     if args.json is not None:
         out = {"runs": runs, "baseline_s_per_episode": base_ep, "baseline_samples_s": base,
                "warmup_s": None if warm is None else warm["wall_s"],
-               "sources_changed": cache_after != cache_before,
                "target_s": TARGET_S, "pass": ok, "quick": args.quick,
                "cpus": os.cpu_count(), "python": platform.python_version()}  # fmt: skip
         text = json.dumps(out, indent=2)

@@ -11,8 +11,8 @@ wall images (the one in view highlighted) and the filter's estimate (dashed).
 A new frame is drawn every ``--every`` control steps (default 5: 20 distinct frames per
 simulated second) and repeated in between. RecordVideo keeps every frame in memory
 (1.1 MB each), so the episode holds 257 distinct frames instead of 1282 (peak memory of
-the whole run ~0.5 GB instead of ~1.6 GB). Measured on this project's 2-core machine,
-once numba has compiled the kernels: 10 s in all, the mp4 encoding most of it
+the whole run ~0.5 GB instead of ~1.6 GB). Measured on this project's 2-core machine:
+10 s in all, the mp4 encoding most of it
 (``--every 1``: 25 s).
 
     python examples/record_video.py --out videos/ [--seed 0] [--observation truth]

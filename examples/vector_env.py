@@ -19,7 +19,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--num-envs", type=int, default=1024)
     p.add_argument("--steps", type=int, default=1500)
-    p.add_argument("--threads", action="store_true", help="numba threads (opt-in)")
+    p.add_argument("--threads", action="store_true", help="the C core's threads (opt-in)")
     args = p.parse_args()
     n = args.num_envs
     envs = gym.make_vec("FTCMecanum-v0", num_envs=n, vectorization_mode="vector_entry_point",

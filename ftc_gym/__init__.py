@@ -7,11 +7,7 @@ torch or stable-baselines3.
 
 from __future__ import annotations
 
-from ftc_gym import _numba_cache
-
-_numba_cache.configure()
-
-from gymnasium.envs.registration import register, registry  # noqa: E402
+from gymnasium.envs.registration import register, registry
 
 from ftc_gym.config import (
     Camera,

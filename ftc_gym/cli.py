@@ -9,6 +9,8 @@ import sys
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
+from ftc_gym.progress import slow_start_notice
+
 if TYPE_CHECKING:
     from ftc_gym.experiments.profiles import Profile
 
@@ -270,10 +272,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         from ftc_gym.experiments.reproduce import reproduce
 
         try:
-            res = reproduce(out=args.out, trials=args.trials, seed=args.seed,
-                            workers=args.workers, figures_on=not args.no_figures,
-                            quick=args.quick, progress=not args.no_progress,
-                            profile=profile_from_args(args))  # fmt: skip
+            with slow_start_notice("ftc-gym reproduce: starting the worker processes",
+                                   enabled=not args.no_progress):
+                res = reproduce(out=args.out, trials=args.trials, seed=args.seed,
+                                workers=args.workers, figures_on=not args.no_figures,
+                                quick=args.quick, progress=not args.no_progress,
+                                profile=profile_from_args(args))  # fmt: skip
         except ValueError as exc:
             print(f"ftc-gym reproduce: error: {exc}", file=sys.stderr)
             return 2
@@ -303,12 +307,15 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         try:
             env_kwargs = parse_env_kwargs(args.env_kwargs)
-            res = train(args.algo, args.timesteps, args.seed, args.out, args.vec,
-                        args.observation, args.n_envs, checkpoint_freq=args.checkpoint_freq,
-                        progress_bar=not args.no_progress, env_kwargs=env_kwargs,
-                        conf_file=args.conf_file, tensorboard_log=args.tensorboard,
-                        eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
-                        eval_seed=args.eval_seed)  # fmt: skip
+            with slow_start_notice("ftc-gym train: loading torch and stable-baselines3, "
+                                   "building the envs", enabled=not args.no_progress):
+                res = train(args.algo, args.timesteps, args.seed, args.out, args.vec,
+                            args.observation, args.n_envs,
+                            checkpoint_freq=args.checkpoint_freq,
+                            progress_bar=not args.no_progress, env_kwargs=env_kwargs,
+                            conf_file=args.conf_file, tensorboard_log=args.tensorboard,
+                            eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
+                            eval_seed=args.eval_seed)  # fmt: skip
         except (ValueError, TypeError, FileNotFoundError) as exc:  # TypeError: unknown options
             print(f"ftc-gym train: error: {exc}", file=sys.stderr)
             return 2
@@ -326,9 +333,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
                 env_kwargs = merge_settings(
                     evaluation_env_kwargs(conf_env_kwargs(args.conf_file)), env_kwargs)
-            results = evaluate(args.policy, args.episodes, args.seed, args.out,
-                               progress=not args.no_progress,
-                               trust_pickle=args.trust_pickle, env_kwargs=env_kwargs)  # fmt: skip
+            with slow_start_notice("ftc-gym evaluate: loading the policies (torch)",
+                                   enabled=not args.no_progress):
+                results = evaluate(args.policy, args.episodes, args.seed, args.out,
+                                   progress=not args.no_progress,
+                                   trust_pickle=args.trust_pickle,
+                                   env_kwargs=env_kwargs)  # fmt: skip
         except (ValueError, TypeError, FileNotFoundError) as exc:
             print(f"ftc-gym evaluate: error: {exc}", file=sys.stderr)
             return 2

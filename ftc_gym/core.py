@@ -27,11 +27,11 @@ Estimation, scoring and policy features (:class:`ftc_gym.estimation.paper_ekf.Pa
 - :data:`SCORE_DTYPE`: ``error`` (estimate - truth, heading wrapped), ``nees`` and the
   episode accumulators of :mod:`ftc_gym.estimation.metrics` (:func:`score_accumulators`).
 - :data:`FEATURE_PARAMS_DTYPE`, :data:`FEATURES_DTYPE`: the policy observation
-  (:data:`ftc_gym.estimation.localizer.OBS_NAMES`) and its progress tracker.
+  (:data:`ftc_gym.task.OBS_NAMES`) and its progress tracker.
 
-This layer reproduces :func:`ftc_gym.simulator.control_step`,
-:func:`ftc_gym.simulator.sense` and :func:`ftc_gym.estimation.localizer.localize_step`
-bit for bit (``tests/test_core.py``, ``tests/test_core_filter.py``).
+This layer reproduced the numba kernels it replaced bit for bit; the goldens they
+recorded hold it there (``tests/test_golden.py``, ``tests/test_core.py``,
+``tests/test_core_filter.py``).
 """
 
 from __future__ import annotations
@@ -44,13 +44,13 @@ import numpy as np
 
 from ftc_gym import _ftc_core
 from ftc_gym.config import EnvConfig, FilterConfig
-from ftc_gym.estimation.localizer import OBS_DIM, observation_bounds
 from ftc_gym.estimation.metrics import ACC_DIM
 from ftc_gym.estimation.models import measurement_jacobian, process_covariance
 from ftc_gym.estimation.modes import mode_id
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix
 from ftc_gym.noise import NoiseStreams
 from ftc_gym.simulator import RAW_OBS_NAMES, sensor_limits
+from ftc_gym.task import OBS_DIM, observation_bounds
 
 __all__ = [
     "PARAMS_DTYPE",
@@ -103,7 +103,7 @@ class CoreModel:
     @classmethod
     def from_config(cls, config: EnvConfig) -> CoreModel:
         """Pack ``config``; the noise standard deviations include ``noise_scale`` (which
-        multiplies variances), as :meth:`ftc_gym.simulator.SimModel.from_config` does."""
+        multiplies variances)."""
         c = config
         k = c.noise_scale
         dt = c.timing.dt
@@ -166,12 +166,25 @@ class CoreSimulator:
         #: (:data:`ftc_gym.simulator.RAW_OBS_NAMES`), written by every step and reset
         self.readings = np.zeros((self.n, len(RAW_OBS_NAMES)), dtype=np.float32)
         self._streams = NoiseStreams(1)
+        self._threads = 1
         self._bind()
 
     def _bind(self) -> None:
         m = self.model
         self._batch = _ftc_core.Batch(m.params, m.images, m.path, self.robots, self.packets,
                                       self.tasks, self.actions, self.readings)  # fmt: skip
+        self._batch.threads = self._threads
+
+    @property
+    def threads(self) -> int:
+        """OpenMP threads the step spreads the robots over (1: none; the numbers do not
+        depend on it)."""
+        return self._threads
+
+    @threads.setter
+    def threads(self, value: int) -> None:
+        self._threads = check_threads(value)
+        self._batch.threads = self._threads
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickling and ``copy.deepcopy``: the arrays are copied, the C binding is rebuilt
@@ -221,6 +234,15 @@ class CoreSimulator:
         return int(self._batch.step())
 
 
+def check_threads(value: object) -> int:
+    """``value`` as a thread count in [1, 256], else ``ValueError`` naming it."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not (
+        1 <= value <= 256
+    ):
+        raise ValueError(f"threads must be an int in [1, 256], got {value!r}")
+    return int(value)
+
+
 def score_accumulators(score: np.ndarray) -> np.ndarray:
     """The metric accumulators ``(N, ACC_DIM)`` of scores ``(N,)`` (:data:`SCORE_DTYPE`),
     laid out as :func:`ftc_gym.estimation.metrics.summarize_batch` reads them."""
@@ -248,11 +270,12 @@ class CoreFilterModel:
         cls, env: EnvConfig, flt: FilterConfig, mode: str, truth_observation: bool = False,
         readings_float32: bool = True,
     ) -> CoreFilterModel:  # fmt: skip
-        """Pack as :meth:`ftc_gym.estimation.localizer.FilterModel.from_config` does.
+        """The constants of the paper's EKF and of the policy features.
 
         ``mode``: one of :data:`ftc_gym.estimation.modes.MODES`. ``readings_float32``: the
         filter reads the packet's encoder and camera readings rounded to float32, as the
-        envs hand their (float32) raw observation to the numba filter today.
+        envs' raw observation carries them (float32), so a filter on the observation
+        and one on the packet agree bit for bit.
         """
         world = CoreModel.from_config(env)
         fp = np.zeros((), dtype=FILTER_PARAMS_DTYPE)

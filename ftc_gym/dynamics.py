@@ -1,14 +1,14 @@
 """The 1 ms truth of the robot (paper eq. 22, 24, 25, 26).
 
-All kernels are ``numba.njit`` functions on float64 arrays; set ``NUMBA_DISABLE_JIT=1``
-to run them as plain Python. Units: inches, radians, seconds, rad/s for wheels.
+Plain Python on float64 arrays: the readable statement of the equations the C core
+(``ftc_gym/_core/simulate.c``) runs, and what the tests hold it to. Units: inches,
+radians, seconds, rad/s for wheels.
 """
 
 from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 
 from ftc_gym.state import ITH, IVX, IVY, IW, IX, IY
@@ -16,7 +16,6 @@ from ftc_gym.state import ITH, IVX, IVY, IW, IX, IY
 __all__ = ["body_velocity_of", "transition", "truth_substeps"]
 
 
-@nb.njit(cache=True, inline="always")
 def body_velocity_of(m: np.ndarray, wheels: np.ndarray, out: np.ndarray) -> None:
     """``out[:] = m @ wheels``: the body velocity (in/s, rad/s) of wheel speeds (rad/s), eq. 24.
 
@@ -29,7 +28,6 @@ def body_velocity_of(m: np.ndarray, wheels: np.ndarray, out: np.ndarray) -> None
         out[i] = acc
 
 
-@nb.njit(cache=True, inline="always")
 def transition(s: np.ndarray, body_vel: np.ndarray, dt: float) -> None:
     """In place, ``s <- f(s, u)`` of paper eq. 25 over ``dt`` seconds, noise-free.
 
@@ -49,7 +47,6 @@ def transition(s: np.ndarray, body_vel: np.ndarray, dt: float) -> None:
     s[IW] = body_vel[2]
 
 
-@nb.njit(cache=True, inline="always")
 def truth_substeps(
     s: np.ndarray, body_vel: np.ndarray, dt: float, std_pos: float, std_vel: float,
     noise: np.ndarray, substeps: int,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -10,7 +11,7 @@ from gymnasium import spaces
 
 from ftc_gym._validate import check_range
 from ftc_gym.config import EnvConfig, make_config
-from ftc_gym.core import TASK_DTYPE, CoreSimulator
+from ftc_gym.core import CoreSimulator
 from ftc_gym.simulator import RAW_OBS_NAMES, sensor_limits
 from ftc_gym.state import STATE_DIM, wrap_angle
 
@@ -97,12 +98,12 @@ def parse_reset_options(
 _FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
 
 
-# positions of TASK_DTYPE's fields in a task row's tolist(), folded once (a global lookup
-# costs less than a field access on the hot path)
-_T_PROGRESS, _T_DELTA, _T_CROSS, _T_GOALDIST, _T_REACHED, _T_OFF = (
-    TASK_DTYPE.names.index(f) for f in ("progress", "progress_delta", "cross_track",
-                                        "distance_to_goal", "reached_goal", "off_field")
-)  # fmt: skip
+#: What the single env's one C call per step returns (``Batch.step_one``): the robot's
+#: task state (:data:`ftc_gym.core.TASK_DTYPE`'s fields) and the image its camera saw.
+STEP_FIELDS = ("progress", "progress_delta", "cross_track", "distance_to_goal",
+               "reached_goal", "off_field", "image")  # fmt: skip
+# their positions, folded once (a global lookup costs less than a field access)
+_T_PROGRESS, _T_DELTA, _T_CROSS, _T_GOALDIST, _T_REACHED, _T_OFF, _T_IMAGE = range(7)
 
 
 def validate_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
@@ -296,7 +297,7 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         self._trail: list[tuple[float, float]] = []
 
     _VIEWS = ("_state_view", "_wheels_view", "_image_view", "_task_row", "_readings_view",
-              "_action_view")
+              "_step_one")
 
     def _bind_views(self) -> None:
         # views of the one robot's structs, made once (indexing costs on the hot path)
@@ -306,7 +307,7 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         self._image_view = sim.packets["image"]
         self._task_row = sim.tasks[0]
         self._readings_view = sim.readings[0]
-        self._action_view = sim.actions[0]
+        self._step_one = sim._batch.step_one
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickling and ``copy.deepcopy``: the views are rebuilt on the copy's own arrays
@@ -338,18 +339,22 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         self._goal_done = False
         self._off_done = False
         self._trail = [(float(start[0]), float(start[1]))]
-        return self._readings_view.copy(), self._info(self._task_row.tolist(), ZERO_TERMS.copy())
+        vals = (*self._task_row.tolist(), self._image_view.item(0))
+        return self._readings_view.copy(), self._info(vals, ZERO_TERMS.copy())
 
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         """Advance one control step (10 truth steps of 1 ms by default)."""
         if self._needs_reset:
             raise ResetNeeded("call reset() before step() (and after an episode ends)")
-        a = validate_action(action, (4,))
-        self._action_view[:] = a
-        if self.sim._batch.step() >= 0:
-            raise ValueError(f"action must be finite (wheel commands in [-1, 1]), got {a!r}")
+        vals = self._step_one(action)  # one C call: (STEP_FIELDS) of the robot
+        if type(vals) is not tuple:
+            if vals == -1:  # not a (4,) float32/float64 array: validated, converted, again
+                vals = self._step_one(np.ascontiguousarray(validate_action(action, (4,))))
+            if vals == -2:
+                raise ValueError(
+                    f"action must be finite (wheel commands in [-1, 1]), got {action!r}"
+                )
         self._ticks += self._substeps
-        vals = self._task_row.tolist()  # TASK_DTYPE's fields, in order
         reached = vals[_T_REACHED] > 0
         off = vals[_T_OFF] > 0
         goal_ends = self.config.goal_ends_episode
@@ -377,9 +382,11 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         return self._readings_view.copy(), reward, terminated, truncated, info
 
     def _info(self, vals: tuple, terms: dict[str, float]) -> dict[str, Any]:
-        k = int(self._image_view[0])
+        k = vals[_T_IMAGE]
         state = self._state_view.copy()
-        state[2] = wrap_angle(state[2])
+        th = state.item(2)
+        if not -math.pi < th <= math.pi:  # info's heading wrapped (the state's continuous)
+            state[2] = wrap_angle(th)
         return {
             "state": state,
             "wheel_speeds": self._wheels_view.copy(),

@@ -1,9 +1,11 @@
-"""Standard normals drawn inside the compiled kernels, from streams seeded by ``np_random``.
+"""The noise streams: standard normals from generators seeded by ``np_random``.
 
 The simulator needs 66 standard normals per robot per 10 ms control step (6 per 1 ms
-truth step, 3 for the encoders, 3 for the camera). Drawn by NumPy in blocks they cost
-~11 ns each here plus the copying, more than the whole physics; drawn in the kernel they
-cost ~2.5 ns and run on numba's threads with the rest of the step.
+truth step, 3 for the encoders, 3 for the camera); the C core draws them inside its step
+(``ftc_gym/_core/noise.h``, ``ziggurat.h``). This module seeds the streams
+(:class:`NoiseStreams`) and holds the same generator and ziggurat in plain Python: the
+readable statement of the algorithm and the reference the tests hold the C one to
+(slow: tens of microseconds per normal).
 
 Each robot has three independent streams (process, encoder, camera noise), so switching
 one source off does not change the others. A stream is xoshiro256++ (Blackman & Vigna,
@@ -19,7 +21,6 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 
 __all__ = [
@@ -74,12 +75,10 @@ _ZK = _ZKF.astype(np.int64)
 
 # The kernels keep a stream's four state words in registers while they draw (a
 # stream in memory would be reloaded after every store to the output: ~2x slower).
-@nb.njit(cache=True, inline="always")
 def _rotl(x: np.uint64, k: int) -> np.uint64:
     return (x << np.uint64(k)) | (x >> np.uint64(64 - k))
 
 
-@nb.njit(cache=True, inline="always")
 def _next(s0: np.uint64, s1: np.uint64, s2: np.uint64, s3: np.uint64):  # noqa: ANN202
     """xoshiro256++: ``(output, s0, s1, s2, s3)`` -- the next 64-bit output and the state."""
     result = _rotl(s0 + s3, 23) + s0
@@ -93,21 +92,20 @@ def _next(s0: np.uint64, s1: np.uint64, s2: np.uint64, s3: np.uint64):  # noqa: 
     return result, s0, s1, s2, s3
 
 
-if nb.config.DISABLE_JIT:  # plain Python (debugging): the same wrapping uint64 arithmetic
-    _next_jit = _next
-
-    def _next(s0: np.uint64, s1: np.uint64, s2: np.uint64, s3: np.uint64):  # noqa: ANN202
-        with np.errstate(over="ignore"):
-            return _next_jit(s0, s1, s2, s3)
+_next_wrapping = _next
 
 
-@nb.njit(cache=True, inline="always")
+def _next(s0: np.uint64, s1: np.uint64, s2: np.uint64, s3: np.uint64):  # noqa: ANN202
+    """As above, with numpy's uint64 wrap-around (the generator's arithmetic) silenced."""
+    with np.errstate(over="ignore"):
+        return _next_wrapping(s0, s1, s2, s3)
+
+
 def _unit(r: np.uint64) -> float:
     """A 64-bit output as a uniform double in [0, 1) (its top 53 bits)."""
     return float(np.int64(r >> np.uint64(11))) * (1.0 / 9007199254740992.0)
 
 
-@nb.njit(cache=True, inline="always")
 def _normal(s0: np.uint64, s1: np.uint64, s2: np.uint64, s3: np.uint64):  # noqa: ANN202
     """``(z, s0, s1, s2, s3)``: one standard normal by the ziggurat (see the module)."""
     while True:
@@ -134,13 +132,11 @@ def _normal(s0: np.uint64, s1: np.uint64, s2: np.uint64, s3: np.uint64):  # noqa
             return (-x if neg else x), s0, s1, s2, s3
 
 
-@nb.njit(cache=True, inline="always")
 def _load(st: np.ndarray, o: int):  # noqa: ANN202
     """A stream's four state words ``st[o : o + 4]``, into registers."""
     return st[o], st[o + 1], st[o + 2], st[o + 3]
 
 
-@nb.njit(cache=True, inline="always")
 def _store(st: np.ndarray, o: int, s0: np.uint64, s1: np.uint64, s2: np.uint64,
            s3: np.uint64) -> None:  # fmt: skip
     """Write a stream's state back to ``st[o : o + 4]``."""
@@ -150,7 +146,6 @@ def _store(st: np.ndarray, o: int, s0: np.uint64, s1: np.uint64, s2: np.uint64,
     st[o + 3] = s3
 
 
-@nb.njit(cache=True, inline="always")
 def fill_normals(st: np.ndarray, o: int, out: np.ndarray, oo: int, n: int) -> None:
     """``out[oo : oo + n]`` <- ``n`` standard normals from the xoshiro256++ stream whose
     state is ``st[o : o + 4]`` (uint64), advancing it."""
@@ -161,7 +156,6 @@ def fill_normals(st: np.ndarray, o: int, out: np.ndarray, oo: int, n: int) -> No
     _store(st, o, s0, s1, s2, s3)
 
 
-@nb.njit(cache=True)
 def next_outputs(st: np.ndarray, o: int, n: int) -> np.ndarray:
     """The next ``n`` raw 64-bit outputs of the stream at ``st[o : o + 4]`` (advances it)."""
     out = np.empty(n, dtype=np.uint64)
@@ -173,7 +167,6 @@ def next_outputs(st: np.ndarray, o: int, n: int) -> np.ndarray:
     return out
 
 
-@nb.njit(cache=True)
 def draw_normals(st: np.ndarray, o: int, n: int) -> np.ndarray:
     """``n`` standard normals from the stream at ``st[o : o + 4]`` (advances it); for tests
     and offline use."""

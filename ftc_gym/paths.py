@@ -10,7 +10,6 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-import numba as nb
 import numpy as np
 
 from ftc_gym._validate import check_coord, check_real, from_dict
@@ -208,7 +207,6 @@ def get_path(path_or_name: Path | str | dict[str, Any] | list[Any]) -> Path:
     )
 
 
-@nb.njit(cache=True, inline="always")
 def project_on_path(
     points: np.ndarray, cumlen: np.ndarray, px: float, py: float, s_prev: float,
     back: float, ahead: float,
@@ -256,7 +254,6 @@ def project_on_path(
     return best_s, best_ct, best_i
 
 
-@nb.njit(cache=True, inline="always")
 def point_at_arclength(points: np.ndarray, cumlen: np.ndarray, s: float) -> tuple[float, float]:
     """The path point ``(x, y)`` (inches) at arc length ``s``, clamped to the path."""
     n = points.shape[0]

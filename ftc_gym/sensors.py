@@ -1,14 +1,13 @@
 """The robot's sensors: three dead-wheel encoders and a field-of-view-gated camera.
 
-Paper eq. 30-32 and the camera of reference-parameters.md. Kernels are ``numba.njit``.
-Units: inches, radians, in/s.
+Paper eq. 30-32 and the camera of reference-parameters.md, in plain Python: the readable
+statement of what the C core (``ftc_gym/_core/sense.c``) runs. Units: inches, radians, in/s.
 """
 
 from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 
 from ftc_gym.state import ITH, IVX, IVY, IW, IX, IY, wrap_angle
@@ -16,7 +15,6 @@ from ftc_gym.state import ITH, IVX, IVY, IW, IX, IY, wrap_angle
 __all__ = ["measurement_function", "encoder_velocities", "camera_select", "noisy_reading"]
 
 
-@nb.njit(cache=True, inline="always")
 def encoder_velocities(s: np.ndarray, e: np.ndarray, out: np.ndarray, offset: int) -> None:
     """``out[offset:offset+3] = E @ [xdot, ydot, thetadot]``: ``[E_L, E_R, E_a]`` in in/s (eq. 30).
 
@@ -26,7 +24,6 @@ def encoder_velocities(s: np.ndarray, e: np.ndarray, out: np.ndarray, offset: in
         out[offset + i] = e[i, 0] * s[IVX] + e[i, 1] * s[IVY] + e[i, 2] * s[IW]
 
 
-@nb.njit(cache=True, inline="always")
 def measurement_function(s: np.ndarray, e: np.ndarray, out: np.ndarray) -> None:
     """``out[:] = h(s)`` of paper eq. 31: ``[x, y, theta, E_L, E_R, E_a]``."""
     out[0] = s[IX]
@@ -35,13 +32,11 @@ def measurement_function(s: np.ndarray, e: np.ndarray, out: np.ndarray) -> None:
     encoder_velocities(s, e, out, 3)
 
 
-@nb.njit(cache=True, inline="always")
 def noisy_reading(value: float, slope: float, floor: float, normal: float) -> float:
     """``value`` plus noise of variance ``slope * value^2 + floor`` (eq. 32) from a N(0, 1) draw."""
     return value + math.sqrt(slope * value * value + floor) * normal
 
 
-@nb.njit(cache=True, inline="always")
 def camera_select(
     x: float, y: float, theta: float, images: np.ndarray, half_fov: float
 ) -> tuple[int, float]:

@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 from enum import IntEnum
 
-import numba as nb
 import numpy as np
 
 __all__ = ["S", "Z", "STATE_DIM", "MEAS_DIM", "wrap_angle", "wrap_angle_array"]
@@ -43,24 +42,27 @@ class Z(IntEnum):
 STATE_DIM = 6
 MEAS_DIM = 6
 
-# Plain ints for the numba kernels (module-level ints are compile-time constants there).
+# Plain ints for the readable kernels (dynamics, sensors, models).
 IX, IY, ITH, IVX, IVY, IW = 0, 1, 2, 3, 4, 5
 IEL, IER, IEA = 3, 4, 5
 
 _TWO_PI = 2.0 * math.pi
+_PI = math.pi
+_fmod = math.fmod
 
 
-@nb.njit(cache=True, inline="always")
 def wrap_angle(a: float) -> float:
     """Wrap an angle (radians) to the half-open interval (-pi, pi].
 
     Correct for every finite angle: ``fmod`` is exact, so even 1e20 rad wraps to the
     remainder of the nearest multiple of (the float) 2 pi, as ``math.remainder`` does.
     """
-    r = np.fmod(a, _TWO_PI)
-    if r > math.pi:
+    if -_PI < a <= _PI:  # already wrapped: fmod would return it unchanged (the hot path)
+        return float(a)
+    r = _fmod(a, _TWO_PI)
+    if r > _PI:
         r -= _TWO_PI
-    elif r <= -math.pi:
+    elif r <= -_PI:
         r += _TWO_PI
     return r
 

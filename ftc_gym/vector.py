@@ -1,18 +1,20 @@
 """``FTCMecanumVectorEnv``: N robots per step through the C core.
 
 ``gymnasium.make_vec("FTCMecanum-v0", num_envs=N, vectorization_mode="vector_entry_point")``.
-The physics, sensors and path tracking are one call of :class:`ftc_gym.core.CoreSimulator`
-per control step, the filter, its score and the policy features one call of
-:class:`ftc_gym.core.CoreLocalizer`; both reproduce the numba kernels the single env runs
-(:func:`ftc_gym.simulator.control_step`, :func:`ftc_gym.estimation.localizer.localize_step`)
-bit for bit, and the noise of sub-env ``i`` comes from its own generator exactly as a
-single env seeded with the same seed draws it. So sub-env ``i``
-seeded ``s + i`` equals ``gymnasium.make("FTCMecanum-v0")`` reset with seed ``s + i``,
-step for step, through resets.
+The physics, sensors and path tracking are one C call per control step
+(:class:`ftc_gym.core.CoreSimulator`), the estimator one more (the paper's EKF,
+:class:`ftc_gym.estimation.paper_ekf.PaperEKF`, or your own
+:class:`~ftc_gym.estimation.base.Estimator`), scoring and the policy features a third
+(:class:`ftc_gym.estimation.localization.Localization`): the same calls the single env
+makes at N = 1. The noise of sub-env ``i`` comes from its own generator exactly as a
+single env seeded with the same seed draws it, so sub-env ``i`` seeded ``s + i`` equals
+``gymnasium.make("FTCMecanum-v0")`` reset with seed ``s + i``, step for step, through
+resets.
 """
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import numpy as np
@@ -34,13 +36,13 @@ from ftc_gym.env import (
 )
 from ftc_gym.estimation.base import Estimator, EstimatorFactory, NonFiniteEstimate
 from ftc_gym.estimation.localization import Localization
-from ftc_gym.estimation.localizer import OBS_NAMES
 from ftc_gym.estimation.metrics import summarize_batch
 from ftc_gym.estimation.modes import mode_id
 from ftc_gym.estimation.wrapper import observation_space as estimate_space
 from ftc_gym.registration import OBSERVATIONS, episode_settings
 from ftc_gym.simulator import RAW_OBS_NAMES
 from ftc_gym.state import STATE_DIM, S, wrap_angle_array
+from ftc_gym.task import OBS_NAMES
 
 __all__ = ["FTCMecanumVectorEnv"]
 
@@ -65,8 +67,8 @@ class FTCMecanumVectorEnv(VectorEnv):
             step; the final observation and info are in ``info["final_obs"]`` and
             ``info["final_info"]``) or ``DISABLED`` (reset with
             ``reset(options={"reset_mask": mask})``).
-        threads: accepted for compatibility; the C core has no threads yet, so ``True``
-            runs the same single-threaded C path as ``False`` (identical results).
+        threads: spread the robots over OpenMP threads, one per available core (opt-in;
+            the results are identical to one thread's, robot for robot).
         policy_period: hold each action for this long (s, a whole multiple of the control
             period) while the EKF runs every control step, as ``gymnasium.make``'s
             ``policy_period`` (:class:`ftc_gym.wrappers.PolicyPeriod`): rewards and reward
@@ -154,6 +156,11 @@ class FTCMecanumVectorEnv(VectorEnv):
             raise ValueError("policy_period > control period needs the built-in estimator in "
                              "the vector env; with your own estimator, use the single env "
                              "(gymnasium.make(..., policy_period=...)) or no policy_period")
+        if threads:
+            nt = max(1, min(len(os.sched_getaffinity(0)), 256))
+            self._sim.threads = nt
+            if self._loc is not None:
+                self._loc.threads = nt
         #: the estimator behind the observation (None with observation="raw")
         self.estimator = None if self._loc is None else self._loc.estimator
         proto = FTCMecanumEnv(c)  # the single env's spaces, built in one place

@@ -19,6 +19,8 @@ import pytest
 from _digest import Digest, sampled
 
 from ftc_gym import _ftc_core
+from ftc_gym.agents.pure_pursuit import CTRL_DTYPE as PURSUIT_DTYPE
+from ftc_gym.agents.pure_pursuit import PARAMS_DTYPE as PURSUIT_PARAMS_DTYPE
 from ftc_gym.config import Camera, EnvConfig, make_config
 from ftc_gym.core import (
     EKF_DTYPE,
@@ -51,6 +53,8 @@ DTYPES = {
     "ftc_score": SCORE_DTYPE,
     "ftc_feature_params": FEATURE_PARAMS_DTYPE,
     "ftc_features": FEATURES_DTYPE,
+    "ftc_pursuit_params": PURSUIT_PARAMS_DTYPE,
+    "ftc_pursuit": PURSUIT_DTYPE,
 }
 KIND = {"f": np.float64, "i": np.int64, "u": np.uint64}
 

@@ -35,12 +35,12 @@ from ftc_gym.core import (
 )
 from ftc_gym.estimation.base import NonFiniteEstimate
 from ftc_gym.estimation.localization import Localization
-from ftc_gym.estimation.localizer import observation_bounds
 from ftc_gym.estimation.metrics import summarize_batch
 from ftc_gym.estimation.modes import MODES
 from ftc_gym.estimation.paper_ekf import PaperEKF
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix
 from ftc_gym.state import STATE_DIM, S
+from ftc_gym.task import observation_bounds
 
 ENVS = {
     "accuracy": lambda: EnvConfig(),

@@ -527,26 +527,3 @@ def test_reset_state_option_is_used():
     env2 = make(noise_scale=0.0, field="freight_frenzy", path="cycle")
     _, info = env2.reset(seed=0)
     np.testing.assert_allclose(info["state"], [6.875, 130.0, math.pi / 2, 0, 0, 0])
-
-
-def test_kernels_run_as_plain_python_with_numba_disabled():
-    # NUMBA_DISABLE_JIT=1 (debugging, coverage) runs the same kernels as Python: the
-    # same numbers, and no overflow warnings from the generator's wrapping arithmetic.
-    import json
-    import os
-
-    code = (
-        "import json, numpy as np, gymnasium as gym, ftc_gym\n"
-        "e = gym.make('FTCMecanum-v0'); o, _ = e.reset(seed=3)\n"
-        "for _ in range(4): o, r, te, tr, info = e.step(np.full(4, 0.4, np.float32))\n"
-        "print(json.dumps([o.tolist(), info['estimate'].tolist(), info['nees']]))\n"
-    )
-    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
-    cmd = [sys.executable, "-W", "error::RuntimeWarning", "-c", code]
-    out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120, check=True)
-    obs, est, nees = json.loads(out.stdout.strip().splitlines()[-1])
-    e = gym.make("FTCMecanum-v0")
-    o, _ = e.reset(seed=3)
-    for _ in range(4):
-        o, _, _, _, info = e.step(np.full(4, 0.4, np.float32))
-    assert obs == o.tolist() and est == info["estimate"].tolist() and nees == info["nees"]

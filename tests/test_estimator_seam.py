@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import ftc_gym  # noqa: F401
-from ftc_gym.config import EnvConfig
+from ftc_gym.config import EnvConfig, FilterConfig
 from ftc_gym.core import PACKET_DTYPE
 from ftc_gym.env import FTCMecanumEnv
 from ftc_gym.estimation.base import Estimator, NonFiniteEstimate
@@ -53,6 +53,12 @@ def test_the_example_is_an_estimator() -> None:
     est = NumpyEKF(EnvConfig(), 3)
     assert isinstance(est, Estimator)
     assert isinstance(PaperEKF(EnvConfig(), 3), Estimator)
+    # the class itself is a factory (config, n) -> Estimator, as the README writes it
+    env = gym.make("FTCMecanum-v0", estimator=NumpyEKF)
+    env.reset(seed=1)
+    _, _, _, _, info = env.step(_actions(0))
+    assert type(env.get_wrapper_attr("estimator")) is NumpyEKF
+    assert np.isfinite(info["estimate"]).all()
 
 
 def test_numpy_ekf_through_make_tracks_the_builtin_filter() -> None:
@@ -174,3 +180,34 @@ def test_builtin_filter_is_the_default_estimator_and_pickles() -> None:
     a = [wrapper.step(_actions(k))[0] for k in range(30)]
     b = [copy.step(_actions(k))[0] for k in range(30)]
     np.testing.assert_array_equal(np.array(a), np.array(b))
+
+
+def test_single_env_fast_calls_return_their_documented_fields() -> None:
+    """The single env's one-call paths (``Batch.step_one``, ``Assessor.step_one``) return
+    the struct fields they document, in order; a batch of more robots is refused."""
+    from ftc_gym.core import CoreSimulator
+    from ftc_gym.env import STEP_FIELDS
+    from ftc_gym.estimation.localization import Localization
+
+    env = FTCMecanumEnv()
+    env.reset(seed=4)
+    sim = env.sim
+    for k in range(40):
+        vals = sim._batch.step_one(_actions(k))  # noqa: SLF001
+        want = tuple(sim.tasks[f][0].item() for f in STEP_FIELDS[:6])
+        assert vals == (*want, sim.packets["image"][0].item())
+    assert sim._batch.step_one(np.zeros(3)) == -1  # noqa: SLF001 - not a (4,) float array
+    assert sim._batch.step_one(np.zeros(4, np.int64)) == -1  # noqa: SLF001
+    before = sim.robots.copy()
+    assert sim._batch.step_one(np.array([0, np.nan, 0, 0])) == -2  # noqa: SLF001
+    np.testing.assert_array_equal(sim.robots, before)  # nothing changed
+    loc = Localization(sim, FilterConfig())
+    loc.reset()
+    for k in range(20):
+        sim._batch.step_one(_actions(k))  # noqa: SLF001
+        nees, nis, fused, rejected = loc.step_one()
+        assert (nees, nis, fused, rejected) == (loc.score["nees"][0], loc.ekf["nis"][0],
+                                                loc.ekf["fused"][0], loc.ekf["rejected"][0])
+    two = Localization(CoreSimulator(EnvConfig(), 2), loc.estimator.filter_config)
+    with pytest.raises(ValueError, match="batch of one robot"):
+        two._assess.step_one(None)  # noqa: SLF001

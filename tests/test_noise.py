@@ -335,12 +335,20 @@ def test_ziggurat_layers_have_equal_area():
 def test_normals_are_standard_normal(seed):
     from scipy import stats
 
+    from ftc_gym import _ftc_core
+    from ftc_gym.config import EnvConfig
+    from ftc_gym.core import CoreSimulator
     from ftc_gym.noise import ZIGGURAT_R, NoiseStreams, draw_normals
 
+    # the C generator the simulator draws from (stream `seed`), and this module's plain
+    # Python one on its first draws: the same numbers
+    sim = CoreSimulator(EnvConfig(), 1)
+    sim.start_robot(0, np.zeros(6), 0.0, np.random.default_rng(seed))
     ns = NoiseStreams(1)
     ns.reset_robot(0, np.random.default_rng(seed))
     n = 1_000_000
-    z = draw_normals(ns.state[0], 4 * seed, n)
+    z = _ftc_core.draw_normals(sim.robots, 0, seed, n)
+    np.testing.assert_array_equal(z[:2000], draw_normals(ns.state[0], 4 * seed, 2000))
     assert np.isfinite(z).all()
     se = 1.0 / math.sqrt(n)
     assert abs(z.mean()) < K_SIGMA * se

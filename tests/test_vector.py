@@ -493,61 +493,34 @@ def test_unknown_override_and_step_before_reset() -> None:
         venv.step(np.zeros((2, 4)))
 
 
-def test_kernels_check_their_array_sizes() -> None:
-    # The kernels view their arrays without bounds checks (ftc_gym._views): every size
-    # they rely on is checked once per call, and a short array raises, writing nothing.
+def test_core_bindings_check_their_array_sizes() -> None:
+    # The C core reads raw pointers: every size it relies on is checked when the arrays
+    # are bound, and a wrong array raises naming it, writing nothing.
+    from ftc_gym import _ftc_core
     from ftc_gym.config import EnvConfig
-    from ftc_gym.estimation.localizer import FW_DIM, OBS_DIM, localize_step
-    from ftc_gym.noise import NoiseStreams
-    from ftc_gym.simulator import SimModel, control_step, sense, work_width
+    from ftc_gym.core import EKF_DTYPE, PACKET_DTYPE, CoreSimulator
+    from ftc_gym.estimation.paper_ekf import PaperEKF
 
     n = 3
-    cfg = EnvConfig()
-    model = SimModel.from_config(cfg)
-    width = work_width(cfg.timing.substeps)
-    rng = NoiseStreams(n)
-    for i in range(n):
-        rng.reset_robot(i, np.random.default_rng(i))
-    acts = np.zeros(4 * n)
-    ok_work = np.zeros((n, width))
-    assert control_step(ok_work, acts, model.packed, rng.state) == -1
-    bad_cases = [
-        (np.zeros((n, width - 1)), acts, model.packed, rng.state),
-        (np.zeros((n, width)), acts[:-1], model.packed, rng.state),
-        (np.zeros((n, width)), acts, model.packed, rng.state[:, :11].copy()),
-        (np.zeros((n, width)), acts, model.packed, rng.state[: n - 1].copy()),
-        (np.zeros((n, width)), acts, model.packed[:-5].copy(), rng.state),
-    ]
-    for w, a, m, st in bad_cases:
-        before = st.copy()
-        with pytest.raises(ValueError):
-            control_step(w, a, m, st)
-        assert not w.any() and np.array_equal(st, before)
-    with pytest.raises(ValueError, match="select"):
-        sense(np.zeros((n, width)), model.packed, rng.state, np.ones(n - 1, dtype=np.bool_))
-
-    # (the single env's numba filter; the vector env runs the C core, ftc_gym.core)
-    from ftc_gym.config import filter_config_of
-    from ftc_gym.estimation.localizer import FilterModel, localize_reset
-
-    fm = FilterModel.from_config(cfg, filter_config_of(None), "model+odometry+camera").packed
-    fw0 = np.zeros((n, FW_DIM))
-    for i in range(n):
-        localize_reset(fw0, i, np.zeros(6), fm, np.zeros((n, OBS_DIM)))
-    args = dict(wheels=np.zeros(4 * n), raw=np.zeros(7 * n, np.float32),
-                cam=np.full(n, -1, np.int64), truth=np.zeros(6 * n),
-                out_obs=np.zeros((n, OBS_DIM)))  # fmt: skip
-    for key, short in [("wheels", np.zeros(4 * n - 1)), ("raw", np.zeros(7 * n - 1, np.float32)),
-                       ("cam", np.full(n - 1, -1, np.int64)), ("truth", np.zeros(6 * n - 1)),
-                       ("out_obs", np.zeros((n, OBS_DIM - 1)))]:  # fmt: skip
-        fw = fw0.copy()
-        kw = {**args, key: short}
-        with pytest.raises(ValueError):
-            localize_step(fw, kw["wheels"], kw["raw"], kw["cam"], kw["truth"], fm, kw["out_obs"])
-        np.testing.assert_array_equal(fw, fw0)
-    with pytest.raises(ValueError):
-        localize_step(np.zeros((n, FW_DIM - 1)), args["wheels"], args["raw"], args["cam"],
-                      args["truth"], fm, args["out_obs"])
+    sim = CoreSimulator(EnvConfig(), n)
+    m = sim.model
+    args = [m.params, m.images, m.path, sim.robots, sim.packets, sim.tasks, sim.actions]
+    with pytest.raises(ValueError, match=r"readings must have shape \(3, 7\)"):
+        _ftc_core.Batch(*args, np.zeros((n, 6), np.float32))
+    with pytest.raises(TypeError, match="readings must be a numpy array of dtype float32"):
+        _ftc_core.Batch(*args, np.zeros((n, 7)))
+    with pytest.raises(ValueError, match=r"tasks must have shape \(3,\)"):
+        _ftc_core.Batch(*args[:5], sim.tasks[:2].copy(), sim.actions)
+    ekf = PaperEKF(EnvConfig(), n)
+    fp = ekf.model.filter_params
+    with pytest.raises(ValueError, match=r"ekf must have shape \(3,\)"):
+        _ftc_core.Filter(fp, ekf.model.images, np.zeros(n, PACKET_DTYPE), np.zeros(2, EKF_DTYPE))
+    before = ekf.ekf.copy()
+    with pytest.raises(ValueError, match=r"mean0 must have shape \(1, 6\)"):
+        ekf.reset(np.array([1]), np.zeros((1, 5)), np.zeros((1, 6, 6)))
+    with pytest.raises(ValueError, match=r"rows must lie in \[0, 3\)"):
+        ekf.reset(np.array([3]), np.zeros((1, 6)), np.zeros((1, 6, 6)))
+    np.testing.assert_array_equal(ekf.ekf, before)
 
 
 # -- options gymnasium.make takes work in make_vec too ------------------------------

@@ -11,6 +11,10 @@ from libc.stdint cimport int64_t, uint8_t, uintptr_t
 
 import numpy as np
 
+cimport numpy as cnp
+
+cnp.import_array()
+
 cdef extern from "core.h" nogil:
     ctypedef struct ftc_params:
         int64_t n_images
@@ -26,15 +30,24 @@ cdef extern from "core.h" nogil:
         double encoders[3]
         double camera[3]
         int64_t camera_valid
+        int64_t image
     ctypedef struct ftc_task:
-        pass
+        double progress
+        double progress_delta
+        double cross_track
+        double distance_to_goal
+        int64_t reached_goal
+        int64_t off_field
     ctypedef struct ftc_filter_params:
         int64_t mode
         int64_t n_images
     ctypedef struct ftc_ekf:
-        pass
+        double nis
+        int64_t fused
+        int64_t rejected
+        int64_t bad
     ctypedef struct ftc_score:
-        pass
+        double nees
     ctypedef struct ftc_feature_params:
         int64_t n_path_points
         double path_length
@@ -54,7 +67,7 @@ cdef extern from "core.h" nogil:
     const ftc_type_info ftc_types[]
     int64_t ftc_step(const ftc_params *p, const ftc_image *images,
                      const ftc_path_point *path, ftc_robot *robots, ftc_packet *packets,
-                     ftc_task *tasks, const double *actions, int64_t n)
+                     ftc_task *tasks, const double *actions, int64_t n, int64_t threads)
     void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_point *path,
                    ftc_robot *robots, ftc_packet *packets, ftc_task *tasks,
                    const uint8_t *select, int64_t n)
@@ -64,12 +77,13 @@ cdef extern from "core.h" nogil:
                                 double s_prev, double back, double ahead, double *s,
                                 double *ct)
     int64_t ftc_filter_step(const ftc_filter_params *fp, const ftc_image *images,
-                            const ftc_packet *packets, ftc_ekf *ekf, int64_t n)
+                            const ftc_packet *packets, ftc_ekf *ekf, int64_t n,
+                            int64_t threads)
     void ftc_filter_reset(const int64_t *rows, int64_t k, const double *mean0,
                           const double *cov0, ftc_ekf *ekf)
     void ftc_assess(const ftc_feature_params *tp, const ftc_path_point *path,
                     const ftc_ekf *ekf, const ftc_robot *truth, ftc_score *score,
-                    ftc_features *feat, int64_t n)
+                    ftc_features *feat, int64_t n, int64_t threads)
     void ftc_assess_reset(const ftc_feature_params *tp, const ftc_path_point *path,
                           const ftc_ekf *ekf, const int64_t *rows, int64_t k,
                           const double *progress0, ftc_score *score, ftc_features *feat)
@@ -199,7 +213,7 @@ def step(params, images, path, robots, packets, tasks, actions):
     cdef int64_t nn = n
     cdef int64_t res
     with nogil:
-        res = ftc_step(p, im, pp, r, k, t, a, nn)
+        res = ftc_step(p, im, pp, r, k, t, a, nn, 1)
     return res
 
 
@@ -289,6 +303,8 @@ cdef class Batch:
     cdef const double *_a
     cdef float *_o
     cdef readonly Py_ssize_t n
+    #: OpenMP threads of :meth:`step` (1: none); results do not depend on it
+    cdef public int threads
 
     def __init__(self, params, images, path, robots, packets, tasks, actions, readings=None):
         self._p = _model(params, images, path, &self._im, &self._pp)
@@ -302,6 +318,7 @@ cdef class Batch:
             self._o = <float *>_plain_ptr(readings, "readings", np.float32, (n, 7), True)
         self.readings = readings
         self.n = n
+        self.threads = 1
         self.params, self.images, self.path = params, images, path
         self.robots, self.packets, self.tasks, self.actions = robots, packets, tasks, actions
 
@@ -311,10 +328,41 @@ cdef class Batch:
         cdef int64_t res
         with nogil:
             res = ftc_step(self._p, self._im, self._pp, self._r, self._k, self._t, self._a,
-                           self.n)
+                           self.n, self.threads)
             if res < 0:
                 self._fill_readings()
         return res
+
+    def step_one(self, action):
+        """The single env's step (a batch of one): ``action``, a C-contiguous ``(4,)``
+        float32 or float64 ndarray (anything else: -1, nothing changed), is copied in and
+        robot 0 stepped. Returns its task state and image as a tuple ``(progress,
+        progress_delta, cross_track, distance_to_goal, reached_goal, off_field, image)``,
+        or -2 when an entry is not finite (nothing changed)."""
+        cdef double *a = <double *>self._a
+        cdef cnp.ndarray arr
+        cdef int typ, j
+        if self.n != 1 or not isinstance(action, cnp.ndarray):
+            return -1
+        arr = <cnp.ndarray>action
+        if (cnp.PyArray_NDIM(arr) != 1 or cnp.PyArray_DIMS(arr)[0] != 4
+                or not cnp.PyArray_IS_C_CONTIGUOUS(arr)):
+            return -1
+        typ = cnp.PyArray_TYPE(arr)
+        if typ == cnp.NPY_FLOAT32:
+            for j in range(4):
+                a[j] = (<const float *>cnp.PyArray_DATA(arr))[j]
+        elif typ == cnp.NPY_FLOAT64:
+            for j in range(4):
+                a[j] = (<const double *>cnp.PyArray_DATA(arr))[j]
+        else:
+            return -1
+        if ftc_step(self._p, self._im, self._pp, self._r, self._k, self._t, self._a, 1, 1) >= 0:
+            return -2
+        self._fill_readings()
+        cdef const ftc_task *t = self._t
+        return (t.progress, t.progress_delta, t.cross_track, t.distance_to_goal,
+                t.reached_goal, t.off_field, self._k.image)
 
     cdef void _fill_readings(self) noexcept nogil:
         # the raw observation (RAW_OBS_NAMES): encoders, camera fix, valid, as float32
@@ -370,6 +418,8 @@ cdef class Filter:
     cdef const ftc_packet *_k
     cdef ftc_ekf *_f
     cdef readonly Py_ssize_t n
+    #: OpenMP threads of :meth:`step` (1: none); results do not depend on it
+    cdef public int threads
 
     def __init__(self, filter_params, images, packets, ekf):
         self._fp = <const ftc_filter_params *><uintptr_t>_ptr(
@@ -386,6 +436,7 @@ cdef class Filter:
                                                      False)
         self._f = <ftc_ekf *>_ptr(ekf, "ekf", "ftc_ekf", n, True)
         self.n = n
+        self.threads = 1
         self.filter_params, self.images, self.packets, self.ekf = (filter_params, images,
                                                                    packets, ekf)
 
@@ -394,7 +445,7 @@ cdef class Filter:
         estimate became non-finite (its ``ekf["bad"]`` is 1)."""
         cdef int64_t res
         with nogil:
-            res = ftc_filter_step(self._fp, self._im, self._k, self._f, self.n)
+            res = ftc_filter_step(self._fp, self._im, self._k, self._f, self.n, self.threads)
         return res
 
     def reset(self, rows, mean0, cov0):
@@ -427,6 +478,8 @@ cdef class Assessor:
     cdef ftc_score *_s
     cdef ftc_features *_ft
     cdef readonly Py_ssize_t n
+    #: OpenMP threads of :meth:`step` (1: none); results do not depend on it
+    cdef public int threads
 
     def __init__(self, feature_params, path, ekf, robots, score, features):
         self._tp = <const ftc_feature_params *><uintptr_t>_ptr(
@@ -445,6 +498,7 @@ cdef class Assessor:
         self._s = <ftc_score *>_ptr(score, "score", "ftc_score", n, True)
         self._ft = <ftc_features *>_ptr(features, "features", "ftc_features", n, True)
         self.n = n
+        self.threads = 1
         self.feature_params, self.path, self.ekf, self.robots = (feature_params, path, ekf,
                                                                  robots)
         self.score, self.features = score, features
@@ -452,7 +506,23 @@ cdef class Assessor:
     def step(self):
         """Score and features of all robots whose ``ekf["bad"]`` is 0."""
         with nogil:
-            ftc_assess(self._tp, self._pp, self._f, self._r, self._s, self._ft, self.n)
+            ftc_assess(self._tp, self._pp, self._f, self._r, self._s, self._ft, self.n,
+                       self.threads)
+
+    def step_one(self, Filter flt=None):
+        """The single env's step (a batch of one): ``flt``'s filter step (the paper's EKF,
+        bound to this assessor's ``ekf`` array; None: the estimate is already there),
+        then scoring and features, in one call. Returns ``(bad, nees, nis, fused,
+        rejected)`` of the robot (``bad`` 1: its estimate became non-finite)."""
+        if self.n != 1:
+            raise ValueError(f"step_one needs a batch of one robot, this one has {self.n}")
+        if flt is not None:
+            if flt._f != self._f:
+                raise ValueError("flt must update this assessor's ekf array")
+            ftc_filter_step(flt._fp, flt._im, flt._k, flt._f, 1, 1)
+        ftc_assess(self._tp, self._pp, self._f, self._r, self._s, self._ft, 1, 1)
+        cdef const ftc_ekf *f = self._f
+        return (f.bad, self._s.nees, f.nis, f.fused, f.rejected)
 
     def reset(self, rows, progress0):
         """Clear the score of ``rows`` (int64 indices, ``(k,)``) and start their features at

@@ -11,10 +11,12 @@
 
 int64_t ftc_step(const ftc_params *p, const ftc_image *images, const ftc_path_point *path,
                  ftc_robot *robots, ftc_packet *packets, ftc_task *tasks,
-                 const double *actions, int64_t n) {
+                 const double *actions, int64_t n, int64_t threads) {
     for (int64_t i = 0; i < n; i++)
         for (int j = 0; j < FTC_WHEELS; j++)
             if (!isfinite(actions[FTC_WHEELS * i + j])) return i;
+    /* robots are independent: any split over threads gives the same numbers */
+#pragma omp parallel for schedule(static) num_threads((int)threads) if (threads > 1)
     for (int64_t i = 0; i < n; i++) {
         ftc_robot *r = &robots[i];
         ftc_simulate(p, r, &actions[FTC_WHEELS * i]);
@@ -35,13 +37,13 @@ void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_poin
 }
 
 int64_t ftc_filter_step(const ftc_filter_params *fp, const ftc_image *images,
-                        const ftc_packet *packets, ftc_ekf *ekf, int64_t n) {
-    int64_t first_bad = -1;
-    for (int64_t i = 0; i < n; i++) {
-        ftc_ekf_step(fp, images, &packets[i], &ekf[i]);
-        if (ekf[i].bad && first_bad < 0) first_bad = i;
-    }
-    return first_bad;
+                        const ftc_packet *packets, ftc_ekf *ekf, int64_t n,
+                        int64_t threads) {
+#pragma omp parallel for schedule(static) num_threads((int)threads) if (threads > 1)
+    for (int64_t i = 0; i < n; i++) ftc_ekf_step(fp, images, &packets[i], &ekf[i]);
+    for (int64_t i = 0; i < n; i++)
+        if (ekf[i].bad) return i;
+    return -1;
 }
 
 void ftc_filter_reset(const int64_t *rows, int64_t k, const double *mean0,
@@ -53,7 +55,8 @@ void ftc_filter_reset(const int64_t *rows, int64_t k, const double *mean0,
 
 void ftc_assess(const ftc_feature_params *tp, const ftc_path_point *path,
                 const ftc_ekf *ekf, const ftc_robot *truth, ftc_score *score,
-                ftc_features *feat, int64_t n) {
+                ftc_features *feat, int64_t n, int64_t threads) {
+#pragma omp parallel for schedule(static) num_threads((int)threads) if (threads > 1)
     for (int64_t i = 0; i < n; i++) {
         const ftc_ekf *f = &ekf[i];
         if (f->bad) continue;

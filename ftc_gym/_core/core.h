@@ -187,12 +187,15 @@ extern const ftc_type_info ftc_types[];
 
 /* --- the batched entry points (core.c) -------------------------------------------- */
 
+/* `threads` > 1 spreads the robots over that many OpenMP threads (when the core is built
+ * with OpenMP); each robot's numbers do not depend on it. */
+
 /* One control step of robots[0..n), in place; actions is n x 4 (fractions of the max
  * wheel speed). Returns -1, or the index of the first robot whose action is not finite
  * (then nothing has changed). Reproduces ftc_gym.simulator.control_step. */
 int64_t ftc_step(const ftc_params *p, const ftc_image *images, const ftc_path_point *path,
                  ftc_robot *robots, ftc_packet *packets, ftc_task *tasks,
-                 const double *actions, int64_t n);
+                 const double *actions, int64_t n, int64_t threads);
 
 /* At a reset, for the robots where select[i]: the packet of the current state without
  * moving (ftc_gym.simulator.sense) and the task state at the current progress
@@ -207,7 +210,8 @@ void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_poin
  * packets[0..n) (ftc_ekf_step). Returns -1, or the first robot whose estimate became
  * non-finite (its ekf.bad is 1). Knows neither the truth, the path nor the task. */
 int64_t ftc_filter_step(const ftc_filter_params *fp, const ftc_image *images,
-                        const ftc_packet *packets, ftc_ekf *ekf, int64_t n);
+                        const ftc_packet *packets, ftc_ekf *ekf, int64_t n,
+                        int64_t threads);
 
 /* Start the filters ekf[rows[j]] (j < k) at mean0[j] (6) with covariance cov0[j] (36,
  * row-major); their other fields are cleared. */
@@ -220,7 +224,7 @@ void ftc_filter_reset(const int64_t *rows, int64_t k, const double *mean0,
  * (or, with tp->truth_observation, of the truth). Robots whose ekf.bad is 1 are skipped. */
 void ftc_assess(const ftc_feature_params *tp, const ftc_path_point *path,
                 const ftc_ekf *ekf, const ftc_robot *truth, ftc_score *score,
-                ftc_features *feat, int64_t n);
+                ftc_features *feat, int64_t n, int64_t threads);
 
 /* At a reset of robots rows[0..k): the score cleared, the features start at arc length
  * progress0[j] (in) and observe ekf[rows[j]]'s (just reset) mean. */

@@ -1,7 +1,7 @@
 """A generic Extended Kalman Filter (paper eq. 9-18) with filterpy's names.
 
-Pure ``numba.njit`` functions :func:`ekf_predict` and :func:`ekf_update` do the work (the
-paper's fast path and the vector env call them from compiled code); the
+Plain functions :func:`ekf_predict` and :func:`ekf_update` do the work (the readable
+statement of the equations the C filter, ``ftc_gym/_core/ekf.c``, runs); the
 :class:`ExtendedKalmanFilter` class wraps them for Python use, after filterpy's
 ``ExtendedKalmanFilter``: ``x, P, Q, R, K, y, S``, ``z=None`` skips an update, a row
 mask drops the measurement rows a sensor did not deliver (no fake huge variance), angle
@@ -13,7 +13,6 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 
-import numba as nb
 import numpy as np
 
 from ftc_gym.state import wrap_angle
@@ -33,7 +32,6 @@ def workspace_size(dim_x: int, dim_z: int) -> int:
     return max(n * n, m * n + m * m + m + n * m + m * m + m * (n + 1) + 2 * n * n + n * m)
 
 
-@nb.njit(cache=True, inline="always")
 def ekf_predict(P: np.ndarray, A: np.ndarray, Q: np.ndarray, work: np.ndarray) -> None:
     """In place, ``P <- A P A^T + Q`` (eq. 9 with the Jacobian A of eq. 17), symmetrised.
 
@@ -61,7 +59,6 @@ def ekf_predict(P: np.ndarray, A: np.ndarray, Q: np.ndarray, work: np.ndarray) -
             P[i, j] = P[j, i]
 
 
-@nb.njit(cache=True, inline="always")
 def cholesky_solve_inplace(S: np.ndarray, k: int, B: np.ndarray) -> bool:
     """Solve ``S[:k,:k] X = B[:k]`` for X in place of ``B`` (B: ``(k, c)``) by Cholesky.
 
@@ -96,7 +93,6 @@ def cholesky_solve_inplace(S: np.ndarray, k: int, B: np.ndarray) -> bool:
     return True
 
 
-@nb.njit(cache=True, inline="always")
 def _chol_solve_flat(w: np.ndarray, so: int, k: int, bo: int, c: int) -> bool:
     """:func:`cholesky_solve_inplace` on flat scratch: ``S`` is ``w[so:]`` as ``(k, k)``,
     ``B`` is ``w[bo:]`` as ``(k, c)``, both row-major (same operations, same order)."""
@@ -127,7 +123,6 @@ def _chol_solve_flat(w: np.ndarray, so: int, k: int, bo: int, c: int) -> bool:
     return True
 
 
-@nb.njit(cache=True, inline="always")
 def ekf_update(
     x: np.ndarray, P: np.ndarray, z: np.ndarray, zp: np.ndarray, H: np.ndarray,
     R: np.ndarray, mask: np.ndarray, angle: np.ndarray, y_out: np.ndarray, S_out: np.ndarray,
@@ -161,7 +156,6 @@ def ekf_update(
     return _update_rows(x, P, z, zp, H, R, mask, angle, y_out, S_out, work, k)
 
 
-@nb.njit(cache=True, inline="always")
 def _update_rows(
     x: np.ndarray, P: np.ndarray, z: np.ndarray, zp: np.ndarray, H: np.ndarray,
     R: np.ndarray, mask: np.ndarray, angle: np.ndarray, y_out: np.ndarray, S_out: np.ndarray,

@@ -5,7 +5,7 @@ scoring and policy features the envs report: what the wrapper (N = 1) and the ve
 Per control step: ``estimator.step(sim.packets)`` (the estimator sees the packets only),
 then one C call (:class:`ftc_gym._ftc_core.Assessor`) that scores the estimate against
 the truth (error, NEES, NIS, the episode's accumulators: :mod:`ftc_gym.estimation.metrics`)
-and computes the policy observation (:data:`ftc_gym.estimation.localizer.OBS_NAMES`) from
+and computes the policy observation (:data:`ftc_gym.task.OBS_NAMES`) from
 the estimate (or, for the oracle, the truth). The paper's EKF (:class:`PaperEKF`) is
 assessed on its own C arrays; any other :class:`~ftc_gym.estimation.base.Estimator` has
 its mean and covariance copied into an array of the same layout first.
@@ -25,6 +25,7 @@ from ftc_gym.core import (
     SCORE_DTYPE,
     CoreFilterModel,
     CoreSimulator,
+    check_threads,
 )
 from ftc_gym.estimation.base import Estimator, NonFiniteEstimate, check_estimator
 from ftc_gym.estimation.paper_ekf import PaperEKF
@@ -79,6 +80,19 @@ class Localization:
         m = self.model
         self._assess = _ftc_core.Assessor(m.feature_params, m.path, self.ekf, self.sim.robots,
                                           self.score, self.features)  # fmt: skip
+        self._assess.threads = getattr(self, "_threads", 1)
+
+    @property
+    def threads(self) -> int:
+        """OpenMP threads of scoring and features, and of the paper's EKF (1: none)."""
+        return getattr(self, "_threads", 1)
+
+    @threads.setter
+    def threads(self, value: int) -> None:
+        self._threads = check_threads(value)
+        self._assess.threads = self._threads
+        if self.native:
+            self.estimator.threads = self._threads
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickling and ``copy.deepcopy`` (with its simulator and estimator): the binding
@@ -130,6 +144,29 @@ class Localization:
                 self._copy_in(None)
         finally:  # the robots whose estimate is finite are scored even so
             self._assess.step()
+
+    def step_one(self) -> tuple[float, float, int, int]:
+        """:meth:`step` for a batch of one (the single env's wrapper), with the paper's
+        EKF's filter step, scoring and features in one C call. Returns the robot's
+        ``(nees, nis, fused, rejected)`` (NIS, fused and rejected are 0 for an estimator
+        that does not report them)."""
+        est = self.estimator
+        if self.native:
+            if est._packets is not self.sim.packets:
+                est._bind(self.sim.packets)
+            bad, nees, nis, fused, rejected = self._assess.step_one(est._filter)
+            if bad:
+                raise NonFiniteEstimate(
+                    f"the EKF estimate of robot 0 became non-finite: {self.ekf['mean'][0]!r} "
+                    f"(packet {self.sim.packets[0]!r})", 0
+                )
+        else:
+            try:
+                est.step(self.sim.packets)
+                self._copy_in(None)
+            finally:
+                _, nees, nis, fused, rejected = self._assess.step_one(None)
+        return nees, nis, fused, rejected
 
     def _copy_in(self, rows: np.ndarray | None) -> None:
         """A Python estimator's mean and covariance (and its optional diagnostics) into

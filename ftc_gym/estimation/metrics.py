@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import numba as nb
 import numpy as np
 
 from ftc_gym.state import wrap_angle_array
@@ -44,7 +43,6 @@ METRIC_NAMES = (
 )  # fmt: skip
 
 
-@nb.njit(cache=True, inline="always")
 def accumulate(
     acc: np.ndarray, err: np.ndarray, nees: float, fused: bool, k: int, nis: float
 ) -> None:

@@ -3,14 +3,14 @@ R (eq. 32).
 
 f and h are the very functions the truth uses (:func:`ftc_gym.dynamics.transition`,
 :func:`ftc_gym.sensors.measurement_function`), here without noise. All functions are
-``numba.njit`` and fill caller-provided arrays. Units: inches, radians, seconds.
+plain Python that fill caller-provided arrays: the readable statement of the model the
+C filter (``ftc_gym/_core/ekf.c``) runs. Units: inches, radians, seconds.
 """
 
 from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 
 from ftc_gym.dynamics import body_velocity_of, transition
@@ -28,7 +28,6 @@ __all__ = [
 ]
 
 
-@nb.njit(cache=True, inline="always")
 def predict_state(
     x: np.ndarray, wheels: np.ndarray, m: np.ndarray, dt: float, bv: np.ndarray
 ) -> None:
@@ -39,13 +38,11 @@ def predict_state(
     transition(x, bv, dt)
 
 
-@nb.njit(cache=True, inline="always")
 def state_jacobian(x: np.ndarray, dt: float, A: np.ndarray) -> None:
     """``A = df/dx`` of eq. 27 at ``x`` (the state before the prediction, as eq. 17 says)."""
     state_jacobian_at(x, x[ITH], dt, A)
 
 
-@nb.njit(cache=True, inline="always")
 def state_jacobian_at(x: np.ndarray, theta: float, dt: float, A: np.ndarray) -> None:
     """Eq. 27's ``A`` with the velocities of ``x`` and the heading ``theta`` (rad).
 
@@ -70,13 +67,11 @@ def state_jacobian_at(x: np.ndarray, theta: float, dt: float, A: np.ndarray) -> 
     # rows 3-5 are zero: the velocity prediction depends on u only (eq. 24)
 
 
-@nb.njit(cache=True, inline="always")
 def measure(x: np.ndarray, e: np.ndarray, out: np.ndarray) -> None:
     """``out = h(x)`` of eq. 31 (``e``: the encoder matrix of eq. 30)."""
     measurement_function(x, e, out)
 
 
-@nb.njit(cache=True, inline="always")
 def measurement_jacobian(e: np.ndarray, H: np.ndarray) -> None:
     """``H = dh/dx`` of eq. 33: identity on the pose rows, the encoder matrix on velocity."""
     H[:, :] = 0.0
@@ -88,7 +83,6 @@ def measurement_jacobian(e: np.ndarray, H: np.ndarray) -> None:
             H[3 + i, 3 + j] = e[i, j]
 
 
-@nb.njit(cache=True, inline="always")
 def process_covariance(dt: float, pos_rate: float, vel_var: float, Q: np.ndarray) -> None:
     """``Q = diag(pos_rate dt, pos_rate dt, pos_rate dt, vel_var, vel_var, vel_var)`` (eq. 26)."""
     Q[:, :] = 0.0
@@ -97,7 +91,6 @@ def process_covariance(dt: float, pos_rate: float, vel_var: float, Q: np.ndarray
         Q[3 + i, 3 + i] = vel_var
 
 
-@nb.njit(cache=True, inline="always")
 def measurement_covariance(
     z: np.ndarray, d: float, enc_slope: float, enc_floor: float, cam_slope: float,
     cam_floor: float, R: np.ndarray,

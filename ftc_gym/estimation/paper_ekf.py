@@ -15,7 +15,7 @@ import numpy as np
 
 from ftc_gym import _ftc_core
 from ftc_gym.config import EnvConfig, FilterConfig, filter_config_of
-from ftc_gym.core import EKF_DTYPE, PACKET_DTYPE, CoreFilterModel
+from ftc_gym.core import EKF_DTYPE, PACKET_DTYPE, CoreFilterModel, check_threads
 from ftc_gym.estimation.base import NonFiniteEstimate
 
 __all__ = ["PaperEKF"]
@@ -57,12 +57,25 @@ class PaperEKF:
         self.model = CoreFilterModel.from_config(config, self.filter_config, localization,
                                                  False, readings_float32)  # fmt: skip
         self.ekf = np.zeros(self.num_robots, dtype=EKF_DTYPE)
+        self._threads = 1
         self._bind(np.zeros(self.num_robots, dtype=PACKET_DTYPE))
 
     def _bind(self, packets: np.ndarray) -> None:
         m = self.model
         self._filter = _ftc_core.Filter(m.filter_params, m.images, packets, self.ekf)
+        self._filter.threads = self._threads
         self._packets = packets
+
+    @property
+    def threads(self) -> int:
+        """OpenMP threads a step spreads the robots over (1: none; the numbers do not
+        depend on it)."""
+        return self._threads
+
+    @threads.setter
+    def threads(self, value: int) -> None:
+        self._threads = check_threads(value)
+        self._filter.threads = self._threads
 
     def __getstate__(self) -> dict:
         """Pickling and ``copy.deepcopy``: the binding is rebuilt on the copy's arrays."""
@@ -76,11 +89,10 @@ class PaperEKF:
     # -- the Estimator protocol ------------------------------------------------------
     def reset(self, rows: np.ndarray, mean0: np.ndarray, cov0: np.ndarray) -> None:
         """Start robots ``rows`` at ``mean0`` (``(k, 6)``) with covariance ``cov0``."""
-        rows = np.ascontiguousarray(rows, dtype=np.int64).reshape(-1)
-        k = rows.shape[0]
-        mean0 = np.ascontiguousarray(mean0, dtype=np.float64).reshape(k, 6)
-        cov0 = np.ascontiguousarray(cov0, dtype=np.float64).reshape(k, 6, 6)
-        self._filter.reset(rows, mean0, cov0)
+        # the binding checks the shapes ((k,), (k, 6), (k, 6, 6)) and names a wrong one
+        self._filter.reset(np.ascontiguousarray(rows, dtype=np.int64),
+                           np.ascontiguousarray(mean0, dtype=np.float64),
+                           np.ascontiguousarray(cov0, dtype=np.float64))  # fmt: skip
 
     def step(self, packets: np.ndarray) -> None:
         """One filter step of the N robots from ``packets`` (``(N,)`` PACKET_DTYPE).

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -15,10 +16,10 @@ from ftc_gym.core import score_accumulators
 from ftc_gym.env import FTCMecanumEnv
 from ftc_gym.estimation.base import Estimator, EstimatorFactory, NonFiniteEstimate
 from ftc_gym.estimation.localization import Localization
-from ftc_gym.estimation.localizer import OBS_NAMES, observation_bounds
 from ftc_gym.estimation.metrics import summarize_batch
 from ftc_gym.estimation.modes import MODES, mode_id
 from ftc_gym.state import wrap_angle
+from ftc_gym.task import OBS_NAMES, observation_bounds
 
 __all__ = ["LocalizationWrapper", "OBSERVATION_MODES", "observation_space"]
 
@@ -27,7 +28,7 @@ OBSERVATION_MODES = ("estimate", "truth")
 
 
 def observation_space(config: EnvConfig) -> spaces.Box:
-    """The ``(16,)`` float32 space of :data:`~ftc_gym.estimation.localizer.OBS_NAMES`:
+    """The ``(16,)`` float32 space of :data:`~ftc_gym.task.OBS_NAMES`:
     finite bounds, where the observation saturates (:func:`observation_bounds`)."""
     lo, hi = observation_bounds(config)
     # float32 rounding must not push an in-range float64 value outside the box
@@ -144,7 +145,7 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         continuous) with the configured initial covariance, clear the metrics."""
         _, info = self.env.reset(seed=seed, options=options)
         self._loc.reset()
-        self._add_info(info)
+        self._add_info(info, self._nees_view.item(0), *self._ekf_row.tolist())
         if self._rendering:
             self._est_trail = []
             self._overlay()
@@ -154,24 +155,26 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         """Step the env, run one estimator step on its packet, return the observation."""
         raw, reward, terminated, truncated, info = self.env.step(action)
         try:
-            self._loc.step()
+            scalars = self._loc.step_one()
         except NonFiniteEstimate as e:
             raise NonFiniteEstimate(f"{e} (raw observation {raw!r})", e.robot) from None
-        self._add_info(info)
+        self._add_info(info, *scalars)
         if self._rendering:
             self._overlay()
         if terminated or truncated:
             info["localization"] = self.metrics()
         return self._obs_view.astype(np.float32), reward, terminated, truncated, info
 
-    def _add_info(self, info: dict[str, Any]) -> None:
+    def _add_info(self, info: dict[str, Any], nees: float, nis: float, fused: int,
+                  rejected: int) -> None:  # fmt: skip
         est = self._mean_view.copy()
-        est[2] = wrap_angle(est[2])  # info headings wrapped (the filter's own is continuous)
-        nis, fused, rejected = self._ekf_row.tolist()
+        th = est.item(2)
+        if not -math.pi < th <= math.pi:  # info's heading wrapped (the filter's continuous)
+            est[2] = wrap_angle(th)
         info["estimate"] = est
         info["covariance_diag"] = self._cov_view.diagonal().copy()
         info["error"] = self._err_view.copy()
-        info["nees"] = float(self._nees_view[0])
+        info["nees"] = nees
         info["nis"] = nis
         info["camera_fused"] = fused > 0
         info["rejected_readings"] = rejected

@@ -101,9 +101,9 @@ def evaluate(
         rows = []
         it = range(episodes)
         if progress:
-            from tqdm import tqdm
+            from ftc_gym.progress import progress_bar
 
-            it = tqdm(it, desc=name, unit="ep")
+            it = progress_bar(it, desc=name, unit="ep")
         for k in it:
             log = EpisodeLog() if k == 0 else None
             rows.append(run_episode(env, pol, seed + k, log))

@@ -61,9 +61,10 @@ def _progress(enabled: bool, desc: str):  # noqa: ANN202 - returns a wrapper fun
     def wrap(it: Iterable[Any], total: int) -> Iterable[Any]:
         if not enabled:
             return it
-        from tqdm import tqdm
+        from ftc_gym.progress import progress_bar
 
-        return tqdm(it, total=total, desc=desc, unit="ep", leave=True, dynamic_ncols=True)
+        return progress_bar(it, total=total, desc=desc, unit="ep", leave=True,
+                            dynamic_ncols=True)  # fmt: skip
 
     return wrap
 

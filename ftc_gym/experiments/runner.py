@@ -278,7 +278,7 @@ def _run_jobs(jt: list[Trial]) -> list[dict[str, Any]]:
 
 
 def _warm_up(trial: Trial) -> None:
-    """One step of the trial's env and controller, so numba compiles (or loads) them."""
+    """One step of the trial's env and controller in this process before the timed work."""
     env = make_env(trial.mode, dict(trial.env_kwargs), filter_config=trial.filter_config)
     pp = PurePursuit.for_env(env, trial.controller)
     obs, _ = env.reset(seed=0)
