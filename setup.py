@@ -20,7 +20,7 @@ ext = Extension(
     depends=[f"{CORE}/{n}.h" for n in ("core", "kernels", "noise", "ziggurat", "pursuit")],
     # OpenMP for the opt-in threads (threads=True); robots are independent, so the
     # numbers do not depend on the thread count
-    extra_compile_args=["-O3", "-std=c11", "-ffp-contract=off", "-fno-fast-math", "-fopenmp"],
+    extra_compile_args=["-O3", "-std=c11", "-ffp-contract=off", "-fno-fast-math", "-fno-math-errno", "-fopenmp"],
     extra_link_args=["-fopenmp"],
     libraries=["m"],
 )

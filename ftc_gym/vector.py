@@ -32,7 +32,7 @@ from ftc_gym.env import (
     episode_end,
     parse_reset_options,
     reward_terms,
-    start_state,
+    start_episode,
 )
 from ftc_gym.estimation.base import Estimator, EstimatorFactory, NonFiniteEstimate
 from ftc_gym.estimation.localization import Localization
@@ -241,8 +241,7 @@ class FTCMecanumVectorEnv(VectorEnv):
             self._rngs[i], self._seeds[i] = seeding.np_random(seed)
         rng = self._rngs[i]
         assert rng is not None
-        start, s0 = start_state(self.config, rng, state, progress)
-        self._sim.start_robot(i, start, s0, rng)
+        start_episode(self._sim, i, self.config, rng, state, progress)
         self._goal_done[i] = False
         self._off_done[i] = False
 
