@@ -69,6 +69,10 @@ def wrap_angle(a: float) -> float:
 
 def wrap_angle_array(a: np.ndarray) -> np.ndarray:
     """Vectorised :func:`wrap_angle` (radians, to (-pi, pi]) for numpy arrays."""
-    r = np.fmod(np.asarray(a, dtype=np.float64), _TWO_PI)
-    r = np.where(r > np.pi, r - _TWO_PI, r)
-    return np.where(r <= -np.pi, r + _TWO_PI, r)
+    x = np.array(a, dtype=np.float64)  # a copy
+    out = (x > _PI) | ~(x > -_PI)  # those not in (-pi, pi] yet (and NaN)
+    if out.any():  # the rest are returned as they are: fmod would not change them
+        r = np.fmod(x[out], _TWO_PI)
+        r = np.where(r > np.pi, r - _TWO_PI, r)
+        x[out] = np.where(r <= -np.pi, r + _TWO_PI, r)
+    return x
