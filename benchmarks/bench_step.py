@@ -12,15 +12,15 @@ are included in the timed loop, as in a real rollout):
    observation (for information; no target).
 
 Method: every env is built through ``gymnasium.make`` (so it carries the same standard
-wrappers a user gets), seeded, and warmed up first (numba compilation / cache loading
-and first-call checks are excluded). Then the envs are measured round-robin,
+wrappers a user gets), seeded, and warmed up first (first-call checks and cache loading
+are excluded). Then the envs are measured round-robin,
 ``A B C D A B C D ...``, for ``--repeats`` rounds of ``--steps`` steps each, so that load
 from other processes on a shared machine hits all envs alike. Per env the median and
 the minimum over the rounds are reported, with the ratios to CartPole (median / median
 and min / min).
 
-Targets (from the design's speed section): raw env <= 1.0x CartPole, EKF env (default)
-<= 1.5x CartPole. The verdict line says PASS for a target when both the median-based and
+Targets (issue "Core v2"): raw env <= 0.5x CartPole, EKF env (default) <= 0.8x
+CartPole. The verdict line says PASS for a target when both the median-based and
 the min-based ratio meet it. The exit code is 0 regardless: this is a benchmark, not a
 test.
 
@@ -39,6 +39,7 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from importlib import metadata
 from typing import Any
 
 import gymnasium as gym
@@ -67,8 +68,8 @@ def make_cases() -> list[Case]:
     """The four envs of the benchmark, CartPole (the baseline) first."""
     return [
         Case("CartPole-v1", "CartPole-v1", {}, (0, 1)),
-        Case("FTCMecanum-v0 raw", "FTCMecanum-v0", {"observation": "raw"}, (FTC_ACTION,), 1.0),
-        Case("FTCMecanum-v0 (EKF, estimate)", "FTCMecanum-v0", {}, (FTC_ACTION,), 1.5),
+        Case("FTCMecanum-v0 raw", "FTCMecanum-v0", {"observation": "raw"}, (FTC_ACTION,), 0.5),
+        Case("FTCMecanum-v0 (EKF, estimate)", "FTCMecanum-v0", {}, (FTC_ACTION,), 0.8),
         Case(
             "FTCMecanum-v0 (EKF, truth obs)",
             "FTCMecanum-v0",
@@ -98,9 +99,12 @@ def run_steps(env: gym.Env, actions: Sequence[Any], n: int) -> tuple[float, int]
 
 
 def machine_info() -> dict[str, Any]:
-    """Interpreter, library versions and CPU facts of this run."""
-    import numba
-
+    """Interpreter, library versions and CPU facts of this run (numba's version from its
+    installed metadata, without importing it: "absent" once it is gone)."""
+    try:
+        numba_version = metadata.version("numba")
+    except metadata.PackageNotFoundError:
+        numba_version = "absent"
     try:
         affinity: int | None = len(os.sched_getaffinity(0))
     except AttributeError:  # not on every platform
@@ -115,7 +119,7 @@ def machine_info() -> dict[str, Any]:
         "platform": platform.platform(),
         "processor": platform.processor() or platform.machine(),
         "numpy": np.__version__,
-        "numba": numba.__version__,
+        "numba": numba_version,
         "gymnasium": gym.__version__,
         "ftc_gym": getattr(ftc_gym, "__version__", "?"),
         "cpu_count": os.cpu_count(),
