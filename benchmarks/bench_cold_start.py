@@ -20,7 +20,9 @@ By default the caches start empty: every child gets a fresh temporary directory 
 compiled at install there is no such cache and the variable is simply irrelevant). With
 ``--warm`` the children inherit this process's environment (the user's caches) and one
 untimed child per case fills them first. Python's own ``__pycache__`` files are kept in
-both modes (for CartPole alike). This script never imports numba or ftc_gym itself.
+both modes (for CartPole alike; with ``PYTHONDONTWRITEBYTECODE`` set, as the machine
+info shows, none are written for the package's own modules). This script never imports
+numba or ftc_gym itself.
 
 Method: the cases run interleaved (``CartPole, FTC, CartPole vec, FTC vec, CartPole,
 ...``) for ``--repeats`` rounds, so load from other processes hits all alike. The child
@@ -191,6 +193,9 @@ def machine_info() -> dict[str, Any]:
         "numba": version("numba"),
         "gymnasium": version("gymnasium"),
         "ftc_gym": version("ftc_gym"),
+        # set: no __pycache__ is written, so an editable install's modules are compiled
+        # from source by every child (CartPole's gymnasium modules came with .pyc files)
+        "PYTHONDONTWRITEBYTECODE": os.environ.get("PYTHONDONTWRITEBYTECODE", ""),
         "cpu_count": os.cpu_count(),
         "cpus_usable": usable,
         "load_average_1_5_15min": load,
