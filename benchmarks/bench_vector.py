@@ -1,42 +1,64 @@
 """Env-steps per second of the native vector env against SyncVectorEnv and CartPole's.
 
 What it measures, in one run, for N robots per step (``--sizes``, default 1 64 1024
-16384), all with the estimated-state observation (the default ``FTCMecanum-v0``):
+16384) and two workloads (``--workloads``, default both), all with the estimated-state
+observation (the default ``FTCMecanum-v0``):
 
 1. ``native``: ``gymnasium.make_vec("FTCMecanum-v0", num_envs=N,
-   vectorization_mode="vector_entry_point")`` (:class:`ftc_gym.vector.FTCMecanumVectorEnv`,
-   single-threaded, the default);
-2. ``native+threads``: the same with ``threads=True`` (numba's threads);
+   vectorization_mode="vector_entry_point")`` (:class:`ftc_gym.vector.FTCMecanumVectorEnv`
+   on the C core, single-threaded, the default);
+2. ``native+threads``: the same with ``threads=True`` (the C core has no threads yet: it
+   runs the single-threaded path, so the threads target fails for now);
 3. ``sync``: ``gymnasium.vector.SyncVectorEnv([lambda: gymnasium.make("FTCMecanum-v0")] * N)``
-   -- a Python loop over N single envs (skipped at N = 16384 unless ``--sync-all``:
+   -- a Python loop over N single envs (skipped at N >= 16384 unless ``--sync-all``:
    a round there takes minutes);
 4. ``cartpole``: ``gymnasium.make_vec("CartPole-v1", num_envs=N,
    vectorization_mode="vector_entry_point")``, Gymnasium's numpy-vectorized CartPole, for
    scale.
 
-Method: every env is built and reset with ``seed`` first, then warmed up (numba
-compilation / cache loading and first-call checks are excluded); the warm-up also
-calibrates the steps per round so a round takes about ``--round-time`` seconds (the
-noise is drawn inside the control kernel, every step, so any round length carries its
-full cost). The actions are precomputed (16
-fixed random batches, cycled); episode ends are handled by each env's default autoreset
-(NEXT_STEP), whose resets are part of the timed loop as in a rollout. Then all cases are
-measured round-robin (``A B C ... A B C ...``, ``gc.collect()`` before each block) for
-``--repeats`` rounds, so load from other processes on a shared machine hits all of them
-alike. Reported per case:
-the median and the best round (env-steps/s = N x steps / wall time) and the same as us
-per env-step; per N the ratio native / sync (median / median and best / best).
+Workloads: ``random`` (16 fixed batches of uniform wheel commands in [-1, 1], cycled; the
+robots jitter near the start, where a wall image is mostly in view: camera fixes on
+~70-85% of robot-steps; they end at the 15 s time limit or when they drift off the
+field) and ``driving`` (all four wheels at a constant 0.8 for every robot: each drives
+forward across the field, has an image in view near the start only (~19% of
+robot-steps), leaves the field after about 500 steps and is autoreset). Robots that
+drive together cross the field together, so the cost of a step would depend on where
+in the crossing a round falls; so before the timed steps, the driving robots are
+staggered: in ``STAGGER`` = 512 untimed steps robot i stands still for its first
+``i * 512 // N`` steps (``--no-stagger``: all start together). CartPole gets random 0/1
+actions and, for ``driving``, always 1.
 
-Targets (at N = 1024, for each native variant): >= 1e6 env-steps/s (<= 1 us per
-env-step) and >= 20x SyncVectorEnv. A target is met when both the median- and the
-best-based number meet it; ``RESULT: PASS`` when some native variant meets both targets.
-The exit code is 0 regardless: this is a benchmark, not a test.
+Method: every env is built and reset with ``seed`` (and, driving, staggered), then warmed
+up (first-call checks and cache loading are excluded); the warm-up also calibrates the
+steps per round so a round takes about ``--round-time`` seconds (the noise is drawn
+inside the C step, every step, so any round length carries its full cost). Episode ends
+are handled by each env's default autoreset (NEXT_STEP), whose resets are part of the
+timed loop as in a rollout.
+All cases are measured round-robin (``A B C ... A B C ...``, ``gc.collect()`` before each
+block) for ``--repeats`` rounds, so load from other processes on a shared machine hits
+all of them alike. After the rounds, an untimed pass of one round's steps per FTC case
+counts the episode ends (= autoresets), reported per 1000 env-steps and per second (at
+the median rate). Reported per case: the median and the best round (env-steps/s = N x
+steps / wall time) and the same as us per env-step; per N the ratios native / sync,
+native / cartpole and native+threads / native (median / median and best / best).
 
-``--profile N`` then times the parts of the native env's step at N robots (threads off;
-see :func:`profile`), to show what to optimise.
+Targets (issue "Core v2", at N = 1024, each workload): ``native`` (one thread) >= 1.8e6
+env-steps/s (<= 0.556 us per env-step) and >= 45x SyncVectorEnv; ``native+threads`` >=
+1.7x ``native``. A target is met when both the median- and the best-based number meet
+it; ``RESULT: PASS`` when every target is met in every workload. The exit code is 0
+regardless: this is a benchmark, not a test.
+
+``--profile N`` then shows, at N robots and threads off, what the step costs at the
+public level (see :func:`profile`): the bare C calls (``CoreSimulator.step`` alone, and
+with ``CoreLocalizer.step``) against the env with ``observation="raw"`` and the default
+env, so the Python overhead around the kernels per robot-step is visible; the env with
+the camera disabled and with ``off_field_ends_episode=False``; and a per-step trace of
+the default env (camera fixes, episode ends, the cost of a step per ended and per reset
+sub-env), so the difference between the workloads can be put down to its causes.
 
 Run: ``.venv/bin/python benchmarks/bench_vector.py [--sizes 1 64 1024 16384] [--repeats R]
-[--round-time S] [--sync-all] [--profile 1024] [--only-profile] [--json PATH]``.
+[--workloads random driving] [--round-time S] [--sync-all] [--no-stagger] [--profile 1024]
+[--profile-repeats R] [--profile-round-time S] [--only-profile] [--json PATH]``.
 """
 
 from __future__ import annotations
@@ -51,35 +73,27 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from importlib import metadata
 from typing import Any
 
 import gymnasium as gym
-import numba as nb
 import numpy as np
 
 import ftc_gym
-from ftc_gym.env import reward_terms
-from ftc_gym.estimation.localizer import FilterModel, localize_step, localize_step_parallel
-from ftc_gym.simulator import (
-    T_CROSS,
-    T_OFF,
-    T_PROGRESS,
-    T_REACHED,
-    W_CAM,
-    W_OBS,
-    W_STATE,
-    W_TASK,
-    W_WHEELS,
-    control_step,
-    control_step_parallel,
-)
-from ftc_gym.vector import FTCMecanumVectorEnv
+from ftc_gym.config import EnvConfig, FilterConfig, make_config
+from ftc_gym.core import CoreFilterModel, CoreLocalizer, CoreSimulator
 
 ENV_ID = "FTCMecanum-v0"
 N_ACTION_BATCHES = 16
-TARGET_RATE = 1e6  # env-steps/s at N = 1024
-TARGET_RATIO = 20.0  # native / SyncVectorEnv at N = 1024
+DRIVE = 0.8  # the driving workload's wheel command, all four wheels
+WORKLOADS = ("random", "driving")
+TARGET_RATE = 1.8e6  # env-steps/s at N = 1024, one thread
+TARGET_RATIO = 45.0  # native / SyncVectorEnv at N = 1024
+TARGET_THREADS = 1.7  # native+threads / native at N = 1024
 TARGET_N = 1024
+MODE = "model+odometry+camera"  # the default env's filter mode
+STAGGER = 512  # driving: robot i starts i * STAGGER // N steps late (about one crossing)
+WINDOW = 100  # steps per window of the profile's trace
 
 
 @dataclass
@@ -87,13 +101,15 @@ class Case:
     """One vector env under test."""
 
     label: str
+    workload: str
     n: int
     build: Callable[[], gym.vector.VectorEnv]
     actions: np.ndarray
-    block: int = 1  # steps per round are a multiple of this
+    stagger: bool = False  # spread the robots over a crossing first (see stagger_starts)
     env: gym.vector.VectorEnv | None = None
     steps: int = 0
     rates: list[float] = field(default_factory=list)  # env-steps/s per round
+    ends: int = 0  # episode ends in the counting pass (of ``steps`` steps)
 
     @property
     def median(self) -> float:
@@ -103,10 +119,14 @@ class Case:
     def best(self) -> float:
         return max(self.rates)
 
+    @property
+    def ends_per_env_step(self) -> float:
+        return self.ends / (self.n * self.steps) if self.steps else 0.0
 
-def native(n: int, threads: bool) -> Callable[[], gym.vector.VectorEnv]:
+
+def native(n: int, threads: bool, **kw: Any) -> Callable[[], gym.vector.VectorEnv]:
     return lambda: gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
-                                threads=threads)  # fmt: skip
+                                threads=threads, **kw)  # fmt: skip
 
 
 def sync(n: int) -> Callable[[], gym.vector.VectorEnv]:
@@ -117,18 +137,50 @@ def cartpole(n: int) -> Callable[[], gym.vector.VectorEnv]:
     return lambda: gym.make_vec("CartPole-v1", num_envs=n, vectorization_mode="vector_entry_point")
 
 
-def make_cases(sizes: Sequence[int], sync_all: bool, seed: int) -> list[Case]:
-    rng = np.random.default_rng(seed)
-    cases = []
-    for n in sizes:
+def workload_actions(
+    workload: str, n: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """The FTC action batches ``(16, n, 4)`` and CartPole's ``(16, n)`` of ``workload``."""
+    if workload == "random":
         ftc = rng.uniform(-1.0, 1.0, (N_ACTION_BATCHES, n, 4)).astype(np.float32)
         cp = rng.integers(0, 2, (N_ACTION_BATCHES, n))
-        cases.append(Case("native", n, native(n, False), ftc))
-        cases.append(Case("native+threads", n, native(n, True), ftc))
-        if n < 16384 or sync_all:
-            cases.append(Case("sync", n, sync(n), ftc))
-        cases.append(Case("cartpole", n, cartpole(n), cp))
+    elif workload == "driving":
+        ftc = np.full((N_ACTION_BATCHES, n, 4), DRIVE, dtype=np.float32)
+        cp = np.ones((N_ACTION_BATCHES, n), dtype=np.int64)
+    else:
+        raise ValueError(f"unknown workload {workload!r}")
+    return ftc, cp
+
+
+def make_cases(sizes: Sequence[int], workloads: Sequence[str], sync_all: bool,
+               seed: int, stagger: bool) -> list[Case]:  # fmt: skip
+    rng = np.random.default_rng(seed)
+    cases = []
+    for w in workloads:
+        st = stagger and w == "driving"
+        for n in sizes:
+            ftc, cp = workload_actions(w, n, rng)
+            cases.append(Case("native", w, n, native(n, False), ftc, st))
+            cases.append(Case("native+threads", w, n, native(n, True), ftc, st))
+            if n < 16384 or sync_all:
+                cases.append(Case("sync", w, n, sync(n), ftc, st))
+            cases.append(Case("cartpole", w, n, cartpole(n), cp))
     return cases
+
+
+def stagger_starts(step: Callable[[np.ndarray], Any], actions: np.ndarray) -> None:
+    """Untimed: ``STAGGER`` steps in which robot i stands still (action 0) for its first
+    ``i * STAGGER // N`` steps, then drives. Driving robots that start together cross
+    the field together (camera fixes near the start only, all ending in the same step);
+    spread over one crossing, every stretch of steps sees the same mix, as a rollout
+    whose episodes began at different times does."""
+    n = actions.shape[1]
+    delay = np.arange(n) * STAGGER // n
+    k = len(actions)
+    for i in range(STAGGER):
+        a = actions[i % k].copy()
+        a[delay > i] = 0
+        step(a)
 
 
 def run_steps(env: gym.vector.VectorEnv, actions: np.ndarray, steps: int) -> float:
@@ -142,8 +194,14 @@ def run_steps(env: gym.vector.VectorEnv, actions: np.ndarray, steps: int) -> flo
 
 
 def machine_info() -> dict[str, Any]:
-    """Interpreter, library versions and CPU facts of this run."""
-    import numba
+    """Interpreter, library versions (numba's from its metadata: it is not imported) and
+    CPU facts of this run."""
+
+    def version(dist: str) -> str:
+        try:
+            return metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            return "absent"
 
     try:
         usable: int | None = len(os.sched_getaffinity(0))
@@ -156,8 +214,7 @@ def machine_info() -> dict[str, Any]:
     return {
         "python": platform.python_version(),
         "numpy": np.__version__,
-        "numba": numba.__version__,
-        "numba_threads": numba.get_num_threads(),
+        "numba": version("numba"),
         "gymnasium": gym.__version__,
         "ftc_gym": ftc_gym.__version__,
         "cpu_count": os.cpu_count(),
@@ -171,188 +228,287 @@ def fmt_rate(r: float) -> str:
 
 
 # -- profile ---------------------------------------------------------------------------
-def _time_us(fn: Callable[[], Any], calls: int, rounds: int = 7,
-             setup: Callable[[], Any] | None = None) -> float:  # fmt: skip
-    """Median over ``rounds`` of the mean wall time (us) of ``calls`` calls of ``fn``
-    (``setup`` runs untimed before each round)."""
-    out = []
-    for _ in range(rounds):
-        if setup is not None:
-            setup()
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            fn()
-        out.append((time.perf_counter() - t0) / calls * 1e6)
-    return statistics.median(out)
+class BareCore:
+    """The C calls alone: ``CoreSimulator(config, n).step(actions)`` (and, ``with_filter``,
+    ``CoreLocalizer.step()``) in a loop. Robots that left the field, reached the goal or
+    ran out of time are put back at the path's start between chunks of ``CHUNK`` steps,
+    outside the timer, so the robots see what the env's robots see (the env restarts them
+    one step after their end)."""
 
+    CHUNK = 8
 
-def _timed(acc: dict[str, float], name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
-    """``fn`` with its wall time added to ``acc[name]`` (about 0.2 us overhead a call)."""
+    def __init__(self, config: EnvConfig, n: int, with_filter: bool, seed: int) -> None:
+        self.n = n
+        self.sim = CoreSimulator(config, n)
+        self.loc = None
+        if with_filter:
+            fm = CoreFilterModel.from_config(config, FilterConfig(), MODE)
+            self.loc = CoreLocalizer(self.sim, fm)
+        self.rngs = [np.random.default_rng(seed + i) for i in range(n)]
+        self.start = np.zeros(6)
+        self.start[:3] = config.path.start
+        self.max_ticks = config.timing.episode_ticks
+        self.restarts = 0
+        self.restart(np.ones(n, dtype=np.bool_))
 
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        t0 = time.perf_counter()
-        out = fn(*args, **kwargs)
-        acc[name] += time.perf_counter() - t0
-        return out
+    def restart(self, mask: np.ndarray) -> None:
+        for i in np.flatnonzero(mask).tolist():
+            self.sim.start_robot(i, self.start, 0.0, self.rngs[i])
+        self.sim.reset(mask)
+        if self.loc is not None:
+            self.loc.reset(mask)
 
-    return wrapper
+    def restart_due(self) -> None:
+        t = self.sim.tasks
+        due = (t["off_field"] > 0) | (t["reached_goal"] > 0)
+        due |= self.sim.robots["tick"] >= self.max_ticks
+        if due.any():
+            self.restarts += int(np.count_nonzero(due))
+            self.restart(due)
 
+    def step_untimed(self, actions: np.ndarray) -> None:
+        """One step and the restarts it makes due (for :func:`stagger_starts`)."""
+        self.sim.step(actions)
+        if self.loc is not None:
+            self.loc.step()
+        self.restart_due()
 
-def profile(n: int, seed: int) -> dict[str, list[tuple[str, float]]]:
-    """Where the time of ``FTCMecanumVectorEnv.step`` goes at ``n`` robots (threads off).
-
-    ``"in_situ"``: a rollout (random actions, NEXT_STEP autoreset) with timers around the
-    env's kernels (the control step draws its own noise), the autoreset, the info and
-    observation builders and ``reward_terms`` -- measured inside real steps, so cache
-    effects are as in use. The rest is the numpy glue of ``step`` (action copy, the
-    kernel inputs' ``astype`` and ``reshape`` copies, flags). ``"isolated"``: single
-    pieces re-run on copies of the env's arrays (warm caches), to split the rest and the
-    filter. Values: us per step.
-    The internals named here (``_work``, ``_fw``, ...) are private: a profile, not an API.
-    """
-    import ftc_gym.vector as vec
-
-    env = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point")
-    assert isinstance(env, FTCMecanumVectorEnv)
-    env.reset(seed=seed)
-    acts = np.random.default_rng(seed).uniform(-1, 1, (N_ACTION_BATCHES, n, 4))
-    acts = acts.astype(np.float32)
-    for k in range(300):  # warm: a few hundred steps, episodes already ending
-        env.step(acts[k % N_ACTION_BATCHES])
-    nz = env._noise
-    steps = 768
-
-    # -- in situ
-    names = {
-        "_control": "kernel control_step",
-        "_localize": "kernel localize_step",
-        "_info": "info building (_info, incl. summarize_batch at episode ends)",
-        "_observation": "observation astype(float32) (_observation)",
-        "_reset_one": "autoreset: _reset_one (start state + noise stream states)",
-        "_finish_resets": "autoreset: _finish_resets (sense + localize_reset)",
-    }
-    acc = dict.fromkeys([*names.values(), "reward_terms"], 0.0)
-    saved = {attr: env.__dict__.get(attr) for attr in names}
-    for attr, name in names.items():
-        setattr(env, attr, _timed(acc, name, getattr(env, attr)))
-    vec.reward_terms = _timed(acc, "reward_terms", reward_terms)
-    try:
-        gc.collect()
-        t0 = time.perf_counter()
-        for k in range(steps):
-            env.step(acts[k % N_ACTION_BATCHES])
-        total = time.perf_counter() - t0
-    finally:  # the env's own methods back (instance attributes or the class's)
-        vec.reward_terms = reward_terms
-        for attr, orig in saved.items():
-            if orig is None:
-                delattr(env, attr)
+    def run(self, actions: np.ndarray, steps: int) -> float:
+        """Wall time (s) of ``steps`` steps, the restarts between chunks excluded."""
+        sim_step = self.sim.step
+        loc_step = None if self.loc is None else self.loc.step
+        k = len(actions)
+        total = 0.0
+        done = 0
+        while done < steps:
+            m = min(self.CHUNK, steps - done)
+            t0 = time.perf_counter()
+            if loc_step is None:
+                for i in range(done, done + m):
+                    sim_step(actions[i % k])
             else:
-                setattr(env, attr, orig)
-    in_situ = [("env.step (total)", total / steps * 1e6)]
-    in_situ += [(k, v / steps * 1e6) for k, v in acc.items()]
-    in_situ.append(("rest: numpy glue of step (see isolated)",
-                    (total - sum(acc.values())) / steps * 1e6))  # fmt: skip
-
-    # -- isolated pieces (warm caches)
-    calls = max(5, 20000 // n)
-    wk = env._work
-    iso: list[tuple[str, float]] = []
-    iso.append(("action np.array(float64) copy + shape check", _time_us(
-        lambda: np.array(acts[0], dtype=np.float64).shape == (n, 4), calls)))  # fmt: skip
-    iso.append(("localize inputs: raw astype(float32)",
-                _time_us(lambda: wk[:, W_OBS:W_TASK].astype(np.float32), calls)))  # fmt: skip
-    iso.append(("localize inputs: cam astype(int64)",
-                _time_us(lambda: wk[:, W_CAM].astype(np.int64), calls)))  # fmt: skip
-    iso.append(("localize inputs: wheels + truth reshape(-1) (copies)", _time_us(
-        lambda: (wk[:, W_WHEELS:W_OBS].reshape(-1), wk[:, W_STATE:W_WHEELS].reshape(-1)),
-        calls)))  # fmt: skip
-    cfg = env.config
-    ticks = env._ticks
-
-    def flags() -> Any:
-        t = wk[:, W_TASK : W_TASK + 5]
-        reached = t[:, T_REACHED] > 0.0
-        off = t[:, T_OFF] > 0.0
-        terms = reward_terms(t[:, T_PROGRESS], t[:, T_CROSS], reached, off, cfg)
-        r = terms["progress"] + terms["cross_track"] + terms["time"] + terms["goal"]
-        r = r + terms["off_field"]
-        term = reached | off
-        trunc = (ticks >= env._max_ticks) & ~term
-        return terms, r.astype(np.float64), term, trunc, term | trunc
-
-    iso.append(("rewards + flags (reward_terms and the numpy around it)",
-                _time_us(flags, calls)))  # fmt: skip
-    terms = flags()[0]
-    none = np.zeros(n, dtype=np.bool_)
-    some = none.copy()
-    some[::100] = True
-    iso.append(("_info, no episode end", _time_us(lambda: env._info(terms, none), calls)))
-    iso.append(("_info, 1% of sub-envs ended (summarize_batch)",
-                _time_us(lambda: env._info(terms, some), calls)))  # fmt: skip
-
-    from ftc_gym.noise import fill_normals
-
-    w = wk.copy()
-    st = nz.state.copy()
-    packed = env.model.packed
-    flat = np.array(acts[0], dtype=np.float64).reshape(-1)
-    iso.append(("kernel control_step (warm caches)", _time_us(
-        lambda: control_step(w, flat, packed, st, 1), calls)))  # fmt: skip
-
-    @nb.njit(cache=False)
-    def draw_all(st: np.ndarray, out: np.ndarray, k: int) -> None:
-        for i in range(st.shape[0]):
-            for j in range(3):
-                fill_normals(st[i], 4 * j, out, 0, k // 3)
-
-    st0 = nz.state.copy()
-    buf = np.empty(env._work.shape[1])
-    k66 = 6 * env._substeps + 6
-    draw_all(st0, buf, k66)
-    iso.append((f"  of which its {k66} standard normals per robot (ftc_gym.noise)",
-                _time_us(lambda: draw_all(st0, buf, k66), calls)))  # fmt: skip
-    fw = env._fw.copy()
-    fobs = env._fobs.copy()
-    raw = wk[:, W_OBS:W_TASK].astype(np.float32).reshape(-1)
-    cam = wk[:, W_CAM].astype(np.int64)
-    wheels = wk[:, W_WHEELS:W_OBS].reshape(-1)
-    truth = wk[:, W_STATE:W_WHEELS].reshape(-1)
-    fm = env.filter_model.packed
-    iso.append(("kernel localize_step (warm caches)", _time_us(
-        lambda: localize_step(fw, wheels, raw, cam, truth, fm, fobs, 1), calls)))  # fmt: skip
-    fm_model = FilterModel.from_config(cfg, env.filter_config, "model").packed
-    fw_m = env._fw.copy()
-    iso.append(("  localize_step, mode 'model' (predict + score + obs, no update)", _time_us(
-        lambda: localize_step(fw_m, wheels, raw, cam, truth, fm_model, fobs, 1),
-        calls)))  # fmt: skip
-    nt = nb.get_num_threads()
-    iso.append((f"kernel control_step_parallel ({nt} threads)", _time_us(
-        lambda: control_step_parallel(w, flat, packed, st, nt), calls)))  # fmt: skip
-    iso.append((f"kernel localize_step_parallel ({nt} threads)", _time_us(
-        lambda: localize_step_parallel(fw, wheels, raw, cam, truth, fm, fobs, nt),
-        calls)))  # fmt: skip
-    raw_env = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
-                           observation="raw")  # fmt: skip
-    raw_env.reset(seed=seed)
-    for _ in range(300):
-        raw_env.step(acts[0])
-    iso.append(("env.step with observation='raw' (no filter), total", _time_us(
-        lambda: raw_env.step(acts[0]), 256, rounds=3)))  # fmt: skip
-    return {"in_situ": in_situ, "isolated": iso}
+                for i in range(done, done + m):
+                    sim_step(actions[i % k])
+                    loc_step()
+            total += time.perf_counter() - t0
+            done += m
+            self.restart_due()
+        return total
 
 
-def print_profile(n: int, prof: dict[str, list[tuple[str, float]]]) -> None:
-    total = prof["in_situ"][0][1]
-    head = f"  {'part':<66} {'us/step':>9} {'ns/env-step':>11} {'% of step':>9}"
-    for key, title in (("in_situ", "in situ (timers inside a rollout)"),
-                       ("isolated", "isolated pieces (warm caches)")):  # fmt: skip
+def count_pass(env: gym.vector.VectorEnv, actions: np.ndarray, steps: int) -> tuple[int, int]:
+    """Untimed: episode ends and camera fixes (``info["camera_fused"]``, 0 without a
+    filter) in ``steps`` more steps."""
+    k = len(actions)
+    ends = fused = 0
+    for i in range(steps):
+        _, _, term, trunc, info = env.step(actions[i % k])
+        ends += int(np.count_nonzero(term | trunc))
+        if "camera_fused" in info:
+            fused += int(np.count_nonzero(info["camera_fused"]))
+    return ends, fused
+
+
+def trace(env: gym.vector.VectorEnv, actions: np.ndarray, steps: int) -> dict[str, Any]:
+    """Time every step of a rollout of ``env`` (default autoreset) and fit its time
+    ``t = base + a * ended + b * reset`` (ended: sub-envs whose episode ended in that step,
+    whose info carries their end-of-episode summary; reset: sub-envs that ended the step
+    before and are autoreset in it). Meant for robots that start together, so that the
+    ends come in bursts the fit can see."""
+    k = len(actions)
+    ts = np.zeros(steps)
+    ended = np.zeros(steps)
+    resets = np.zeros(steps)
+    pending = 0
+    step = env.step
+    for i in range(steps):
+        t0 = time.perf_counter()
+        _, _, term, trunc, _ = step(actions[i % k])
+        ts[i] = time.perf_counter() - t0
+        e = int(np.count_nonzero(term | trunc))
+        ended[i] = e
+        resets[i] = pending
+        pending = e
+    a = np.stack([np.ones(steps), ended, resets], axis=1)
+    coef, *_ = np.linalg.lstsq(a, ts, rcond=None)
+    base, per_end, per_reset = (float(c) for c in coef)
+    n = env.num_envs
+    win = [float(ts[i : i + WINDOW].mean()) / n * 1e9 for i in range(0, steps - WINDOW + 1, WINDOW)]
+    return {
+        "steps": steps,
+        "window_ns_per_robot_step": win,
+        "ends": int(ended.sum()),
+        "steps_with_ends": int(np.count_nonzero(ended)),
+        "base_us": base * 1e6,
+        "us_per_ended_sub_env": per_end * 1e6,
+        "us_per_reset_sub_env": per_reset * 1e6,
+    }
+
+
+def profile(n: int, seed: int, workloads: Sequence[str], repeats: int, round_time: float,
+            stagger: bool) -> dict[str, Any]:  # fmt: skip
+    """The step at the public level, at ``n`` robots, threads off, per workload.
+
+    Rows (all measured round-robin for ``repeats`` rounds, after :func:`stagger_starts`
+    for ``driving``): the bare C calls (:class:`BareCore`: ``CoreSimulator.step`` alone,
+    then with ``CoreLocalizer.step``, each also with the camera disabled), the env with
+    ``observation="raw"`` (simulation and sensors only) and the default env (plus the
+    filter, scoring and features), and the default env with ``camera={"enabled":
+    False}``, with ``off_field_ends_episode=False`` and with both. Values: us per step
+    (median over the rounds). Then, untimed, one round's steps of the default env count
+    its episode ends and camera fixes; and :func:`trace` of a fresh default env (robots
+    starting together, 1600 steps) gives the cost per ended and per reset sub-env.
+    """
+    rng = np.random.default_rng(seed)
+    nocam = {"camera": {"enabled": False}}
+    nooff = {"off_field_ends_episode": False}
+    rows: list[tuple[str, str, Callable[[np.ndarray, int], float], np.ndarray]] = []
+    envs: dict[tuple[str, str], gym.vector.VectorEnv] = {}
+    for w in workloads:
+        acts = workload_actions(w, n, rng)[0]
+        st = stagger and w == "driving"
+        for key, cfg, flt in (("C sim", make_config(), False),
+                              ("C sim+filter", make_config(), True),
+                              ("C sim, camera off", make_config(**nocam), False),
+                              ("C sim+filter, camera off", make_config(**nocam), True)):
+            b = BareCore(cfg, n, flt, seed)
+            if st:
+                stagger_starts(b.step_untimed, acts)
+            rows.append((w, key, b.run, acts))  # fmt: skip
+        for key, kw in (("env raw", {"observation": "raw"}), ("env estimate", {}),
+                        ("env estimate, camera off", nocam),
+                        ("env estimate, off_field_ends_episode=False", nooff),
+                        ("env estimate, both", {**nocam, **nooff})):  # fmt: skip
+            env = native(n, False, **kw)()
+            env.reset(seed=seed)
+            if st:
+                stagger_starts(env.step, acts)
+            envs[(w, key)] = env
+            rows.append((w, key, lambda a, s, env=env: run_steps(env, a, s), acts))
+    # warm-up and calibration, then the rounds
+    steps: dict[tuple[str, str], int] = {}
+    for w, key, fn, acts in rows:
+        fn(acts, 8)
+        probe = max(8, min(300, 20000 // n))
+        dt = fn(acts, probe)
+        steps[(w, key)] = max(8, round(round_time * probe / dt))
+    times: dict[tuple[str, str], list[float]] = {(w, k): [] for w, k, _, _ in rows}
+    for _ in range(repeats):
+        for w, key, fn, acts in rows:
+            gc.collect()
+            s = steps[(w, key)]
+            times[(w, key)].append(fn(acts, s) / s * 1e6)
+    out: dict[str, Any] = {"n": n, "stagger": stagger, "rows": {}, "counts": {}, "trace": {}}
+    for (w, key), v in times.items():
+        out["rows"].setdefault(w, {})[key] = {"median_us": statistics.median(v),
+                                              "best_us": min(v), "samples_us": v}  # fmt: skip
+    for w, key, _, acts in rows:
+        env = envs.get((w, key))
+        if env is None:
+            continue
+        s = max(steps[(w, key)], 256)
+        ends, fused = count_pass(env, acts, s)
+        out["counts"].setdefault(w, {})[key] = {
+            "ends_per_1000_env_steps": ends / (s * n) * 1e3,
+            "camera_fixes_per_robot_step": fused / (s * n),
+        }
+        env.close()
+    for w in workloads:
+        acts = workload_actions(w, n, np.random.default_rng(seed))[0]
+        env = native(n, False)()
+        env.reset(seed=seed)
+        run_steps(env, acts, 3)
+        env.reset(seed=seed)
+        out["trace"][w] = trace(env, acts, 1600)
+        env.close()
+    return out
+
+
+def print_profile(prof: dict[str, Any]) -> None:
+    n = prof["n"]
+    rows = prof["rows"]
+    wls = list(rows)
+    budget = 1e9 / TARGET_RATE  # ns per env-step at the target
+    print()
+    print(f"profile at N={n}, threads off, driving robots "
+          f"{'staggered' if prof['stagger'] else 'starting together'}; ns per robot-step "
+          f"(us per step / N * 1000), median and best round:")  # fmt: skip
+    head = f"  {'row':<44}" + "".join(f" {w + ' median':>14} {w + ' best':>12}" for w in wls)
+    two = len(wls) == 2
+    if two:
+        head += f" {'driving-random (best)':>22}"
+    print(head)
+    print("  " + "-" * (len(head) - 2))
+    for key in rows[wls[0]]:
+        line = f"  {key:<44}"
+        for w in wls:
+            r = rows[w][key]
+            line += f" {r['median_us'] / n * 1e3:>14.1f} {r['best_us'] / n * 1e3:>12.1f}"
+        if two:
+            d = (rows["driving"][key]["best_us"] - rows["random"][key]["best_us"]) / n * 1e3
+            line += f" {d:>+22.1f}"
+        print(line)
+
+    def ns(w: str, key: str) -> float:
+        """The best round (the least loaded) in ns per robot-step."""
+        return rows[w][key]["best_us"] / n * 1e3
+
+    est = "env estimate"
+    print()
+    print("derived, ns per robot-step (from the best rounds):")
+    for w in wls:
+        sim, full = ns(w, "C sim"), ns(w, "C sim+filter")
+        sim0, full0 = ns(w, "C sim, camera off"), ns(w, "C sim+filter, camera off")
+        pad = " " * (len(w) + 2)
+        print(f"  {w}: kernels {full:.1f} = simulation {sim:.1f} + filter, scoring, features "
+              f"{full - sim:.1f}")  # fmt: skip
+        print(f"{pad}  Python around the kernels: raw env {ns(w, 'env raw') - sim:+.1f}, "
+              f"estimate env {ns(w, est) - full:+.1f}; at the target ({budget:.1f} ns per "
+              f"env-step) these kernels leave {budget - full:+.1f}")  # fmt: skip
+        print(f"{pad}  camera in the kernels: image selection and the fix {sim - sim0:+.1f}, "
+              f"its EKF update {(full - sim) - (full0 - sim0):+.1f}")  # fmt: skip
+        print(f"{pad}  in the env: camera off saves {ns(w, est) - ns(w, est + ', camera off'):+.1f}"
+              f", off_field_ends_episode=False saves "
+              f"{ns(w, est) - ns(w, est + ', off_field_ends_episode=False'):+.1f}, both "
+              f"{ns(w, est) - ns(w, est + ', both'):+.1f}")  # fmt: skip
+    print()
+    print("episode ends and camera fixes in the timed envs (untimed count pass); cost per "
+          "ended / reset sub-env from a per-step trace of robots starting together "
+          "(fit t = base + a * ended + b * reset):")  # fmt: skip
+    for w in wls:
+        c = prof["counts"][w]
+        t = prof["trace"][w]
+        pad = " " * (len(w) + 2)
+        e = c[est]["ends_per_1000_env_steps"]
+        rate = 1e9 / ns(w, est)
+        share = e / 1e3 * (t["us_per_ended_sub_env"] + t["us_per_reset_sub_env"]) * 1e3
+        fix = c[est]["camera_fixes_per_robot_step"] * 100
+        fix_on = c[est + ", off_field_ends_episode=False"]["camera_fixes_per_robot_step"] * 100
+        print(f"  {w}: estimate env: camera fixes on {fix:.1f}% of robot-steps "
+              f"({fix_on:.1f}% with off_field_ends_episode=False); {e:.2f} ends per 1000 env-steps "
+              f"= {e / 1e3 * rate:,.0f} resets/s")  # fmt: skip
+        print(f"{pad}  trace: {t['ends']} ends in {t['steps_with_ends']} of {t['steps']} steps; "
+              f"{t['us_per_ended_sub_env']:.2f} us per ended sub-env (its info), "
+              f"{t['us_per_reset_sub_env']:.2f} us per reset sub-env -> ends and resets "
+              f"cost {share:.1f} ns per robot-step")  # fmt: skip
+        win = t["window_ns_per_robot_step"]
+        print(f"{pad}  trace, mean of each {WINDOW}-step window: {min(win):.1f} .. "
+              f"{max(win):.1f} ns per robot-step (robots starting together: where a short "
+              f"round falls matters)")  # fmt: skip
+    if two:
+        d = ns("driving", est) - ns("random", est)
+        dk = ns("driving", "C sim+filter") - ns("random", "C sim+filter")
+
+        def effect(w: str, other: str) -> float:
+            return ns(w, est) - ns(w, est + other)
+
+        dc = effect("driving", ", camera off") - effect("random", ", camera off")
+        doff = (effect("driving", ", off_field_ends_episode=False")
+                - effect("random", ", off_field_ends_episode=False"))  # fmt: skip
         print()
-        print(f"profile of FTCMecanumVectorEnv.step at N={n}, threads off -- {title}:")
-        print(head)
-        print("  " + "-" * (len(head) - 2))
-        for name, us in prof[key]:
-            print(f"  {name:<66} {us:>9.1f} {us / n * 1e3:>11.1f} {us / total * 100:>8.1f}%")
+        print(f"driving - random, estimate env: {d:+.1f} ns per robot-step "
+              f"({ns('driving', est):.1f} vs {ns('random', est):.1f}); kernels {dk:+.1f}; "
+              f"the camera's share {dc:+.1f}, the off-field ends' share {doff:+.1f}")  # fmt: skip
 
 
 # -- main ------------------------------------------------------------------------------
@@ -360,6 +516,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 1024, 16384],
                    help="numbers of robots N")  # fmt: skip
+    p.add_argument("--workloads", nargs="+", choices=WORKLOADS, default=list(WORKLOADS))
     p.add_argument("--repeats", type=int, default=5, help="interleaved rounds")
     p.add_argument("--round-time", type=float, default=0.4,
                    help="target seconds per timed round (sets the steps per round)")  # fmt: skip
@@ -367,32 +524,46 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p.add_argument("--sync-all", action="store_true",
                    help="also run SyncVectorEnv at N >= 16384 (slow)")  # fmt: skip
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-stagger", action="store_true",
+                   help="driving: all robots start together (no staggered pre-roll)")  # fmt: skip
     p.add_argument("--profile", type=int, default=0, metavar="N",
-                   help="also time the parts of the native step at N robots")  # fmt: skip
+                   help="also profile the step at N robots (public level)")  # fmt: skip
+    p.add_argument("--profile-repeats", type=int, default=9,
+                   help="interleaved rounds of the profile (its best round is used)")  # fmt: skip
+    p.add_argument("--profile-round-time", type=float, default=0.2,
+                   help="target seconds per profile round")  # fmt: skip
     p.add_argument("--only-profile", action="store_true", help="skip the benchmark")
     p.add_argument("--json", default=None, metavar="PATH", help="also write JSON to PATH")
     args = p.parse_args(argv)
     if min(args.sizes) < 1 or args.repeats < 1 or args.round_time <= 0 or args.min_steps < 1:
         p.error("--sizes >= 1, --repeats >= 1, --round-time > 0, --min-steps >= 1")
+    if args.profile < 0 or args.profile_repeats < 1 or args.profile_round_time <= 0:
+        p.error("--profile >= 1, --profile-repeats >= 1, --profile-round-time > 0")
     if args.only_profile and not args.profile:
         p.error("--only-profile needs --profile N")
     return args
 
 
+def check(ok_m: bool, ok_b: bool) -> str:
+    return "PASS" if ok_m and ok_b else "FAIL"
+
+
 def benchmark(args: argparse.Namespace) -> dict[str, Any]:
-    cases = make_cases(args.sizes, args.sync_all, args.seed)
+    cases = make_cases(args.sizes, args.workloads, args.sync_all, args.seed,
+                       not args.no_stagger)
     for c in cases:
         t0 = time.perf_counter()
         c.env = c.build()
         c.env.reset(seed=args.seed)
         built = time.perf_counter() - t0
-        # warm-up: compile / load caches, then calibrate the steps per round
+        if c.stagger:
+            stagger_starts(c.env.step, c.actions)
+        # warm-up: first-call checks, caches; then calibrate the steps per round
         run_steps(c.env, c.actions, 3)
         probe = max(2, min(300, int(20000 / c.n)))
         dt = run_steps(c.env, c.actions, probe)
         c.steps = max(args.min_steps, round(args.round_time * probe / dt))
-        c.steps = -(-c.steps // c.block) * c.block
-        print(f"  built {c.label:<15} N={c.n:<6} in {built:6.2f} s; "
+        print(f"  built {c.workload:<7} {c.label:<15} N={c.n:<6} in {built:6.2f} s; "
               f"{c.steps} steps per round", flush=True)  # fmt: skip
     for _ in range(args.repeats):
         for c in cases:
@@ -402,66 +573,81 @@ def benchmark(args: argparse.Namespace) -> dict[str, Any]:
             c.rates.append(c.n * c.steps / dt)
     for c in cases:
         assert c.env is not None
+        if c.label != "cartpole":
+            c.ends = count_pass(c.env, c.actions, c.steps)[0]
         c.env.close()
         c.env = None
 
-    print()
-    head = (f"{'N':>6}  {'env':<15} {'median env-steps/s':>19} {'best env-steps/s':>17} "
-            f"{'median us/env-step':>19} {'best us/env-step':>17} {'steps/round':>11}")  # fmt: skip
-    print(head)
-    print("-" * len(head))
-    for c in cases:
-        print(f"{c.n:>6}  {c.label:<15} {fmt_rate(c.median):>19} {fmt_rate(c.best):>17} "
-              f"{1e6 / c.median:>19.3f} {1e6 / c.best:>17.3f} {c.steps:>11}")  # fmt: skip
-    print()
-    print("per-round env-steps/s (in measured order):")
-    for c in cases:
-        print(f"  N={c.n:<6} {c.label:<15} " + " ".join(f"{r:>11,.0f}" for r in c.rates))
-
-    by = {(c.label, c.n): c for c in cases}
-    print()
-    print("ratios (median / best):")
+    by = {(c.workload, c.label, c.n): c for c in cases}
     ratios: dict[str, Any] = {}
-    for n in args.sizes:
-        for lab in ("native", "native+threads"):
-            nat = by[(lab, n)]
+    verdicts: list[str] = []
+    overall = TARGET_N in args.sizes
+    for w in args.workloads:
+        print()
+        print(f"workload {w!r}:")
+        head = (f"{'N':>6}  {'env':<15} {'median env-steps/s':>19} {'best env-steps/s':>17} "
+                f"{'median us/env-step':>19} {'best us/env-step':>17} {'steps/round':>11} "
+                f"{'ends/1000':>9} {'resets/s':>9}")  # fmt: skip
+        print(head)
+        print("-" * len(head))
+        for c in (c for c in cases if c.workload == w):
+            ends = "" if c.label == "cartpole" else f"{c.ends_per_env_step * 1e3:9.2f}"
+            rps = "" if c.label == "cartpole" else f"{c.ends_per_env_step * c.median:9,.0f}"
+            print(f"{c.n:>6}  {c.label:<15} {fmt_rate(c.median):>19} {fmt_rate(c.best):>17} "
+                  f"{1e6 / c.median:>19.3f} {1e6 / c.best:>17.3f} {c.steps:>11} "
+                  f"{ends:>9} {rps:>9}")  # fmt: skip
+        print()
+        print("per-round env-steps/s (in measured order):")
+        for c in (c for c in cases if c.workload == w):
+            print(f"  N={c.n:<6} {c.label:<15} " + " ".join(f"{r:>11,.0f}" for r in c.rates))
+        print()
+        print("ratios (median / best):")
+        for n in args.sizes:
             parts = []
-            for other in ("sync", "cartpole"):
-                o = by.get((other, n))
-                if o is None:
+            for lab, other in (("native", "sync"), ("native", "cartpole"),
+                               ("native+threads", "native")):  # fmt: skip
+                a, b = by.get((w, lab, n)), by.get((w, other, n))
+                if a is None or b is None:
                     continue
-                rm, rb = nat.median / o.median, nat.best / o.best
-                ratios[f"{lab}/{other}@{n}"] = (rm, rb)
+                rm, rb = a.median / b.median, a.best / b.best
+                ratios[f"{w}:{lab}/{other}@{n}"] = (rm, rb)
                 parts.append(f"{lab}/{other} = {rm:6.2f}x / {rb:6.2f}x")
             print(f"  N={n:<6} " + "   ".join(parts))
-
-    verdicts = []
-    overall = False
-    if TARGET_N in args.sizes:
+        if TARGET_N not in args.sizes:
+            continue
+        nat = by[(w, "native", TARGET_N)]
         print()
-        print(f"targets at N={TARGET_N}: >= {TARGET_RATE:.0e} env-steps/s (<= 1 us/env-step); "
-              f">= {TARGET_RATIO:.0f}x SyncVectorEnv")  # fmt: skip
-        for lab in ("native", "native+threads"):
-            nat = by[(lab, TARGET_N)]
-            ok_rate = nat.median >= TARGET_RATE and nat.best >= TARGET_RATE
-            rm, rb = ratios[f"{lab}/sync@{TARGET_N}"]
-            ok_ratio = rm >= TARGET_RATIO and rb >= TARGET_RATIO
-            w1, w2 = ("PASS" if ok_rate else "FAIL"), ("PASS" if ok_ratio else "FAIL")
-            print(f"  {lab:<15} rate {fmt_rate(nat.median)} / {fmt_rate(nat.best)} env-steps/s "
-                  f"(median / best): {w1};  vs sync {rm:.1f}x / {rb:.1f}x: {w2}")  # fmt: skip
-            verdicts.append(f"{lab}: rate {w1}, ratio {w2}")
-            overall = overall or (ok_rate and ok_ratio)
+        print(f"targets at N={TARGET_N}, workload {w!r}:")
+        w1 = check(nat.median >= TARGET_RATE, nat.best >= TARGET_RATE)
+        print(f"  native rate {fmt_rate(nat.median)} / {fmt_rate(nat.best)} env-steps/s "
+              f"(median / best) >= {TARGET_RATE:.2g}: {w1}")  # fmt: skip
+        checks = [("rate", w1)]
+        if f"{w}:native/sync@{TARGET_N}" in ratios:
+            rm, rb = ratios[f"{w}:native/sync@{TARGET_N}"]
+            w2 = check(rm >= TARGET_RATIO, rb >= TARGET_RATIO)
+            print(f"  native / sync {rm:.1f}x / {rb:.1f}x >= {TARGET_RATIO:.0f}x: {w2}")
+            checks.append(("vs sync", w2))
+        rm, rb = ratios[f"{w}:native+threads/native@{TARGET_N}"]
+        w3 = check(rm >= TARGET_THREADS, rb >= TARGET_THREADS)
+        print(f"  native+threads / native {rm:.2f}x / {rb:.2f}x >= {TARGET_THREADS}x: {w3}"
+              + ("  (the C core has no threads yet)" if w3 == "FAIL" else ""))  # fmt: skip
+        checks.append(("threads", w3))
+        verdicts.append(f"{w}: " + ", ".join(f"{k} {v}" for k, v in checks))
+        overall = overall and all(v == "PASS" for _, v in checks)
+    if TARGET_N in args.sizes:
         print()
         print(f"RESULT: {'PASS' if overall else 'FAIL'} -- " + "; ".join(verdicts))
     return {
         "results": [
             {
                 "label": c.label,
+                "workload": c.workload,
                 "n": c.n,
                 "steps_per_round": c.steps,
                 "env_steps_per_s": c.rates,
                 "median": c.median,
                 "best": c.best,
+                "ends_per_1000_env_steps": c.ends_per_env_step * 1e3,
             }
             for c in cases
         ],  # fmt: skip
@@ -479,15 +665,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     out: dict[str, Any] = {"machine": info, "settings": vars(args)}
     if not args.only_profile:
         print(
-            f"settings: sizes={args.sizes} repeats={args.repeats} "
+            f"settings: sizes={args.sizes} workloads={args.workloads} repeats={args.repeats} "
             f"round-time={args.round_time} s seed={args.seed} order=round-robin",
             flush=True,
         )
         out["benchmark"] = benchmark(args)
     if args.profile:
-        prof = profile(args.profile, args.seed)
-        print_profile(args.profile, prof)
-        out["profile_us_per_step"] = {k: dict(v) for k, v in prof.items()}
+        prof = profile(args.profile, args.seed, args.workloads, args.profile_repeats,
+                       args.profile_round_time, not args.no_stagger)
+        print_profile(prof)
+        out["profile"] = prof
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(out, fh, indent=2)
