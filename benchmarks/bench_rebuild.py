@@ -82,6 +82,14 @@ class Build:
     cythonized: bool = False
     tail: str = ""
 
+    @property
+    def objects_in(self) -> str:
+        """Where the objects went (the folder of the first ``-o``): a persistent
+        ``build/temp.*`` can be reused by a later build, a fresh temporary one cannot."""
+        if not self.compile_cmds:
+            return ""
+        return str(Path(_after(self.compile_cmds[0], "-o")).parent)
+
 
 def copy_repo(dst: Path) -> str:
     """Copy the repository's tracked files (working-tree contents) to ``dst``."""
@@ -270,7 +278,8 @@ def main(argv: list[str] | None = None) -> int:
             what = (f"{len(b.compiled)} source(s) compiled"
                     + (", cythonized" if b.cythonized else ""))  # fmt: skip
             status = "" if b.returncode == 0 else f"  FAILED (exit {b.returncode}): {b.tail}"
-            print(f"  {label:<34} {b.seconds:7.2f} s  {what}{status}", flush=True)
+            where = f" (objects in {b.objects_in})" if b.objects_in else ""
+            print(f"  {label:<34} {b.seconds:7.2f} s  {what}{where}{status}", flush=True)
             return b
 
         first = step("first build (build_ext --inplace)", build_cmd)
