@@ -52,9 +52,10 @@ regardless: this is a benchmark, not a test.
 public level (see :func:`profile`): the bare C calls (``CoreSimulator.step`` alone, and
 with ``CoreLocalizer.step``) against the env with ``observation="raw"`` and the default
 env, so the Python overhead around the kernels per robot-step is visible; the env with
-the camera disabled and with ``off_field_ends_episode=False``; and a per-step trace of
-the default env (camera fixes, episode ends, the cost of a step per ended and per reset
-sub-env), so the difference between the workloads can be put down to its causes.
+the camera disabled and with ``off_field_ends_episode=False``; the camera fixes and
+episode ends counted; and per-step traces of the default env (steps classed by whether
+any sub-env ended or was autoreset in them; the cost per ended and per reset sub-env),
+so the difference between the workloads can be put down to its causes.
 
 Run: ``.venv/bin/python benchmarks/bench_vector.py [--sizes 1 64 1024 16384] [--repeats R]
 [--workloads random driving] [--round-time S] [--sync-all] [--no-stagger] [--profile 1024]
@@ -94,6 +95,7 @@ TARGET_N = 1024
 MODE = "model+odometry+camera"  # the default env's filter mode
 STAGGER = 512  # driving: robot i starts i * STAGGER // N steps late (about one crossing)
 WINDOW = 100  # steps per window of the profile's trace
+TRACE_STEPS = 1600  # steps of each trace (three crossings of the field, one time limit)
 
 
 @dataclass
@@ -309,12 +311,20 @@ def count_pass(env: gym.vector.VectorEnv, actions: np.ndarray, steps: int) -> tu
     return ends, fused
 
 
+STEP_CLASSES = (("no end, no reset", False, False), ("ends only", True, False),
+                ("resets only", False, True), ("ends and resets", True, True))  # fmt: skip
+
+
 def trace(env: gym.vector.VectorEnv, actions: np.ndarray, steps: int) -> dict[str, Any]:
-    """Time every step of a rollout of ``env`` (default autoreset) and fit its time
-    ``t = base + a * ended + b * reset`` (ended: sub-envs whose episode ended in that step,
-    whose info carries their end-of-episode summary; reset: sub-envs that ended the step
-    before and are autoreset in it). Meant for robots that start together, so that the
-    ends come in bursts the fit can see."""
+    """Time every step of a rollout of ``env`` (default NEXT_STEP autoreset).
+
+    Each step is classed by whether any sub-env's episode ended in it (its info then
+    carries ``is_success``, ``episode_end`` and the end-of-episode summary) and whether
+    any sub-env was autoreset in it (those that ended the step before): per class the
+    steps and their median time. The fit ``t = base + A [ended > 0] + B [reset > 0] +
+    a ended + b reset`` (on the steps within 3x the median, so preempted steps do not
+    weigh in) separates the cost per ended / reset sub-env (a, b) from the fixed cost of a
+    step that has any (A, B); the bursts of robots that start together show a and b."""
     k = len(actions)
     ts = np.zeros(steps)
     ended = np.zeros(steps)
@@ -329,19 +339,32 @@ def trace(env: gym.vector.VectorEnv, actions: np.ndarray, steps: int) -> dict[st
         ended[i] = e
         resets[i] = pending
         pending = e
-    a = np.stack([np.ones(steps), ended, resets], axis=1)
-    coef, *_ = np.linalg.lstsq(a, ts, rcond=None)
-    base, per_end, per_reset = (float(c) for c in coef)
+    keep = ts <= 3.0 * np.median(ts)
+    x = np.stack([np.ones(steps), ended > 0, resets > 0, ended, resets], axis=1)
+    coef, *_ = np.linalg.lstsq(x[keep], ts[keep], rcond=None)
     n = env.num_envs
-    win = [float(ts[i : i + WINDOW].mean()) / n * 1e9 for i in range(0, steps - WINDOW + 1, WINDOW)]
+    win = [float(ts[i : i + WINDOW].mean()) / n * 1e9
+           for i in range(0, steps - WINDOW + 1, WINDOW)]  # fmt: skip
+    classes = {}
+    for name, e, r in STEP_CLASSES:
+        m = ((ended > 0) == e) & ((resets > 0) == r)
+        med = float(np.median(ts[m])) * 1e6 if m.any() else None
+        classes[name] = {"steps": int(m.sum()), "median_us": med}
+    base = classes["no end, no reset"]["median_us"]
+    extra = 0.0  # us per step above the plain steps' median, averaged over all steps
+    if base is not None:
+        for c in classes.values():
+            if c["median_us"] is not None:
+                extra += c["steps"] * (c["median_us"] - base)
+        extra /= steps
     return {
         "steps": steps,
-        "window_ns_per_robot_step": win,
         "ends": int(ended.sum()),
-        "steps_with_ends": int(np.count_nonzero(ended)),
-        "base_us": base * 1e6,
-        "us_per_ended_sub_env": per_end * 1e6,
-        "us_per_reset_sub_env": per_reset * 1e6,
+        "classes": classes,
+        "extra_ns_per_robot_step": extra / n * 1e3,
+        "window_ns_per_robot_step": win,
+        "fit_us": dict(zip(("base", "any_end", "any_reset", "per_ended", "per_reset"),
+                           (float(c) * 1e6 for c in coef), strict=True)),  # fmt: skip
     }
 
 
@@ -355,9 +378,11 @@ def profile(n: int, seed: int, workloads: Sequence[str], repeats: int, round_tim
     ``observation="raw"`` (simulation and sensors only) and the default env (plus the
     filter, scoring and features), and the default env with ``camera={"enabled":
     False}``, with ``off_field_ends_episode=False`` and with both. Values: us per step
-    (median over the rounds). Then, untimed, one round's steps of the default env count
-    its episode ends and camera fixes; and :func:`trace` of a fresh default env (robots
-    starting together, 1600 steps) gives the cost per ended and per reset sub-env.
+    (median over the rounds). Then, untimed, one round's steps of each env count its
+    episode ends and camera fixes; :func:`trace` (``TRACE_STEPS`` steps) of the timed
+    default env (driving robots staggered: the steady state) classes its steps by ends
+    and resets, and :func:`trace` of a fresh default env (robots starting together, so
+    the ends come in bursts) gives the cost per ended and per reset sub-env.
     """
     rng = np.random.default_rng(seed)
     nocam = {"camera": {"enabled": False}}
@@ -398,7 +423,8 @@ def profile(n: int, seed: int, workloads: Sequence[str], repeats: int, round_tim
             gc.collect()
             s = steps[(w, key)]
             times[(w, key)].append(fn(acts, s) / s * 1e6)
-    out: dict[str, Any] = {"n": n, "stagger": stagger, "rows": {}, "counts": {}, "trace": {}}
+    out: dict[str, Any] = {"n": n, "stagger": stagger, "rows": {}, "counts": {},
+                           "trace_steady": {}, "trace_together": {}}  # fmt: skip
     for (w, key), v in times.items():
         out["rows"].setdefault(w, {})[key] = {"median_us": statistics.median(v),
                                               "best_us": min(v), "samples_us": v}  # fmt: skip
@@ -412,6 +438,8 @@ def profile(n: int, seed: int, workloads: Sequence[str], repeats: int, round_tim
             "ends_per_1000_env_steps": ends / (s * n) * 1e3,
             "camera_fixes_per_robot_step": fused / (s * n),
         }
+        if key == "env estimate":
+            out["trace_steady"][w] = trace(env, acts, TRACE_STEPS)
         env.close()
     for w in workloads:
         acts = workload_actions(w, n, np.random.default_rng(seed))[0]
@@ -419,7 +447,7 @@ def profile(n: int, seed: int, workloads: Sequence[str], repeats: int, round_tim
         env.reset(seed=seed)
         run_steps(env, acts, 3)
         env.reset(seed=seed)
-        out["trace"][w] = trace(env, acts, 1600)
+        out["trace_together"][w] = trace(env, acts, TRACE_STEPS)
         env.close()
     return out
 
@@ -472,29 +500,34 @@ def print_profile(prof: dict[str, Any]) -> None:
               f"{ns(w, est) - ns(w, est + ', off_field_ends_episode=False'):+.1f}, both "
               f"{ns(w, est) - ns(w, est + ', both'):+.1f}")  # fmt: skip
     print()
-    print("episode ends and camera fixes in the timed envs (untimed count pass); cost per "
-          "ended / reset sub-env from a per-step trace of robots starting together "
-          "(fit t = base + a * ended + b * reset):")  # fmt: skip
+    print("episode ends and camera fixes (untimed count pass after the rounds); every step of "
+          f"{TRACE_STEPS} timed, of the timed estimate env (steady) and of a fresh one whose "
+          "robots start together:")  # fmt: skip
     for w in wls:
-        c = prof["counts"][w]
-        t = prof["trace"][w]
+        c = prof["counts"][w][est]
+        c_on = prof["counts"][w][est + ", off_field_ends_episode=False"]
+        ts, tt = prof["trace_steady"][w], prof["trace_together"][w]
         pad = " " * (len(w) + 2)
-        e = c[est]["ends_per_1000_env_steps"]
-        rate = 1e9 / ns(w, est)
-        share = e / 1e3 * (t["us_per_ended_sub_env"] + t["us_per_reset_sub_env"]) * 1e3
-        fix = c[est]["camera_fixes_per_robot_step"] * 100
-        fix_on = c[est + ", off_field_ends_episode=False"]["camera_fixes_per_robot_step"] * 100
-        print(f"  {w}: estimate env: camera fixes on {fix:.1f}% of robot-steps "
-              f"({fix_on:.1f}% with off_field_ends_episode=False); {e:.2f} ends per 1000 env-steps "
-              f"= {e / 1e3 * rate:,.0f} resets/s")  # fmt: skip
-        print(f"{pad}  trace: {t['ends']} ends in {t['steps_with_ends']} of {t['steps']} steps; "
-              f"{t['us_per_ended_sub_env']:.2f} us per ended sub-env (its info), "
-              f"{t['us_per_reset_sub_env']:.2f} us per reset sub-env -> ends and resets "
-              f"cost {share:.1f} ns per robot-step")  # fmt: skip
-        win = t["window_ns_per_robot_step"]
-        print(f"{pad}  trace, mean of each {WINDOW}-step window: {min(win):.1f} .. "
-              f"{max(win):.1f} ns per robot-step (robots starting together: where a short "
-              f"round falls matters)")  # fmt: skip
+        e = c["ends_per_1000_env_steps"]
+        print(f"  {w}: camera fixes on {c['camera_fixes_per_robot_step'] * 100:.1f}% of "
+              f"robot-steps ({c_on['camera_fixes_per_robot_step'] * 100:.1f}% with "
+              f"off_field_ends_episode=False); {e:.2f} ends per 1000 env-steps = "
+              f"{e / 1e3 * 1e9 / ns(w, est):,.0f} resets/s")  # fmt: skip
+        cl = ts["classes"]
+        parts = [f"{name} {v['steps']} ({v['median_us']:.0f} us)" for name, v in cl.items()
+                 if v["median_us"] is not None]  # fmt: skip
+        print(f"{pad}  steady: steps (median time): " + ", ".join(parts))
+        print(f"{pad}  steady: the steps with ends or resets cost "
+              f"{ts['extra_ns_per_robot_step']:.1f} ns per robot-step more than plain ones "
+              f"(averaged over all steps); fit: any end +{ts['fit_us']['any_end']:.0f} us, "
+              f"any reset +{ts['fit_us']['any_reset']:.0f} us per step")  # fmt: skip
+        f = tt["fit_us"]
+        print(f"{pad}  together: {tt['ends']} ends; {f['per_ended']:.2f} us per ended sub-env "
+              f"(its info), {f['per_reset']:.2f} us per reset sub-env; any end "
+              f"+{f['any_end']:.0f} us, any reset +{f['any_reset']:.0f} us per step")  # fmt: skip
+        win = tt["window_ns_per_robot_step"]
+        print(f"{pad}  together: mean of each {WINDOW}-step window {min(win):.1f} .. "
+              f"{max(win):.1f} ns per robot-step (where a short round falls matters)")
     if two:
         d = ns("driving", est) - ns("random", est)
         dk = ns("driving", "C sim+filter") - ns("random", "C sim+filter")
@@ -505,10 +538,13 @@ def print_profile(prof: dict[str, Any]) -> None:
         dc = effect("driving", ", camera off") - effect("random", ", camera off")
         doff = (effect("driving", ", off_field_ends_episode=False")
                 - effect("random", ", off_field_ends_episode=False"))  # fmt: skip
+        dx = (prof["trace_steady"]["driving"]["extra_ns_per_robot_step"]
+              - prof["trace_steady"]["random"]["extra_ns_per_robot_step"])  # fmt: skip
         print()
         print(f"driving - random, estimate env: {d:+.1f} ns per robot-step "
-              f"({ns('driving', est):.1f} vs {ns('random', est):.1f}); kernels {dk:+.1f}; "
-              f"the camera's share {dc:+.1f}, the off-field ends' share {doff:+.1f}")  # fmt: skip
+              f"({ns('driving', est):.1f} vs {ns('random', est):.1f}): kernels {dk:+.1f}, "
+              f"steps with ends or resets {dx:+.1f}, the rest {d - dk - dx:+.1f}; "
+              f"the camera's effect {dc:+.1f}, the off-field ends' effect {doff:+.1f}")  # fmt: skip
 
 
 # -- main ------------------------------------------------------------------------------
