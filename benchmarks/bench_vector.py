@@ -7,8 +7,8 @@ observation (the default ``FTCMecanum-v0``):
 1. ``native``: ``gymnasium.make_vec("FTCMecanum-v0", num_envs=N,
    vectorization_mode="vector_entry_point")`` (:class:`ftc_gym.vector.FTCMecanumVectorEnv`
    on the C core, single-threaded, the default);
-2. ``native+threads``: the same with ``threads=True`` (the C core has no threads yet: it
-   runs the single-threaded path, so the threads target fails for now);
+2. ``native+threads``: the same with ``threads=True`` (the C core's OpenMP threads, one
+   per usable core: 2 on the machine this was written on);
 3. ``sync``: ``gymnasium.vector.SyncVectorEnv([lambda: gymnasium.make("FTCMecanum-v0")] * N)``
    -- a Python loop over N single envs (skipped at N >= 16384 unless ``--sync-all``:
    a round there takes minutes);
@@ -50,7 +50,7 @@ regardless: this is a benchmark, not a test.
 
 ``--profile N`` then shows, at N robots and threads off, what the step costs at the
 public level (see :func:`profile`): the bare C calls (``CoreSimulator.step`` alone, and
-with ``CoreLocalizer.step``) against the env with ``observation="raw"`` and the default
+with the localizer's ``step``) against the env with ``observation="raw"`` and the default
 env, so the Python overhead around the kernels per robot-step is visible; the env with
 the camera disabled and with ``off_field_ends_episode=False``; the camera fixes and
 episode ends counted; and per-step traces of the default env (steps classed by whether
@@ -82,7 +82,7 @@ import numpy as np
 
 import ftc_gym
 from ftc_gym.config import EnvConfig, FilterConfig, make_config
-from ftc_gym.core import CoreFilterModel, CoreLocalizer, CoreSimulator
+from ftc_gym.core import CoreSimulator
 
 ENV_ID = "FTCMecanum-v0"
 N_ACTION_BATCHES = 16
@@ -230,22 +230,34 @@ def fmt_rate(r: float) -> str:
 
 
 # -- profile ---------------------------------------------------------------------------
+def make_localizer(sim: CoreSimulator, config: EnvConfig) -> Any:
+    """The filter (the paper's EKF, default mode), scoring and features on ``sim``'s robots
+    as the vector env runs them: :class:`ftc_gym.estimation.localization.Localization`
+    (``ftc_gym.core.CoreLocalizer`` in versions before it). Both have ``reset(mask)`` and
+    ``step()``."""
+    try:
+        from ftc_gym.estimation.localization import Localization
+    except ImportError:  # the C localizer's first binding
+        from ftc_gym import core
+
+        fm = core.CoreFilterModel.from_config(config, FilterConfig(), MODE)
+        return core.CoreLocalizer(sim, fm)  # type: ignore[attr-defined]
+    return Localization(sim, FilterConfig(), MODE)
+
+
 class BareCore:
     """The C calls alone: ``CoreSimulator(config, n).step(actions)`` (and, ``with_filter``,
-    ``CoreLocalizer.step()``) in a loop. Robots that left the field, reached the goal or
-    ran out of time are put back at the path's start between chunks of ``CHUNK`` steps,
-    outside the timer, so the robots see what the env's robots see (the env restarts them
-    one step after their end)."""
+    the localizer's ``step()``, :func:`make_localizer`) in a loop. Robots that left the
+    field, reached the goal or ran out of time are put back at the path's start between
+    chunks of ``CHUNK`` steps, outside the timer, so the robots see what the env's robots
+    see (the env restarts them one step after their end)."""
 
     CHUNK = 8
 
     def __init__(self, config: EnvConfig, n: int, with_filter: bool, seed: int) -> None:
         self.n = n
         self.sim = CoreSimulator(config, n)
-        self.loc = None
-        if with_filter:
-            fm = CoreFilterModel.from_config(config, FilterConfig(), MODE)
-            self.loc = CoreLocalizer(self.sim, fm)
+        self.loc = make_localizer(self.sim, config) if with_filter else None
         self.rngs = [np.random.default_rng(seed + i) for i in range(n)]
         self.start = np.zeros(6)
         self.start[:3] = config.path.start
@@ -372,17 +384,23 @@ def profile(n: int, seed: int, workloads: Sequence[str], repeats: int, round_tim
             stagger: bool) -> dict[str, Any]:  # fmt: skip
     """The step at the public level, at ``n`` robots, threads off, per workload.
 
-    Rows (all measured round-robin for ``repeats`` rounds, after :func:`stagger_starts`
-    for ``driving``): the bare C calls (:class:`BareCore`: ``CoreSimulator.step`` alone,
-    then with ``CoreLocalizer.step``, each also with the camera disabled), the env with
-    ``observation="raw"`` (simulation and sensors only) and the default env (plus the
-    filter, scoring and features), and the default env with ``camera={"enabled":
-    False}``, with ``off_field_ends_episode=False`` and with both. Values: us per step
-    (median over the rounds). Then, untimed, one round's steps of each env count its
-    episode ends and camera fixes; :func:`trace` (``TRACE_STEPS`` steps) of the timed
-    default env (driving robots staggered: the steady state) classes its steps by ends
-    and resets, and :func:`trace` of a fresh default env (robots starting together, so
-    the ends come in bursts) gives the cost per ended and per reset sub-env.
+    Rows, all measured round-robin for ``repeats`` rounds (after :func:`stagger_starts`
+    for ``driving``):
+
+    - the bare C calls (:class:`BareCore`): ``CoreSimulator.step`` alone, then with the
+      localizer's ``step`` (:func:`make_localizer`); each also with the camera disabled;
+    - the env with ``observation="raw"`` (simulation and sensors only);
+    - the default env (plus the filter, scoring and features);
+    - the default env with ``camera={"enabled": False}``, with
+      ``off_field_ends_episode=False``, and with both.
+
+    Values: us per step, the median and the best over the rounds. Then, untimed:
+
+    - one round's steps of each env count its episode ends and camera fixes;
+    - :func:`trace` (``TRACE_STEPS`` steps) of the timed default env classes its steps
+      by ends and resets (driving robots staggered: the steady state);
+    - :func:`trace` of a fresh default env, whose robots start together so the ends come
+      in bursts, gives the cost per ended and per reset sub-env.
     """
     rng = np.random.default_rng(seed)
     nocam = {"camera": {"enabled": False}}
@@ -665,8 +683,7 @@ def benchmark(args: argparse.Namespace) -> dict[str, Any]:
             checks.append(("vs sync", w2))
         rm, rb = ratios[f"{w}:native+threads/native@{TARGET_N}"]
         w3 = check(rm >= TARGET_THREADS, rb >= TARGET_THREADS)
-        print(f"  native+threads / native {rm:.2f}x / {rb:.2f}x >= {TARGET_THREADS}x: {w3}"
-              + ("  (the C core has no threads yet)" if w3 == "FAIL" else ""))  # fmt: skip
+        print(f"  native+threads / native {rm:.2f}x / {rb:.2f}x >= {TARGET_THREADS}x: {w3}")
         checks.append(("threads", w3))
         verdicts.append(f"{w}: " + ", ".join(f"{k} {v}" for k, v in checks))
         overall = overall and all(v == "PASS" for _, v in checks)
