@@ -16,13 +16,13 @@ num_envs=64, vectorization_mode="vector_entry_point")`` against ``gymnasium.make
 "CartPole-v1", num_envs=64, vectorization_mode="vector_entry_point")``.
 
 By default the caches start empty: every child gets a fresh temporary directory as
-``NUMBA_CACHE_DIR`` (``ftc_gym`` keeps its numba cache under it; once the kernels are C
-compiled at install there is no such cache and the variable is simply irrelevant). With
-``--warm`` the children inherit this process's environment (the user's caches) and one
-untimed child per case fills them first. Python's own ``__pycache__`` files are kept in
-both modes (for CartPole alike; with ``PYTHONDONTWRITEBYTECODE`` set, as the machine
-info shows, none are written for the package's own modules). This script never imports
-numba or ftc_gym itself.
+``NUMBA_CACHE_DIR`` (while ``ftc_gym`` ran numba kernels it kept their cache under it;
+with the kernels C compiled at install there is no such cache and the variable is simply
+irrelevant). With ``--warm`` the children inherit this process's environment (the user's
+caches) and one untimed child per case fills them first. Python's own ``__pycache__``
+files are kept in both modes (for CartPole alike; with ``PYTHONDONTWRITEBYTECODE`` set,
+as the machine info shows, none are written for the package's own modules). This script
+never imports numba or ftc_gym itself.
 
 Method: the cases run interleaved (``CartPole, FTC, CartPole vec, FTC vec, CartPole,
 ...``) for ``--repeats`` rounds, so load from other processes hits all alike. The child

@@ -5,7 +5,8 @@ are in the working tree, copied to a temporary directory; the source tree and th
 running environment are never touched):
 
 1. ``first build``: ``python setup.py build_ext --inplace`` in the fresh copy (cythonize
-   ``_ftc_core.pyx`` to the ~43k-line ``_ftc_core.c``, compile every source, link);
+   ``_ftc_core.pyx`` to the generated ``_ftc_core.c``, 43-52k lines, compile every
+   source, link);
 2. ``no-op``: the same again with nothing changed (setup.py's fixed cost: importing
    setuptools and Cython, the dependency checks);
 3. ``edit``: ``touch ftc_gym/_core/ekf.c`` (an edit of one kernel), then ``python setup.py
