@@ -3,7 +3,8 @@
 Everything else about the package is in ``pyproject.toml``. Flags: ``-O3``; no
 ``-ffast-math`` (NaN checks and bit-identity with the reference kernels need IEEE
 arithmetic); ``-ffp-contract=off`` (no fused multiply-add: ``a * b + c`` rounds twice, as
-in the Python source); ``-fopenmp`` (the opt-in threads); nothing machine-specific.
+in the Python source); ``-fno-math-errno`` (no errno bookkeeping; the same IEEE results);
+``-fopenmp`` (the opt-in threads); nothing machine-specific.
 """
 
 import numpy
@@ -20,7 +21,8 @@ ext = Extension(
     depends=[f"{CORE}/{n}.h" for n in ("core", "kernels", "noise", "ziggurat", "pursuit")],
     # OpenMP for the opt-in threads (threads=True); robots are independent, so the
     # numbers do not depend on the thread count
-    extra_compile_args=["-O3", "-std=c11", "-ffp-contract=off", "-fno-fast-math", "-fno-math-errno", "-fopenmp"],
+    extra_compile_args=["-O3", "-std=c11", "-ffp-contract=off", "-fno-fast-math",
+                        "-fno-math-errno", "-fopenmp"],
     extra_link_args=["-fopenmp"],
     libraries=["m"],
 )

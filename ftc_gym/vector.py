@@ -67,8 +67,10 @@ class FTCMecanumVectorEnv(VectorEnv):
             step; the final observation and info are in ``info["final_obs"]`` and
             ``info["final_info"]``) or ``DISABLED`` (reset with
             ``reset(options={"reset_mask": mask})``).
-        threads: spread the robots over OpenMP threads, one per available core (opt-in;
-            the results are identical to one thread's, robot for robot).
+        threads: spread the robots over OpenMP threads, one per available core, for
+            batches of 256 robots or more (opt-in; the results are identical to one
+            thread's, robot for robot). On a loaded machine threads can be slower: each
+            step waits for the thread that lost its core.
         policy_period: hold each action for this long (s, a whole multiple of the control
             period) while the EKF runs every control step, as ``gymnasium.make``'s
             ``policy_period`` (:class:`ftc_gym.wrappers.PolicyPeriod`): rewards and reward

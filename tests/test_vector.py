@@ -325,7 +325,8 @@ def test_disabled_autoreset_and_reset_mask() -> None:
 
 # -- threads ---------------------------------------------------------------------------
 def test_threads_bit_identical() -> None:
-    n, steps = 64, 200
+    # (at least FTC_THREAD_MIN_ROBOTS = 256 robots: fewer never start the threads)
+    n, steps = 300, 200
     a_env = make_vec(n, timing=SHORT)
     b_env = make_vec(n, timing=SHORT, threads=True)
     assert b_env.threads and not a_env.threads

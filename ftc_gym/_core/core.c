@@ -16,7 +16,8 @@ int64_t ftc_step(const ftc_params *p, const ftc_image *images, const ftc_path_po
         for (int j = 0; j < FTC_WHEELS; j++)
             if (!isfinite(actions[FTC_WHEELS * i + j])) return i;
     /* robots are independent: any split over threads gives the same numbers */
-#pragma omp parallel for schedule(static) num_threads((int)threads) if (threads > 1)
+#pragma omp parallel for schedule(static) num_threads((int)threads) \
+    if (threads > 1 && n >= FTC_THREAD_MIN_ROBOTS)
     for (int64_t i = 0; i < n; i++) {
         ftc_robot *r = &robots[i];
         ftc_simulate(p, r, &actions[FTC_WHEELS * i]);
@@ -39,7 +40,8 @@ void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_poin
 int64_t ftc_filter_step(const ftc_filter_params *fp, const ftc_image *images,
                         const ftc_packet *packets, ftc_ekf *ekf, int64_t n,
                         int64_t threads) {
-#pragma omp parallel for schedule(static) num_threads((int)threads) if (threads > 1)
+#pragma omp parallel for schedule(static) num_threads((int)threads) \
+    if (threads > 1 && n >= FTC_THREAD_MIN_ROBOTS)
     for (int64_t i = 0; i < n; i++) ftc_ekf_step(fp, images, &packets[i], &ekf[i]);
     for (int64_t i = 0; i < n; i++)
         if (ekf[i].bad) return i;
@@ -56,7 +58,8 @@ void ftc_filter_reset(const int64_t *rows, int64_t k, const double *mean0,
 void ftc_assess(const ftc_feature_params *tp, const ftc_path_point *path,
                 const ftc_ekf *ekf, const ftc_robot *truth, ftc_score *score,
                 ftc_features *feat, int64_t n, int64_t threads) {
-#pragma omp parallel for schedule(static) num_threads((int)threads) if (threads > 1)
+#pragma omp parallel for schedule(static) num_threads((int)threads) \
+    if (threads > 1 && n >= FTC_THREAD_MIN_ROBOTS)
     for (int64_t i = 0; i < n; i++) {
         const ftc_ekf *f = &ekf[i];
         if (f->bad) continue;

@@ -188,7 +188,9 @@ extern const ftc_type_info ftc_types[];
 /* --- the batched entry points (core.c) -------------------------------------------- */
 
 /* `threads` > 1 spreads the robots over that many OpenMP threads (when the core is built
- * with OpenMP); each robot's numbers do not depend on it. */
+ * with OpenMP) for batches of at least FTC_THREAD_MIN_ROBOTS (below, a step is shorter
+ * than the threads' start and join); each robot's numbers do not depend on it. */
+enum { FTC_THREAD_MIN_ROBOTS = 256 };
 
 /* One control step of robots[0..n), in place; actions is n x 4 (fractions of the max
  * wheel speed). Returns -1, or the index of the first robot whose action is not finite
