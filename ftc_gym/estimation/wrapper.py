@@ -111,12 +111,14 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._rendering = base.render_mode is not None
         self._est_trail: list[tuple[float, float]] = []
 
-    _VIEWS = ("_mean_view", "_cov_view", "_err_view", "_obs_view", "_ekf_row", "_nees_view")
+    _VIEWS = ("_mean_view", "_cov_view", "_diag_view", "_err_view", "_obs_view", "_ekf_row",
+              "_nees_view")
 
     def _bind_views(self) -> None:
         loc = self._loc
         self._mean_view = loc.ekf["mean"][0]
         self._cov_view = loc.ekf["cov"][0]
+        self._diag_view = self._cov_view.diagonal()  # a (read-only) view, made once
         self._err_view = loc.score["error"][0]
         self._nees_view = loc.score["nees"]
         self._obs_view = loc.features["obs"][0]
@@ -172,7 +174,7 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         if not -math.pi < th <= math.pi:  # info's heading wrapped (the filter's continuous)
             est[2] = wrap_angle(th)
         info["estimate"] = est
-        info["covariance_diag"] = self._cov_view.diagonal().copy()
+        info["covariance_diag"] = self._diag_view.copy()
         info["error"] = self._err_view.copy()
         info["nees"] = nees
         info["nis"] = nis
