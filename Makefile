@@ -12,24 +12,30 @@ OUT ?= results
 
 .PHONY: reproduce test lint bench clean
 
-# the C core is built by the install: an edit of its sources reinstalls
-$(VENV)/.installed: pyproject.toml setup.py $(wildcard ftc_gym/_core/*.[ch] ftc_gym/_core/*.pyx)
+# the C core is built by the install; an edit of its sources rebuilds only what changed
+# (build_ext keeps its objects in build/: one kernel's edit recompiles that file)
+CORE_SOURCES := $(wildcard ftc_gym/_core/*.[ch] ftc_gym/_core/*.pyx)
+$(VENV)/.installed: pyproject.toml setup.py
 	python3 -m venv $(VENV)
 	$(PIP) install --quiet --upgrade pip
 	$(PIP) install --quiet $(FIND_LINKS) "$(TORCH)"
 	$(PIP) install --quiet $(FIND_LINKS) -e ".[rl,zoo,video,dev]"
+	touch $@ $(VENV)/.built
+
+$(VENV)/.built: $(VENV)/.installed $(CORE_SOURCES)
+	$(PY) setup.py --quiet build_ext --inplace
 	touch $@
 
-reproduce: $(VENV)/.installed
+reproduce: $(VENV)/.built
 	$(VENV)/bin/ftc-gym reproduce --out $(OUT)
 
-test: $(VENV)/.installed
+test: $(VENV)/.built
 	$(VENV)/bin/pytest -q
 
-lint: $(VENV)/.installed
+lint: $(VENV)/.built
 	$(VENV)/bin/ruff check .
 
-bench: $(VENV)/.installed
+bench: $(VENV)/.built
 	$(PY) benchmarks/bench_step.py
 
 clean:
