@@ -47,7 +47,7 @@ def test_run_trials_independent_of_workers() -> None:
 @pytest.fixture(scope="module")
 def reproduced(tmp_path_factory: pytest.TempPathFactory):  # noqa: ANN201
     out = tmp_path_factory.mktemp("reproduce")
-    res = reproduce(out=out, trials=6, figures_on=False, progress=False)
+    res = reproduce(out=out, trials=6, figures_on=False, progress=False, ablation=False)
     return out, res
 
 
