@@ -7,7 +7,9 @@ so no offset is written in Python. Fields keep their C names:
 
 - :data:`ROBOT_DTYPE`: ``state`` (6: x, y in, theta rad, xdot, ydot in/s, thetadot rad/s;
   indices :class:`ftc_gym.state.S`), ``wheels`` (4, rad/s), ``rng`` (3 streams x 4 uint64
-  words: process, encoder, camera; :mod:`ftc_gym.noise`), ``tick`` (1 ms truth steps).
+  words: process, encoder, camera; :mod:`ftc_gym.noise`), ``tick`` (1 ms truth steps),
+  and the robot's own noise model and camera (:data:`NOISE_FIELDS`, used when
+  ``own_model`` is 1: a randomized episode, :meth:`CoreSimulator.set_world`).
 - :data:`PACKET_DTYPE`: what the simulator hands to estimation: ``time`` (s), ``wheels``
   (4, applied, rad/s), ``encoders`` (E_L, E_R, E_a in in/s, eq. 30-32), ``camera``
   (x, y in, theta rad; eq. 32), ``camera_time`` (s), ``camera_valid``, ``image`` (-1: none).
@@ -66,6 +68,8 @@ __all__ = [
     "FEATURES_DTYPE",
     "CoreModel",
     "CoreSimulator",
+    "NOISE_FIELDS",
+    "noise_fields",
     "CoreFilterModel",
     "score_accumulators",
 ]
@@ -91,6 +95,37 @@ ACCUMULATOR_FIELDS = ("sq_error", "distance", "nees_sum", "steps", "fixes", "nis
 _LIMIT_NAMES = ("E_L", "camera_x", "camera_y", "camera_theta")
 
 
+#: The fields of a world's noise model and camera that a robot can hold on its own
+#: (:meth:`CoreSimulator.set_world`), in ``ftc_params`` and ``ftc_robot`` alike.
+NOISE_FIELDS = ("std_pos", "std_vel", "encoder_slope", "encoder_floor", "camera_slope",
+                "camera_floor", "half_fov")  # fmt: skip
+
+
+#: A robot's episode's world as :meth:`CoreSimulator.set_world` sets it (``worlds``).
+WORLD_DTYPE = np.dtype([("noise_scale", np.float64), ("fov_deg", np.float64)])
+
+
+def noise_fields(config: EnvConfig, noise_scale: float, fov_deg: float) -> dict[str, float]:
+    """The noise model and camera of a world with ``noise_scale`` (multiplies every noise
+    variance) and a ``fov_deg`` (degrees) camera, as the C core reads them
+    (:data:`NOISE_FIELDS`): the process noise's standard deviations per truth step
+    (``std_pos`` in or rad, ``std_vel`` in/s or rad/s; eq. 26), the encoders' and the
+    camera's variance slopes (1) and floors (in^2/s^2, in^2; eq. 32), half the field of
+    view (rad). The world's params and a randomized robot are packed by this one
+    function, so a robot with the world's values reproduces it bit for bit."""
+    c, k = config, noise_scale
+    dt = c.timing.dt
+    return {
+        "std_pos": math.sqrt(k * c.process_noise.position_var_rate * dt),  # eq. 26
+        "std_vel": math.sqrt(k * c.process_noise.velocity_var),
+        "encoder_slope": k * c.encoder_noise.slope,  # eq. 32
+        "encoder_floor": k * c.encoder_noise.floor,
+        "camera_slope": k * c.camera.slope,
+        "camera_floor": k * c.camera.floor,
+        "half_fov": math.radians(fov_deg) / 2.0,
+    }
+
+
 @dataclass(frozen=True)
 class CoreModel:
     """A world's constants for the C core: one ``params`` struct (0-d array), the camera
@@ -106,7 +141,6 @@ class CoreModel:
         multiplies variances)."""
         c = config
         k = c.noise_scale
-        dt = c.timing.dt
         p = np.zeros((), dtype=PARAMS_DTYPE)
         imgs = c.field.images_array
         pts = c.path.points
@@ -116,14 +150,9 @@ class CoreModel:
         p["camera_enabled"] = 1 if c.camera.enabled else 0
         p["camera_always"] = 1 if c.camera.report == "always" else 0
         p["max_wheel_speed"] = c.geometry.max_wheel_speed
-        p["dt"] = dt
-        p["std_pos"] = math.sqrt(k * c.process_noise.position_var_rate * dt)  # eq. 26
-        p["std_vel"] = math.sqrt(k * c.process_noise.velocity_var)
-        p["encoder_slope"] = k * c.encoder_noise.slope  # eq. 32
-        p["encoder_floor"] = k * c.encoder_noise.floor
-        p["camera_slope"] = k * c.camera.slope
-        p["camera_floor"] = k * c.camera.floor
-        p["half_fov"] = c.camera.half_fov
+        p["dt"] = c.timing.dt
+        for name, value in noise_fields(c, k, c.camera.fov_deg).items():
+            p[name] = value
         p["xmin"], p["xmax"], p["ymin"], p["ymax"] = c.field.bounds
         p["goal_tolerance"] = c.goal_tolerance
         p["progress_window"] = c.progress_window
@@ -165,6 +194,11 @@ class CoreSimulator:
         #: ``(N, 7)`` float32: the packets' readings as the raw observation
         #: (:data:`ftc_gym.simulator.RAW_OBS_NAMES`), written by every step and reset
         self.readings = np.zeros((self.n, len(RAW_OBS_NAMES)), dtype=np.float32)
+        #: ``(N,)``: each robot's episode's ``noise_scale`` and camera ``fov_deg`` (degrees):
+        #: the world's, or those :meth:`set_world` gave it (``info["randomization"]``)
+        self.worlds = np.zeros(self.n, dtype=WORLD_DTYPE)
+        self.worlds["noise_scale"] = config.noise_scale
+        self.worlds["fov_deg"] = config.camera.fov_deg
         self._streams = NoiseStreams(1)
         self._threads = 1
         self._bind()
@@ -207,8 +241,25 @@ class CoreSimulator:
         self._streams.reset_robot(0, rng)
         r["rng"] = self._streams.state[0].reshape(r["rng"].shape)
         r["tick"] = 0
+        r["own_model"] = 0  # the world's noise model and camera (set_world: its own)
+        for name in NOISE_FIELDS:
+            r[name] = self.model.params[name]
+        self.worlds[i] = (self.config.noise_scale, self.config.camera.fov_deg)
         self.tasks[i] = np.zeros((), dtype=TASK_DTYPE)
         self.tasks[i]["progress"] = progress
+
+    def set_world(self, i: int, noise_scale: float, fov_deg: float) -> None:
+        """Give robot ``i`` its own noise model and camera for its episode (per-episode
+        randomization, :class:`ftc_gym.config.Randomization`): ``noise_scale`` multiplies
+        every noise variance (the world's own scale is not applied on top), ``fov_deg``
+        is the camera's field of view (degrees). Packed by :func:`noise_fields`, as the
+        world's params are; :meth:`start_robot` returns the robot to the world's. Call it
+        after :meth:`start_robot` and before :meth:`reset`."""
+        r = self.robots[i]
+        for name, value in noise_fields(self.config, noise_scale, fov_deg).items():
+            r[name] = value
+        r["own_model"] = 1
+        self.worlds[i] = (noise_scale, fov_deg)
 
     def reset(self, select: np.ndarray | None = None) -> None:
         """Sense the robots where ``select`` (``(N,)`` bool, all by default) at their

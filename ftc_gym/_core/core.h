@@ -59,12 +59,27 @@ typedef struct ftc_path_point {
     double x, y, s;
 } ftc_path_point;
 
-/* A simulated robot: what the truth integration and the sensors change. */
+/* A simulated robot: what the truth integration and the sensors change, and its own
+ * noise model and camera when its episode's world was randomized. */
 typedef struct ftc_robot {
     double state[FTC_STATE_DIM];  /* true state (enum ftc_state_index) */
     double wheels[FTC_WHEELS];    /* applied wheel speeds, rad/s */
     uint64_t rng[FTC_STREAMS][FTC_STREAM_WORDS];  /* xoshiro256++ states (enum ftc_stream) */
     int64_t tick;                 /* truth steps since the reset */
+    /* Per-robot world (per-episode randomization, ftc_gym.config.Randomization): with
+     * own_model 1 the simulation and the sensors of this robot use the fields below
+     * instead of the params' fields of the same names (packed the same way, by
+     * ftc_gym.core.noise_fields: standard deviations include the noise scale); with 0
+     * (a zeroed robot, randomization off) they use the params' and ignore these. A new
+     * randomized sensor parameter (camera rate, latency) goes here, read the same way. */
+    int64_t own_model;
+    double std_pos;               /* in (rad) per truth step, eq. 26 */
+    double std_vel;               /* in/s (rad/s), eq. 26 */
+    double encoder_slope;         /* eq. 32, 1 */
+    double encoder_floor;         /* in^2/s^2 */
+    double camera_slope;          /* eq. 32, 1 */
+    double camera_floor;          /* in^2 */
+    double half_fov;              /* rad */
 } ftc_robot;
 
 /* What the simulator hands to estimation: one robot's readings of a control step. */

@@ -51,22 +51,31 @@ void ftc_sense(const ftc_params *p, const ftc_image *images, ftc_robot *r, ftc_p
     for (int j = 0; j < 3; j++) zc[j] = ftc_normal(&st);
     ftc_stream_store(r->rng[FTC_STREAM_CAMERA], st);
 
+    /* the robot's own noise model and camera when its episode was randomized */
+    const int own = r->own_model != 0;
+    const double enc_slope = own ? r->encoder_slope : p->encoder_slope;
+    const double enc_floor = own ? r->encoder_floor : p->encoder_floor;
+    const double cam_slope = own ? r->camera_slope : p->camera_slope;
+    const double cam_floor = own ? r->camera_floor : p->camera_floor;
+    const double half_fov = own ? r->half_fov : p->half_fov;
     const double lim = p->encoder_limit;
     for (int i = 0; i < FTC_ENCODERS; i++) {
         const double *e = p->encoder_matrix[i];
         double v = e[0] * s[FTC_XDOT] + e[1] * s[FTC_YDOT] + e[2] * s[FTC_THETADOT];
-        double rd = noisy_reading(v, p->encoder_slope, p->encoder_floor, z[i]);
+        double rd = noisy_reading(v, enc_slope, enc_floor, z[i]);
         out->encoders[i] = ftc_clip(rd, -lim, lim);
     }
 
     int64_t k = -1;
     double d = 0.0;
-    if (p->camera_enabled) k = ftc_camera_select(p, images, s[FTC_X], s[FTC_Y], s[FTC_THETA], &d);
+    if (p->camera_enabled)
+        k = ftc_camera_select_in(images, p->n_images, half_fov, s[FTC_X], s[FTC_Y],
+                                 s[FTC_THETA], &d);
     const int always = p->camera_enabled && p->camera_always;
     if (k >= 0 || always) {
         if (k < 0) /* the reference code's camera: its "image" at the origin */
             d = sqrt(s[FTC_X] * s[FTC_X] + s[FTC_Y] * s[FTC_Y]);
-        double sd = sqrt(p->camera_slope * d * d + p->camera_floor);
+        double sd = sqrt(cam_slope * d * d + cam_floor);
         out->camera[0] = ftc_clip(s[FTC_X] + sd * zc[0], p->camera_xlo, p->camera_xhi);
         out->camera[1] = ftc_clip(s[FTC_Y] + sd * zc[1], p->camera_ylo, p->camera_yhi);
         double th = s[FTC_THETA] + sd * zc[2];

@@ -42,7 +42,10 @@ void ftc_simulate(const ftc_params *p, ftc_robot *r, const double action[FTC_WHE
         r->wheels[j] = ftc_clip(action[j], -1.0, 1.0) * p->max_wheel_speed;
     body_velocity_of(p->wheel_matrix, r->wheels, bv);
     double *s = r->state;
-    const double dt = p->dt, sp = p->std_pos, sv = p->std_vel;
+    const double dt = p->dt;
+    /* the robot's own noise model when its episode was randomized, else the world's */
+    const double sp = r->own_model ? r->std_pos : p->std_pos;
+    const double sv = r->own_model ? r->std_vel : p->std_vel;
     ftc_stream_state st = ftc_stream_load(r->rng[FTC_STREAM_PROCESS]);
     /* The process normals (six per truth step) are drawn a block of truth steps at a
      * time, then the block is integrated: the same numbers in the same order as numba's
