@@ -12,7 +12,8 @@ from gymnasium import spaces
 from ftc_gym._validate import check_range
 from ftc_gym.config import EnvConfig, make_config
 from ftc_gym.core import CoreSimulator
-from ftc_gym.simulator import RAW_OBS_NAMES, sensor_limits
+from ftc_gym.regimes import raw_space
+from ftc_gym.simulator import RAW_OBS_NAMES
 from ftc_gym.state import STATE_DIM, wrap_angle
 
 __all__ = [
@@ -274,13 +275,10 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         c = self.config
         self.metadata = {**self.metadata, "render_fps": round(1.0 / c.timing.control_period)}
         self.action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
-        lo, hi = sensor_limits(c)
-        low, high = lo.astype(np.float32), hi.astype(np.float32)
-        # float32 rounding must not push an in-range float64 reading outside the box
-        low, high = np.nextafter(low, -np.inf), np.nextafter(high, np.inf)
-        low[-1], high[-1] = 0.0, 1.0
-        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.observation_space = raw_space(c)
         self.raw_obs_names = RAW_OBS_NAMES
+        #: the name of each entry of the (raw) observation
+        self.obs_names = RAW_OBS_NAMES
         self._substeps = c.timing.substeps
         self._max_ticks = c.timing.episode_ticks
         self._dt = c.timing.dt
@@ -387,7 +385,7 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         th = state.item(2)
         if not -math.pi < th <= math.pi:  # info's heading wrapped (the state's continuous)
             state[2] = wrap_angle(th)
-        return {
+        info = {
             "state": state,
             "wheel_speeds": self._wheels_view.copy(),
             "camera_visible": k >= 0,
@@ -398,6 +396,7 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
             "distance_to_goal": vals[_T_GOALDIST],
             "reward_terms": terms,
         }
+        return info
 
     # -- accessors used by wrappers, renderer and tests ------------------------------
     @property

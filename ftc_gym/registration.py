@@ -11,10 +11,9 @@ import gymnasium as gym
 from ftc_gym._validate import check_range, ticks_of
 from ftc_gym.config import EnvConfig, FilterConfig, filter_config_of, make_config
 from ftc_gym.env import FTCMecanumEnv
+from ftc_gym.regimes import OBSERVATIONS, regime_of
 
 __all__ = ["make_ftc_env", "OBSERVATIONS", "episode_settings"]
-
-OBSERVATIONS = ("estimate", "truth", "raw")
 
 
 def episode_settings(
@@ -80,9 +79,13 @@ def make_ftc_env(
 ) -> gym.Env:
     """Build ``FTCMecanum-v0``.
 
-    ``observation="estimate"`` (default): the EKF wrapper's observation in the given
-    ``localization`` mode; ``"truth"``: the same layout from the true state (an oracle);
-    ``"raw"``: the sensor packet of :class:`~ftc_gym.env.FTCMecanumEnv` (no filter).
+    ``observation``: one of the regimes of :mod:`ftc_gym.regimes` (what the policy sees).
+    ``"estimate"`` (default): the EKF wrapper's observation in the given ``localization``
+    mode; ``"estimate_no_var"``: the same without the log-variances; ``"truth"``: the
+    estimate's layout from the true state (an oracle); ``"raw"``: the sensor packet's
+    readings of :class:`~ftc_gym.env.FTCMecanumEnv` (no filter); ``"raw_features"``: the
+    readings plus the task features of a camera-free EKF (``"model+odometry"``, whatever
+    ``localization`` says) running alongside.
     ``policy_period`` (s): hold each action for this long (a whole multiple of the
     control period) while the EKF keeps running every control step
     (:class:`ftc_gym.wrappers.PolicyPeriod`). ``max_episode_steps``: the episode's length
@@ -95,24 +98,24 @@ def make_ftc_env(
     ``(config, n) -> Estimator`` instead of the paper's EKF (see the README's "Adding an
     estimator"); a spec holding one does not round-trip through JSON.
     """
-    if observation not in OBSERVATIONS:
-        raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
+    regime = regime_of(observation)
     from ftc_gym.estimation.modes import mode_id
 
-    mode_id(localization)  # checked even where unused (observation="raw")
+    mode_id(localization)  # checked even where unused (observation="raw", "raw_features")
     fc = filter_config_of(filter_config)
     if max_episode_steps is None:
         max_episode_steps = _make_episode_steps()
     cfg, repeat = episode_settings(make_config(config, **overrides), policy_period,
                                    max_episode_steps)  # fmt: skip
     env: gym.Env = FTCMecanumEnv(cfg, render_mode=render_mode)
-    if observation != "raw":
+    if regime.estimator:
         from ftc_gym.estimation.wrapper import LocalizationWrapper
 
         env = LocalizationWrapper(env, localization, observation, fc, estimator)
     elif estimator is not None:
-        raise ValueError("estimator needs observation='estimate' or 'truth' (the raw "
-                         "observation runs no estimator)")
+        raise ValueError(f"estimator needs an observation that runs one (one of "
+                         f"{tuple(n for n in OBSERVATIONS if n != 'raw')}); the raw "
+                         "observation runs no estimator")
     if policy_period is not None:
         from ftc_gym.wrappers import PolicyPeriod
 

@@ -38,11 +38,9 @@ from ftc_gym.estimation.base import Estimator, EstimatorFactory, NonFiniteEstima
 from ftc_gym.estimation.localization import Localization
 from ftc_gym.estimation.metrics import summarize_batch
 from ftc_gym.estimation.modes import mode_id
-from ftc_gym.estimation.wrapper import observation_space as estimate_space
+from ftc_gym.regimes import regime_of
 from ftc_gym.registration import OBSERVATIONS, episode_settings
-from ftc_gym.simulator import RAW_OBS_NAMES
 from ftc_gym.state import STATE_DIM, S, wrap_angle_array
-from ftc_gym.task import OBS_NAMES
 
 __all__ = ["FTCMecanumVectorEnv"]
 
@@ -58,8 +56,11 @@ class FTCMecanumVectorEnv(VectorEnv):
         num_envs: number of robots N (>= 1).
         config: the world (:class:`~ftc_gym.config.EnvConfig`); keyword ``overrides`` as
             in ``gymnasium.make``.
-        observation: ``"estimate"`` (default), ``"truth"`` or ``"raw"``.
-        localization: the filter's mode (:data:`ftc_gym.estimation.modes.MODES`).
+        observation: the regime (:mod:`ftc_gym.regimes`): ``"estimate"`` (default),
+            ``"estimate_no_var"``, ``"truth"``, ``"raw"`` or ``"raw_features"``; each
+            sub-env's observation equals the single env's.
+        localization: the filter's mode (:data:`ftc_gym.estimation.modes.MODES`;
+            ``raw_features`` fixes it to ``"model+odometry"``).
         filter_config: the filter's noise model.
         autoreset_mode: Gymnasium 1.x autoreset: ``NEXT_STEP`` (default: a sub-env that
             ended is reset by the next ``step``, whose action for it is ignored, returning
@@ -113,8 +114,7 @@ class FTCMecanumVectorEnv(VectorEnv):
             or (num_envs < 1)
         ):
             raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
-        if observation not in OBSERVATIONS:
-            raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}")
+        regime = regime_of(observation)
         mode_id(localization)
         try:
             autoreset_mode = AutoresetMode(autoreset_mode)
@@ -133,7 +133,9 @@ class FTCMecanumVectorEnv(VectorEnv):
         self.policy_period = policy_period
         self.num_envs = int(num_envs)
         self.observation = observation
-        self.localization = localization
+        self.regime = regime
+        #: the mode of the estimator behind the observation
+        self.localization = regime.localization(localization)
         self.filter_config = fc
         self.render_mode = None
         self.metadata = {**self.metadata, "autoreset_mode": autoreset_mode}
@@ -141,14 +143,15 @@ class FTCMecanumVectorEnv(VectorEnv):
         self.threads = threads
         c = self.config
         n = self.num_envs
-        self._filter = observation != "raw"
+        self._filter = regime.estimator
         self._sim = CoreSimulator(c, n)
         self.model = self._sim.model
         if estimator is not None and not self._filter:
-            raise ValueError("estimator needs observation='estimate' or 'truth' (the raw "
-                             "observation runs no estimator)")  # fmt: skip
+            raise ValueError(f"estimator needs an observation that runs one (one of "
+                             f"{tuple(o for o in OBSERVATIONS if o != 'raw')}); the raw "
+                             "observation runs no estimator")  # fmt: skip
         self._loc = (
-            Localization(self._sim, fc, localization, observation == "truth", estimator)
+            Localization(self._sim, fc, self.localization, regime.truth, estimator)
             if self._filter
             else None
         )
@@ -167,11 +170,9 @@ class FTCMecanumVectorEnv(VectorEnv):
         self.estimator = None if self._loc is None else self._loc.estimator
         proto = FTCMecanumEnv(c)  # the single env's spaces, built in one place
         self.single_action_space = proto.action_space
-        self.single_observation_space = (
-            proto.observation_space if observation == "raw" else estimate_space(self.config)
-        )
+        self.single_observation_space = regime.space(self.config)
         #: the name of each entry of a sub-env's observation
-        self.obs_names = RAW_OBS_NAMES if observation == "raw" else OBS_NAMES
+        self.obs_names = regime.names
         self.action_space = batch_space(self.single_action_space, n)
         self.observation_space = batch_space(self.single_observation_space, n)
         self._max_ticks = c.timing.episode_ticks
@@ -409,9 +410,10 @@ class FTCMecanumVectorEnv(VectorEnv):
         return rewards, terms, reached, off, terminated, truncated
 
     def _observation(self) -> np.ndarray:
-        if self._loc is not None:
-            return self._loc.features["obs"].astype(np.float32)
-        return self._sim.readings.copy()  # RAW_OBS_NAMES, written by the core
+        # the regime's columns of the readings (RAW_OBS_NAMES, written by the core) and
+        # of the policy features (OBS_NAMES), as the single env selects them
+        feats = None if self._loc is None else self._loc.features["obs"]
+        return self.regime.observe(self._sim.readings, feats)
 
     def _info(self, terms: dict[str, np.ndarray] | None, ended: np.ndarray) -> dict[str, Any]:
         n = self.num_envs

@@ -136,9 +136,9 @@ def test_seam_refuses_what_it_cannot_use() -> None:
         gym.make("FTCMecanum-v0", estimator=NumpyEKF(EnvConfig(), 2))
     with pytest.raises(ValueError, match="must implement ftc_gym.estimation.Estimator"):
         gym.make("FTCMecanum-v0", estimator=object())
-    with pytest.raises(ValueError, match="observation='estimate' or 'truth'"):
+    with pytest.raises(ValueError, match="estimator needs an observation that runs one"):
         gym.make("FTCMecanum-v0", observation="raw", estimator=_factory)
-    with pytest.raises(ValueError, match="observation='estimate' or 'truth'"):
+    with pytest.raises(ValueError, match="estimator needs an observation that runs one"):
         FTCMecanumVectorEnv(2, observation="raw", estimator=_factory)
     with pytest.raises(ValueError, match="policy_period"):
         FTCMecanumVectorEnv(2, estimator=_factory, policy_period=0.05)

@@ -18,25 +18,20 @@ from ftc_gym.estimation.base import Estimator, EstimatorFactory, NonFiniteEstima
 from ftc_gym.estimation.localization import Localization
 from ftc_gym.estimation.metrics import summarize_batch
 from ftc_gym.estimation.modes import MODES, mode_id
+from ftc_gym.regimes import REGIMES, feature_space
 from ftc_gym.state import wrap_angle
-from ftc_gym.task import OBS_NAMES, observation_bounds
 
 __all__ = ["LocalizationWrapper", "OBSERVATION_MODES", "observation_space"]
 
-#: Observation modes of the wrapper (``"raw"`` means: no wrapper).
-OBSERVATION_MODES = ("estimate", "truth")
+#: Observation regimes of the wrapper: those that run an estimator
+#: (:data:`ftc_gym.regimes.REGIMES`; ``"raw"`` means: no wrapper).
+OBSERVATION_MODES = tuple(name for name, r in REGIMES.items() if r.estimator)
 
 
 def observation_space(config: EnvConfig) -> spaces.Box:
     """The ``(16,)`` float32 space of :data:`~ftc_gym.task.OBS_NAMES`:
-    finite bounds, where the observation saturates (:func:`observation_bounds`)."""
-    lo, hi = observation_bounds(config)
-    # float32 rounding must not push an in-range float64 value outside the box
-    low = np.nextafter(lo.astype(np.float32), np.float32(-np.inf))
-    high = np.nextafter(hi.astype(np.float32), np.float32(np.inf))
-    low[14], high[14] = 0.0, 1.0
-    low[15] = 0.0
-    return spaces.Box(low, high, dtype=np.float32)
+    finite bounds, where the observation saturates (:func:`ftc_gym.regimes.feature_space`)."""
+    return feature_space(config)
 
 
 class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -49,12 +44,18 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     with the wheel speeds and updates with the encoders, and with the camera when it
     reported an image, as the localization mode says (:mod:`ftc_gym.estimation.modes`).
 
-    Observation (``(16,)`` float32, :data:`OBS_NAMES`): the estimated state (heading
-    wrapped to (-pi, pi]), the log of the covariance's diagonal, the point ``lookahead``
-    inches further along the path in the body frame (in), the progress along the path
-    (fraction) and the distance to the path's end (in) -- all from the estimate only.
-    With ``observation="truth"`` the same layout is computed from the true state (an
-    oracle, for ablations; the log-variances are still the estimator's).
+    Observation (``observation="estimate"``, ``(16,)`` float32,
+    :data:`~ftc_gym.task.OBS_NAMES`): the estimated state (heading wrapped to (-pi, pi]),
+    the log of the covariance's diagonal, the point ``lookahead`` inches further along the
+    path in the body frame (in), the progress along the path (fraction) and the distance
+    to the path's end (in) -- all from the estimate only. With ``observation="truth"``
+    the same layout is computed from the true state (an oracle, for ablations; the
+    log-variances are still the estimator's); ``"estimate_no_var"`` drops the six
+    log-variances (10 entries); ``"raw_features"`` is the raw env's readings followed by
+    the four task features of the estimator, by default the paper's EKF in
+    ``"model+odometry"`` mode whatever ``localization`` says (camera-free; the policy
+    never sees that estimate, only the features; ``info`` reports it as with any
+    regime). See :mod:`ftc_gym.regimes`; ``obs_names`` names each entry.
 
     ``info`` adds ``estimate``, ``covariance_diag``, ``error`` (estimate minus truth,
     heading wrapped), ``nees``, ``nis``, ``camera_fused``, ``rejected_readings`` (the last
@@ -63,8 +64,10 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     Args:
         env: an env whose ``unwrapped`` is :class:`~ftc_gym.env.FTCMecanumEnv`.
-        localization: the paper's EKF's mode, one of :data:`~ftc_gym.estimation.modes.MODES`.
-        observation: ``"estimate"`` or ``"truth"``.
+        localization: the paper's EKF's mode, one of :data:`~ftc_gym.estimation.modes.MODES`
+            (``raw_features`` fixes it to ``"model+odometry"``).
+        observation: one of :data:`OBSERVATION_MODES`: ``"estimate"``,
+            ``"estimate_no_var"``, ``"truth"`` or ``"raw_features"``.
         filter_config: the paper's EKF's noise model (default: the paper's), and the
             observation's look-ahead distance.
         estimator: your own :class:`~ftc_gym.estimation.base.Estimator` for one robot, or a
@@ -99,14 +102,19 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             raise ValueError(
                 f"LocalizationWrapper needs an FTCMecanumEnv underneath, got {type(base).__name__}"
             )
-        self.localization = localization
+        regime = REGIMES[observation]
+        #: the mode of the estimator behind the observation
+        self.localization = regime.localization(localization)
         self.observation = observation
+        self.regime = regime
         self.filter_config = fc
-        self._loc = Localization(base.sim, fc, localization, observation == "truth", estimator)
+        self._loc = Localization(base.sim, fc, self.localization, regime.truth, estimator)
         #: the estimator behind the observation (default: a PaperEKF for one robot)
         self.estimator = self._loc.estimator
-        self.observation_space = observation_space(base.config)
-        self.obs_names = OBS_NAMES
+        self.observation_space = regime.space(base.config)
+        #: the name of each entry of the observation
+        self.obs_names = regime.names
+        self._full = not regime.readings and regime.dim == self._loc.features["obs"].shape[1]
         self._bind_views()
         self._rendering = base.render_mode is not None
         self._est_trail: list[tuple[float, float]] = []
@@ -145,13 +153,15 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         """Reset the env, start the estimator at the true start state (its heading
         continuous) with the configured initial covariance, clear the metrics."""
-        _, info = self.env.reset(seed=seed, options=options)
+        raw, info = self.env.reset(seed=seed, options=options)
         self._loc.reset()
         self._add_info(info, self._nees_view.item(0), *self._ekf_row.tolist())
         if self._rendering:
             self._est_trail = []
             self._overlay()
-        return self._obs_view.astype(np.float32), info
+        if self._full:
+            return self._obs_view.astype(np.float32), info
+        return self.regime.observe(raw, self._obs_view), info
 
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         """Step the env, run one estimator step on its packet, return the observation."""
@@ -165,7 +175,9 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             self._overlay()
         if terminated or truncated:
             info["localization"] = self.metrics()
-        return self._obs_view.astype(np.float32), reward, terminated, truncated, info
+        obs = (self._obs_view.astype(np.float32) if self._full
+               else self.regime.observe(raw, self._obs_view))  # fmt: skip
+        return obs, reward, terminated, truncated, info
 
     def _add_info(self, info: dict[str, Any], nees: float, nis: float, fused: int,
                   rejected: int) -> None:  # fmt: skip
