@@ -49,8 +49,10 @@ VEC_KINDS = ("native", "subproc", "dummy")
 #: default 100000.., so picking the best model does not look at the test episodes.
 EVAL_SEED = 200_000
 #: Training-env settings that shape learning only: evaluation leaves them out (episodes
-#: start at the path's start; the metrics do not depend on the reward weights).
-CURRICULUM = ("random_start", "random_start_fraction")
+#: start at the path's start, in the configured world rather than a randomized one --
+#: ``--noise-scale`` / ``--env`` set the evaluation's conditions; the metrics do not
+#: depend on the reward weights).
+CURRICULUM = ("random_start", "random_start_fraction", "randomization")
 TRAINING_ONLY = (*CURRICULUM, "reward")
 #: Marks ``training.json``'s ``env_kwargs`` as JSON data (older files hold repr strings).
 ENV_KWARGS_FORMAT = "data"
@@ -187,8 +189,9 @@ def merge_settings(base: Mapping[str, Any], override: Mapping[str, Any] | None
 def evaluation_env_kwargs(train_kwargs: Mapping[str, Any], keep_reward: bool = False
                           ) -> dict[str, Any]:  # fmt: skip
     """The training env's settings without its curriculum (``random_start``,
-    ``random_start_fraction``) and, unless ``keep_reward``, its reward weights: what a
-    policy is evaluated on (path, field, timing, camera, noise, policy period, ...)."""
+    ``random_start_fraction``, ``randomization``) and, unless ``keep_reward``, its reward
+    weights: what a policy is evaluated on (path, field, timing, camera, noise, policy
+    period, ...)."""
     drop = CURRICULUM if keep_reward else TRAINING_ONLY
     return {k: copy.deepcopy(v) for k, v in train_kwargs.items() if k not in drop}
 

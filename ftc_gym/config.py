@@ -25,6 +25,7 @@ __all__ = [
     "Camera",
     "Timing",
     "RewardWeights",
+    "Randomization",
     "EnvConfig",
     "FilterConfig",
     "make_config",
@@ -214,6 +215,111 @@ class RewardWeights:
         _nonnegative(self, "RewardWeights", "progress", "cross_track", "time", "goal", "off_field")
 
 
+#: Upper bound of a world's noise scale (``EnvConfig.noise_scale``, and with randomization
+#: ``EnvConfig.noise_scale`` times the largest draw).
+MAX_NOISE_SCALE = 1e3
+
+
+def _range(cls: str, name: str, value: Any, low: float, high: float, *, low_open: bool,
+           high_open: bool, unit: str) -> tuple[float, float] | None:  # fmt: skip
+    """``value`` as a ``(low, high)`` pair of floats with ``low <= high``, both inside the
+    interval ``low``..``high`` (open where ``*_open``), or None; else ``ValueError`` naming
+    ``cls.name`` and the accepted range."""
+    if value is None:
+        return None
+    lb, hb = "(" if low_open else "[", ")" if high_open else "]"
+    u = f" {unit}" if unit else ""
+    what = (f"{cls}.{name} must be None or a pair (low, high) with low <= high, both in "
+            f"{lb}{low:g}, {high:g}{hb}{u}")  # fmt: skip
+    if isinstance(value, (str, bytes, dict)):
+        raise ValueError(f"{what}, got {value!r}")
+    try:
+        lo, hi = value
+    except (TypeError, ValueError):
+        raise ValueError(f"{what}, got {value!r}") from None
+    lo = check_range(f"{cls}.{name}[0]", lo, low, high, low_open=low_open,
+                     high_open=high_open, unit=unit)  # fmt: skip
+    hi = check_range(f"{cls}.{name}[1]", hi, low, high, low_open=low_open,
+                     high_open=high_open, unit=unit)  # fmt: skip
+    if lo > hi:
+        raise ValueError(f"{what}, got {value!r} (low > high)")
+    return (lo, hi)
+
+
+@dataclass(frozen=True)
+class Randomization:
+    """Per-episode randomization of the world (domain randomization): at every reset each
+    robot (each sub-env of the vector env) draws its episode's values from these ranges,
+    from its own ``np_random``, after the start state and the noise streams (so with
+    randomization off every seed keeps its episode, bit for bit). None: not randomized
+    (the default: nothing is drawn). The drawn values are in ``info["randomization"]``.
+
+    - ``noise_scale``: ``(low, high)``, a factor on :attr:`EnvConfig.noise_scale` (which
+      multiplies every noise variance of the world: process, encoders, camera); with the
+      default ``EnvConfig.noise_scale = 1`` the draw is the episode's noise scale. Drawn
+      log-uniformly (uniform in its logarithm; then ``low > 0``) with ``log_uniform``
+      (default), else uniformly; in [0, 1000] (``EnvConfig.noise_scale`` times ``high``
+      at most 1000).
+    - ``fov_deg``: ``(low, high)`` degrees in (0, 180), the camera's horizontal field of
+      view (replaces :attr:`Camera.fov_deg`), drawn uniformly.
+
+    The estimator keeps its own model (:class:`FilterConfig`: the paper's noise model, and
+    the configured ``Camera.fov_deg`` for ``camera_gating="predicted"``), as a real
+    robot's filter would. A range with ``low == high`` gives that value every episode (a
+    draw is still made, so the other draws do not move).
+
+    Extension point: camera rate and latency do not exist yet. A new randomized parameter
+    is a range field here (validated in ``__post_init__``), drawn in :meth:`draw` after
+    the existing ones (the order is fixed, so existing seeds keep their draws), reported
+    in its result, and applied per robot by :meth:`ftc_gym.core.CoreSimulator.set_world`
+    (a field of the C robot struct, ``ftc_robot``, read instead of the params' when
+    ``own_model`` is 1).
+    """
+
+    noise_scale: tuple[float, float] | None = None
+    fov_deg: tuple[float, float] | None = None
+    log_uniform: bool = True
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.log_uniform, bool):
+            raise ValueError(f"Randomization.log_uniform must be a bool, got {self.log_uniform!r}")
+        object.__setattr__(self, "noise_scale", _range(
+            "Randomization", "noise_scale", self.noise_scale, 0.0, MAX_NOISE_SCALE,
+            low_open=self.log_uniform, high_open=False,
+            unit="(log-uniform)" if self.log_uniform else ""))  # fmt: skip
+        object.__setattr__(self, "fov_deg", _range(
+            "Randomization", "fov_deg", self.fov_deg, 0.0, 180.0, low_open=True,
+            high_open=True, unit="degrees"))  # fmt: skip
+
+    #: the randomized parameters, in the order they are drawn
+    PARAMETERS = ("noise_scale", "fov_deg")
+
+    @property
+    def enabled(self) -> bool:
+        """Whether any parameter is randomized (else nothing is drawn)."""
+        return any(getattr(self, n) is not None for n in self.PARAMETERS)
+
+    def draw(self, rng: np.random.Generator, config: EnvConfig) -> dict[str, float]:
+        """One episode's world, drawn from ``rng`` in the order of :attr:`PARAMETERS`
+        (only the randomized ones draw): ``noise_scale`` (the episode's, i.e.
+        ``config.noise_scale`` times the drawn factor) and ``fov_deg`` (degrees), each
+        the config's value where it is not randomized."""
+        scale = config.noise_scale
+        if self.noise_scale is not None:
+            lo, hi = self.noise_scale
+            if self.log_uniform:
+                u = float(rng.uniform(math.log(lo), math.log(hi)))
+                f = lo if lo == hi else min(max(math.exp(u), lo), hi)
+            else:
+                f = float(rng.uniform(lo, hi))
+            scale = scale * f
+        fov = config.camera.fov_deg
+        if self.fov_deg is not None:
+            lo, hi = self.fov_deg
+            fov = float(rng.uniform(lo, hi))
+        return {"noise_scale": scale, "fov_deg": fov}
+
+
 @dataclass(frozen=True)
 class EnvConfig:
     """Everything that defines an ``FTCMecanum-v0`` world.
@@ -258,6 +364,7 @@ class EnvConfig:
     random_start_fraction: float = 0.8
     goal_ends_episode: bool = True
     off_field_ends_episode: bool = True
+    randomization: Randomization = dataclasses.field(default_factory=Randomization)
 
     def __post_init__(self) -> None:
         path, fld, timing = self.path, self.field, self.timing
@@ -287,7 +394,13 @@ class EnvConfig:
         object.__setattr__(self, "field", get_field(fld))
         object.__setattr__(self, "path", get_path(path))
         _check_path_fits(self.path, self.field)
-        _nonnegative(self, "EnvConfig", "noise_scale", high=1e3)
+        _nonnegative(self, "EnvConfig", "noise_scale", high=MAX_NOISE_SCALE)
+        rz = self.randomization.noise_scale
+        if rz is not None and self.noise_scale * rz[1] > MAX_NOISE_SCALE:
+            raise ValueError(
+                f"EnvConfig.noise_scale x Randomization.noise_scale[1] must be in [0, "
+                f"{MAX_NOISE_SCALE:g}], got {self.noise_scale!r} x {rz[1]!r}"
+            )
         _positive(self, "EnvConfig", "goal_tolerance", "progress_window")
         for name in ("random_start", "goal_ends_episode", "off_field_ends_episode"):
             if not isinstance(getattr(self, name), bool):
@@ -337,7 +450,7 @@ def _check_path_fits(path: Path, fld: Field, step: float = 1.0) -> None:
 #: The nested settings of :class:`EnvConfig`: field name -> its dataclass.
 NESTED = {"geometry": RobotGeometry, "process_noise": ProcessNoise,
           "encoder_noise": EncoderNoise, "camera": Camera, "timing": Timing,
-          "reward": RewardWeights}  # fmt: skip
+          "reward": RewardWeights, "randomization": Randomization}  # fmt: skip
 
 
 def _hints(unknown: list[str], known: set[str]) -> str:

@@ -24,6 +24,7 @@ __all__ = [
     "start_state",
     "parse_reset_options",
     "check_seed",
+    "randomization_info",
     "STATE_LIMITS",
 ]
 
@@ -182,11 +183,27 @@ def start_episode(sim: CoreSimulator, i: int, config: EnvConfig, rng: np.random.
                   state: np.ndarray | None = None, progress: float | None = None
                   ) -> np.ndarray:  # fmt: skip
     """Put robot ``i`` of ``sim`` at its episode's start (:func:`start_state`, drawn from
-    ``rng``, then its noise streams' states from the same ``rng``): the reset sequence the
-    single and the vector env share. Returns the start state; call ``sim.reset`` after."""
+    ``rng``, then its noise streams' states from the same ``rng``, then, with
+    ``config.randomization``, its episode's world: noise scale and camera field of view,
+    :meth:`ftc_gym.config.Randomization.draw`): the reset sequence the single and the
+    vector env share. Returns the start state; call ``sim.reset`` after."""
     start, s0 = start_state(config, rng, state, progress)
     sim.start_robot(i, start, s0, rng)
+    rz = config.randomization
+    if rz.enabled:  # drawn last: with randomization off every seed keeps its episode
+        world = rz.draw(rng, config)
+        sim.set_world(i, world["noise_scale"], world["fov_deg"])
     return start
+
+
+def randomization_info(sim: CoreSimulator, i: int | None = None) -> dict[str, Any]:
+    """``info["randomization"]``: the episode's ``noise_scale`` (multiplies every noise
+    variance) and camera ``fov_deg`` (degrees) of robot ``i`` (floats), or of every robot
+    (``i`` None: ``(N,)`` arrays)."""
+    w = sim.worlds
+    if i is None:
+        return {name: w[name].copy() for name in w.dtype.names}
+    return {name: w[name].item(i) for name in w.dtype.names}
 
 
 class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -279,6 +296,8 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         self.raw_obs_names = RAW_OBS_NAMES
         #: the name of each entry of the (raw) observation
         self.obs_names = RAW_OBS_NAMES
+        self._randomized = c.randomization.enabled
+        self._world: dict[str, Any] = {}
         self._substeps = c.timing.substeps
         self._max_ticks = c.timing.episode_ticks
         self._dt = c.timing.dt
@@ -331,6 +350,8 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         state, progress = parse_reset_options(self.config, options)
         super().reset(seed=seed)
         start = start_episode(self.sim, 0, self.config, self.np_random, state, progress)
+        if self._randomized:
+            self._world = randomization_info(self.sim, 0)
         self.sim.reset()
         self._ticks = 0
         self._needs_reset = False
@@ -396,6 +417,8 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
             "distance_to_goal": vals[_T_GOALDIST],
             "reward_terms": terms,
         }
+        if self._randomized:
+            info["randomization"] = dict(self._world)
         return info
 
     # -- accessors used by wrappers, renderer and tests ------------------------------
@@ -435,8 +458,11 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
 
         if self._renderer is None:
             self._renderer = Renderer(self.config, human=self.render_mode == "human")
+        extra = dict(self._render_extra)
+        if self._randomized:  # the camera wedge of this episode's field of view
+            extra["half_fov"] = float(self.sim.robots["half_fov"][0])
         frame = self._renderer.draw(
-            self.state, self.camera_image, self._trail, self.sim_time, **self._render_extra
+            self.state, self.camera_image, self._trail, self.sim_time, **extra
         )
         return None if self.render_mode == "human" else frame  # Gymnasium: human -> None
 

@@ -249,6 +249,7 @@ class Renderer:
         *,
         estimate: Any = None,
         estimate_trail: Trail = None,
+        half_fov: float | None = None,
     ) -> np.ndarray:
         """Draw one frame; return it as a new RGB ``uint8`` array ``(600, 600, 3)``.
 
@@ -257,7 +258,8 @@ class Renderer:
         ``config.field.images`` of the image in view (highlighted), or -1; ``trail``: the
         true ``(x, y)`` positions so far (in); ``sim_time``: time since reset (s).
         ``estimate``: the filter's state (same layout), drawn as a dashed outline, with
-        its own ``estimate_trail`` of ``(x, y)`` (in) when given.
+        its own ``estimate_trail`` of ``(x, y)`` (in) when given. ``half_fov`` (rad): the
+        camera wedge's half angle when it is not the config's (a randomized episode).
         """
         if self._closed:
             raise RuntimeError("this Renderer is closed; make a new one")
@@ -277,7 +279,9 @@ class Renderer:
         self._head.set_xy(_transform(x, y, th, self._arrow))
         self._heading_line.set_data([x, x + tip * math.cos(th)], [y, y + tip * math.sin(th)])
         if self._camera_on:
-            a = th + self._fov_angles
+            fov = (self._fov_angles if half_fov is None
+                   else np.linspace(-half_fov, half_fov, _ARC_POINTS))  # fmt: skip
+            a = th + fov
             wedge = np.empty((_ARC_POINTS + 1, 2))
             wedge[0] = (x, y)
             wedge[1:, 0] = x + self._reach * np.cos(a)

@@ -31,6 +31,7 @@ from ftc_gym.env import (
     check_seed,
     episode_end,
     parse_reset_options,
+    randomization_info,
     reward_terms,
     start_episode,
 )
@@ -332,6 +333,9 @@ class FTCMecanumVectorEnv(VectorEnv):
                 # (the reward terms stay the final step's, as the returned rewards)
                 if not k.startswith("_") and not isinstance(v, dict):
                     info[k][ended] = v[ended]
+                elif k == "randomization":  # the new episode's world
+                    for kk, vv in v.items():
+                        info[k][kk][ended] = vv[ended]
             self._autoreset[:] = False
         else:
             self._autoreset = ended
@@ -434,6 +438,8 @@ class FTCMecanumVectorEnv(VectorEnv):
         if terms is None:  # a reset: the same keys as a step, all zero
             terms = {k: np.zeros(n) for k in ZERO_TERMS}
         info["reward_terms"] = terms
+        if self.config.randomization.enabled:
+            info["randomization"] = randomization_info(self._sim)
         loc = self._loc
         if loc is not None:
             e, sc = loc.ekf, loc.score

@@ -9,9 +9,10 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.envs.registration import EnvSpec
+from gymnasium.vector import AutoresetMode
 
 import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
-from ftc_gym.config import EnvConfig
+from ftc_gym.config import EnvConfig, Randomization
 from ftc_gym.core import NOISE_FIELDS, CoreSimulator, noise_fields
 from ftc_gym.estimation.wrapper import LocalizationWrapper
 from ftc_gym.regimes import OBSERVATIONS, TASK_FEATURE_NAMES
@@ -194,7 +195,7 @@ def test_raw_features_are_the_readings_and_an_odometry_filters_features() -> Non
 
 
 @pytest.mark.parametrize("observation", REGIME_NAMES)
-@pytest.mark.parametrize("randomized", [False], ids=["fixed"])
+@pytest.mark.parametrize("randomized", [False, True], ids=["fixed", "randomized"])
 def test_single_equals_vector_per_sub_env(observation: str, randomized: bool) -> None:
     """Sub-env i seeded s + i sees exactly what the single env seeded s + i sees."""
     n, seed = 3, 11
@@ -218,14 +219,15 @@ def test_single_equals_vector_per_sub_env(observation: str, randomized: bool) ->
 
 
 def test_raw_features_copies_and_round_trips() -> None:
-    """A deep copy continues as the original; the spec round-trips through JSON."""
-    kw = {"observation": "raw_features", "camera": {"fov_deg": 80.0}}
+    """A deep copy continues as the original; the spec (with randomization as data)
+    round-trips through JSON."""
+    kw = {"observation": "raw_features", "randomization": {"noise_scale": [1.0, 8.0]}}
     env = gym.make("FTCMecanum-v0", **kw)
     env2 = gym.make(EnvSpec.from_json(env.spec.to_json()))
     assert env2.unwrapped.config == env.unwrapped.config
     o1, i1 = env.reset(seed=2)
     o2, i2 = env2.reset(seed=2)
-    assert np.array_equal(o1, o2)
+    assert np.array_equal(o1, o2) and i1["randomization"] == i2["randomization"]
     for a in _actions(20):
         env.step(a)
         env2.step(a)
@@ -235,3 +237,189 @@ def test_raw_features_copies_and_round_trips() -> None:
         o2, *_ = env2.step(a)
         o3, *_ = dup.step(a)
         assert np.array_equal(o1, o2) and np.array_equal(o1, o3)
+
+
+# -- per-episode randomization ---------------------------------------------------------
+RANGES = {"noise_scale": (0.5, 16.0), "fov_deg": (50.0, 90.0)}
+
+
+def test_randomization_is_off_by_default_and_draws_nothing() -> None:
+    """Off (the default), nothing is drawn and info has no "randomization"; on, the
+    start state and the noise streams are drawn first, exactly as off (so a seed keeps
+    its start and its noise; the goldens hold the default bit for bit)."""
+    assert not EnvConfig().randomization.enabled
+    env = gym.make("FTCMecanum-v0")
+    _, info = env.reset(seed=3)
+    assert "randomization" not in info
+    assert "randomization" not in env.step(np.zeros(4, dtype=np.float32))[-1]
+    off = gym.make("FTCMecanum-v0", randomization=Randomization(), random_start=True)
+    on = gym.make("FTCMecanum-v0", randomization=RANGES, random_start=True)
+    for seed in (0, 1, 2):
+        _, i_off = off.reset(seed=seed)
+        _, i_on = on.reset(seed=seed)
+        r_off, r_on = off.unwrapped.sim.robots[0], on.unwrapped.sim.robots[0]
+        assert np.array_equal(i_off["state"], i_on["state"])
+        assert np.array_equal(r_off["rng"], r_on["rng"])
+        assert r_off["own_model"] == 0 and r_on["own_model"] == 1
+
+
+def test_randomization_draws_per_sub_env_within_its_ranges_reproducibly() -> None:
+    n = 16
+    kw = {"randomization": RANGES, "timing": {"episode_time": 0.05}}  # 5-step episodes
+    venv = FTCMecanumVectorEnv(n, **kw)
+    _, info = venv.reset(seed=21)
+    first = {k: v.copy() for k, v in info["randomization"].items()}
+    assert info["_randomization"].all()
+    for name, (lo, hi) in RANGES.items():
+        v = first[name]
+        assert ((lo <= v) & (v <= hi)).all(), (name, v)
+        assert len(np.unique(v)) == n  # every sub-env draws its own
+    # the noise scale is log-uniform: about as many draws below 2.83 (the geometric
+    # middle of 0.5..16) as above; uniform would put 85 % above
+    big = FTCMecanumVectorEnv(400, randomization=RANGES)
+    _, binfo = big.reset(seed=0)
+    assert 0.35 < np.mean(binfo["randomization"]["noise_scale"] < np.sqrt(8.0)) < 0.65
+    # reproducible under a seed
+    venv2 = FTCMecanumVectorEnv(n, **kw)
+    _, info2 = venv2.reset(seed=21)
+    for k in first:
+        assert np.array_equal(info2["randomization"][k], first[k])
+    # sub-env i equals the single env seeded 21 + i
+    for i in (0, 7, 15):
+        _, si = gym.make("FTCMecanum-v0", **kw).reset(seed=21 + i)
+        assert si["randomization"] == {k: first[k][i] for k in first}
+    # per episode: the autoreset episodes draw anew, from the same generators
+    a = np.full((n, 4), 0.3, dtype=np.float32)
+    seen = [first["noise_scale"]]
+    for _ in range(12):
+        _, _, term, trunc, info = venv.step(a)
+        _, _, _, _, info2 = venv2.step(a)
+        for k in first:
+            assert np.array_equal(info["randomization"][k], info2["randomization"][k])
+        seen.append(info["randomization"]["noise_scale"].copy())
+    changed = [not np.array_equal(x, y) for x, y in zip(seen[:-1], seen[1:], strict=True)]
+    assert sum(changed) == 2  # the two autoresets (steps 6 and 12), nothing in between
+    for v in seen:
+        assert ((0.5 <= v) & (v <= 16.0)).all()
+
+
+def test_same_step_autoreset_reports_each_episodes_world() -> None:
+    venv = FTCMecanumVectorEnv(4, randomization=RANGES, autoreset_mode=AutoresetMode.SAME_STEP,
+                               timing={"episode_time": 0.03})  # fmt: skip
+    _, info = venv.reset(seed=1)
+    before = info["randomization"]["fov_deg"].copy()
+    a = np.zeros((4, 4), dtype=np.float32)
+    venv.step(a)
+    venv.step(a)
+    _, _, term, trunc, info = venv.step(a)
+    assert (term | trunc).all()
+    assert np.array_equal(info["final_info"]["randomization"]["fov_deg"], before)
+    after = info["randomization"]["fov_deg"]
+    assert not np.any(after == before)
+    assert np.array_equal(after, venv._sim.worlds["fov_deg"])
+
+
+def test_a_randomized_world_is_the_configured_world_it_drew() -> None:
+    """Ranges of one value give exactly the world configured with that value, bit for
+    bit, through the per-robot model (the draws come after everything else)."""
+    acts = _actions(STEPS)
+    fixed = gym.make("FTCMecanum-v0", noise_scale=4.0, camera={"fov_deg": 100.0})
+    rand = gym.make("FTCMecanum-v0", randomization={"noise_scale": (4.0, 4.0),
+                                                    "fov_deg": (100.0, 100.0)})  # fmt: skip
+    a, ai = _rollout(fixed, 9, acts)
+    b, bi = _rollout(rand, 9, acts)
+    assert bi[0]["randomization"] == {"noise_scale": 4.0, "fov_deg": 100.0}
+    for x, y, p, q in zip(a, b, ai, bi, strict=True):
+        assert np.array_equal(x, y) and np.array_equal(p["state"], q["state"])
+    # and it is not the default world
+    c, _ = _rollout(gym.make("FTCMecanum-v0"), 9, acts)
+    assert not np.array_equal(a[-1], c[-1])
+
+
+def test_randomization_changes_the_sensors_not_the_filter() -> None:
+    """A noisier world gives noisier readings; the filter keeps the paper's model."""
+    errs = {}
+    for scale in (0.5, 16.0):
+        env = gym.make("FTCMecanum-v0", observation="raw",
+                       randomization={"noise_scale": (scale, scale)})  # fmt: skip
+        env.reset(seed=0)
+        e = []
+        for act in _actions(200):
+            obs, *_ = env.step(act)
+            s = env.unwrapped.state
+            true = env.unwrapped.model.params["encoder_matrix"] @ s[3:]
+            e.append(obs[:3] - true)
+        errs[scale] = float(np.std(e))
+    assert errs[16.0] > 4.0 * errs[0.5]  # std ratio sqrt(32) = 5.7
+    # the draw is a factor on EnvConfig.noise_scale: on a noise-free world, none
+    quiet = gym.make("FTCMecanum-v0", observation="raw", noise_scale=0.0,
+                     randomization={"noise_scale": (16.0, 16.0)})  # fmt: skip
+    _, info = quiet.reset(seed=0)
+    assert info["randomization"]["noise_scale"] == 0.0
+    r = quiet.unwrapped.sim.robots[0]
+    assert r["own_model"] == 1 and all(r[k] == 0.0 for k in NOISE_FIELDS if k != "half_fov")
+    rand = gym.make("FTCMecanum-v0", randomization=RANGES)
+    plain = gym.make("FTCMecanum-v0")
+    fp_r = rand.get_wrapper_attr("estimator").model.filter_params
+    fp_p = plain.get_wrapper_attr("estimator").model.filter_params
+    assert fp_r.tobytes() == fp_p.tobytes()
+
+
+def test_randomization_copies_and_the_renderer_draws_the_episodes_camera() -> None:
+    env = gym.make("FTCMecanum-v0", randomization=RANGES, render_mode="rgb_array")
+    env.reset(seed=5)
+    for a in _actions(10):
+        env.step(a)
+    dup = copy.deepcopy(env)
+    for a in _actions(30, seed=4):
+        o1, *_, i1 = env.step(a)
+        o2, *_, i2 = dup.step(a)
+        assert np.array_equal(o1, o2) and i1["randomization"] == i2["randomization"]
+    wide = gym.make("FTCMecanum-v0", render_mode="rgb_array",
+                    randomization={"fov_deg": (170.0, 170.0)})  # fmt: skip
+    narrow = gym.make("FTCMecanum-v0", render_mode="rgb_array",
+                      randomization={"fov_deg": (10.0, 10.0)})  # fmt: skip
+    wide.reset(seed=0)
+    narrow.reset(seed=0)
+    assert not np.array_equal(wide.render(), narrow.render())
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"noise_scale": (2.0, 1.0)},
+         r"Randomization.noise_scale must be .*low <= high.*low > high"),
+        ({"noise_scale": (0.0, 4.0)},
+         r"Randomization.noise_scale\[0\] must be in \(0, 1000\] \(log-uniform\), got 0"),
+        ({"noise_scale": (0.0, 4.0), "log_uniform": False}, None),
+        ({"noise_scale": (1.0, 2000.0)}, r"Randomization.noise_scale\[1\] must be in \(0, 1000\]"),
+        ({"noise_scale": 4.0}, r"Randomization.noise_scale must be None or a pair"),
+        ({"noise_scale": "0.5, 16"}, r"Randomization.noise_scale must be None or a pair"),
+        ({"noise_scale": (1.0, float("nan"))}, r"Randomization.noise_scale\[1\] must be finite"),
+        ({"fov_deg": (0.0, 90.0)}, r"Randomization.fov_deg\[0\] must be in \(0, 180\) degrees"),
+        ({"fov_deg": (50.0, 180.0)}, r"Randomization.fov_deg\[1\] must be in \(0, 180\) degrees"),
+        ({"fov_deg": (90.0, 50.0)}, r"Randomization.fov_deg must be .*\(low > high\)"),
+        ({"log_uniform": "yes"}, r"Randomization.log_uniform must be a bool"),
+    ],
+)
+def test_bad_ranges_raise_naming_the_parameter(kwargs: dict, match: str | None) -> None:
+    if match is None:
+        assert Randomization(**kwargs).noise_scale == (0.0, 4.0)
+        return
+    with pytest.raises(ValueError, match=match):
+        Randomization(**kwargs)
+    with pytest.raises(ValueError, match=match):  # as a make keyword, a plain dict
+        gym.make("FTCMecanum-v0", randomization=kwargs)
+    with pytest.raises(ValueError, match=match):
+        FTCMecanumVectorEnv(2, randomization=kwargs)
+
+
+def test_randomization_names_unknown_keys_and_caps_the_scale() -> None:
+    with pytest.raises(ValueError, match=r"EnvConfig.randomization: unknown key\(s\) 'fov' "
+                                         r"\(did you mean 'fov_deg'\?\)"):
+        gym.make("FTCMecanum-v0", randomization={"fov": (50, 90)})
+    with pytest.raises(ValueError, match=r"EnvConfig.noise_scale x Randomization.noise_scale"
+                                         r"\[1\] must be in \[0, 1000\], got 100.0 x 16.0"):
+        gym.make("FTCMecanum-v0", noise_scale=100.0, randomization=RANGES)
+    with pytest.raises(ValueError, match="must be a Randomization or a dict"):
+        gym.make("FTCMecanum-v0", randomization=(0.5, 16.0))
