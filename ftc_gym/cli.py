@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import sys
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
@@ -14,7 +15,20 @@ from ftc_gym.progress import slow_start_notice
 if TYPE_CHECKING:
     from ftc_gym.experiments.profiles import Profile
 
-__all__ = ["main", "build_parser", "parse_env_kwargs"]
+__all__ = ["main", "build_parser", "parse_env_kwargs", "evaluation_overrides"]
+
+
+def _finite_float(name: str):  # noqa: ANN202 - argparse type
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
+        return v
+
+    return parse
 
 
 def _positive_int(name: str, minimum: int = 1):  # noqa: ANN202 - argparse type
@@ -180,6 +194,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="evaluate every policy on this zoo file's env_kwargs (without its "
                    "curriculum and reward weights)")
     _env_kwargs_flag(e, "env settings for every policy, on top of what each was trained on")
+    e.add_argument("--env", action="append", default=None, metavar="KEY=VALUE",
+                   help="one env setting for every policy, on top of what each was trained "
+                   "on and of --env-kwargs (repeatable: --env camera.fov_deg=90 --env "
+                   "path=cycle); validated as gymnasium.make's keywords, an unknown key or a "
+                   "bad value is refused before any episode runs: " + _ENV_KWARGS_FORMS)
+    e.add_argument("--noise-scale", type=_finite_float("--noise-scale"), default=None,
+                   metavar="X", help="evaluate at noise scale X: every noise variance of the "
+                   "world times X (0: noise-free; the same as --env noise_scale=X); the "
+                   "policies' filters keep their own noise model")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p  # fmt: skip
 
@@ -194,8 +217,9 @@ def _env_kwargs_flag(parser: argparse.ArgumentParser, what: str) -> None:
                         help=f"{what}: {_ENV_KWARGS_FORMS}")  # fmt: skip
 
 
-def parse_env_kwargs(tokens: Sequence[str] | None) -> dict[str, Any]:
-    """``--env-kwargs`` tokens as a dict of ``gymnasium.make`` keywords.
+def parse_env_kwargs(tokens: Sequence[str] | None, flag: str = "--env-kwargs") -> dict[str, Any]:
+    """``--env-kwargs`` (or ``--env``: ``flag``, for the messages) tokens as a dict of
+    ``gymnasium.make`` keywords.
 
     Each token is ``KEY=VALUE`` or ``KEY:VALUE`` (rl-baselines3-zoo's separator; the zoo
     evaluates VALUE as Python, here it is read as YAML, so JSON works too, and never run:
@@ -223,32 +247,32 @@ def parse_env_kwargs(tokens: Sequence[str] | None) -> dict[str, Any]:
             try:
                 value = load(tok)
             except Exception as exc:  # noqa: BLE001 - yaml's and json's errors alike
-                raise ValueError(f"--env-kwargs: cannot read {tok!r} as a mapping: {exc}"
+                raise ValueError(f"{flag}: cannot read {tok!r} as a mapping: {exc}"
                                  ) from None  # fmt: skip
             if not isinstance(value, dict) or not all(isinstance(k, str) for k in value):
-                raise ValueError(f"--env-kwargs: {tok!r} is not a mapping of names")
-            _set_all(out, value)
+                raise ValueError(f"{flag}: {tok!r} is not a mapping of names")
+            _set_all(out, value, flag)
             continue
         m = re.fullmatch(r"\s*([A-Za-z_]\w*(?:\.[A-Za-z_]\w*)*)\s*[=:](.*)", tok, re.S)
         if m is None:
-            raise ValueError(f"--env-kwargs: {tok!r} must be {_ENV_KWARGS_FORMS}")
+            raise ValueError(f"{flag}: {tok!r} must be {_ENV_KWARGS_FORMS}")
         key, text = m.group(1), m.group(2).strip()
         try:
             value = load(text) if text else None
         except Exception as exc:  # noqa: BLE001
-            raise ValueError(f"--env-kwargs: cannot read the value of {key} ({text!r}): {exc}"
+            raise ValueError(f"{flag}: cannot read the value of {key} ({text!r}): {exc}"
                              ) from None  # fmt: skip
         if value == "None":
             value = None
         elif isinstance(value, str) and value.replace(" ", "").startswith("dict("):
             from ftc_gym.agents.rl import _literal
 
-            value = _literal(value, f"--env-kwargs {key}")
-        _set_all(out, {key: value})
+            value = _literal(value, f"{flag} {key}")
+        _set_all(out, {key: value}, flag)
     return out
 
 
-def _set_all(out: dict[str, Any], items: dict[str, Any]) -> None:
+def _set_all(out: dict[str, Any], items: dict[str, Any], flag: str = "--env-kwargs") -> None:
     """Set ``items`` in ``out``; a dotted key goes one dict deeper per dot."""
     for key, value in items.items():
         *parents, last = key.split(".")
@@ -256,13 +280,30 @@ def _set_all(out: dict[str, Any], items: dict[str, Any]) -> None:
         for part in parents:
             nxt = d.setdefault(part, {})
             if not isinstance(nxt, dict):
-                raise ValueError(f"--env-kwargs: {key} sets a field of {part}, which is "
+                raise ValueError(f"{flag}: {key} sets a field of {part}, which is "
                                  f"already {nxt!r}")  # fmt: skip
             d = nxt
         if isinstance(value, dict) and isinstance(d.get(last), dict):
             d[last].update(value)
         else:
             d[last] = value
+
+
+def evaluation_overrides(env: Sequence[str] | None, noise_scale: float | None,
+                         env_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:  # fmt: skip
+    """``ftc-gym evaluate``'s ``--env KEY=VALUE`` tokens (:func:`parse_env_kwargs`) and
+    ``--noise-scale X`` as ``gymnasium.make`` keywords, which go on top of every policy's
+    own settings and of ``--env-kwargs`` (``env_kwargs``). ``ValueError`` when two flags
+    set the noise scale; the keywords themselves are validated by ``gymnasium.make``
+    before any episode runs (:func:`ftc_gym.experiments.evaluation.evaluate`)."""
+    out = parse_env_kwargs(env, flag="--env")
+    if noise_scale is not None:
+        for flag, given in (("--env", out), ("--env-kwargs", env_kwargs or {})):
+            if "noise_scale" in given:
+                raise ValueError(f"--noise-scale {noise_scale:g} and {flag} noise_scale="
+                                 f"{given['noise_scale']!r} both set the noise scale: give one")
+        out["noise_scale"] = noise_scale
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -327,12 +368,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         from ftc_gym.experiments.evaluation import evaluate, table
 
         try:
+            from ftc_gym.agents.rl import merge_settings
+
             env_kwargs = parse_env_kwargs(args.env_kwargs)
+            given = evaluation_overrides(args.env, args.noise_scale, env_kwargs)
             if args.conf_file is not None:
-                from ftc_gym.agents.rl import conf_env_kwargs, evaluation_env_kwargs, merge_settings
+                from ftc_gym.agents.rl import conf_env_kwargs, evaluation_env_kwargs
 
                 env_kwargs = merge_settings(
                     evaluation_env_kwargs(conf_env_kwargs(args.conf_file)), env_kwargs)
+            env_kwargs = merge_settings(env_kwargs, given)
             with slow_start_notice("ftc-gym evaluate: loading the policies (torch)",
                                    enabled=not args.no_progress):
                 results = evaluate(args.policy, args.episodes, args.seed, args.out,

@@ -4,6 +4,9 @@ condition (issue 15, items 1, 2 and 4's ``ftc-gym evaluate`` flags)."""
 from __future__ import annotations
 
 import copy
+import json
+import re
+from pathlib import Path as FsPath
 
 import gymnasium as gym
 import numpy as np
@@ -12,6 +15,7 @@ from gymnasium.envs.registration import EnvSpec
 from gymnasium.vector import AutoresetMode
 
 import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
+from ftc_gym.cli import evaluation_overrides, main
 from ftc_gym.config import EnvConfig, Randomization
 from ftc_gym.core import NOISE_FIELDS, CoreSimulator, noise_fields
 from ftc_gym.estimation.wrapper import LocalizationWrapper
@@ -423,3 +427,86 @@ def test_randomization_names_unknown_keys_and_caps_the_scale() -> None:
         gym.make("FTCMecanum-v0", noise_scale=100.0, randomization=RANGES)
     with pytest.raises(ValueError, match="must be a Randomization or a dict"):
         gym.make("FTCMecanum-v0", randomization=(0.5, 16.0))
+
+
+# -- ftc-gym evaluate --noise-scale X / --env KEY=VALUE ---------------------------------
+def _evaluate(tmp_path: FsPath, name: str, *flags: str) -> dict:
+    out = tmp_path / name
+    rc = main(["evaluate", "--policy", "pure-pursuit", "--episodes", "3", "--no-progress",
+               "--out", str(out), *flags])  # fmt: skip
+    assert rc == 0
+    return json.loads((out / "evaluation.json").read_text())["pure-pursuit"]
+
+
+def test_evaluate_noise_scale_and_env_flags_set_the_condition(tmp_path: FsPath) -> None:
+    base = _evaluate(tmp_path, "base")
+    noisy = _evaluate(tmp_path, "noisy", "--noise-scale", "4")
+    assert "noise_scale" not in base["env_kwargs"]
+    assert noisy["env_kwargs"]["noise_scale"] == 4.0
+    assert noisy["rmse_xy"] > base["rmse_xy"]  # a 4x noisier world, the same seeds
+    assert "noise_scale" in (tmp_path / "noisy" / "evaluation.md").read_text()
+    # --env: repeatable, nested keys, and the same as --noise-scale for noise_scale
+    same = _evaluate(tmp_path, "same", "--env", "noise_scale=4")
+    assert same == noisy
+    nested = _evaluate(tmp_path, "nested", "--env", "camera.fov_deg=20", "--env",
+                       "timing.episode_time=2")  # fmt: skip
+    assert nested["env_kwargs"]["camera"] == {"fov_deg": 20}
+    assert nested["mean_time_s"] == pytest.approx(2.0)
+    assert nested["rmse_xy"] != base["rmse_xy"]
+    # on top of --env-kwargs, key by key
+    both = _evaluate(tmp_path, "both", "--env-kwargs", "timing.episode_time=3",
+                     "camera.fov_deg=20", "--env", "camera.floor=0.01")  # fmt: skip
+    assert both["env_kwargs"]["camera"] == {"fov_deg": 20, "floor": 0.01}
+    assert both["mean_time_s"] == pytest.approx(3.0)
+    # evaluating under randomization is a condition too
+    rz = _evaluate(tmp_path, "rz", "--env", "randomization.noise_scale=[2, 8]")
+    assert rz["env_kwargs"]["randomization"] == {"noise_scale": [2, 8]}
+
+
+@pytest.mark.parametrize(
+    ("flags", "match"),
+    [
+        (["--env", "bogus=1"], r"unknown EnvConfig option\(s\) \['bogus'\]"),
+        (["--env", "camera.fovdeg=90"], r"EnvConfig.camera: unknown key\(s\) 'fovdeg' "
+                                        r"\(did you mean 'fov_deg'\?\)"),
+        (["--env", "camera.fov_deg=400"], r"Camera.fov_deg must be in \(0, 180\) degrees"),
+        (["--env", "noise_scale"], r"--env: 'noise_scale' must be KEY=VALUE"),
+        (["--noise-scale", "-1"], r"EnvConfig.noise_scale must be in \[0, 1000\], got -1.0"),
+        (["--noise-scale", "4", "--env", "noise_scale=2"],
+         r"--noise-scale 4 and --env noise_scale=2 both set the noise scale: give one"),
+        (["--noise-scale", "4", "--env-kwargs", "noise_scale=2"],
+         r"--noise-scale 4 and --env-kwargs noise_scale=2 both set"),
+        (["--env", "randomization.fov_deg=[10, 200]"],
+         r"Randomization.fov_deg\[1\] must be in \(0, 180\) degrees"),
+    ],
+)
+def test_evaluate_refuses_unknown_keys_and_bad_values(
+    flags: list[str], match: str, tmp_path: FsPath, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "never"
+    rc = main(["evaluate", "--policy", "pure-pursuit", "--episodes", "1", "--no-progress",
+               "--out", str(out), *flags])  # fmt: skip
+    assert rc == 2
+    assert re.search(match, capsys.readouterr().err)
+    assert not out.exists()  # refused before any episode ran
+
+
+def test_evaluate_flags_reject_what_is_not_a_number(capsys: pytest.CaptureFixture[str]) -> None:
+    for bad in ("nan", "four"):
+        with pytest.raises(SystemExit):
+            main(["evaluate", "--policy", "pure-pursuit", "--noise-scale", bad])
+        assert "--noise-scale must be" in capsys.readouterr().err
+
+
+def test_a_policys_training_randomization_is_not_its_evaluation_world() -> None:
+    """Like the curriculum, the training's randomization is left out of evaluation (the
+    flags set the condition), so a robust policy is evaluated at the noise asked for."""
+    from ftc_gym.agents.rl import LearnedPolicy
+
+    meta = {"observation": "estimate",
+            "env_kwargs": {"random_start": True, "randomization": RANGES,
+                           "camera": {"fov_deg": 80.0}}}  # fmt: skip
+    kw = LearnedPolicy(None, meta=meta).make_kwargs
+    assert kw == {"observation": "estimate", "camera": {"fov_deg": 80.0}}
+    assert evaluation_overrides(["camera.fov_deg=60"], 8.0) == {
+        "camera": {"fov_deg": 60}, "noise_scale": 8.0}
