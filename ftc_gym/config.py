@@ -337,7 +337,8 @@ class EnvConfig:
     time limit, the robot holding the end pose (the paper's fixed 15 s trials).
     ``off_field_ends_episode``: leaving the field terminates the episode (default); with
     False the off-field penalty is paid once and the episode runs on (the reference code
-    has no walls).
+    has no walls). ``randomization``: per-episode ranges of the noise scale and the
+    camera's field of view (:class:`Randomization`; off by default).
 
     Presets carry what they need: ``path="cycle"`` alone implies
     ``field="freight_frenzy"`` and a 60 s episode, ``field="freight_frenzy"`` alone the

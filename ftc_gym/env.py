@@ -219,7 +219,7 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
     four wheel speeds (eq. 24) and the position integrates it, with process noise
     (eq. 26) at every 1 ms step. Each 10 ms control step the robot reads three dead-wheel
     encoder velocities (eq. 30, noise eq. 32) and, when a wall image lies entirely inside
-    the camera's 70-degree field of view from the *true* pose, a noisy pose fix
+    the camera's field of view (70 degrees) from the *true* pose, a noisy pose fix
     (eq. 32). The task is to follow a waypoint path (default: the paper's accuracy-test
     path, Figure 7) to its end. The noise comes from three independent streams (process,
     encoder, camera; :mod:`ftc_gym.noise`) whose states are drawn from ``np_random`` at
@@ -232,13 +232,39 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
     action raise ``ValueError`` and leave the simulation unchanged.
 
     ## Observation Space
-    ``Box((7,), float32)``: ``[E_L, E_R, E_a, camera_x, camera_y, camera_theta,
-    camera_valid]`` -- encoder velocities (in/s), the camera's pose fix (in, in, rad
-    wrapped to (-pi, pi]) and 1.0 when the camera saw an image this step. Without an
-    image the camera fields are 0.0 and ``camera_valid`` is 0.0. The bounds are the
-    sensors' saturation limits (:func:`ftc_gym.simulator.sensor_limits`: encoders at ten
-    times the fastest dead-wheel speed, camera positions one field size beyond the
-    walls); a reading beyond them is clipped, as a real sensor saturates.
+    This env's own observation (``observation="raw"``) is ``Box((7,), float32)``:
+    ``[E_L, E_R, E_a, camera_x, camera_y, camera_theta, camera_valid]`` -- encoder
+    velocities (in/s), the camera's pose fix (in, in, rad wrapped to (-pi, pi]) and 1.0
+    when the camera saw an image this step. Without an image the camera fields are 0.0
+    and ``camera_valid`` is 0.0. The bounds are the sensors' saturation limits
+    (:func:`ftc_gym.simulator.sensor_limits`: encoders at ten times the fastest
+    dead-wheel speed, camera positions one field size beyond the walls); a reading beyond
+    them is clipped, as a real sensor saturates.
+
+    ``gymnasium.make("FTCMecanum-v0", observation=...)`` chooses the regime, exactly what
+    the policy sees (:mod:`ftc_gym.regimes`; ``obs_names`` names every entry; the vector
+    env's sub-envs see the same, value for value). Each is a float32 ``Box`` with finite
+    bounds where its entries saturate:
+
+    ===================== ===== ===========================================================
+    ``observation=``      shape the policy sees (units)
+    ===================== ===== ===========================================================
+    ``"estimate"``        16    ``x, y`` (in), ``theta`` (rad, wrapped), ``xdot, ydot``
+    (default)                   (in/s, body frame), ``thetadot`` (rad/s) of the EKF
+                                estimate (``localization`` mode); ``log_var_x`` ..
+                                ``log_var_thetadot`` (log of its covariance diagonal, in
+                                [-710, 710]); the task features ``lookahead_x_body,
+                                lookahead_y_body`` (in: the point 12 in further along the
+                                path, in the body frame), ``progress_fraction`` (0..1),
+                                ``distance_to_goal`` (in)
+    ``"estimate_no_var"`` 10    ``"estimate"`` without the six ``log_var_*``
+    ``"truth"``           16    ``"estimate"``'s layout of the true state (an oracle); the
+                                log-variances are the EKF's
+    ``"raw"``             7     the readings above; no filter runs
+    ``"raw_features"``    11    the readings, then the four task features from the paper's
+                                EKF in ``"model+odometry"`` mode (camera-free) running
+                                alongside; the policy never sees that estimate
+    ===================== ===== ===========================================================
 
     ## Rewards
     Per step the sum of ``info["reward_terms"]``: ``progress`` (0.1 per inch of arc
@@ -261,7 +287,10 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
     render_mode=None, **overrides)``; overrides are :class:`~ftc_gym.config.EnvConfig`
     fields, e.g. ``noise_scale=0`` (an exactly noise-free world), ``path="cycle"`` (with
     its field and episode time), ``camera=Camera(fov_deg=90)`` or ``camera={"fov_deg":
-    90}``, ``path=[(0, 0), (40, 0), (40, 30)]``.
+    90}``, ``path=[(0, 0), (40, 0), (40, 30)]``, ``randomization={"noise_scale": (0.5,
+    16), "fov_deg": (50, 90)}`` (:class:`~ftc_gym.config.Randomization`: each episode's
+    noise scale and camera field of view drawn at reset from ``np_random``, after
+    everything else, so with it off, the default, every seed keeps its episode).
 
     ## Info
     Every heading in ``info`` is wrapped to (-pi, pi] (the truth's, and with the filter
@@ -269,6 +298,7 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
     ``state`` (true state), ``wheel_speeds`` (applied, rad/s), ``camera_visible``,
     ``camera_image`` (index into ``field.images`` or -1), ``time`` (s), ``progress``
     (arc length, in), ``cross_track`` (in), ``distance_to_goal`` (in), ``reward_terms``;
+    with randomization ``randomization`` (the episode's ``noise_scale`` and ``fov_deg``);
     on the step that ends an episode ``is_success`` (the robot reached the path's end, on
     its true pose, at some step: what SB3's ``Monitor`` / ``EvalCallback`` read) and
     ``episode_end`` (``"goal"``, ``"off_field"`` or ``"time_limit"``).
