@@ -132,24 +132,41 @@ class Regime:
             highs.append(f.high[cols])
         return spaces.Box(np.concatenate(lows), np.concatenate(highs), dtype=np.float32)
 
+    def __post_init__(self) -> None:
+        # what observe() needs, made once (it runs every step)
+        object.__setattr__(self, "_index", np.asarray(self.columns, dtype=np.intp))
+        object.__setattr__(self, "_all", self.columns == _ALL)
+        object.__setattr__(self, "_n_raw", len(RAW_OBS_NAMES) if self.readings else 0)
+        object.__setattr__(self, "_dim", self._n_raw + len(self.columns))
+
     def observe(self, readings: np.ndarray | None, features: np.ndarray | None) -> np.ndarray:
         """The observation (a new float32 array) from ``readings`` (``(..., 7)`` float32)
         and ``features`` (``(..., 16)`` float64): one robot's or a batch's."""
-        parts = []
-        if self.readings:
-            assert readings is not None
-            parts.append(np.asarray(readings, dtype=np.float32))
-        if self.columns:
+        if not self.readings:
             assert features is not None
-            sel = features if self.columns == _ALL else features[..., self._index]
-            parts.append(sel.astype(np.float32))
-        if len(parts) == 1:
-            return parts[0].copy() if self.readings else parts[0]  # always a new array
-        return np.concatenate(parts, axis=-1)
+            if self._all:
+                return features.astype(np.float32)
+            return self._select(features).astype(np.float32)
+        assert readings is not None
+        if not self.columns:
+            return np.array(readings, dtype=np.float32)  # a copy
+        assert features is not None
+        k = self._n_raw
+        if features.ndim == 1:  # (plain indexing: ~0.5 us faster than with an Ellipsis)
+            out = np.empty(self._dim, dtype=np.float32)
+            out[:k] = readings
+            out[k:] = features[self._index]
+            return out
+        out = np.empty((*features.shape[:-1], self._dim), dtype=np.float32)
+        out[..., :k] = readings
+        out[..., k:] = features[..., self._index]
+        return out
 
-    @property
-    def _index(self) -> np.ndarray:
-        return np.asarray(self.columns, dtype=np.intp)
+    def _select(self, features: np.ndarray) -> np.ndarray:
+        """The regime's columns of ``features`` (``(16,)`` or ``(..., 16)``), a new array."""
+        if features.ndim == 1:
+            return features[self._index]
+        return features[..., self._index]
 
 
 #: The regimes, by name (the ``observation=`` values), in the order of the env card.
