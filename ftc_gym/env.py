@@ -12,7 +12,8 @@ from gymnasium import spaces
 from ftc_gym._validate import check_range
 from ftc_gym.config import EnvConfig, make_config
 from ftc_gym.core import CoreSimulator
-from ftc_gym.simulator import RAW_OBS_NAMES, sensor_limits
+from ftc_gym.regimes import raw_space
+from ftc_gym.simulator import RAW_OBS_NAMES
 from ftc_gym.state import STATE_DIM, wrap_angle
 
 __all__ = [
@@ -23,6 +24,7 @@ __all__ = [
     "start_state",
     "parse_reset_options",
     "check_seed",
+    "randomization_info",
     "STATE_LIMITS",
 ]
 
@@ -181,11 +183,27 @@ def start_episode(sim: CoreSimulator, i: int, config: EnvConfig, rng: np.random.
                   state: np.ndarray | None = None, progress: float | None = None
                   ) -> np.ndarray:  # fmt: skip
     """Put robot ``i`` of ``sim`` at its episode's start (:func:`start_state`, drawn from
-    ``rng``, then its noise streams' states from the same ``rng``): the reset sequence the
-    single and the vector env share. Returns the start state; call ``sim.reset`` after."""
+    ``rng``, then its noise streams' states from the same ``rng``, then, with
+    ``config.randomization``, its episode's world: noise scale and camera field of view,
+    :meth:`ftc_gym.config.Randomization.draw`): the reset sequence the single and the
+    vector env share. Returns the start state; call ``sim.reset`` after."""
     start, s0 = start_state(config, rng, state, progress)
     sim.start_robot(i, start, s0, rng)
+    rz = config.randomization
+    if rz.enabled:  # drawn last: with randomization off every seed keeps its episode
+        world = rz.draw(rng, config)
+        sim.set_world(i, world["noise_scale"], world["fov_deg"])
     return start
+
+
+def randomization_info(sim: CoreSimulator, i: int | None = None) -> dict[str, Any]:
+    """``info["randomization"]``: the episode's ``noise_scale`` (multiplies every noise
+    variance) and camera ``fov_deg`` (degrees) of robot ``i`` (floats), or of every robot
+    (``i`` None: ``(N,)`` arrays)."""
+    w = sim.worlds
+    if i is None:
+        return {name: w[name].copy() for name in w.dtype.names}
+    return {name: w[name].item(i) for name in w.dtype.names}
 
 
 class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -201,7 +219,7 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
     four wheel speeds (eq. 24) and the position integrates it, with process noise
     (eq. 26) at every 1 ms step. Each 10 ms control step the robot reads three dead-wheel
     encoder velocities (eq. 30, noise eq. 32) and, when a wall image lies entirely inside
-    the camera's 70-degree field of view from the *true* pose, a noisy pose fix
+    the camera's field of view (70 degrees) from the *true* pose, a noisy pose fix
     (eq. 32). The task is to follow a waypoint path (default: the paper's accuracy-test
     path, Figure 7) to its end. The noise comes from three independent streams (process,
     encoder, camera; :mod:`ftc_gym.noise`) whose states are drawn from ``np_random`` at
@@ -214,13 +232,39 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
     action raise ``ValueError`` and leave the simulation unchanged.
 
     ## Observation Space
-    ``Box((7,), float32)``: ``[E_L, E_R, E_a, camera_x, camera_y, camera_theta,
-    camera_valid]`` -- encoder velocities (in/s), the camera's pose fix (in, in, rad
-    wrapped to (-pi, pi]) and 1.0 when the camera saw an image this step. Without an
-    image the camera fields are 0.0 and ``camera_valid`` is 0.0. The bounds are the
-    sensors' saturation limits (:func:`ftc_gym.simulator.sensor_limits`: encoders at ten
-    times the fastest dead-wheel speed, camera positions one field size beyond the
-    walls); a reading beyond them is clipped, as a real sensor saturates.
+    This env's own observation (``observation="raw"``) is ``Box((7,), float32)``:
+    ``[E_L, E_R, E_a, camera_x, camera_y, camera_theta, camera_valid]`` -- encoder
+    velocities (in/s), the camera's pose fix (in, in, rad wrapped to (-pi, pi]) and 1.0
+    when the camera saw an image this step. Without an image the camera fields are 0.0
+    and ``camera_valid`` is 0.0. The bounds are the sensors' saturation limits
+    (:func:`ftc_gym.simulator.sensor_limits`: encoders at ten times the fastest
+    dead-wheel speed, camera positions one field size beyond the walls); a reading beyond
+    them is clipped, as a real sensor saturates.
+
+    ``gymnasium.make("FTCMecanum-v0", observation=...)`` chooses the regime, exactly what
+    the policy sees (:mod:`ftc_gym.regimes`; ``obs_names`` names every entry; the vector
+    env's sub-envs see the same, value for value). Each is a float32 ``Box`` with finite
+    bounds where its entries saturate:
+
+    ===================== ===== ===========================================================
+    ``observation=``      shape the policy sees (units)
+    ===================== ===== ===========================================================
+    ``"estimate"``        16    ``x, y`` (in), ``theta`` (rad, wrapped), ``xdot, ydot``
+    (default)                   (in/s, body frame), ``thetadot`` (rad/s) of the EKF
+                                estimate (``localization`` mode); ``log_var_x`` ..
+                                ``log_var_thetadot`` (log of its covariance diagonal, in
+                                [-710, 710]); the task features ``lookahead_x_body,
+                                lookahead_y_body`` (in: the point 12 in further along the
+                                path, in the body frame), ``progress_fraction`` (0..1),
+                                ``distance_to_goal`` (in)
+    ``"estimate_no_var"`` 10    ``"estimate"`` without the six ``log_var_*``
+    ``"truth"``           16    ``"estimate"``'s layout of the true state (an oracle); the
+                                log-variances are the EKF's
+    ``"raw"``             7     the readings above; no filter runs
+    ``"raw_features"``    11    the readings, then the four task features from the paper's
+                                EKF in ``"model+odometry"`` mode (camera-free) running
+                                alongside; the policy never sees that estimate
+    ===================== ===== ===========================================================
 
     ## Rewards
     Per step the sum of ``info["reward_terms"]``: ``progress`` (0.1 per inch of arc
@@ -243,7 +287,10 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
     render_mode=None, **overrides)``; overrides are :class:`~ftc_gym.config.EnvConfig`
     fields, e.g. ``noise_scale=0`` (an exactly noise-free world), ``path="cycle"`` (with
     its field and episode time), ``camera=Camera(fov_deg=90)`` or ``camera={"fov_deg":
-    90}``, ``path=[(0, 0), (40, 0), (40, 30)]``.
+    90}``, ``path=[(0, 0), (40, 0), (40, 30)]``, ``randomization={"noise_scale": (0.5,
+    16), "fov_deg": (50, 90)}`` (:class:`~ftc_gym.config.Randomization`: each episode's
+    noise scale and camera field of view drawn at reset from ``np_random``, after
+    everything else, so with it off, the default, every seed keeps its episode).
 
     ## Info
     Every heading in ``info`` is wrapped to (-pi, pi] (the truth's, and with the filter
@@ -251,6 +298,7 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
     ``state`` (true state), ``wheel_speeds`` (applied, rad/s), ``camera_visible``,
     ``camera_image`` (index into ``field.images`` or -1), ``time`` (s), ``progress``
     (arc length, in), ``cross_track`` (in), ``distance_to_goal`` (in), ``reward_terms``;
+    with randomization ``randomization`` (the episode's ``noise_scale`` and ``fov_deg``);
     on the step that ends an episode ``is_success`` (the robot reached the path's end, on
     its true pose, at some step: what SB3's ``Monitor`` / ``EvalCallback`` read) and
     ``episode_end`` (``"goal"``, ``"off_field"`` or ``"time_limit"``).
@@ -274,13 +322,12 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         c = self.config
         self.metadata = {**self.metadata, "render_fps": round(1.0 / c.timing.control_period)}
         self.action_space = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
-        lo, hi = sensor_limits(c)
-        low, high = lo.astype(np.float32), hi.astype(np.float32)
-        # float32 rounding must not push an in-range float64 reading outside the box
-        low, high = np.nextafter(low, -np.inf), np.nextafter(high, np.inf)
-        low[-1], high[-1] = 0.0, 1.0
-        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.observation_space = raw_space(c)
         self.raw_obs_names = RAW_OBS_NAMES
+        #: the name of each entry of the (raw) observation
+        self.obs_names = RAW_OBS_NAMES
+        self._randomized = c.randomization.enabled
+        self._world: dict[str, Any] = {}
         self._substeps = c.timing.substeps
         self._max_ticks = c.timing.episode_ticks
         self._dt = c.timing.dt
@@ -333,6 +380,8 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         state, progress = parse_reset_options(self.config, options)
         super().reset(seed=seed)
         start = start_episode(self.sim, 0, self.config, self.np_random, state, progress)
+        if self._randomized:
+            self._world = randomization_info(self.sim, 0)
         self.sim.reset()
         self._ticks = 0
         self._needs_reset = False
@@ -387,7 +436,7 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         th = state.item(2)
         if not -math.pi < th <= math.pi:  # info's heading wrapped (the state's continuous)
             state[2] = wrap_angle(th)
-        return {
+        info = {
             "state": state,
             "wheel_speeds": self._wheels_view.copy(),
             "camera_visible": k >= 0,
@@ -398,6 +447,9 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
             "distance_to_goal": vals[_T_GOALDIST],
             "reward_terms": terms,
         }
+        if self._randomized:
+            info["randomization"] = dict(self._world)
+        return info
 
     # -- accessors used by wrappers, renderer and tests ------------------------------
     @property
@@ -436,8 +488,11 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
 
         if self._renderer is None:
             self._renderer = Renderer(self.config, human=self.render_mode == "human")
+        extra = dict(self._render_extra)
+        if self._randomized:  # the camera wedge of this episode's field of view
+            extra["half_fov"] = float(self.sim.robots["half_fov"][0])
         frame = self._renderer.draw(
-            self.state, self.camera_image, self._trail, self.sim_time, **self._render_extra
+            self.state, self.camera_image, self._trail, self.sim_time, **extra
         )
         return None if self.render_mode == "human" else frame  # Gymnasium: human -> None
 
