@@ -7,6 +7,23 @@ torch or stable-baselines3.
 
 from __future__ import annotations
 
+import os as _os
+
+# The C core's opt-in OpenMP threads (threads=True) sleep at their barriers instead of
+# spinning: on a shared 2-core machine a spinning thread waits for a descheduled one, and
+# a threaded step took 20x longer than one thread's (measured). The variable is set only
+# while the core's libgomp initialises (when the extension loads), so no other OpenMP
+# runtime loaded later (torch's own copy) sees it; a user's own OMP_WAIT_POLICY is kept.
+_passive = "OMP_WAIT_POLICY" not in _os.environ
+if _passive:
+    _os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
+try:
+    from ftc_gym import _ftc_core  # noqa: F401
+finally:
+    if _passive:
+        _os.environ.pop("OMP_WAIT_POLICY", None)
+del _passive
+
 from gymnasium.envs.registration import register, registry
 
 from ftc_gym.config import (

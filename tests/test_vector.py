@@ -576,3 +576,20 @@ def test_make_vec_takes_max_episode_steps_and_policy_period() -> None:
         make_vec(2, max_episode_steps=0)
     assert make_vec(1, observation="raw").obs_names[-1] == "camera_valid"
     assert make_vec(1).obs_names[-1] == "distance_to_goal"
+
+
+def test_openmp_wait_policy_is_set_only_while_the_core_loads() -> None:
+    """The core's threads sleep at barriers (OMP_WAIT_POLICY=PASSIVE while its libgomp
+    initialises); the process environment is left as it was, a user's value kept."""
+    import os
+    import subprocess
+    import sys
+
+    code = "import os, ftc_gym; print(os.environ.get('OMP_WAIT_POLICY'))"
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                         text=True, check=True)  # fmt: skip
+    assert out.stdout.strip() == "None"
+    out = subprocess.run([sys.executable, "-c", code], env={**env, "OMP_WAIT_POLICY": "ACTIVE"},
+                         capture_output=True, text=True, check=True)  # fmt: skip
+    assert out.stdout.strip() == "ACTIVE"
