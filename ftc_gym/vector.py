@@ -345,16 +345,17 @@ class FTCMecanumVectorEnv(VectorEnv):
                                                np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
         """One control step of every sub-env: ``(rewards, terms, reached, off, terminated,
         truncated)``."""
-        bad = self._sim.try_step(a)
+        if self._loc is None:
+            bad = self._sim.try_step(a)
+        else:
+            try:
+                bad = self._loc.advance(a)  # one C call with the paper's EKF
+            except NonFiniteEstimate as e:
+                raise NonFiniteEstimate(f"sub-env {e.robot}: {e}", e.robot) from None
         if bad >= 0:
             raise ValueError(
                 f"actions must be finite (wheel commands in [-1, 1]); sub-env {bad} got {a[bad]!r}"
             )
-        if self._loc is not None:
-            try:
-                self._loc.step()
-            except NonFiniteEstimate as e:
-                raise NonFiniteEstimate(f"sub-env {e.robot}: {e}", e.robot) from None
         t = self._sim.tasks
         reached = t["reached_goal"] > 0
         off = t["off_field"] > 0

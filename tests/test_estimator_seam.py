@@ -211,3 +211,45 @@ def test_single_env_fast_calls_return_their_documented_fields() -> None:
     two = Localization(CoreSimulator(EnvConfig(), 2), loc.estimator.filter_config)
     with pytest.raises(ValueError, match="batch of one robot"):
         two._assess.step_one(None)  # noqa: SLF001
+
+
+def test_one_call_pipeline_equals_the_separate_steps_and_names_a_bad_estimate() -> None:
+    """``Localization.advance`` (the vector env's one C call with the paper's EKF) gives
+    the numbers of the simulator's step followed by the filter, scoring and features; a
+    non-finite estimate names its robot and the others are still scored."""
+    from ftc_gym.core import CoreSimulator
+    from ftc_gym.estimation.localization import Localization
+
+    n = 6
+    pair = []
+    for _ in range(2):
+        sim = CoreSimulator(EnvConfig(), n)
+        rng = np.random.default_rng(3)
+        for i in range(n):
+            sim.start_robot(i, np.array([10.0 * i, 5.0, 0.3 * i, 0, 0, 0]), 0.0, rng)
+        sim.reset()
+        loc = Localization(sim, FilterConfig())
+        loc.reset()
+        pair.append((sim, loc))
+    (s1, l1), (s2, l2) = pair
+    act = np.random.default_rng(1)
+    for _ in range(50):
+        a = act.uniform(-1, 1, (n, 4))
+        assert l1.advance(a) == -1
+        s2.step(a)
+        l2.step()
+    for x, y in ((s1.robots, s2.robots), (s1.packets, s2.packets), (l1.ekf, l2.ekf),
+                 (l1.score, l2.score), (l1.features, l2.features)):  # fmt: skip
+        assert x.tobytes() == y.tobytes()
+    l1.ekf["mean"][4, 0] = np.inf
+    before = l1.score.copy()
+    with pytest.raises(NonFiniteEstimate, match="robot 4") as err:
+        l1.advance(np.zeros((n, 4)))
+    assert err.value.robot == 4
+    assert l1.score[4].tobytes() == before[4].tobytes()  # not scored
+    assert (l1.score["steps"][[0, 1, 2, 3, 5]] == before["steps"][[0, 1, 2, 3, 5]] + 1).all()
+    bad = np.zeros((n, 4))
+    bad[2, 1] = np.nan
+    state = s1.robots.copy()
+    assert l1.advance(bad) == 2  # a non-finite action: nothing changed
+    assert s1.robots.tobytes() == state.tobytes()

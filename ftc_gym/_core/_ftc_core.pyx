@@ -68,6 +68,13 @@ cdef extern from "core.h" nogil:
     int64_t ftc_step(const ftc_params *p, const ftc_image *images,
                      const ftc_path_point *path, ftc_robot *robots, ftc_packet *packets,
                      ftc_task *tasks, const double *actions, int64_t n, int64_t threads)
+    int64_t ftc_step_localize(const ftc_params *p, const ftc_image *images,
+                              const ftc_path_point *path, ftc_robot *robots,
+                              ftc_packet *packets, ftc_task *tasks, const double *actions,
+                              const ftc_filter_params *fp, const ftc_image *filter_images,
+                              const ftc_feature_params *tp, const ftc_path_point *feature_path,
+                              ftc_ekf *ekf, ftc_score *score, ftc_features *feat, int64_t n,
+                              int64_t threads, int64_t *first_bad_estimate)
     void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_point *path,
                    ftc_robot *robots, ftc_packet *packets, ftc_task *tasks,
                    const uint8_t *select, int64_t n)
@@ -615,3 +622,43 @@ cdef class Pursuit:
                                  f"{self._c[i].segment}")
         with nogil:
             ftc_pursuit_step(self._p, self._pp, self._h, self._x, self._c, self._o, self.n)
+
+
+cdef class Pipeline:
+    """The whole control step of N robots with the paper's EKF in one C call: the
+    simulation of ``batch``, the filter step of ``flt`` and the scoring and features of
+    ``assessor``, robot by robot in one pass (one parallel region with threads). The three
+    must be bound to each other's arrays (the filter reads the batch's packets, the
+    assessor the filter's ``ekf`` and the batch's robots). The numbers equal those of the
+    three separate steps.
+    """
+
+    cdef readonly Batch batch
+    cdef readonly Filter flt
+    cdef readonly Assessor assessor
+    #: OpenMP threads of :meth:`step` (1: none); results do not depend on it
+    cdef public int threads
+
+    def __init__(self, Batch batch, Filter flt, Assessor assessor):
+        if flt._k != batch._k or flt.n != batch.n:
+            raise ValueError("flt must read batch's packets")
+        if assessor._f != flt._f or assessor._r != batch._r:
+            raise ValueError("assessor must read flt's ekf array and batch's robots")
+        self.batch, self.flt, self.assessor = batch, flt, assessor
+        self.threads = 1
+
+    def step(self):
+        """One control step from ``batch.actions``: ``(bad_action, bad_estimate)``, each -1
+        or the first robot concerned (a non-finite action: nothing changed)."""
+        cdef Batch b = self.batch
+        cdef Filter f = self.flt
+        cdef Assessor a = self.assessor
+        cdef int64_t bad_est = -1
+        cdef int64_t res
+        with nogil:
+            res = ftc_step_localize(b._p, b._im, b._pp, b._r, b._k, b._t, b._a, f._fp, f._im,
+                                    a._tp, a._pp, <ftc_ekf *>a._f, a._s, a._ft, b.n,
+                                    self.threads, &bad_est)
+            if res < 0:
+                b._fill_readings()
+        return res, bad_est

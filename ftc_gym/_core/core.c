@@ -27,6 +27,39 @@ int64_t ftc_step(const ftc_params *p, const ftc_image *images, const ftc_path_po
     return -1;
 }
 
+int64_t ftc_step_localize(const ftc_params *p, const ftc_image *images,
+                          const ftc_path_point *path, ftc_robot *robots, ftc_packet *packets,
+                          ftc_task *tasks, const double *actions,
+                          const ftc_filter_params *fp, const ftc_image *filter_images,
+                          const ftc_feature_params *tp, const ftc_path_point *feature_path,
+                          ftc_ekf *ekf, ftc_score *score, ftc_features *feat, int64_t n,
+                          int64_t threads, int64_t *first_bad_estimate) {
+    *first_bad_estimate = -1;
+    for (int64_t i = 0; i < n; i++)
+        for (int j = 0; j < FTC_WHEELS; j++)
+            if (!isfinite(actions[FTC_WHEELS * i + j])) return i;
+#pragma omp parallel for schedule(static) num_threads((int)threads) \
+    if (threads > 1 && n >= FTC_THREAD_MIN_ROBOTS)
+    for (int64_t i = 0; i < n; i++) {
+        ftc_robot *r = &robots[i];
+        ftc_simulate(p, r, &actions[FTC_WHEELS * i]);
+        ftc_sense(p, images, r, &packets[i]);
+        ftc_task_update(p, path, r, &tasks[i]);
+        ftc_ekf *f = &ekf[i];
+        ftc_ekf_step(fp, filter_images, &packets[i], f);
+        if (f->bad) continue;
+        ftc_score_update(f, r->state, &score[i]);
+        const double *src = tp->truth_observation ? r->state : f->mean;
+        ftc_features_update(tp, feature_path, src, &f->cov[0][0], &feat[i]);
+    }
+    for (int64_t i = 0; i < n; i++)
+        if (ekf[i].bad) {
+            *first_bad_estimate = i;
+            break;
+        }
+    return -1;
+}
+
 void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_point *path,
                ftc_robot *robots, ftc_packet *packets, ftc_task *tasks,
                const uint8_t *select, int64_t n) {

@@ -214,6 +214,19 @@ int64_t ftc_step(const ftc_params *p, const ftc_image *images, const ftc_path_po
                  ftc_robot *robots, ftc_packet *packets, ftc_task *tasks,
                  const double *actions, int64_t n, int64_t threads);
 
+/* ftc_step, then the paper's EKF (ftc_filter_step), scoring and features (ftc_assess)
+ * of each robot in the same pass over the robots: one loop (one parallel region with
+ * threads) for the whole control step, the same numbers as the three calls. Returns -1,
+ * or the first robot whose action is not finite (then nothing changed);
+ * *first_bad_estimate: -1, or the first robot whose estimate became non-finite. */
+int64_t ftc_step_localize(const ftc_params *p, const ftc_image *images,
+                          const ftc_path_point *path, ftc_robot *robots, ftc_packet *packets,
+                          ftc_task *tasks, const double *actions,
+                          const ftc_filter_params *fp, const ftc_image *filter_images,
+                          const ftc_feature_params *tp, const ftc_path_point *feature_path,
+                          ftc_ekf *ekf, ftc_score *score, ftc_features *feat, int64_t n,
+                          int64_t threads, int64_t *first_bad_estimate);
+
 /* At a reset, for the robots where select[i]: the packet of the current state without
  * moving (ftc_gym.simulator.sense) and the task state at the current progress
  * (ftc_gym.simulator.task_at_reset); progress_delta and the flags become 0. */

@@ -97,7 +97,7 @@ class Localization:
     def __getstate__(self) -> dict[str, Any]:
         """Pickling and ``copy.deepcopy`` (with its simulator and estimator): the binding
         is rebuilt on the copy's arrays."""
-        return {k: v for k, v in self.__dict__.items() if k != "_assess"}
+        return {k: v for k, v in self.__dict__.items() if k not in ("_assess", "_pipe")}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
@@ -144,6 +144,34 @@ class Localization:
                 self._copy_in(None)
         finally:  # the robots whose estimate is finite are scored even so
             self._assess.step()
+
+    def advance(self, actions: np.ndarray) -> int:
+        """The simulator's control step from ``actions`` (``(N, 4)``), then :meth:`step`:
+        with the paper's EKF one C call for both (each robot simulated, sensed, filtered,
+        scored in one pass; one parallel region with threads), else the two steps.
+        Returns -1, or the first robot whose action is not finite (then nothing changed).
+        Raises :class:`~ftc_gym.estimation.base.NonFiniteEstimate` as :meth:`step`."""
+        if not self.native:
+            bad = self.sim.try_step(actions)
+            if bad < 0:
+                self.step()
+            return bad
+        est, sim = self.estimator, self.sim
+        if est._packets is not sim.packets:
+            est._bind(sim.packets)
+        pipe = getattr(self, "_pipe", None)
+        if (pipe is None or pipe.batch is not sim._batch or pipe.flt is not est._filter
+                or pipe.assessor is not self._assess):  # fmt: skip
+            pipe = self._pipe = _ftc_core.Pipeline(sim._batch, est._filter, self._assess)
+        pipe.threads = max(sim.threads, self.threads)
+        np.copyto(sim.actions, actions)
+        bad, bad_est = pipe.step()
+        if bad_est >= 0:
+            raise NonFiniteEstimate(
+                f"the EKF estimate of robot {bad_est} became non-finite: "
+                f"{self.ekf['mean'][bad_est]!r}", bad_est
+            )
+        return bad
 
     def step_one(self) -> tuple[float, float, int, int]:
         """:meth:`step` for a batch of one (the single env's wrapper), with the paper's
