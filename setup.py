@@ -7,8 +7,8 @@ in the Python source); ``-fno-math-errno`` (no errno bookkeeping; the same IEEE 
 ``-fopenmp`` (the opt-in threads); nothing machine-specific.
 
 Two build-time savings (:class:`BuildExt`): the Cython binding, which only checks
-arguments and moves data, compiles at ``-O1`` (it is 85 % of the compile time at
-``-O3``); and a rebuild compiles only the sources whose object file is older than the
+arguments and moves data, compiles at ``-O1 -g0`` (it was 85 % of the compile time at
+``-O3 -g``); and a rebuild compiles only the sources whose object file is older than the
 source or a header, so ``python setup.py build_ext --inplace`` after an edit of one kernel
 recompiles that one file (``make`` does this; ``pip install`` builds in a fresh directory
 each time and compiles everything).
@@ -40,7 +40,7 @@ ext = Extension(
 
 
 class BuildExt(build_ext):
-    """``build_ext`` that compiles only out-of-date objects, the binding at ``-O1``."""
+    """``build_ext`` that compiles only out-of-date objects, the binding at ``-O1 -g0``."""
 
     def build_extension(self, ext: Extension) -> None:
         compiler = self.compiler
@@ -53,8 +53,8 @@ class BuildExt(build_ext):
                 if not (self.force or newer_group([src, *(depends or [])], obj)):
                     continue  # up to date
                 args = list(extra_postargs or [])
-                if src == BINDING:  # the last -O wins
-                    args.append("-O1")
+                if src == BINDING:  # the last -O / -g wins
+                    args += ["-O1", "-g0"]
                 compile_all([src], output_dir=output_dir, extra_postargs=args,
                             depends=depends, **kwargs)
             return objects
