@@ -102,7 +102,22 @@ def build_parser() -> argparse.ArgumentParser:
         "--workers",
         type=_positive_int("--workers", 1),
         default=None,
-        help="worker processes (default: all cores); results do not depend on it",
+        help="worker processes (default: all cores); with --backend ray the batches per "
+        "group of trials and a local instance's CPUs (default: the cluster's CPUs); "
+        "results do not depend on it",
+    )
+    r.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="where the trials run: local processes (default) or Ray tasks (needs the ray "
+        "extra: pip install 'ftc_gym[ray]'); results are identical",
+    )
+    r.add_argument(
+        "--address",
+        default=None,
+        help="with --backend ray: the Ray cluster to run on (auto, HOST:6379 or "
+        "ray://HOST:10001; default: start a local Ray instance for the run)",
     )
     r.add_argument("--out", default="results", help="output folder (default ./results)")
     r.add_argument(
@@ -313,12 +328,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         from ftc_gym.experiments.reproduce import reproduce
 
         try:
-            with slow_start_notice("ftc-gym reproduce: starting the worker processes",
-                                   enabled=not args.no_progress):
+            if args.backend == "ray":
+                from ftc_gym.experiments.runner import import_ray
+
+                try:
+                    import_ray("--backend ray")
+                except ImportError as exc:
+                    raise ValueError(str(exc)) from exc
+            elif args.address is not None:
+                raise ValueError(f"--address ({args.address!r}) needs --backend ray")
+            start = ("starting Ray and its workers" if args.backend == "ray"
+                     else "starting the worker processes")  # fmt: skip
+            with slow_start_notice(f"ftc-gym reproduce: {start}", enabled=not args.no_progress):
                 res = reproduce(out=args.out, trials=args.trials, seed=args.seed,
                                 workers=args.workers, figures_on=not args.no_figures,
                                 quick=args.quick, progress=not args.no_progress,
-                                profile=profile_from_args(args))  # fmt: skip
+                                profile=profile_from_args(args), backend=args.backend,
+                                address=args.address)  # fmt: skip
         except ValueError as exc:
             print(f"ftc-gym reproduce: error: {exc}", file=sys.stderr)
             return 2

@@ -33,7 +33,15 @@ from ftc_gym.experiments.paper import (
     TABLE_NO_CAMERA,
 )
 from ftc_gym.experiments.profiles import Profile, reference_periods
-from ftc_gym.experiments.runner import Trial, mean_sem, run_trials
+from ftc_gym.experiments.runner import (
+    Trial,
+    check_backend,
+    import_ray,
+    mean_sem,
+    ray_cpus,
+    ray_session,
+    run_trials,
+)
 from ftc_gym.paths import cycle_path
 
 __all__ = ["reproduce", "filter_periods", "SUMMARY_METRICS", "Z_SEM_FACTOR"]
@@ -120,6 +128,8 @@ def reproduce(
     progress: bool = True,
     profile: Profile | None = None,
     ablation: bool = True,
+    backend: str = "local",
+    address: str | None = None,
 ) -> dict[str, Any]:
     """Run the paper's experiments and write the report; returns the summary dict.
 
@@ -130,24 +140,52 @@ def reproduce(
     ``ablation``: also run the accuracy trials once per reference-code option with just
     that option switched (what each behaviour changes, in the report; off with
     ``quick``).
+
+    ``backend``: where the trials run (:func:`~ftc_gym.experiments.runner.run_trials`):
+    ``"local"`` (default), a process pool of ``workers`` processes (None: one per core),
+    or ``"ray"``, the same batches as Ray core tasks (the ``ray`` extra), on the cluster
+    at ``address`` (``"auto"``, ``"HOST:6379"``, ``"ray://HOST:10001"``) or, with
+    ``address=None``, on a local Ray instance of ``workers`` CPUs (None: one per core)
+    started for the run and shut down after it (a connection already open in this
+    process is used instead). With Ray, ``workers`` (None: the cluster's CPUs) is the
+    number of batches each group of trials is split into. ``trials.csv`` and
+    ``summary.json`` are identical, row for row, on either backend and for any
+    ``workers``.
     """
     t0 = time.perf_counter()
+    check_backend(backend, address)
+    if backend == "ray":
+        import_ray()  # before anything is written
     profile = Profile() if profile is None else profile
     if not isinstance(profile, Profile):
         raise ValueError(f"profile must be a Profile, got {profile!r}")
     if wrap_heading is not None:
         profile = dataclasses.replace(profile, wrap_heading=bool(wrap_heading))
-    wrap_heading = profile.wrap_heading
     if quick:
         trials = min(trials, 5)
     if isinstance(trials, bool) or not isinstance(trials, int) or trials < 2:
         raise ValueError(f"trials must be an int >= 2 (a standard error needs two), got {trials!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"seed must be an int >= 0, got {seed!r}")
-    workers = workers or os.cpu_count() or 1
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 1):  # fmt: skip
+        raise ValueError(f"workers must be an int >= 1 or None (all cores), got {workers!r}")
     outdir = FsPath(out)
     if outdir.exists() and not outdir.is_dir():
         raise ValueError(f"out must be a folder, got the existing file {str(outdir)!r}")
+    if backend == "ray":  # one Ray connection for every sweep of the run
+        with ray_session(address, workers):
+            return _reproduce(outdir, trials, seed, workers or ray_cpus(), figures_on, quick,
+                              progress, profile, ablation, t0, "ray")  # fmt: skip
+    return _reproduce(outdir, trials, seed, workers or os.cpu_count() or 1, figures_on, quick,
+                      progress, profile, ablation, t0, "local")  # fmt: skip
+
+
+def _reproduce(outdir: FsPath, trials: int, seed: int, workers: int, figures_on: bool,
+               quick: bool, progress: bool, profile: Profile, ablation: bool, t0: float,
+               backend: str) -> dict[str, Any]:  # fmt: skip
+    """:func:`reproduce` once its arguments are checked (and Ray connected, for
+    ``backend="ray"``)."""
     outdir.mkdir(parents=True, exist_ok=True)
     controller = profile.controller()
     filter_config = profile.filter_config()
@@ -159,7 +197,7 @@ def reproduce(
         for mode in MODES
         for i in range(trials)
     ]
-    rows = run_trials(acc_trials, workers, _progress(progress, "accuracy path"))
+    rows = run_trials(acc_trials, workers, _progress(progress, "accuracy path"), backend=backend)
     for r in rows:
         r["experiment"] = "accuracy"
     summary = {
@@ -205,7 +243,8 @@ def reproduce(
             for mode in ("model+odometry", "model+odometry+camera")
             for i in range(n_cyc)
         ]
-        cyc_rows = run_trials(cyc_trials, workers, _progress(progress, "cycle path"))
+        cyc_rows = run_trials(cyc_trials, workers, _progress(progress, "cycle path"),
+                              backend=backend)
         cycle_len = cyc_path.length / 5.0
         grid = np.linspace(0.0, 5.0, 201)
         curves = {}
@@ -257,7 +296,8 @@ def reproduce(
                       label=f"period/{p:g}", filter_config=profile.filter_config(flt_period))
                 for i in range(n_per)
             ]  # fmt: skip
-        per_rows = run_trials(per_trials, workers, _progress(progress, "filter period"))
+        per_rows = run_trials(per_trials, workers, _progress(progress, "filter period"),
+                              backend=backend)
         stats: dict[str, list[dict[str, float]]] = {"rmse_xy (true)": [], "paper_xy": []}
         reached, left = [], []
         for p in periods:
@@ -277,7 +317,7 @@ def reproduce(
 
     # -- one option at a time: what each reference-code behaviour changes ----------------
     if ablation and not quick:
-        extra["ablation"] = _ablation(profile, trials, seed, workers, progress)
+        extra["ablation"] = _ablation(profile, trials, seed, workers, progress, backend)
     ghost = [r["ghost_fixes"] for r in rows if r["mode"] == "model+odometry+camera"]
     extra["ghost_fixes_per_run"] = float(np.mean(ghost)) if ghost else 0.0
 
@@ -301,8 +341,8 @@ def reproduce(
 ABLATION_OPTIONS = tuple(o for o in Profile.reference_code().switched() if o != "whole_ms_truth")
 
 
-def _ablation(profile: Profile, trials: int, seed: int, workers: int, progress: bool
-              ) -> dict[str, dict[str, dict[str, dict[str, float]]]]:  # fmt: skip
+def _ablation(profile: Profile, trials: int, seed: int, workers: int, progress: bool,
+              backend: str = "local") -> dict[str, dict[str, dict[str, dict[str, float]]]]:
     """The accuracy trials once per option of :data:`ABLATION_OPTIONS`, that option alone
     flipped from ``profile``: option -> mode -> metric -> mean/sem."""
     out = {}
@@ -312,7 +352,8 @@ def _ablation(profile: Profile, trials: int, seed: int, workers: int, progress: 
         ctl, flt, kw = flipped.controller(), flipped.filter_config(), flipped.env_kwargs()
         jobs += [Trial(mode, seed + i, kw, ctl, label=f"{opt}/{mode}", filter_config=flt)
                  for mode in MODES for i in range(trials)]  # fmt: skip
-    rows = run_trials(jobs, workers, _progress(progress, "one option at a time"))
+    rows = run_trials(jobs, workers, _progress(progress, "one option at a time"),
+                      backend=backend)
     for opt in ABLATION_OPTIONS:
         out[opt] = {
             m: {k: mean_sem([r[k] for r in rows if r["label"] == f"{opt}/{m}"])

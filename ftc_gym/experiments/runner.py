@@ -2,15 +2,19 @@
 
 One evaluation path for every policy with SB3's ``predict`` (pure pursuit or learned).
 Trials are independent (trial ``i`` uses seed ``seed + i``), so the results do not depend
-on the number of worker processes.
+on the number of worker processes, nor on where they run: ``backend="local"`` (a process
+pool on this machine) or ``backend="ray"`` (Ray core tasks on a local Ray instance or an
+existing cluster, the ``ray`` extra: ``pip install ftc_gym[ray]``).
 """
 
 from __future__ import annotations
 
 import math
 import multiprocessing as mp
-from collections.abc import Callable, Iterable, Sequence
+import os
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -21,7 +25,15 @@ import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
 from ftc_gym.agents.pure_pursuit import PurePursuit, PurePursuitConfig
 from ftc_gym.config import FilterConfig
 
-__all__ = ["Trial", "EpisodeLog", "run_episode", "run_trial", "run_trials", "mean_sem"]
+__all__ = ["Trial", "EpisodeLog", "run_episode", "run_trial", "run_trials", "mean_sem",
+           "BACKENDS", "RAY_INSTALL_HINT", "check_backend", "import_ray", "ray_session",
+           "ray_cpus"]
+
+#: Where :func:`run_trials` runs its batches: ``"local"`` (a process pool here) or
+#: ``"ray"`` (Ray core tasks).
+BACKENDS = ("local", "ray")
+#: How to install what ``backend="ray"`` needs.
+RAY_INSTALL_HINT = "pip install 'ftc_gym[ray]'"
 
 
 @dataclass
@@ -220,20 +232,44 @@ def run_batch(trials: Sequence[Trial]) -> list[dict[str, Any]]:
 
 def run_trials(
     trials: Sequence[Trial],
-    workers: int = 1,
+    workers: int | None = 1,
     progress: Callable[[Iterable[Any], int], Iterable[Any]] | None = None,
     batch: bool = True,
+    backend: str = "local",
+    address: str | None = None,
 ) -> list[dict[str, Any]]:
     """Run trials (rows in the order of the input) on ``workers`` processes.
 
     With ``batch`` (default) trials that share mode, env and controller and are not
     recorded run together on the native vector env (:func:`run_batch`); recorded ones
     run alone (:func:`run_trial`). Each trial is independent and seeded, so the rows are
-    identical for any ``workers`` and either way. ``progress(iterable, total)`` wraps the
-    stream of rows (e.g. a tqdm bar).
+    identical for any ``workers``, either way and on either backend. ``progress(iterable,
+    total)`` wraps the stream of rows (e.g. a tqdm bar).
+
+    ``backend="local"`` (default) runs the batches on a process pool of ``workers``
+    processes (``None``: one per core). ``backend="ray"`` sends the same batches out as
+    Ray core tasks (one CPU each; the ``ray`` extra) and streams the rows of each batch as
+    it completes (the bar advances in completion order; the rows come back in trial
+    order). It uses the Ray connection already open in this process (``ray.init`` or
+    :func:`ray_session`), else connects to the cluster at ``address`` (``"auto"``,
+    ``"HOST:6379"``, ``"ray://HOST:10001"``) or, without one, starts a local Ray
+    instance of ``workers`` CPUs for the call. There ``workers`` is the number of batches
+    each group of trials is split into (``None``: the cluster's CPUs).
     """
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be an int >= 1, got {workers!r}")
+    check_backend(backend, address)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 1):  # fmt: skip
+        raise ValueError(f"workers must be an int >= 1 or None (all cores), got {workers!r}")
+    if backend == "ray":
+        with ray_session(address, workers):
+            return _run_trials(trials, workers or ray_cpus(), progress, batch, "ray")
+    return _run_trials(trials, workers or os.cpu_count() or 1, progress, batch, "local")
+
+
+def _run_trials(trials: Sequence[Trial], workers: int,
+                progress: Callable[[Iterable[Any], int], Iterable[Any]] | None,
+                batch: bool, backend: str) -> list[dict[str, Any]]:  # fmt: skip
+    """:func:`run_trials` once its arguments are checked (and Ray is connected)."""
     wrap = progress or (lambda it, total: it)
     jobs: list[list[int]] = []
     if batch:
@@ -253,23 +289,115 @@ def run_trials(
 
     out: list[dict[str, Any] | None] = [None] * len(trials)
 
-    def stream(results: Iterable[list[dict[str, Any]]]) -> Iterable[dict[str, Any]]:
-        for job, rows in zip(jobs, results, strict=True):
-            for k, row in zip(job, rows, strict=True):
+    def stream(results: Iterable[tuple[int, list[dict[str, Any]]]]) -> Iterable[dict[str, Any]]:
+        for j, rows in results:
+            for k, row in zip(jobs[j], rows, strict=True):
                 out[k] = row
                 yield row
 
-    if workers == 1 or len(jobs) < 2:
-        for _ in wrap(stream(map(_run_jobs, job_trials)), len(trials)):
+    if backend == "ray":
+        for _ in wrap(stream(_ray_results(job_trials)), len(trials)):
+            pass
+    elif workers == 1 or len(jobs) < 2:
+        for _ in wrap(stream(enumerate(map(_run_jobs, job_trials))), len(trials)):
             pass
     else:
         ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
         if ctx is not None:
             _warm_up(trials[0])  # compile the kernels once here; forked workers inherit them
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            for _ in wrap(stream(pool.map(_run_jobs, job_trials)), len(trials)):
+            for _ in wrap(stream(enumerate(pool.map(_run_jobs, job_trials))), len(trials)):
                 pass
     return [r for r in out if r is not None]
+
+
+def check_backend(backend: str, address: str | None = None) -> None:
+    """Raise ``ValueError`` naming the parameter unless ``backend`` is one of
+    :data:`BACKENDS` and ``address`` is None or (with ``backend="ray"``) a non-empty
+    string."""
+    if not isinstance(backend, str) or backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(map(repr, BACKENDS))}, "
+                         f"got {backend!r}")  # fmt: skip
+    if address is None:
+        return
+    if backend != "ray":
+        raise ValueError(f"address (a Ray cluster's address) needs backend='ray', got "
+                         f"address={address!r} with backend={backend!r}")  # fmt: skip
+    if not isinstance(address, str) or not address.strip():
+        raise ValueError("address must be a Ray cluster's address, a non-empty string "
+                         "('auto', 'HOST:6379' or 'ray://HOST:10001'), or None to start a "
+                         f"local Ray instance; got {address!r}")  # fmt: skip
+
+
+def import_ray(what: str = "backend='ray'") -> Any:
+    """The ``ray`` module; ``ImportError`` saying how to install it (``what`` names the
+    option that needs it) if it is not installed."""
+    try:
+        import ray
+    except ImportError as exc:
+        raise ImportError(f"{what} needs Ray, which is not installed: {RAY_INSTALL_HINT}"
+                          ) from exc  # fmt: skip
+    return ray
+
+
+@contextmanager
+def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iterator[Any]:
+    """Ray, connected for the block; yields the ``ray`` module.
+
+    A connection already open in this process (``ray.init`` called before) is used as it
+    is and left open. Otherwise this connects to the cluster at ``address`` or, with
+    ``address=None``, starts a new local Ray instance with ``num_cpus`` CPUs (None: one
+    per core; never joining a cluster that happens to run here), and shuts the connection
+    down at the end of the block.
+    """
+    check_backend("ray", address)
+    if num_cpus is not None and (isinstance(num_cpus, bool) or not isinstance(num_cpus, int)
+                                 or num_cpus < 1):  # fmt: skip
+        raise ValueError(f"num_cpus must be an int >= 1 or None (all cores), got {num_cpus!r}")
+    ray = import_ray()
+    if ray.is_initialized():
+        yield ray
+        return
+    if address is None:
+        ray.init(address="local", num_cpus=num_cpus, include_dashboard=False)
+    else:
+        ray.init(address=address)
+    try:
+        yield ray
+    finally:
+        ray.shutdown()
+
+
+def ray_cpus() -> int:
+    """The CPUs of the connected Ray cluster (at least 1)."""
+    ray = import_ray()
+    return max(1, int(ray.cluster_resources().get("CPU", 1)))
+
+
+def _ray_results(job_trials: list[list[Trial]]) -> Iterator[tuple[int, list[dict[str, Any]]]]:
+    """``(job index, rows)`` of every job, run as Ray tasks (one CPU each), in the order
+    they complete; tasks not yet finished are cancelled if the caller stops early."""
+    ray = import_ray()
+    task = ray.remote(num_cpus=1)(_ray_job)
+    refs = [task.remote(jt, ftc_gym.__version__) for jt in job_trials]
+    index = {ref: j for j, ref in enumerate(refs)}
+    pending = list(refs)
+    try:
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for ref in done:
+                yield index[ref], ray.get(ref)
+    finally:
+        for ref in pending:
+            ray.cancel(ref)
+
+
+def _ray_job(jt: list[Trial], version: str) -> list[dict[str, Any]]:
+    """A Ray task: :func:`_run_jobs` on a worker that runs the driver's ftc_gym version."""
+    if ftc_gym.__version__ != version:
+        raise RuntimeError(f"this Ray worker has ftc_gym {ftc_gym.__version__}, the driver "
+                           f"{version}: install the same ftc_gym on every node")  # fmt: skip
+    return _run_jobs(jt)
 
 
 def _run_jobs(jt: list[Trial]) -> list[dict[str, Any]]:

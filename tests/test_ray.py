@@ -1,0 +1,166 @@
+"""The Ray backend of the experiments (``--backend ray``) and the RLlib example.
+
+The tests that need Ray are skipped when it is not installed (the ``ray`` extra:
+``pip install 'ftc_gym[ray]'``; ``make`` installs it); the checks of the arguments and of
+the message without Ray run everywhere.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from ftc_gym.cli import main
+from ftc_gym.estimation.modes import MODES
+from ftc_gym.experiments.reproduce import reproduce
+from ftc_gym.experiments.runner import BACKENDS, Trial, ray_session, run_trials
+
+ROOT = Path(__file__).resolve().parents[1]
+HAVE_RAY = importlib.util.find_spec("ray") is not None
+needs_ray = pytest.mark.skipif(
+    not HAVE_RAY, reason="Ray is not installed (the ray extra: pip install 'ftc_gym[ray]')")
+
+
+def same_value(a: Any, b: Any) -> bool:
+    """Exactly equal, NaN equal to NaN, arrays element by element."""
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(same_value(a[k], b[k]) for k in a)
+    if isinstance(a, list | tuple):
+        return (type(a) is type(b) and len(a) == len(b)
+                and all(same_value(x, y) for x, y in zip(a, b, strict=True)))  # fmt: skip
+    if isinstance(a, np.ndarray):
+        return isinstance(b, np.ndarray) and np.array_equal(a, b, equal_nan=a.dtype.kind == "f")
+    if isinstance(a, float) and math.isnan(a):
+        return isinstance(b, float) and math.isnan(b)
+    return type(a) is type(b) and a == b
+
+
+def assert_same_files(a: Path, b: Path) -> None:
+    for name in ("summary.json", "trials.csv"):
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+
+
+@pytest.fixture(scope="module")
+def ray_2cpu():  # noqa: ANN201
+    """A local 2-CPU Ray instance for the tests of this module that run in-process."""
+    with ray_session(num_cpus=2) as ray:
+        assert ray.cluster_resources()["CPU"] == 2
+        yield ray
+
+
+# -- without Ray, and bad arguments (no Ray needed) ---------------------------------------
+
+
+def test_backend_ray_without_ray_says_how_to_install(tmp_path, monkeypatch, capsys) -> None:  # noqa: ANN001
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
+    out = tmp_path / "res"
+    with pytest.raises(ImportError, match=r"backend='ray'.*pip install 'ftc_gym\[ray\]'"):
+        reproduce(out=out, quick=True, backend="ray", progress=False)
+    assert not out.exists()  # refused before anything is written
+    with pytest.raises(ImportError, match=r"pip install 'ftc_gym\[ray\]'"):
+        run_trials([Trial("model", 0)], backend="ray")
+    assert main(["reproduce", "--quick", "--backend", "ray", "--out", str(out),
+                 "--no-progress"]) == 2  # fmt: skip
+    err = capsys.readouterr().err
+    assert "--backend ray needs Ray" in err and "pip install 'ftc_gym[ray]'" in err, err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("backend", ["dask", "Ray", "", None, 1])
+def test_bad_backend_is_refused(backend, tmp_path) -> None:  # noqa: ANN001
+    assert BACKENDS == ("local", "ray")
+    with pytest.raises(ValueError, match=r"backend must be one of 'local', 'ray'"):
+        reproduce(out=tmp_path / "res", quick=True, backend=backend, progress=False)
+    assert not (tmp_path / "res").exists()
+    with pytest.raises(ValueError, match=r"backend must be one of 'local', 'ray'"):
+        run_trials([Trial("model", 0)], backend=backend)
+
+
+def test_bad_address_is_refused(tmp_path) -> None:  # noqa: ANN001
+    with pytest.raises(ValueError, match=r"address .*needs backend='ray'"):
+        reproduce(out=tmp_path, quick=True, address="auto", progress=False)
+    with pytest.raises(ValueError, match=r"address .*needs backend='ray'"):
+        run_trials([Trial("model", 0)], address="auto")
+    for bad in ("", "  ", 6379):
+        with pytest.raises(ValueError, match=r"address must be a Ray cluster's address"):
+            run_trials([Trial("model", 0)], backend="ray", address=bad)
+    with pytest.raises(ValueError, match="workers"):
+        reproduce(out=tmp_path, quick=True, workers=0, progress=False)
+
+
+@pytest.mark.parametrize(
+    ("argv", "needle"),
+    [
+        (["--backend", "dask"], "--backend"),
+        (["--address", "auto"], "--address ('auto') needs --backend ray"),
+    ],
+)
+def test_cli_refuses_bad_backend_options(argv, needle, tmp_path, capsys) -> None:  # noqa: ANN001
+    try:
+        code = main(["reproduce", "--quick", "--out", str(tmp_path / "res"), "--no-progress",
+                     *argv])  # fmt: skip
+    except SystemExit as exc:  # argparse's choices
+        code = exc.code
+    assert code == 2
+    assert needle in capsys.readouterr().err
+    assert not (tmp_path / "res").exists()
+
+
+# -- with Ray ---------------------------------------------------------------------------
+
+
+@needs_ray
+def test_run_trials_on_ray_equal_local_for_any_workers(ray_2cpu) -> None:  # noqa: ANN001
+    """Batches, a lone recorded trial (its per-step log through Ray's object store) and
+    rows in trial order, for 1 and 3 batches per group."""
+    trials = [Trial(mode, 20 + i, record=(mode == "model" and i == 0))
+              for mode in MODES for i in range(3)]  # fmt: skip
+    local = run_trials(trials, workers=1)
+    assert "log" in local[0]
+    seen: list[int] = []
+
+    def progress(it, total):  # noqa: ANN001, ANN202
+        assert total == len(trials)
+        for row in it:
+            seen.append(row["seed"])
+            yield row
+
+    for workers in (1, 3):
+        seen.clear()
+        rows = run_trials(trials, workers=workers, progress=progress, backend="ray")
+        assert sorted(seen) == sorted(t.seed for t in trials)  # every row streamed once
+        assert [(r["mode"], r["seed"]) for r in rows] == [(t.mode, t.seed) for t in trials]
+        assert same_value(rows, local), workers
+    assert ray_2cpu.is_initialized()  # a connection it did not open stays open
+
+
+@needs_ray
+def test_reproduce_on_ray_writes_the_local_files(ray_2cpu, tmp_path) -> None:  # noqa: ANN001
+    """3 trials per mode, the tables and the one-option-at-a-time ablation."""
+    a = reproduce(out=tmp_path / "local", trials=3, figures_on=False, progress=False)
+    b = reproduce(out=tmp_path / "ray", trials=3, figures_on=False, progress=False,
+                  backend="ray")  # fmt: skip
+    assert_same_files(tmp_path / "local", tmp_path / "ray")
+    assert same_value(a["extra"], b["extra"])  # the ablation too
+
+
+@needs_ray
+def test_cli_reproduce_quick_starts_its_own_ray(tmp_path) -> None:  # noqa: ANN001
+    """As a user runs it: a fresh process starts a local 2-CPU Ray instance, runs the
+    quick reproduction with figures (recorded trials, cycles, the period sweep) and
+    writes the same trials.csv and summary.json as --backend local."""
+    assert main(["reproduce", "--quick", "--out", str(tmp_path / "local"),
+                 "--no-progress"]) == 0  # fmt: skip
+    cmd = [sys.executable, "-m", "ftc_gym.cli", "reproduce", "--quick", "--backend", "ray",
+           "--workers", "2", "--out", str(tmp_path / "ray"), "--no-progress"]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert "wrote" in res.stdout
+    assert_same_files(tmp_path / "local", tmp_path / "ray")
