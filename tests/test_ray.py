@@ -20,7 +20,7 @@ import pytest
 from ftc_gym.cli import main
 from ftc_gym.estimation.modes import MODES
 from ftc_gym.experiments.reproduce import reproduce
-from ftc_gym.experiments.runner import BACKENDS, Trial, ray_session, run_trials
+from ftc_gym.experiments.runner import BACKENDS, Trial, _pool_context, ray_session, run_trials
 
 ROOT = Path(__file__).resolve().parents[1]
 HAVE_RAY = importlib.util.find_spec("ray") is not None
@@ -71,6 +71,7 @@ def test_backend_ray_without_ray_says_how_to_install(tmp_path, monkeypatch, caps
     err = capsys.readouterr().err
     assert "--backend ray needs Ray" in err and "pip install 'ftc_gym[ray]'" in err, err
     assert not out.exists()
+    assert _pool_context().get_start_method() == "fork"  # no Ray connection: fork
 
 
 @pytest.mark.parametrize("backend", ["dask", "Ray", "", None, 1])
@@ -143,12 +144,17 @@ def test_run_trials_on_ray_equal_local_for_any_workers(ray_2cpu) -> None:  # noq
 
 @needs_ray
 def test_reproduce_on_ray_writes_the_local_files(ray_2cpu, tmp_path) -> None:  # noqa: ANN001
-    """3 trials per mode, the tables and the one-option-at-a-time ablation."""
-    a = reproduce(out=tmp_path / "local", trials=3, figures_on=False, progress=False)
+    """3 trials per mode, the tables and the one-option-at-a-time ablation. The local
+    run's pool of 2 processes starts beside the open Ray connection (a fork server, not a
+    fork: a forked child would share Ray's sockets and crash its raylet)."""
+    a = reproduce(out=tmp_path / "local", trials=3, figures_on=False, progress=False,
+                  workers=2)  # fmt: skip
     b = reproduce(out=tmp_path / "ray", trials=3, figures_on=False, progress=False,
                   backend="ray")  # fmt: skip
     assert_same_files(tmp_path / "local", tmp_path / "ray")
     assert same_value(a["extra"], b["extra"])  # the ablation too
+    assert ray_2cpu.get(ray_2cpu.put(7)) == 7  # the instance is alive after both
+    assert _pool_context().get_start_method() == "forkserver"
 
 
 @needs_ray

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import multiprocessing as mp
 import os
+import sys
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from contextlib import contextmanager
@@ -302,13 +303,28 @@ def _run_trials(trials: Sequence[Trial], workers: int,
         for _ in wrap(stream(enumerate(map(_run_jobs, job_trials))), len(trials)):
             pass
     else:
-        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-        if ctx is not None:
-            _warm_up(trials[0])  # compile the kernels once here; forked workers inherit them
+        ctx = _pool_context()
+        if ctx is not None and ctx.get_start_method() == "fork":
+            _warm_up(trials[0])  # load everything once here; forked workers inherit it
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
             for _ in wrap(stream(enumerate(pool.map(_run_jobs, job_trials))), len(trials)):
                 pass
     return [r for r in out if r is not None]
+
+
+def _pool_context() -> Any:
+    """The local pool's start method: fork where there is one, unless this process is
+    connected to Ray (a forked child would share Ray's sockets and crash its raylet):
+    then a fork server, started afresh, with the runner loaded once."""
+    methods = mp.get_all_start_methods()
+    ray = sys.modules.get("ray")
+    if ray is not None and getattr(ray, "is_initialized", lambda: False)():
+        if "forkserver" in methods:
+            ctx = mp.get_context("forkserver")
+            ctx.set_forkserver_preload([__name__])
+            return ctx
+        return mp.get_context("spawn")
+    return mp.get_context("fork") if "fork" in methods else None
 
 
 def check_backend(backend: str, address: str | None = None) -> None:
