@@ -8,6 +8,7 @@ the message without Ray run everywhere.
 from __future__ import annotations
 
 import importlib.util
+import json
 import math
 import subprocess
 import sys
@@ -170,3 +171,115 @@ def test_cli_reproduce_quick_starts_its_own_ray(tmp_path) -> None:  # noqa: ANN0
     assert res.returncode == 0, res.stderr[-3000:]
     assert "wrote" in res.stdout
     assert_same_files(tmp_path / "local", tmp_path / "ray")
+
+
+# -- the RLlib example ------------------------------------------------------------------
+
+
+def _example() -> Any:
+    spec = importlib.util.spec_from_file_location("rllib_ppo", ROOT / "examples" / "rllib_ppo.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_rllib_example_seeds_every_robot_of_every_runner_apart() -> None:
+    """RLlib seeds env runner w with seed + w; sub-env i of that runner must start as the
+    single env seeded (seed + w) * num_envs + i (no two robots share a seed)."""
+    import gymnasium as gym
+
+    ex = _example()
+    kw = ex.training_env_kwargs()
+    assert kw["random_start"] is True and kw["observation"] == "estimate"  # the zoo's task
+    assert kw["reward"] == {"progress": 0.01, "cross_track": 0.0005, "time": 0.0,
+                            "goal": 1.0, "off_field": 0.1}  # fmt: skip
+    n = 3
+    starts = []
+    for w in (0, 1):
+        venv = ex.make_env({**kw, "num_envs": n})
+        assert type(venv.unwrapped).__name__ == "FTCMecanumVectorEnv"  # the native one
+        obs, _ = venv.reset(seed=7 + w)
+        venv.close()
+        for i in range(n):
+            env = ex.make_env(kw)
+            single, _ = env.reset(seed=(7 + w) * n + i)
+            env.close()
+            np.testing.assert_array_equal(obs[i], single)
+            starts.append(tuple(obs[i][:3]))
+    assert len(set(starts)) == 2 * n  # random starts: every robot its own
+    assert isinstance(ex.make_env(kw), gym.Env)
+
+
+def test_rllib_policy_adapter_normalizes_and_clips_as_rllib() -> None:
+    """The adapter's observation transform is RLlib's MeanStdFilter's (same state); its
+    deterministic action is the Gaussian's mean clipped to [-1, 1]."""
+    pytest.importorskip("ray", reason="the ray extra is not installed")
+    import gymnasium as gym
+    import torch
+    from ray.rllib.utils.filter import MeanStdFilter, RunningStat
+
+    ex = _example()
+    rng = np.random.default_rng(0)
+    data = rng.normal(3.0, 5.0, size=(50, 16))
+    filt = MeanStdFilter((16,), demean=True, destd=True, clip=10.0)
+    for x in data:
+        filt(x)
+    rs = RunningStat.from_state(filt.running_stats.to_state())
+
+    class Module:  # an RLModule's inference interface, with a known output
+        def forward_inference(self, batch):  # noqa: ANN001, ANN202
+            obs = batch["obs"]
+            mean = 3.0 * obs[:, :4]  # beyond [-1, 1] for some entries
+            return {"action_dist_inputs": torch.cat([mean, torch.zeros_like(mean)], dim=1)}
+
+        def get_inference_action_dist_cls(self):  # noqa: ANN202
+            from ray.rllib.models.torch.torch_distributions import TorchDiagGaussian
+
+            return TorchDiagGaussian
+
+    pol = ex.RLlibPolicy(Module(), rs.mean, rs.std, 10.0,
+                         gym.spaces.Box(-1.0, 1.0, (4,), np.float32))  # fmt: skip
+    obs = rng.normal(3.0, 20.0, size=(8, 16)).astype(np.float32)
+    expect = filt(obs.astype(np.float64), update=False).astype(np.float32)
+    np.testing.assert_allclose(pol.normalize(obs), expect, rtol=1e-6, atol=1e-6)
+    act, state = pol.predict(obs, state="s", episode_start=np.ones(8, bool))
+    assert state == "s" and act.dtype == np.float32 and act.shape == (8, 4)
+    np.testing.assert_allclose(act, np.clip(3.0 * pol.normalize(obs)[:, :4], -1, 1), rtol=1e-6)
+    one, _ = pol.predict(obs[0])
+    assert one.shape == (4,)
+    sampled, _ = pol.predict(obs, deterministic=False)
+    assert np.all(np.abs(sampled) <= 1.0) and not np.allclose(sampled, act)
+
+
+@needs_ray
+def test_rllib_example_smoke_run_trains_and_evaluates(tmp_path) -> None:  # noqa: ANN001
+    """The example as a user runs it, tiny: 400 steps (2 iterations of 200) on one env
+    runner of 2 robots, then the project's evaluation on 2 held-out seeds (~20 s here;
+    the timeout keeps it bounded)."""
+    out = tmp_path / "run"
+    cmd = [sys.executable, str(ROOT / "examples" / "rllib_ppo.py"), "--timesteps", "400",
+           "--num-env-runners", "1", "--num-envs", "2", "--train-batch-size", "200",
+           "--minibatch-size", "100", "--num-epochs", "1", "--eval-episodes", "2",
+           "--out", str(out), "--no-progress"]  # fmt: skip
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=90, cwd=ROOT)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert "training budget: " in res.stdout and "success rate: " in res.stdout, res.stdout
+    training = json.loads((out / "training.json").read_text())
+    assert training["timesteps"] >= 400 and training["iterations"] == 2
+    assert training["num_env_runners"] == 1 and training["num_envs"] == 2
+    ev = json.loads((out / "evaluation.json").read_text())["rllib-ppo"]
+    assert ev["episodes"] == 2 and 0.0 <= ev["success_rate"] <= 1.0
+    assert ev["env_kwargs"] == {"observation": "estimate"}  # no curriculum, no reward
+    assert math.isfinite(ev["mean_cross_track"]) and math.isfinite(ev["rmse_xy"])
+    assert (out / "checkpoint").is_dir() and (out / "evaluation.md").is_file()
+
+
+def test_rllib_example_refuses_overlapping_seeds(capsys) -> None:  # noqa: ANN001
+    ex = _example()
+    with pytest.raises(SystemExit):
+        ex.parse_args(["--seed", "12500", "--num-envs", "8"])  # 100000.. are evaluation's
+    assert "overlap the evaluation seeds" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        ex.parse_args(["--minibatch-size", "8192"])
+    assert "--minibatch-size" in capsys.readouterr().err
