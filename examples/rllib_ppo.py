@@ -1,7 +1,7 @@
 """RLlib PPO on ``FTCMecanum-v0`` acting on the EKF estimate, evaluated as the SB3 policies are.
 
     .venv/bin/python examples/rllib_ppo.py --timesteps 20000 --out runs/rllib_smoke  # smoke
-    .venv/bin/python examples/rllib_ppo.py --timesteps 6000000 --out runs/rllib_ppo  # full run
+    .venv/bin/python examples/rllib_ppo.py --timesteps 1000000 --out runs/rllib_ppo  # full run
 
 Needs the ``ray`` extra (``pip install 'ftc_gym[ray]'``: Ray core and RLlib; ``make``
 installs it). Written against Ray 2.60's RLlib (the new API stack: ``RLModule``,
@@ -55,10 +55,14 @@ Prints the training budget (env steps sampled, wall time) and the success rate, 
 writes ``OUT/checkpoint`` (``Algorithm.save_to_path``), ``OUT/training.json`` and
 ``OUT/evaluation.json`` / ``evaluation.md`` (``ftc-gym evaluate``'s metrics and table).
 
-**Measured here** (2 shared cores, one env runner of 8 envs, the learner in the driver):
-the smoke run above, 20 480 steps: see the README's RLlib section for the numbers. The
-full run's budget (``--timesteps 6000000``, the SB3 PPO's) has not been run here yet:
-the README states what it reaches once it has.
+**Measured here** (2 cores shared with other work, one env runner of 8 robots, the
+learner in the driver; Ray 2.60): the smoke run above, 20 495 steps in 10.5 s of
+training (1 950 steps/s; 59 s in all with Ray's start-up and the 100 evaluation
+episodes): 0 % success on the 100 held-out seeds, as expected that early. A trend check
+of 200 870 steps (49 iterations, 205 s of training at ~1 000 steps/s on the loaded
+machine) reached 85 % on 20 held-out seeds (100000..100019), mean time 12.7 s. The full
+run's budget, ``--timesteps 1000000`` (the default; the SB3 PPO ran 6 M), is the
+proposal to reach >= 90 % on the 100 held-out seeds: not yet run here.
 """
 
 from __future__ import annotations
@@ -133,8 +137,9 @@ def training_env_kwargs() -> dict[str, Any]:
 
 
 def on_episode_end(*, episode: Any, metrics_logger: Any, **_: Any) -> None:
-    """RLlib callback: the training episodes' success rate (``info["is_success"]``, over
-    the last 100 episodes)."""
+    """RLlib callback: each training episode's success (``info["is_success"]`` of its
+    last step), logged with RLlib's mean reduction: ``env_runners/success_rate`` of a
+    training result."""
     info = episode.get_infos(-1) or {}
     metrics_logger.log_value("success_rate", float(bool(info.get("is_success", False))),
                              reduce="mean", window=100)  # fmt: skip
@@ -299,9 +304,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
 
         return parse
 
-    p.add_argument("--timesteps", type=count("--timesteps", 1), default=6_000_000,
-                   help="env steps to sample (whole iterations of --train-batch-size; "
-                   "default 6000000, the SB3 PPO's budget)")
+    p.add_argument("--timesteps", type=count("--timesteps", 1), default=1_000_000,
+                   help="env steps to sample, in whole iterations of --train-batch-size "
+                   "(default 1000000)")
     p.add_argument("--seed", type=count("--seed", 0), default=0,
                    help="RLlib's seed: env runner w's robots get seeds (seed + w) * "
                    "num_envs + i (default 0)")
@@ -340,6 +345,15 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     return args
 
 
+def _fmt(value: Any, spec: str) -> str:
+    """``value`` formatted, or a dash of the same width when no training episode ended in
+    the iteration (RLlib reports NaN or nothing then)."""
+    width = int(spec.split(".")[0])
+    if value is None or not np.isfinite(value):
+        return "-".rjust(width)
+    return format(float(value), spec)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
     from ftc_gym.agents.rl import evaluation_env_kwargs
@@ -370,11 +384,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             it += 1
             runners = result.get("env_runners", {})
             sampled = int(runners.get("num_env_steps_sampled_lifetime", sampled))
-            ret = runners.get("episode_return_mean", float("nan"))
-            succ = runners.get("success_rate", float("nan"))
+            ret = _fmt(runners.get("episode_return_mean"), "8.3f")
+            succ = _fmt(runners.get("success_rate"), "6.1%")
             dt = time.perf_counter() - t0
-            print(f"iter {it:4d}  steps {sampled:9d}  return {ret:8.3f}  train success "
-                  f"{succ:6.1%}  {dt:7.1f} s  {sampled / dt:7.0f} steps/s", flush=True)
+            print(f"iter {it:4d}  steps {sampled:9d}  return {ret}  train success {succ}  "
+                  f"{dt:7.1f} s  {sampled / dt:7.0f} steps/s", flush=True)
         wall = time.perf_counter() - t0
         checkpoint = algo.save_to_path(str((out / "checkpoint").resolve()))
         policy = policy_from_algo(algo)
