@@ -56,9 +56,10 @@ writes ``OUT/checkpoint`` (``Algorithm.save_to_path``), ``OUT/training.json`` an
 ``OUT/evaluation.json`` / ``evaluation.md`` (``ftc-gym evaluate``'s metrics and table).
 
 **Measured here** (2 cores shared with other work, one env runner of 8 robots, the
-learner in the driver; Ray 2.60): the smoke run above, 20 495 steps in 10.5 s of
-training (1 950 steps/s; 59 s in all with Ray's start-up and the 100 evaluation
-episodes): 0 % success on the 100 held-out seeds, as expected that early. A trend check
+learner in the driver; Ray 2.60): the smoke run above, 20 495 steps in 9.1 s of
+training (2 250 steps/s; 60 s in all with Ray's start-up and the 100 evaluation
+episodes): 0 % success on the 100 held-out seeds, as expected that early (a rerun gives
+the same returns and evaluation: the run is seeded). A trend check
 of 200 870 steps (49 iterations, 205 s of training at ~1 000 steps/s on the loaded
 machine) reached 85 % on 20 held-out seeds (100000..100019), mean time 12.7 s. The full
 run's budget, ``--timesteps 1000000`` (the default; the SB3 PPO ran 6 M), is the

@@ -345,7 +345,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                                 quick=args.quick, progress=not args.no_progress,
                                 profile=profile_from_args(args), backend=args.backend,
                                 address=args.address)  # fmt: skip
-        except ValueError as exc:
+        except (ValueError, ConnectionError) as exc:  # ConnectionError: --address
             print(f"ftc-gym reproduce: error: {exc}", file=sys.stderr)
             return 2
         print(f"wrote {res['out']}/report.md, trials.csv, summary.json "

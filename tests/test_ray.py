@@ -97,6 +97,25 @@ def test_bad_address_is_refused(tmp_path) -> None:  # noqa: ANN001
         reproduce(out=tmp_path, quick=True, workers=0, progress=False)
 
 
+def test_unreachable_cluster_names_the_address(tmp_path, monkeypatch, capsys) -> None:  # noqa: ANN001
+    """Ray's own connection error, reworded: the address, how to start a cluster."""
+    import types
+
+    def init(address=None, **_):  # noqa: ANN001, ANN202
+        raise ConnectionError("Could not find any running Ray instance.")
+
+    fake = types.SimpleNamespace(is_initialized=lambda: False, init=init)
+    monkeypatch.setitem(sys.modules, "ray", fake)
+    with pytest.raises(ConnectionError, match=r"address='auto': cannot connect .*ray start --head"):
+        run_trials([Trial("model", 0)], backend="ray", address="auto")
+    out = tmp_path / "res"
+    assert main(["reproduce", "--quick", "--backend", "ray", "--address", "auto", "--out",
+                 str(out), "--no-progress"]) == 2  # fmt: skip
+    err = capsys.readouterr().err
+    assert "error: address='auto': cannot connect to a Ray cluster" in err, err
+    assert not out.exists()
+
+
 @pytest.mark.parametrize(
     ("argv", "needle"),
     [

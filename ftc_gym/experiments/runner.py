@@ -377,7 +377,14 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
     if address is None:
         ray.init(address="local", num_cpus=num_cpus, include_dashboard=False)
     else:
-        ray.init(address=address)
+        try:
+            ray.init(address=address)
+        except (ConnectionError, RuntimeError) as exc:
+            raise ConnectionError(
+                f"address={address!r}: cannot connect to a Ray cluster there ({exc}). Start "
+                "one with `ray start --head` (a cluster with token authentication also "
+                "needs RAY_AUTH_MODE=token and its token here: ~/.ray/auth_token or "
+                "RAY_AUTH_TOKEN), or leave address unset for a local Ray instance") from exc
     try:
         yield ray
     finally:
