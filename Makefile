@@ -10,7 +10,7 @@ WHEELS := $(wildcard /opt/wheels)
 FIND_LINKS := $(if $(WHEELS),--find-links $(WHEELS),)
 OUT ?= results
 
-.PHONY: reproduce test lint bench clean
+.PHONY: reproduce test test-ray lint bench clean
 
 # the C core is built by the install; an edit of its sources rebuilds only what changed
 # (build_ext keeps its objects in build/: one kernel's edit recompiles that file)
@@ -30,7 +30,11 @@ reproduce: $(VENV)/.built
 	$(VENV)/bin/ftc-gym reproduce --out $(OUT)
 
 test: $(VENV)/.built
-	$(VENV)/bin/pytest -q
+	$(VENV)/bin/pytest -q -m "not ray"
+
+# the Ray / RLlib integration tests (each starts Ray: ~50 s); CI runs both
+test-ray: $(VENV)/.built
+	$(VENV)/bin/pytest -q -m ray
 
 lint: $(VENV)/.built
 	$(VENV)/bin/ruff check .

@@ -23,6 +23,9 @@ from ftc_gym.estimation.modes import MODES
 from ftc_gym.experiments.reproduce import reproduce
 from ftc_gym.experiments.runner import BACKENDS, Trial, _pool_context, ray_session, run_trials
 
+#: the Ray integration tests (~50 s of Ray start-ups and an RLlib run): `make test-ray`
+pytestmark = pytest.mark.ray
+
 ROOT = Path(__file__).resolve().parents[1]
 HAVE_RAY = importlib.util.find_spec("ray") is not None
 needs_ray = pytest.mark.skipif(
