@@ -38,6 +38,7 @@ recorded hold it there (``tests/test_golden.py``, ``tests/test_core.py``,
 
 from __future__ import annotations
 
+import abc
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -174,7 +175,29 @@ class CoreModel:
         return cls(p, images, path)
 
 
-class CoreSimulator:
+class Threaded(abc.ABC):
+    """A ``threads`` property for an object whose C binding (:meth:`_binding`) steps N
+    robots: the OpenMP threads its step spreads the robots over (1: none; the numbers do
+    not depend on it). The subclass keeps ``_threads`` and applies it when it binds."""
+
+    _threads: int = 1
+
+    @abc.abstractmethod
+    def _binding(self) -> Any:
+        """The C binding whose ``threads`` this sets."""
+
+    @property
+    def threads(self) -> int:
+        """OpenMP threads of a step (1: none; the numbers do not depend on it)."""
+        return self._threads
+
+    @threads.setter
+    def threads(self, value: int) -> None:
+        self._threads = check_threads(value)
+        self._binding().threads = self._threads
+
+
+class CoreSimulator(Threaded):
     """N robots of one world, stepped by the C core in one call per control step.
 
     ``robots``, ``packets`` and ``tasks`` are structured arrays (:data:`ROBOT_DTYPE`,
@@ -209,16 +232,8 @@ class CoreSimulator:
                                       self.tasks, self.actions, self.readings)  # fmt: skip
         self._batch.threads = self._threads
 
-    @property
-    def threads(self) -> int:
-        """OpenMP threads the step spreads the robots over (1: none; the numbers do not
-        depend on it)."""
-        return self._threads
-
-    @threads.setter
-    def threads(self, value: int) -> None:
-        self._threads = check_threads(value)
-        self._batch.threads = self._threads
+    def _binding(self) -> Any:
+        return self._batch
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickling and ``copy.deepcopy``: the arrays are copied, the C binding is rebuilt

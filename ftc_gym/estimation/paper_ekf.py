@@ -15,13 +15,13 @@ import numpy as np
 
 from ftc_gym import _ftc_core
 from ftc_gym.config import EnvConfig, FilterConfig, filter_config_of
-from ftc_gym.core import EKF_DTYPE, PACKET_DTYPE, CoreFilterModel, check_threads
+from ftc_gym.core import EKF_DTYPE, PACKET_DTYPE, CoreFilterModel, Threaded
 from ftc_gym.estimation.base import NonFiniteEstimate
 
 __all__ = ["PaperEKF"]
 
 
-class PaperEKF:
+class PaperEKF(Threaded):
     """The paper's EKF for ``num_robots`` robots of the world ``config``.
 
     Args:
@@ -66,16 +66,8 @@ class PaperEKF:
         self._filter.threads = self._threads
         self._packets = packets
 
-    @property
-    def threads(self) -> int:
-        """OpenMP threads a step spreads the robots over (1: none; the numbers do not
-        depend on it)."""
-        return self._threads
-
-    @threads.setter
-    def threads(self, value: int) -> None:
-        self._threads = check_threads(value)
-        self._filter.threads = self._threads
+    def _binding(self) -> _ftc_core.Filter:
+        return self._filter
 
     def __getstate__(self) -> dict:
         """Pickling and ``copy.deepcopy``: the binding is rebuilt on the copy's arrays."""
