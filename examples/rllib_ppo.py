@@ -262,6 +262,7 @@ def evaluate_policy(policy: Any, make_kwargs: dict[str, Any], episodes: int, see
     """``ftc-gym evaluate``'s metrics of ``policy`` over seeds ``seed .. seed + episodes - 1``
     on ``gymnasium.make("FTCMecanum-v0", **make_kwargs)`` (its one evaluation path,
     :func:`~ftc_gym.experiments.runner.run_episode`)."""
+    from ftc_gym.experiments.evaluation import summarize_episodes
     from ftc_gym.experiments.runner import run_episode
 
     env = gym.make(ENV_ID, **make_kwargs)
@@ -274,18 +275,7 @@ def evaluate_policy(policy: Any, make_kwargs: dict[str, Any], episodes: int, see
         rows = [run_episode(env, policy, seed + k) for k in it]
     finally:
         env.close()
-    ok = [r for r in rows if r["success"]]
-    return {
-        "success_rate": float(np.mean([r["success"] for r in rows])),
-        "mean_time_s": float(np.mean([r["time_s"] for r in rows])),
-        "mean_time_to_finish_s": float(np.mean([r["time_s"] for r in ok])) if ok else None,
-        "mean_cross_track": float(np.mean([r["mean_cross_track"] for r in rows])),
-        "rmse_xy": float(np.mean([r["rmse_xy"] for r in rows])),
-        "paper_xy": float(np.mean([r["paper_xy"] for r in rows])),
-        "episodes": float(episodes),
-        "observation": make_kwargs.get("observation", "estimate"),
-        "env_kwargs": make_kwargs,
-    }
+    return summarize_episodes(rows, make_kwargs)
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:

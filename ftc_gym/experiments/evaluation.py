@@ -57,6 +57,26 @@ def load_policy(name: str, trust_pickle: bool = False) -> tuple[Any, dict[str, A
     return pol, pol.make_kwargs
 
 
+def summarize_episodes(rows: list[dict[str, Any]], env_kwargs: dict[str, Any]
+                       ) -> dict[str, Any]:  # fmt: skip
+    """One policy's ``evaluation.json`` entry from its episodes' rows
+    (:func:`ftc_gym.experiments.runner.run_episode`) and the ``gymnasium.make`` keywords
+    they ran with (see :func:`evaluate` for the metrics)."""
+    ok = [r for r in rows if r["success"]]
+    return {
+        "success_rate": float(np.mean([r["success"] for r in rows])),
+        "mean_time_s": float(np.mean([r["time_s"] for r in rows])),
+        # None (JSON null) when no episode finished: strict JSON has no NaN
+        "mean_time_to_finish_s": float(np.mean([r["time_s"] for r in ok])) if ok else None,
+        "mean_cross_track": float(np.mean([r["mean_cross_track"] for r in rows])),
+        "rmse_xy": float(np.mean([r["rmse_xy"] for r in rows])),
+        "paper_xy": float(np.mean([r["paper_xy"] for r in rows])),
+        "episodes": float(len(rows)),
+        "observation": env_kwargs.get("observation", "estimate"),
+        "env_kwargs": env_kwargs,
+    }
+
+
 def evaluate(
     policies: list[str], episodes: int = 100, seed: int = 100_000, out: str | FsPath = "eval",
     progress: bool = True, trust_pickle: bool = False, env_kwargs: dict[str, Any] | None = None,
@@ -110,19 +130,7 @@ def evaluate(
             if log is not None:
                 logs[name] = log.arrays()
         env.close()
-        ok = [r for r in rows if r["success"]]
-        results[name] = {
-            "success_rate": float(np.mean([r["success"] for r in rows])),
-            "mean_time_s": float(np.mean([r["time_s"] for r in rows])),
-            # None (JSON null) when no episode finished: strict JSON has no NaN
-            "mean_time_to_finish_s": float(np.mean([r["time_s"] for r in ok])) if ok else None,
-            "mean_cross_track": float(np.mean([r["mean_cross_track"] for r in rows])),
-            "rmse_xy": float(np.mean([r["rmse_xy"] for r in rows])),
-            "paper_xy": float(np.mean([r["paper_xy"] for r in rows])),
-            "episodes": float(episodes),
-            "observation": kw.get("observation", "estimate"),
-            "env_kwargs": kw,
-        }
+        results[name] = summarize_episodes(rows, kw)
     (outdir / "evaluation.json").write_text(json.dumps(results, indent=2, allow_nan=False))
     (outdir / "evaluation.md").write_text(table(results, seed, episodes))
     plot_trajectories(outdir / "evaluation.png", logs, configs)
