@@ -168,3 +168,25 @@ def _write(data: dict[str, Any]) -> None:
     lines.append("}")
     GOLDEN.parent.mkdir(exist_ok=True)
     GOLDEN.write_text("\n".join(lines) + "\n")
+
+
+def random_start(i: int, config: Any, rng: np.random.Generator) -> tuple[np.ndarray, float]:
+    """Robot ``i``'s start state and path progress (in) for the core tests' batches: a
+    quarter at the path's start, a quarter at its end (they reach the goal), the rest
+    anywhere on the field, moving; drawn from ``rng`` (the digests depend on the order)."""
+    f, path = config.field, config.path
+    state = np.zeros(6)  # [x, y, theta, xdot, ydot, thetadot]
+    if i % 4 == 0:
+        state[[0, 1, 2]] = path.start
+        progress = 0.0
+    elif i % 4 == 1:
+        state[[0, 1]] = path.end
+        state[2] = rng.uniform(-math.pi, math.pi)
+        progress = path.length
+    else:
+        state[0] = rng.uniform(f.xmin, f.xmax)
+        state[1] = rng.uniform(f.ymin, f.ymax)
+        state[2] = rng.uniform(-math.pi, math.pi)
+        state[[3, 4, 5]] = rng.normal(0, 5, 3)
+        progress = rng.uniform(0, path.length)
+    return state, progress

@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 import pytest
-from _digest import Digest, sampled
+from _digest import Digest, random_start, sampled
 
 from ftc_gym import _ftc_core
 from ftc_gym.agents.pure_pursuit import CTRL_DTYPE as PURSUIT_DTYPE
@@ -39,7 +39,7 @@ from ftc_gym.core import (
 )
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix
 from ftc_gym.noise import _ZF, _ZK, _ZW, ZIGGURAT_R, NoiseStreams
-from ftc_gym.state import STATE_DIM, S
+from ftc_gym.state import S
 
 DTYPES = {
     "ftc_params": PARAMS_DTYPE,
@@ -275,25 +275,9 @@ class Batch:
     def start(self, select: np.ndarray) -> None:
         """Random starts for the robots where ``select``: a quarter at the path's start, a
         quarter at its end (they reach the goal), the rest anywhere on the field."""
-        c, rng = self.config, self.rng
-        f, path = c.field, c.path
         for i in np.flatnonzero(select):
-            kind = i % 4
-            state = np.zeros(STATE_DIM)
-            if kind == 0:
-                state[[S.X, S.Y, S.THETA]] = path.start
-                progress = 0.0
-            elif kind == 1:
-                state[[S.X, S.Y]] = path.end
-                state[S.THETA] = rng.uniform(-math.pi, math.pi)
-                progress = path.length
-            else:
-                state[S.X] = rng.uniform(f.xmin, f.xmax)
-                state[S.Y] = rng.uniform(f.ymin, f.ymax)
-                state[S.THETA] = rng.uniform(-math.pi, math.pi)
-                state[[S.XDOT, S.YDOT, S.THETADOT]] = rng.normal(0, 5, 3)
-                progress = rng.uniform(0, path.length)
-            self.sim.start_robot(int(i), state, progress, rng)
+            state, progress = random_start(int(i), self.config, self.rng)
+            self.sim.start_robot(int(i), state, progress, self.rng)
         self.sim.reset(select)
 
     def record(self, digest: Digest, sample: bool) -> None:

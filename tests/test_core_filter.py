@@ -15,11 +15,9 @@ bytes, no tolerance.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
-from _digest import Digest, sampled
+from _digest import Digest, random_start, sampled
 from test_core import DTYPES, assert_bits_equal, driving_actions
 
 from ftc_gym.config import Camera, EnvConfig, FilterConfig, make_config
@@ -39,7 +37,6 @@ from ftc_gym.estimation.metrics import summarize_batch
 from ftc_gym.estimation.modes import MODES
 from ftc_gym.estimation.paper_ekf import PaperEKF
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix
-from ftc_gym.state import STATE_DIM, S
 from ftc_gym.task import observation_bounds
 
 ENVS = {
@@ -80,24 +77,9 @@ class FilterRun:
     def start(self, select: np.ndarray) -> None:
         """Random starts where ``select`` (a quarter at the path's start, a quarter at its
         end, the rest anywhere, moving), sensed, the filter reset at the true state."""
-        c, rng = self.config, self.rng
-        f, path = c.field, c.path
         for i in np.flatnonzero(select):
-            state = np.zeros(STATE_DIM)
-            if i % 4 == 0:
-                state[[S.X, S.Y, S.THETA]] = path.start
-                progress = 0.0
-            elif i % 4 == 1:
-                state[[S.X, S.Y]] = path.end
-                state[S.THETA] = rng.uniform(-math.pi, math.pi)
-                progress = path.length
-            else:
-                state[S.X] = rng.uniform(f.xmin, f.xmax)
-                state[S.Y] = rng.uniform(f.ymin, f.ymax)
-                state[S.THETA] = rng.uniform(-math.pi, math.pi)
-                state[[S.XDOT, S.YDOT, S.THETADOT]] = rng.normal(0, 5, 3)
-                progress = rng.uniform(0, path.length)
-            self.sim.start_robot(int(i), state, progress, rng)
+            state, progress = random_start(int(i), self.config, self.rng)
+            self.sim.start_robot(int(i), state, progress, self.rng)
         self.sim.reset(select)
         self.loc.reset(select)
 
