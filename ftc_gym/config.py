@@ -130,6 +130,14 @@ class Camera:
     from the true pose, or to the field origin (0, 0) when none is seen; its heading is
     the true, unwrapped heading plus noise. ``camera_valid`` is then always 1, and
     ``info["camera_image"]`` still says which image (if any) is truly in view.
+
+    ``dropout``: the probability, in [0, 1), that a frame which would deliver a reading
+    (one with an image in view; with ``report="always"``, every frame) is lost, as a real
+    camera drops frames. A lost frame's packet is that of a frame with no image seen
+    (``camera_valid`` 0, the camera pose 0), while ``info["camera_image"]`` still says
+    which image is truly in view. Each frame is lost independently, decided by one uniform
+    drawn from the robot's camera noise stream after the frame's three camera normals;
+    with 0 (the default) nothing is drawn, so every seed keeps its episode.
     """
 
     fov_deg: float = 70.0
@@ -137,6 +145,7 @@ class Camera:
     floor: float = 0.001
     enabled: bool = True
     report: str = "visible"
+    dropout: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(
@@ -151,6 +160,9 @@ class Camera:
             raise ValueError(f"Camera.enabled must be a bool, got {self.enabled!r}")
         if self.report not in CAMERA_REPORTS:
             raise ValueError(f"Camera.report must be one of {CAMERA_REPORTS}, got {self.report!r}")
+        object.__setattr__(
+            self, "dropout", check_range("Camera.dropout", self.dropout, 0.0, 1.0, high_open=True)
+        )
 
     @property
     def half_fov(self) -> float:

@@ -150,6 +150,7 @@ class CoreModel:
         p["substeps"] = c.timing.substeps
         p["camera_enabled"] = 1 if c.camera.enabled else 0
         p["camera_always"] = 1 if c.camera.report == "always" else 0
+        p["camera_dropout"] = c.camera.dropout
         p["max_wheel_speed"] = c.geometry.max_wheel_speed
         p["dt"] = c.timing.dt
         for name, value in noise_fields(c, k, c.camera.fov_deg).items():

@@ -1,11 +1,12 @@
 """The noise streams: standard normals from generators seeded by ``np_random``.
 
 The simulator needs 66 standard normals per robot per 10 ms control step (6 per 1 ms
-truth step, 3 for the encoders, 3 for the camera); the C core draws them inside its step
-(``ftc_gym/_core/noise.h``, ``ziggurat.h``). This module seeds the streams
-(:class:`NoiseStreams`) and holds the same generator and ziggurat in plain Python: the
-readable statement of the algorithm and the reference the tests hold the C one to
-(slow: tens of microseconds per normal).
+truth step, 3 for the encoders, 3 for the camera; with ``Camera.dropout`` also one uniform
+from the camera stream, after its normals, in each frame with a reading); the C core
+draws them inside its step (``ftc_gym/_core/noise.h``, ``ziggurat.h``). This module
+seeds the streams (:class:`NoiseStreams`) and holds the same generator and ziggurat in
+plain Python: the readable statement of the algorithm and the reference the tests hold
+the C one to (slow: tens of microseconds per normal).
 
 Each robot has three independent streams (process, encoder, camera noise), so switching
 one source off does not change the others. A stream is xoshiro256++ (Blackman & Vigna,

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import numpy.lib.recfunctions as rfn
 import pytest
 from _digest import Digest, random_start, sampled
 
@@ -223,9 +224,23 @@ def test_params_match_simmodel(cfg: str, request: pytest.FixtureRequest) -> None
     c = CoreModel.from_config(config)
     check_params_against_config(c, config)
     digest = Digest()
-    for name in ("params", "images", "path"):  # the packed structs, byte for byte
-        digest.add(name, getattr(c, name))
+    packed = {"params": simmodel_fields(c.params), "images": c.images, "path": c.path}
+    for name, a in packed.items():  # the packed structs, byte for byte
+        digest.add(name, a)
     digest.check(request)
+
+
+#: ``ftc_params`` fields added after ``SimModel`` (at the struct's end): packed from the
+#: config and checked by :func:`check_params_against_config`, outside the digest.
+NEW_PARAMS_FIELDS = ("camera_dropout",)
+
+
+def simmodel_fields(p: np.ndarray) -> np.ndarray:
+    """The params struct as ``SimModel`` packed it: its fields only, packed (the same
+    bytes, dtype and field names the digest was recorded from)."""
+    names = [n for n in p.dtype.names if n not in NEW_PARAMS_FIELDS]
+    assert list(p.dtype.names) == names + list(NEW_PARAMS_FIELDS)  # new fields at the end
+    return rfn.repack_fields(p[names])
 
 
 def check_params_against_config(c: CoreModel, config: EnvConfig) -> None:
@@ -236,6 +251,7 @@ def check_params_against_config(c: CoreModel, config: EnvConfig) -> None:
     assert (p["xmin"], p["xmax"], p["ymin"], p["ymax"]) == tuple(config.field.bounds)
     assert p["camera_enabled"] == config.camera.enabled
     assert p["camera_always"] == (config.camera.report == "always")
+    assert p["camera_dropout"] == config.camera.dropout
     assert p["half_fov"] == config.camera.half_fov
     assert p["goal_tolerance"] == config.goal_tolerance
     assert p["progress_window"] == config.progress_window

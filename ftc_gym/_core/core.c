@@ -155,6 +155,7 @@ const ftc_field_info ftc_fields[] = {
     FIELD(ftc_params, camera_theta_limit, 'f', 0, 0),
     FIELD(ftc_params, wheel_matrix, 'f', FTC_BODY, FTC_WHEELS),
     FIELD(ftc_params, encoder_matrix, 'f', FTC_ENCODERS, FTC_BODY),
+    FIELD(ftc_params, camera_dropout, 'f', 0, 0),
     FIELD(ftc_image, x1, 'f', 0, 0),
     FIELD(ftc_image, y1, 'f', 0, 0),
     FIELD(ftc_image, x2, 'f', 0, 0),

@@ -47,6 +47,7 @@ typedef struct ftc_params {
     double camera_theta_limit;  /* rad: saturation of the unwrapped reference heading */
     double wheel_matrix[FTC_BODY][FTC_WHEELS];  /* eq. 23: body velocity = M wheels */
     double encoder_matrix[FTC_ENCODERS][FTC_BODY];  /* eq. 30: encoders = E body velocity */
+    double camera_dropout;   /* probability in [0, 1) that a frame with a reading is lost */
 } ftc_params;
 
 /* A camera image: a wall segment from (x1, y1) to (x2, y2), in. */
@@ -297,7 +298,8 @@ void ftc_point_at_arclength(const ftc_path_point *path, int64_t n, double s, dou
 void ftc_simulate(const ftc_params *p, ftc_robot *r, const double action[FTC_WHEELS]);
 
 /* The packet of the robot's current true state (eq. 30-32; camera select). Draws 3
- * encoder and 3 camera normals. */
+ * encoder and 3 camera normals, then, with camera_dropout > 0 and a reading due, one
+ * camera uniform (the frame is lost when it is below camera_dropout). */
 void ftc_sense(const ftc_params *p, const ftc_image *images, ftc_robot *r, ftc_packet *out);
 
 /* The camera's image in view from pose (x, y, theta) and the distance to its centre

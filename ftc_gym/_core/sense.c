@@ -1,6 +1,7 @@
 /* The sensing layer: three dead-wheel encoders (paper eq. 30, noise eq. 32) and the
  * camera, gated on the TRUE pose (noise eq. 32), as ftc_gym.simulator.sense_one and
- * ftc_gym.sensors do it, in the same order. */
+ * ftc_gym.sensors do it, in the same order; a frame with a reading is lost with
+ * probability camera_dropout (ftc_gym.config.Camera.dropout). */
 #include <math.h>
 
 #include "core.h"
@@ -72,7 +73,16 @@ void ftc_sense(const ftc_params *p, const ftc_image *images, ftc_robot *r, ftc_p
         k = ftc_camera_select_in(images, p->n_images, half_fov, s[FTC_X], s[FTC_Y],
                                  s[FTC_THETA], &d);
     const int always = p->camera_enabled && p->camera_always;
-    if (k >= 0 || always) {
+    int deliver = k >= 0 || always;
+    if (deliver && p->camera_dropout > 0.0) {
+        /* a dropped frame (Camera.dropout): one uniform after the frame's three normals;
+         * with no dropout nothing is drawn, so every seed keeps its episode */
+        st = ftc_stream_load(r->rng[FTC_STREAM_CAMERA]);
+        double u = ftc_unit(ftc_next(&st));
+        ftc_stream_store(r->rng[FTC_STREAM_CAMERA], st);
+        if (u < p->camera_dropout) deliver = 0;
+    }
+    if (deliver) {
         if (k < 0) /* the reference code's camera: its "image" at the origin */
             d = sqrt(s[FTC_X] * s[FTC_X] + s[FTC_Y] * s[FTC_Y]);
         double sd = sqrt(cam_slope * d * d + cam_floor);
