@@ -1,4 +1,5 @@
-"""Stable-Baselines3 training and loading for ``FTCMecanum-v0`` (PPO and SAC).
+"""Stable-Baselines3 training and loading for ``FTCMecanum-v0`` (PPO, SAC and
+sb3-contrib's RecurrentPPO, ``ppo_lstm``).
 
 Policies act on the observation the env gives (the EKF estimate by default, or the
 truth for an oracle). Training runs on the native vector env (:mod:`ftc_gym.agents.sb3_vec`,
@@ -42,7 +43,8 @@ ZOO_DIR = FsPath(__file__).with_name("zoo")
 HYPERPARAMS = ZOO_DIR
 SHIPPED_DIR = FsPath(__file__).with_name("shipped")
 ENV_ID = "FTCMecanum-v0"
-ALGOS = ("ppo", "sac")
+#: ``ppo_lstm``: sb3-contrib's RecurrentPPO (an LSTM policy; rl-baselines3-zoo's name).
+ALGOS = ("ppo", "sac", "ppo_lstm")
 VEC_KINDS = ("native", "subproc", "dummy")
 #: First seed of the periodic evaluation's episodes (episode k: ``EVAL_SEED + k``): held
 #: out from training (seeds ``seed .. seed + n_envs - 1``) and from ``ftc-gym evaluate``'s
@@ -70,6 +72,13 @@ _SCHEDULED = ("learning_rate", "clip_range", "clip_range_vf")
 def _algo_class(algo: str) -> Any:
     from stable_baselines3 import PPO, SAC
 
+    if algo == "ppo_lstm":
+        try:
+            from sb3_contrib import RecurrentPPO
+        except ImportError as exc:  # pragma: no cover - the rl extra installs it
+            raise ImportError("algo 'ppo_lstm' needs sb3-contrib: pip install "
+                              "'ftc_gym[rl]'") from exc  # fmt: skip
+        return RecurrentPPO
     classes = {"ppo": PPO, "sac": SAC}
     if algo not in classes:
         raise ValueError(f"algo must be one of {ALGOS}, got {algo!r}")
@@ -343,16 +352,20 @@ def planned_timesteps(algo: str, requested: int, n_envs: int,
     between gradient updates. A run does whole collections (every collected step is
     learnt from), so it ends at the next multiple at or above ``requested``.
     """
-    from stable_baselines3 import PPO, SAC
-
     if algo not in ALGOS:
         raise ValueError(f"algo must be one of {ALGOS}, got {algo!r}")
-    defaults = inspect.signature((PPO if algo == "ppo" else SAC).__init__).parameters
-    if algo == "ppo":
+    from stable_baselines3 import PPO, SAC
+
+    cls = SAC if algo == "sac" else PPO
+    if algo == "ppo_lstm":
+        from sb3_contrib import RecurrentPPO as cls  # noqa: N813
+    defaults = inspect.signature(cls.__init__).parameters
+    if algo in ("ppo", "ppo_lstm"):
         n_steps = int(algo_kwargs.get("n_steps", defaults["n_steps"].default))
         chunk = n_envs * n_steps
-        why = (f"PPO collects whole rollouts of n_envs x n_steps = {n_envs} x {n_steps} = "
-               f"{chunk} steps")  # fmt: skip
+        name = "PPO" if algo == "ppo" else "RecurrentPPO"
+        why = (f"{name} collects whole rollouts of n_envs x n_steps = {n_envs} x {n_steps} "
+               f"= {chunk} steps")  # fmt: skip
     else:
         tf = algo_kwargs.get("train_freq", defaults["train_freq"].default)
         freq, unit = (tf, "step") if isinstance(tf, int) else (int(tf[0]), str(tf[1]))
@@ -625,7 +638,12 @@ def train(
     gamma = plan.algo_kwargs.get("gamma", 0.99)
     if plan.normalize is not None:
         env = VecNormalize(env, **{"gamma": gamma, **plan.normalize})
-    model = _algo_class(algo)(plan.policy, env, seed=seed, device="cpu", verbose=0,
+    policy: Any = plan.policy
+    if algo == "ppo_lstm" and policy == "MlpLstmPolicy":  # the same policy, 10x faster
+        from ftc_gym.agents.recurrent import SequenceLstmPolicy
+
+        policy = SequenceLstmPolicy
+    model = _algo_class(algo)(policy, env, seed=seed, device="cpu", verbose=0,
                               tensorboard_log=None if tensorboard_log is None
                               else str(tensorboard_log), **plan.algo_kwargs)  # fmt: skip
     eval_info: dict[str, Any] = {}
@@ -710,11 +728,32 @@ def _policy_registry() -> dict[str, Any]:
     from stable_baselines3.sac.policies import SACPolicy
     from torch.optim import Adam
 
-    return {
+    reg = {
         "ActorCriticPolicy": ActorCriticPolicy, "SACPolicy": SACPolicy,
         "FlattenExtractor": FlattenExtractor, "Adam": Adam,
         "Tanh": nn.Tanh, "ReLU": nn.ReLU, "ELU": nn.ELU, "LeakyReLU": nn.LeakyReLU,
     }  # fmt: skip
+    try:
+        from ftc_gym.agents.recurrent import SequenceLstmPolicy
+    except ImportError:  # pragma: no cover - the rl extra installs sb3-contrib
+        return reg
+    # sb3-contrib's class by name; built as its one-call-per-sequence subclass
+    reg["RecurrentActorCriticPolicy"] = SequenceLstmPolicy
+    return reg
+
+
+#: The policy classes a policy file may hold.
+POLICY_CLASSES = ("ActorCriticPolicy", "SACPolicy", "RecurrentActorCriticPolicy")
+
+
+def _recurrent_parameters(policy: Any) -> dict[str, Any]:
+    """The LSTM settings of a RecurrentActorCriticPolicy (sb3-contrib does not report them
+    in ``_get_constructor_parameters``, so they are read off the policy)."""
+    return {"lstm_hidden_size": int(policy.lstm_actor.hidden_size),
+            "n_lstm_layers": int(policy.lstm_actor.num_layers),
+            "shared_lstm": bool(policy.shared_lstm),
+            "enable_critic_lstm": bool(policy.enable_critic_lstm),
+            "lstm_kwargs": dict(policy.lstm_kwargs) or None}  # fmt: skip
 
 
 def _box_json(space: Any) -> dict[str, Any]:
@@ -774,9 +813,15 @@ def save_policy(folder: str | FsPath, policy: Any, obs_rms: Any = None, clip_obs
 
     reg = _policy_registry()
     names = {cls: name for name, cls in reg.items()}
+    if "RecurrentActorCriticPolicy" in reg:  # sb3-contrib's own class saves the same way
+        from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
+
+        names[RecurrentActorCriticPolicy] = "RecurrentActorCriticPolicy"
     params = dict(policy._get_constructor_parameters())  # noqa: SLF001 - SB3's own API
     obs_space, act_space = params.pop("observation_space"), params.pop("action_space")
     params.pop("lr_schedule", None)
+    if names.get(type(policy)) == "RecurrentActorCriticPolicy":
+        params.update(_recurrent_parameters(policy))
     if type(policy) not in names:
         raise ValueError(f"cannot save a {type(policy).__name__} (not in the registry)")
     doc = {
@@ -849,8 +894,10 @@ class LearnedPolicy:
             raise ValueError(f"{folder / POLICY_JSON}: format must be {POLICY_FORMAT!r}, "
                              f"got {doc.get('format')!r}")  # fmt: skip
         reg = _policy_registry()
-        if doc["policy_class"] not in ("ActorCriticPolicy", "SACPolicy"):
-            raise ValueError(f"unknown policy_class {doc['policy_class']!r}")
+        if doc["policy_class"] not in POLICY_CLASSES or doc["policy_class"] not in reg:
+            raise ValueError(f"unknown policy_class {doc['policy_class']!r} (one of "
+                             f"{POLICY_CLASSES}; RecurrentActorCriticPolicy needs "
+                             "sb3-contrib)")  # fmt: skip
         policy_cls = reg[doc["policy_class"]]
         kwargs = _from_json(doc["policy_kwargs"], reg)
         policy = policy_cls(_box_of(doc["observation_space"]), _box_of(doc["action_space"]),

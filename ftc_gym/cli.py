@@ -8,14 +8,19 @@ import json
 import math
 import sys
 from collections.abc import Sequence
+from pathlib import Path as FsPath
 from typing import TYPE_CHECKING, Any
 
+from ftc_gym.agents.rl import ALGOS
+from ftc_gym.experiments.benchmark_rl import ENTRY_NAMES
 from ftc_gym.progress import slow_start_notice
+from ftc_gym.regimes import OBSERVATIONS
 
 if TYPE_CHECKING:
     from ftc_gym.experiments.profiles import Profile
 
-__all__ = ["main", "build_parser", "parse_env_kwargs", "evaluation_overrides"]
+__all__ = ["main", "build_parser", "parse_env_kwargs", "evaluation_overrides",
+           "benchmark_config_from_args"]
 
 
 def _finite_float(name: str):  # noqa: ANN202 - argparse type
@@ -146,7 +151,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     t = sub.add_parser("train", help="train a Stable-Baselines3 policy (needs the rl extra)")
-    t.add_argument("--algo", choices=("ppo", "sac"), default="ppo")
+    t.add_argument("--algo", choices=ALGOS, default="ppo",
+                   help="ppo, sac, or ppo_lstm (sb3-contrib's RecurrentPPO)")
     t.add_argument(
         "--timesteps",
         type=_positive_int("--timesteps", 1),
@@ -164,7 +170,10 @@ def build_parser() -> argparse.ArgumentParser:
         default="native",
         help="native vector env (default, fastest), SubprocVecEnv or DummyVecEnv",
     )
-    t.add_argument("--observation", choices=("estimate", "truth"), default="estimate")
+    t.add_argument("--observation", choices=OBSERVATIONS, default="estimate",
+                   help="what the policy sees (the regimes of ftc_gym.regimes): estimate "
+                   "(default), estimate_no_var, truth (an oracle), raw (the sensor "
+                   "packet), raw_features (the packet and the path features)")
     t.add_argument("--n-envs", type=_positive_int("--n-envs", 1), default=None,
                    help="envs stepped together (default: the conf file's n_envs)")
     t.add_argument("--conf-file", default=None,
@@ -192,7 +201,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--policy",
         action="append",
         required=True,
-        help="shipped | shipped-truth | pure-pursuit | PATH (repeatable)",
+        help="shipped (PPO on the estimate) | shipped-truth (the oracle) | robust (PPO on "
+        "the estimate, trained under randomized noise) | pure-pursuit | PATH (repeatable)",
     )
     e.add_argument("--episodes", type=_positive_int("--episodes", 1), default=100)
     e.add_argument(
@@ -219,7 +229,52 @@ def build_parser() -> argparse.ArgumentParser:
                    "world times X (0: noise-free; the same as --env noise_scale=X); the "
                    "policies' filters keep their own noise model")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    b = sub.add_parser("benchmark-rl", help="train PPO in every observation regime and a "
+                       "recurrent policy on raw sensors, evaluate all under noise and camera "
+                       "dropout (needs the rl extra; about an hour by default)")
+    b.add_argument("--quick", action="store_true",
+                   help="2 seeds of 8192 steps, 10 episodes at noise 1 and 16 and with "
+                   "dropout: a look in a minute or two (what CI runs)")
+    b.add_argument("--out", default="results/benchmark_rl",
+                   help="output folder (default results/benchmark_rl); finished runs found "
+                   "there with the same settings are reused")
+    b.add_argument("--entries", nargs="+", default=None, metavar="ALGO/REGIME",
+                   help="policy families (default all: " + ", ".join(ENTRY_NAMES) + ")")
+    b.add_argument("--seeds", type=_positive_int("--seeds", 1), default=None,
+                   help="training seeds per family (default 5)")
+    b.add_argument("--timesteps", type=_positive_int("--timesteps", 1), default=None,
+                   help="env steps per training run (default 1000000)")
+    b.add_argument("--episodes", type=_positive_int("--episodes", 1), default=None,
+                   help="held-out evaluation episodes per condition (default 100)")
+    b.add_argument("--noise-scales", nargs="+", type=_finite_float("--noise-scales"),
+                   default=None, metavar="X", help="noise-scale conditions (default 0.5 1 2 "
+                   "4 8 16)")
+    b.add_argument("--workers", type=_positive_int("--workers", 1), default=None,
+                   help="training runs at a time, one core each (default 2)")
+    b.add_argument("--conf-dir", default=None, metavar="DIR",
+                   help="a folder of zoo files (<algo>.yml: hyperparameters and training env "
+                   "settings; default the shipped agents/zoo)")
+    b.add_argument("--no-references", action="store_true",
+                   help="skip pure pursuit and the shipped policies")
+    b.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p  # fmt: skip
+
+
+def benchmark_config_from_args(args: argparse.Namespace) -> Any:
+    """The :class:`~ftc_gym.experiments.benchmark_rl.BenchmarkConfig` of ``benchmark-rl``'s
+    flags (``--quick``'s settings, or the defaults, with the given flags on top)."""
+    from ftc_gym.experiments.benchmark_rl import BenchmarkConfig
+
+    kw: dict[str, Any] = {}
+    for flag, key in (("entries", "entries"), ("seeds", "seeds"), ("timesteps", "timesteps"),
+                      ("episodes", "episodes"), ("noise_scales", "noise_scales"),
+                      ("workers", "workers"), ("conf_dir", "conf_dir")):  # fmt: skip
+        v = getattr(args, flag)
+        if v is not None:
+            kw[key] = tuple(v) if isinstance(v, list) else v
+    if args.no_references:
+        kw["references"] = ()
+    return BenchmarkConfig.quick(**kw) if args.quick else BenchmarkConfig(**kw)
 
 
 _ENV_KWARGS_FORMS = ("KEY=VALUE or KEY:VALUE pairs (rl-zoo style; VALUE read as YAML: 0.05, "
@@ -415,6 +470,22 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
         print(table(results, args.seed, args.episodes))
         print(f"wrote {args.out}/evaluation.json, evaluation.md, evaluation.png")
+        return 0
+    if args.command == "benchmark-rl":
+        from ftc_gym.experiments.benchmark_rl import benchmark_rl
+
+        try:
+            cfg = benchmark_config_from_args(args)
+            with slow_start_notice("ftc-gym benchmark-rl: loading torch, starting the "
+                                   "training workers", enabled=not args.no_progress):
+                doc = benchmark_rl(cfg, args.out, progress=not args.no_progress,
+                                   log=lambda line: print(line, file=sys.stderr, flush=True))
+        except (ValueError, TypeError, FileNotFoundError) as exc:
+            print(f"ftc-gym benchmark-rl: error: {exc}", file=sys.stderr)
+            return 2
+        print((FsPath(args.out) / "benchmark.md").read_text())
+        print(f"wrote {args.out}/benchmark.json, benchmark.md, benchmark.png in "
+              f"{doc['cost']['wall_time_s'] / 60:.1f} min")  # fmt: skip
         return 0
     return 2  # pragma: no cover - argparse enforces the subcommand
 

@@ -309,8 +309,26 @@ def test_native_sb3_vec_env_equals_native_vector_env() -> None:
 
 
 # -- evaluation and the CLI --------------------------------------------------------------
+def test_robust_policy_holds_up_where_the_shipped_one_fails() -> None:
+    from ftc_gym.experiments.benchmark_rl import Condition, _evaluate_policy
+    from ftc_gym.experiments.evaluation import load_policy
+
+    conds = [Condition("noise 8", {"noise_scale": 8.0}), Condition("noise 16",
+                                                                 {"noise_scale": 16.0})]
+    got = {}
+    for name in ("robust", "shipped"):
+        pol, kw = load_policy(name)
+        assert kw == {"observation": "estimate"}  # evaluated in the paper's world
+        ev = _evaluate_policy(pol, kw, conds, 30, 100_000)
+        got[name] = [ev[c.name]["success_rate"] for c in conds]
+    # measured on seeds 100000..100029: robust 30 / 30 and 25 / 30, shipped 21 and 11
+    assert got["robust"][0] == 1.0 and got["robust"][1] >= 0.8, got
+    assert got["shipped"][1] < 0.5, got
+
+
 def test_shipped_policy_succeeds_on_held_out_seeds(tmp_path: FsPath) -> None:
-    for d in (rl.SHIPPED_DIR, rl.SHIPPED_DIR.with_name("shipped_truth")):
+    for d in (rl.SHIPPED_DIR, rl.SHIPPED_DIR.with_name("shipped_truth"),
+              rl.SHIPPED_DIR.with_name("shipped_robust")):
         assert (d / "policy.json").is_file() and (d / "policy.pt").is_file(), d
         assert not list(d.glob("*.pkl")) and not list(d.glob("*.zip")), d  # nothing pickled
     # measured: 100 / 100 on seeds 100000-100099 (README), so all of the first 5

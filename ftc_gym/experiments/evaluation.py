@@ -29,7 +29,7 @@ from ftc_gym.experiments.runner import EpisodeLog, run_episode
 
 __all__ = ["load_policy", "evaluate", "POLICY_NAMES", "TRACE_COLOURS"]
 
-POLICY_NAMES = ("shipped", "shipped-truth", "pure-pursuit")
+POLICY_NAMES = ("shipped", "shipped-truth", "robust", "pure-pursuit")
 #: Trajectory colours of ``evaluation.png``, in policy order: none is the wall images'
 #: green (:func:`~ftc_gym.experiments.figures.draw_field`) or the path's and walls' greys.
 TRACE_COLOURS = ("tab:blue", "tab:orange", "tab:purple", "tab:red", "tab:brown", "tab:pink",
@@ -46,8 +46,11 @@ def load_policy(name: str, trust_pickle: bool = False) -> tuple[Any, dict[str, A
         return PurePursuit("accuracy"), {"observation": "estimate"}
     from ftc_gym.agents.rl import SHIPPED_DIR, LearnedPolicy
 
-    folder = {"shipped": SHIPPED_DIR, "shipped-truth": SHIPPED_DIR.with_name("shipped_truth")}
+    folder = {"shipped": SHIPPED_DIR, "shipped-truth": SHIPPED_DIR.with_name("shipped_truth"),
+              "robust": SHIPPED_DIR.with_name("shipped_robust")}  # fmt: skip
     path = folder.get(name, FsPath(name))
+    if name in folder and not path.is_dir():
+        raise FileNotFoundError(f"policy {name!r}: {path} is missing from this installation")
     if not (path.is_dir() or (path.is_file() and path.suffix == ".zip")):
         raise ValueError(
             f"policy must be one of {POLICY_NAMES} or a folder/zip saved by `ftc-gym train`, "
@@ -63,14 +66,19 @@ def summarize_episodes(rows: list[dict[str, Any]], env_kwargs: dict[str, Any]
     (:func:`ftc_gym.experiments.runner.run_episode`) and the ``gymnasium.make`` keywords
     they ran with (see :func:`evaluate` for the metrics)."""
     ok = [r for r in rows if r["success"]]
+
+    def localization(key: str) -> float | None:
+        # None (JSON null) where no estimator ran (the raw regime): nothing to score
+        return float(np.mean([r[key] for r in rows])) if all(key in r for r in rows) else None
+
     return {
         "success_rate": float(np.mean([r["success"] for r in rows])),
         "mean_time_s": float(np.mean([r["time_s"] for r in rows])),
         # None (JSON null) when no episode finished: strict JSON has no NaN
         "mean_time_to_finish_s": float(np.mean([r["time_s"] for r in ok])) if ok else None,
         "mean_cross_track": float(np.mean([r["mean_cross_track"] for r in rows])),
-        "rmse_xy": float(np.mean([r["rmse_xy"] for r in rows])),
-        "paper_xy": float(np.mean([r["paper_xy"] for r in rows])),
+        "rmse_xy": localization("rmse_xy"),
+        "paper_xy": localization("paper_xy"),
         "episodes": float(len(rows)),
         "observation": env_kwargs.get("observation", "estimate"),
         "env_kwargs": env_kwargs,
@@ -149,7 +157,7 @@ def table(results: dict[str, dict[str, Any]], seed: int, episodes: int) -> str:
         lines.append(
             f"| {name} | {r['observation']} | {100 * r['success_rate']:.0f} % | "
             f"{r['mean_time_s']:.2f} | {_fmt(r['mean_time_to_finish_s'])} | "
-            f"{r['mean_cross_track']:.2f} | {r['rmse_xy']:.2f} |"
+            f"{r['mean_cross_track']:.2f} | {_fmt(r['rmse_xy'])} |"
         )
     notes = [f"- {name}: `{json.dumps(_settings(r))}`" for name, r in results.items()
              if _settings(r)]  # fmt: skip

@@ -26,7 +26,8 @@ import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
 from ftc_gym.agents.pure_pursuit import PurePursuit, PurePursuitConfig
 from ftc_gym.config import FilterConfig
 
-__all__ = ["Trial", "EpisodeLog", "run_episode", "run_trial", "run_trials", "mean_sem",
+__all__ = ["Trial", "EpisodeLog", "run_episode", "run_episodes", "run_trial", "run_trials",
+           "mean_sem",
            "BACKENDS", "RAY_INSTALL_HINT", "check_backend", "import_ray", "ray_session",
            "ray_cpus"]
 
@@ -52,6 +53,10 @@ class EpisodeLog:
     def arrays(self) -> dict[str, np.ndarray]:
         """The log as numpy arrays."""
         return {k: np.asarray(v) for k, v in self.__dict__.items()}
+
+
+#: The estimate logged where no estimator runs (the ``raw`` regime): not a number.
+_NO_ESTIMATE = np.full(6, np.nan)
 
 
 class _RawRecorder(gym.Wrapper):
@@ -125,33 +130,35 @@ def run_episode(
     """
     obs, info = env.reset(seed=seed)
     start = np.ones(1, dtype=bool)
+    state = None  # a recurrent policy's memory (SB3's predict carries it)
     ct_sum = 0.0
     n = 0
     goal_time = math.nan
     ghosts = 0
     left = False
     while True:
-        action, _ = policy.predict(obs, episode_start=start)
+        action, state = policy.predict(obs, state=state, episode_start=start)
         start[0] = False
         obs, _, terminated, truncated, info = env.step(action)
         ct_sum += abs(info["cross_track"])
         n += 1
         if info["reward_terms"]["goal"] > 0.0 and not math.isfinite(goal_time):
             goal_time = float(info["time"])
-        ghosts += bool(info["camera_fused"] and not info["camera_visible"])
+        ghosts += bool(info.get("camera_fused", False) and not info["camera_visible"])
         left |= info["reward_terms"]["off_field"] < 0.0
         if log is not None:
             log.time.append(info["time"])
             log.state.append(info["state"])
-            log.estimate.append(info["estimate"])
-            log.camera_fused.append(info["camera_fused"])
+            log.estimate.append(info.get("estimate", _NO_ESTIMATE))  # raw: none
+            log.camera_fused.append(info.get("camera_fused", False))
             log.cross_track.append(info["cross_track"])
             log.progress.append(info["progress"])
             if raw_source is not None and raw_source.last_raw is not None:
                 log.raw.append(np.asarray(raw_source.last_raw, dtype=np.float64))
         if terminated or truncated:
             break
-    out = dict(info["localization"])
+    # (no estimator runs in the raw regime: no localization metrics)
+    out = dict(info.get("localization", {}))
     out["success"] = bool(info["is_success"])  # the env's own judgement (any reward weights)
     out["time_s"] = float(info["time"])
     out["goal_time_s"] = goal_time
@@ -196,8 +203,29 @@ def run_batch(trials: Sequence[Trial]) -> list[dict[str, Any]]:
                                filter_config=t0.filter_config, **dict(t0.env_kwargs))  # fmt: skip
     cfg = venv.config
     pp = PurePursuit(cfg.path, t0.controller, cfg.geometry, n_envs=n)
-    obs, _ = venv.reset(seed=[t.seed for t in trials])
+    rows = run_episodes(venv, pp, [t.seed for t in trials])
+    return [{"label": t.label or t.mode, "mode": t.mode, "seed": t.seed, **res}
+            for t, res in zip(trials, rows, strict=True)]  # fmt: skip
+
+
+def run_episodes(venv: Any, policy: Any, seeds: Sequence[int]) -> list[dict[str, Any]]:
+    """One episode per sub-env of the native vector env ``venv`` (an
+    :class:`~ftc_gym.vector.FTCMecanumVectorEnv` of ``len(seeds)`` robots, autoreset
+    ``NEXT_STEP``), sub-env i from ``reset(seed=seeds[i])``, all acted for at once by
+    ``policy`` (SB3's ``predict`` on the batch, its recurrent state carried).
+
+    Returns :func:`run_episode`'s rows, robot for robot: sub-env i is seeded like a single
+    env, so with a policy that acts on each row alone the rows are the same (tested). Each
+    robot's first episode is scored; robots that finish early idle through autoreset
+    until the last one ends. Without an estimator (the ``raw`` regime) the rows carry no
+    localization metrics.
+    """
+    n = venv.num_envs
+    if len(seeds) != n:
+        raise ValueError(f"seeds must have num_envs={n} entries, got {len(seeds)}")
+    obs, _ = venv.reset(seed=list(seeds))
     start = np.ones(n, dtype=bool)
+    state = None
     done = np.zeros(n, dtype=bool)
     ct_sum = np.zeros(n)
     steps = np.zeros(n, dtype=np.int64)
@@ -206,27 +234,29 @@ def run_batch(trials: Sequence[Trial]) -> list[dict[str, Any]]:
     left = np.zeros(n, dtype=bool)
     rows: list[dict[str, Any]] = [{} for _ in range(n)]
     while not done.all():
-        action, _ = pp.predict(obs, episode_start=start)
-        start[:] = False
+        action, state = policy.predict(obs, state=state, episode_start=start)
         obs, _, terminated, truncated, info = venv.step(action)
         live = ~done
+        # a sub-env that ended was reset by this step (NEXT_STEP): its memory starts anew
+        start = ~live
         ct_sum[live] += np.abs(info["cross_track"][live])
         steps[live] += 1
         first = live & (info["reward_terms"]["goal"] > 0.0) & np.isnan(goal_time)
         goal_time[first] = info["time"][first]
-        ghosts += live & info["camera_fused"] & ~info["camera_visible"]
+        if "camera_fused" in info:
+            ghosts += live & info["camera_fused"] & ~info["camera_visible"]
         left |= live & (info["reward_terms"]["off_field"] < 0.0)
         ended = (terminated | truncated) & live
+        loc = info.get("localization", {})
         for i in np.flatnonzero(ended):
-            t = trials[i]
-            res = {k: v[i].item() for k, v in info["localization"].items()}
+            res = {k: v[i].item() for k, v in loc.items()}
             res["success"] = bool(info["is_success"][i])
             res["time_s"] = float(info["time"][i])
             res["goal_time_s"] = float(goal_time[i])
             res["mean_cross_track"] = float(ct_sum[i] / max(steps[i], 1))
             res["ghost_fixes"] = int(ghosts[i])
             res["left_field"] = bool(left[i])
-            rows[i] = {"label": t.label or t.mode, "mode": t.mode, "seed": t.seed, **res}
+            rows[i] = res
         done |= ended
     return rows
 
