@@ -1,9 +1,10 @@
 """Stable-Baselines3 training and loading for ``FTCMecanum-v0`` (PPO, SAC and
 sb3-contrib's RecurrentPPO, ``ppo_lstm``).
 
-Policies act on the observation the env gives (the EKF estimate by default, or the
-truth for an oracle). Training runs on the native vector env (:mod:`ftc_gym.agents.sb3_vec`,
-default where it is faster) or on SB3's ``SubprocVecEnv`` over the registered id
+Policies act on the observation the env gives (any regime of :mod:`ftc_gym.regimes`: the
+EKF estimate by default, the truth for an oracle, the raw packet, ...). Training runs on
+the native vector env (:mod:`ftc_gym.agents.sb3_vec`, default where it is faster) or on
+SB3's ``SubprocVecEnv`` over the registered id
 ``ftc_gym:FTCMecanum-v0``; observations (and, for PPO, rewards) are normalised with
 ``VecNormalize``, whose statistics are saved beside the model.
 

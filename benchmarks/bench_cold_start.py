@@ -48,7 +48,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import shutil
 import statistics
 import subprocess
@@ -56,8 +55,9 @@ import sys
 import tempfile
 import time
 from dataclasses import dataclass, field
-from importlib import metadata
 from typing import Any
+
+import _common  # noqa: I001  (this folder: python benchmarks/<script>.py)
 
 TARGET_RATIO = 10.0
 NUM_ENVS = 64
@@ -171,35 +171,11 @@ def run_child(case: Case, cold: bool, timeout: float) -> dict[str, float]:
 def machine_info() -> dict[str, Any]:
     """Interpreter, library versions (read from the installed metadata: nothing is
     imported) and CPU facts of this run."""
-
-    def version(dist: str) -> str:
-        try:
-            return metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            return "absent"
-
-    try:
-        usable: int | None = len(os.sched_getaffinity(0))
-    except AttributeError:
-        usable = None
-    try:
-        load: list[float] | None = [round(x, 2) for x in os.getloadavg()]
-    except (AttributeError, OSError):
-        load = None
-    return {
-        "python": platform.python_version(),
-        "executable": sys.executable,
-        "numpy": version("numpy"),
-        "numba": version("numba"),
-        "gymnasium": version("gymnasium"),
-        "ftc_gym": version("ftc_gym"),
-        # set: no __pycache__ is written, so an editable install's modules are compiled
-        # from source by every child (CartPole's gymnasium modules came with .pyc files)
-        "PYTHONDONTWRITEBYTECODE": os.environ.get("PYTHONDONTWRITEBYTECODE", ""),
-        "cpu_count": os.cpu_count(),
-        "cpus_usable": usable,
-        "load_average_1_5_15min": load,
-    }
+    # PYTHONDONTWRITEBYTECODE set: no __pycache__ is written, so an editable install's
+    # modules are compiled from source by every child (CartPole's came with .pyc files)
+    return _common.machine_info(
+        "numpy", "numba", "gymnasium", "ftc_gym",
+        PYTHONDONTWRITEBYTECODE=os.environ.get("PYTHONDONTWRITEBYTECODE", ""))  # fmt: skip
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -223,9 +199,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     cold = not args.warm
     info = machine_info()
-    print("machine:")
-    for k, v in info.items():
-        print(f"  {k:<24} {v}")
+    _common.print_machine(info)
     caches = ("empty (a fresh NUMBA_CACHE_DIR per child)" if cold
               else "warm (inherited; filled by one untimed child per case)")  # fmt: skip
     print(f"settings: repeats={args.repeats} caches={caches} order=interleaved")
@@ -314,10 +288,7 @@ def main(argv: list[str] | None = None) -> int:
             "results": results,
             "pass": overall,
         }
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(out, fh, indent=2)
-            fh.write("\n")
-        print(f"wrote {args.json}")
+        _common.write_json(args.json, out)
     return 0
 
 

@@ -44,9 +44,7 @@ Run: ``.venv/bin/python benchmarks/bench_rebuild.py [--repeats R] [--file-repeat
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import re
 import shlex
 import shutil
@@ -57,9 +55,11 @@ import sysconfig
 import tempfile
 import time
 from dataclasses import dataclass, field
-from importlib import metadata, util
+from importlib import util
 from pathlib import Path
 from typing import Any
+
+import _common  # noqa: I001  (this folder: python benchmarks/<script>.py)
 
 TARGET_S = 20.0
 EDITED = "ftc_gym/_core/ekf.c"
@@ -198,34 +198,18 @@ def make_pip_venv(where: Path) -> Path:
 
 
 def machine_info() -> dict[str, Any]:
-    def version(dist: str) -> str:
-        try:
-            return metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            return "absent"
-
+    """Interpreter, build tools and compiler of this run."""
     try:
         cc = subprocess.run([sysconfig.get_config_var("CC").split()[0], "--version"],
                             capture_output=True, text=True).stdout.splitlines()[0]  # fmt: skip
     except (OSError, IndexError, AttributeError):
         cc = "?"
-    try:
-        load: list[float] | None = [round(x, 2) for x in os.getloadavg()]
-    except (AttributeError, OSError):
-        load = None
-    return {
-        "python": platform.python_version(),
-        "executable": sys.executable,
-        "setuptools": version("setuptools"),
-        "Cython": version("Cython"),
-        "pip": version("pip"),
-        "compiler": cc,
-        "CC (sysconfig)": sysconfig.get_config_var("CC"),
-        "CFLAGS (sysconfig)": sysconfig.get_config_var("CFLAGS"),
-        "CC / CFLAGS (environment)": f"{os.environ.get('CC')} / {os.environ.get('CFLAGS')}",
-        "cpu_count": os.cpu_count(),
-        "load_average_1_5_15min": load,
-    }
+    return _common.machine_info(
+        "setuptools", "Cython", "pip", compiler=cc, **{
+            "CC (sysconfig)": sysconfig.get_config_var("CC"),
+            "CFLAGS (sysconfig)": sysconfig.get_config_var("CFLAGS"),
+            "CC / CFLAGS (environment)": f"{os.environ.get('CC')} / {os.environ.get('CFLAGS')}",
+        })  # fmt: skip
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -409,10 +393,7 @@ def main(argv: list[str] | None = None) -> int:
         else:
             shutil.rmtree(tmp, ignore_errors=True)
     if args.json:
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(out, fh, indent=2)
-            fh.write("\n")
-        print(f"wrote {args.json}")
+        _common.write_json(args.json, out)
     return 0
 
 

@@ -31,21 +31,19 @@ from __future__ import annotations
 
 import argparse
 import gc
-import json
-import os
 import platform
 import statistics
 import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from importlib import metadata
 from typing import Any
 
+import _common  # noqa: I001  (this folder: python benchmarks/<script>.py)
 import gymnasium as gym
 import numpy as np
 
-import ftc_gym
+import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
 
 FTC_ACTION = np.array([0.3, 0.3, 0.3, 0.3], np.float32)
 
@@ -101,31 +99,10 @@ def run_steps(env: gym.Env, actions: Sequence[Any], n: int) -> tuple[float, int]
 def machine_info() -> dict[str, Any]:
     """Interpreter, library versions and CPU facts of this run (numba's version from its
     installed metadata, without importing it: "absent" once it is gone)."""
-    try:
-        numba_version = metadata.version("numba")
-    except metadata.PackageNotFoundError:
-        numba_version = "absent"
-    try:
-        affinity: int | None = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on every platform
-        affinity = None
-    try:
-        load: list[float] | None = [round(x, 2) for x in os.getloadavg()]
-    except (AttributeError, OSError):
-        load = None
-    return {
-        "python": platform.python_version(),
-        "implementation": platform.python_implementation(),
-        "platform": platform.platform(),
-        "processor": platform.processor() or platform.machine(),
-        "numpy": np.__version__,
-        "numba": numba_version,
-        "gymnasium": gym.__version__,
-        "ftc_gym": getattr(ftc_gym, "__version__", "?"),
-        "cpu_count": os.cpu_count(),
-        "cpus_usable": affinity,
-        "load_average_1_5_15min": load,
-    }
+    return _common.machine_info(
+        "numpy", "numba", "gymnasium", "ftc_gym",
+        implementation=platform.python_implementation(), platform=platform.platform(),
+        processor=platform.processor() or platform.machine())  # fmt: skip
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
@@ -157,9 +134,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Build, warm up and time the envs round-robin; print the table and the verdict."""
     args = parse_args(argv)
     info = machine_info()
-    print("machine:")
-    for k, v in info.items():
-        print(f"  {k:<24} {v}")
+    _common.print_machine(info)
     print(
         f"settings: steps={args.steps} per round, repeats={args.repeats}, "
         f"warmup={args.warmup}, seed={args.seed}, order=round-robin"
@@ -256,10 +231,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "results": rows,
             "pass": overall,
         }
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(out, fh, indent=2)
-            fh.write("\n")
-        print(f"wrote {args.json}")
+        _common.write_json(args.json, out)
     return 0
 
 

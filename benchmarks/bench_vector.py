@@ -66,21 +66,17 @@ from __future__ import annotations
 
 import argparse
 import gc
-import json
-import os
-import platform
 import statistics
 import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from importlib import metadata
 from typing import Any
 
+import _common  # noqa: I001  (this folder: python benchmarks/<script>.py)
 import gymnasium as gym
 import numpy as np
 
-import ftc_gym
 from ftc_gym.config import EnvConfig, FilterConfig, make_config
 from ftc_gym.core import CoreSimulator
 
@@ -198,31 +194,7 @@ def run_steps(env: gym.vector.VectorEnv, actions: np.ndarray, steps: int) -> flo
 def machine_info() -> dict[str, Any]:
     """Interpreter, library versions (numba's from its metadata: it is not imported) and
     CPU facts of this run."""
-
-    def version(dist: str) -> str:
-        try:
-            return metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            return "absent"
-
-    try:
-        usable: int | None = len(os.sched_getaffinity(0))
-    except AttributeError:
-        usable = None
-    try:
-        load: list[float] | None = [round(x, 2) for x in os.getloadavg()]
-    except (AttributeError, OSError):
-        load = None
-    return {
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "numba": version("numba"),
-        "gymnasium": gym.__version__,
-        "ftc_gym": ftc_gym.__version__,
-        "cpu_count": os.cpu_count(),
-        "cpus_usable": usable,
-        "load_average_1_5_15min": load,
-    }
+    return _common.machine_info("numpy", "numba", "gymnasium", "ftc_gym")
 
 
 def fmt_rate(r: float) -> str:
@@ -712,9 +684,7 @@ def benchmark(args: argparse.Namespace) -> dict[str, Any]:
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
     info = machine_info()
-    print("machine:")
-    for k, v in info.items():
-        print(f"  {k:<24} {v}")
+    _common.print_machine(info)
     out: dict[str, Any] = {"machine": info, "settings": vars(args)}
     if not args.only_profile:
         print(
@@ -729,10 +699,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print_profile(prof)
         out["profile"] = prof
     if args.json:
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(out, fh, indent=2)
-            fh.write("\n")
-        print(f"wrote {args.json}")
+        _common.write_json(args.json, out)
     return 0
 
 

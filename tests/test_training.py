@@ -407,6 +407,15 @@ def test_cli_defaults_match_the_library() -> None:
     args = build_parser().parse_args(["train"])
     assert args.eval_seed == rl.EVAL_SEED and args.conf_file is None
     assert (args.eval_freq, args.tensorboard, args.env_kwargs) == (0, None, None)
+    # every observation regime and every algorithm the library trains
+    from ftc_gym.regimes import OBSERVATIONS
+
+    for obs in OBSERVATIONS:
+        assert build_parser().parse_args(["train", "--observation", obs]).observation == obs
+    for algo in rl.ALGOS:
+        assert build_parser().parse_args(["train", "--algo", algo]).algo == algo
+    b = build_parser().parse_args(["benchmark-rl"])
+    assert (b.quick, b.seeds, b.timesteps, b.out) == (False, None, None, "results/benchmark_rl")
 
 
 def test_parse_env_kwargs() -> None:

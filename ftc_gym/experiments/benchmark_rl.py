@@ -438,48 +438,65 @@ def tables(doc: dict[str, Any]) -> str:
 
 
 def plot_benchmark(path: FsPath, doc: dict[str, Any]) -> Any:
-    """Success rate and mean time against noise scale, a line per policy (95 % bands
-    across training seeds); the other conditions as points at the right."""
+    """Success rate and mean time against noise scale, a line per policy (the mean over
+    training seeds, each seed a faint dot, the 95 % interval a band clipped to the
+    possible range); the other conditions as points at the right."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     conds = doc["config"]["conditions"]
     noise = [c for c in conds if c["noise_scale"] is not None]
     other = [c for c in conds if c["noise_scale"] is None]
-    fig = Figure(figsize=(11, 4.5), layout="constrained")
+    summ = doc["summary"]
+    fig = Figure(figsize=(13, 5), layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, 2)
     xs = np.array([c["noise_scale"] for c in noise], dtype=float)
     xs_plot = np.where(xs > 0, xs, np.nan)  # a log axis: noise 0 has no place on it
-    for k, (name, row) in enumerate(doc["summary"].items()):
+    right = (xs[xs > 0].max() if (xs > 0).any() else 1.0)
+    spots = [right * 2.0 ** (1.5 + 1.2 * j) for j in range(len(other))]
+    limits = {"success": (0.0, 100.0), "time": (0.0, max(
+        (v["time"]["mean"] for row in summ.values() for v in row.values()), default=1.0))}
+    for k, (name, row) in enumerate(summ.items()):
         ref = name in REFERENCES
-        style = {"ls": "--" if ref else "-", "marker": "o", "ms": 3, "color": f"C{k % 10}"}
+        colour = f"C{k % 10}"
+        style = {"ls": "--" if ref else "-", "marker": "o", "ms": 3, "color": colour}
+        jitter = 2.0 ** (0.5 * (k / max(len(summ) - 1, 1) - 0.5))  # side by side
         for ax, what, scale in ((axes[0], "success", 100.0), (axes[1], "time", 1.0)):
+            lo, hi = limits[what]
             m = np.array([row[c["name"]][what]["mean"] for c in noise]) * scale
             ax.plot(xs_plot, m, label=name, **style)
             ci = [row[c["name"]][what]["ci95"] for c in noise]
             if all(v is not None for v in ci):
                 h = np.array(ci) * scale
-                ax.fill_between(xs_plot, m - h, m + h, color=style["color"], alpha=0.15, lw=0)
+                ax.fill_between(xs_plot, np.clip(m - h, lo, hi), np.clip(m + h, lo, hi),
+                                color=colour, alpha=0.08, lw=0)  # fmt: skip
+                for j, c in enumerate(noise):
+                    vals = np.array(row[c["name"]][what]["values"]) * scale
+                    ax.plot(np.full(vals.size, xs_plot[j] * jitter), vals, ".", ms=3,
+                            color=colour, alpha=0.35)  # fmt: skip
             for j, c in enumerate(other):
                 s = row[c["name"]][what]
-                x = (xs[-1] if xs.size else 1.0) * 2.0 ** (j + 1.5)
-                err = None if s["ci95"] is None else [s["ci95"] * scale]
-                ax.errorbar([x], [s["mean"] * scale], yerr=err, fmt="s", ms=4,
-                            color=style["color"])  # fmt: skip
+                x = spots[j] * jitter
+                err = None
+                if s["ci95"] is not None:
+                    mm, hh = s["mean"] * scale, s["ci95"] * scale
+                    err = [[mm - max(mm - hh, lo)], [min(mm + hh, hi) - mm]]
+                ax.errorbar([x], [s["mean"] * scale], yerr=err, fmt="s", ms=4, color=colour,
+                            elinewidth=0.8)  # fmt: skip
     for ax, label in ((axes[0], "success rate (%)"), (axes[1], "mean episode time (s)")):
         ax.set_xscale("log", base=2)
-        ticks = [*xs[xs > 0]] + [(xs[-1] if xs.size else 1.0) * 2.0 ** (j + 1.5)
-                                 for j in range(len(other))]  # fmt: skip
-        ax.set_xticks(ticks, [f"{x:g}" for x in xs[xs > 0]] + [c["name"] for c in other],
-                      rotation=30)  # fmt: skip
+        ax.set_xticks([*xs[xs > 0], *spots], [f"{x:g}" for x in xs[xs > 0]]
+                      + [c["name"] for c in other], rotation=30)  # fmt: skip
         ax.set_xlabel("noise scale (every noise variance times this) | other conditions")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     axes[0].set_ylim(-3, 103)
-    axes[0].legend(fontsize=7, loc="lower left")
+    axes[1].legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5))
     c = doc["config"]
     fig.suptitle(f"FTCMecanum-v0 RL benchmark: {c['seeds']} seeds x {c['timesteps']:,d} steps "
-                 f"per family, {c['episodes']} held-out episodes per point")  # fmt: skip
-    fig.savefig(path, dpi=120)
+                 f"per family, {c['episodes']} held-out episodes per point\n(lines: mean "
+                 "over seeds; dots: each seed; bands: 95 % intervals; dashed: reference "
+                 "policies)")  # fmt: skip
+    fig.savefig(path, dpi=110)
     return fig

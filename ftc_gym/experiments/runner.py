@@ -47,6 +47,7 @@ class EpisodeLog:
     estimate: list[np.ndarray] = field(default_factory=list)
     raw: list[np.ndarray] = field(default_factory=list)
     camera_fused: list[bool] = field(default_factory=list)
+    camera_visible: list[bool] = field(default_factory=list)
     cross_track: list[float] = field(default_factory=list)
     progress: list[float] = field(default_factory=list)
 
@@ -151,6 +152,7 @@ def run_episode(
             log.state.append(info["state"])
             log.estimate.append(info.get("estimate", _NO_ESTIMATE))  # raw: none
             log.camera_fused.append(info.get("camera_fused", False))
+            log.camera_visible.append(info["camera_visible"])
             log.cross_track.append(info["cross_track"])
             log.progress.append(info["progress"])
             if raw_source is not None and raw_source.last_raw is not None:
