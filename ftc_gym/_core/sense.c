@@ -1,6 +1,6 @@
 /* The sensing layer: three dead-wheel encoders (paper eq. 30, noise eq. 32) and the
- * camera, gated on the TRUE pose (noise eq. 32), as ftc_gym.simulator.sense_one and
- * ftc_gym.sensors do it, in the same order; a frame with a reading is lost with
+ * camera, gated on the TRUE pose (noise eq. 32), as ftc_gym.sensors states them, in
+ * the same order; a frame with a reading is lost with
  * probability camera_dropout (ftc_gym.config.Camera.dropout). */
 #include <math.h>
 
