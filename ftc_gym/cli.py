@@ -483,6 +483,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         except (ValueError, TypeError, FileNotFoundError) as exc:
             print(f"ftc-gym benchmark-rl: error: {exc}", file=sys.stderr)
             return 2
+        except KeyboardInterrupt:  # the workers are stopped; finished runs are on disk
+            print(f"ftc-gym benchmark-rl: interrupted; the finished runs are in {args.out}/runs "
+                  "and the same command picks up from them", file=sys.stderr)  # fmt: skip
+            return 130
         print((FsPath(args.out) / "benchmark.md").read_text())
         print(f"wrote {args.out}/benchmark.json, benchmark.md, benchmark.png in "
               f"{doc['cost']['wall_time_s'] / 60:.1f} min")  # fmt: skip

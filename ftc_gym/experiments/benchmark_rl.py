@@ -26,7 +26,6 @@ import multiprocessing as mp
 import os
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path as FsPath
 from typing import Any
@@ -277,6 +276,12 @@ def _evaluate_reference(cfg: BenchmarkConfig, name: str) -> dict[str, Any]:
                                                         cfg.eval_seed)}  # fmt: skip
 
 
+def _run_job(job: tuple[int, tuple[Any, ...]]) -> tuple[int, dict[str, Any]]:
+    """A pool worker's job: ``(k, args)`` -> ``(k, _train_and_evaluate(*args))``."""
+    k, args = job
+    return k, _train_and_evaluate(*args)
+
+
 def _worker_init() -> None:
     import torch
 
@@ -351,14 +356,14 @@ def benchmark_rl(config: BenchmarkConfig | None = None, out: str | FsPath = "res
         for j in todo:
             finish(j, _train_and_evaluate(cfg, j.entry, j.seed, str(j.folder)))
     elif todo:
-        # spawn: a fresh interpreter per worker (no inherited torch threads or locks)
+        # spawn: a fresh interpreter per worker (no inherited torch threads or locks).
+        # Leaving the block terminates the workers: on Ctrl-C or a failed run nothing goes
+        # on training in the background (the finished runs' results are already saved).
         ctx = mp.get_context("spawn")
-        with ProcessPoolExecutor(min(cfg.workers, len(todo)), mp_context=ctx,
-                                 initializer=_worker_init) as pool:  # fmt: skip
-            futs = {pool.submit(_train_and_evaluate, cfg, j.entry, j.seed, str(j.folder)): j
-                    for j in todo}  # fmt: skip
-            for f in as_completed(futs):
-                finish(futs[f], f.result())
+        with ctx.Pool(min(cfg.workers, len(todo)), initializer=_worker_init) as pool:
+            args = [(cfg, j.entry, j.seed, str(j.folder)) for j in todo]
+            for k, res in pool.imap_unordered(_run_job, enumerate(args)):
+                finish(todo[k], res)
     if bar is not None:
         bar.close()
     refs = []
