@@ -321,8 +321,8 @@ def test_robust_policy_holds_up_where_the_shipped_one_fails() -> None:
         assert kw == {"observation": "estimate"}  # evaluated in the paper's world
         ev = _evaluate_policy(pol, kw, conds, 30, 100_000)
         got[name] = [ev[c.name]["success_rate"] for c in conds]
-    # measured on seeds 100000..100029: robust 30 / 30 and 25 / 30, shipped 21 and 11
-    assert got["robust"][0] == 1.0 and got["robust"][1] >= 0.8, got
+    # measured on seeds 100000..100029: robust 30 / 30 and 28 / 30, shipped 21 and 11
+    assert got["robust"][0] == 1.0 and got["robust"][1] >= 0.9, got
     assert got["shipped"][1] < 0.5, got
 
 
