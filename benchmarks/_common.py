@@ -6,12 +6,16 @@ from __future__ import annotations
 import json
 import os
 import platform
+import statistics
+import subprocess
 import sys
+import time
+from collections.abc import Sequence
 from importlib import metadata
 from typing import Any
 
 __all__ = ["version", "load_average", "usable_cpus", "machine_info", "print_machine",
-           "write_json"]
+           "write_json", "Rates", "time_reproduce_cli"]
 
 
 def version(dist: str) -> str:
@@ -66,3 +70,30 @@ def write_json(path: str, doc: dict[str, Any]) -> None:
         json.dump(doc, fh, indent=2)
         fh.write("\n")
     print(f"wrote {path}")
+
+
+class Rates:
+    """The median and the best of a case's per-round rates (``self.rates``)."""
+
+    rates: list[float]
+
+    @property
+    def median(self) -> float:
+        return statistics.median(self.rates)
+
+    @property
+    def best(self) -> float:
+        return max(self.rates)
+
+
+def time_reproduce_cli(out: str, extra: Sequence[str]) -> tuple[float, str]:
+    """Wall time (s) and standard output of ``ftc-gym reproduce --out OUT --no-progress
+    EXTRA...`` in a fresh subprocess; ``RuntimeError`` with its stderr if it fails."""
+    cmd = [sys.executable, "-m", "ftc_gym.cli", "reproduce", "--out", out, "--no-progress",
+           *extra]  # fmt: skip
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stderr}")
+    return wall, proc.stdout

@@ -39,13 +39,14 @@ import multiprocessing as mp
 import os
 import platform
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+import _common  # (this folder: python benchmarks/<script>.py)
 
 TARGET_RATIO = 1.5
 FILES = ("summary.json", "trials.csv")
@@ -58,14 +59,7 @@ def _files(folder: Path) -> dict[str, bytes]:
 def time_cli(extra: Sequence[str]) -> float:
     """Wall time (s) of ``ftc-gym reproduce`` with the defaults in a fresh subprocess."""
     with tempfile.TemporaryDirectory(prefix="bench_ray_cli_") as tmp:
-        cmd = [sys.executable, "-m", "ftc_gym.cli", "reproduce", "--out", tmp, "--no-progress",
-               *extra]  # fmt: skip
-        t0 = time.perf_counter()
-        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        wall = time.perf_counter() - t0
-        if proc.returncode != 0:
-            raise RuntimeError(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stderr}")
-    return wall
+        return _common.time_reproduce_cli(tmp, extra)[0]
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:

@@ -38,13 +38,13 @@ import json
 import os
 import platform
 import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+import _common  # (this folder: python benchmarks/<script>.py)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import paper_style_baseline  # noqa: E402
@@ -56,13 +56,7 @@ EPISODE_S = 15.0
 def time_reproduce(extra: Sequence[str]) -> dict[str, Any]:
     """Run ``ftc-gym reproduce`` in a subprocess; wall time and what trials.csv holds."""
     with tempfile.TemporaryDirectory(prefix="bench_reproduce_") as tmp:
-        cmd = [sys.executable, "-m", "ftc_gym.cli", "reproduce", "--out", tmp, "--no-progress",
-               *extra]  # fmt: skip
-        t0 = time.perf_counter()
-        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        wall = time.perf_counter() - t0
-        if proc.returncode != 0:
-            raise RuntimeError(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stderr}")
+        wall, stdout = _common.time_reproduce_cli(tmp, extra)
         with open(Path(tmp) / "trials.csv", newline="") as fh:
             rows = list(csv.DictReader(fh))
         pngs = sorted(p.name for p in Path(tmp).glob("*.png"))
@@ -79,7 +73,7 @@ def time_reproduce(extra: Sequence[str]) -> dict[str, Any]:
         "s_per_episode": wall / len(rows),
         "s_per_15s_simulated": wall / sim_s * EPISODE_S,
         "figures": pngs,
-        "stdout": proc.stdout.strip(),
+        "stdout": stdout.strip(),
     }
 
 

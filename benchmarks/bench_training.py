@@ -79,7 +79,7 @@ N_ACTION_BATCHES = 16
 
 
 @dataclass
-class Case:
+class Case(_common.Rates):
     """One training configuration under test."""
 
     algo: str
@@ -97,13 +97,6 @@ class Case:
     def label(self) -> str:
         return f"{self.algo} {self.vec}"
 
-    @property
-    def median(self) -> float:
-        return statistics.median(self.rates)
-
-    @property
-    def best(self) -> float:
-        return max(self.rates)
 
     def us_per_step(self, parts: list[float]) -> float:
         """Median over the rounds of ``parts[i] / done[i]``, in us per env step."""

@@ -95,7 +95,7 @@ TRACE_STEPS = 1600  # steps of each trace (three crossings of the field, one tim
 
 
 @dataclass
-class Case:
+class Case(_common.Rates):
     """One vector env under test."""
 
     label: str
@@ -109,13 +109,6 @@ class Case:
     rates: list[float] = field(default_factory=list)  # env-steps/s per round
     ends: int = 0  # episode ends in the counting pass (of ``steps`` steps)
 
-    @property
-    def median(self) -> float:
-        return statistics.median(self.rates)
-
-    @property
-    def best(self) -> float:
-        return max(self.rates)
 
     @property
     def ends_per_env_step(self) -> float:

@@ -9,21 +9,34 @@
 #include "noise.h"
 #include "pursuit.h"
 
-int64_t ftc_step(const ftc_params *p, const ftc_image *images, const ftc_path_point *path,
-                 ftc_robot *robots, ftc_packet *packets, ftc_task *tasks,
-                 const double *actions, int64_t n, int64_t threads) {
+/* The first robot whose action has an entry that is not finite, or -1. */
+static int64_t first_bad_action(const double *actions, int64_t n) {
     for (int64_t i = 0; i < n; i++)
         for (int j = 0; j < FTC_WHEELS; j++)
             if (!isfinite(actions[FTC_WHEELS * i + j])) return i;
+    return -1;
+}
+
+/* One robot's control step: the truth, its sensors' packet, its path progress. */
+static inline void step_robot(const ftc_params *p, const ftc_image *images,
+                              const ftc_path_point *path, ftc_robot *r, ftc_packet *packet,
+                              ftc_task *task, const double *action) {
+    ftc_simulate(p, r, action);
+    ftc_sense(p, images, r, packet);
+    ftc_task_update(p, path, r, task);
+}
+
+int64_t ftc_step(const ftc_params *p, const ftc_image *images, const ftc_path_point *path,
+                 ftc_robot *robots, ftc_packet *packets, ftc_task *tasks,
+                 const double *actions, int64_t n, int64_t threads) {
+    const int64_t bad = first_bad_action(actions, n);
+    if (bad >= 0) return bad;
     /* robots are independent: any split over threads gives the same numbers */
 #pragma omp parallel for schedule(static) num_threads((int)threads) \
     if (threads > 1 && n >= FTC_THREAD_MIN_ROBOTS)
-    for (int64_t i = 0; i < n; i++) {
-        ftc_robot *r = &robots[i];
-        ftc_simulate(p, r, &actions[FTC_WHEELS * i]);
-        ftc_sense(p, images, r, &packets[i]);
-        ftc_task_update(p, path, r, &tasks[i]);
-    }
+    for (int64_t i = 0; i < n; i++)
+        step_robot(p, images, path, &robots[i], &packets[i], &tasks[i],
+                   &actions[FTC_WHEELS * i]);
     return -1;
 }
 
@@ -35,16 +48,13 @@ int64_t ftc_step_localize(const ftc_params *p, const ftc_image *images,
                           ftc_ekf *ekf, ftc_score *score, ftc_features *feat, int64_t n,
                           int64_t threads, int64_t *first_bad_estimate) {
     *first_bad_estimate = -1;
-    for (int64_t i = 0; i < n; i++)
-        for (int j = 0; j < FTC_WHEELS; j++)
-            if (!isfinite(actions[FTC_WHEELS * i + j])) return i;
+    const int64_t bad = first_bad_action(actions, n);
+    if (bad >= 0) return bad;
 #pragma omp parallel for schedule(static) num_threads((int)threads) \
     if (threads > 1 && n >= FTC_THREAD_MIN_ROBOTS)
     for (int64_t i = 0; i < n; i++) {
         ftc_robot *r = &robots[i];
-        ftc_simulate(p, r, &actions[FTC_WHEELS * i]);
-        ftc_sense(p, images, r, &packets[i]);
-        ftc_task_update(p, path, r, &tasks[i]);
+        step_robot(p, images, path, r, &packets[i], &tasks[i], &actions[FTC_WHEELS * i]);
         ftc_ekf *f = &ekf[i];
         ftc_ekf_step(fp, filter_images, &packets[i], f);
         if (f->bad) continue;

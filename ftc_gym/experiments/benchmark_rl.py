@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from ftc_gym.config import make_config
 from ftc_gym.regimes import OBSERVATIONS
 
 __all__ = ["BenchmarkConfig", "Entry", "Condition", "benchmark_rl", "t_quantile_975",
@@ -115,7 +116,7 @@ class BenchmarkConfig:
     conf_dir: str | None = None
 
     def __post_init__(self) -> None:
-        from ftc_gym.agents.rl import ALGOS
+        from ftc_gym.agents.rl import ALGOS, load_hyperparams
 
         object.__setattr__(self, "entries", tuple(self.entries))
         object.__setattr__(self, "references", tuple(self.references))
@@ -153,8 +154,6 @@ class BenchmarkConfig:
         if self.conf_dir is not None:
             object.__setattr__(self, "conf_dir", str(self.conf_dir))
             for e in self.entries:  # each family's file is there and reads
-                from ftc_gym.agents.rl import load_hyperparams
-
                 load_hyperparams(_entry(e).algo, self.conf_dir)
         if not self.conditions:
             raise ValueError("BenchmarkConfig: no test condition (noise_scales empty, no "
@@ -315,8 +314,6 @@ def benchmark_rl(config: BenchmarkConfig | None = None, out: str | FsPath = "res
     """Run the benchmark (see the module docstring); returns ``benchmark.json``'s mapping."""
     cfg = BenchmarkConfig() if config is None else config
     say = log or (lambda s: None)
-    from ftc_gym.config import make_config
-
     for c in cfg.conditions:  # a bad condition is refused before an hour of training
         try:
             make_config(None, **c.env_kwargs)
