@@ -16,6 +16,10 @@ so no offset is written in Python. Fields keep their C names:
 - :data:`TASK_DTYPE`: ``progress`` (arc length, in), ``progress_delta`` (in),
   ``cross_track`` (in, positive left), ``distance_to_goal`` (in), ``reached_goal``,
   ``off_field``.
+- :data:`OUTCOME_DTYPE`: a robot's last control step's ``reward`` and its ``terms``
+  (:data:`REWARD_TERMS`), ``reached`` / ``off`` (the goal reward / off-field penalty paid
+  this step), ``terminated``, ``truncated``, and the episode's ``goal_done`` (is_success)
+  and ``off_done``; :data:`REWARD_PARAMS_DTYPE` its constants (:func:`reward_params`).
 - :data:`PARAMS_DTYPE`, :data:`IMAGE_DTYPE`, :data:`PATH_POINT_DTYPE`: a world's constants.
 
 Estimation, scoring and policy features (:class:`ftc_gym.estimation.paper_ekf.PaperEKF`,
@@ -67,6 +71,10 @@ __all__ = [
     "SCORE_DTYPE",
     "FEATURE_PARAMS_DTYPE",
     "FEATURES_DTYPE",
+    "REWARD_PARAMS_DTYPE",
+    "OUTCOME_DTYPE",
+    "REWARD_TERMS",
+    "reward_params",
     "CoreModel",
     "CoreSimulator",
     "NOISE_FIELDS",
@@ -86,6 +94,11 @@ EKF_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_ekf"]
 SCORE_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_score"]
 FEATURE_PARAMS_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_feature_params"]
 FEATURES_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_features"]
+REWARD_PARAMS_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_reward_params"]
+OUTCOME_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_outcome"]
+
+#: The named reward terms (``info["reward_terms"]``), in ``OUTCOME_DTYPE``'s ``terms`` order.
+REWARD_TERMS: tuple[str, ...] = _ftc_core.REWARD_TERMS
 
 #: The score's accumulator fields in the order of :mod:`ftc_gym.estimation.metrics`
 #: (``A_SQ`` .. ``A_NIS_N``), for :func:`ftc_gym.estimation.metrics.summarize_batch`.
@@ -125,6 +138,19 @@ def noise_fields(config: EnvConfig, noise_scale: float, fov_deg: float) -> dict[
         "camera_floor": k * c.camera.floor,
         "half_fov": math.radians(fov_deg) / 2.0,
     }
+
+
+def reward_params(config: EnvConfig) -> np.ndarray:
+    """The task's reward weights (:class:`ftc_gym.config.RewardWeights`, in
+    :data:`REWARD_TERMS` order), episode ends and time limit (truth steps) as one
+    read-only ``ftc_reward_params`` (0-d array)."""
+    rp = np.zeros((), dtype=REWARD_PARAMS_DTYPE)
+    rp["weights"] = [getattr(config.reward, name) for name in REWARD_TERMS]
+    rp["goal_ends_episode"] = 1 if config.goal_ends_episode else 0
+    rp["off_field_ends_episode"] = 1 if config.off_field_ends_episode else 0
+    rp["max_ticks"] = config.timing.episode_ticks
+    rp.setflags(write=False)
+    return rp
 
 
 @dataclass(frozen=True)
@@ -201,8 +227,9 @@ class Threaded(abc.ABC):
 class CoreSimulator(Threaded):
     """N robots of one world, stepped by the C core in one call per control step.
 
-    ``robots``, ``packets`` and ``tasks`` are structured arrays (:data:`ROBOT_DTYPE`,
-    :data:`PACKET_DTYPE`, :data:`TASK_DTYPE`) that the core updates in place.
+    ``robots``, ``packets``, ``tasks`` and ``outcomes`` are structured arrays
+    (:data:`ROBOT_DTYPE`, :data:`PACKET_DTYPE`, :data:`TASK_DTYPE`, :data:`OUTCOME_DTYPE`)
+    that the core updates in place.
     """
 
     def __init__(self, config: EnvConfig, n: int) -> None:
@@ -214,6 +241,9 @@ class CoreSimulator(Threaded):
         self.robots = np.zeros(self.n, dtype=ROBOT_DTYPE)
         self.packets = np.zeros(self.n, dtype=PACKET_DTYPE)
         self.tasks = np.zeros(self.n, dtype=TASK_DTYPE)
+        #: each robot's last step's reward, terms and ends, and its episode's flags
+        self.outcomes = np.zeros(self.n, dtype=OUTCOME_DTYPE)
+        self.reward_params = reward_params(config)
         self.actions = np.zeros((self.n, 4))
         #: ``(N, 7)`` float32: the packets' readings as the raw observation
         #: (:data:`ftc_gym.simulator.RAW_OBS_NAMES`), written by every step and reset
@@ -230,7 +260,8 @@ class CoreSimulator(Threaded):
     def _bind(self) -> None:
         m = self.model
         self._batch = _ftc_core.Batch(m.params, m.images, m.path, self.robots, self.packets,
-                                      self.tasks, self.actions, self.readings)  # fmt: skip
+                                      self.tasks, self.actions, self.readings,
+                                      self.reward_params, self.outcomes)  # fmt: skip
         self._batch.threads = self._threads
 
     def _binding(self) -> Any:
@@ -263,6 +294,7 @@ class CoreSimulator(Threaded):
         self.worlds[i] = (self.config.noise_scale, self.config.camera.fov_deg)
         self.tasks[i] = np.zeros((), dtype=TASK_DTYPE)
         self.tasks[i]["progress"] = progress
+        self.outcomes[i] = np.zeros((), dtype=OUTCOME_DTYPE)
 
     def set_world(self, i: int, noise_scale: float, fov_deg: float) -> None:
         """Give robot ``i`` its own noise model and camera for its episode (per-episode

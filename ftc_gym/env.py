@@ -2,25 +2,24 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from ftc_gym import _ftc_core
 from ftc_gym._validate import check_range
 from ftc_gym.config import EnvConfig, make_config
-from ftc_gym.core import CoreSimulator
+from ftc_gym.core import REWARD_TERMS, CoreSimulator
 from ftc_gym.regimes import raw_space
 from ftc_gym.simulator import RAW_OBS_NAMES
-from ftc_gym.state import STATE_DIM, wrap_angle
+from ftc_gym.state import STATE_DIM
 
 __all__ = [
     "FTCMecanumEnv",
     "ResetNeeded",
     "validate_action",
-    "reward_terms",
     "start_state",
     "parse_reset_options",
     "check_seed",
@@ -100,14 +99,6 @@ def parse_reset_options(
 _FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
 
 
-#: What the single env's one C call per step returns (``Batch.step_one``): the robot's
-#: task state (:data:`ftc_gym.core.TASK_DTYPE`'s fields) and the image its camera saw.
-STEP_FIELDS = ("progress", "progress_delta", "cross_track", "distance_to_goal",
-               "reached_goal", "off_field", "image")  # fmt: skip
-# their positions, folded once (a global lookup costs less than a field access)
-_T_PROGRESS, _T_DELTA, _T_CROSS, _T_GOALDIST, _T_REACHED, _T_OFF, _T_IMAGE = range(7)
-
-
 def validate_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
     """``action`` as a float64 array of ``shape``, or ``ValueError`` saying what is wrong.
 
@@ -131,26 +122,7 @@ def episode_end(goal: bool, off_field: bool) -> str:
 
 
 #: The reward terms of a reset (all zero), the same keys as a step's.
-ZERO_TERMS = {"progress": 0.0, "cross_track": 0.0, "time": 0.0, "goal": 0.0, "off_field": 0.0}
-
-
-def reward_terms(
-    progress_delta: Any, cross_track: Any, reached: Any, off_field: Any, config: EnvConfig
-) -> dict[str, Any]:
-    """The named reward terms of one control step (floats, or arrays for a batch).
-
-    ``progress``: weight x arc length gained (in); ``cross_track``: - weight x |error| (in);
-    ``time``: - weight; ``goal``: + weight on reaching the end; ``off_field``: - weight on
-    leaving the field. The reward is their sum.
-    """
-    w = config.reward
-    return {
-        "progress": w.progress * progress_delta,
-        "cross_track": -w.cross_track * abs(cross_track),
-        "time": progress_delta * 0.0 - w.time,  # a float, or an array like the batch
-        "goal": w.goal * reached,
-        "off_field": -w.off_field * off_field,
-    }
+ZERO_TERMS = dict.fromkeys(REWARD_TERMS, 0.0)
 
 
 def start_state(
@@ -328,33 +300,27 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         self.obs_names = RAW_OBS_NAMES
         self._randomized = c.randomization.enabled
         self._world: dict[str, Any] = {}
-        self._substeps = c.timing.substeps
-        self._max_ticks = c.timing.episode_ticks
         self._dt = c.timing.dt
         #: the C core's one robot: ``sim.robots``, ``sim.packets``, ``sim.tasks`` (1,)
         self.sim = CoreSimulator(c, 1)
         self.model = self.sim.model
         self._bind_views()
-        self._ticks = 0
-        self._needs_reset = True
-        self._goal_done = False  # goal_ends_episode=False: the goal reward was paid
-        self._off_done = False  # off_field_ends_episode=False: the penalty was paid
         self._renderer: Any = None
         self._render_extra: dict[str, Any] = {}
         self._trail: list[tuple[float, float]] = []
 
-    _VIEWS = ("_state_view", "_wheels_view", "_image_view", "_task_row", "_readings_view",
-              "_step_one")
+    _VIEWS = ("_state_view", "_image_view", "_readings_view", "_stepper")
 
-    def _bind_views(self) -> None:
-        # views of the one robot's structs, made once (indexing costs on the hot path)
+    def _bind_views(self, needs_reset: bool = True) -> None:
+        # views of the one robot's structs, made once (indexing costs on the hot path), and
+        # the binding that steps it and builds the step's return values
         sim = self.sim
         self._state_view = sim.robots["state"][0]
-        self._wheels_view = sim.robots["wheels"][0]
         self._image_view = sim.packets["image"]
-        self._task_row = sim.tasks[0]
         self._readings_view = sim.readings[0]
-        self._step_one = sim._batch.step_one
+        self._stepper = _ftc_core.Stepper(sim._batch, self._dt)
+        self._stepper.needs_reset = needs_reset
+        self._stepper.world = dict(self._world) if self._randomized and self._world else None
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickling and ``copy.deepcopy``: the views are rebuilt on the copy's own arrays
@@ -362,11 +328,13 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         copied (the copy makes its own on ``render()``)."""
         d = {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
         d["_renderer"] = None
+        d["_needs_reset"] = bool(self._stepper.needs_reset)
         return d
 
     def __setstate__(self, state: dict[str, Any]) -> None:
+        needs_reset = state.pop("_needs_reset")
         self.__dict__.update(state)
-        self._bind_views()
+        self._bind_views(needs_reset)
 
     # -- Gymnasium API -------------------------------------------------------------
     def reset(
@@ -382,74 +350,37 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         start = start_episode(self.sim, 0, self.config, self.np_random, state, progress)
         if self._randomized:
             self._world = randomization_info(self.sim, 0)
+            self._stepper.world = self._world
         self.sim.reset()
-        self._ticks = 0
-        self._needs_reset = False
-        self._goal_done = False
-        self._off_done = False
+        self._stepper.started()
         self._trail = [(float(start[0]), float(start[1]))]
-        vals = (*self._task_row.tolist(), self._image_view.item(0))
-        return self._readings_view.copy(), self._info(vals, ZERO_TERMS.copy())
+        return self._readings_view.copy(), self._stepper.reset_info()
 
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         """Advance one control step (10 truth steps of 1 ms by default)."""
-        if self._needs_reset:
-            raise ResetNeeded("call reset() before step() (and after an episode ends)")
-        vals = self._step_one(action)  # one C call: (STEP_FIELDS) of the robot
-        if type(vals) is not tuple:
-            if vals == -1:  # not a (4,) float32/float64 array: validated, converted, again
-                vals = self._step_one(np.ascontiguousarray(validate_action(action, (4,))))
-            if vals == -2:
-                raise ValueError(
-                    f"action must be finite (wheel commands in [-1, 1]), got {action!r}"
-                )
-        self._ticks += self._substeps
-        reached = vals[_T_REACHED] > 0
-        off = vals[_T_OFF] > 0
-        goal_ends = self.config.goal_ends_episode
-        off_ends = self.config.off_field_ends_episode
-        if goal_ends:
-            self._goal_done = self._goal_done or reached
-        else:  # the goal pays once; the episode runs on to its time limit
-            reached, self._goal_done = reached and not self._goal_done, self._goal_done or reached
-        if not off_ends:  # the penalty is paid once; the episode runs on
-            off, self._off_done = off and not self._off_done, self._off_done or off
-        terms = reward_terms(vals[_T_DELTA], vals[_T_CROSS], reached, off, self.config)
-        reward = terms["progress"] + terms["cross_track"] + terms["time"] + terms["goal"]
-        reward += terms["off_field"]
-        terminated = (reached and goal_ends) or (off and off_ends)
-        truncated = (not terminated) and self._ticks >= self._max_ticks
-        self._needs_reset = terminated or truncated
+        out = self._stepper.step(action)  # one C call; the return values built in the binding
+        if type(out) is not tuple:
+            out = self.retry_step(action, out, self._stepper.step)
         if self.render_mode is not None:
-            self._trail.append((float(self._state_view[0]), float(self._state_view[1])))
-        info = self._info(vals, terms)
-        if terminated or truncated:
-            info["is_success"] = self._goal_done
-            info["episode_end"] = episode_end(reached and goal_ends, off and off_ends)
+            self._after_step_render()
+        return out
+
+    def retry_step(self, action: Any, code: int, step: Any) -> Any:
+        """What a step call that did not step (``code``, :meth:`ftc_gym._ftc_core.Stepper.step`)
+        means: a reset is needed (``ResetNeeded``), the action is converted after
+        validation and stepped again by ``step``, or it is not finite (``ValueError``)."""
+        if code == -3:
+            raise ResetNeeded("call reset() before step() (and after an episode ends)")
+        if code == -1:  # not a (4,) float32/float64 array: validated, converted, again
+            code = step(np.ascontiguousarray(validate_action(action, (4,))))
+        if code == -2:
+            raise ValueError(f"action must be finite (wheel commands in [-1, 1]), got {action!r}")
+        return code
+
+    def _after_step_render(self) -> None:
+        self._trail.append((float(self._state_view[0]), float(self._state_view[1])))
         if self.render_mode == "human":
             self.render()
-        return self._readings_view.copy(), reward, terminated, truncated, info
-
-    def _info(self, vals: tuple, terms: dict[str, float]) -> dict[str, Any]:
-        k = vals[_T_IMAGE]
-        state = self._state_view.copy()
-        th = state.item(2)
-        if not -math.pi < th <= math.pi:  # info's heading wrapped (the state's continuous)
-            state[2] = wrap_angle(th)
-        info = {
-            "state": state,
-            "wheel_speeds": self._wheels_view.copy(),
-            "camera_visible": k >= 0,
-            "camera_image": k,
-            "time": self._ticks * self._dt,
-            "progress": vals[_T_PROGRESS],
-            "cross_track": vals[_T_CROSS],
-            "distance_to_goal": vals[_T_GOALDIST],
-            "reward_terms": terms,
-        }
-        if self._randomized:
-            info["randomization"] = dict(self._world)
-        return info
 
     # -- accessors used by wrappers, renderer and tests ------------------------------
     @property
@@ -476,7 +407,7 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
     @property
     def sim_time(self) -> float:
         """Simulated time since reset (s)."""
-        return self._ticks * self._dt
+        return int(self.sim.robots["tick"][0]) * self._dt
 
     # -- rendering -------------------------------------------------------------------
     def render(self) -> np.ndarray | None:

@@ -3,7 +3,8 @@
 The C core computes it every control step from an estimate and its covariance (or, for
 the oracle, from the truth): ``ftc_gym/_core/task.c`` (``ftc_features_update``), run by
 :class:`ftc_gym.estimation.localization.Localization`. The task's progress, reward terms
-and termination are in :mod:`ftc_gym.env` (``reward_terms``) and ``task.c``.
+and termination are in ``task.c`` too (``ftc_task_update``, ``ftc_outcomes``: the
+outcome of every control step, :data:`ftc_gym.core.OUTCOME_DTYPE`).
 """
 
 from __future__ import annotations

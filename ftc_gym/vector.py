@@ -23,16 +23,14 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from ftc_gym.config import EnvConfig, FilterConfig, filter_config_of, make_config
-from ftc_gym.core import CoreSimulator, score_accumulators
+from ftc_gym.core import REWARD_TERMS, CoreSimulator, score_accumulators
 from ftc_gym.env import (
-    ZERO_TERMS,
     FTCMecanumEnv,
     ResetNeeded,
     check_seed,
     episode_end,
     parse_reset_options,
     randomization_info,
-    reward_terms,
     start_episode,
 )
 from ftc_gym.estimation.base import Estimator, EstimatorFactory, NonFiniteEstimate
@@ -176,10 +174,7 @@ class FTCMecanumVectorEnv(VectorEnv):
         self.obs_names = regime.names
         self.action_space = batch_space(self.single_action_space, n)
         self.observation_space = batch_space(self.single_observation_space, n)
-        self._max_ticks = c.timing.episode_ticks
         self._dt = c.timing.dt
-        self._goal_done = np.zeros(n, dtype=np.bool_)  # goal_ends_episode=False: goal paid
-        self._off_done = np.zeros(n, dtype=np.bool_)  # off_field_ends_episode=False: paid
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._seeds: list[int | None] = [None] * n
         self._autoreset = np.zeros(n, dtype=np.bool_)
@@ -245,9 +240,7 @@ class FTCMecanumVectorEnv(VectorEnv):
             self._rngs[i], self._seeds[i] = seeding.np_random(seed)
         rng = self._rngs[i]
         assert rng is not None
-        start_episode(self._sim, i, self.config, rng, state, progress)
-        self._goal_done[i] = False
-        self._off_done[i] = False
+        start_episode(self._sim, i, self.config, rng, state, progress)  # outcome cleared
 
     def _finish_resets(self, mask: np.ndarray) -> None:
         """Sense and start the filter of the sub-envs just reset (``mask``)."""
@@ -307,7 +300,7 @@ class FTCMecanumVectorEnv(VectorEnv):
         off_ends = self.config.off_field_ends_episode
         info = self._info(terms, ended)
         if ended.any():  # as the single env: why the episodes that ended did, masked
-            info["is_success"] = self._goal_done & ended
+            info["is_success"] = (self._sim.outcomes["goal_done"] > 0) & ended
             info["_is_success"] = ended.copy()
             why = np.full(n, "", dtype=object)
             for i in np.flatnonzero(ended):
@@ -356,22 +349,15 @@ class FTCMecanumVectorEnv(VectorEnv):
             raise ValueError(
                 f"actions must be finite (wheel commands in [-1, 1]); sub-env {bad} got {a[bad]!r}"
             )
-        t = self._sim.tasks
-        reached = t["reached_goal"] > 0
-        off = t["off_field"] > 0
-        goal_ends = self.config.goal_ends_episode
-        off_ends = self.config.off_field_ends_episode
-        if goal_ends:
-            self._goal_done |= reached
-        else:  # the goal pays once; the episode runs on to its time limit
-            reached, self._goal_done = reached & ~self._goal_done, self._goal_done | reached
-        if not off_ends:  # the penalty is paid once; the episode runs on
-            off, self._off_done = off & ~self._off_done, self._off_done | off
-        terms = reward_terms(t["progress_delta"], t["cross_track"], reached, off, self.config)
-        rewards = terms["progress"] + terms["cross_track"] + terms["time"] + terms["goal"]
-        rewards = rewards + terms["off_field"]
-        terminated = (reached & goal_ends) | (off & off_ends)
-        truncated = (self._sim.robots["tick"] >= self._max_ticks) & ~terminated
+        # the outcomes (reward terms, paid-once rules, ends) the C step wrote (task.c)
+        o = self._sim.outcomes
+        ot = o["terms"]
+        terms = {name: ot[:, j].copy() for j, name in enumerate(REWARD_TERMS)}
+        rewards = o["reward"].copy()
+        reached = o["reached"] > 0
+        off = o["off"] > 0
+        terminated = o["terminated"] > 0
+        truncated = o["truncated"] > 0
         return rewards, terms, reached, off, terminated, truncated
 
     def _hold(
@@ -437,7 +423,7 @@ class FTCMecanumVectorEnv(VectorEnv):
             "distance_to_goal": t["distance_to_goal"].copy(),
         }
         if terms is None:  # a reset: the same keys as a step, all zero
-            terms = {k: np.zeros(n) for k in ZERO_TERMS}
+            terms = {k: np.zeros(n) for k in REWARD_TERMS}
         info["reward_terms"] = terms
         if self.config.randomization.enabled:
             info["randomization"] = randomization_info(self._sim)
@@ -472,11 +458,10 @@ class FTCMecanumVectorEnv(VectorEnv):
 
     def _state_arrays(self) -> tuple[np.ndarray, ...]:
         """Every per-sub-env array a step changes (``(N,)`` each: the C core's robots,
-        packets, tasks and, with a filter, its EKF, score and features; the paid-once
-        flags), for saving and restoring sub-envs (:meth:`_hold`) and tests."""
+        packets, tasks, outcomes (with the paid-once flags) and, with a filter, its EKF,
+        score and features), for saving and restoring sub-envs (:meth:`_hold`) and tests."""
         sim, loc = self._sim, self._loc
-        rows = [sim.robots, sim.packets, sim.tasks, sim.readings, self._goal_done,
-                self._off_done]
+        rows = [sim.robots, sim.packets, sim.tasks, sim.readings, sim.outcomes]
         if loc is not None:
             rows += [loc.ekf, loc.score, loc.features]
         return tuple(rows)

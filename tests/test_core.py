@@ -29,9 +29,11 @@ from ftc_gym.core import (
     FEATURES_DTYPE,
     FILTER_PARAMS_DTYPE,
     IMAGE_DTYPE,
+    OUTCOME_DTYPE,
     PACKET_DTYPE,
     PARAMS_DTYPE,
     PATH_POINT_DTYPE,
+    REWARD_PARAMS_DTYPE,
     ROBOT_DTYPE,
     SCORE_DTYPE,
     TASK_DTYPE,
@@ -54,6 +56,8 @@ DTYPES = {
     "ftc_score": SCORE_DTYPE,
     "ftc_feature_params": FEATURE_PARAMS_DTYPE,
     "ftc_features": FEATURES_DTYPE,
+    "ftc_reward_params": REWARD_PARAMS_DTYPE,
+    "ftc_outcome": OUTCOME_DTYPE,
     "ftc_pursuit_params": PURSUIT_PARAMS_DTYPE,
     "ftc_pursuit": PURSUIT_DTYPE,
 }
@@ -430,3 +434,69 @@ def test_binding_rejects_bad_arrays() -> None:
                         np.ones(3, dtype=np.bool_))  # fmt: skip
     with pytest.raises(ValueError, match="n .robots. must be an int >= 1"):
         CoreSimulator(EnvConfig(), 0)
+
+
+# --- the outcome (task.c) ---------------------------------------------------------------
+
+
+def _outcome_reference(config: EnvConfig, delta: float, cross: float, reached: bool,
+                       off: bool, tick: int, goal_done: bool, off_done: bool) -> tuple:
+    """The rule the envs' reward and ends follow (README "Rewards"), in plain Python:
+    ``(reward, terms, reached, off, terminated, truncated, goal_done, off_done)``."""
+    w = config.reward
+    if config.goal_ends_episode:
+        goal_done = goal_done or reached
+    else:  # the goal pays once
+        reached, goal_done = reached and not goal_done, goal_done or reached
+    if not config.off_field_ends_episode:  # the penalty is paid once
+        off, off_done = off and not off_done, off_done or off
+    terms = (w.progress * delta, -w.cross_track * abs(cross), delta * 0.0 - w.time,
+             w.goal * reached, -w.off_field * off)
+    reward = terms[0] + terms[1] + terms[2] + terms[3] + terms[4]
+    terminated = (reached and config.goal_ends_episode) or (off and config.off_field_ends_episode)
+    truncated = not terminated and tick >= config.timing.episode_ticks
+    return reward, terms, reached, off, terminated, truncated, goal_done, off_done
+
+
+@pytest.mark.parametrize("goal_ends", [True, False])
+@pytest.mark.parametrize("off_ends", [True, False])
+def test_outcomes_follow_the_reward_rule_over_an_episode(goal_ends: bool, off_ends: bool) -> None:
+    """``ftc_outcomes`` over 200 steps of 16 robots with random task states: the reward,
+    its terms, the paid-once flags and both ends bit-equal to the plain-Python rule."""
+    from ftc_gym.core import reward_params
+
+    cfg = make_config(goal_ends_episode=goal_ends, off_field_ends_episode=off_ends,
+                      reward={"progress": 0.3, "cross_track": 0.02, "goal": 7.0})
+    rp = reward_params(cfg)
+    n = 16
+    rng = np.random.default_rng(3)
+    robots = np.zeros(n, dtype=ROBOT_DTYPE)
+    tasks = np.zeros(n, dtype=TASK_DTYPE)
+    out = np.zeros(n, dtype=OUTCOME_DTYPE)
+    flags = [(False, False)] * n
+    seen = np.zeros(4, dtype=np.int64)  # steps with: reached, terminated, truncated, off_done
+    for k in range(200):
+        tasks["progress_delta"] = rng.normal(0, 0.3, n)
+        tasks["cross_track"] = rng.normal(0, 2, n)
+        tasks["reached_goal"] = rng.random(n) < 0.05
+        tasks["off_field"] = rng.random(n) < 0.05
+        robots["tick"] = rng.integers(14_000, 16_000, n)  # the limit: 15 000
+        _ftc_core.outcomes(rp, robots, tasks, out)
+        for i in range(n):
+            t = tasks[i]
+            ref = _outcome_reference(cfg, float(t["progress_delta"]), float(t["cross_track"]),
+                                     bool(t["reached_goal"]), bool(t["off_field"]),
+                                     int(robots["tick"][i]), *flags[i])
+            reward, terms, reached, off, term, trunc, gd, od = ref
+            o = out[i]
+            assert_bits_equal(o["reward"], reward, f"reward of robot {i} at step {k}")
+            assert_bits_equal(o["terms"], np.array(terms, dtype=np.float64), "terms")
+            got = (o["reached"], o["off"], o["terminated"], o["truncated"], o["goal_done"],
+                   o["off_done"])
+            assert tuple(bool(v) for v in got) == (reached, off, term, trunc, gd, od)
+            flags[i] = (gd, od)
+        seen += [out["reached"].sum(), out["terminated"].sum(), out["truncated"].sum(),
+                 out["off_done"].sum()]
+    assert seen[0] > 0 and seen[2] > 0  # every branch was taken
+    assert (seen[1] > 0) == (goal_ends or off_ends)
+    assert (seen[3] > 0) == (not off_ends)

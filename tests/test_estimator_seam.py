@@ -182,35 +182,37 @@ def test_builtin_filter_is_the_default_estimator_and_pickles() -> None:
     np.testing.assert_array_equal(np.array(a), np.array(b))
 
 
-def test_single_env_fast_calls_return_their_documented_fields() -> None:
-    """The single env's one-call paths (``Batch.step_one``, ``Assessor.step_one``) return
-    the struct fields they document, in order; a batch of more robots is refused."""
+def test_single_env_stepper_codes_and_its_refusals() -> None:
+    """The single env's one-call step (``_ftc_core.Stepper``): an action that is not a
+    ``(4,)`` float32/float64 ndarray is refused (-1), a non-finite one too (-2, nothing
+    changed), a step before a reset (-3); a batch of more robots or one without readings
+    and outcomes cannot be stepped by it."""
+    from ftc_gym import _ftc_core
     from ftc_gym.core import CoreSimulator
-    from ftc_gym.env import STEP_FIELDS
-    from ftc_gym.estimation.localization import Localization
 
     env = FTCMecanumEnv()
+    st = env._stepper  # noqa: SLF001
+    assert st.step(np.zeros(4)) == -3  # no reset yet
     env.reset(seed=4)
-    sim = env.sim
-    for k in range(40):
-        vals = sim._batch.step_one(_actions(k))  # noqa: SLF001
-        want = tuple(sim.tasks[f][0].item() for f in STEP_FIELDS[:6])
-        assert vals == (*want, sim.packets["image"][0].item())
-    assert sim._batch.step_one(np.zeros(3)) == -1  # noqa: SLF001 - not a (4,) float array
-    assert sim._batch.step_one(np.zeros(4, np.int64)) == -1  # noqa: SLF001
-    before = sim.robots.copy()
-    assert sim._batch.step_one(np.array([0, np.nan, 0, 0])) == -2  # noqa: SLF001
-    np.testing.assert_array_equal(sim.robots, before)  # nothing changed
-    loc = Localization(sim, FilterConfig())
-    loc.reset()
-    for k in range(20):
-        sim._batch.step_one(_actions(k))  # noqa: SLF001
-        nees, nis, fused, rejected = loc.step_one()
-        assert (nees, nis, fused, rejected) == (loc.score["nees"][0], loc.ekf["nis"][0],
-                                                loc.ekf["fused"][0], loc.ekf["rejected"][0])
-    two = Localization(CoreSimulator(EnvConfig(), 2), loc.estimator.filter_config)
-    with pytest.raises(ValueError, match="batch of one robot"):
-        two._assess.step_one(None)  # noqa: SLF001
+    assert st.step(np.zeros(3)) == -1
+    assert st.step(np.zeros(4, np.int64)) == -1
+    assert st.step([0.0] * 4) == -1
+    assert st.step(np.zeros((4, 2))[:, 0]) == -1  # not contiguous
+    before = env.sim.robots.copy()
+    assert st.step(np.array([0, np.nan, 0, 0])) == -2
+    np.testing.assert_array_equal(env.sim.robots, before)  # nothing changed
+    out = st.step(_actions(0))
+    assert type(out) is tuple and len(out) == 5
+    two = CoreSimulator(EnvConfig(), 2)
+    with pytest.raises(ValueError, match="one robot"):
+        _ftc_core.Stepper(two._batch, 0.001)  # noqa: SLF001
+    m = env.sim.model
+    bare = _ftc_core.Batch(m.params, m.images, m.path, env.sim.robots.copy(),
+                           env.sim.packets.copy(), env.sim.tasks.copy(), np.zeros((1, 4)))
+    with pytest.raises(ValueError, match="readings and outcomes"):
+        _ftc_core.Stepper(bare, 0.001)
+    with pytest.raises(ValueError, match="dt must be > 0"):
+        _ftc_core.Stepper(env.sim._batch, 0.0)  # noqa: SLF001
 
 
 def test_one_call_pipeline_equals_the_separate_steps_and_names_a_bad_estimate() -> None:
@@ -253,3 +255,34 @@ def test_one_call_pipeline_equals_the_separate_steps_and_names_a_bad_estimate() 
     state = s1.robots.copy()
     assert l1.advance(bad) == 2  # a non-finite action: nothing changed
     assert s1.robots.tobytes() == state.tobytes()
+
+
+class _Passthrough(gym.Wrapper):
+    """A wrapper between the raw env and the filter: the wrapper's general path."""
+
+
+@pytest.mark.parametrize("between", [False, True])
+def test_single_env_paths_agree_and_name_a_non_finite_estimate(between: bool) -> None:
+    """The wrapper's one-call step (the raw env directly beneath) and its general path (a
+    wrapper between) return the same steps; an estimate made infinite is named by
+    both, with the packet and the raw observation."""
+    def make(b: bool) -> LocalizationWrapper:
+        raw = FTCMecanumEnv()
+        return LocalizationWrapper(_Passthrough(raw) if b else raw)
+
+    env, ref = make(between), make(not between)
+    assert (env._fast is None) == between  # noqa: SLF001
+    for e in (env, ref):
+        e.reset(seed=8)
+    for k in range(60):
+        a, b = env.step(_actions(k)), ref.step(_actions(k))
+        np.testing.assert_array_equal(a[0], b[0])
+        assert a[1:4] == b[1:4]
+        assert a[4].keys() == b[4].keys()
+        for key, v in a[4].items():
+            np.testing.assert_array_equal(v, b[4][key], err_msg=key)
+    env._loc.ekf["mean"][0, 0] = np.inf  # noqa: SLF001
+    with pytest.raises(NonFiniteEstimate, match=r"(?s)robot 0 became non-finite.*packet.*raw "
+                                                r"observation") as err:
+        env.step(_actions(0))
+    assert err.value.robot == 0

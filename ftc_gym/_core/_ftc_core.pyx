@@ -8,6 +8,7 @@ paper's: inches, radians, seconds, rad/s.
 """
 
 from libc.stdint cimport int64_t, uint8_t, uintptr_t
+from libc.string cimport memcpy
 
 import numpy as np
 
@@ -25,7 +26,9 @@ cdef extern from "core.h" nogil:
     ctypedef struct ftc_path_point:
         pass
     ctypedef struct ftc_robot:
-        pass
+        double state[6]
+        double wheels[4]
+        int64_t tick
     ctypedef struct ftc_packet:
         double encoders[3]
         double camera[3]
@@ -41,18 +44,34 @@ cdef extern from "core.h" nogil:
     ctypedef struct ftc_filter_params:
         int64_t mode
         int64_t n_images
+    ctypedef struct ftc_reward_params:
+        int64_t goal_ends_episode
+        int64_t off_field_ends_episode
+        int64_t max_ticks
+    ctypedef struct ftc_outcome:
+        double reward
+        double terms[5]
+        int64_t reached
+        int64_t off
+        int64_t terminated
+        int64_t truncated
+        int64_t goal_done
+        int64_t off_done
     ctypedef struct ftc_ekf:
+        double mean[6]
+        double cov[6][6]
         double nis
         int64_t fused
         int64_t rejected
         int64_t bad
     ctypedef struct ftc_score:
+        double error[6]
         double nees
     ctypedef struct ftc_feature_params:
         int64_t n_path_points
         double path_length
     ctypedef struct ftc_features:
-        pass
+        double obs[16]
     ctypedef struct ftc_field_info:
         const char *type_name
         const char *name
@@ -94,6 +113,8 @@ cdef extern from "core.h" nogil:
     void ftc_assess_reset(const ftc_feature_params *tp, const ftc_path_point *path,
                           const ftc_ekf *ekf, const int64_t *rows, int64_t k,
                           const double *progress0, ftc_score *score, ftc_features *feat)
+    void ftc_outcomes(const ftc_reward_params *rp, const ftc_robot *robots,
+                      const ftc_task *tasks, ftc_outcome *out, int64_t n)
     double ftc_wrap_angle(double a)
     void ftc_draw_normals(ftc_robot *r, int64_t stream, double *out, int64_t n)
 
@@ -241,6 +262,21 @@ def reset(params, images, path, robots, packets, tasks, select):
         ftc_reset(p, im, pp, r, k, t, s, nn)
 
 
+def outcomes(reward_params, robots, tasks, out):
+    """The outcome of each robot's last control step (``ftc_outcomes``; checked): from
+    ``tasks`` (``(N,)`` ``ftc_task``) and ``robots``' ticks, into ``out`` (``(N,)``
+    ``ftc_outcome``, whose episode flags carry over), with ``reward_params``."""
+    n = robots.shape[0] if isinstance(robots, np.ndarray) and robots.ndim == 1 else -1
+    cdef const ftc_reward_params *rp = <const ftc_reward_params *><uintptr_t>_ptr(
+        reward_params, "reward_params", "ftc_reward_params", None, False)
+    cdef const ftc_robot *r = <const ftc_robot *><uintptr_t>_ptr(robots, "robots",
+                                                                "ftc_robot", n, False)
+    cdef const ftc_task *t = <const ftc_task *><uintptr_t>_ptr(tasks, "tasks", "ftc_task",
+                                                              n, False)
+    cdef ftc_outcome *o = <ftc_outcome *>_ptr(out, "out", "ftc_outcome", n, True)
+    ftc_outcomes(rp, r, t, o, n)
+
+
 def camera_select(params, images, double x, double y, double theta):
     """``(image index, distance to its centre in in)`` seen from the pose ``(x, y, theta)``
     (in, in, rad); ``(-1, nan)`` when no image is in view."""
@@ -296,11 +332,15 @@ cdef class Batch:
     reallocated while it lives). Write the actions into :attr:`actions` (``(N, 4)``
     float64) before :meth:`step`. With ``readings`` (``(N, 7)`` float32), each step and
     reset also writes the packets' readings there (the raw observation: encoders, camera
-    fix, camera valid). The params' ``n_images``, ``n_path_points`` and
-    ``substeps`` must not change afterwards (they are checked against the arrays once).
+    fix, camera valid). With ``reward_params`` (one ``ftc_reward_params``) and
+    ``outcomes`` (``(N,)`` ``ftc_outcome``), each step also writes every robot's outcome
+    (reward terms, termination; ``ftc_outcomes``). The params' ``n_images``,
+    ``n_path_points`` and ``substeps`` must not change afterwards (they are checked
+    against the arrays once).
     """
 
     cdef readonly object params, images, path, robots, packets, tasks, actions, readings
+    cdef readonly object reward_params, outcomes
     cdef const ftc_params *_p
     cdef const ftc_image *_im
     cdef const ftc_path_point *_pp
@@ -309,11 +349,14 @@ cdef class Batch:
     cdef ftc_task *_t
     cdef const double *_a
     cdef float *_o
+    cdef const ftc_reward_params *_rp
+    cdef ftc_outcome *_oc
     cdef readonly Py_ssize_t n
     #: OpenMP threads of :meth:`step` (1: none); results do not depend on it
     cdef public int threads
 
-    def __init__(self, params, images, path, robots, packets, tasks, actions, readings=None):
+    def __init__(self, params, images, path, robots, packets, tasks, actions, readings=None,
+                 reward_params=None, outcomes=None):
         self._p = _model(params, images, path, &self._im, &self._pp)
         n = robots.shape[0] if isinstance(robots, np.ndarray) and robots.ndim == 1 else -1
         self._r = <ftc_robot *>_ptr(robots, "robots", "ftc_robot", n, True)
@@ -323,7 +366,16 @@ cdef class Batch:
         self._o = NULL
         if readings is not None:
             self._o = <float *>_plain_ptr(readings, "readings", np.float32, (n, 7), True)
+        if (reward_params is None) != (outcomes is None):
+            raise ValueError("reward_params and outcomes go together (both or neither)")
+        self._rp = NULL
+        self._oc = NULL
+        if outcomes is not None:
+            self._rp = <const ftc_reward_params *><uintptr_t>_ptr(
+                reward_params, "reward_params", "ftc_reward_params", None, False)
+            self._oc = <ftc_outcome *>_ptr(outcomes, "outcomes", "ftc_outcome", n, True)
         self.readings = readings
+        self.reward_params, self.outcomes = reward_params, outcomes
         self.n = n
         self.threads = 1
         self.params, self.images, self.path = params, images, path
@@ -337,39 +389,14 @@ cdef class Batch:
             res = ftc_step(self._p, self._im, self._pp, self._r, self._k, self._t, self._a,
                            self.n, self.threads)
             if res < 0:
-                self._fill_readings()
+                self._after_step()
         return res
 
-    def step_one(self, action):
-        """The single env's step (a batch of one): ``action``, a C-contiguous ``(4,)``
-        float32 or float64 ndarray (anything else: -1, nothing changed), is copied in and
-        robot 0 stepped. Returns its task state and image as a tuple ``(progress,
-        progress_delta, cross_track, distance_to_goal, reached_goal, off_field, image)``,
-        or -2 when an entry is not finite (nothing changed)."""
-        cdef double *a = <double *>self._a
-        cdef cnp.ndarray arr
-        cdef int typ, j
-        if self.n != 1 or not isinstance(action, cnp.ndarray):
-            return -1
-        arr = <cnp.ndarray>action
-        if (cnp.PyArray_NDIM(arr) != 1 or cnp.PyArray_DIMS(arr)[0] != 4
-                or not cnp.PyArray_IS_C_CONTIGUOUS(arr)):
-            return -1
-        typ = cnp.PyArray_TYPE(arr)
-        if typ == cnp.NPY_FLOAT32:
-            for j in range(4):
-                a[j] = (<const float *>cnp.PyArray_DATA(arr))[j]
-        elif typ == cnp.NPY_FLOAT64:
-            for j in range(4):
-                a[j] = (<const double *>cnp.PyArray_DATA(arr))[j]
-        else:
-            return -1
-        if ftc_step(self._p, self._im, self._pp, self._r, self._k, self._t, self._a, 1, 1) >= 0:
-            return -2
+    cdef void _after_step(self) noexcept nogil:
+        # what follows the kernels' step: the raw observation and the outcomes
         self._fill_readings()
-        cdef const ftc_task *t = self._t
-        return (t.progress, t.progress_delta, t.cross_track, t.distance_to_goal,
-                t.reached_goal, t.off_field, self._k.image)
+        if self._oc != NULL:
+            ftc_outcomes(self._rp, self._r, self._t, self._oc, self.n)
 
     cdef void _fill_readings(self) noexcept nogil:
         # the raw observation (RAW_OBS_NAMES): encoders, camera fix, valid, as float32
@@ -516,21 +543,6 @@ cdef class Assessor:
             ftc_assess(self._tp, self._pp, self._f, self._r, self._s, self._ft, self.n,
                        self.threads)
 
-    def step_one(self, Filter flt=None):
-        """The single env's step (a batch of one): ``flt``'s filter step (the paper's EKF,
-        bound to this assessor's ``ekf`` array; None: the estimate is already there),
-        then scoring and features, in one call. Returns ``(bad, nees, nis, fused,
-        rejected)`` of the robot (``bad`` 1: its estimate became non-finite)."""
-        if self.n != 1:
-            raise ValueError(f"step_one needs a batch of one robot, this one has {self.n}")
-        if flt is not None:
-            if flt._f != self._f:
-                raise ValueError("flt must update this assessor's ekf array")
-            ftc_filter_step(flt._fp, flt._im, flt._k, flt._f, 1, 1)
-        ftc_assess(self._tp, self._pp, self._f, self._r, self._s, self._ft, 1, 1)
-        cdef const ftc_ekf *f = self._f
-        return (f.bad, self._s.nees, f.nis, f.fused, f.rejected)
-
     def reset(self, rows, progress0):
         """Clear the score of ``rows`` (int64 indices, ``(k,)``) and start their features at
         ``progress0`` (``(k,)``, in) from the (just reset) estimate."""
@@ -660,5 +672,225 @@ cdef class Pipeline:
                                     a._tp, a._pp, <ftc_ekf *>a._f, a._s, a._ft, b.n,
                                     self.threads, &bad_est)
             if res < 0:
-                b._fill_readings()
+                b._after_step()
         return res, bad_est
+
+
+# --- the single env's step, built here (a batch of one robot) ------------------------------
+
+#: The reward terms of ``info["reward_terms"]``, in ``ftc_outcome.terms``' order.
+REWARD_TERMS = ("progress", "cross_track", "time", "goal", "off_field")
+
+cdef double _PI = 3.141592653589793
+
+
+cdef inline cnp.ndarray _vec(const double *src, Py_ssize_t n):
+    """A new float64 array of ``src[0..n)``."""
+    cdef cnp.npy_intp d = n
+    cdef cnp.ndarray a = cnp.PyArray_SimpleNew(1, &d, cnp.NPY_FLOAT64)
+    memcpy(cnp.PyArray_DATA(a), src, n * sizeof(double))
+    return a
+
+
+cdef inline cnp.ndarray _vec_wrapped(const double *src):
+    """A new float64 array of the 6-state ``src``, its heading wrapped to (-pi, pi]."""
+    cdef cnp.ndarray a = _vec(src, 6)
+    cdef double *d = <double *>cnp.PyArray_DATA(a)
+    if not (-_PI < d[2] <= _PI):
+        d[2] = ftc_wrap_angle(d[2])
+    return a
+
+
+cdef inline cnp.ndarray _floats32(const double *src, Py_ssize_t n):
+    """A new float32 array of ``src[0..n)`` (each rounded to nearest)."""
+    cdef cnp.npy_intp d = n
+    cdef cnp.ndarray a = cnp.PyArray_SimpleNew(1, &d, cnp.NPY_FLOAT32)
+    cdef float *o = <float *>cnp.PyArray_DATA(a)
+    cdef Py_ssize_t j
+    for j in range(n):
+        o[j] = <float>src[j]
+    return a
+
+
+cdef class Stepper:
+    """The single env's control step in one call: its one robot's C step (with a
+    :class:`Pipeline`, the estimator, scoring and features too), the outcome (reward terms
+    and termination, ``ftc_outcomes``), the observation and the ``info`` dict, built here
+    rather than in Python (``ftc_gym.env.FTCMecanumEnv`` documents every entry).
+
+    ``batch``: a :class:`Batch` of one robot bound to its readings and outcomes; ``dt``:
+    the truth step (s). :attr:`needs_reset` is 1 until :meth:`started` and again after a
+    step that ends the episode. :attr:`world`: ``info["randomization"]`` of the episode
+    (a dict, copied into every info), or None.
+    """
+
+    cdef readonly Batch batch
+    cdef readonly double dt
+    cdef public bint needs_reset
+    cdef public object world
+
+    def __init__(self, Batch batch, double dt):
+        if batch.n != 1:
+            raise ValueError(f"batch must hold one robot, it holds {batch.n}")
+        if batch._o == NULL or batch._oc == NULL:
+            raise ValueError("batch must be bound to readings and outcomes")
+        if not dt > 0.0:
+            raise ValueError(f"dt must be > 0 (s), got {dt}")
+        self.batch = batch
+        self.dt = dt
+        self.needs_reset = True
+        self.world = None
+
+    cdef int _load(self, object action) except -1:
+        """Copy ``action`` (a ``(4,)`` C-contiguous float32/float64 ndarray) into the
+        batch's actions: 1, or 0 when it is anything else (nothing copied)."""
+        cdef double *a = <double *>self.batch._a
+        cdef cnp.ndarray arr
+        cdef int typ, j
+        if not isinstance(action, cnp.ndarray):
+            return 0
+        arr = <cnp.ndarray>action
+        if (cnp.PyArray_NDIM(arr) != 1 or cnp.PyArray_DIMS(arr)[0] != 4
+                or not cnp.PyArray_IS_C_CONTIGUOUS(arr)):
+            return 0
+        typ = cnp.PyArray_TYPE(arr)
+        if typ == cnp.NPY_FLOAT32:
+            for j in range(4):
+                a[j] = (<const float *>cnp.PyArray_DATA(arr))[j]
+        elif typ == cnp.NPY_FLOAT64:
+            for j in range(4):
+                a[j] = (<const double *>cnp.PyArray_DATA(arr))[j]
+        else:
+            return 0
+        return 1
+
+    def started(self):
+        """A reset happened (the batch's robot started and was sensed, its outcome
+        cleared): steps are accepted again."""
+        self.needs_reset = False
+
+    def reset_info(self):
+        """The ``info`` of a reset: the robot's entries, the reward terms all zero."""
+        return self._info(NULL)
+
+    cdef dict _info(self, const double *terms):
+        cdef const ftc_robot *r = self.batch._r
+        cdef const ftc_task *t = self.batch._t
+        cdef int64_t k = self.batch._k.image
+        cdef dict rt
+        if terms == NULL:
+            rt = {name: 0.0 for name in REWARD_TERMS}
+        else:
+            rt = {"progress": terms[0], "cross_track": terms[1], "time": terms[2],
+                  "goal": terms[3], "off_field": terms[4]}
+        cdef dict info = {
+            "state": _vec_wrapped(r.state),
+            "wheel_speeds": _vec(r.wheels, 4),
+            "camera_visible": k >= 0,
+            "camera_image": k,
+            "time": r.tick * self.dt,
+            "progress": t.progress,
+            "cross_track": t.cross_track,
+            "distance_to_goal": t.distance_to_goal,
+            "reward_terms": rt,
+        }
+        if self.world is not None:
+            info["randomization"] = dict(self.world)
+        return info
+
+    cdef tuple _finish(self, object obs, dict info):
+        """The step's 5-tuple from its outcome; the episode's end in ``info``."""
+        cdef const ftc_outcome *o = self.batch._oc
+        cdef const ftc_reward_params *rp = self.batch._rp
+        cdef bint ended = o.terminated or o.truncated
+        if ended:
+            self.needs_reset = True
+            info["is_success"] = o.goal_done != 0
+            if o.reached and rp.goal_ends_episode:
+                info["episode_end"] = "goal"
+            elif o.off and rp.off_field_ends_episode:
+                info["episode_end"] = "off_field"
+            else:
+                info["episode_end"] = "time_limit"
+        return (obs, o.reward, o.terminated != 0, o.truncated != 0, info)
+
+    def step(self, action):
+        """One control step of the raw env: ``(observation, reward, terminated, truncated,
+        info)``; -1 when ``action`` is not a ``(4,)`` float32/float64 ndarray, -2 when an
+        entry is not finite, -3 when a reset is needed (then nothing changed)."""
+        cdef Batch b = self.batch
+        if self.needs_reset:
+            return -3
+        if not self._load(action):
+            return -1
+        if ftc_step(b._p, b._im, b._pp, b._r, b._k, b._t, b._a, 1, 1) >= 0:
+            return -2
+        b._after_step()
+        cdef cnp.npy_intp d = 7
+        cdef cnp.ndarray obs = cnp.PyArray_SimpleNew(1, &d, cnp.NPY_FLOAT32)
+        memcpy(cnp.PyArray_DATA(obs), b._o, 7 * sizeof(float))
+        return self._finish(obs, self._info(b._oc.terms))
+
+    def step_localized(self, action, Pipeline pipe, bint features):
+        """One control step with ``pipe`` (bound to this stepper's batch): the robot's
+        simulation, the paper's EKF, scoring and features in one C call, then the raw
+        env's and the estimate's ``info`` entries (:meth:`estimate_info`). The
+        observation is the policy features (float32) with ``features``, else the raw
+        readings. Returns the 5-tuple, or -1 / -2 / -3 as :meth:`step`, or -4 when the
+        estimate became non-finite (the step happened; the episode's end is recorded)."""
+        cdef Batch b = self.batch
+        if pipe.batch is not b:
+            raise ValueError("pipe must step this stepper's batch")
+        if self.needs_reset:
+            return -3
+        if not self._load(action):
+            return -1
+        cdef Filter f = pipe.flt
+        cdef Assessor a = pipe.assessor
+        cdef int64_t bad_est = -1
+        if ftc_step_localize(b._p, b._im, b._pp, b._r, b._k, b._t, b._a, f._fp, f._im,
+                             a._tp, a._pp, <ftc_ekf *>a._f, a._s, a._ft, 1, 1,
+                             &bad_est) >= 0:
+            return -2
+        b._after_step()
+        cdef cnp.npy_intp d = 7
+        cdef cnp.ndarray obs
+        if bad_est >= 0:
+            self._finish(None, {})
+            return -4
+        if features:
+            obs = _floats32(a._ft.obs, 16)
+        else:
+            obs = cnp.PyArray_SimpleNew(1, &d, cnp.NPY_FLOAT32)
+            memcpy(cnp.PyArray_DATA(obs), b._o, 7 * sizeof(float))
+        cdef dict info = self._info(b._oc.terms)
+        _estimate_info(info, a)
+        return self._finish(obs, info)
+
+
+cdef void _estimate_info(dict info, Assessor a):
+    cdef const ftc_ekf *f = a._f
+    cdef double diag[6]
+    cdef int j
+    for j in range(6):
+        diag[j] = f.cov[j][j]
+    info["estimate"] = _vec_wrapped(f.mean)
+    info["covariance_diag"] = _vec(diag, 6)
+    info["error"] = _vec(a._s.error, 6)
+    info["nees"] = a._s.nees
+    info["nis"] = f.nis
+    info["camera_fused"] = f.fused > 0
+    info["rejected_readings"] = f.rejected
+
+
+def estimate_info(dict info, Assessor assessor):
+    """Add robot 0's estimate entries to ``info``: ``estimate`` (its heading wrapped),
+    ``covariance_diag``, ``error`` (estimate minus truth), ``nees``, ``nis``,
+    ``camera_fused``, ``rejected_readings``, from ``assessor``'s arrays (any estimator's
+    mean and covariance, scored)."""
+    _estimate_info(info, assessor)
+
+
+def features_obs(Assessor assessor):
+    """Robot 0's policy features (``features["obs"]``) as a new float32 array."""
+    return _floats32(assessor._ft.obs, 16)

@@ -104,6 +104,33 @@ typedef struct ftc_task {
     int64_t off_field;        /* 1: the true position is outside the walls */
 } ftc_task;
 
+/* --- the episode's outcome (task.c): reward terms and termination ------------------ */
+
+/* The reward terms, in ftc_gym.env.REWARD_TERMS's order. */
+enum ftc_term { FTC_TERM_PROGRESS, FTC_TERM_CROSS_TRACK, FTC_TERM_TIME, FTC_TERM_GOAL,
+                FTC_TERM_OFF_FIELD, FTC_TERMS };
+
+/* The task's reward weights (ftc_gym.config.RewardWeights) and episode ends. */
+typedef struct ftc_reward_params {
+    double weights[FTC_TERMS];       /* per in of progress, per in of cross-track, per
+                                        step, on reaching the goal, on leaving the field */
+    int64_t goal_ends_episode;       /* 1: reaching the goal terminates (else it pays once) */
+    int64_t off_field_ends_episode;  /* 1: leaving the field terminates (else paid once) */
+    int64_t max_ticks;               /* truth steps of the time limit (truncation) */
+} ftc_reward_params;
+
+/* A robot's outcome of its last control step, and the episode's paid-once flags. */
+typedef struct ftc_outcome {
+    double reward;            /* the sum of the terms */
+    double terms[FTC_TERMS];  /* enum ftc_term */
+    int64_t reached;          /* 1: the goal pays this step */
+    int64_t off;              /* 1: the off-field penalty is paid this step */
+    int64_t terminated;       /* goal or off field (where they end the episode) */
+    int64_t truncated;        /* the time limit, not terminated */
+    int64_t goal_done;        /* the episode reached the goal at some step (is_success) */
+    int64_t off_done;         /* off_field_ends_episode 0: the penalty was paid */
+} ftc_outcome;
+
 /* --- estimation: the paper's EKF (ekf.c). It knows neither the path nor the truth. --- */
 
 /* Localization modes (ftc_gym.estimation.modes), in its order. */
@@ -316,6 +343,12 @@ int64_t ftc_project_on_path(const ftc_path_point *path, int64_t n, double px, do
 /* The task state after a control step from the robot's new true position. */
 void ftc_task_update(const ftc_params *p, const ftc_path_point *path, const ftc_robot *r,
                      ftc_task *t);
+
+/* The outcome of robots[0..n)'s last control step from their task state and tick
+ * (the reward terms, the paid-once rules, termination and truncation), as
+ * ftc_gym.env.reward_terms and the envs' step had it; the episode flags carry over. */
+void ftc_outcomes(const ftc_reward_params *rp, const ftc_robot *robots, const ftc_task *tasks,
+                  ftc_outcome *out, int64_t n);
 
 /* The task state at a reset (progress as set, nothing gained, flags 0). */
 void ftc_task_reset(const ftc_params *p, const ftc_path_point *path, const ftc_robot *r,

@@ -88,6 +88,47 @@ void ftc_task_reset(const ftc_params *p, const ftc_path_point *path, const ftc_r
     t->off_field = 0;
 }
 
+/* --- the episode's outcome ----------------------------------------------------------- */
+
+static inline void outcome_update(const ftc_reward_params *rp, const ftc_robot *r,
+                                  const ftc_task *t, ftc_outcome *o) {
+    int64_t reached = t->reached_goal > 0;
+    int64_t off = t->off_field > 0;
+    if (rp->goal_ends_episode) {
+        o->goal_done = o->goal_done || reached;
+    } else { /* the goal pays once; the episode runs on to its time limit */
+        const int64_t first = reached && !o->goal_done;
+        o->goal_done = o->goal_done || reached;
+        reached = first;
+    }
+    if (!rp->off_field_ends_episode) { /* the penalty is paid once; the episode runs on */
+        const int64_t first = off && !o->off_done;
+        o->off_done = o->off_done || off;
+        off = first;
+    }
+    const double *w = rp->weights;
+    const double delta = t->progress_delta;
+    double *terms = o->terms;
+    terms[FTC_TERM_PROGRESS] = w[FTC_TERM_PROGRESS] * delta;
+    terms[FTC_TERM_CROSS_TRACK] = -w[FTC_TERM_CROSS_TRACK] * fabs(t->cross_track);
+    terms[FTC_TERM_TIME] = delta * 0.0 - w[FTC_TERM_TIME]; /* as the Python it replaced */
+    terms[FTC_TERM_GOAL] = w[FTC_TERM_GOAL] * (double)reached;
+    terms[FTC_TERM_OFF_FIELD] = -w[FTC_TERM_OFF_FIELD] * (double)off;
+    double reward = terms[FTC_TERM_PROGRESS] + terms[FTC_TERM_CROSS_TRACK];
+    reward = reward + terms[FTC_TERM_TIME];
+    reward = reward + terms[FTC_TERM_GOAL];
+    o->reward = reward + terms[FTC_TERM_OFF_FIELD];
+    o->reached = reached;
+    o->off = off;
+    o->terminated = (reached && rp->goal_ends_episode) || (off && rp->off_field_ends_episode);
+    o->truncated = !o->terminated && r->tick >= rp->max_ticks;
+}
+
+void ftc_outcomes(const ftc_reward_params *rp, const ftc_robot *robots, const ftc_task *tasks,
+                  ftc_outcome *out, int64_t n) {
+    for (int64_t i = 0; i < n; i++) outcome_update(rp, &robots[i], &tasks[i], &out[i]);
+}
+
 /* --- policy features (ftc_gym.estimation.localizer._observe) ------------------------ */
 
 void ftc_point_at_arclength(const ftc_path_point *path, int64_t n, double s, double *x,

@@ -156,13 +156,8 @@ class Localization:
             if bad < 0:
                 self.step()
             return bad
-        est, sim = self.estimator, self.sim
-        if est._packets is not sim.packets:
-            est._bind(sim.packets)
-        pipe = getattr(self, "_pipe", None)
-        if (pipe is None or pipe.batch is not sim._batch or pipe.flt is not est._filter
-                or pipe.assessor is not self._assess):  # fmt: skip
-            pipe = self._pipe = _ftc_core.Pipeline(sim._batch, est._filter, self._assess)
+        sim = self.sim
+        pipe = self.pipeline()
         pipe.threads = max(sim.threads, self.threads)
         np.copyto(sim.actions, actions)
         bad, bad_est = pipe.step()
@@ -173,28 +168,22 @@ class Localization:
             )
         return bad
 
-    def step_one(self) -> tuple[float, float, int, int]:
-        """:meth:`step` for a batch of one (the single env's wrapper), with the paper's
-        EKF's filter step, scoring and features in one C call. Returns the robot's
-        ``(nees, nis, fused, rejected)`` (NIS, fused and rejected are 0 for an estimator
-        that does not report them)."""
-        est = self.estimator
-        if self.native:
-            if est._packets is not self.sim.packets:
-                est._bind(self.sim.packets)
-            bad, nees, nis, fused, rejected = self._assess.step_one(est._filter)
-            if bad:
-                raise NonFiniteEstimate(
-                    f"the EKF estimate of robot 0 became non-finite: {self.ekf['mean'][0]!r} "
-                    f"(packet {self.sim.packets[0]!r})", 0
-                )
-        else:
-            try:
-                est.step(self.sim.packets)
-                self._copy_in(None)
-            finally:
-                _, nees, nis, fused, rejected = self._assess.step_one(None)
-        return nees, nis, fused, rejected
+    @property
+    def assessor(self) -> Any:
+        """The scoring and features binding (:class:`ftc_gym._ftc_core.Assessor`)."""
+        return self._assess
+
+    def pipeline(self) -> Any:
+        """The one-call step of the simulator and the paper's EKF
+        (:class:`ftc_gym._ftc_core.Pipeline`), bound to the current arrays."""
+        est, sim = self.estimator, self.sim
+        if est._packets is not sim.packets:
+            est._bind(sim.packets)
+        pipe = getattr(self, "_pipe", None)
+        if (pipe is None or pipe.batch is not sim._batch or pipe.flt is not est._filter
+                or pipe.assessor is not self._assess):  # fmt: skip
+            pipe = self._pipe = _ftc_core.Pipeline(sim._batch, est._filter, self._assess)
+        return pipe
 
     def _copy_in(self, rows: np.ndarray | None) -> None:
         """A Python estimator's mean and covariance (and its optional diagnostics) into

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from ftc_gym import _ftc_core
 from ftc_gym.config import EnvConfig, FilterConfig, filter_config_of
 from ftc_gym.core import score_accumulators
 from ftc_gym.env import FTCMecanumEnv
@@ -19,7 +19,6 @@ from ftc_gym.estimation.localization import Localization
 from ftc_gym.estimation.metrics import summarize_batch
 from ftc_gym.estimation.modes import MODES, mode_id
 from ftc_gym.regimes import REGIMES, feature_space
-from ftc_gym.state import wrap_angle
 
 __all__ = ["LocalizationWrapper", "OBSERVATION_MODES", "observation_space"]
 
@@ -115,22 +114,23 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         #: the name of each entry of the observation
         self.obs_names = regime.names
         self._full = not regime.readings and regime.dim == self._loc.features["obs"].shape[1]
-        self._bind_views()
         self._rendering = base.render_mode is not None
+        self._bind_views()
         self._est_trail: list[tuple[float, float]] = []
 
-    _VIEWS = ("_mean_view", "_cov_view", "_diag_view", "_err_view", "_obs_view", "_ekf_row",
-              "_nees_view")
+    _VIEWS = ("_mean_view", "_cov_view", "_obs_view", "_fast")
 
     def _bind_views(self) -> None:
         loc = self._loc
         self._mean_view = loc.ekf["mean"][0]
         self._cov_view = loc.ekf["cov"][0]
-        self._diag_view = self._cov_view.diagonal()  # a (read-only) view, made once
-        self._err_view = loc.score["error"][0]
-        self._nees_view = loc.score["nees"]
         self._obs_view = loc.features["obs"][0]
-        self._ekf_row = loc.ekf[["nis", "fused", "rejected"]][0]
+        # the one-call step (the raw env's C step, the paper's EKF, scoring, features and
+        # both info dicts in the binding) when nothing can come between: the raw env
+        # itself beneath, not rendering, the built-in filter
+        base = self.env.unwrapped
+        direct = type(self.env) is FTCMecanumEnv and not self._rendering and loc.native
+        self._fast = (base._stepper, loc.pipeline()) if direct else None
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickling and ``copy.deepcopy``: the views are rebuilt on the copy's arrays."""
@@ -155,43 +155,52 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         continuous) with the configured initial covariance, clear the metrics."""
         raw, info = self.env.reset(seed=seed, options=options)
         self._loc.reset()
-        self._add_info(info, self._nees_view.item(0), *self._ekf_row.tolist())
+        _ftc_core.estimate_info(info, self._loc.assessor)
         if self._rendering:
             self._est_trail = []
             self._overlay()
         if self._full:
-            return self._obs_view.astype(np.float32), info
+            return _ftc_core.features_obs(self._loc.assessor), info
         return self.regime.observe(raw, self._obs_view), info
 
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         """Step the env, run one estimator step on its packet, return the observation."""
-        raw, reward, terminated, truncated, info = self.env.step(action)
-        try:
-            scalars = self._loc.step_one()
-        except NonFiniteEstimate as e:
-            raise NonFiniteEstimate(f"{e} (raw observation {raw!r})", e.robot) from None
-        self._add_info(info, *scalars)
-        if self._rendering:
-            self._overlay()
+        fast = self._fast
+        if fast is not None:  # one call: the step's return values built in the binding
+            stepper, pipe = fast
+            out = stepper.step_localized(action, pipe, self._full)
+            if type(out) is not tuple:
+                out = self.env.retry_step(
+                    action, out, lambda a: stepper.step_localized(a, pipe, self._full))
+            if type(out) is not tuple:  # -4: the estimate became non-finite
+                self._non_finite(self.env.unwrapped.sim.readings[0].copy())
+            raw, reward, terminated, truncated, info = out
+            if not self._full:
+                out = (self.regime.observe(raw, self._obs_view), *out[1:])
+        else:
+            raw, reward, terminated, truncated, info = self.env.step(action)
+            try:
+                self._loc.step()
+            except NonFiniteEstimate as e:
+                raise NonFiniteEstimate(f"{e} (raw observation {raw!r})", e.robot) from None
+            _ftc_core.estimate_info(info, self._loc.assessor)
+            if self._rendering:
+                self._overlay()
+            obs = (_ftc_core.features_obs(self._loc.assessor) if self._full
+                   else self.regime.observe(raw, self._obs_view))  # fmt: skip
+            out = (obs, reward, terminated, truncated, info)
         if terminated or truncated:
             info["localization"] = self.metrics()
-        obs = (self._obs_view.astype(np.float32) if self._full
-               else self.regime.observe(raw, self._obs_view))  # fmt: skip
-        return obs, reward, terminated, truncated, info
+        return out
 
-    def _add_info(self, info: dict[str, Any], nees: float, nis: float, fused: int,
-                  rejected: int) -> None:  # fmt: skip
-        est = self._mean_view.copy()
-        th = est.item(2)
-        if not -math.pi < th <= math.pi:  # info's heading wrapped (the filter's continuous)
-            est[2] = wrap_angle(th)
-        info["estimate"] = est
-        info["covariance_diag"] = self._diag_view.copy()
-        info["error"] = self._err_view.copy()
-        info["nees"] = nees
-        info["nis"] = nis
-        info["camera_fused"] = fused > 0
-        info["rejected_readings"] = rejected
+    def _non_finite(self, raw: np.ndarray) -> None:
+        """Raise :class:`NonFiniteEstimate` for robot 0's estimate (as the estimator's own
+        check would have), naming the packet and the raw observation."""
+        sim = self.env.unwrapped.sim
+        raise NonFiniteEstimate(
+            f"the EKF estimate of robot 0 became non-finite: {self._loc.ekf['mean'][0]!r} "
+            f"(packet {sim.packets[0]!r}) (raw observation {raw!r})", 0
+        )
 
     def _overlay(self) -> None:
         """Hand the estimate to the raw env's renderer (only when rendering)."""
