@@ -14,6 +14,7 @@ resets.
 
 from __future__ import annotations
 
+import itertools
 import os
 from typing import Any
 
@@ -22,6 +23,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from ftc_gym import _ftc_core
 from ftc_gym.config import EnvConfig, FilterConfig, filter_config_of, make_config
 from ftc_gym.core import REWARD_TERMS, CoreSimulator, score_accumulators
 from ftc_gym.env import (
@@ -39,7 +41,7 @@ from ftc_gym.estimation.metrics import summarize_batch
 from ftc_gym.estimation.modes import mode_id
 from ftc_gym.regimes import regime_of
 from ftc_gym.registration import OBSERVATIONS, episode_settings
-from ftc_gym.state import STATE_DIM, S, wrap_angle_array
+from ftc_gym.state import STATE_DIM
 
 __all__ = ["FTCMecanumVectorEnv"]
 
@@ -167,6 +169,9 @@ class FTCMecanumVectorEnv(VectorEnv):
                 self._loc.threads = nt
         #: the estimator behind the observation (None with observation="raw")
         self.estimator = None if self._loc is None else self._loc.estimator
+        # the observation is the whole policy feature vector (built in one binding pass)
+        self._full = (self._loc is not None and not regime.readings
+                      and regime.dim == self._loc.features["obs"].shape[1])  # fmt: skip
         proto = FTCMecanumEnv(c)  # the single env's spaces, built in one place
         self.single_action_space = proto.action_space
         self.single_observation_space = regime.space(self.config)
@@ -350,15 +355,7 @@ class FTCMecanumVectorEnv(VectorEnv):
                 f"actions must be finite (wheel commands in [-1, 1]); sub-env {bad} got {a[bad]!r}"
             )
         # the outcomes (reward terms, paid-once rules, ends) the C step wrote (task.c)
-        o = self._sim.outcomes
-        ot = o["terms"]
-        terms = {name: ot[:, j].copy() for j, name in enumerate(REWARD_TERMS)}
-        rewards = o["reward"].copy()
-        reached = o["reached"] > 0
-        off = o["off"] > 0
-        terminated = o["terminated"] > 0
-        truncated = o["truncated"] > 0
-        return rewards, terms, reached, off, terminated, truncated
+        return _ftc_core.outcome_arrays(self._sim._batch)
 
     def _hold(
         self, a: np.ndarray, restart: np.ndarray | None, rewards: np.ndarray,
@@ -403,42 +400,26 @@ class FTCMecanumVectorEnv(VectorEnv):
     def _observation(self) -> np.ndarray:
         # the regime's columns of the readings (RAW_OBS_NAMES, written by the core) and
         # of the policy features (OBS_NAMES), as the single env selects them
+        if self._full:
+            return _ftc_core.features_array(self._loc.assessor)
         feats = None if self._loc is None else self._loc.features["obs"]
         return self.regime.observe(self._sim.readings, feats)
 
     def _info(self, terms: dict[str, np.ndarray] | None, ended: np.ndarray) -> dict[str, Any]:
+        # the per-robot entries in one pass of the binding (headings wrapped, as the
+        # single env's), in the single env's order
         n = self.num_envs
-        r, k, t = self._sim.robots, self._sim.packets, self._sim.tasks
-        cam = k["image"].copy()
-        state = r["state"].copy()
-        state[:, S.THETA] = wrap_angle_array(state[:, S.THETA])  # wrapped, as the single env's
-        info: dict[str, Any] = {
-            "state": state,
-            "wheel_speeds": r["wheels"].copy(),
-            "camera_visible": cam >= 0,
-            "camera_image": cam,
-            "time": r["tick"] * self._dt,
-            "progress": t["progress"].copy(),
-            "cross_track": t["cross_track"].copy(),
-            "distance_to_goal": t["distance_to_goal"].copy(),
-        }
+        loc = self._loc
+        entries = _ftc_core.info_arrays(self._sim._batch, None if loc is None
+                                        else loc.assessor, self._dt)  # fmt: skip
+        info: dict[str, Any] = dict(itertools.islice(entries.items(), 8))
         if terms is None:  # a reset: the same keys as a step, all zero
             terms = {k: np.zeros(n) for k in REWARD_TERMS}
         info["reward_terms"] = terms
         if self.config.randomization.enabled:
             info["randomization"] = randomization_info(self._sim)
-        loc = self._loc
         if loc is not None:
-            e, sc = loc.ekf, loc.score
-            est = e["mean"].copy()
-            est[:, S.THETA] = wrap_angle_array(est[:, S.THETA])
-            info["estimate"] = est
-            info["covariance_diag"] = np.diagonal(e["cov"], axis1=1, axis2=2).copy()
-            info["error"] = sc["error"].copy()
-            info["nees"] = sc["nees"].copy()
-            info["nis"] = e["nis"].copy()
-            info["camera_fused"] = e["fused"] > 0
-            info["rejected_readings"] = e["rejected"].copy()
+            info.update(itertools.islice(entries.items(), 8, None))
         all_true = np.ones(n, dtype=np.bool_)
         for key in list(info):
             info["_" + key] = all_true

@@ -894,3 +894,126 @@ def estimate_info(dict info, Assessor assessor):
 def features_obs(Assessor assessor):
     """Robot 0's policy features (``features["obs"]``) as a new float32 array."""
     return _floats32(assessor._ft.obs, 16)
+
+
+# --- the vector env's arrays, built here (N robots, one pass each) -------------------------
+
+cdef inline cnp.ndarray _new(int nd, Py_ssize_t n, Py_ssize_t m, int typ):
+    cdef cnp.npy_intp d[2]
+    d[0] = n
+    d[1] = m
+    return cnp.PyArray_SimpleNew(nd, d, typ)
+
+
+def outcome_arrays(Batch batch):
+    """The batch's outcomes as new arrays: ``(rewards, terms, reached, off, terminated,
+    truncated)``: ``(N,)`` float64 rewards, ``terms`` a dict of ``(N,)`` float64 per
+    :data:`REWARD_TERMS`, the four ``(N,)`` bool flags."""
+    if batch._oc == NULL:
+        raise ValueError("batch must be bound to outcomes")
+    cdef Py_ssize_t n = batch.n, i
+    cdef int j
+    cdef const ftc_outcome *o = batch._oc
+    cdef cnp.ndarray rewards = _new(1, n, 0, cnp.NPY_FLOAT64)
+    cdef cnp.ndarray flags = _new(2, 4, n, cnp.NPY_BOOL)
+    cdef cnp.ndarray terms = _new(2, 5, n, cnp.NPY_FLOAT64)
+    cdef double *rw = <double *>cnp.PyArray_DATA(rewards)
+    cdef double *tm = <double *>cnp.PyArray_DATA(terms)
+    cdef uint8_t *fl = <uint8_t *>cnp.PyArray_DATA(flags)
+    for i in range(n):
+        rw[i] = o[i].reward
+        for j in range(5):
+            tm[j * n + i] = o[i].terms[j]
+        fl[i] = o[i].reached != 0
+        fl[n + i] = o[i].off != 0
+        fl[2 * n + i] = o[i].terminated != 0
+        fl[3 * n + i] = o[i].truncated != 0
+    return (rewards, {name: terms[j] for j, name in enumerate(REWARD_TERMS)},
+            flags[0], flags[1], flags[2], flags[3])
+
+
+def info_arrays(Batch batch, Assessor assessor, double dt):
+    """The vector env's per-robot ``info`` entries as new arrays, in one pass: the raw
+    env's (``state`` and, with ``assessor``, ``estimate`` with headings wrapped to
+    (-pi, pi], ``wheel_speeds``, ``camera_visible``, ``camera_image``, ``time`` (s),
+    ``progress``, ``cross_track``, ``distance_to_goal``) and the estimate's
+    (``covariance_diag``, ``error``, ``nees``, ``nis``, ``camera_fused``,
+    ``rejected_readings``)."""
+    cdef Py_ssize_t n = batch.n, i
+    cdef int j
+    if assessor is not None and assessor.n != n:
+        raise ValueError(f"assessor must hold {n} robots, it holds {assessor.n}")
+    cdef const ftc_robot *r = batch._r
+    cdef const ftc_packet *k = batch._k
+    cdef const ftc_task *t = batch._t
+    cdef cnp.ndarray state = _new(2, n, 6, cnp.NPY_FLOAT64)
+    cdef cnp.ndarray wheels = _new(2, n, 4, cnp.NPY_FLOAT64)
+    cdef cnp.ndarray visible = _new(1, n, 0, cnp.NPY_BOOL)
+    cdef cnp.ndarray image = _new(1, n, 0, cnp.NPY_INT64)
+    cdef cnp.ndarray scal = _new(2, 4, n, cnp.NPY_FLOAT64)  # time, progress, ct, goal dist
+    cdef double *st = <double *>cnp.PyArray_DATA(state)
+    cdef double *wh = <double *>cnp.PyArray_DATA(wheels)
+    cdef uint8_t *vi = <uint8_t *>cnp.PyArray_DATA(visible)
+    cdef int64_t *im = <int64_t *>cnp.PyArray_DATA(image)
+    cdef double *sc = <double *>cnp.PyArray_DATA(scal)
+    cdef double th
+    for i in range(n):
+        memcpy(&st[6 * i], r[i].state, 6 * sizeof(double))
+        th = st[6 * i + 2]
+        if not (-_PI < th <= _PI):
+            st[6 * i + 2] = ftc_wrap_angle(th)
+        memcpy(&wh[4 * i], r[i].wheels, 4 * sizeof(double))
+        im[i] = k[i].image
+        vi[i] = k[i].image >= 0
+        sc[i] = r[i].tick * dt
+        sc[n + i] = t[i].progress
+        sc[2 * n + i] = t[i].cross_track
+        sc[3 * n + i] = t[i].distance_to_goal
+    info = {"state": state, "wheel_speeds": wheels, "camera_visible": visible,
+            "camera_image": image, "time": scal[0], "progress": scal[1],
+            "cross_track": scal[2], "distance_to_goal": scal[3]}
+    if assessor is None:
+        return info
+    cdef const ftc_ekf *f = assessor._f
+    cdef const ftc_score *s = assessor._s
+    cdef cnp.ndarray est = _new(2, n, 6, cnp.NPY_FLOAT64)
+    cdef cnp.ndarray diag = _new(2, n, 6, cnp.NPY_FLOAT64)
+    cdef cnp.ndarray err = _new(2, n, 6, cnp.NPY_FLOAT64)
+    cdef cnp.ndarray sc2 = _new(2, 2, n, cnp.NPY_FLOAT64)  # nees, nis
+    cdef cnp.ndarray fused = _new(1, n, 0, cnp.NPY_BOOL)
+    cdef cnp.ndarray rejected = _new(1, n, 0, cnp.NPY_INT64)
+    cdef double *es = <double *>cnp.PyArray_DATA(est)
+    cdef double *dg = <double *>cnp.PyArray_DATA(diag)
+    cdef double *er = <double *>cnp.PyArray_DATA(err)
+    cdef double *ns = <double *>cnp.PyArray_DATA(sc2)
+    cdef uint8_t *fu = <uint8_t *>cnp.PyArray_DATA(fused)
+    cdef int64_t *rj = <int64_t *>cnp.PyArray_DATA(rejected)
+    for i in range(n):
+        memcpy(&es[6 * i], f[i].mean, 6 * sizeof(double))
+        th = es[6 * i + 2]
+        if not (-_PI < th <= _PI):
+            es[6 * i + 2] = ftc_wrap_angle(th)
+        for j in range(6):
+            dg[6 * i + j] = f[i].cov[j][j]
+        memcpy(&er[6 * i], s[i].error, 6 * sizeof(double))
+        ns[i] = s[i].nees
+        ns[n + i] = f[i].nis
+        fu[i] = f[i].fused > 0
+        rj[i] = f[i].rejected
+    info.update({"estimate": est, "covariance_diag": diag, "error": err, "nees": sc2[0],
+                 "nis": sc2[1], "camera_fused": fused, "rejected_readings": rejected})
+    return info
+
+
+def features_array(Assessor assessor):
+    """Every robot's policy features (``features["obs"]``) as a new ``(N, 16)`` float32
+    array."""
+    cdef Py_ssize_t n = assessor.n, i
+    cdef int j
+    cdef cnp.ndarray out = _new(2, n, 16, cnp.NPY_FLOAT32)
+    cdef float *o = <float *>cnp.PyArray_DATA(out)
+    cdef const ftc_features *ft = assessor._ft
+    for i in range(n):
+        for j in range(16):
+            o[16 * i + j] = <float>ft[i].obs[j]
+    return out
