@@ -253,6 +253,7 @@ class CoreSimulator(Threaded):
         self.worlds = np.zeros(self.n, dtype=WORLD_DTYPE)
         self.worlds["noise_scale"] = config.noise_scale
         self.worlds["fov_deg"] = config.camera.fov_deg
+        self._world0 = self.worlds[0].copy()  # the world's own (a 0-d WORLD_DTYPE)
         self._streams = NoiseStreams(1)
         self._threads = 1
         self._bind()
@@ -282,19 +283,12 @@ class CoreSimulator(Threaded):
         progress ``progress`` (in), at rest (wheels 0, tick 0), its noise streams drawn
         from ``rng`` as :meth:`ftc_gym.noise.NoiseStreams.reset_robot` draws them. Call
         :meth:`reset` after to sense it."""
-        r = self.robots[i]
-        r["state"] = state
-        r["wheels"] = 0.0
         self._streams.reset_robot(0, rng)
-        r["rng"] = self._streams.state[0].reshape(r["rng"].shape)
-        r["tick"] = 0
-        r["own_model"] = 0  # the world's noise model and camera (set_world: its own)
-        for name in NOISE_FIELDS:
-            r[name] = self.model.params[name]
-        self.worlds[i] = (self.config.noise_scale, self.config.camera.fov_deg)
-        self.tasks[i] = np.zeros((), dtype=TASK_DTYPE)
-        self.tasks[i]["progress"] = progress
-        self.outcomes[i] = np.zeros((), dtype=OUTCOME_DTYPE)
+        # one call: state, wheels 0, streams, tick 0, the world's noise model and camera
+        # (own_model 0; set_world gives it its own), task state and outcome cleared
+        self._batch.start(i, np.ascontiguousarray(state, dtype=np.float64), progress,
+                          self._streams.state[0])  # fmt: skip
+        self.worlds[i] = self._world0
 
     def set_world(self, i: int, noise_scale: float, fov_deg: float) -> None:
         """Give robot ``i`` its own noise model and camera for its episode (per-episode

@@ -500,3 +500,38 @@ def test_outcomes_follow_the_reward_rule_over_an_episode(goal_ends: bool, off_en
     assert seen[0] > 0 and seen[2] > 0  # every branch was taken
     assert (seen[1] > 0) == (goal_ends or off_ends)
     assert (seen[3] > 0) == (not off_ends)
+
+
+def test_batch_start_sets_every_field_of_a_start_and_checks_its_arguments() -> None:
+    """``Batch.start`` (what ``CoreSimulator.start_robot`` calls): the state, streams and
+    progress given, wheels and tick 0, the world's noise model, task and outcome
+    cleared, the other robots untouched; a bad index or array is refused."""
+    from ftc_gym.core import NOISE_FIELDS, CoreSimulator
+
+    sim = CoreSimulator(make_config(noise_scale=2.0), 3)
+    sim.robots.view(np.uint8)[:] = 0xAB  # garbage everywhere
+    sim.tasks.view(np.uint8)[:] = 0xAB
+    sim.outcomes.view(np.uint8)[:] = 0xAB
+    before = sim.robots[[0, 2]].copy()
+    state = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+    words = np.arange(1, 13, dtype=np.uint64)
+    sim._batch.start(1, state, 7.5, words)  # noqa: SLF001
+    r = sim.robots[1]
+    assert_bits_equal(r["state"], state, "state")
+    assert_bits_equal(r["wheels"], np.zeros(4), "wheels")
+    np.testing.assert_array_equal(r["rng"].ravel(), words)
+    assert r["tick"] == 0 and r["own_model"] == 0
+    for name in NOISE_FIELDS:
+        assert_bits_equal(r[name], sim.model.params[name], name)
+    assert sim.tasks[1].tolist() == (7.5, 0.0, 0.0, 0.0, 0, 0)
+    assert all(v == 0 for v in rfn.structured_to_unstructured(
+        sim.outcomes[["reached", "off", "terminated", "truncated", "goal_done", "off_done"]]
+    )[1])
+    assert sim.outcomes["reward"][1] == 0.0
+    assert sim.robots[[0, 2]].tobytes() == before.tobytes()
+    with pytest.raises(IndexError, match="out of range"):
+        sim._batch.start(3, state, 0.0, words)  # noqa: SLF001
+    with pytest.raises(ValueError, match="shape"):
+        sim._batch.start(0, state[:5].copy(), 0.0, words)  # noqa: SLF001
+    with pytest.raises(TypeError, match="uint64"):
+        sim._batch.start(0, state, 0.0, words.astype(np.int64))  # noqa: SLF001

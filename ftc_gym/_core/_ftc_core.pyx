@@ -7,7 +7,8 @@ reports (:func:`layout`), so Python and C cannot disagree on a field. Units are 
 paper's: inches, radians, seconds, rad/s.
 """
 
-from libc.stdint cimport int64_t, uint8_t, uintptr_t
+from libc.stdint cimport int64_t, uint8_t, uint64_t, uintptr_t
+from libc.string cimport memset
 from libc.string cimport memcpy
 
 import numpy as np
@@ -21,6 +22,13 @@ cdef extern from "core.h" nogil:
         int64_t n_images
         int64_t n_path_points
         int64_t substeps
+        double std_pos
+        double std_vel
+        double encoder_slope
+        double encoder_floor
+        double camera_slope
+        double camera_floor
+        double half_fov
     ctypedef struct ftc_image:
         pass
     ctypedef struct ftc_path_point:
@@ -28,7 +36,16 @@ cdef extern from "core.h" nogil:
     ctypedef struct ftc_robot:
         double state[6]
         double wheels[4]
+        uint64_t rng[3][4]
         int64_t tick
+        int64_t own_model
+        double std_pos
+        double std_vel
+        double encoder_slope
+        double encoder_floor
+        double camera_slope
+        double camera_floor
+        double half_fov
     ctypedef struct ftc_packet:
         double encoders[3]
         double camera[3]
@@ -177,16 +194,16 @@ cdef uintptr_t _ptr(object a, str name, str type_name, object n, bint writable) 
     if a.dtype != dt:
         raise TypeError(f"{name} must have the dtype of {type_name} (ftc_gym.core), "
                         f"got {a.dtype}")
-    if not a.flags.c_contiguous:
+    if not cnp.PyArray_IS_C_CONTIGUOUS(<cnp.ndarray>a):
         raise ValueError(f"{name} must be C-contiguous")
-    if writable and not a.flags.writeable:
+    if writable and not cnp.PyArray_ISWRITEABLE(<cnp.ndarray>a):
         raise ValueError(f"{name} must be writeable")
     if n is None:
         if a.size != 1:
             raise ValueError(f"{name} must hold one {type_name}, got shape {a.shape}")
     elif a.ndim != 1 or a.shape[0] != n:
         raise ValueError(f"{name} must have shape ({n},), got {a.shape}")
-    cdef uintptr_t p = a.__array_interface__["data"][0]
+    cdef uintptr_t p = <uintptr_t>cnp.PyArray_DATA(<cnp.ndarray>a)
     if p == 0:  # an empty array: any non-null address, never dereferenced
         p = <uintptr_t>&ftc_types[0]
     return p
@@ -197,11 +214,11 @@ cdef uintptr_t _plain_ptr(object a, str name, object dtype, tuple shape, bint wr
         raise TypeError(f"{name} must be a numpy array of dtype {np.dtype(dtype)}")
     if a.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
-    if not a.flags.c_contiguous:
+    if not cnp.PyArray_IS_C_CONTIGUOUS(<cnp.ndarray>a):
         raise ValueError(f"{name} must be C-contiguous")
-    if writable and not a.flags.writeable:
+    if writable and not cnp.PyArray_ISWRITEABLE(<cnp.ndarray>a):
         raise ValueError(f"{name} must be writeable")
-    cdef uintptr_t p = a.__array_interface__["data"][0]
+    cdef uintptr_t p = <uintptr_t>cnp.PyArray_DATA(<cnp.ndarray>a)
     if p == 0:
         p = <uintptr_t>&ftc_types[0]
     return p
@@ -413,6 +430,34 @@ cdef class Batch:
                 o[7 * i + 3 + j] = <float>k.camera[j]
             o[7 * i + 6] = <float>k.camera_valid
 
+    def start(self, Py_ssize_t i, state, double progress, rng_words):
+        """Put robot ``i`` at the start of an episode in one call: true ``state`` (a
+        ``(6,)`` float64 array), at rest (wheels 0, tick 0), its noise streams' states
+        ``rng_words`` (``(12,)`` uint64: process, encoder, camera), the world's noise model
+        (``own_model`` 0, the params' fields copied), its task state cleared at arc length
+        ``progress`` (in) and, when bound, its outcome cleared."""
+        if not 0 <= i < self.n:
+            raise IndexError(f"robot index {i} out of range for {self.n} robots")
+        cdef const double *st = <const double *>_plain_ptr(state, "state", np.float64, (6,),
+                                                           False)
+        cdef const uint64_t *w = <const uint64_t *>_plain_ptr(rng_words, "rng_words",
+                                                              np.uint64, (12,), False)
+        cdef ftc_robot *r = &self._r[i]
+        cdef const ftc_params *p = self._p
+        memcpy(r.state, st, 6 * sizeof(double))
+        memset(r.wheels, 0, 4 * sizeof(double))
+        memcpy(r.rng, w, 12 * sizeof(uint64_t))
+        r.tick = 0
+        r.own_model = 0
+        r.std_pos, r.std_vel = p.std_pos, p.std_vel
+        r.encoder_slope, r.encoder_floor = p.encoder_slope, p.encoder_floor
+        r.camera_slope, r.camera_floor = p.camera_slope, p.camera_floor
+        r.half_fov = p.half_fov
+        memset(&self._t[i], 0, sizeof(ftc_task))
+        self._t[i].progress = progress
+        if self._oc != NULL:
+            memset(&self._oc[i], 0, sizeof(ftc_outcome))
+
     def reset(self, select):
         """Packets and task state of the robots where ``select`` (``(N,)`` bool) at their
         current true state and progress (see :func:`reset`)."""
@@ -432,7 +477,7 @@ cdef const int64_t *_rows(object rows, Py_ssize_t n, Py_ssize_t *k) except NULL:
     if rows.shape[0] and not (0 <= rows.min() and rows.max() < n):
         raise ValueError(f"rows must lie in [0, {n}), got {rows!r}")
     k[0] = rows.shape[0]
-    cdef uintptr_t p = rows.__array_interface__["data"][0]
+    cdef uintptr_t p = <uintptr_t>cnp.PyArray_DATA(<cnp.ndarray>rows)
     if p == 0:
         p = <uintptr_t>&ftc_types[0]
     return <const int64_t *>p
@@ -658,6 +703,32 @@ cdef class Pipeline:
             raise ValueError("assessor must read flt's ekf array and batch's robots")
         self.batch, self.flt, self.assessor = batch, flt, assessor
         self.threads = 1
+
+    def reset(self, select, initial_variance):
+        """Start the robots where ``select`` (``(N,)`` bool): the filter at each robot's
+        true state with ``initial_variance`` (``(6,)``) on its covariance's diagonal, the
+        score cleared and the features from the task's progress (the filter's and the
+        assessor's resets with those arguments, in one call)."""
+        cdef Batch b = self.batch
+        cdef Py_ssize_t n = b.n, i, k = 0
+        cdef const uint8_t *sel = <const uint8_t *>_plain_ptr(select, "select", np.bool_,
+                                                              (n,), False)
+        cdef const double *v = <const double *>_plain_ptr(initial_variance,
+                                                          "initial_variance", np.float64,
+                                                          (6,), False)
+        cdef int j
+        cdef double cov[36]
+        cdef int64_t row
+        memset(cov, 0, sizeof(cov))
+        for j in range(6):
+            cov[7 * j] = v[j]
+        for i in range(n):
+            if not sel[i]:
+                continue
+            row = i
+            ftc_filter_reset(&row, 1, b._r[i].state, cov, self.flt._f)
+            ftc_assess_reset(self.assessor._tp, self.assessor._pp, self.assessor._f, &row, 1,
+                             &b._t[i].progress, self.assessor._s, self.assessor._ft)
 
     def step(self):
         """One control step from ``batch.actions``: ``(bad_action, bad_estimate)``, each -1

@@ -116,6 +116,12 @@ class Localization:
         at ``mean0`` (``(N, 6)``; default: the true states) with ``cov0`` (``(N, 6, 6)``;
         default: ``FilterConfig.initial_variance`` on the diagonal), the scores cleared,
         the features' progress at ``progress0`` (``(N,)`` in; default: the task's)."""
+        if self.native and mean0 is None and cov0 is None and progress0 is None:
+            # the defaults with the paper's EKF: one call for the filter and the assessor
+            mask = np.ones(self.n, dtype=np.bool_) if select is None else select
+            self.pipeline().reset(np.ascontiguousarray(mask, dtype=np.bool_),
+                                  self._initial_variance)
+            return
         rows = np.arange(self.n) if select is None else np.flatnonzero(select)
         k = rows.shape[0]
         if mean0 is None:
