@@ -11,6 +11,10 @@
 
 enum { N6 = FTC_STATE_DIM, N3 = 3 };
 
+/* The update's small loops (3 rows, 4 columns) unrolled completely: GCC does not peel the
+ * triangular ones on its own. The same operations in the same order. */
+#define FTC_UNROLL _Pragma("GCC unroll 16")
+
 /* --- the paper's model (ftc_gym.estimation.models) ---------------------------------- */
 
 /* x <- f(x, u) of eq. 25 over dt: body velocity M u (eq. 24), then ftc_gym.dynamics.
@@ -98,26 +102,35 @@ static inline void ekf_predict(double P[N6][N6], const double A[N6][N6],
  * factor, B is k x c (row stride c). 0 when S is not positive definite
  * (_chol_solve_flat / cholesky_solve_inplace, the same operations). */
 static inline int chol_solve(double *S, int k, double *B, int c) {
+    FTC_UNROLL
     for (int j = 0; j < k; j++) {
         double d = S[j * k + j];
+        FTC_UNROLL
         for (int m = 0; m < j; m++) d -= S[j * k + m] * S[j * k + m];
         if (!(d > 0.0)) return 0;
         d = sqrt(d);
         S[j * k + j] = d;
+        FTC_UNROLL
         for (int i = j + 1; i < k; i++) {
             double acc = S[i * k + j];
+            FTC_UNROLL
             for (int m = 0; m < j; m++) acc -= S[i * k + m] * S[j * k + m];
             S[i * k + j] = acc / d;
         }
     }
+    FTC_UNROLL
     for (int col = 0; col < c; col++) {
+        FTC_UNROLL
         for (int i = 0; i < k; i++) { /* forward: L w = b */
             double acc = B[i * c + col];
+            FTC_UNROLL
             for (int m = 0; m < i; m++) acc -= S[i * k + m] * B[m * c + col];
             B[i * c + col] = acc / S[i * k + i];
         }
+        FTC_UNROLL
         for (int i = k - 1; i >= 0; i--) { /* backward: L^T x = w */
             double acc = B[i * c + col];
+            FTC_UNROLL
             for (int m = i + 1; m < k; m++) acc -= S[m * k + i] * B[m * c + col];
             B[i * c + col] = acc / S[i * k + i];
         }
@@ -142,11 +155,14 @@ static inline __attribute__((always_inline)) int update_rows(
 static int ekf_update3(double *x, double *P, const double *z, const double *zp,
                        const double *H, const double *R, const int *mask, const int *angle,
                        double *y_out, double *S_out, double *nis) {
+    FTC_UNROLL
     for (int i = 0; i < N3; i++) {
         y_out[i] = 0.0;
+        FTC_UNROLL
         for (int j = 0; j < N3; j++) AT(S_out, i, j) = 0.0;
     }
     int k = 0;
+    FTC_UNROLL
     for (int i = 0; i < N3; i++)
         if (mask[i]) k++;
     *nis = 0.0;
@@ -166,12 +182,15 @@ static inline __attribute__((always_inline)) int update_rows(
     double hs[N3 * n], rs[N3 * N3], y[N3], po[n * N3], so[N3 * N3], ro[N3 * c];
     double io[n * n], to[n * n], ko[n * N3];
     int a = 0;
+    FTC_UNROLL
     for (int i = 0; i < m; i++) {
         if (!mask[i]) continue;
         const double d = z[i] - zp[i];
         y[a] = angle[i] ? ftc_wrap(d) : d;
+        FTC_UNROLL
         for (int j = 0; j < n; j++) hs[a * n + j] = AT(H, i, j);
         int b = 0;
+        FTC_UNROLL
         for (int q = 0; q < m; q++)
             if (mask[q]) {
                 rs[a * k + b] = AT(R, i, q);
@@ -179,29 +198,39 @@ static inline __attribute__((always_inline)) int update_rows(
             }
         a++;
     }
+    FTC_UNROLL
     for (int r = 0; r < n; r++)
+        FTC_UNROLL
         for (int b = 0; b < k; b++) {
             double acc = 0.0;
+            FTC_UNROLL
             for (int j = 0; j < n; j++) {
                 const double h = hs[b * n + j];
                 if (h != 0.0) acc += AT(P, r, j) * h;
             }
             po[r * k + b] = acc;
         }
+    FTC_UNROLL
     for (int a2 = 0; a2 < k; a2++)
+        FTC_UNROLL
         for (int b = 0; b < k; b++) {
             double acc = rs[a2 * k + b];
+            FTC_UNROLL
             for (int j = 0; j < n; j++) {
                 const double h = hs[a2 * n + j];
                 if (h != 0.0) acc += h * po[j * k + b];
             }
             so[a2 * k + b] = acc;
         }
+    FTC_UNROLL
     for (int a2 = 0; a2 < k; a2++) {
         y_out[a2] = y[a2];
+        FTC_UNROLL
         for (int b = 0; b < k; b++) AT(S_out, a2, b) = so[a2 * k + b];
     }
+    FTC_UNROLL
     for (int a2 = 0; a2 < k; a2++) {
+        FTC_UNROLL
         for (int j = 0; j < n; j++) ro[a2 * c + j] = po[j * k + a2];
         ro[a2 * c + n] = y[a2];
     }
@@ -210,39 +239,57 @@ static inline __attribute__((always_inline)) int update_rows(
         return -1;
     }
     double s_nis = 0.0;
+    FTC_UNROLL
     for (int a2 = 0; a2 < k; a2++) s_nis += y[a2] * ro[a2 * c + n];
     *nis = s_nis;
+    FTC_UNROLL
     for (int j = 0; j < n; j++) { /* x += K y */
         double acc = 0.0;
+        FTC_UNROLL
         for (int a2 = 0; a2 < k; a2++) acc += ro[a2 * c + j] * y[a2];
         x[j] += acc;
     }
+    FTC_UNROLL
     for (int r = 0; r < n; r++)
+        FTC_UNROLL
         for (int j = 0; j < n; j++) {
             double acc = r == j ? 1.0 : 0.0;
+            FTC_UNROLL
             for (int a2 = 0; a2 < k; a2++) acc -= ro[a2 * c + r] * hs[a2 * n + j];
             io[r * n + j] = acc;
         }
+    FTC_UNROLL
     for (int r = 0; r < n; r++)
+        FTC_UNROLL
         for (int j = 0; j < n; j++) {
             double acc = 0.0;
+            FTC_UNROLL
             for (int q = 0; q < n; q++) acc += io[r * n + q] * AT(P, q, j);
             to[r * n + j] = acc;
         }
+    FTC_UNROLL
     for (int r = 0; r < n; r++)
+        FTC_UNROLL
         for (int b = 0; b < k; b++) {
             double acc = 0.0;
+            FTC_UNROLL
             for (int a2 = 0; a2 < k; a2++) acc += ro[a2 * c + r] * rs[a2 * k + b];
             ko[r * k + b] = acc;
         }
+    FTC_UNROLL
     for (int r = 0; r < n; r++)
+        FTC_UNROLL
         for (int j = r; j < n; j++) {
             double acc = 0.0;
+            FTC_UNROLL
             for (int q = 0; q < n; q++) acc += to[r * n + q] * io[j * n + q];
+            FTC_UNROLL
             for (int b = 0; b < k; b++) acc += ko[r * k + b] * ro[b * c + j];
             AT(P, r, j) = acc;
         }
+    FTC_UNROLL
     for (int r = 0; r < n; r++)
+        FTC_UNROLL
         for (int j = 0; j < r; j++) AT(P, r, j) = AT(P, j, r);
     return k;
 }

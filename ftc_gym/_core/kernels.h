@@ -18,8 +18,10 @@ static inline double ftc_clip(double v, double lo, double hi) {
     return ftc_min(ftc_max(v, lo), hi);
 }
 
-/* Wrap an angle (rad) to (-pi, pi]; fmod is exact (ftc_gym.state.wrap_angle). */
+/* Wrap an angle (rad) to (-pi, pi]; fmod is exact (ftc_gym.state.wrap_angle). An angle
+ * already there is returned as it is: what fmod would give, without its call. */
 static inline double ftc_wrap(double a) {
+    if (a > -FTC_PI && a <= FTC_PI) return a;
     double r = fmod(a, FTC_TWO_PI);
     if (r > FTC_PI)
         r -= FTC_TWO_PI;
