@@ -32,7 +32,7 @@ int64_t ftc_step(const ftc_params *p, const ftc_image *images, const ftc_path_po
     const int64_t bad = first_bad_action(actions, n);
     if (bad >= 0) return bad;
     /* robots are independent: any split over threads gives the same numbers */
-#pragma omp parallel for schedule(static) num_threads((int)threads) \
+#pragma omp parallel for schedule(dynamic, FTC_THREAD_CHUNK) num_threads((int)threads) \
     if (threads > 1 && n >= FTC_THREAD_MIN_ROBOTS)
     for (int64_t i = 0; i < n; i++)
         step_robot(p, images, path, &robots[i], &packets[i], &tasks[i],
@@ -50,7 +50,7 @@ int64_t ftc_step_localize(const ftc_params *p, const ftc_image *images,
     *first_bad_estimate = -1;
     const int64_t bad = first_bad_action(actions, n);
     if (bad >= 0) return bad;
-#pragma omp parallel for schedule(static) num_threads((int)threads) \
+#pragma omp parallel for schedule(dynamic, FTC_THREAD_CHUNK) num_threads((int)threads) \
     if (threads > 1 && n >= FTC_THREAD_MIN_ROBOTS)
     for (int64_t i = 0; i < n; i++) {
         ftc_robot *r = &robots[i];
@@ -83,7 +83,7 @@ void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_poin
 int64_t ftc_filter_step(const ftc_filter_params *fp, const ftc_image *images,
                         const ftc_packet *packets, ftc_ekf *ekf, int64_t n,
                         int64_t threads) {
-#pragma omp parallel for schedule(static) num_threads((int)threads) \
+#pragma omp parallel for schedule(dynamic, FTC_THREAD_CHUNK) num_threads((int)threads) \
     if (threads > 1 && n >= FTC_THREAD_MIN_ROBOTS)
     for (int64_t i = 0; i < n; i++) ftc_ekf_step(fp, images, &packets[i], &ekf[i]);
     for (int64_t i = 0; i < n; i++)
@@ -101,7 +101,7 @@ void ftc_filter_reset(const int64_t *rows, int64_t k, const double *mean0,
 void ftc_assess(const ftc_feature_params *tp, const ftc_path_point *path,
                 const ftc_ekf *ekf, const ftc_robot *truth, ftc_score *score,
                 ftc_features *feat, int64_t n, int64_t threads) {
-#pragma omp parallel for schedule(static) num_threads((int)threads) \
+#pragma omp parallel for schedule(dynamic, FTC_THREAD_CHUNK) num_threads((int)threads) \
     if (threads > 1 && n >= FTC_THREAD_MIN_ROBOTS)
     for (int64_t i = 0; i < n; i++) {
         const ftc_ekf *f = &ekf[i];

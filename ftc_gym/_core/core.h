@@ -234,6 +234,9 @@ extern const ftc_type_info ftc_types[];
  * with OpenMP) for batches of at least FTC_THREAD_MIN_ROBOTS (below, a step is shorter
  * than the threads' start and join); each robot's numbers do not depend on it. */
 enum { FTC_THREAD_MIN_ROBOTS = 256 };
+/* Robots per chunk a thread takes at a time (dynamic schedule): a thread whose core is
+ * busy with another process takes fewer chunks instead of holding up the step. */
+enum { FTC_THREAD_CHUNK = 16 };
 
 /* One control step of robots[0..n), in place; actions is n x 4 (fractions of the max
  * wheel speed). Returns -1, or the index of the first robot whose action is not finite
