@@ -11,10 +11,6 @@
 
 enum { N6 = FTC_STATE_DIM, N3 = 3 };
 
-/* The update's small loops (3 rows, 4 columns) unrolled completely: GCC does not peel the
- * triangular ones on its own. The same operations in the same order. */
-#define FTC_UNROLL _Pragma("GCC unroll 16")
-
 /* --- the paper's model (ftc_gym.estimation.models) ---------------------------------- */
 
 /* x <- f(x, u) of eq. 25 over dt: body velocity M u (eq. 24), then ftc_gym.dynamics.
@@ -82,19 +78,27 @@ static inline void ekf_predict(double P[N6][N6], const double A[N6][N6],
                                const double Q[N6][N6]) {
     double ap[N6][N6];
     memset(ap, 0, sizeof(ap));
+    FTC_UNROLL
     for (int i = 0; i < N6; i++)
+        FTC_UNROLL
         for (int k = 0; k < N6; k++) {
             const double a = A[i][k];
             if (a != 0.0)
+                FTC_UNROLL
                 for (int j = 0; j < N6; j++) ap[i][j] += a * P[k][j];
         }
+    FTC_UNROLL
     for (int i = 0; i < N6; i++)
+        FTC_UNROLL
         for (int j = i; j < N6; j++) {
             double acc = Q[i][j];
+            FTC_UNROLL
             for (int k = 0; k < N6; k++) acc += ap[i][k] * A[j][k];
             P[i][j] = acc;
         }
+    FTC_UNROLL
     for (int i = 0; i < N6; i++)
+        FTC_UNROLL
         for (int j = 0; j < i; j++) P[i][j] = P[j][i];
 }
 

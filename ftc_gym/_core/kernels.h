@@ -10,6 +10,10 @@
 #define FTC_PI 3.141592653589793
 #define FTC_TWO_PI (2.0 * FTC_PI)
 
+/* A small loop unrolled completely (3 or 6 rows): GCC does not peel triangular loops on
+ * its own. The same operations in the same order. */
+#define FTC_UNROLL _Pragma("GCC unroll 16")
+
 /* Python's max(a, b) / min(a, b) as numba compiles them: b when b > a (b < a), else a. */
 static inline double ftc_max(double a, double b) { return b > a ? b : a; }
 static inline double ftc_min(double a, double b) { return b < a ? b : a; }

@@ -9,25 +9,33 @@
 /* Solve S x = b (S 3x3, row-major) in place of b by Cholesky (S becomes its factor); 0
  * when S is not positive definite (ftc_gym.estimation.ekf.cholesky_solve_inplace). */
 static inline int chol_solve3(double S[3][3], double b[3]) {
+    FTC_UNROLL
     for (int j = 0; j < 3; j++) {
         double d = S[j][j];
+        FTC_UNROLL
         for (int m = 0; m < j; m++) d -= S[j][m] * S[j][m];
         if (!(d > 0.0)) return 0;
         d = sqrt(d);
         S[j][j] = d;
+        FTC_UNROLL
         for (int i = j + 1; i < 3; i++) {
             double acc = S[i][j];
+            FTC_UNROLL
             for (int m = 0; m < j; m++) acc -= S[i][m] * S[j][m];
             S[i][j] = acc / d;
         }
     }
+    FTC_UNROLL
     for (int i = 0; i < 3; i++) { /* forward: L w = b */
         double acc = b[i];
+        FTC_UNROLL
         for (int m = 0; m < i; m++) acc -= S[i][m] * b[m];
         b[i] = acc / S[i][i];
     }
+    FTC_UNROLL
     for (int i = 2; i >= 0; i--) { /* backward: L^T x = w */
         double acc = b[i];
+        FTC_UNROLL
         for (int m = i + 1; m < 3; m++) acc -= S[m][i] * b[m];
         b[i] = acc / S[i][i];
     }
@@ -36,15 +44,18 @@ static inline int chol_solve3(double S[3][3], double b[3]) {
 
 void ftc_score_update(const ftc_ekf *f, const double truth[FTC_STATE_DIM], ftc_score *s) {
     double err[FTC_STATE_DIM];
+    FTC_UNROLL
     for (int j = 0; j < FTC_STATE_DIM; j++) err[j] = f->mean[j] - truth[j];
     err[FTC_THETA] = ftc_wrap(err[FTC_THETA]);
     /* NEES = err^T P^-1 err. P is block diagonal in every mode by construction (the
      * prediction zeroes the pose/velocity cross-covariance, the updates are per block,
      * odometry mode zeroes it): two 3x3 solves, as the numba filter does. */
     double l1[3][3], l2[3][3], s1[3], s2[3];
+    FTC_UNROLL
     for (int a = 0; a < 3; a++) {
         s1[a] = err[a];
         s2[a] = err[3 + a];
+        FTC_UNROLL
         for (int b = 0; b < 3; b++) {
             l1[a][b] = f->cov[a][b];
             l2[a][b] = f->cov[3 + a][3 + b];
@@ -53,12 +64,16 @@ void ftc_score_update(const ftc_ekf *f, const double truth[FTC_STATE_DIM], ftc_s
     double nees = NAN;
     if (chol_solve3(l1, s1) && chol_solve3(l2, s2)) {
         nees = 0.0;
+        FTC_UNROLL
         for (int a = 0; a < 3; a++) nees += err[a] * s1[a];
+        FTC_UNROLL
         for (int a = 0; a < 3; a++) nees += err[3 + a] * s2[a];
     }
     s->nees = nees;
+    FTC_UNROLL
     for (int j = 0; j < FTC_STATE_DIM; j++) s->error[j] = err[j];
     /* the accumulators (metrics.accumulate) */
+    FTC_UNROLL
     for (int i = 0; i < FTC_STATE_DIM; i++) s->sq_error[i] += err[i] * err[i];
     s->distance += sqrt(err[0] * err[0] + err[1] * err[1]);
     s->nees_sum += nees;
