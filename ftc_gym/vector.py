@@ -25,7 +25,7 @@ from gymnasium.vector.utils import batch_space
 
 from ftc_gym import _ftc_core
 from ftc_gym.config import EnvConfig, FilterConfig, filter_config_of, make_config
-from ftc_gym.core import REWARD_TERMS, CoreSimulator, score_accumulators
+from ftc_gym.core import REWARD_TERMS, CoreSimulator
 from ftc_gym.env import (
     FTCMecanumEnv,
     ResetNeeded,
@@ -37,7 +37,7 @@ from ftc_gym.env import (
 )
 from ftc_gym.estimation.base import Estimator, EstimatorFactory, NonFiniteEstimate
 from ftc_gym.estimation.localization import Localization
-from ftc_gym.estimation.metrics import summarize_batch
+from ftc_gym.estimation.metrics import COUNT_METRICS, METRIC_NAMES
 from ftc_gym.estimation.modes import mode_id
 from ftc_gym.regimes import regime_of
 from ftc_gym.registration import OBSERVATIONS, episode_settings
@@ -425,14 +425,10 @@ class FTCMecanumVectorEnv(VectorEnv):
             info["_" + key] = all_true
         if loc is not None and ended.any():
             # the metrics of the episodes that ended (zeros elsewhere, masked out)
-            idx = np.flatnonzero(ended)
-            sc = loc.score[idx]
-            sub = summarize_batch(score_accumulators(sc), sc["error"])
-            full = np.zeros((len(sub), n))
-            full[:, idx] = list(sub.values())  # one scatter (the counts are exact in float)
+            full = _ftc_core.summaries(loc.assessor, ended)  # (13, N), one C pass
             info["localization"] = {
-                key: full[j].astype(v.dtype) if v.dtype != np.float64 else full[j]
-                for j, (key, v) in enumerate(sub.items())
+                key: full[j].astype(np.int64) if key in COUNT_METRICS else full[j]
+                for j, key in enumerate(METRIC_NAMES)
             }
             info["_localization"] = ended.copy()
         return info

@@ -535,3 +535,34 @@ def test_batch_start_sets_every_field_of_a_start_and_checks_its_arguments() -> N
         sim._batch.start(0, state[:5].copy(), 0.0, words)  # noqa: SLF001
     with pytest.raises(TypeError, match="uint64"):
         sim._batch.start(0, state, 0.0, words.astype(np.int64))  # noqa: SLF001
+
+
+def test_score_summary_equals_the_readable_metrics() -> None:
+    """``ftc_score_summary`` (the envs' episode metrics) against
+    ``metrics.summarize_batch`` (the readable statement) on random scores, with zero
+    steps, no updates and NaN NEES among them: bit for bit; unselected robots zero."""
+    from ftc_gym.config import FilterConfig
+    from ftc_gym.core import CoreSimulator, score_accumulators
+    from ftc_gym.estimation.localization import Localization
+    from ftc_gym.estimation.metrics import METRIC_NAMES, summarize_batch
+
+    n = 64
+    loc = Localization(CoreSimulator(EnvConfig(), n), FilterConfig())
+    sc = loc.score
+    rng = np.random.default_rng(11)
+    for name in ("error", "sq_error", "distance", "nees_sum", "nis_sum"):
+        sc[name] = rng.exponential(3.0, sc[name].shape) * rng.choice([0, 1, 1e-300, 1e12],
+                                                                   sc[name].shape)
+    sc["steps"] = rng.integers(0, 1500, n)
+    sc["steps"][::9] = 0  # an episode without a filter step
+    sc["fixes"] = np.minimum(rng.integers(0, 1500, n), sc["steps"])
+    sc["nis_steps"] = rng.integers(0, 3, n) * sc["steps"] // 2
+    sc["nees_sum"][::7] = np.nan
+    select = rng.random(n) < 0.7
+    got = _ftc_core.summaries(loc.assessor, select)
+    ref = summarize_batch(score_accumulators(sc), sc["error"])
+    assert list(ref) == list(METRIC_NAMES)
+    for j, name in enumerate(METRIC_NAMES):
+        assert_bits_equal(got[j][select], ref[name][select].astype(np.float64), name)
+        assert not got[j][~select].any(), name
+    assert (sc["steps"] == 0).any() and (sc["nis_steps"] == 0).any()

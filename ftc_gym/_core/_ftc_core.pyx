@@ -132,6 +132,7 @@ cdef extern from "core.h" nogil:
                           const double *progress0, ftc_score *score, ftc_features *feat)
     void ftc_outcomes(const ftc_reward_params *rp, const ftc_robot *robots,
                       const ftc_task *tasks, ftc_outcome *out, int64_t n)
+    void ftc_score_summary(const ftc_score *s, double *out)
     double ftc_wrap_angle(double a)
     void ftc_draw_normals(ftc_robot *r, int64_t stream, double *out, int64_t n)
 
@@ -1087,4 +1088,23 @@ def features_array(Assessor assessor):
     for i in range(n):
         for j in range(16):
             o[16 * i + j] = <float>ft[i].obs[j]
+    return out
+
+
+def summaries(Assessor assessor, select):
+    """The episode metrics (``ftc_score_summary``: ``metrics.METRIC_NAMES``' order, the
+    counts as floats) of the robots where ``select`` (``(N,)`` bool), as a new ``(13, N)``
+    float64 array, zeros in the other columns."""
+    cdef Py_ssize_t n = assessor.n, i
+    cdef int j
+    cdef const uint8_t *sel = <const uint8_t *>_plain_ptr(select, "select", np.bool_, (n,),
+                                                          False)
+    cdef cnp.ndarray out = np.zeros((13, n))
+    cdef double *o = <double *>cnp.PyArray_DATA(out)
+    cdef double v[13]
+    for i in range(n):
+        if sel[i]:
+            ftc_score_summary(&assessor._s[i], v)
+            for j in range(13):
+                o[j * n + i] = v[j]
     return out

@@ -307,6 +307,13 @@ void ftc_ekf_step(const ftc_filter_params *fp, const ftc_image *images, const ft
 /* Score the filter's estimate against the true state (6): error, NEES, accumulators. */
 void ftc_score_update(const ftc_ekf *f, const double truth[FTC_STATE_DIM], ftc_score *s);
 
+/* The episode's localization metrics from its score, in the order of
+ * ftc_gym.estimation.metrics.METRIC_NAMES (rmse_x .. rmse_thetadot, paper_xy, mean_nees,
+ * mean_nis, camera_fixes, steps, final_position_error; the counts as doubles), as
+ * metrics.summarize_batch computes them, operation for operation. */
+enum { FTC_SUMMARY_DIM = 13 };
+void ftc_score_summary(const ftc_score *s, double out[FTC_SUMMARY_DIM]);
+
 /* The policy features of pose/velocity src (6; the estimate or the truth) with the
  * filter's covariance cov (6x6, row-major): updates ft->progress and ft->obs. */
 void ftc_features_update(const ftc_feature_params *tp, const ftc_path_point *path,

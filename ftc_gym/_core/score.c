@@ -85,3 +85,25 @@ void ftc_score_update(const ftc_ekf *f, const double truth[FTC_STATE_DIM], ftc_s
         s->nis_steps += 1.0;
     }
 }
+
+void ftc_score_summary(const ftc_score *s, double out[FTC_SUMMARY_DIM]) {
+    const double n = s->steps > 1.0 ? s->steps : 1.0; /* np.maximum(steps, 1) */
+    double ms[FTC_STATE_DIM];
+    FTC_UNROLL
+    for (int i = 0; i < FTC_STATE_DIM; i++) ms[i] = s->sq_error[i] / n;
+    out[0] = sqrt(ms[0]);          /* rmse_x */
+    out[1] = sqrt(ms[1]);          /* rmse_y */
+    out[2] = sqrt(ms[0] + ms[1]);  /* rmse_xy */
+    out[3] = sqrt(ms[2]);          /* rmse_theta */
+    out[4] = sqrt(ms[3]);          /* rmse_xdot */
+    out[5] = sqrt(ms[4]);          /* rmse_ydot */
+    out[6] = sqrt(ms[5]);          /* rmse_thetadot */
+    out[7] = sqrt(s->distance / n);  /* paper_xy */
+    out[8] = s->nees_sum / n;        /* mean_nees */
+    out[9] = s->nis_steps > 0.0
+                 ? s->nis_sum / (s->nis_steps > 1.0 ? s->nis_steps : 1.0)
+                 : 0.0;              /* mean_nis */
+    out[10] = s->fixes;              /* camera_fixes */
+    out[11] = s->steps;              /* steps */
+    out[12] = hypot(s->error[0], s->error[1]);  /* final_position_error */
+}

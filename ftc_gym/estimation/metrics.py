@@ -1,7 +1,8 @@
 """Localization error metrics: per-episode accumulators and their summary.
 
 The accumulator is a float64 vector (layout ``A_*``) updated by the compiled filter step
-(:func:`accumulate`) and summarised in Python (:func:`summarize`). Errors are estimate
+(:func:`accumulate`) and summarised (:func:`summarize_batch`: the readable statement;
+the envs use the C core's ``ftc_score_summary``, tied to it by a test). Errors are estimate
 minus truth at the same instant, the heading error wrapped to (-pi, pi].
 
 "RMSE" here is the true root mean square. The paper's tables call
@@ -25,6 +26,7 @@ __all__ = [
     "summarize_batch",
     "localization_metrics",
     "METRIC_NAMES",
+    "COUNT_METRICS",
 ]
 
 A_SQ = 0  # 6: sums of squared errors per state
@@ -41,6 +43,10 @@ METRIC_NAMES = (
     "rmse_x", "rmse_y", "rmse_xy", "rmse_theta", "rmse_xdot", "rmse_ydot", "rmse_thetadot",
     "paper_xy", "mean_nees", "mean_nis", "camera_fixes", "steps", "final_position_error",
 )  # fmt: skip
+
+
+#: The metrics that count (int64 in a summary; the rest are float64).
+COUNT_METRICS = frozenset({"camera_fixes", "steps"})
 
 
 def accumulate(

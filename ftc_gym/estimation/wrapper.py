@@ -12,15 +12,16 @@ from gymnasium import spaces
 
 from ftc_gym import _ftc_core
 from ftc_gym.config import EnvConfig, FilterConfig, filter_config_of
-from ftc_gym.core import score_accumulators
 from ftc_gym.env import FTCMecanumEnv
 from ftc_gym.estimation.base import Estimator, EstimatorFactory, NonFiniteEstimate
 from ftc_gym.estimation.localization import Localization
-from ftc_gym.estimation.metrics import summarize_batch
+from ftc_gym.estimation.metrics import COUNT_METRICS, METRIC_NAMES
 from ftc_gym.estimation.modes import MODES, mode_id
 from ftc_gym.regimes import REGIMES, feature_space
 
 __all__ = ["LocalizationWrapper", "OBSERVATION_MODES", "observation_space"]
+
+_ONE = np.ones(1, dtype=np.bool_)  # the single env's one robot, selected
 
 #: Observation regimes of the wrapper: those that run an estimator
 #: (:data:`ftc_gym.regimes.REGIMES`; ``"raw"`` means: no wrapper).
@@ -210,9 +211,9 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def metrics(self) -> dict[str, Any]:
         """The episode's localization metrics so far (``info["localization"]``'s dict)."""
-        sc = self._loc.score
-        return {k: v[0].item() for k, v in summarize_batch(score_accumulators(sc),
-                                                           sc["error"]).items()}  # fmt: skip
+        row = _ftc_core.summaries(self._loc.assessor, _ONE)[:, 0]  # one C call
+        return {k: int(v) if k in COUNT_METRICS else float(v)
+                for k, v in zip(METRIC_NAMES, row.tolist(), strict=True)}  # fmt: skip
 
     @property
     def estimate(self) -> np.ndarray:
