@@ -566,3 +566,41 @@ def test_score_summary_equals_the_readable_metrics() -> None:
         assert_bits_equal(got[j][select], ref[name][select].astype(np.float64), name)
         assert not got[j][~select].any(), name
     assert (sc["steps"] == 0).any() and (sc["nis_steps"] == 0).any()
+
+
+def test_camera_select_at_the_edge_of_the_view_decides_as_the_formula() -> None:
+    """The core decides "in view" without atan2 when a point is clearly inside or outside
+    (sense.c ``in_view``); at the edge of the field of view (bearings hf + delta with
+    delta down to 1e-17 rad, headings up to 3e3 rad, fields of view up to 180 degrees) it
+    must still agree with the formula (``ftc_gym.sensors.camera_select``) every time."""
+    from ftc_gym.sensors import camera_select
+
+    m = CoreModel.from_config(EnvConfig())
+    params = m.params.copy()
+    params["n_images"] = 1
+    rng = np.random.default_rng(21)
+    deltas = (0.0, 1e-17, -1e-17, 1e-15, -1e-15, 1e-12, -1e-12, 1e-9, -1e-9, 1e-7, -1e-7)
+    agree = inside = 0
+    for it in range(2500):
+        x, y = rng.uniform(-70, 70, 2)
+        th = rng.uniform(-1, 1) * (4.0, 20.0, 1e3, 3e3)[it % 4]
+        hf = math.pi / 2 - rng.uniform(0, 1e-4) if it % 5 == 0 else rng.uniform(0, 1.55)
+        params["half_fov"] = hf
+        for delta in deltas:
+            b = rng.choice([-1.0, 1.0]) * (hf + delta)
+            bi = rng.uniform(-0.5, 0.5) * hf
+            r1, r2 = rng.uniform(1, 100, 2)
+            im = np.array([(x + r1 * math.cos(th + b), y + r1 * math.sin(th + b),
+                            x + r2 * math.cos(th + bi), y + r2 * math.sin(th + bi))])
+            images = np.zeros(1, dtype=IMAGE_DTYPE)
+            images["x1"], images["y1"], images["x2"], images["y2"] = im.T
+            got = _ftc_core.camera_select(params, images, x, y, th)
+            want = camera_select(x, y, th, im, hf)
+            assert got[0] == want[0], (x, y, th, hf, delta)
+            if want[0] >= 0:  # the distance by libm's hypot, as the core's (math.hypot
+                # is CPython's own and may differ in the last bit)
+                cx, cy = 0.5 * (im[0, 0] + im[0, 2]), 0.5 * (im[0, 1] + im[0, 3])
+                assert_bits_equal(np.array([got[1]]), np.hypot([cx - x], [cy - y]), "d")
+                inside += 1
+            agree += 1
+    assert 0.3 < inside / agree < 0.7  # both sides of the edge were tried

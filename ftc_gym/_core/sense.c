@@ -14,15 +14,46 @@ static inline double noisy_reading(double value, double slope, double floor_,
     return value + sqrt(slope * value * value + floor_) * normal;
 }
 
+/* The bearing test of ftc_gym.sensors.camera_select: |wrap(atan2(dy, dx) - theta)| <= hf
+ * for the point at (dx, dy) (in) from the camera. */
+static inline int bearing_within(double dx, double dy, double theta, double hf) {
+    return fabs(ftc_wrap(atan2(dy, dx) - theta)) <= hf;
+}
+
+/* The same decision, made without atan2 when the point is clearly inside or outside the
+ * wedge, from its coordinates in the camera's frame (c, s: cos and sin of theta;
+ * t: tan(hf)): along the axis f = c dx + s dy, across it g = |c dy - s dx| - t f.
+ * Rounding moves f and g by less than 1e-15 (1 + t) r (r = |dx| + |dy|) and the formula's
+ * bearing by less than 1e-12 rad (|theta| <= 1e3); a margin of FTC_VIEW_MARGIN (1 + t) r
+ * keeps every quick decision more than 1e-10 rad from the edge (t <= 1e5), so it is the
+ * formula's. Within the margin (and outside those bounds) the formula decides. */
+#define FTC_VIEW_MARGIN 1e-9
+static inline int in_view(double dx, double dy, double theta, double hf, double c, double s,
+                          double t, int quick) {
+    if (quick) {
+        const double f = c * dx + s * dy;
+        const double g = fabs(c * dy - s * dx) - t * f;
+        const double m = FTC_VIEW_MARGIN * (1.0 + t) * (fabs(dx) + fabs(dy));
+        if (f > m && g < -m) return 1;
+        if (g > m || f < -m) return 0;
+    }
+    return bearing_within(dx, dy, theta, hf);
+}
+
 int64_t ftc_camera_select_in(const ftc_image *images, int64_t n_images, double half_fov,
                              double x, double y, double theta, double *d) {
     int64_t best = -1;
     double best_d = NAN;
+    /* the quick test's bounds (see in_view): a field of view below 180 degrees by more
+     * than 1e-5 rad, a heading within 1e3 rad of zero */
+    const double t = tan(half_fov);
+    const int quick = half_fov >= 0.0 && t <= 1e5 && fabs(theta) <= 1e3;
+    const double c = quick ? cos(theta) : 0.0;
+    const double sn = quick ? sin(theta) : 0.0;
     for (int64_t k = 0; k < n_images; k++) {
         const ftc_image *im = &images[k];
-        double b1 = ftc_wrap(atan2(im->y1 - y, im->x1 - x) - theta);
-        double b2 = ftc_wrap(atan2(im->y2 - y, im->x2 - x) - theta);
-        if (fabs(b1) <= half_fov && fabs(b2) <= half_fov) {
+        if (in_view(im->x1 - x, im->y1 - y, theta, half_fov, c, sn, t, quick) &&
+            in_view(im->x2 - x, im->y2 - y, theta, half_fov, c, sn, t, quick)) {
             double cx = 0.5 * (im->x1 + im->x2);
             double cy = 0.5 * (im->y1 + im->y2);
             double dk = hypot(cx - x, cy - y);
