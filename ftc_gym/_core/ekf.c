@@ -183,7 +183,8 @@ static inline __attribute__((always_inline)) int update_rows(
     const double *R, const int *mask, const int *angle, double *y_out, double *S_out,
     double *nis, const int k) {
     enum { n = N3, m = N3, c = N3 + 1 };
-    double hs[N3 * n], rs[N3 * N3], y[N3], po[n * N3], so[N3 * N3], ro[N3 * c];
+    /* po zeroed: only its used entries are read, which GCC cannot prove once unrolled */
+    double hs[N3 * n], rs[N3 * N3], y[N3], po[n * N3] = {0}, so[N3 * N3], ro[N3 * c];
     double io[n * n], to[n * n], ko[n * N3];
     int a = 0;
     FTC_UNROLL
@@ -430,6 +431,10 @@ void ftc_ekf_step(const ftc_filter_params *fp, const ftc_image *images, const ft
         }
         rows = kc + ke;
         nis = nis_c + nis_e;
+        /* ekf_update3 wrote each block's 3 x 3 of S_out before returning its rows (<= 3);
+         * GCC, once the loops are unrolled, cannot prove it and warns */
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
         memset(f->innovation, 0, sizeof(f->innovation));
         memset(f->innovation_cov, 0, sizeof(f->innovation_cov));
         for (int a = 0; a < kc; a++) {
@@ -440,6 +445,7 @@ void ftc_ekf_step(const ftc_filter_params *fp, const ftc_image *images, const ft
             f->innovation[kc + a] = y_out[3 + a];
             for (int b = 0; b < ke; b++) f->innovation_cov[kc + a][kc + b] = S_out[3 + a][3 + b];
         }
+#pragma GCC diagnostic pop
     }
     for (int j = 0; j < N6; j++)
         if (!isfinite(x[j])) {
