@@ -107,10 +107,105 @@ def reproduce_summary() -> dict[str, Any]:
     return _pack({"summary": flat})
 
 
+def _hash_value(h: Any, v: Any, path: str = "") -> None:
+    """Feed ``v`` into ``h``: dicts by sorted key, arrays by dtype, shape and bytes (object
+    arrays element by element), anything else by its type's name and repr."""
+    if isinstance(v, dict):
+        for k in sorted(v):
+            h.update(f"{path}/{k}".encode())
+            _hash_value(h, v[k], f"{path}/{k}")
+    elif isinstance(v, np.ndarray):
+        h.update(f"nd{v.dtype}{v.shape}".encode())
+        if v.dtype == object:
+            for x in v.ravel():
+                _hash_value(h, x, path)
+        else:
+            h.update(np.ascontiguousarray(v).tobytes())
+    else:
+        h.update(type(v).__name__.encode())
+        h.update(repr(v).encode())
+
+
+def _returns_actions(k: int, kind: int) -> np.ndarray:
+    """Wheel commands of step ``k``: curves (0), full ahead (1: off the field), or the
+    curves reversed (2); float32 and float64 in turn (both accepted types)."""
+    a = 0.4 * np.sin(0.02 * k + np.arange(4) * 0.7) + 0.3
+    a = np.full(4, 0.9) if kind == 1 else (-a if kind == 2 else a)
+    return a.astype(np.float32 if k % 2 else np.float64)
+
+
+def single_returns(**kwargs: Any) -> dict[str, Any]:
+    """Every return of ``reset`` and ``step`` (observation, reward, flags, every ``info``
+    entry and its type) of three episodes (seeds 11-13, one per action kind) of
+    ``gymnasium.make("FTCMecanum-v0", **kwargs)``."""
+    env = gymnasium.make("FTCMecanum-v0", **kwargs)
+    h = hashlib.sha256()
+    rewards = []
+    for ep in range(3):
+        for v in env.reset(seed=11 + ep):
+            _hash_value(h, v)
+        for k in range(1600):
+            out = env.step(_returns_actions(k, ep))
+            for v in out:
+                _hash_value(h, v)
+            rewards.append(out[1])
+            if out[2] or out[3]:
+                break
+    return {"sha256": h.hexdigest(), "sample": {"reward": [float(f"{r:.17g}")
+                                                           for r in rewards[::100]]}}
+
+
+def vector_returns(**kwargs: Any) -> dict[str, Any]:
+    """Every return of 700 steps of 12 sub-envs (seeds 3 ..; a third drive curves, a third
+    full ahead, a third backwards) of the native vector env with ``kwargs``."""
+    env = gymnasium.make_vec("FTCMecanum-v0", num_envs=12,
+                             vectorization_mode="vector_entry_point", **kwargs)
+    h = hashlib.sha256()
+    for v in env.reset(seed=3):
+        _hash_value(h, v)
+    rewards = []
+    for k in range(700):
+        a = np.tile(0.4 * np.sin(0.02 * k + np.arange(4) * 0.7) + 0.3, (12, 1))
+        a[1::3] = 0.9
+        a[2::3] = -0.5
+        out = env.step(a)
+        for v in out:
+            _hash_value(h, v)
+        rewards.append(out[1][:4])
+    return _pack_digest(h, {"reward": rewards})
+
+
+def _pack_digest(h: Any, arrays: dict[str, list[Any]]) -> dict[str, Any]:
+    sample = {name: [float(f"{v:.17g}") for v in np.asarray(seq, dtype=np.float64)[::100].ravel()]
+              for name, seq in arrays.items()}  # fmt: skip
+    return {"sha256": h.hexdigest(), "sample": sample}
+
+
+_RANDOMIZED = {"randomization": {"noise_scale": (0.5, 16), "fov_deg": (50, 90)}}
+
+#: Whole returns (every info entry and its type), recorded when the single env's step
+#: moved into the binding; equal to those of the Python-built step before it (checked).
+RETURNS: dict[str, Callable[[], dict[str, Any]]] = {
+    "returns/single/raw": lambda: single_returns(observation="raw"),
+    "returns/single/estimate": lambda: single_returns(),
+    "returns/single/raw_features": lambda: single_returns(observation="raw_features"),
+    "returns/single/paid_once": lambda: single_returns(off_field_ends_episode=False,
+                                                       goal_ends_episode=False),
+    "returns/single/randomized_dropout": lambda: single_returns(camera={"dropout": 0.5},
+                                                                **_RANDOMIZED),
+    "returns/vector/next_step": lambda: vector_returns(),
+    "returns/vector/same_step_randomized": lambda: vector_returns(autoreset_mode="SameStep",
+                                                                  **_RANDOMIZED),
+    "returns/vector/period_estimate_no_var": lambda: vector_returns(
+        policy_period=0.03, observation="estimate_no_var"),
+    "returns/vector/raw": lambda: vector_returns(observation="raw"),
+}
+
 CASES: dict[str, Callable[[], dict[str, Any]]] = {
     **{f"single/{m}": (lambda m=m: single_env(m)) for m in MODES},
     "vector/64": vector_env,
     "reproduce/10": reproduce_summary,
+    **RETURNS,
 }
 
 
@@ -134,7 +229,13 @@ def compare(name: str, got: dict[str, Any], want: dict[str, Any]) -> str | None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--write", action="store_true", help="write tests/golden/golden.json")
+    ap.add_argument("--only", nargs="*", help="compute these cases only (no --write)")
     args = ap.parse_args()
+    if args.only:
+        want = json.loads(GOLDEN.read_text())
+        for name in args.only:
+            print(compare(name, CASES[name](), want[name]) or f"{name}: identical")
+        return
     data = {name: fn() for name, fn in CASES.items()}
     if args.write:
         GOLDEN.parent.mkdir(exist_ok=True)

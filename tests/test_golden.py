@@ -1,5 +1,8 @@
 """Pinned numbers: seeded rollouts (single env in all four modes, the vector env through
-autoresets) and a small reproduction summary are bit-identical to ``tests/golden``.
+autoresets), a small reproduction summary and whole returns (every ``info`` entry and its
+type; ``returns/...``: the raw and EKF single env, paid-once ends, randomization and
+dropout, the vector env in both autoreset modes and with a policy period) are
+bit-identical to ``tests/golden``.
 
 Regenerate only when a change is meant to alter results:
 ``.venv/bin/python tests/golden_rollouts.py --write`` (see that module).
