@@ -20,12 +20,14 @@ import pytest
 from _digest import Digest, random_start, sampled
 from test_core import DTYPES, assert_bits_equal, driving_actions
 
+from ftc_gym import _ftc_core
 from ftc_gym.config import Camera, EnvConfig, FilterConfig, make_config
 from ftc_gym.core import (
     EKF_DTYPE,
     FEATURE_PARAMS_DTYPE,
     FEATURES_DTYPE,
     FILTER_PARAMS_DTYPE,
+    PACKET_DTYPE,
     SCORE_DTYPE,
     CoreFilterModel,
     CoreSimulator,
@@ -162,7 +164,6 @@ def check_filter_params_against_config(m: CoreFilterModel, env: EnvConfig,
 
 
 def test_binding_names_the_bad_parameter() -> None:
-    from ftc_gym import _ftc_core
 
     run = FilterRun("accuracy", "model", False, 2, 0)
     m, sim, loc = run.model, run.sim, run.loc
@@ -265,4 +266,41 @@ def test_non_finite_estimate_is_reported_alike(request: pytest.FixtureRequest) -
     run.sim.step(driving_actions(6, n))
     assert run.filter_step() == -1
     run.record(digest, True)
+    digest.check(request)
+
+
+def test_filter_updates_with_covariances_not_positive_definite(
+    request: pytest.FixtureRequest,
+) -> None:
+    """Both blocks updated with all their rows (a camera fix and three encoders: the update
+    that does the two blocks together), from random states and covariances of which a
+    fifth are not positive definite in the pose block (the prediction replaces the
+    velocity block's with Q): every field of every filter pinned over 5 steps (recorded
+    from the build that updated the blocks one after the other), the failures flagged."""
+    m = CoreFilterModel.from_config(EnvConfig(), FilterConfig(), "model+odometry+camera")
+    n = 400
+    rng = np.random.default_rng(5)
+    ekf = np.zeros(n, dtype=EKF_DTYPE)
+    pk = np.zeros(n, dtype=PACKET_DTYPE)
+    ekf["mean"] = rng.normal(0, 20, (n, 6))
+    a = rng.normal(0, 1, (n, 6, 6))
+    cov = a @ a.transpose(0, 2, 1) * rng.exponential(1, (n, 1, 1))
+    cov[:, :3, 3:] = 0.0  # block diagonal, as the filter keeps it
+    cov[:, 3:, :3] = 0.0
+    cam_bad = rng.random(n) < 0.2
+    cov[cam_bad, 0, 0] = -10.0 * rng.random(int(cam_bad.sum()))
+    ekf["cov"] = cov
+    pk["wheels"] = rng.normal(0, 10, (n, 4))
+    pk["camera_valid"] = 1
+    pk["image"] = rng.integers(0, m.images.shape[0], n)
+    flt = _ftc_core.Filter(m.filter_params, m.images, pk, ekf)
+    digest = Digest()
+    for k in range(5):
+        pk["encoders"] = rng.normal(0, 20, (n, 3))
+        pk["camera"] = rng.normal(0, 30, (n, 3))
+        flt.step()
+        digest.add("ekf", ekf.view(np.uint8).reshape(n, -1), sample=False)
+        digest.add("mean", ekf["mean"], sample=k == 4)
+    bad = ekf["bad"] > 0
+    assert bad[cam_bad].mean() > 0.5 and not bad[~cam_bad].any()
     digest.check(request)

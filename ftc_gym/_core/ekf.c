@@ -299,6 +299,218 @@ static inline __attribute__((always_inline)) int update_rows(
     return k;
 }
 
+/* --- both 3-state blocks with all their rows at once ------------------------------- */
+
+/* One block's update problem (the arguments of ekf_update3). */
+typedef struct ftc_block {
+    double *x, *P;
+    const double *z, *zp, *H, *R;
+    const int *angle;
+    double *y_out, *S_out, *nis;
+} ftc_block;
+
+/* chol_solve with k = 3, c = 4 for Q problems side by side: each value by the same
+ * operations as chol_solve's, the problems' independent chains interleaved (the
+ * divisions and square roots of one overlap the other's). ok[p] becomes 0 when S[p] is
+ * not positive definite (its B is then not used). */
+static inline __attribute__((always_inline)) void chol_solve_q(const int Q, double S[][9],
+                                                                double B[][12], int ok[]) {
+    enum { k = 3, c = 4 };
+    FTC_UNROLL
+    for (int j = 0; j < k; j++) {
+        double d[2];
+        FTC_UNROLL
+        for (int p = 0; p < Q; p++) {
+            d[p] = S[p][j * k + j];
+            FTC_UNROLL
+            for (int m = 0; m < j; m++) d[p] -= S[p][j * k + m] * S[p][j * k + m];
+            if (!(d[p] > 0.0)) ok[p] = 0;
+            d[p] = sqrt(d[p] > 0.0 ? d[p] : 1.0); /* a failed problem's values go unused */
+            S[p][j * k + j] = d[p];
+        }
+        FTC_UNROLL
+        for (int i = j + 1; i < k; i++)
+            FTC_UNROLL
+            for (int p = 0; p < Q; p++) {
+                double acc = S[p][i * k + j];
+                FTC_UNROLL
+                for (int m = 0; m < j; m++) acc -= S[p][i * k + m] * S[p][j * k + m];
+                S[p][i * k + j] = acc / d[p];
+            }
+    }
+    FTC_UNROLL
+    for (int col = 0; col < c; col++) {
+        FTC_UNROLL
+        for (int i = 0; i < k; i++)
+            FTC_UNROLL
+            for (int p = 0; p < Q; p++) {
+                double acc = B[p][i * c + col];
+                FTC_UNROLL
+                for (int m = 0; m < i; m++) acc -= S[p][i * k + m] * B[p][m * c + col];
+                B[p][i * c + col] = acc / S[p][i * k + i];
+            }
+        FTC_UNROLL
+        for (int i = k - 1; i >= 0; i--)
+            FTC_UNROLL
+            for (int p = 0; p < Q; p++) {
+                double acc = B[p][i * c + col];
+                FTC_UNROLL
+                for (int m = i + 1; m < k; m++) acc -= S[p][m * k + i] * B[p][m * c + col];
+                B[p][i * c + col] = acc / S[p][i * k + i];
+            }
+    }
+}
+
+/* ekf_update3 of two blocks that use all their rows, interleaved: the same operations
+ * for each value as update_rows with k = 3 (so the same numbers), the blocks' dependency
+ * chains side by side. st[p]: 3, or -1 when block p's S is not positive definite (then
+ * its x and P are unchanged and *nis is NaN, as ekf_update3 leaves them). */
+static void ekf_update3_pair(const ftc_block *blk, int st[2]) {
+    enum { Q = 2, n = N3, c = N3 + 1 };
+    double hs[Q][9], rs[Q][9], y[Q][3], po[Q][9], so[Q][9], ro[Q][12];
+    double io[Q][9], to[Q][9], ko[Q][9];
+    int ok[Q] = {1, 1};
+    FTC_UNROLL
+    for (int p = 0; p < Q; p++) {
+        const ftc_block *b = &blk[p];
+        FTC_UNROLL
+        for (int i = 0; i < N3; i++) {
+            b->y_out[i] = 0.0;
+            FTC_UNROLL
+            for (int j = 0; j < N3; j++) AT(b->S_out, i, j) = 0.0;
+        }
+        *b->nis = 0.0;
+        FTC_UNROLL
+        for (int i = 0; i < N3; i++) {
+            const double d = b->z[i] - b->zp[i];
+            y[p][i] = b->angle[i] ? ftc_wrap(d) : d;
+            FTC_UNROLL
+            for (int j = 0; j < n; j++) hs[p][i * n + j] = AT(b->H, i, j);
+            FTC_UNROLL
+            for (int q = 0; q < N3; q++) rs[p][i * N3 + q] = AT(b->R, i, q);
+        }
+    }
+    FTC_UNROLL
+    for (int r = 0; r < n; r++)
+        FTC_UNROLL
+        for (int bb = 0; bb < N3; bb++)
+            FTC_UNROLL
+            for (int p = 0; p < Q; p++) {
+                double acc = 0.0;
+                FTC_UNROLL
+                for (int j = 0; j < n; j++) {
+                    const double h = hs[p][bb * n + j];
+                    if (h != 0.0) acc += AT(blk[p].P, r, j) * h;
+                }
+                po[p][r * N3 + bb] = acc;
+            }
+    FTC_UNROLL
+    for (int a2 = 0; a2 < N3; a2++)
+        FTC_UNROLL
+        for (int bb = 0; bb < N3; bb++)
+            FTC_UNROLL
+            for (int p = 0; p < Q; p++) {
+                double acc = rs[p][a2 * N3 + bb];
+                FTC_UNROLL
+                for (int j = 0; j < n; j++) {
+                    const double h = hs[p][a2 * n + j];
+                    if (h != 0.0) acc += h * po[p][j * N3 + bb];
+                }
+                so[p][a2 * N3 + bb] = acc;
+            }
+    FTC_UNROLL
+    for (int p = 0; p < Q; p++) {
+        FTC_UNROLL
+        for (int a2 = 0; a2 < N3; a2++) {
+            blk[p].y_out[a2] = y[p][a2];
+            FTC_UNROLL
+            for (int bb = 0; bb < N3; bb++) AT(blk[p].S_out, a2, bb) = so[p][a2 * N3 + bb];
+            FTC_UNROLL
+            for (int j = 0; j < n; j++) ro[p][a2 * c + j] = po[p][j * N3 + a2];
+            ro[p][a2 * c + n] = y[p][a2];
+        }
+    }
+    chol_solve_q(Q, so, ro, ok);
+    FTC_UNROLL
+    for (int p = 0; p < Q; p++) {
+        if (!ok[p]) {
+            *blk[p].nis = NAN;
+            st[p] = -1;
+            continue;
+        }
+        st[p] = N3;
+        double s_nis = 0.0;
+        FTC_UNROLL
+        for (int a2 = 0; a2 < N3; a2++) s_nis += y[p][a2] * ro[p][a2 * c + n];
+        *blk[p].nis = s_nis;
+    }
+    FTC_UNROLL
+    for (int j = 0; j < n; j++) /* x += K y */
+        FTC_UNROLL
+        for (int p = 0; p < Q; p++) {
+            if (!ok[p]) continue;
+            double acc = 0.0;
+            FTC_UNROLL
+            for (int a2 = 0; a2 < N3; a2++) acc += ro[p][a2 * c + j] * y[p][a2];
+            blk[p].x[j] += acc;
+        }
+    FTC_UNROLL
+    for (int r = 0; r < n; r++)
+        FTC_UNROLL
+        for (int j = 0; j < n; j++)
+            FTC_UNROLL
+            for (int p = 0; p < Q; p++) {
+                double acc = r == j ? 1.0 : 0.0;
+                FTC_UNROLL
+                for (int a2 = 0; a2 < N3; a2++) acc -= ro[p][a2 * c + r] * hs[p][a2 * n + j];
+                io[p][r * n + j] = acc;
+            }
+    FTC_UNROLL
+    for (int r = 0; r < n; r++)
+        FTC_UNROLL
+        for (int j = 0; j < n; j++)
+            FTC_UNROLL
+            for (int p = 0; p < Q; p++) {
+                double acc = 0.0;
+                FTC_UNROLL
+                for (int q = 0; q < n; q++) acc += io[p][r * n + q] * AT(blk[p].P, q, j);
+                to[p][r * n + j] = acc;
+            }
+    FTC_UNROLL
+    for (int r = 0; r < n; r++)
+        FTC_UNROLL
+        for (int bb = 0; bb < N3; bb++)
+            FTC_UNROLL
+            for (int p = 0; p < Q; p++) {
+                double acc = 0.0;
+                FTC_UNROLL
+                for (int a2 = 0; a2 < N3; a2++) acc += ro[p][a2 * c + r] * rs[p][a2 * N3 + bb];
+                ko[p][r * N3 + bb] = acc;
+            }
+    FTC_UNROLL
+    for (int r = 0; r < n; r++)
+        FTC_UNROLL
+        for (int j = r; j < n; j++)
+            FTC_UNROLL
+            for (int p = 0; p < Q; p++) {
+                if (!ok[p]) continue;
+                double acc = 0.0;
+                FTC_UNROLL
+                for (int q = 0; q < n; q++) acc += to[p][r * n + q] * io[p][j * n + q];
+                FTC_UNROLL
+                for (int bb = 0; bb < N3; bb++) acc += ko[p][r * N3 + bb] * ro[p][bb * c + j];
+                AT(blk[p].P, r, j) = acc;
+            }
+    FTC_UNROLL
+    for (int p = 0; p < Q; p++) {
+        if (!ok[p]) continue;
+        FTC_UNROLL
+        for (int r = 0; r < n; r++)
+            FTC_UNROLL
+            for (int j = 0; j < r; j++) AT(blk[p].P, r, j) = AT(blk[p].P, j, r);
+    }
+}
+
 /* --- the filter step ----------------------------------------------------------------- */
 
 void ftc_ekf_reset(ftc_ekf *f, const double mean[FTC_STATE_DIM], const double *cov) {
@@ -421,10 +633,24 @@ void ftc_ekf_step(const ftc_filter_params *fp, const ftc_image *images, const ft
          * encoder rows on the velocity (as the numba filter does). */
         const double *H = &fp->measurement_jacobian[0][0];
         double nis_c, nis_e;
-        const int kc = ekf_update3(&x[0], &P[0][0], &z[0], &zp[0], H, &R[0][0], &mask[0],
-                                   &angle[0], &y_out[0], &S_out[0][0], &nis_c);
-        const int ke = ekf_update3(&x[3], &P[3][3], &z[3], &zp[3], H + 3 * N6 + 3, &R[3][3],
-                                   &mask[3], &angle[3], &y_out[3], &S_out[3][3], &nis_e);
+        int kc, ke;
+        if (mask[0] && mask[1] && mask[2] && mask[3] && mask[4] && mask[5]) {
+            /* a camera fix and all encoders: both blocks together (the same numbers) */
+            const ftc_block blk[2] = {
+                {&x[0], &P[0][0], &z[0], &zp[0], H, &R[0][0], &angle[0], &y_out[0],
+                 &S_out[0][0], &nis_c},
+                {&x[3], &P[3][3], &z[3], &zp[3], H + 3 * N6 + 3, &R[3][3], &angle[3],
+                 &y_out[3], &S_out[3][3], &nis_e}};
+            int st[2];
+            ekf_update3_pair(blk, st);
+            kc = st[0];
+            ke = st[1];
+        } else {
+            kc = ekf_update3(&x[0], &P[0][0], &z[0], &zp[0], H, &R[0][0], &mask[0],
+                             &angle[0], &y_out[0], &S_out[0][0], &nis_c);
+            ke = ekf_update3(&x[3], &P[3][3], &z[3], &zp[3], H + 3 * N6 + 3, &R[3][3],
+                             &mask[3], &angle[3], &y_out[3], &S_out[3][3], &nis_e);
+        }
         if (kc < 0 || ke < 0) {
             f->bad = 1;
             return;
