@@ -6,8 +6,9 @@ arithmetic); ``-ffp-contract=off`` (no fused multiply-add: ``a * b + c`` rounds 
 in the Python source); ``-fno-math-errno`` (no errno bookkeeping; the same IEEE results);
 ``-fopenmp`` (the opt-in threads); nothing machine-specific.
 
-Two build-time savings (:class:`BuildExt`): the Cython binding, which only checks
-arguments and moves data, compiles at ``-O1 -g0`` (it was 85 % of the compile time at
+Two build-time savings (:class:`BuildExt`): the Cython binding, which checks
+arguments, moves data and builds the envs' return values (Python objects: the C API
+calls dominate, not the optimiser), compiles at ``-O1 -g0`` (it was 85 % of the compile time at
 ``-O3 -g``); and a rebuild compiles only the sources whose object file is older than the
 source or a header, so ``python setup.py build_ext --inplace`` after an edit of one kernel
 recompiles that one file (``make`` does this; ``pip install`` builds in a fresh directory

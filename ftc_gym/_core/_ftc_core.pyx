@@ -1,6 +1,10 @@
 # cython: language_level=3, boundscheck=False, wraparound=False, initializedcheck=False
-"""The thin binding of the C core (``core.h``): struct layouts, checked entry points and
-:class:`Batch`, the fast path (arrays checked once, then one C call per control step).
+"""The thin binding of the C core (``core.h``): struct layouts, checked entry points,
+the fast paths (arrays checked once, then one C call per control step: :class:`Batch`,
+:class:`Filter`, :class:`Assessor`, :class:`Pipeline`), and the Gymnasium return values
+built here rather than in Python: the single env's (:class:`Stepper`) and the vector
+env's arrays (:func:`outcome_arrays`, :func:`info_arrays`, :func:`features_array`,
+:func:`summaries`).
 
 Structs are numpy structured dtypes built from the offsets and sizes the C compiler
 reports (:func:`layout`), so Python and C cannot disagree on a field. Units are the
@@ -8,8 +12,7 @@ paper's: inches, radians, seconds, rad/s.
 """
 
 from libc.stdint cimport int64_t, uint8_t, uint64_t, uintptr_t
-from libc.string cimport memset
-from libc.string cimport memcpy
+from libc.string cimport memcpy, memset
 
 import numpy as np
 
