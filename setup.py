@@ -8,7 +8,8 @@ in the Python source); ``-fno-math-errno`` (no errno bookkeeping; the same IEEE 
 
 Two build-time savings (:class:`BuildExt`): the Cython binding, which checks
 arguments, moves data and builds the envs' return values (Python objects: the C API
-calls dominate, not the optimiser), compiles at ``-O1 -g0`` (it was 85 % of the compile time at
+calls dominate; at ``-O3`` the env steps measured the same, 1.85 / 2.94 against 1.84 /
+2.87 us), compiles at ``-O1 -g0`` (it was 85 % of the compile time at
 ``-O3 -g``); and a rebuild compiles only the sources whose object file is older than the
 source or a header, so ``python setup.py build_ext --inplace`` after an edit of one kernel
 recompiles that one file (``make`` does this; ``pip install`` builds in a fresh directory
