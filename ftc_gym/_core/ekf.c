@@ -145,158 +145,15 @@ static inline int chol_solve(double *S, int k, double *B, int c) {
 /* A 3-state block of the 6-state arrays: element (i, j) at base[i * stride + j]. */
 #define AT(base, i, j) (base)[(i) * N6 + (j)]
 
-/* The measurement update (eq. 10-12, 16, 18) of a 3-state block with the rows where
- * mask (ekf_update / _update_rows): x (3), P (3x3 in a 6x6 array), z, zp = h(x) (3),
- * H and R (3x3 in 6x6 arrays). y = z - zp (wrapped where angle), S = H P H^T + R,
- * K = P H^T S^-1, x += K y, Joseph-form P, symmetrised. Writes the used rows' y and S
- * compacted to y_out (3) and S_out (3x3 in 6x6, rest zero). Returns the rows used (0:
- * nothing changed; -1: S not positive definite) and *nis = y^T S^-1 y. */
-static inline __attribute__((always_inline)) int update_rows(
-    double *x, double *P, const double *z, const double *zp, const double *H,
-    const double *R, const int *mask, const int *angle, double *y_out, double *S_out,
-    double *nis, const int k);
-
-static int ekf_update3(double *x, double *P, const double *z, const double *zp,
-                       const double *H, const double *R, const int *mask, const int *angle,
-                       double *y_out, double *S_out, double *nis) {
+/* Clear a block's update outputs: y_out (3), its 3x3 of S_out and *nis. */
+static inline void clear_outputs(double *y_out, double *S_out, double *nis) {
     FTC_UNROLL
     for (int i = 0; i < N3; i++) {
         y_out[i] = 0.0;
         FTC_UNROLL
         for (int j = 0; j < N3; j++) AT(S_out, i, j) = 0.0;
     }
-    int k = 0;
-    FTC_UNROLL
-    for (int i = 0; i < N3; i++)
-        if (mask[i]) k++;
     *nis = 0.0;
-    if (k == 0) return 0;
-    /* all rows: the same body with k a constant, which the compiler unrolls (as numba's
-     * ekf_update does with its literal sizes) */
-    if (k == N3) return update_rows(x, P, z, zp, H, R, mask, angle, y_out, S_out, nis, N3);
-    return update_rows(x, P, z, zp, H, R, mask, angle, y_out, S_out, nis, k);
-}
-
-/* The body of ekf_update3 for its k (> 0) used rows (_update_rows). */
-static inline __attribute__((always_inline)) int update_rows(
-    double *x, double *P, const double *z, const double *zp, const double *H,
-    const double *R, const int *mask, const int *angle, double *y_out, double *S_out,
-    double *nis, const int k) {
-    enum { n = N3, m = N3, c = N3 + 1 };
-    /* po zeroed: only its used entries are read, which GCC cannot prove once unrolled */
-    double hs[N3 * n], rs[N3 * N3], y[N3], po[n * N3] = {0}, so[N3 * N3], ro[N3 * c];
-    double io[n * n], to[n * n], ko[n * N3];
-    int a = 0;
-    FTC_UNROLL
-    for (int i = 0; i < m; i++) {
-        if (!mask[i]) continue;
-        const double d = z[i] - zp[i];
-        y[a] = angle[i] ? ftc_wrap(d) : d;
-        FTC_UNROLL
-        for (int j = 0; j < n; j++) hs[a * n + j] = AT(H, i, j);
-        int b = 0;
-        FTC_UNROLL
-        for (int q = 0; q < m; q++)
-            if (mask[q]) {
-                rs[a * k + b] = AT(R, i, q);
-                b++;
-            }
-        a++;
-    }
-    FTC_UNROLL
-    for (int r = 0; r < n; r++)
-        FTC_UNROLL
-        for (int b = 0; b < k; b++) {
-            double acc = 0.0;
-            FTC_UNROLL
-            for (int j = 0; j < n; j++) {
-                const double h = hs[b * n + j];
-                if (h != 0.0) acc += AT(P, r, j) * h;
-            }
-            po[r * k + b] = acc;
-        }
-    FTC_UNROLL
-    for (int a2 = 0; a2 < k; a2++)
-        FTC_UNROLL
-        for (int b = 0; b < k; b++) {
-            double acc = rs[a2 * k + b];
-            FTC_UNROLL
-            for (int j = 0; j < n; j++) {
-                const double h = hs[a2 * n + j];
-                if (h != 0.0) acc += h * po[j * k + b];
-            }
-            so[a2 * k + b] = acc;
-        }
-    FTC_UNROLL
-    for (int a2 = 0; a2 < k; a2++) {
-        y_out[a2] = y[a2];
-        FTC_UNROLL
-        for (int b = 0; b < k; b++) AT(S_out, a2, b) = so[a2 * k + b];
-    }
-    FTC_UNROLL
-    for (int a2 = 0; a2 < k; a2++) {
-        FTC_UNROLL
-        for (int j = 0; j < n; j++) ro[a2 * c + j] = po[j * k + a2];
-        ro[a2 * c + n] = y[a2];
-    }
-    if (!chol_solve(so, k, ro, c)) {
-        *nis = NAN;
-        return -1;
-    }
-    double s_nis = 0.0;
-    FTC_UNROLL
-    for (int a2 = 0; a2 < k; a2++) s_nis += y[a2] * ro[a2 * c + n];
-    *nis = s_nis;
-    FTC_UNROLL
-    for (int j = 0; j < n; j++) { /* x += K y */
-        double acc = 0.0;
-        FTC_UNROLL
-        for (int a2 = 0; a2 < k; a2++) acc += ro[a2 * c + j] * y[a2];
-        x[j] += acc;
-    }
-    FTC_UNROLL
-    for (int r = 0; r < n; r++)
-        FTC_UNROLL
-        for (int j = 0; j < n; j++) {
-            double acc = r == j ? 1.0 : 0.0;
-            FTC_UNROLL
-            for (int a2 = 0; a2 < k; a2++) acc -= ro[a2 * c + r] * hs[a2 * n + j];
-            io[r * n + j] = acc;
-        }
-    FTC_UNROLL
-    for (int r = 0; r < n; r++)
-        FTC_UNROLL
-        for (int j = 0; j < n; j++) {
-            double acc = 0.0;
-            FTC_UNROLL
-            for (int q = 0; q < n; q++) acc += io[r * n + q] * AT(P, q, j);
-            to[r * n + j] = acc;
-        }
-    FTC_UNROLL
-    for (int r = 0; r < n; r++)
-        FTC_UNROLL
-        for (int b = 0; b < k; b++) {
-            double acc = 0.0;
-            FTC_UNROLL
-            for (int a2 = 0; a2 < k; a2++) acc += ro[a2 * c + r] * rs[a2 * k + b];
-            ko[r * k + b] = acc;
-        }
-    FTC_UNROLL
-    for (int r = 0; r < n; r++)
-        FTC_UNROLL
-        for (int j = r; j < n; j++) {
-            double acc = 0.0;
-            FTC_UNROLL
-            for (int q = 0; q < n; q++) acc += to[r * n + q] * io[j * n + q];
-            FTC_UNROLL
-            for (int b = 0; b < k; b++) acc += ko[r * k + b] * ro[b * c + j];
-            AT(P, r, j) = acc;
-        }
-    FTC_UNROLL
-    for (int r = 0; r < n; r++)
-        FTC_UNROLL
-        for (int j = 0; j < r; j++) AT(P, r, j) = AT(P, j, r);
-    return k;
 }
 
 /* --- both 3-state blocks with all their rows at once ------------------------------- */
@@ -361,25 +218,21 @@ static inline __attribute__((always_inline)) void chol_solve_q(const int Q, doub
     }
 }
 
-/* ekf_update3 of two blocks that use all their rows, interleaved: the same operations
- * for each value as update_rows with k = 3 (so the same numbers), the blocks' dependency
- * chains side by side. st[p]: 3, or -1 when block p's S is not positive definite (then
- * its x and P are unchanged and *nis is NaN, as ekf_update3 leaves them). */
-static void ekf_update3_pair(const ftc_block *blk, int st[2]) {
-    enum { Q = 2, n = N3, c = N3 + 1 };
-    double hs[Q][9], rs[Q][9], y[Q][3], po[Q][9], so[Q][9], ro[Q][12];
-    double io[Q][9], to[Q][9], ko[Q][9];
-    int ok[Q] = {1, 1};
+/* The update of Q (1 or 2) blocks that use all their rows: update_rows' operations with
+ * k = 3 for each value (so the same numbers); with Q = 2 the blocks' dependency chains
+ * side by side (their divisions and square roots overlap). The outputs y_out, S_out and
+ * *nis must be cleared (clear_outputs). st[p]: 3, or -1 when block p's S is not positive
+ * definite (then its x and P are unchanged and *nis is NaN, as ekf_update3 leaves them). */
+static inline __attribute__((always_inline)) void update_all_rows(const int Q,
+                                                                   const ftc_block *blk,
+                                                                   int st[]) {
+    enum { n = N3, c = N3 + 1 };
+    double hs[2][9], rs[2][9], y[2][3], po[2][9], so[2][9], ro[2][12];
+    double io[2][9], to[2][9], ko[2][9];
+    int ok[2] = {1, 1};
     FTC_UNROLL
     for (int p = 0; p < Q; p++) {
         const ftc_block *b = &blk[p];
-        FTC_UNROLL
-        for (int i = 0; i < N3; i++) {
-            b->y_out[i] = 0.0;
-            FTC_UNROLL
-            for (int j = 0; j < N3; j++) AT(b->S_out, i, j) = 0.0;
-        }
-        *b->nis = 0.0;
         FTC_UNROLL
         for (int i = 0; i < N3; i++) {
             const double d = b->z[i] - b->zp[i];
@@ -509,6 +362,165 @@ static void ekf_update3_pair(const ftc_block *blk, int st[2]) {
             FTC_UNROLL
             for (int j = 0; j < r; j++) AT(blk[p].P, r, j) = AT(blk[p].P, j, r);
     }
+}
+
+/* ekf_update3 of two blocks that use all their rows, together (the same numbers). */
+static void ekf_update3_pair(const ftc_block *blk, int st[2]) {
+    clear_outputs(blk[0].y_out, blk[0].S_out, blk[0].nis);
+    clear_outputs(blk[1].y_out, blk[1].S_out, blk[1].nis);
+    update_all_rows(2, blk, st);
+}
+
+/* The measurement update (eq. 10-12, 16, 18) of a 3-state block with the rows where
+ * mask (ekf_update / _update_rows): x (3), P (3x3 in a 6x6 array), z, zp = h(x) (3),
+ * H and R (3x3 in 6x6 arrays). y = z - zp (wrapped where angle), S = H P H^T + R,
+ * K = P H^T S^-1, x += K y, Joseph-form P, symmetrised. Writes the used rows' y and S
+ * compacted to y_out (3) and S_out (3x3 in 6x6, rest zero). Returns the rows used (0:
+ * nothing changed; -1: S not positive definite) and *nis = y^T S^-1 y. */
+static inline __attribute__((always_inline)) int update_rows(
+    double *x, double *P, const double *z, const double *zp, const double *H,
+    const double *R, const int *mask, const int *angle, double *y_out, double *S_out,
+    double *nis, const int k);
+
+static int ekf_update3(double *x, double *P, const double *z, const double *zp,
+                       const double *H, const double *R, const int *mask, const int *angle,
+                       double *y_out, double *S_out, double *nis) {
+    clear_outputs(y_out, S_out, nis);
+    int k = 0;
+    FTC_UNROLL
+    for (int i = 0; i < N3; i++)
+        if (mask[i]) k++;
+    if (k == 0) return 0;
+    if (k == N3) { /* all rows: the unrolled body with k = 3 (as numba's literal sizes) */
+        const ftc_block blk = {x, P, z, zp, H, R, angle, y_out, S_out, nis};
+        int st;
+        update_all_rows(1, &blk, &st);
+        return st;
+    }
+    return update_rows(x, P, z, zp, H, R, mask, angle, y_out, S_out, nis, k);
+}
+
+/* The body of ekf_update3 for its k (1 or 2) used rows (_update_rows; all 3 rows:
+ * update_all_rows). */
+static inline __attribute__((always_inline)) int update_rows(
+    double *x, double *P, const double *z, const double *zp, const double *H,
+    const double *R, const int *mask, const int *angle, double *y_out, double *S_out,
+    double *nis, const int k) {
+    enum { n = N3, m = N3, c = N3 + 1 };
+    /* po zeroed: only its used entries are read, which GCC cannot prove once unrolled */
+    double hs[N3 * n], rs[N3 * N3], y[N3], po[n * N3] = {0}, so[N3 * N3], ro[N3 * c];
+    double io[n * n], to[n * n], ko[n * N3];
+    int a = 0;
+    FTC_UNROLL
+    for (int i = 0; i < m; i++) {
+        if (!mask[i]) continue;
+        const double d = z[i] - zp[i];
+        y[a] = angle[i] ? ftc_wrap(d) : d;
+        FTC_UNROLL
+        for (int j = 0; j < n; j++) hs[a * n + j] = AT(H, i, j);
+        int b = 0;
+        FTC_UNROLL
+        for (int q = 0; q < m; q++)
+            if (mask[q]) {
+                rs[a * k + b] = AT(R, i, q);
+                b++;
+            }
+        a++;
+    }
+    FTC_UNROLL
+    for (int r = 0; r < n; r++)
+        FTC_UNROLL
+        for (int b = 0; b < k; b++) {
+            double acc = 0.0;
+            FTC_UNROLL
+            for (int j = 0; j < n; j++) {
+                const double h = hs[b * n + j];
+                if (h != 0.0) acc += AT(P, r, j) * h;
+            }
+            po[r * k + b] = acc;
+        }
+    FTC_UNROLL
+    for (int a2 = 0; a2 < k; a2++)
+        FTC_UNROLL
+        for (int b = 0; b < k; b++) {
+            double acc = rs[a2 * k + b];
+            FTC_UNROLL
+            for (int j = 0; j < n; j++) {
+                const double h = hs[a2 * n + j];
+                if (h != 0.0) acc += h * po[j * k + b];
+            }
+            so[a2 * k + b] = acc;
+        }
+    FTC_UNROLL
+    for (int a2 = 0; a2 < k; a2++) {
+        y_out[a2] = y[a2];
+        FTC_UNROLL
+        for (int b = 0; b < k; b++) AT(S_out, a2, b) = so[a2 * k + b];
+    }
+    FTC_UNROLL
+    for (int a2 = 0; a2 < k; a2++) {
+        FTC_UNROLL
+        for (int j = 0; j < n; j++) ro[a2 * c + j] = po[j * k + a2];
+        ro[a2 * c + n] = y[a2];
+    }
+    if (!chol_solve(so, k, ro, c)) {
+        *nis = NAN;
+        return -1;
+    }
+    double s_nis = 0.0;
+    FTC_UNROLL
+    for (int a2 = 0; a2 < k; a2++) s_nis += y[a2] * ro[a2 * c + n];
+    *nis = s_nis;
+    FTC_UNROLL
+    for (int j = 0; j < n; j++) { /* x += K y */
+        double acc = 0.0;
+        FTC_UNROLL
+        for (int a2 = 0; a2 < k; a2++) acc += ro[a2 * c + j] * y[a2];
+        x[j] += acc;
+    }
+    FTC_UNROLL
+    for (int r = 0; r < n; r++)
+        FTC_UNROLL
+        for (int j = 0; j < n; j++) {
+            double acc = r == j ? 1.0 : 0.0;
+            FTC_UNROLL
+            for (int a2 = 0; a2 < k; a2++) acc -= ro[a2 * c + r] * hs[a2 * n + j];
+            io[r * n + j] = acc;
+        }
+    FTC_UNROLL
+    for (int r = 0; r < n; r++)
+        FTC_UNROLL
+        for (int j = 0; j < n; j++) {
+            double acc = 0.0;
+            FTC_UNROLL
+            for (int q = 0; q < n; q++) acc += io[r * n + q] * AT(P, q, j);
+            to[r * n + j] = acc;
+        }
+    FTC_UNROLL
+    for (int r = 0; r < n; r++)
+        FTC_UNROLL
+        for (int b = 0; b < k; b++) {
+            double acc = 0.0;
+            FTC_UNROLL
+            for (int a2 = 0; a2 < k; a2++) acc += ro[a2 * c + r] * rs[a2 * k + b];
+            ko[r * k + b] = acc;
+        }
+    FTC_UNROLL
+    for (int r = 0; r < n; r++)
+        FTC_UNROLL
+        for (int j = r; j < n; j++) {
+            double acc = 0.0;
+            FTC_UNROLL
+            for (int q = 0; q < n; q++) acc += to[r * n + q] * io[j * n + q];
+            FTC_UNROLL
+            for (int b = 0; b < k; b++) acc += ko[r * k + b] * ro[b * c + j];
+            AT(P, r, j) = acc;
+        }
+    FTC_UNROLL
+    for (int r = 0; r < n; r++)
+        FTC_UNROLL
+        for (int j = 0; j < r; j++) AT(P, r, j) = AT(P, j, r);
+    return k;
 }
 
 /* --- the filter step ----------------------------------------------------------------- */
