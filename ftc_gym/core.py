@@ -18,7 +18,8 @@ so no offset is written in Python. Fields keep their C names:
   ``off_field``.
 - :data:`OUTCOME_DTYPE`: a robot's last control step's ``reward`` and its ``terms``
   (:data:`REWARD_TERMS`), ``reached`` / ``off`` (the goal reward / off-field penalty paid
-  this step), ``terminated``, ``truncated``, and the episode's ``goal_done`` (is_success)
+  this step), ``terminated``, ``truncated``, ``end`` (why the episode ended:
+  :data:`END_NAMES`), and the episode's ``goal_done`` (is_success)
   and ``off_done``; :data:`REWARD_PARAMS_DTYPE` its constants (:func:`reward_params`).
 - :data:`PARAMS_DTYPE`, :data:`IMAGE_DTYPE`, :data:`PATH_POINT_DTYPE`: a world's constants.
 
@@ -74,6 +75,7 @@ __all__ = [
     "REWARD_PARAMS_DTYPE",
     "OUTCOME_DTYPE",
     "REWARD_TERMS",
+    "END_NAMES",
     "reward_params",
     "CoreModel",
     "CoreSimulator",
@@ -99,6 +101,8 @@ OUTCOME_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_outcome"]
 
 #: The named reward terms (``info["reward_terms"]``), in ``OUTCOME_DTYPE``'s ``terms`` order.
 REWARD_TERMS: tuple[str, ...] = _ftc_core.REWARD_TERMS
+#: ``info["episode_end"]`` by ``OUTCOME_DTYPE``'s ``end`` code ("": the episode runs on).
+END_NAMES: tuple[str, ...] = _ftc_core.END_NAMES
 
 #: The score's accumulator fields in the order of :mod:`ftc_gym.estimation.metrics`
 #: (``A_SQ`` .. ``A_NIS_N``), for :func:`ftc_gym.estimation.metrics.summarize_batch`.

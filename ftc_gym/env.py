@@ -11,7 +11,7 @@ from gymnasium import spaces
 from ftc_gym import _ftc_core
 from ftc_gym._validate import check_range
 from ftc_gym.config import EnvConfig, make_config
-from ftc_gym.core import REWARD_TERMS, CoreSimulator
+from ftc_gym.core import CoreSimulator
 from ftc_gym.regimes import raw_space
 from ftc_gym.simulator import RAW_OBS_NAMES
 from ftc_gym.state import STATE_DIM
@@ -114,15 +114,6 @@ def validate_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
     if a.shape != shape:
         raise ValueError(f"action must have shape {shape}, got shape {a.shape}")
     return a
-
-
-def episode_end(goal: bool, off_field: bool) -> str:
-    """Why an episode ended: ``"goal"``, ``"off_field"`` or ``"time_limit"``."""
-    return "goal" if goal else ("off_field" if off_field else "time_limit")
-
-
-#: The reward terms of a reset (all zero), the same keys as a step's.
-ZERO_TERMS = dict.fromkeys(REWARD_TERMS, 0.0)
 
 
 def start_state(

@@ -25,12 +25,11 @@ from gymnasium.vector.utils import batch_space
 
 from ftc_gym import _ftc_core
 from ftc_gym.config import EnvConfig, FilterConfig, filter_config_of, make_config
-from ftc_gym.core import REWARD_TERMS, CoreSimulator
+from ftc_gym.core import END_NAMES, REWARD_TERMS, CoreSimulator
 from ftc_gym.env import (
     FTCMecanumEnv,
     ResetNeeded,
     check_seed,
-    episode_end,
     parse_reset_options,
     randomization_info,
     start_episode,
@@ -282,7 +281,7 @@ class FTCMecanumVectorEnv(VectorEnv):
                 f"{np.flatnonzero(pending).tolist()} ended: reset them with "
                 "reset(options={'reset_mask': mask}) (autoreset_mode=DISABLED)"
             )
-        rewards, terms, reached, off, terminated, truncated = self._advance(a)
+        rewards, terms, ends, terminated, truncated = self._advance(a)
         restart = None
         if self.autoreset_mode == AutoresetMode.NEXT_STEP and pending.any():
             # the sub-envs that ended last step start their next episode now
@@ -297,20 +296,16 @@ class FTCMecanumVectorEnv(VectorEnv):
             for k in terms:
                 terms[k][idx] = 0.0
         if self._repeat > 1:
-            rewards, terms, reached, off, terminated, truncated = self._hold(
-                a, restart, rewards, terms, reached, off, terminated, truncated
+            rewards, terms, ends, terminated, truncated = self._hold(
+                a, restart, rewards, terms, ends, terminated, truncated
             )
         ended = terminated | truncated
-        goal_ends = self.config.goal_ends_episode
-        off_ends = self.config.off_field_ends_episode
         info = self._info(terms, ended)
         if ended.any():  # as the single env: why the episodes that ended did, masked
             info["is_success"] = (self._sim.outcomes["goal_done"] > 0) & ended
             info["_is_success"] = ended.copy()
-            why = np.full(n, "", dtype=object)
-            for i in np.flatnonzero(ended):
-                why[i] = episode_end(bool(reached[i] and goal_ends), bool(off[i] and off_ends))
-            info["episode_end"] = why
+            # why each ended (the C outcome's end code; "" for the others)
+            info["episode_end"] = _END_NAMES[np.where(ended, ends, 0)]
             info["_episode_end"] = ended.copy()
         obs = self._observation()
         if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
@@ -340,9 +335,9 @@ class FTCMecanumVectorEnv(VectorEnv):
         return obs, rewards.astype(np.float64), terminated, truncated, info
 
     def _advance(self, a: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray,
-                                               np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
-        """One control step of every sub-env: ``(rewards, terms, reached, off, terminated,
-        truncated)``."""
+                                               np.ndarray, np.ndarray]:  # fmt: skip
+        """One control step of every sub-env: ``(rewards, terms, ends, terminated,
+        truncated)`` (``ends``: the outcomes' end codes, :data:`ftc_gym.core.END_NAMES`)."""
         if self._loc is None:
             bad = self._sim.try_step(a)
         else:
@@ -359,10 +354,9 @@ class FTCMecanumVectorEnv(VectorEnv):
 
     def _hold(
         self, a: np.ndarray, restart: np.ndarray | None, rewards: np.ndarray,
-        terms: dict[str, np.ndarray], reached: np.ndarray, off: np.ndarray,
-        terminated: np.ndarray, truncated: np.ndarray,
-    ) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray,
-               np.ndarray]:  # fmt: skip
+        terms: dict[str, np.ndarray], ends: np.ndarray, terminated: np.ndarray,
+        truncated: np.ndarray,
+    ) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray]:
         """The remaining ``repeat - 1`` control steps of a policy period, after the first.
 
         Every kernel step advances all robots, so a sub-env whose episode ended (or that
@@ -378,12 +372,11 @@ class FTCMecanumVectorEnv(VectorEnv):
         for _ in range(self._repeat - 1):
             if not live.any():
                 break
-            r2, t2, g2, o2, te2, tr2 = self._advance(a)
+            r2, t2, e2, te2, tr2 = self._advance(a)
             rewards = np.where(live, rewards + r2, rewards)
             for k in terms:
                 terms[k] = np.where(live, terms[k] + t2[k], terms[k])
-            reached = np.where(live, g2, reached)
-            off = np.where(live, o2, off)
+            ends = np.where(live, e2, ends)
             terminated = np.where(live, te2, terminated)
             truncated = np.where(live, tr2, truncated)
             stop = live & (te2 | tr2)
@@ -395,7 +388,7 @@ class FTCMecanumVectorEnv(VectorEnv):
         frozen = np.flatnonzero(~live)
         for r, sv in zip(rows, saved, strict=True):
             r[frozen] = sv[frozen]
-        return rewards, terms, reached, off, terminated, truncated
+        return rewards, terms, ends, terminated, truncated
 
     def _observation(self) -> np.ndarray:
         # the regime's columns of the readings (RAW_OBS_NAMES, written by the core) and
@@ -467,6 +460,9 @@ class FTCMecanumVectorEnv(VectorEnv):
     def np_random_seeds(self) -> tuple[int | None, ...]:
         """The seed each sub-env's generator was made from (``None``: entropy)."""
         return tuple(self._seeds)
+
+
+_END_NAMES = np.array(END_NAMES, dtype=object)  # indexed by end code: info["episode_end"]
 
 
 def _select(info: dict[str, Any], mask: np.ndarray) -> dict[str, Any]:

@@ -442,7 +442,7 @@ def test_binding_rejects_bad_arrays() -> None:
 def _outcome_reference(config: EnvConfig, delta: float, cross: float, reached: bool,
                        off: bool, tick: int, goal_done: bool, off_done: bool) -> tuple:
     """The rule the envs' reward and ends follow (README "Rewards"), in plain Python:
-    ``(reward, terms, reached, off, terminated, truncated, goal_done, off_done)``."""
+    ``(reward, terms, reached, off, terminated, truncated, goal_done, off_done, end)``."""
     w = config.reward
     if config.goal_ends_episode:
         goal_done = goal_done or reached
@@ -455,7 +455,9 @@ def _outcome_reference(config: EnvConfig, delta: float, cross: float, reached: b
     reward = terms[0] + terms[1] + terms[2] + terms[3] + terms[4]
     terminated = (reached and config.goal_ends_episode) or (off and config.off_field_ends_episode)
     truncated = not terminated and tick >= config.timing.episode_ticks
-    return reward, terms, reached, off, terminated, truncated, goal_done, off_done
+    end = ("goal" if reached and config.goal_ends_episode else "off_field" if terminated
+           else "time_limit" if truncated else "")  # fmt: skip
+    return reward, terms, reached, off, terminated, truncated, goal_done, off_done, end
 
 
 @pytest.mark.parametrize("goal_ends", [True, False])
@@ -463,7 +465,7 @@ def _outcome_reference(config: EnvConfig, delta: float, cross: float, reached: b
 def test_outcomes_follow_the_reward_rule_over_an_episode(goal_ends: bool, off_ends: bool) -> None:
     """``ftc_outcomes`` over 200 steps of 16 robots with random task states: the reward,
     its terms, the paid-once flags and both ends bit-equal to the plain-Python rule."""
-    from ftc_gym.core import reward_params
+    from ftc_gym.core import END_NAMES, reward_params
 
     cfg = make_config(goal_ends_episode=goal_ends, off_field_ends_episode=off_ends,
                       reward={"progress": 0.3, "cross_track": 0.02, "goal": 7.0})
@@ -487,13 +489,14 @@ def test_outcomes_follow_the_reward_rule_over_an_episode(goal_ends: bool, off_en
             ref = _outcome_reference(cfg, float(t["progress_delta"]), float(t["cross_track"]),
                                      bool(t["reached_goal"]), bool(t["off_field"]),
                                      int(robots["tick"][i]), *flags[i])
-            reward, terms, reached, off, term, trunc, gd, od = ref
+            reward, terms, reached, off, term, trunc, gd, od, end = ref
             o = out[i]
             assert_bits_equal(o["reward"], reward, f"reward of robot {i} at step {k}")
             assert_bits_equal(o["terms"], np.array(terms, dtype=np.float64), "terms")
             got = (o["reached"], o["off"], o["terminated"], o["truncated"], o["goal_done"],
                    o["off_done"])
             assert tuple(bool(v) for v in got) == (reached, off, term, trunc, gd, od)
+            assert END_NAMES[o["end"]] == end
             flags[i] = (gd, od)
         seen += [out["reached"].sum(), out["terminated"].sum(), out["truncated"].sum(),
                  out["off_done"].sum()]

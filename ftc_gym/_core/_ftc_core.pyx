@@ -75,6 +75,7 @@ cdef extern from "core.h" nogil:
         int64_t off
         int64_t terminated
         int64_t truncated
+        int64_t end
         int64_t goal_done
         int64_t off_done
     ctypedef struct ftc_ekf:
@@ -755,6 +756,8 @@ cdef class Pipeline:
 
 #: The reward terms of ``info["reward_terms"]``, in ``ftc_outcome.terms``' order.
 REWARD_TERMS = ("progress", "cross_track", "time", "goal", "off_field")
+#: ``info["episode_end"]`` by ``ftc_outcome.end`` (enum ftc_end; "" for an episode that runs on).
+END_NAMES = ("", "goal", "off_field", "time_limit")
 
 cdef double _PI = 3.141592653589793
 
@@ -876,17 +879,10 @@ cdef class Stepper:
     cdef tuple _finish(self, object obs, dict info):
         """The step's 5-tuple from its outcome; the episode's end in ``info``."""
         cdef const ftc_outcome *o = self.batch._oc
-        cdef const ftc_reward_params *rp = self.batch._rp
-        cdef bint ended = o.terminated or o.truncated
-        if ended:
+        if o.end:
             self.needs_reset = True
             info["is_success"] = o.goal_done != 0
-            if o.reached and rp.goal_ends_episode:
-                info["episode_end"] = "goal"
-            elif o.off and rp.off_field_ends_episode:
-                info["episode_end"] = "off_field"
-            else:
-                info["episode_end"] = "time_limit"
+            info["episode_end"] = END_NAMES[o.end]
         return (obs, o.reward, o.terminated != 0, o.truncated != 0, info)
 
     def step(self, action):
@@ -981,16 +977,19 @@ cdef inline cnp.ndarray _new(int nd, Py_ssize_t n, Py_ssize_t m, int typ):
 
 
 def outcome_arrays(Batch batch):
-    """The batch's outcomes as new arrays: ``(rewards, terms, reached, off, terminated,
+    """The batch's outcomes as new arrays: ``(rewards, terms, ends, terminated,
     truncated)``: ``(N,)`` float64 rewards, ``terms`` a dict of ``(N,)`` float64 per
-    :data:`REWARD_TERMS`, the four ``(N,)`` bool flags."""
+    :data:`REWARD_TERMS`, ``(N,)`` int64 ``end`` codes (:data:`END_NAMES`), the two
+    ``(N,)`` bool flags."""
     if batch._oc == NULL:
         raise ValueError("batch must be bound to outcomes")
     cdef Py_ssize_t n = batch.n, i
     cdef int j
     cdef const ftc_outcome *o = batch._oc
     cdef cnp.ndarray rewards = _new(1, n, 0, cnp.NPY_FLOAT64)
-    cdef cnp.ndarray flags = _new(2, 4, n, cnp.NPY_BOOL)
+    cdef cnp.ndarray flags = _new(2, 2, n, cnp.NPY_BOOL)
+    cdef cnp.ndarray ends = _new(1, n, 0, cnp.NPY_INT64)
+    cdef int64_t *en = <int64_t *>cnp.PyArray_DATA(ends)
     cdef cnp.ndarray terms = _new(2, 5, n, cnp.NPY_FLOAT64)
     cdef double *rw = <double *>cnp.PyArray_DATA(rewards)
     cdef double *tm = <double *>cnp.PyArray_DATA(terms)
@@ -999,12 +998,11 @@ def outcome_arrays(Batch batch):
         rw[i] = o[i].reward
         for j in range(5):
             tm[j * n + i] = o[i].terms[j]
-        fl[i] = o[i].reached != 0
-        fl[n + i] = o[i].off != 0
-        fl[2 * n + i] = o[i].terminated != 0
-        fl[3 * n + i] = o[i].truncated != 0
-    return (rewards, {name: terms[j] for j, name in enumerate(REWARD_TERMS)},
-            flags[0], flags[1], flags[2], flags[3])
+        en[i] = o[i].end
+        fl[i] = o[i].terminated != 0
+        fl[n + i] = o[i].truncated != 0
+    return (rewards, {name: terms[j] for j, name in enumerate(REWARD_TERMS)}, ends,
+            flags[0], flags[1])
 
 
 def info_arrays(Batch batch, Assessor assessor, double dt):

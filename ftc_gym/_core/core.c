@@ -254,6 +254,7 @@ const ftc_field_info ftc_fields[] = {
     FIELD(ftc_outcome, off, 'i', 0, 0),
     FIELD(ftc_outcome, terminated, 'i', 0, 0),
     FIELD(ftc_outcome, truncated, 'i', 0, 0),
+    FIELD(ftc_outcome, end, 'i', 0, 0),
     FIELD(ftc_outcome, goal_done, 'i', 0, 0),
     FIELD(ftc_outcome, off_done, 'i', 0, 0),
     FIELD(ftc_pursuit_params, n_path_points, 'i', 0, 0),

@@ -119,6 +119,9 @@ typedef struct ftc_reward_params {
     int64_t max_ticks;               /* truth steps of the time limit (truncation) */
 } ftc_reward_params;
 
+/* Why an episode ended (ftc_gym.core.END_NAMES names them). */
+enum ftc_end { FTC_END_NONE, FTC_END_GOAL, FTC_END_OFF_FIELD, FTC_END_TIME_LIMIT };
+
 /* A robot's outcome of its last control step, and the episode's paid-once flags. */
 typedef struct ftc_outcome {
     double reward;            /* the sum of the terms */
@@ -127,6 +130,7 @@ typedef struct ftc_outcome {
     int64_t off;              /* 1: the off-field penalty is paid this step */
     int64_t terminated;       /* goal or off field (where they end the episode) */
     int64_t truncated;        /* the time limit, not terminated */
+    int64_t end;              /* enum ftc_end: why the episode ended at this step */
     int64_t goal_done;        /* the episode reached the goal at some step (is_success) */
     int64_t off_done;         /* off_field_ends_episode 0: the penalty was paid */
 } ftc_outcome;

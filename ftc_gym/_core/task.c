@@ -122,6 +122,10 @@ static inline void outcome_update(const ftc_reward_params *rp, const ftc_robot *
     o->off = off;
     o->terminated = (reached && rp->goal_ends_episode) || (off && rp->off_field_ends_episode);
     o->truncated = !o->terminated && r->tick >= rp->max_ticks;
+    if (o->terminated)
+        o->end = (reached && rp->goal_ends_episode) ? FTC_END_GOAL : FTC_END_OFF_FIELD;
+    else
+        o->end = o->truncated ? FTC_END_TIME_LIMIT : FTC_END_NONE;
 }
 
 void ftc_outcomes(const ftc_reward_params *rp, const ftc_robot *robots, const ftc_task *tasks,
