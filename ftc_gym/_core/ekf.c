@@ -102,46 +102,6 @@ static inline void ekf_predict(double P[N6][N6], const double A[N6][N6],
         for (int j = 0; j < i; j++) P[i][j] = P[j][i];
 }
 
-/* Solve S X = B in place of B by Cholesky: S (k x k, row stride k) becomes its lower
- * factor, B is k x c (row stride c). 0 when S is not positive definite
- * (_chol_solve_flat / cholesky_solve_inplace, the same operations). */
-static inline int chol_solve(double *S, int k, double *B, int c) {
-    FTC_UNROLL
-    for (int j = 0; j < k; j++) {
-        double d = S[j * k + j];
-        FTC_UNROLL
-        for (int m = 0; m < j; m++) d -= S[j * k + m] * S[j * k + m];
-        if (!(d > 0.0)) return 0;
-        d = sqrt(d);
-        S[j * k + j] = d;
-        FTC_UNROLL
-        for (int i = j + 1; i < k; i++) {
-            double acc = S[i * k + j];
-            FTC_UNROLL
-            for (int m = 0; m < j; m++) acc -= S[i * k + m] * S[j * k + m];
-            S[i * k + j] = acc / d;
-        }
-    }
-    FTC_UNROLL
-    for (int col = 0; col < c; col++) {
-        FTC_UNROLL
-        for (int i = 0; i < k; i++) { /* forward: L w = b */
-            double acc = B[i * c + col];
-            FTC_UNROLL
-            for (int m = 0; m < i; m++) acc -= S[i * k + m] * B[m * c + col];
-            B[i * c + col] = acc / S[i * k + i];
-        }
-        FTC_UNROLL
-        for (int i = k - 1; i >= 0; i--) { /* backward: L^T x = w */
-            double acc = B[i * c + col];
-            FTC_UNROLL
-            for (int m = i + 1; m < k; m++) acc -= S[m * k + i] * B[m * c + col];
-            B[i * c + col] = acc / S[i * k + i];
-        }
-    }
-    return 1;
-}
-
 /* A 3-state block of the 6-state arrays: element (i, j) at base[i * stride + j]. */
 #define AT(base, i, j) (base)[(i) * N6 + (j)]
 
@@ -165,58 +125,6 @@ typedef struct ftc_block {
     const int *angle;
     double *y_out, *S_out, *nis;
 } ftc_block;
-
-/* chol_solve with k = 3, c = 4 for Q problems side by side: each value by the same
- * operations as chol_solve's, the problems' independent chains interleaved (the
- * divisions and square roots of one overlap the other's). ok[p] becomes 0 when S[p] is
- * not positive definite (its B is then not used). */
-static inline __attribute__((always_inline)) void chol_solve_q(const int Q, double S[][9],
-                                                                double B[][12], int ok[]) {
-    enum { k = 3, c = 4 };
-    FTC_UNROLL
-    for (int j = 0; j < k; j++) {
-        double d[2];
-        FTC_UNROLL
-        for (int p = 0; p < Q; p++) {
-            d[p] = S[p][j * k + j];
-            FTC_UNROLL
-            for (int m = 0; m < j; m++) d[p] -= S[p][j * k + m] * S[p][j * k + m];
-            if (!(d[p] > 0.0)) ok[p] = 0;
-            d[p] = sqrt(d[p] > 0.0 ? d[p] : 1.0); /* a failed problem's values go unused */
-            S[p][j * k + j] = d[p];
-        }
-        FTC_UNROLL
-        for (int i = j + 1; i < k; i++)
-            FTC_UNROLL
-            for (int p = 0; p < Q; p++) {
-                double acc = S[p][i * k + j];
-                FTC_UNROLL
-                for (int m = 0; m < j; m++) acc -= S[p][i * k + m] * S[p][j * k + m];
-                S[p][i * k + j] = acc / d[p];
-            }
-    }
-    FTC_UNROLL
-    for (int col = 0; col < c; col++) {
-        FTC_UNROLL
-        for (int i = 0; i < k; i++)
-            FTC_UNROLL
-            for (int p = 0; p < Q; p++) {
-                double acc = B[p][i * c + col];
-                FTC_UNROLL
-                for (int m = 0; m < i; m++) acc -= S[p][i * k + m] * B[p][m * c + col];
-                B[p][i * c + col] = acc / S[p][i * k + i];
-            }
-        FTC_UNROLL
-        for (int i = k - 1; i >= 0; i--)
-            FTC_UNROLL
-            for (int p = 0; p < Q; p++) {
-                double acc = B[p][i * c + col];
-                FTC_UNROLL
-                for (int m = i + 1; m < k; m++) acc -= S[p][m * k + i] * B[p][m * c + col];
-                B[p][i * c + col] = acc / S[p][i * k + i];
-            }
-    }
-}
 
 /* The update of Q (1 or 2) blocks that use all their rows: update_rows' operations with
  * k = 3 for each value (so the same numbers); with Q = 2 the blocks' dependency chains
@@ -283,7 +191,8 @@ static inline __attribute__((always_inline)) void update_all_rows(const int Q,
             ro[p][a2 * c + n] = y[p][a2];
         }
     }
-    chol_solve_q(Q, so, ro, ok);
+    double *const sp[2] = {so[0], so[1]}, *const rp[2] = {ro[0], ro[1]};
+    ftc_chol_solve_q(Q, N3, sp, c, rp, ok);
     FTC_UNROLL
     for (int p = 0; p < Q; p++) {
         if (!ok[p]) {
@@ -463,7 +372,9 @@ static inline __attribute__((always_inline)) int update_rows(
         for (int j = 0; j < n; j++) ro[a2 * c + j] = po[j * k + a2];
         ro[a2 * c + n] = y[a2];
     }
-    if (!chol_solve(so, k, ro, c)) {
+    int ok = 1;
+    ftc_chol_solve_q(1, k, (double *const[]){so}, c, (double *const[]){ro}, &ok);
+    if (!ok) {
         *nis = NAN;
         return -1;
     }

@@ -34,4 +34,60 @@ static inline double ftc_wrap(double a) {
     return r;
 }
 
+/* Solve S[p] X = B[p] in place of B[p] by Cholesky for the Q problems p (1 or 2): S[p]
+ * (k x k, row stride k) becomes its lower factor, B[p] is k x c (row stride c). Each
+ * value by the operations of ftc_gym.estimation.ekf.cholesky_solve_inplace; with Q = 2
+ * the problems' independent chains side by side (their divisions and square roots
+ * overlap). ok[p] becomes 0 when S[p] is not positive definite (its B[p] is then not a
+ * solution; nothing else is touched). The one Cholesky solve of the filter and scoring. */
+static inline __attribute__((always_inline)) void ftc_chol_solve_q(const int Q, const int k,
+                                                                    double *const S[],
+                                                                    const int c,
+                                                                    double *const B[],
+                                                                    int ok[]) {
+    FTC_UNROLL
+    for (int j = 0; j < k; j++) {
+        double d[2];
+        FTC_UNROLL
+        for (int p = 0; p < Q; p++) {
+            d[p] = S[p][j * k + j];
+            FTC_UNROLL
+            for (int m = 0; m < j; m++) d[p] -= S[p][j * k + m] * S[p][j * k + m];
+            if (!(d[p] > 0.0)) ok[p] = 0;
+            d[p] = sqrt(d[p] > 0.0 ? d[p] : 1.0); /* a failed problem's values go unused */
+            S[p][j * k + j] = d[p];
+        }
+        FTC_UNROLL
+        for (int i = j + 1; i < k; i++)
+            FTC_UNROLL
+            for (int p = 0; p < Q; p++) {
+                double acc = S[p][i * k + j];
+                FTC_UNROLL
+                for (int m = 0; m < j; m++) acc -= S[p][i * k + m] * S[p][j * k + m];
+                S[p][i * k + j] = acc / d[p];
+            }
+    }
+    FTC_UNROLL
+    for (int col = 0; col < c; col++) {
+        FTC_UNROLL
+        for (int i = 0; i < k; i++) /* forward: L w = b */
+            FTC_UNROLL
+            for (int p = 0; p < Q; p++) {
+                double acc = B[p][i * c + col];
+                FTC_UNROLL
+                for (int m = 0; m < i; m++) acc -= S[p][i * k + m] * B[p][m * c + col];
+                B[p][i * c + col] = acc / S[p][i * k + i];
+            }
+        FTC_UNROLL
+        for (int i = k - 1; i >= 0; i--) /* backward: L^T x = w */
+            FTC_UNROLL
+            for (int p = 0; p < Q; p++) {
+                double acc = B[p][i * c + col];
+                FTC_UNROLL
+                for (int m = i + 1; m < k; m++) acc -= S[p][m * k + i] * B[p][m * c + col];
+                B[p][i * c + col] = acc / S[p][i * k + i];
+            }
+    }
+}
+
 #endif

@@ -6,42 +6,6 @@
 #include "core.h"
 #include "kernels.h"
 
-/* Solve S x = b (S 3x3, row-major) in place of b by Cholesky (S becomes its factor); 0
- * when S is not positive definite (ftc_gym.estimation.ekf.cholesky_solve_inplace). */
-static inline int chol_solve3(double S[3][3], double b[3]) {
-    FTC_UNROLL
-    for (int j = 0; j < 3; j++) {
-        double d = S[j][j];
-        FTC_UNROLL
-        for (int m = 0; m < j; m++) d -= S[j][m] * S[j][m];
-        if (!(d > 0.0)) return 0;
-        d = sqrt(d);
-        S[j][j] = d;
-        FTC_UNROLL
-        for (int i = j + 1; i < 3; i++) {
-            double acc = S[i][j];
-            FTC_UNROLL
-            for (int m = 0; m < j; m++) acc -= S[i][m] * S[j][m];
-            S[i][j] = acc / d;
-        }
-    }
-    FTC_UNROLL
-    for (int i = 0; i < 3; i++) { /* forward: L w = b */
-        double acc = b[i];
-        FTC_UNROLL
-        for (int m = 0; m < i; m++) acc -= S[i][m] * b[m];
-        b[i] = acc / S[i][i];
-    }
-    FTC_UNROLL
-    for (int i = 2; i >= 0; i--) { /* backward: L^T x = w */
-        double acc = b[i];
-        FTC_UNROLL
-        for (int m = i + 1; m < 3; m++) acc -= S[m][i] * b[m];
-        b[i] = acc / S[i][i];
-    }
-    return 1;
-}
-
 void ftc_score_update(const ftc_ekf *f, const double truth[FTC_STATE_DIM], ftc_score *s) {
     double err[FTC_STATE_DIM];
     FTC_UNROLL
@@ -62,7 +26,10 @@ void ftc_score_update(const ftc_ekf *f, const double truth[FTC_STATE_DIM], ftc_s
         }
     }
     double nees = NAN;
-    if (chol_solve3(l1, s1) && chol_solve3(l2, s2)) {
+    int ok = 1;
+    ftc_chol_solve_q(1, 3, (double *const[]){&l1[0][0]}, 1, (double *const[]){s1}, &ok);
+    if (ok) ftc_chol_solve_q(1, 3, (double *const[]){&l2[0][0]}, 1, (double *const[]){s2}, &ok);
+    if (ok) {
         nees = 0.0;
         FTC_UNROLL
         for (int a = 0; a < 3; a++) nees += err[a] * s1[a];
