@@ -14,7 +14,6 @@ resets.
 
 from __future__ import annotations
 
-import itertools
 import os
 from typing import Any
 
@@ -403,16 +402,15 @@ class FTCMecanumVectorEnv(VectorEnv):
         # single env's), in the single env's order
         n = self.num_envs
         loc = self._loc
-        entries = _ftc_core.info_arrays(self._sim._batch, None if loc is None
-                                        else loc.assessor, self._dt)  # fmt: skip
-        info: dict[str, Any] = dict(itertools.islice(entries.items(), 8))
+        info, estimate = _ftc_core.info_arrays(self._sim._batch, None if loc is None
+                                               else loc.assessor, self._dt)  # fmt: skip
         if terms is None:  # a reset: the same keys as a step, all zero
             terms = {k: np.zeros(n) for k in REWARD_TERMS}
         info["reward_terms"] = terms
         if self.config.randomization.enabled:
             info["randomization"] = randomization_info(self._sim)
-        if loc is not None:
-            info.update(itertools.islice(entries.items(), 8, None))
+        if estimate is not None:
+            info.update(estimate)
         all_true = np.ones(n, dtype=np.bool_)
         for key in list(info):
             info["_" + key] = all_true

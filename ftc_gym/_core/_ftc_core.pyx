@@ -1006,12 +1006,12 @@ def outcome_arrays(Batch batch):
 
 
 def info_arrays(Batch batch, Assessor assessor, double dt):
-    """The vector env's per-robot ``info`` entries as new arrays, in one pass: the raw
-    env's (``state`` and, with ``assessor``, ``estimate`` with headings wrapped to
-    (-pi, pi], ``wheel_speeds``, ``camera_visible``, ``camera_image``, ``time`` (s),
-    ``progress``, ``cross_track``, ``distance_to_goal``) and the estimate's
-    (``covariance_diag``, ``error``, ``nees``, ``nis``, ``camera_fused``,
-    ``rejected_readings``)."""
+    """The vector env's per-robot ``info`` entries as new arrays, in one pass each:
+    ``(raw, estimate)``, two dicts. ``raw``: the raw env's entries (``state``, its
+    heading wrapped to (-pi, pi], ``wheel_speeds``, ``camera_visible``, ``camera_image``,
+    ``time`` (s), ``progress``, ``cross_track``, ``distance_to_goal``); ``estimate``
+    (None without ``assessor``): ``estimate`` (heading wrapped), ``covariance_diag``,
+    ``error``, ``nees``, ``nis``, ``camera_fused``, ``rejected_readings``."""
     cdef Py_ssize_t n = batch.n, i
     cdef int j
     if assessor is not None and assessor.n != n:
@@ -1046,7 +1046,7 @@ def info_arrays(Batch batch, Assessor assessor, double dt):
             "camera_image": image, "time": scal[0], "progress": scal[1],
             "cross_track": scal[2], "distance_to_goal": scal[3]}
     if assessor is None:
-        return info
+        return info, None
     cdef const ftc_ekf *f = assessor._f
     cdef const ftc_score *s = assessor._s
     cdef cnp.ndarray est = _new(2, n, 6, cnp.NPY_FLOAT64)
@@ -1073,9 +1073,8 @@ def info_arrays(Batch batch, Assessor assessor, double dt):
         ns[n + i] = f[i].nis
         fu[i] = f[i].fused > 0
         rj[i] = f[i].rejected
-    info.update({"estimate": est, "covariance_diag": diag, "error": err, "nees": sc2[0],
-                 "nis": sc2[1], "camera_fused": fused, "rejected_readings": rejected})
-    return info
+    return info, {"estimate": est, "covariance_diag": diag, "error": err, "nees": sc2[0],
+                  "nis": sc2[1], "camera_fused": fused, "rejected_readings": rejected}
 
 
 def features_array(Assessor assessor):

@@ -94,10 +94,15 @@ class PaperEKF(Threaded):
             self._bind(packets)  # checked once; the same array again costs nothing
         bad = self._filter.step()
         if bad >= 0:
-            raise NonFiniteEstimate(
-                f"the EKF estimate of robot {bad} became non-finite: "
-                f"{self.ekf['mean'][bad]!r} (packet {packets[bad]!r})", bad
-            )
+            raise self.non_finite(bad, packets)
+
+    def non_finite(self, robot: int, packets: np.ndarray) -> NonFiniteEstimate:
+        """The error for robot ``robot``'s estimate having become non-finite: its mean and
+        its packet (of ``packets``) named."""
+        return NonFiniteEstimate(
+            f"the EKF estimate of robot {robot} became non-finite: "
+            f"{self.ekf['mean'][robot]!r} (packet {packets[robot]!r})", robot
+        )
 
     @property
     def mean(self) -> np.ndarray:

@@ -174,7 +174,9 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 out = self.env.retry_step(
                     action, out, lambda a: stepper.step_localized(a, pipe, self._full))
             if type(out) is not tuple:  # -4: the estimate became non-finite
-                self._non_finite(self.env.unwrapped.sim.readings[0].copy())
+                sim = self.env.unwrapped.sim
+                e = self.estimator.non_finite(0, sim.packets)
+                raise NonFiniteEstimate(f"{e} (raw observation {sim.readings[0]!r})", 0)
             raw, reward, terminated, truncated, info = out
             if not self._full:
                 out = (self.regime.observe(raw, self._obs_view), *out[1:])
@@ -193,15 +195,6 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         if terminated or truncated:
             info["localization"] = self.metrics()
         return out
-
-    def _non_finite(self, raw: np.ndarray) -> None:
-        """Raise :class:`NonFiniteEstimate` for robot 0's estimate (as the estimator's own
-        check would have), naming the packet and the raw observation."""
-        sim = self.env.unwrapped.sim
-        raise NonFiniteEstimate(
-            f"the EKF estimate of robot 0 became non-finite: {self._loc.ekf['mean'][0]!r} "
-            f"(packet {sim.packets[0]!r}) (raw observation {raw!r})", 0
-        )
 
     def _overlay(self) -> None:
         """Hand the estimate to the raw env's renderer (only when rendering)."""
