@@ -25,13 +25,6 @@ cdef extern from "core.h" nogil:
         int64_t n_images
         int64_t n_path_points
         int64_t substeps
-        double std_pos
-        double std_vel
-        double encoder_slope
-        double encoder_floor
-        double camera_slope
-        double camera_floor
-        double half_fov
     ctypedef struct ftc_image:
         pass
     ctypedef struct ftc_path_point:
@@ -39,16 +32,7 @@ cdef extern from "core.h" nogil:
     ctypedef struct ftc_robot:
         double state[6]
         double wheels[4]
-        uint64_t rng[3][4]
         int64_t tick
-        int64_t own_model
-        double std_pos
-        double std_vel
-        double encoder_slope
-        double encoder_floor
-        double camera_slope
-        double camera_floor
-        double half_fov
     ctypedef struct ftc_packet:
         double encoders[3]
         double camera[3]
@@ -115,6 +99,8 @@ cdef extern from "core.h" nogil:
                               const ftc_feature_params *tp, const ftc_path_point *feature_path,
                               ftc_ekf *ekf, ftc_score *score, ftc_features *feat, int64_t n,
                               int64_t threads, int64_t *first_bad_estimate)
+    void ftc_start(const ftc_params *p, ftc_robot *r, ftc_task *t, ftc_outcome *o,
+                   const double *state, double progress, const uint64_t *words)
     void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_point *path,
                    ftc_robot *robots, ftc_packet *packets, ftc_task *tasks,
                    const uint8_t *select, int64_t n)
@@ -436,32 +422,19 @@ cdef class Batch:
             o[7 * i + 6] = <float>k.camera_valid
 
     def start(self, Py_ssize_t i, state, double progress, rng_words):
-        """Put robot ``i`` at the start of an episode in one call: true ``state`` (a
-        ``(6,)`` float64 array), at rest (wheels 0, tick 0), its noise streams' states
-        ``rng_words`` (``(12,)`` uint64: process, encoder, camera), the world's noise model
-        (``own_model`` 0, the params' fields copied), its task state cleared at arc length
-        ``progress`` (in) and, when bound, its outcome cleared."""
+        """Put robot ``i`` at the start of an episode (``ftc_start``): true ``state`` (a
+        ``(6,)`` float64 array), at rest, its noise streams' states ``rng_words``
+        (``(12,)`` uint64: process, encoder, camera), the world's noise model, its task
+        state cleared at arc length ``progress`` (in) and, when bound, its outcome
+        cleared."""
         if not 0 <= i < self.n:
             raise IndexError(f"robot index {i} out of range for {self.n} robots")
         cdef const double *st = <const double *>_plain_ptr(state, "state", np.float64, (6,),
                                                            False)
         cdef const uint64_t *w = <const uint64_t *>_plain_ptr(rng_words, "rng_words",
                                                               np.uint64, (12,), False)
-        cdef ftc_robot *r = &self._r[i]
-        cdef const ftc_params *p = self._p
-        memcpy(r.state, st, 6 * sizeof(double))
-        memset(r.wheels, 0, 4 * sizeof(double))
-        memcpy(r.rng, w, 12 * sizeof(uint64_t))
-        r.tick = 0
-        r.own_model = 0
-        r.std_pos, r.std_vel = p.std_pos, p.std_vel
-        r.encoder_slope, r.encoder_floor = p.encoder_slope, p.encoder_floor
-        r.camera_slope, r.camera_floor = p.camera_slope, p.camera_floor
-        r.half_fov = p.half_fov
-        memset(&self._t[i], 0, sizeof(ftc_task))
-        self._t[i].progress = progress
-        if self._oc != NULL:
-            memset(&self._oc[i], 0, sizeof(ftc_outcome))
+        ftc_start(self._p, &self._r[i], &self._t[i], NULL if self._oc == NULL else
+                  &self._oc[i], st, progress, w)
 
     def reset(self, select):
         """Packets and task state of the robots where ``select`` (``(N,)`` bool) at their

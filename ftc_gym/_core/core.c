@@ -70,6 +70,25 @@ int64_t ftc_step_localize(const ftc_params *p, const ftc_image *images,
     return -1;
 }
 
+void ftc_start(const ftc_params *p, ftc_robot *r, ftc_task *t, ftc_outcome *o,
+               const double state[FTC_STATE_DIM], double progress, const uint64_t *words) {
+    memcpy(r->state, state, sizeof(r->state));
+    memset(r->wheels, 0, sizeof(r->wheels));
+    memcpy(r->rng, words, sizeof(r->rng));
+    r->tick = 0;
+    r->own_model = 0;
+    r->std_pos = p->std_pos;
+    r->std_vel = p->std_vel;
+    r->encoder_slope = p->encoder_slope;
+    r->encoder_floor = p->encoder_floor;
+    r->camera_slope = p->camera_slope;
+    r->camera_floor = p->camera_floor;
+    r->half_fov = p->half_fov;
+    memset(t, 0, sizeof(*t));
+    t->progress = progress;
+    if (o != NULL) memset(o, 0, sizeof(*o));
+}
+
 void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_point *path,
                ftc_robot *robots, ftc_packet *packets, ftc_task *tasks,
                const uint8_t *select, int64_t n) {

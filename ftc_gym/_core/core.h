@@ -262,6 +262,13 @@ int64_t ftc_step_localize(const ftc_params *p, const ftc_image *images,
                           ftc_ekf *ekf, ftc_score *score, ftc_features *feat, int64_t n,
                           int64_t threads, int64_t *first_bad_estimate);
 
+/* Put robot r at the start of an episode: true state (6), at rest (wheels 0, tick 0), its
+ * noise streams' states words (FTC_STREAMS x FTC_STREAM_WORDS), the world's noise model
+ * (own_model 0, the params' fields copied); its task state cleared at arc length
+ * progress (in) and, when o is not NULL, its outcome cleared. */
+void ftc_start(const ftc_params *p, ftc_robot *r, ftc_task *t, ftc_outcome *o,
+               const double state[FTC_STATE_DIM], double progress, const uint64_t *words);
+
 /* At a reset, for the robots where select[i]: the packet of the current state without
  * moving (ftc_gym.simulator.sense) and the task state at the current progress
  * (ftc_gym.simulator.task_at_reset); progress_delta and the flags become 0. */
