@@ -290,7 +290,6 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         #: the name of each entry of the (raw) observation
         self.obs_names = RAW_OBS_NAMES
         self._randomized = c.randomization.enabled
-        self._world: dict[str, Any] = {}
         self._dt = c.timing.dt
         #: the C core's one robot: ``sim.robots``, ``sim.packets``, ``sim.tasks`` (1,)
         self.sim = CoreSimulator(c, 1)
@@ -311,7 +310,8 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         self._readings_view = sim.readings[0]
         self._stepper = _ftc_core.Stepper(sim._batch, self._dt)
         self._stepper.needs_reset = needs_reset
-        self._stepper.world = dict(self._world) if self._randomized and self._world else None
+        # info["randomization"]: the episode's world, held by the simulator's robot
+        self._stepper.world = randomization_info(sim, 0) if self._randomized else None
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickling and ``copy.deepcopy``: the views are rebuilt on the copy's own arrays
@@ -340,8 +340,7 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         super().reset(seed=seed)
         start = start_episode(self.sim, 0, self.config, self.np_random, state, progress)
         if self._randomized:
-            self._world = randomization_info(self.sim, 0)
-            self._stepper.world = self._world
+            self._stepper.world = randomization_info(self.sim, 0)
         self.sim.reset()
         self._stepper.started()
         self._trail = [(float(start[0]), float(start[1]))]
