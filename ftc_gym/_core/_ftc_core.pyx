@@ -828,12 +828,10 @@ cdef class Stepper:
         cdef const ftc_robot *r = self.batch._r
         cdef const ftc_task *t = self.batch._t
         cdef int64_t k = self.batch._k.image
-        cdef dict rt
-        if terms == NULL:
-            rt = {name: 0.0 for name in REWARD_TERMS}
-        else:
-            rt = {"progress": terms[0], "cross_track": terms[1], "time": terms[2],
-                  "goal": terms[3], "off_field": terms[4]}
+        cdef dict rt = {}
+        cdef int j
+        for j in range(5):  # the terms in REWARD_TERMS' (ftc_outcome.terms') order
+            rt[<str>REWARD_TERMS[j]] = 0.0 if terms == NULL else terms[j]
         cdef dict info = {
             "state": _vec_wrapped(r.state),
             "wheel_speeds": _vec(r.wheels, 4),
