@@ -56,7 +56,6 @@ from ftc_gym.estimation.metrics import ACC_DIM
 from ftc_gym.estimation.models import measurement_jacobian, process_covariance
 from ftc_gym.estimation.modes import mode_id
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix
-from ftc_gym.noise import NoiseStreams
 from ftc_gym.simulator import RAW_OBS_NAMES, sensor_limits
 from ftc_gym.task import OBS_DIM, observation_bounds
 
@@ -258,7 +257,6 @@ class CoreSimulator(Threaded):
         self.worlds["noise_scale"] = config.noise_scale
         self.worlds["fov_deg"] = config.camera.fov_deg
         self._world0 = self.worlds[0].copy()  # the world's own (a 0-d WORLD_DTYPE)
-        self._streams = NoiseStreams(1)
         self._threads = 1
         self._bind()
 
@@ -287,11 +285,11 @@ class CoreSimulator(Threaded):
         progress ``progress`` (in), at rest (wheels 0, tick 0), its noise streams drawn
         from ``rng`` as :meth:`ftc_gym.noise.NoiseStreams.reset_robot` draws them. Call
         :meth:`reset` after to sense it."""
-        self._streams.reset_robot(0, rng)
-        # one call: state, wheels 0, streams, tick 0, the world's noise model and camera
-        # (own_model 0; set_world gives it its own), task state and outcome cleared
-        self._batch.start(i, np.ascontiguousarray(state, dtype=np.float64), progress,
-                          self._streams.state[0])  # fmt: skip
+        # one call: the streams' words drawn from rng's bit generator, state, wheels 0,
+        # tick 0, the world's noise model and camera (own_model 0; set_world gives it its
+        # own), task state and outcome cleared
+        self._batch.start_drawn(i, np.ascontiguousarray(state, dtype=np.float64), progress,
+                                rng.bit_generator)  # fmt: skip
         self.worlds[i] = self._world0
 
     def set_world(self, i: int, noise_scale: float, fov_deg: float) -> None:

@@ -117,7 +117,7 @@ def validate_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
 
 
 def start_state(
-    config: EnvConfig, rng: np.random.Generator, state: np.ndarray | None = None,
+    config: EnvConfig, rng: np.random.Generator | None, state: np.ndarray | None = None,
     progress: float | None = None,
 ) -> tuple[np.ndarray, float]:  # fmt: skip
     """The start state of an episode and its arc length along the path (in).
@@ -125,7 +125,8 @@ def start_state(
     ``state`` (a validated 6-vector, :func:`parse_reset_options`) and ``progress`` (arc
     length) override; otherwise the path's start at rest, or with
     ``config.random_start`` a point drawn from ``rng`` (uniform arc length in the first
-    ``random_start_fraction`` of the path, uniform heading).
+    ``random_start_fraction`` of the path, uniform heading; ``rng`` None is allowed only
+    without random starts: nothing is drawn).
     """
     path = config.path
     start = np.zeros(STATE_DIM)
@@ -134,6 +135,8 @@ def start_state(
     if state is not None:
         start = np.array(state, dtype=np.float64)
     elif config.random_start:
+        if rng is None:
+            raise ValueError("config.random_start draws the start from rng: rng is None")
         s0 = float(rng.uniform(0.0, config.random_start_fraction * path.length))
         start[0], start[1] = path.point_at(s0)
         start[2] = float(rng.uniform(-np.pi, np.pi))

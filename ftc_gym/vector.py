@@ -32,6 +32,7 @@ from ftc_gym.env import (
     parse_reset_options,
     randomization_info,
     start_episode,
+    start_state,
 )
 from ftc_gym.estimation.base import Estimator, EstimatorFactory, NonFiniteEstimate
 from ftc_gym.estimation.localization import Localization
@@ -178,6 +179,13 @@ class FTCMecanumVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, n)
         self.observation_space = batch_space(self.single_observation_space, n)
         self._dt = c.timing.dt
+        # the paper's EKF, one control step per policy step: the fused step (_step_fused)
+        self._fused = self._loc is not None and self._loc.native and self._repeat == 1
+        # ... and the NEXT_STEP restarts in one C call when nothing is drawn but the noise
+        # streams (no random start, no randomization: start_episode's draws are its own)
+        self._fast_restart = not c.random_start and not c.randomization.enabled
+        if self._fast_restart:
+            self._start, self._start_progress = start_state(c, None)
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._seeds: list[int | None] = [None] * n
         self._autoreset = np.zeros(n, dtype=np.bool_)
@@ -258,23 +266,16 @@ class FTCMecanumVectorEnv(VectorEnv):
         """Step all sub-envs (autoresetting those that ended, per ``autoreset_mode``)."""
         if not self._ready:
             raise ResetNeeded("call reset() before step()")
-        n = self.num_envs
-        try:
-            raw = np.asarray(actions)
-            if raw.dtype.kind not in "fiu":  # no strings, bools or complex numbers
-                raise TypeError
-            a = np.array(raw, dtype=np.float64)  # a copy: ignored slots are zeroed
-        except (TypeError, ValueError):
-            raise ValueError(
-                f"actions must be numeric with shape ({n}, 4) (wheel commands in [-1, 1]), "
-                f"got {actions!r}"
-            ) from None
-        if a.shape != (n, 4):
-            raise ValueError(f"actions must have shape ({n}, 4), got shape {a.shape}")
         pending = self._autoreset
-        if self.autoreset_mode == AutoresetMode.NEXT_STEP and pending.any():
+        any_pending = bool(pending.any())
+        next_step = self.autoreset_mode == AutoresetMode.NEXT_STEP
+        disabled = self.autoreset_mode == AutoresetMode.DISABLED
+        if self._fused and not (disabled and any_pending):
+            return self._step_fused(actions, pending if next_step and any_pending else None)
+        a = self._actions(actions)
+        if next_step and any_pending:
             a[pending] = 0.0
-        elif self.autoreset_mode == AutoresetMode.DISABLED and pending.any():
+        elif disabled and any_pending:
             raise RuntimeError(
                 "sub-envs "
                 f"{np.flatnonzero(pending).tolist()} ended: reset them with "
@@ -282,7 +283,7 @@ class FTCMecanumVectorEnv(VectorEnv):
             )
         rewards, terms, ends, terminated, truncated = self._advance(a)
         restart = None
-        if self.autoreset_mode == AutoresetMode.NEXT_STEP and pending.any():
+        if next_step and any_pending:
             # the sub-envs that ended last step start their next episode now
             restart = pending
             idx = np.flatnonzero(pending)  # few: integer indexing is the cheap kind
@@ -298,15 +299,81 @@ class FTCMecanumVectorEnv(VectorEnv):
             rewards, terms, ends, terminated, truncated = self._hold(
                 a, restart, rewards, terms, ends, terminated, truncated
             )
+        return self._finish_step(rewards, terms, ends, terminated, truncated)
+
+    def _actions(self, actions: Any) -> np.ndarray:
+        """``actions`` as a new ``(N, 4)`` C-contiguous float64 array (its ignored rows get
+        zeroed), or
+        ``ValueError`` saying what is wrong."""
+        n = self.num_envs
+        try:
+            raw = np.asarray(actions)
+            if raw.dtype.kind not in "fiu":  # no strings, bools or complex numbers
+                raise TypeError
+            a = np.array(raw, dtype=np.float64, order="C")
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"actions must be numeric with shape ({n}, 4) (wheel commands in [-1, 1]), "
+                f"got {actions!r}"
+            ) from None
+        if a.shape != (n, 4):
+            raise ValueError(f"actions must have shape ({n}, 4), got shape {a.shape}")
+        return a
+
+    def _step_fused(
+        self, actions: Any, pending: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """:meth:`step` with the paper's EKF and one control step per policy step: the C
+        step writes every robot's share of the return as it goes (:class:`Outputs`), the
+        NEXT_STEP restarts of ``pending`` sub-envs are one more call that rewrites theirs.
+        The same numbers as the general path (``FTCMecanumVectorEnv(..., estimator=...)``
+        or a policy period), which the tests hold it to."""
+        loc = self._loc
+        assert loc is not None
+        pipe = loc.pipeline()
+        pipe.threads = max(self._sim.threads, loc.threads)
+        outs = _ftc_core.Outputs(self.num_envs, self._dt, True, True, True, self._full)
+        bad, bad_est = pipe.step_actions(actions, pending, outs)
+        if bad == -2:  # not a C-contiguous (N, 4) float32/float64 array: convert it
+            bad, bad_est = pipe.step_actions(self._actions(actions), pending, outs)
+            assert bad != -2
+        if bad >= 0:
+            raise ValueError(f"actions must be finite (wheel commands in [-1, 1]); sub-env "
+                             f"{bad} got {self._sim.actions[bad]!r}")  # fmt: skip
+        if bad_est >= 0:
+            e = loc.non_finite(bad_est)
+            raise NonFiniteEstimate(f"sub-env {bad_est}: {e}", bad_est)
+        if pending is not None:
+            # the sub-envs that ended last step start their next episode now (their
+            # outcome cleared: reward 0, not ended)
+            idx = np.flatnonzero(pending)
+            if self._fast_restart:
+                pipe.restart(idx, [self._rngs[i].bit_generator for i in idx.tolist()],
+                             self._start, self._start_progress, loc.initial_variance, outs)
+            else:
+                for i in idx.tolist():
+                    self._reset_one(i, None, False, None)
+                self._finish_resets(pending)
+                outs.fill(self._sim._batch, loc.assessor, idx)
+        rewards, terms, ends, terminated, truncated = outs.outcome()
+        return self._finish_step(rewards, terms, ends, terminated, truncated, outs)
+
+    def _finish_step(
+        self, rewards: np.ndarray, terms: dict[str, np.ndarray], ends: np.ndarray,
+        terminated: np.ndarray, truncated: np.ndarray, outs: Any = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """The step's return from its outcome (``outs``: the :class:`Outputs` the fused
+        step wrote, else the info and observation are read from the structs now)."""
+        n = self.num_envs
         ended = terminated | truncated
-        info = self._info(terms, ended)
+        info = self._info(terms, ended, outs)
         if ended.any():  # as the single env: why the episodes that ended did, masked
             info["is_success"] = (self._sim.outcomes["goal_done"] > 0) & ended
             info["_is_success"] = ended.copy()
             # why each ended (the C outcome's end code; "" for the others)
             info["episode_end"] = _END_NAMES[np.where(ended, ends, 0)]
             info["_episode_end"] = ended.copy()
-        obs = self._observation()
+        obs = self._observation(outs)
         if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
             final_obs = np.empty(n, dtype=object)  # Gymnasium: an object array of obs
             for i in np.flatnonzero(ended):
@@ -331,7 +398,7 @@ class FTCMecanumVectorEnv(VectorEnv):
             self._autoreset[:] = False
         else:
             self._autoreset = ended
-        return obs, rewards.astype(np.float64), terminated, truncated, info
+        return obs, rewards, terminated, truncated, info
 
     def _advance(self, a: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray,
                                                np.ndarray, np.ndarray]:  # fmt: skip
@@ -389,21 +456,27 @@ class FTCMecanumVectorEnv(VectorEnv):
             r[frozen] = sv[frozen]
         return rewards, terms, ends, terminated, truncated
 
-    def _observation(self) -> np.ndarray:
+    def _observation(self, outs: Any = None) -> np.ndarray:
         # the regime's columns of the readings (RAW_OBS_NAMES, written by the core) and
         # of the policy features (OBS_NAMES), as the single env selects them
         if self._full:
+            if outs is not None:
+                return outs.features
             return _ftc_core.features_array(self._loc.assessor)
         feats = None if self._loc is None else self._loc.features["obs"]
         return self.regime.observe(self._sim.readings, feats)
 
-    def _info(self, terms: dict[str, np.ndarray] | None, ended: np.ndarray) -> dict[str, Any]:
-        # the per-robot entries in one pass of the binding (headings wrapped, as the
-        # single env's), in the single env's order
+    def _info(self, terms: dict[str, np.ndarray] | None, ended: np.ndarray,
+              outs: Any = None) -> dict[str, Any]:  # fmt: skip
+        # the per-robot entries (headings wrapped, as the single env's), in the single
+        # env's order: written by the fused step (outs), else in one pass of the binding
         n = self.num_envs
         loc = self._loc
-        info, estimate = _ftc_core.info_arrays(self._sim._batch, None if loc is None
-                                               else loc.assessor, self._dt)  # fmt: skip
+        if outs is not None:
+            info, estimate = outs.raw_info(), outs.estimate_info()
+        else:
+            info, estimate = _ftc_core.info_arrays(self._sim._batch, None if loc is None
+                                                   else loc.assessor, self._dt)  # fmt: skip
         if terms is None:  # a reset: the same keys as a step, all zero
             terms = {k: np.zeros(n) for k in REWARD_TERMS}
         info["reward_terms"] = terms

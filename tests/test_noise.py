@@ -417,3 +417,35 @@ def test_stream_states_are_the_generators_next_raw_outputs():
     ns.reset_robot(0, a)
     np.testing.assert_array_equal(ns.state[0], b.integers(0, 2**64, 12, dtype=np.uint64))
     assert a.random() == b.random()  # and the generator advanced alike
+
+
+def test_the_core_draws_stream_states_as_reset_robot_does():
+    """Batch.start_drawn (the envs' resets) takes the words from the bit generator in C:
+    the same words, and the same advance of the generator, as NoiseStreams.reset_robot."""
+    from ftc_gym.config import EnvConfig
+    from ftc_gym.core import CoreSimulator
+    from ftc_gym.noise import NoiseStreams
+
+    sim = CoreSimulator(EnvConfig(), 2)
+    for seed in (0, 9, 12345):
+        a, b = np.random.default_rng(seed), np.random.default_rng(seed)
+        sim.start_robot(1, np.zeros(6), 0.0, a)
+        ns = NoiseStreams(1)
+        ns.reset_robot(0, b)
+        np.testing.assert_array_equal(sim.robots["rng"][1].ravel(), ns.state[0])
+        assert a.random() == b.random()
+
+
+def test_the_core_replaces_an_all_zero_stream_state():
+    from ftc_gym.config import EnvConfig
+    from ftc_gym.core import CoreSimulator
+
+    sim = CoreSimulator(EnvConfig(), 1)
+    words = np.arange(1, 13, dtype=np.uint64)
+    words[8:12] = 0  # only the camera stream is all zero: only it changes
+    sim._batch.start(0, np.zeros(6), 0.0, words)
+    expect = words.copy()
+    expect[8] = 1
+    np.testing.assert_array_equal(sim.robots["rng"][0].ravel(), expect)
+    sim._batch.start(0, np.zeros(6), 0.0, np.zeros(12, dtype=np.uint64))
+    assert all(sim.robots["rng"][0][j].any() for j in range(3))

@@ -351,6 +351,84 @@ def test_threads_bit_identical() -> None:
     assert same_state(a_env, b_env)
 
 
+def same_tree(a: Any, b: Any, where: str) -> None:
+    """Equal values, dtypes and shapes, recursively through dicts and tuples (NaN equals
+    NaN)."""
+    if isinstance(a, dict):
+        assert list(a) == list(b), (where, list(a), list(b))
+        for k in a:
+            same_tree(a[k], b[k], f"{where}/{k}")
+        return
+    if isinstance(a, tuple):
+        assert isinstance(b, tuple) and len(a) == len(b), where
+        for j, (u, v) in enumerate(zip(a, b, strict=True)):
+            same_tree(u, v, f"{where}[{j}]")
+        return
+    x, y = np.asarray(a), np.asarray(b)
+    assert x.dtype == y.dtype and x.shape == y.shape, (where, x.dtype, y.dtype)
+    if x.dtype == object:
+        for u, v in zip(x.ravel(), y.ravel(), strict=True):
+            same_tree(u, v, where)
+    else:
+        assert same(x, y), where
+
+
+@pytest.mark.parametrize(
+    ("n", "kwargs"),
+    [
+        (5, {}),  # the NEXT_STEP restarts in one C call (Pipeline.restart)
+        (5, {"random_start": True}),  # restarts that draw a start: the Python sequence
+        (300, {"threads": True}),
+        (4, {"autoreset_mode": "SameStep"}),
+    ],
+    ids=["fast-restart", "random-start", "threads", "same-step"],
+)
+def test_fused_step_equals_the_general_path(n: int, kwargs: dict[str, Any]) -> None:
+    """The fused step (the C step writes the return as it goes, restarts in one call)
+    returns exactly what the general path (kernel step, then the structs read and the
+    restarts done in Python) returns, through autoresets, for every kind of action
+    array; an action of a sub-env being reset is ignored even when it is not finite."""
+    fused = make_vec(n, timing=SHORT, **kwargs)
+    general = make_vec(n, timing=SHORT, **kwargs)
+    assert fused._fused and fused._fast_restart == (not kwargs.get("random_start", False))
+    general._fused = False
+    same_tree(fused.reset(seed=2), general.reset(seed=2), "reset")
+    rng = np.random.default_rng(4)
+    ends = 0
+    for k in range(260):
+        a = rng.uniform(-1.2, 1.2, (n, 4))
+        if k % 4 == 1:
+            a = a.astype(np.float32)
+        elif k % 4 == 2:
+            a = np.asfortranarray(a)  # not C-contiguous: converted first
+        elif k % 4 == 3:
+            a = a.tolist()
+        if k % 4 != 3 and fused._autoreset.any():
+            a = np.array(a, copy=True)
+            a[fused._autoreset] = np.nan
+        rf, rg = fused.step(a), general.step(a)
+        same_tree(rf, rg, f"step {k}")
+        ends += int((rf[2] | rf[3]).sum())
+    assert ends >= n  # through several autoresets
+    assert same_state(fused, general)
+
+
+def test_fused_step_errors_name_the_sub_env_and_change_nothing() -> None:
+    env = make_vec(3)
+    env.reset(seed=1)
+    before = [x.copy() for x in env._state_arrays()]
+    a = np.zeros((3, 4), dtype=np.float32)
+    a[2, 1] = np.inf
+    with pytest.raises(ValueError, match=r"sub-env 2 got .*inf"):
+        env.step(a)
+    with pytest.raises(ValueError, match=r"shape \(3, 4\)"):
+        env.step(np.zeros((3, 5)))
+    with pytest.raises(ValueError, match="numeric"):
+        env.step(np.full((3, 4), "x"))
+    assert all(x.tobytes() == y.tobytes() for x, y in zip(before, env._state_arrays(),
+                                                          strict=True))  # fmt: skip
+
+
 # -- vector-env contract ----------------------------------------------------------------
 @pytest.mark.parametrize("observation", ["estimate", "truth", "raw"])
 def test_vector_contract(observation: str) -> None:

@@ -11,8 +11,10 @@ reports (:func:`layout`), so Python and C cannot disagree on a field. Units are 
 paper's: inches, radians, seconds, rad/s.
 """
 
+from cpython.pycapsule cimport PyCapsule_GetPointer
 from libc.stdint cimport int64_t, uint8_t, uint64_t, uintptr_t
 from libc.string cimport memcpy, memset
+from numpy.random cimport bitgen_t
 
 import numpy as np
 
@@ -77,6 +79,30 @@ cdef extern from "core.h" nogil:
         double path_length
     ctypedef struct ftc_features:
         double obs[16]
+    ctypedef struct ftc_outputs:
+        int64_t n
+        double dt
+        double *reward
+        double *terms
+        int64_t *end
+        uint8_t *terminated
+        uint8_t *truncated
+        double *state
+        double *wheels
+        uint8_t *visible
+        int64_t *image
+        double *time
+        double *progress
+        double *cross_track
+        double *distance_to_goal
+        double *estimate
+        double *covariance_diag
+        double *error
+        double *nees
+        double *nis
+        uint8_t *fused
+        int64_t *rejected
+        float *features
     ctypedef struct ftc_field_info:
         const char *type_name
         const char *name
@@ -97,8 +123,18 @@ cdef extern from "core.h" nogil:
                               ftc_packet *packets, ftc_task *tasks, const double *actions,
                               const ftc_filter_params *fp, const ftc_image *filter_images,
                               const ftc_feature_params *tp, const ftc_path_point *feature_path,
-                              ftc_ekf *ekf, ftc_score *score, ftc_features *feat, int64_t n,
+                              ftc_ekf *ekf, ftc_score *score, ftc_features *feat,
+                              const ftc_reward_params *rp, ftc_outcome *outcomes,
+                              float *readings, const ftc_outputs *out, int64_t n,
                               int64_t threads, int64_t *first_bad_estimate)
+    void ftc_readings(const ftc_packet *k, float *out)
+    void ftc_write_outputs(const ftc_outputs *out, int64_t i, const ftc_robot *r,
+                           const ftc_packet *k, const ftc_task *t, const ftc_outcome *oc,
+                           const ftc_ekf *f, const ftc_score *s, const ftc_features *ft)
+    void ftc_sense(const ftc_params *p, const ftc_image *images, ftc_robot *r,
+                   ftc_packet *out)
+    void ftc_task_reset(const ftc_params *p, const ftc_path_point *path, const ftc_robot *r,
+                        ftc_task *t)
     void ftc_start(const ftc_params *p, ftc_robot *r, ftc_task *t, ftc_outcome *o,
                    const double *state, double progress, const uint64_t *words)
     void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_point *path,
@@ -409,17 +445,10 @@ cdef class Batch:
     cdef void _fill_readings(self) noexcept nogil:
         # the raw observation (RAW_OBS_NAMES): encoders, camera fix, valid, as float32
         cdef Py_ssize_t i
-        cdef int j
-        cdef float *o = self._o
-        cdef const ftc_packet *k
-        if o == NULL:
+        if self._o == NULL:
             return
         for i in range(self.n):
-            k = &self._k[i]
-            for j in range(3):
-                o[7 * i + j] = <float>k.encoders[j]
-                o[7 * i + 3 + j] = <float>k.camera[j]
-            o[7 * i + 6] = <float>k.camera_valid
+            ftc_readings(&self._k[i], &self._o[7 * i])
 
     def start(self, Py_ssize_t i, state, double progress, rng_words):
         """Put robot ``i`` at the start of an episode (``ftc_start``): true ``state`` (a
@@ -435,6 +464,19 @@ cdef class Batch:
                                                               np.uint64, (12,), False)
         ftc_start(self._p, &self._r[i], &self._t[i], NULL if self._oc == NULL else
                   &self._oc[i], st, progress, w)
+
+    def start_drawn(self, Py_ssize_t i, state, double progress, bit_generator):
+        """:meth:`start` with the noise streams' states drawn from ``bit_generator`` (a
+        numpy ``BitGenerator``, the env's ``np_random.bit_generator``): its next 12 raw
+        outputs, as :meth:`ftc_gym.noise.NoiseStreams.reset_robot` draws them."""
+        if not 0 <= i < self.n:
+            raise IndexError(f"robot index {i} out of range for {self.n} robots")
+        cdef const double *st = <const double *>_plain_ptr(state, "state", np.float64, (6,),
+                                                           False)
+        cdef uint64_t words[12]
+        _draw_words(bit_generator, words)
+        ftc_start(self._p, &self._r[i], &self._t[i], NULL if self._oc == NULL else
+                  &self._oc[i], st, progress, words)
 
     def reset(self, select):
         """Packets and task state of the robots where ``select`` (``(N,)`` bool) at their
@@ -659,6 +701,153 @@ cdef class Pursuit:
             ftc_pursuit_step(self._p, self._pp, self._h, self._x, self._c, self._o, self.n)
 
 
+cdef int _draw_words(object bit_generator, uint64_t *words) except -1:
+    """``words[0..12)`` <- the next 12 raw outputs of a numpy ``BitGenerator`` (as its
+    ``random_raw(12)``, under its lock): a robot's three noise streams' states."""
+    cdef bitgen_t *bg = <bitgen_t *>PyCapsule_GetPointer(bit_generator.capsule,
+                                                        "BitGenerator")
+    cdef int j
+    with bit_generator.lock:
+        for j in range(12):
+            words[j] = bg.next_raw(bg.state)
+    return 0
+
+
+cdef class Outputs:
+    """New arrays for one step's return of N robots (the vector env's), filled robot by
+    robot by the C step while it runs (:meth:`Pipeline.step`) or afterwards from the
+    structs (:meth:`fill`), both by ``ftc_write_outputs``. Groups: ``outcome`` (rewards,
+    reward terms, end codes, terminated, truncated), ``raw`` (the raw env's ``info``
+    entries), ``estimate`` (the estimate's ``info`` entries), ``features`` (the policy
+    features, float32 ``(N, 16)``); ``dt``: the truth step (s) of ``info["time"]``.
+    """
+
+    cdef ftc_outputs o
+    cdef readonly Py_ssize_t n
+    cdef readonly object rewards, terms, ends, flags, state, wheels, visible, image, scal
+    cdef readonly object estimate, diag, error, ns, fused, rejected, features
+
+    def __init__(self, Py_ssize_t n, double dt, bint outcome=True, bint raw=True,
+                 bint estimate=True, bint features=False):
+        if n < 0:
+            raise ValueError(f"n must be >= 0, got {n}")
+        memset(&self.o, 0, sizeof(self.o))
+        self.n = n
+        self.o.n = n
+        self.o.dt = dt
+        if outcome:
+            self.rewards = _new(1, n, 0, cnp.NPY_FLOAT64)
+            self.terms = _new(2, 5, n, cnp.NPY_FLOAT64)
+            self.ends = _new(1, n, 0, cnp.NPY_INT64)
+            self.flags = _new(2, 2, n, cnp.NPY_BOOL)
+            self.o.reward = <double *>cnp.PyArray_DATA(self.rewards)
+            self.o.terms = <double *>cnp.PyArray_DATA(self.terms)
+            self.o.end = <int64_t *>cnp.PyArray_DATA(self.ends)
+            self.o.terminated = <uint8_t *>cnp.PyArray_DATA(self.flags)
+            self.o.truncated = self.o.terminated + n
+        if raw:
+            self.state = _new(2, n, 6, cnp.NPY_FLOAT64)
+            self.wheels = _new(2, n, 4, cnp.NPY_FLOAT64)
+            self.visible = _new(1, n, 0, cnp.NPY_BOOL)
+            self.image = _new(1, n, 0, cnp.NPY_INT64)
+            self.scal = _new(2, 4, n, cnp.NPY_FLOAT64)  # time, progress, ct, goal distance
+            self.o.state = <double *>cnp.PyArray_DATA(self.state)
+            self.o.wheels = <double *>cnp.PyArray_DATA(self.wheels)
+            self.o.visible = <uint8_t *>cnp.PyArray_DATA(self.visible)
+            self.o.image = <int64_t *>cnp.PyArray_DATA(self.image)
+            self.o.time = <double *>cnp.PyArray_DATA(self.scal)
+            self.o.progress = self.o.time + n
+            self.o.cross_track = self.o.time + 2 * n
+            self.o.distance_to_goal = self.o.time + 3 * n
+        if estimate:
+            self.estimate = _new(2, n, 6, cnp.NPY_FLOAT64)
+            self.diag = _new(2, n, 6, cnp.NPY_FLOAT64)
+            self.error = _new(2, n, 6, cnp.NPY_FLOAT64)
+            self.ns = _new(2, 2, n, cnp.NPY_FLOAT64)  # nees, nis
+            self.fused = _new(1, n, 0, cnp.NPY_BOOL)
+            self.rejected = _new(1, n, 0, cnp.NPY_INT64)
+            self.o.estimate = <double *>cnp.PyArray_DATA(self.estimate)
+            self.o.covariance_diag = <double *>cnp.PyArray_DATA(self.diag)
+            self.o.error = <double *>cnp.PyArray_DATA(self.error)
+            self.o.nees = <double *>cnp.PyArray_DATA(self.ns)
+            self.o.nis = self.o.nees + n
+            self.o.fused = <uint8_t *>cnp.PyArray_DATA(self.fused)
+            self.o.rejected = <int64_t *>cnp.PyArray_DATA(self.rejected)
+        if features:
+            self.features = _new(2, n, 16, cnp.NPY_FLOAT32)
+            self.o.features = <float *>cnp.PyArray_DATA(self.features)
+
+    cdef int _check(self, Py_ssize_t n) except -1:
+        if self.n != n:
+            raise ValueError(f"outputs must hold {n} robots, they hold {self.n}")
+        return 0
+
+    cdef void _write(self, Batch b, Assessor a, Py_ssize_t i) noexcept:
+        # robot i's entries from the structs (a None: no estimate or features)
+        cdef const ftc_outcome *oc = NULL
+        cdef const ftc_ekf *f = NULL
+        cdef const ftc_score *sc = NULL
+        cdef const ftc_features *ft = NULL
+        if b._oc != NULL:
+            oc = &b._oc[i]
+        if a is not None:
+            f, sc, ft = &a._f[i], &a._s[i], &a._ft[i]
+        ftc_write_outputs(&self.o, i, &b._r[i], &b._k[i], &b._t[i], oc, f, sc, ft)
+
+    def fill(self, Batch batch, Assessor assessor=None, rows=None):
+        """Write the entries of every robot (or of ``rows``, a 1-D int64 array) from
+        ``batch``'s structs and ``assessor``'s (needed for the estimate and features).
+        """
+        self._check(batch.n)
+        if assessor is not None and assessor.n != batch.n:
+            raise ValueError(f"assessor must hold {batch.n} robots, it holds {assessor.n}")
+        if assessor is None and (self.o.estimate != NULL or self.o.features != NULL):
+            raise ValueError("the estimate's entries and the features need an assessor")
+        if self.o.reward != NULL and batch._oc == NULL:
+            raise ValueError("batch must be bound to outcomes")
+        cdef Py_ssize_t i, k = 0
+        cdef const int64_t *rw
+        if rows is None:
+            for i in range(self.n):
+                self._write(batch, assessor, i)
+        else:
+            rw = _rows(rows, self.n, &k)
+            for i in range(k):
+                self._write(batch, assessor, rw[i])
+        return self
+
+    def outcome(self):
+        """``(rewards, terms, ends, terminated, truncated)``: ``terms`` a dict of ``(N,)``
+        arrays by :data:`REWARD_TERMS`, ``ends`` the end codes (:data:`END_NAMES`)."""
+        return (self.rewards, {name: self.terms[j] for j, name in enumerate(REWARD_TERMS)},
+                self.ends, self.flags[0], self.flags[1])
+
+    def raw_info(self):
+        """The raw env's ``info`` entries (``state`` .. ``distance_to_goal``), a dict."""
+        return {"state": self.state, "wheel_speeds": self.wheels,
+                "camera_visible": self.visible, "camera_image": self.image,
+                "time": self.scal[0], "progress": self.scal[1], "cross_track": self.scal[2],
+                "distance_to_goal": self.scal[3]}
+
+    def estimate_info(self):
+        """The estimate's ``info`` entries (``estimate`` .. ``rejected_readings``), a dict.
+        """
+        return {"estimate": self.estimate, "covariance_diag": self.diag, "error": self.error,
+                "nees": self.ns[0], "nis": self.ns[1], "camera_fused": self.fused,
+                "rejected_readings": self.rejected}
+
+
+cdef int _diagonal(object variance, double *cov) except -1:
+    """``cov`` (6 x 6, row-major) <- the diagonal matrix of ``variance`` (``(6,)``)."""
+    cdef const double *v = <const double *>_plain_ptr(variance, "initial_variance",
+                                                      np.float64, (6,), False)
+    cdef int j
+    memset(cov, 0, 36 * sizeof(double))
+    for j in range(6):
+        cov[7 * j] = v[j]
+    return 0
+
+
 cdef class Pipeline:
     """The whole control step of N robots with the paper's EKF in one C call: the
     simulation of ``batch``, the filter step of ``flt`` and the scoring and features of
@@ -688,41 +877,119 @@ cdef class Pipeline:
         score cleared and the features from the task's progress (the filter's and the
         assessor's resets with those arguments, in one call)."""
         cdef Batch b = self.batch
-        cdef Py_ssize_t n = b.n, i, k = 0
+        cdef Py_ssize_t n = b.n, i
         cdef const uint8_t *sel = <const uint8_t *>_plain_ptr(select, "select", np.bool_,
                                                               (n,), False)
-        cdef const double *v = <const double *>_plain_ptr(initial_variance,
-                                                          "initial_variance", np.float64,
-                                                          (6,), False)
-        cdef int j
         cdef double cov[36]
-        cdef int64_t row
-        memset(cov, 0, sizeof(cov))
-        for j in range(6):
-            cov[7 * j] = v[j]
+        _diagonal(initial_variance, cov)
         for i in range(n):
-            if not sel[i]:
-                continue
-            row = i
-            ftc_filter_reset(&row, 1, b._r[i].state, cov, self.flt._f)
-            ftc_assess_reset(self.assessor._tp, self.assessor._pp, self.assessor._f, &row, 1,
-                             &b._t[i].progress, self.assessor._s, self.assessor._ft)
+            if sel[i]:
+                self._start_row(i, cov)
 
-    def step(self):
+    cdef void _start_row(self, int64_t i, const double *cov) noexcept:
+        # robot i's filter at its true state with covariance cov (36), its score cleared,
+        # its features from the task's progress
+        cdef Assessor a = self.assessor
+        ftc_filter_reset(&i, 1, self.batch._r[i].state, cov, self.flt._f)
+        ftc_assess_reset(a._tp, a._pp, a._f, &i, 1, &self.batch._t[i].progress, a._s, a._ft)
+
+    def step(self, Outputs outputs=None):
         """One control step from ``batch.actions``: ``(bad_action, bad_estimate)``, each -1
-        or the first robot concerned (a non-finite action: nothing changed)."""
+        or the first robot concerned (a non-finite action: nothing changed). The batch's
+        readings and outcomes are written in the same pass and, with ``outputs`` (for this
+        batch's N robots), each robot's share of the env's return."""
+        return self._step(outputs)
+
+    cdef tuple _step(self, Outputs outputs):
         cdef Batch b = self.batch
         cdef Filter f = self.flt
         cdef Assessor a = self.assessor
         cdef int64_t bad_est = -1
         cdef int64_t res
+        cdef const ftc_outputs *out = NULL
+        if outputs is not None:
+            outputs._check(b.n)
+            out = &outputs.o
         with nogil:
             res = ftc_step_localize(b._p, b._im, b._pp, b._r, b._k, b._t, b._a, f._fp, f._im,
-                                    a._tp, a._pp, <ftc_ekf *>a._f, a._s, a._ft, b.n,
-                                    self.threads, &bad_est)
-            if res < 0:
-                b._after_step()
+                                    a._tp, a._pp, <ftc_ekf *>a._f, a._s, a._ft, b._rp, b._oc,
+                                    b._o, out, b.n, self.threads, &bad_est)
         return res, bad_est
+
+    def step_actions(self, actions, pending, Outputs outputs):
+        """:meth:`step` from ``actions`` (an ``(N, 4)`` C-contiguous float32 or float64
+        ndarray, copied into ``batch.actions`` with the rows where ``pending`` (``(N,)``
+        bool, or None) set to 0): ``(bad_action, bad_estimate)``; ``(-2, -1)`` when
+        ``actions`` is not such an array (then nothing changed: convert it and call again).
+        """
+        cdef Batch b = self.batch
+        cdef Py_ssize_t n = b.n, i
+        cdef int j
+        cdef double *dst = <double *>b._a
+        cdef const float *src32
+        if (not isinstance(actions, cnp.ndarray) or cnp.PyArray_NDIM(<cnp.ndarray>actions) != 2
+                or cnp.PyArray_DIMS(<cnp.ndarray>actions)[0] != n
+                or cnp.PyArray_DIMS(<cnp.ndarray>actions)[1] != 4
+                or not cnp.PyArray_IS_C_CONTIGUOUS(<cnp.ndarray>actions)):
+            return -2, -1
+        cdef int typ = cnp.PyArray_TYPE(<cnp.ndarray>actions)
+        cdef const uint8_t *pend = NULL
+        if pending is not None:
+            pend = <const uint8_t *>_plain_ptr(pending, "pending", np.bool_, (n,), False)
+        if typ == cnp.NPY_FLOAT32:
+            src32 = <const float *>cnp.PyArray_DATA(<cnp.ndarray>actions)
+            for i in range(4 * n):
+                dst[i] = src32[i]
+        elif typ == cnp.NPY_FLOAT64:
+            memcpy(dst, cnp.PyArray_DATA(<cnp.ndarray>actions), 4 * n * sizeof(double))
+        else:
+            return -2, -1
+        if pend != NULL:
+            for i in range(n):
+                if pend[i]:
+                    for j in range(4):
+                        dst[4 * i + j] = 0.0
+        return self._step(outputs)
+
+    def restart(self, rows, bit_generators, start, double progress, initial_variance,
+                Outputs outputs=None):
+        """Start a new episode of each robot ``rows[j]`` (a 1-D int64 array) from the
+        path's ``start`` (``(6,)``) at arc length ``progress`` (in): its noise streams'
+        states the next 12 raw outputs of ``bit_generators[j]`` (the sub-env's
+        ``np_random.bit_generator``, as :meth:`ftc_gym.noise.NoiseStreams.reset_robot`
+        draws them), sensed, its filter at the true state with ``initial_variance`` on the
+        diagonal, the score cleared, the features from the progress, and with ``outputs``
+        its entries rewritten. In one call, the reset sequence of
+        :func:`ftc_gym.env.start_episode`, ``CoreSimulator.reset`` and
+        ``Localization.reset`` for a world without random starts or randomization (the
+        tests hold the two equal)."""
+        cdef Batch b = self.batch
+        cdef Assessor a = self.assessor
+        cdef Py_ssize_t n = b.n, k = 0, j
+        cdef const int64_t *rw = _rows(rows, n, &k)
+        if len(bit_generators) != k:
+            raise ValueError(f"bit_generators must hold one per row ({k}), got "
+                             f"{len(bit_generators)}")
+        cdef const double *st = <const double *>_plain_ptr(start, "start", np.float64, (6,),
+                                                           False)
+        cdef double cov[36]
+        _diagonal(initial_variance, cov)
+        if outputs is not None:
+            outputs._check(n)
+        cdef uint64_t words[12]
+        cdef int64_t i
+        for j in range(k):
+            i = rw[j]
+            _draw_words(bit_generators[j], words)
+            ftc_start(b._p, &b._r[i], &b._t[i], NULL if b._oc == NULL else &b._oc[i], st,
+                      progress, words)
+            ftc_sense(b._p, b._im, &b._r[i], &b._k[i])
+            ftc_task_reset(b._p, b._pp, &b._r[i], &b._t[i])
+            if b._o != NULL:
+                ftc_readings(&b._k[i], &b._o[7 * i])
+            self._start_row(i, cov)
+            if outputs is not None:
+                outputs._write(b, a, i)
 
 
 # --- the single env's step, built here (a batch of one robot) ------------------------------
@@ -891,10 +1158,9 @@ cdef class Stepper:
         cdef Assessor a = pipe.assessor
         cdef int64_t bad_est = -1
         if ftc_step_localize(b._p, b._im, b._pp, b._r, b._k, b._t, b._a, f._fp, f._im,
-                             a._tp, a._pp, <ftc_ekf *>a._f, a._s, a._ft, 1, 1,
-                             &bad_est) >= 0:
+                             a._tp, a._pp, <ftc_ekf *>a._f, a._s, a._ft, b._rp, b._oc, b._o,
+                             NULL, 1, 1, &bad_est) >= 0:
             return -2
-        b._after_step()
         cdef cnp.npy_intp d = 7
         cdef cnp.ndarray obs
         if bad_est >= 0:
@@ -951,115 +1217,35 @@ def outcome_arrays(Batch batch):
     """The batch's outcomes as new arrays: ``(rewards, terms, ends, terminated,
     truncated)``: ``(N,)`` float64 rewards, ``terms`` a dict of ``(N,)`` float64 per
     :data:`REWARD_TERMS`, ``(N,)`` int64 ``end`` codes (:data:`END_NAMES`), the two
-    ``(N,)`` bool flags."""
+    ``(N,)`` bool flags (:class:`Outputs`, from the structs)."""
     if batch._oc == NULL:
         raise ValueError("batch must be bound to outcomes")
-    cdef Py_ssize_t n = batch.n, i
-    cdef int j
-    cdef const ftc_outcome *o = batch._oc
-    cdef cnp.ndarray rewards = _new(1, n, 0, cnp.NPY_FLOAT64)
-    cdef cnp.ndarray flags = _new(2, 2, n, cnp.NPY_BOOL)
-    cdef cnp.ndarray ends = _new(1, n, 0, cnp.NPY_INT64)
-    cdef int64_t *en = <int64_t *>cnp.PyArray_DATA(ends)
-    cdef cnp.ndarray terms = _new(2, 5, n, cnp.NPY_FLOAT64)
-    cdef double *rw = <double *>cnp.PyArray_DATA(rewards)
-    cdef double *tm = <double *>cnp.PyArray_DATA(terms)
-    cdef uint8_t *fl = <uint8_t *>cnp.PyArray_DATA(flags)
-    for i in range(n):
-        rw[i] = o[i].reward
-        for j in range(5):
-            tm[j * n + i] = o[i].terms[j]
-        en[i] = o[i].end
-        fl[i] = o[i].terminated != 0
-        fl[n + i] = o[i].truncated != 0
-    return (rewards, {name: terms[j] for j, name in enumerate(REWARD_TERMS)}, ends,
-            flags[0], flags[1])
+    return Outputs(batch.n, 0.0, True, False, False, False).fill(batch).outcome()
 
 
 def info_arrays(Batch batch, Assessor assessor, double dt):
-    """The vector env's per-robot ``info`` entries as new arrays, in one pass each:
-    ``(raw, estimate)``, two dicts. ``raw``: the raw env's entries (``state``, its
-    heading wrapped to (-pi, pi], ``wheel_speeds``, ``camera_visible``, ``camera_image``,
-    ``time`` (s), ``progress``, ``cross_track``, ``distance_to_goal``); ``estimate``
-    (None without ``assessor``): ``estimate`` (heading wrapped), ``covariance_diag``,
-    ``error``, ``nees``, ``nis``, ``camera_fused``, ``rejected_readings``."""
-    cdef Py_ssize_t n = batch.n, i
-    cdef int j
-    if assessor is not None and assessor.n != n:
-        raise ValueError(f"assessor must hold {n} robots, it holds {assessor.n}")
-    cdef const ftc_robot *r = batch._r
-    cdef const ftc_packet *k = batch._k
-    cdef const ftc_task *t = batch._t
-    cdef cnp.ndarray state = _new(2, n, 6, cnp.NPY_FLOAT64)
-    cdef cnp.ndarray wheels = _new(2, n, 4, cnp.NPY_FLOAT64)
-    cdef cnp.ndarray visible = _new(1, n, 0, cnp.NPY_BOOL)
-    cdef cnp.ndarray image = _new(1, n, 0, cnp.NPY_INT64)
-    cdef cnp.ndarray scal = _new(2, 4, n, cnp.NPY_FLOAT64)  # time, progress, ct, goal dist
-    cdef double *st = <double *>cnp.PyArray_DATA(state)
-    cdef double *wh = <double *>cnp.PyArray_DATA(wheels)
-    cdef uint8_t *vi = <uint8_t *>cnp.PyArray_DATA(visible)
-    cdef int64_t *im = <int64_t *>cnp.PyArray_DATA(image)
-    cdef double *sc = <double *>cnp.PyArray_DATA(scal)
-    cdef double th
-    for i in range(n):
-        memcpy(&st[6 * i], r[i].state, 6 * sizeof(double))
-        th = st[6 * i + 2]
-        if not (-_PI < th <= _PI):
-            st[6 * i + 2] = ftc_wrap_angle(th)
-        memcpy(&wh[4 * i], r[i].wheels, 4 * sizeof(double))
-        im[i] = k[i].image
-        vi[i] = k[i].image >= 0
-        sc[i] = r[i].tick * dt
-        sc[n + i] = t[i].progress
-        sc[2 * n + i] = t[i].cross_track
-        sc[3 * n + i] = t[i].distance_to_goal
-    info = {"state": state, "wheel_speeds": wheels, "camera_visible": visible,
-            "camera_image": image, "time": scal[0], "progress": scal[1],
-            "cross_track": scal[2], "distance_to_goal": scal[3]}
-    if assessor is None:
-        return info, None
-    cdef const ftc_ekf *f = assessor._f
-    cdef const ftc_score *s = assessor._s
-    cdef cnp.ndarray est = _new(2, n, 6, cnp.NPY_FLOAT64)
-    cdef cnp.ndarray diag = _new(2, n, 6, cnp.NPY_FLOAT64)
-    cdef cnp.ndarray err = _new(2, n, 6, cnp.NPY_FLOAT64)
-    cdef cnp.ndarray sc2 = _new(2, 2, n, cnp.NPY_FLOAT64)  # nees, nis
-    cdef cnp.ndarray fused = _new(1, n, 0, cnp.NPY_BOOL)
-    cdef cnp.ndarray rejected = _new(1, n, 0, cnp.NPY_INT64)
-    cdef double *es = <double *>cnp.PyArray_DATA(est)
-    cdef double *dg = <double *>cnp.PyArray_DATA(diag)
-    cdef double *er = <double *>cnp.PyArray_DATA(err)
-    cdef double *ns = <double *>cnp.PyArray_DATA(sc2)
-    cdef uint8_t *fu = <uint8_t *>cnp.PyArray_DATA(fused)
-    cdef int64_t *rj = <int64_t *>cnp.PyArray_DATA(rejected)
-    for i in range(n):
-        memcpy(&es[6 * i], f[i].mean, 6 * sizeof(double))
-        th = es[6 * i + 2]
-        if not (-_PI < th <= _PI):
-            es[6 * i + 2] = ftc_wrap_angle(th)
-        for j in range(6):
-            dg[6 * i + j] = f[i].cov[j][j]
-        memcpy(&er[6 * i], s[i].error, 6 * sizeof(double))
-        ns[i] = s[i].nees
-        ns[n + i] = f[i].nis
-        fu[i] = f[i].fused > 0
-        rj[i] = f[i].rejected
-    return info, {"estimate": est, "covariance_diag": diag, "error": err, "nees": sc2[0],
-                  "nis": sc2[1], "camera_fused": fused, "rejected_readings": rejected}
+    """The vector env's per-robot ``info`` entries as new arrays, in one pass
+    (:class:`Outputs`, from the structs): ``(raw, estimate)``, two dicts. ``raw``: the
+    raw env's entries (``state``, its heading wrapped to (-pi, pi], ``wheel_speeds``,
+    ``camera_visible``, ``camera_image``, ``time`` (s), ``progress``, ``cross_track``,
+    ``distance_to_goal``); ``estimate`` (None without ``assessor``): ``estimate``
+    (heading wrapped), ``covariance_diag``, ``error``, ``nees``, ``nis``,
+    ``camera_fused``, ``rejected_readings``."""
+    if assessor is not None and assessor.n != batch.n:
+        raise ValueError(f"assessor must hold {batch.n} robots, it holds {assessor.n}")
+    cdef Outputs o = Outputs(batch.n, dt, False, True, assessor is not None, False)
+    o.fill(batch, assessor)
+    return o.raw_info(), None if assessor is None else o.estimate_info()
 
 
 def features_array(Assessor assessor):
     """Every robot's policy features (``features["obs"]``) as a new ``(N, 16)`` float32
     array."""
-    cdef Py_ssize_t n = assessor.n, i
-    cdef int j
-    cdef cnp.ndarray out = _new(2, n, 16, cnp.NPY_FLOAT32)
-    cdef float *o = <float *>cnp.PyArray_DATA(out)
-    cdef const ftc_features *ft = assessor._ft
-    for i in range(n):
-        for j in range(16):
-            o[16 * i + j] = <float>ft[i].obs[j]
-    return out
+    cdef Outputs o = Outputs(assessor.n, 0.0, False, False, False, True)
+    cdef Py_ssize_t i
+    for i in range(assessor.n):
+        ftc_write_outputs(&o.o, i, NULL, NULL, NULL, NULL, NULL, NULL, &assessor._ft[i])
+    return o.features
 
 
 def summaries(Assessor assessor, select):

@@ -45,7 +45,9 @@ int64_t ftc_step_localize(const ftc_params *p, const ftc_image *images,
                           ftc_task *tasks, const double *actions,
                           const ftc_filter_params *fp, const ftc_image *filter_images,
                           const ftc_feature_params *tp, const ftc_path_point *feature_path,
-                          ftc_ekf *ekf, ftc_score *score, ftc_features *feat, int64_t n,
+                          ftc_ekf *ekf, ftc_score *score, ftc_features *feat,
+                          const ftc_reward_params *rp, ftc_outcome *outcomes,
+                          float *readings, const ftc_outputs *out, int64_t n,
                           int64_t threads, int64_t *first_bad_estimate) {
     *first_bad_estimate = -1;
     const int64_t bad = first_bad_action(actions, n);
@@ -54,13 +56,19 @@ int64_t ftc_step_localize(const ftc_params *p, const ftc_image *images,
     if (threads > 1 && n >= FTC_THREAD_MIN_ROBOTS)
     for (int64_t i = 0; i < n; i++) {
         ftc_robot *r = &robots[i];
-        step_robot(p, images, path, r, &packets[i], &tasks[i], &actions[FTC_WHEELS * i]);
+        ftc_packet *k = &packets[i];
+        step_robot(p, images, path, r, k, &tasks[i], &actions[FTC_WHEELS * i]);
         ftc_ekf *f = &ekf[i];
-        ftc_ekf_step(fp, filter_images, &packets[i], f);
-        if (f->bad) continue;
-        ftc_score_update(f, r->state, &score[i]);
-        const double *src = tp->truth_observation ? r->state : f->mean;
-        ftc_features_update(tp, feature_path, src, &f->cov[0][0], &feat[i]);
+        ftc_ekf_step(fp, filter_images, k, f);
+        if (!f->bad) {
+            ftc_score_update(f, r->state, &score[i]);
+            const double *src = tp->truth_observation ? r->state : f->mean;
+            ftc_features_update(tp, feature_path, src, &f->cov[0][0], &feat[i]);
+        }
+        if (readings != NULL) ftc_readings(k, &readings[FTC_READINGS * i]);
+        ftc_outcome *oc = outcomes == NULL ? NULL : &outcomes[i];
+        if (oc != NULL) ftc_outcomes(rp, r, &tasks[i], oc, 1);
+        if (out != NULL) ftc_write_outputs(out, i, r, k, &tasks[i], oc, f, &score[i], &feat[i]);
     }
     for (int64_t i = 0; i < n; i++)
         if (ekf[i].bad) {
@@ -75,6 +83,8 @@ void ftc_start(const ftc_params *p, ftc_robot *r, ftc_task *t, ftc_outcome *o,
     memcpy(r->state, state, sizeof(r->state));
     memset(r->wheels, 0, sizeof(r->wheels));
     memcpy(r->rng, words, sizeof(r->rng));
+    for (int j = 0; j < FTC_STREAMS; j++)
+        if (!(r->rng[j][0] | r->rng[j][1] | r->rng[j][2] | r->rng[j][3])) r->rng[j][0] = 1;
     r->tick = 0;
     r->own_model = 0;
     r->std_pos = p->std_pos;
@@ -87,6 +97,54 @@ void ftc_start(const ftc_params *p, ftc_robot *r, ftc_task *t, ftc_outcome *o,
     memset(t, 0, sizeof(*t));
     t->progress = progress;
     if (o != NULL) memset(o, 0, sizeof(*o));
+}
+
+void ftc_readings(const ftc_packet *k, float out[FTC_READINGS]) {
+    for (int j = 0; j < 3; j++) {
+        out[j] = (float)k->encoders[j];
+        out[3 + j] = (float)k->camera[j];
+    }
+    out[6] = (float)k->camera_valid;
+}
+
+void ftc_write_outputs(const ftc_outputs *out, int64_t i, const ftc_robot *r,
+                       const ftc_packet *k, const ftc_task *t, const ftc_outcome *oc,
+                       const ftc_ekf *f, const ftc_score *s, const ftc_features *ft) {
+    const int64_t n = out->n;
+    if (out->reward != NULL && oc != NULL) {
+        out->reward[i] = oc->reward;
+        for (int j = 0; j < FTC_TERMS; j++) out->terms[j * n + i] = oc->terms[j];
+        out->end[i] = oc->end;
+        out->terminated[i] = oc->terminated != 0;
+        out->truncated[i] = oc->truncated != 0;
+    }
+    if (out->state != NULL) {
+        double *st = &out->state[FTC_STATE_DIM * i];
+        memcpy(st, r->state, sizeof(r->state));
+        st[FTC_THETA] = ftc_wrap(st[FTC_THETA]);
+        memcpy(&out->wheels[FTC_WHEELS * i], r->wheels, sizeof(r->wheels));
+        out->image[i] = k->image;
+        out->visible[i] = k->image >= 0;
+        out->time[i] = (double)r->tick * out->dt;
+        out->progress[i] = t->progress;
+        out->cross_track[i] = t->cross_track;
+        out->distance_to_goal[i] = t->distance_to_goal;
+    }
+    if (out->estimate != NULL && f != NULL && s != NULL) {
+        double *es = &out->estimate[FTC_STATE_DIM * i];
+        memcpy(es, f->mean, sizeof(f->mean));
+        es[FTC_THETA] = ftc_wrap(es[FTC_THETA]);
+        for (int j = 0; j < FTC_STATE_DIM; j++)
+            out->covariance_diag[FTC_STATE_DIM * i + j] = f->cov[j][j];
+        memcpy(&out->error[FTC_STATE_DIM * i], s->error, sizeof(s->error));
+        out->nees[i] = s->nees;
+        out->nis[i] = f->nis;
+        out->fused[i] = f->fused > 0;
+        out->rejected[i] = f->rejected;
+    }
+    if (out->features != NULL && ft != NULL)
+        for (int j = 0; j < FTC_OBS_DIM; j++)
+            out->features[FTC_OBS_DIM * i + j] = (float)ft->obs[j];
 }
 
 void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_point *path,

@@ -232,6 +232,53 @@ typedef struct ftc_type_info {
 extern const ftc_field_info ftc_fields[];
 extern const ftc_type_info ftc_types[];
 
+/* --- the envs' returns, written per robot (core.c) --------------------------------- */
+
+enum { FTC_READINGS = 7 };  /* ftc_gym.simulator.RAW_OBS_NAMES */
+
+/* The raw observation of a packet (RAW_OBS_NAMES: E_L, E_R, E_a, camera x, y, theta,
+ * valid), each rounded to float32. */
+void ftc_readings(const ftc_packet *k, float out[FTC_READINGS]);
+
+/* Where each robot's share of the vector env's return goes: arrays over the n robots of
+ * a batch, robot i at index i (n x d blocks row-major; the (n,) entries of one group may
+ * be rows of one block). Not a layout Python sees as a dtype: the binding allocates the
+ * arrays and fills in their addresses. A group whose first pointer is NULL is skipped:
+ * the outcome (reward .. truncated), the raw env's info (state .. distance_to_goal),
+ * the estimate's info (estimate .. rejected), the policy features. Headings are wrapped
+ * to (-pi, pi], flags are 0/1 bytes. */
+typedef struct ftc_outputs {
+    int64_t n;                  /* robots the arrays hold */
+    double dt;                  /* s per truth step: time = tick * dt */
+    double *reward;             /* (n,) */
+    double *terms;              /* FTC_TERMS x n (enum ftc_term rows) */
+    int64_t *end;               /* (n,) enum ftc_end */
+    uint8_t *terminated;        /* (n,) */
+    uint8_t *truncated;         /* (n,) */
+    double *state;              /* n x 6, the true state */
+    double *wheels;             /* n x 4, rad/s */
+    uint8_t *visible;           /* (n,) an image in view */
+    int64_t *image;             /* (n,) its index, -1 for none */
+    double *time;               /* (n,) s */
+    double *progress;           /* (n,) in */
+    double *cross_track;        /* (n,) in */
+    double *distance_to_goal;   /* (n,) in */
+    double *estimate;           /* n x 6 */
+    double *covariance_diag;    /* n x 6 */
+    double *error;              /* n x 6 */
+    double *nees;               /* (n,) */
+    double *nis;                /* (n,) */
+    uint8_t *fused;             /* (n,) */
+    int64_t *rejected;          /* (n,) */
+    float *features;            /* n x FTC_OBS_DIM, float32 */
+} ftc_outputs;
+
+/* Robot i's entries of out from its structs (f, s: NULL skips the estimate's group; ft:
+ * NULL skips the features; oc: NULL skips the outcome). */
+void ftc_write_outputs(const ftc_outputs *out, int64_t i, const ftc_robot *r,
+                       const ftc_packet *k, const ftc_task *t, const ftc_outcome *oc,
+                       const ftc_ekf *f, const ftc_score *s, const ftc_features *ft);
+
 /* --- the batched entry points (core.c) -------------------------------------------- */
 
 /* `threads` > 1 spreads the robots over that many OpenMP threads (when the core is built
@@ -251,19 +298,26 @@ int64_t ftc_step(const ftc_params *p, const ftc_image *images, const ftc_path_po
 
 /* ftc_step, then the paper's EKF (ftc_filter_step), scoring and features (ftc_assess)
  * of each robot in the same pass over the robots: one loop (one parallel region with
- * threads) for the whole control step, the same numbers as the three calls. Returns -1,
- * or the first robot whose action is not finite (then nothing changed);
+ * threads) for the whole control step, the same numbers as the three calls. In the same
+ * pass, each robot's raw observation (ftc_readings, into readings: n x FTC_READINGS),
+ * its outcome (ftc_outcomes) and, when out is not NULL, its share of the env's return
+ * (ftc_write_outputs): written while the robot's structs are in cache, and by the
+ * thread that stepped it. readings, outcomes (with rp) and out may each be NULL.
+ * Returns -1, or the first robot whose action is not finite (then nothing changed);
  * *first_bad_estimate: -1, or the first robot whose estimate became non-finite. */
 int64_t ftc_step_localize(const ftc_params *p, const ftc_image *images,
                           const ftc_path_point *path, ftc_robot *robots, ftc_packet *packets,
                           ftc_task *tasks, const double *actions,
                           const ftc_filter_params *fp, const ftc_image *filter_images,
                           const ftc_feature_params *tp, const ftc_path_point *feature_path,
-                          ftc_ekf *ekf, ftc_score *score, ftc_features *feat, int64_t n,
+                          ftc_ekf *ekf, ftc_score *score, ftc_features *feat,
+                          const ftc_reward_params *rp, ftc_outcome *outcomes,
+                          float *readings, const ftc_outputs *out, int64_t n,
                           int64_t threads, int64_t *first_bad_estimate);
 
 /* Put robot r at the start of an episode: true state (6), at rest (wheels 0, tick 0), its
- * noise streams' states words (FTC_STREAMS x FTC_STREAM_WORDS), the world's noise model
+ * noise streams' states words (FTC_STREAMS x FTC_STREAM_WORDS; a stream whose four words
+ * are all zero, xoshiro's one forbidden state, gets first word 1), the world's noise model
  * (own_model 0, the params' fields copied); its task state cleared at arc length
  * progress (in) and, when o is not NULL, its outcome cleared. */
 void ftc_start(const ftc_params *p, ftc_robot *r, ftc_task *t, ftc_outcome *o,

@@ -168,11 +168,19 @@ class Localization:
         np.copyto(sim.actions, actions)
         bad, bad_est = pipe.step()
         if bad_est >= 0:
-            raise NonFiniteEstimate(
-                f"the EKF estimate of robot {bad_est} became non-finite: "
-                f"{self.ekf['mean'][bad_est]!r}", bad_est
-            )
+            raise self.non_finite(bad_est)
         return bad
+
+    def non_finite(self, robot: int) -> NonFiniteEstimate:
+        """The error for the paper's EKF estimate of ``robot`` that became non-finite."""
+        return NonFiniteEstimate(f"the EKF estimate of robot {robot} became non-finite: "
+                                 f"{self.ekf['mean'][robot]!r}", robot)  # fmt: skip
+
+    @property
+    def initial_variance(self) -> np.ndarray:
+        """The filter's covariance diagonal at a reset (``(6,)``, the state's units squared;
+        ``FilterConfig.initial_variance``)."""
+        return self._initial_variance
 
     @property
     def assessor(self) -> Any:
