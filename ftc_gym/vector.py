@@ -24,7 +24,7 @@ from gymnasium.vector.utils import batch_space
 
 from ftc_gym import _ftc_core
 from ftc_gym.config import EnvConfig, FilterConfig, filter_config_of, make_config
-from ftc_gym.core import END_NAMES, REWARD_TERMS, CoreSimulator
+from ftc_gym.core import END_NAMES, CoreSimulator
 from ftc_gym.env import (
     FTCMecanumEnv,
     ResetNeeded,
@@ -179,6 +179,7 @@ class FTCMecanumVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, n)
         self.observation_space = batch_space(self.single_observation_space, n)
         self._dt = c.timing.dt
+        self._randomized = c.randomization.enabled
         # the paper's EKF, one control step per policy step: the fused step (_step_fused)
         self._fused = self._loc is not None and self._loc.native and self._repeat == 1
         # ... and the NEXT_STEP restarts in one C call when nothing is drawn but the noise
@@ -267,11 +268,12 @@ class FTCMecanumVectorEnv(VectorEnv):
         if not self._ready:
             raise ResetNeeded("call reset() before step()")
         pending = self._autoreset
-        any_pending = bool(pending.any())
         next_step = self.autoreset_mode == AutoresetMode.NEXT_STEP
+        if self._fused and (next_step or not pending.any()):
+            # (a pending sub-env under DISABLED raises, below; SAME_STEP leaves none)
+            return self._step_fused(actions, pending if next_step else None)
+        any_pending = bool(pending.any())
         disabled = self.autoreset_mode == AutoresetMode.DISABLED
-        if self._fused and not (disabled and any_pending):
-            return self._step_fused(actions, pending if next_step and any_pending else None)
         a = self._actions(actions)
         if next_step and any_pending:
             a[pending] = 0.0
@@ -333,9 +335,9 @@ class FTCMecanumVectorEnv(VectorEnv):
         pipe = loc.pipeline()
         pipe.threads = max(self._sim.threads, loc.threads)
         outs = _ftc_core.Outputs(self.num_envs, self._dt, True, True, True, self._full)
-        bad, bad_est = pipe.step_actions(actions, pending, outs)
+        bad, bad_est, n_pending = pipe.step_actions(actions, pending, outs)
         if bad == -2:  # not a C-contiguous (N, 4) float32/float64 array: convert it
-            bad, bad_est = pipe.step_actions(self._actions(actions), pending, outs)
+            bad, bad_est, n_pending = pipe.step_actions(self._actions(actions), pending, outs)
             assert bad != -2
         if bad >= 0:
             raise ValueError(f"actions must be finite (wheel commands in [-1, 1]); sub-env "
@@ -343,20 +345,27 @@ class FTCMecanumVectorEnv(VectorEnv):
         if bad_est >= 0:
             e = loc.non_finite(bad_est)
             raise NonFiniteEstimate(f"sub-env {bad_est}: {e}", bad_est)
-        if pending is not None:
+        if n_pending:
             # the sub-envs that ended last step start their next episode now (their
             # outcome cleared: reward 0, not ended)
-            idx = np.flatnonzero(pending)
+            assert pending is not None
             if self._fast_restart:
-                pipe.restart(idx, [self._rngs[i].bit_generator for i in idx.tolist()],
-                             self._start, self._start_progress, loc.initial_variance, outs)
+                pipe.restart(pending, self._rngs, self._start, self._start_progress,
+                             loc.initial_variance, outs)  # fmt: skip
             else:
+                idx = np.flatnonzero(pending)
                 for i in idx.tolist():
                     self._reset_one(i, None, False, None)
                 self._finish_resets(pending)
                 outs.fill(self._sim._batch, loc.assessor, idx)
-        rewards, terms, ends, terminated, truncated = outs.outcome()
-        return self._finish_step(rewards, terms, ends, terminated, truncated, outs)
+        if self.autoreset_mode == AutoresetMode.SAME_STEP:
+            return self._finish_step(*outs.outcome(), outs)
+        # the common step: the entries of _finish_step, built in one binding call
+        info, ended = outs.finish(self._randomization(), self._sim._batch, loc.assessor,
+                                  METRIC_NAMES, _COUNTS)  # fmt: skip
+        self._autoreset = ended
+        obs = outs.features if self._full else self._observation()
+        return obs, outs.rewards, outs.flags[0], outs.flags[1], info
 
     def _finish_step(
         self, rewards: np.ndarray, terms: dict[str, np.ndarray], ends: np.ndarray,
@@ -367,12 +376,8 @@ class FTCMecanumVectorEnv(VectorEnv):
         n = self.num_envs
         ended = terminated | truncated
         info = self._info(terms, ended, outs)
-        if ended.any():  # as the single env: why the episodes that ended did, masked
-            info["is_success"] = (self._sim.outcomes["goal_done"] > 0) & ended
-            info["_is_success"] = ended.copy()
-            # why each ended (the C outcome's end code; "" for the others)
-            info["episode_end"] = _END_NAMES[np.where(ended, ends, 0)]
-            info["_episode_end"] = ended.copy()
+        if ended.any():
+            self._end_info(info, ended, ends)
         obs = self._observation(outs)
         if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
             final_obs = np.empty(n, dtype=object)  # Gymnasium: an object array of obs
@@ -469,33 +474,40 @@ class FTCMecanumVectorEnv(VectorEnv):
     def _info(self, terms: dict[str, np.ndarray] | None, ended: np.ndarray,
               outs: Any = None) -> dict[str, Any]:  # fmt: skip
         # the per-robot entries (headings wrapped, as the single env's), in the single
-        # env's order: written by the fused step (outs), else in one pass of the binding
-        n = self.num_envs
+        # env's order: written by the fused step (outs), else in one pass of the binding;
+        # terms None: a reset's (the same keys as a step's, all zero)
         loc = self._loc
-        if outs is not None:
-            info, estimate = outs.raw_info(), outs.estimate_info()
-        else:
-            info, estimate = _ftc_core.info_arrays(self._sim._batch, None if loc is None
-                                                   else loc.assessor, self._dt)  # fmt: skip
-        if terms is None:  # a reset: the same keys as a step, all zero
-            terms = {k: np.zeros(n) for k in REWARD_TERMS}
-        info["reward_terms"] = terms
-        if self.config.randomization.enabled:
-            info["randomization"] = randomization_info(self._sim)
-        if estimate is not None:
-            info.update(estimate)
-        all_true = np.ones(n, dtype=np.bool_)
-        for key in list(info):
-            info["_" + key] = all_true
+        if outs is None:
+            outs = _ftc_core.Outputs(self.num_envs, self._dt, False, True, loc is not None)
+            outs.fill(self._sim._batch, None if loc is None else loc.assessor)
+        info = outs.info(terms, self._randomization())
         if loc is not None and ended.any():
-            # the metrics of the episodes that ended (zeros elsewhere, masked out)
-            full = _ftc_core.summaries(loc.assessor, ended)  # (13, N), one C pass
-            info["localization"] = {
-                key: full[j].astype(np.int64) if key in COUNT_METRICS else full[j]
-                for j, key in enumerate(METRIC_NAMES)
-            }
-            info["_localization"] = ended.copy()
+            self._localization_info(info, ended)
         return info
+
+    def _randomization(self) -> dict[str, np.ndarray] | None:
+        # info["randomization"]: each sub-env's episode's world, when randomized
+        return randomization_info(self._sim) if self._randomized else None
+
+    def _localization_info(self, info: dict[str, Any], ended: np.ndarray) -> None:
+        # the metrics of the episodes that ended (zeros elsewhere, masked out)
+        assert self._loc is not None
+        full = _ftc_core.summaries(self._loc.assessor, ended)  # (13, N), one C pass
+        info["localization"] = {
+            key: full[j].astype(np.int64) if key in COUNT_METRICS else full[j]
+            for j, key in enumerate(METRIC_NAMES)
+        }
+        info["_localization"] = ended.copy()
+
+    def _end_info(self, info: dict[str, Any], ended: np.ndarray, ends: np.ndarray) -> None:
+        # as the single env: why the episodes that ended did, masked
+        if self._loc is not None and "localization" not in info:
+            self._localization_info(info, ended)
+        info["is_success"] = (self._sim.outcomes["goal_done"] > 0) & ended
+        info["_is_success"] = ended.copy()
+        # why each ended (the C outcome's end code; "" for the others)
+        info["episode_end"] = _END_NAMES[np.where(ended, ends, 0)]
+        info["_episode_end"] = ended.copy()
 
     def _state_arrays(self) -> tuple[np.ndarray, ...]:
         """Every per-sub-env array a step changes (``(N,)`` each: the C core's robots,
@@ -534,6 +546,7 @@ class FTCMecanumVectorEnv(VectorEnv):
 
 
 _END_NAMES = np.array(END_NAMES, dtype=object)  # indexed by end code: info["episode_end"]
+_COUNTS = tuple(name in COUNT_METRICS for name in METRIC_NAMES)  # int64 entries
 
 
 def _select(info: dict[str, Any], mask: np.ndarray) -> dict[str, Any]:

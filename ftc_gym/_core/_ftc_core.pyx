@@ -12,6 +12,8 @@ paper's: inches, radians, seconds, rad/s.
 """
 
 from cpython.pycapsule cimport PyCapsule_GetPointer
+from cpython.object cimport PyTypeObject
+from cpython.ref cimport Py_INCREF
 from libc.stdint cimport int64_t, uint8_t, uint64_t, uintptr_t
 from libc.string cimport memcpy, memset
 from numpy.random cimport bitgen_t
@@ -19,6 +21,12 @@ from numpy.random cimport bitgen_t
 import numpy as np
 
 cimport numpy as cnp
+
+cdef extern from "numpy/arrayobject.h":
+    # (steals a reference to descr)
+    object PyArray_NewFromDescr(PyTypeObject *subtype, cnp.dtype descr, int nd,
+                                cnp.npy_intp *dims, cnp.npy_intp *strides, void *data,
+                                int flags, object obj)
 
 cnp.import_array()
 
@@ -726,6 +734,7 @@ cdef class Outputs:
     cdef readonly Py_ssize_t n
     cdef readonly object rewards, terms, ends, flags, state, wheels, visible, image, scal
     cdef readonly object estimate, diag, error, ns, fused, rejected, features
+    cdef object _terms
 
     def __init__(self, Py_ssize_t n, double dt, bint outcome=True, bint raw=True,
                  bint estimate=True, bint features=False):
@@ -736,21 +745,21 @@ cdef class Outputs:
         self.o.n = n
         self.o.dt = dt
         if outcome:
-            self.rewards = _new(1, n, 0, cnp.NPY_FLOAT64)
-            self.terms = _new(2, 5, n, cnp.NPY_FLOAT64)
-            self.ends = _new(1, n, 0, cnp.NPY_INT64)
-            self.flags = _new(2, 2, n, cnp.NPY_BOOL)
+            self.rewards = _new_lines(1, n, 0, cnp.NPY_FLOAT64)
+            self.terms = _new_lines(2, 5, n, cnp.NPY_FLOAT64)
+            self.ends = _new_lines(1, n, 0, cnp.NPY_INT64)
+            self.flags = _new_lines(2, 2, n, cnp.NPY_BOOL)
             self.o.reward = <double *>cnp.PyArray_DATA(self.rewards)
             self.o.terms = <double *>cnp.PyArray_DATA(self.terms)
             self.o.end = <int64_t *>cnp.PyArray_DATA(self.ends)
             self.o.terminated = <uint8_t *>cnp.PyArray_DATA(self.flags)
             self.o.truncated = self.o.terminated + n
         if raw:
-            self.state = _new(2, n, 6, cnp.NPY_FLOAT64)
-            self.wheels = _new(2, n, 4, cnp.NPY_FLOAT64)
-            self.visible = _new(1, n, 0, cnp.NPY_BOOL)
-            self.image = _new(1, n, 0, cnp.NPY_INT64)
-            self.scal = _new(2, 4, n, cnp.NPY_FLOAT64)  # time, progress, ct, goal distance
+            self.state = _new_lines(2, n, 6, cnp.NPY_FLOAT64)
+            self.wheels = _new_lines(2, n, 4, cnp.NPY_FLOAT64)
+            self.visible = _new_lines(1, n, 0, cnp.NPY_BOOL)
+            self.image = _new_lines(1, n, 0, cnp.NPY_INT64)
+            self.scal = _new_lines(2, 4, n, cnp.NPY_FLOAT64)  # time, progress, ct, goal distance
             self.o.state = <double *>cnp.PyArray_DATA(self.state)
             self.o.wheels = <double *>cnp.PyArray_DATA(self.wheels)
             self.o.visible = <uint8_t *>cnp.PyArray_DATA(self.visible)
@@ -760,12 +769,12 @@ cdef class Outputs:
             self.o.cross_track = self.o.time + 2 * n
             self.o.distance_to_goal = self.o.time + 3 * n
         if estimate:
-            self.estimate = _new(2, n, 6, cnp.NPY_FLOAT64)
-            self.diag = _new(2, n, 6, cnp.NPY_FLOAT64)
-            self.error = _new(2, n, 6, cnp.NPY_FLOAT64)
-            self.ns = _new(2, 2, n, cnp.NPY_FLOAT64)  # nees, nis
-            self.fused = _new(1, n, 0, cnp.NPY_BOOL)
-            self.rejected = _new(1, n, 0, cnp.NPY_INT64)
+            self.estimate = _new_lines(2, n, 6, cnp.NPY_FLOAT64)
+            self.diag = _new_lines(2, n, 6, cnp.NPY_FLOAT64)
+            self.error = _new_lines(2, n, 6, cnp.NPY_FLOAT64)
+            self.ns = _new_lines(2, 2, n, cnp.NPY_FLOAT64)  # nees, nis
+            self.fused = _new_lines(1, n, 0, cnp.NPY_BOOL)
+            self.rejected = _new_lines(1, n, 0, cnp.NPY_INT64)
             self.o.estimate = <double *>cnp.PyArray_DATA(self.estimate)
             self.o.covariance_diag = <double *>cnp.PyArray_DATA(self.diag)
             self.o.error = <double *>cnp.PyArray_DATA(self.error)
@@ -774,7 +783,7 @@ cdef class Outputs:
             self.o.fused = <uint8_t *>cnp.PyArray_DATA(self.fused)
             self.o.rejected = <int64_t *>cnp.PyArray_DATA(self.rejected)
         if features:
-            self.features = _new(2, n, 16, cnp.NPY_FLOAT32)
+            self.features = _new_lines(2, n, 16, cnp.NPY_FLOAT32)
             self.o.features = <float *>cnp.PyArray_DATA(self.features)
 
     cdef int _check(self, Py_ssize_t n) except -1:
@@ -818,9 +827,16 @@ cdef class Outputs:
 
     def outcome(self):
         """``(rewards, terms, ends, terminated, truncated)``: ``terms`` a dict of ``(N,)``
-        arrays by :data:`REWARD_TERMS`, ``ends`` the end codes (:data:`END_NAMES`)."""
-        return (self.rewards, {name: self.terms[j] for j, name in enumerate(REWARD_TERMS)},
-                self.ends, self.flags[0], self.flags[1])
+        arrays by :data:`REWARD_TERMS` (:meth:`reward_terms`), ``ends`` the end codes
+        (:data:`END_NAMES`)."""
+        return self.rewards, self.reward_terms(), self.ends, self.flags[0], self.flags[1]
+
+    def reward_terms(self):
+        """The reward terms, a dict of ``(N,)`` arrays by :data:`REWARD_TERMS` (the same
+        dict at every call)."""
+        if self._terms is None:
+            self._terms = {name: self.terms[j] for j, name in enumerate(REWARD_TERMS)}
+        return self._terms
 
     def raw_info(self):
         """The raw env's ``info`` entries (``state`` .. ``distance_to_goal``), a dict."""
@@ -835,6 +851,77 @@ cdef class Outputs:
         return {"estimate": self.estimate, "covariance_diag": self.diag, "error": self.error,
                 "nees": self.ns[0], "nis": self.ns[1], "camera_fused": self.fused,
                 "rejected_readings": self.rejected}
+
+    def finish(self, randomization, Batch batch, Assessor assessor, tuple metric_names,
+               tuple count_metrics):
+        """The fused step's ``(info, ended)`` (this holds the outcome, the raw and the
+        estimate groups): :meth:`info` with the step's reward terms, and where an episode
+        ended (``ended``, (N,) bool) the end entries the vector env adds, each masked by
+        ``ended``: ``localization`` (the episode metrics of ``assessor``'s scores,
+        ``metric_names`` in ``ftc_score_summary``'s order, int64 where ``count_metrics``),
+        ``is_success`` (the episode reached the goal) and ``episode_end``
+        (:data:`END_NAMES`)."""
+        self._check(batch.n)
+        if assessor.n != batch.n or batch._oc == NULL or self.o.reward == NULL:
+            raise ValueError("finish needs the batch's outcomes and an assessor of its robots")
+        cdef Py_ssize_t n = self.n, i, count = 0
+        cdef int j
+        cdef cnp.ndarray ended = _new(1, n, 0, cnp.NPY_BOOL)
+        cdef uint8_t *e = <uint8_t *>cnp.PyArray_DATA(ended)
+        for i in range(n):
+            e[i] = self.o.terminated[i] | self.o.truncated[i]
+            count += e[i]
+        cdef dict info = self.info(self.reward_terms(), randomization)
+        if count == 0:
+            return info, ended
+        cdef cnp.ndarray full = _new(2, 13, n, cnp.NPY_FLOAT64)
+        cdef double *fu = <double *>cnp.PyArray_DATA(full)
+        cdef cnp.ndarray success = _new(1, n, 0, cnp.NPY_BOOL)
+        cdef uint8_t *su = <uint8_t *>cnp.PyArray_DATA(success)
+        cdef cnp.ndarray codes = _new(1, n, 0, cnp.NPY_INTP)
+        cdef cnp.npy_intp *co = <cnp.npy_intp *>cnp.PyArray_DATA(codes)
+        cdef double v[13]
+        memset(fu, 0, 13 * n * sizeof(double))
+        for i in range(n):
+            su[i] = e[i] and batch._oc[i].goal_done > 0
+            co[i] = self.o.end[i] if e[i] else 0
+            if e[i]:
+                ftc_score_summary(&assessor._s[i], v)
+                for j in range(13):
+                    fu[j * n + i] = v[j]
+        cdef dict loc = {}
+        for j in range(13):
+            row = full[j]
+            loc[metric_names[j]] = row.astype(np.int64) if count_metrics[j] else row
+        info["localization"] = loc
+        info["_localization"] = ended.copy()
+        info["is_success"] = success
+        info["_is_success"] = ended.copy()
+        info["episode_end"] = _END_NAME_ARRAY.take(codes)
+        info["_episode_end"] = ended.copy()
+        return info, ended
+
+    def info(self, terms, randomization):
+        """The vector env's batched ``info``: the raw env's entries, ``reward_terms``
+        (``terms``, a dict of ``(N,)`` arrays; None: all zero, as at a reset), then
+        ``randomization`` (a dict, when not None), then the estimate's entries (when this
+        holds them), and for each a ``"_key"`` mask, all true (one shared array)."""
+        cdef Py_ssize_t n = self.n
+        cdef dict info = self.raw_info()
+        if terms is None:
+            z = _new(2, 5, n, cnp.NPY_FLOAT64)
+            memset(cnp.PyArray_DATA(z), 0, 5 * n * sizeof(double))
+            terms = {name: z[j] for j, name in enumerate(REWARD_TERMS)}
+        info["reward_terms"] = terms
+        if randomization is not None:
+            info["randomization"] = randomization
+        if self.estimate is not None:
+            info.update(self.estimate_info())
+        cdef cnp.ndarray all_true = _new(1, n, 0, cnp.NPY_BOOL)
+        memset(cnp.PyArray_DATA(all_true), 1, n)
+        for key in list(info):
+            info[_MASK_KEYS.get(key) or "_" + key] = all_true
+        return info
 
 
 cdef int _diagonal(object variance, double *cov) except -1:
@@ -919,9 +1006,9 @@ cdef class Pipeline:
     def step_actions(self, actions, pending, Outputs outputs):
         """:meth:`step` from ``actions`` (an ``(N, 4)`` C-contiguous float32 or float64
         ndarray, copied into ``batch.actions`` with the rows where ``pending`` (``(N,)``
-        bool, or None) set to 0): ``(bad_action, bad_estimate)``; ``(-2, -1)`` when
-        ``actions`` is not such an array (then nothing changed: convert it and call again).
-        """
+        bool, or None) set to 0): ``(bad_action, bad_estimate, pending_count)``;
+        ``(-2, -1, 0)`` when ``actions`` is not such an array (then nothing changed:
+        convert it and call again)."""
         cdef Batch b = self.batch
         cdef Py_ssize_t n = b.n, i
         cdef int j
@@ -931,7 +1018,7 @@ cdef class Pipeline:
                 or cnp.PyArray_DIMS(<cnp.ndarray>actions)[0] != n
                 or cnp.PyArray_DIMS(<cnp.ndarray>actions)[1] != 4
                 or not cnp.PyArray_IS_C_CONTIGUOUS(<cnp.ndarray>actions)):
-            return -2, -1
+            return -2, -1, 0
         cdef int typ = cnp.PyArray_TYPE(<cnp.ndarray>actions)
         cdef const uint8_t *pend = NULL
         if pending is not None:
@@ -943,33 +1030,37 @@ cdef class Pipeline:
         elif typ == cnp.NPY_FLOAT64:
             memcpy(dst, cnp.PyArray_DATA(<cnp.ndarray>actions), 4 * n * sizeof(double))
         else:
-            return -2, -1
+            return -2, -1, 0
+        cdef Py_ssize_t count = 0
         if pend != NULL:
             for i in range(n):
                 if pend[i]:
+                    count += 1
                     for j in range(4):
                         dst[4 * i + j] = 0.0
-        return self._step(outputs)
+        bad, bad_est = self._step(outputs)
+        return bad, bad_est, count
 
-    def restart(self, rows, bit_generators, start, double progress, initial_variance,
+    def restart(self, select, generators, start, double progress, initial_variance,
                 Outputs outputs=None):
-        """Start a new episode of each robot ``rows[j]`` (a 1-D int64 array) from the
+        """Start a new episode of each robot ``i`` where ``select`` (``(N,)`` bool) from the
         path's ``start`` (``(6,)``) at arc length ``progress`` (in): its noise streams'
-        states the next 12 raw outputs of ``bit_generators[j]`` (the sub-env's
-        ``np_random.bit_generator``, as :meth:`ftc_gym.noise.NoiseStreams.reset_robot`
-        draws them), sensed, its filter at the true state with ``initial_variance`` on the
-        diagonal, the score cleared, the features from the progress, and with ``outputs``
-        its entries rewritten. In one call, the reset sequence of
+        states the next 12 raw outputs of ``generators[i].bit_generator`` (the sub-env's
+        ``np_random``; as :meth:`ftc_gym.noise.NoiseStreams.reset_robot` draws them),
+        sensed, its filter at the true state with ``initial_variance`` on the diagonal,
+        the score cleared, the features from the progress, and with ``outputs`` its
+        entries rewritten. In one call, the reset sequence of
         :func:`ftc_gym.env.start_episode`, ``CoreSimulator.reset`` and
         ``Localization.reset`` for a world without random starts or randomization (the
         tests hold the two equal)."""
         cdef Batch b = self.batch
         cdef Assessor a = self.assessor
-        cdef Py_ssize_t n = b.n, k = 0, j
-        cdef const int64_t *rw = _rows(rows, n, &k)
-        if len(bit_generators) != k:
-            raise ValueError(f"bit_generators must hold one per row ({k}), got "
-                             f"{len(bit_generators)}")
+        cdef Py_ssize_t n = b.n
+        cdef const uint8_t *sel = <const uint8_t *>_plain_ptr(select, "select", np.bool_,
+                                                              (n,), False)
+        if len(generators) != n:
+            raise ValueError(f"generators must hold one per robot ({n}), got "
+                             f"{len(generators)}")
         cdef const double *st = <const double *>_plain_ptr(start, "start", np.float64, (6,),
                                                            False)
         cdef double cov[36]
@@ -978,9 +1069,10 @@ cdef class Pipeline:
             outputs._check(n)
         cdef uint64_t words[12]
         cdef int64_t i
-        for j in range(k):
-            i = rw[j]
-            _draw_words(bit_generators[j], words)
+        for i in range(n):
+            if not sel[i]:
+                continue
+            _draw_words(generators[i].bit_generator, words)
             ftc_start(b._p, &b._r[i], &b._t[i], NULL if b._oc == NULL else &b._oc[i], st,
                       progress, words)
             ftc_sense(b._p, b._im, &b._r[i], &b._k[i])
@@ -998,6 +1090,12 @@ cdef class Pipeline:
 REWARD_TERMS = ("progress", "cross_track", "time", "goal", "off_field")
 #: ``info["episode_end"]`` by ``ftc_outcome.end`` (enum ftc_end; "" for an episode that runs on).
 END_NAMES = ("", "goal", "off_field", "time_limit")
+_END_NAME_ARRAY = np.array(END_NAMES, dtype=object)
+#: the vector env's ``"_key"`` mask names of its ``info`` keys (made once)
+_MASK_KEYS = {k: "_" + k for k in (
+    "state", "wheel_speeds", "camera_visible", "camera_image", "time", "progress",
+    "cross_track", "distance_to_goal", "reward_terms", "randomization", "estimate",
+    "covariance_diag", "error", "nees", "nis", "camera_fused", "rejected_readings")}
 
 cdef double _PI = 3.141592653589793
 
@@ -1211,6 +1309,24 @@ cdef inline cnp.ndarray _new(int nd, Py_ssize_t n, Py_ssize_t m, int typ):
     d[0] = n
     d[1] = m
     return cnp.PyArray_SimpleNew(nd, d, typ)
+
+
+cdef cnp.ndarray _new_lines(int nd, Py_ssize_t n, Py_ssize_t m, int typ):
+    """As :func:`_new`, its data starting on a 64-byte cache line (its own buffer, the
+    array's base): threads writing neighbouring robots' chunks share no line at a chunk
+    boundary of whole lines."""
+    cdef cnp.npy_intp d[2]
+    d[0] = n
+    d[1] = m
+    cdef cnp.dtype descr = cnp.PyArray_DescrFromType(typ)
+    cdef cnp.npy_intp size = descr.itemsize * n * (m if nd == 2 else 1) + 64
+    cdef cnp.ndarray buf = cnp.PyArray_SimpleNew(1, &size, cnp.NPY_UINT8)
+    cdef uintptr_t p = (<uintptr_t>cnp.PyArray_DATA(buf) + 63) & ~(<uintptr_t>63)
+    Py_INCREF(descr)  # PyArray_NewFromDescr steals it
+    cdef cnp.ndarray a = PyArray_NewFromDescr(<PyTypeObject *>np.ndarray, descr, nd, d,
+                                              NULL, <void *>p, cnp.NPY_ARRAY_CARRAY, None)
+    cnp.set_array_base(a, buf)
+    return a
 
 
 def outcome_arrays(Batch batch):
