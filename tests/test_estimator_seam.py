@@ -250,11 +250,27 @@ def test_one_call_pipeline_equals_the_separate_steps_and_names_a_bad_estimate() 
     assert err.value.robot == 4
     assert l1.score[4].tobytes() == before[4].tobytes()  # not scored
     assert (l1.score["steps"][[0, 1, 2, 3, 5]] == before["steps"][[0, 1, 2, 3, 5]] + 1).all()
+    l1.ekf["mean"][[5, 3], 1] = np.nan  # several: the first is named
+    with pytest.raises(NonFiniteEstimate, match="robot 3") as err:
+        l1.advance(np.zeros((n, 4)))
+    assert err.value.robot == 3
     bad = np.zeros((n, 4))
     bad[2, 1] = np.nan
     state = s1.robots.copy()
     assert l1.advance(bad) == 2  # a non-finite action: nothing changed
     assert s1.robots.tobytes() == state.tobytes()
+
+
+@pytest.mark.parametrize("threads", [False, True])
+def test_the_fused_vector_step_names_the_first_non_finite_estimate(threads: bool) -> None:
+    n = 300  # enough robots for the threads to start
+    venv = FTCMecanumVectorEnv(n, threads=threads)
+    venv.reset(seed=0)
+    assert venv._fused
+    venv.estimator.ekf["mean"][[290, 17, 200], 2] = np.inf
+    with pytest.raises(NonFiniteEstimate, match="sub-env 17") as err:
+        venv.step(np.zeros((n, 4), np.float32))
+    assert err.value.robot == 17
 
 
 class _Passthrough(gym.Wrapper):

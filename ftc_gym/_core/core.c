@@ -52,8 +52,10 @@ int64_t ftc_step_localize(const ftc_params *p, const ftc_image *images,
     *first_bad_estimate = -1;
     const int64_t bad = first_bad_action(actions, n);
     if (bad >= 0) return bad;
+    int64_t first_bad = n; /* the first robot whose estimate became non-finite, found in the
+                              pass (no second pass over the ekf array) */
 #pragma omp parallel for schedule(dynamic, FTC_THREAD_CHUNK) num_threads((int)threads) \
-    if (threads > 1 && n >= FTC_THREAD_MIN_ROBOTS)
+    if (threads > 1 && n >= FTC_THREAD_MIN_ROBOTS) reduction(min : first_bad)
     for (int64_t i = 0; i < n; i++) {
         ftc_robot *r = &robots[i];
         ftc_packet *k = &packets[i];
@@ -64,17 +66,15 @@ int64_t ftc_step_localize(const ftc_params *p, const ftc_image *images,
             ftc_score_update(f, r->state, &score[i]);
             const double *src = tp->truth_observation ? r->state : f->mean;
             ftc_features_update(tp, feature_path, src, &f->cov[0][0], &feat[i]);
+        } else if (i < first_bad) {
+            first_bad = i;
         }
         if (readings != NULL) ftc_readings(k, &readings[FTC_READINGS * i]);
         ftc_outcome *oc = outcomes == NULL ? NULL : &outcomes[i];
         if (oc != NULL) ftc_outcomes(rp, r, &tasks[i], oc, 1);
         if (out != NULL) ftc_write_outputs(out, i, r, k, &tasks[i], oc, f, &score[i], &feat[i]);
     }
-    for (int64_t i = 0; i < n; i++)
-        if (ekf[i].bad) {
-            *first_bad_estimate = i;
-            break;
-        }
+    if (first_bad < n) *first_bad_estimate = first_bad;
     return -1;
 }
 
