@@ -59,31 +59,55 @@ static inline double ftc_signed(double x, uint64_t neg) {
     return x;
 }
 
+/* A normal and the stream's state after it (the ziggurat's rare paths return both). */
+typedef struct ftc_normal_draw {
+    double x;
+    ftc_stream_state st;
+} ftc_normal_draw;
+
+/* The ziggurat's rare paths for the 64-bit draw r that missed its layer's rectangle
+ * (~1.2% of draws): the tail beyond R in the base layer, else the wedge of layer i; then,
+ * on a rejection, the loop of ftc_normal again. Out of line and by value, so that the
+ * common path's loop keeps the stream's four words and the output in registers. */
+__attribute__((noinline, cold)) static ftc_normal_draw ftc_normal_rare(ftc_stream_state st,
+                                                                       uint64_t r);
+
 /* One standard normal by the ziggurat (ftc_gym.noise._normal). */
 static inline double ftc_normal(ftc_stream_state *st) {
+    const uint64_t r = ftc_next(st);
+    const int64_t i = (int64_t)(r & 0xFFu);
+    const int64_t u = (int64_t)(r >> 12); /* 52 bits */
+    if (__builtin_expect(u < ftc_zig_k[i], 1))
+        return ftc_signed((double)u * ftc_zig_w[i], (r >> 8) & 1u);
+    const ftc_normal_draw d = ftc_normal_rare(*st, r);
+    *st = d.st;
+    return d.x;
+}
+
+static ftc_normal_draw ftc_normal_rare(ftc_stream_state st, uint64_t r) {
     for (;;) {
-        uint64_t r = ftc_next(st);
         int64_t i = (int64_t)(r & 0xFFu);
         uint64_t neg = (r >> 8) & 1u;
         int64_t u = (int64_t)(r >> 12); /* 52 bits */
         double x = (double)u * ftc_zig_w[i];
-        if (u < ftc_zig_k[i]) return ftc_signed(x, neg);
+        if (u < ftc_zig_k[i]) return (ftc_normal_draw){ftc_signed(x, neg), st};
         if (i == 0) { /* the tail beyond R (Marsaglia 1964): exact */
             for (;;) {
-                uint64_t r1 = ftc_next(st);
-                uint64_t r2 = ftc_next(st);
+                uint64_t r1 = ftc_next(&st);
+                uint64_t r2 = ftc_next(&st);
                 double xx = -log1p(-ftc_unit(r1)) / FTC_ZIG_R;
                 double yy = -log1p(-ftc_unit(r2));
                 if (yy + yy > xx * xx) {
                     double t = FTC_ZIG_R + xx;
-                    return ftc_signed(t, neg);
+                    return (ftc_normal_draw){ftc_signed(t, neg), st};
                 }
             }
         }
         /* the wedge of layer i: a uniform height between f(x[i]) and f(x[i+1]) */
-        uint64_t r1 = ftc_next(st);
+        uint64_t r1 = ftc_next(&st);
         double y = ftc_zig_f[i] + ftc_unit(r1) * (ftc_zig_f[i + 1] - ftc_zig_f[i]);
-        if (y < exp(-0.5 * x * x)) return ftc_signed(x, neg);
+        if (y < exp(-0.5 * x * x)) return (ftc_normal_draw){ftc_signed(x, neg), st};
+        r = ftc_next(&st); /* rejected: a new draw, as the loop of ftc_normal */
     }
 }
 
