@@ -602,6 +602,30 @@ def test_core_bindings_check_their_array_sizes() -> None:
     np.testing.assert_array_equal(ekf.ekf, before)
 
 
+def test_step_outputs_check_their_robots_and_are_fresh_aligned_arrays() -> None:
+    from ftc_gym import _ftc_core
+
+    env = make_vec(4)
+    env.reset(seed=0)
+    loc = env._loc
+    pipe = loc.pipeline()
+    a = np.zeros((4, 4), np.float32)
+    with pytest.raises(ValueError, match="outputs must hold 4 robots, they hold 3"):
+        pipe.step_actions(a, None, _ftc_core.Outputs(3, 0.001))
+    with pytest.raises(ValueError, match="need an assessor"):
+        _ftc_core.Outputs(4, 0.001).fill(env._sim._batch)
+    with pytest.raises(ValueError, match="generators must hold one per robot"):
+        pipe.restart(np.ones(4, bool), env._rngs[:2], env._start, 0.0, loc.initial_variance)
+    first = env.step(a)
+    second = env.step(a)
+    for x, y in ((first[0], second[0]), (first[4]["state"], second[4]["state"]),
+                 (first[4]["nees"], second[4]["nees"])):  # fmt: skip
+        assert not np.shares_memory(x, y)  # each step's arrays are its own
+    for key in ("state", "wheel_speeds", "estimate", "camera_visible", "rejected_readings"):
+        assert first[4][key].ctypes.data % 64 == 0, key  # threads share no line at a chunk
+    assert first[0].ctypes.data % 64 == 0 and first[1].ctypes.data % 64 == 0
+
+
 # -- options gymnasium.make takes work in make_vec too ------------------------------
 def test_policy_period_equals_single_envs_with_ends_inside_the_period() -> None:
     """Held actions (5 control steps): the short path's goal and the 2 s time limit end

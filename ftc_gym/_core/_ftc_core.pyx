@@ -3,8 +3,8 @@
 the fast paths (arrays checked once, then one C call per control step: :class:`Batch`,
 :class:`Filter`, :class:`Assessor`, :class:`Pipeline`), and the Gymnasium return values
 built here rather than in Python: the single env's (:class:`Stepper`) and the vector
-env's arrays (:func:`outcome_arrays`, :func:`info_arrays`, :func:`features_array`,
-:func:`summaries`).
+env's arrays (:class:`Outputs`, written robot by robot by the kernel pass or from the
+structs; :func:`outcome_arrays`, :func:`features_array`, :func:`summaries`).
 
 Structs are numpy structured dtypes built from the offsets and sizes the C compiler
 reports (:func:`layout`), so Python and C cannot disagree on a field. Units are the
@@ -1337,21 +1337,6 @@ def outcome_arrays(Batch batch):
     if batch._oc == NULL:
         raise ValueError("batch must be bound to outcomes")
     return Outputs(batch.n, 0.0, True, False, False, False).fill(batch).outcome()
-
-
-def info_arrays(Batch batch, Assessor assessor, double dt):
-    """The vector env's per-robot ``info`` entries as new arrays, in one pass
-    (:class:`Outputs`, from the structs): ``(raw, estimate)``, two dicts. ``raw``: the
-    raw env's entries (``state``, its heading wrapped to (-pi, pi], ``wheel_speeds``,
-    ``camera_visible``, ``camera_image``, ``time`` (s), ``progress``, ``cross_track``,
-    ``distance_to_goal``); ``estimate`` (None without ``assessor``): ``estimate``
-    (heading wrapped), ``covariance_diag``, ``error``, ``nees``, ``nis``,
-    ``camera_fused``, ``rejected_readings``."""
-    if assessor is not None and assessor.n != batch.n:
-        raise ValueError(f"assessor must hold {batch.n} robots, it holds {assessor.n}")
-    cdef Outputs o = Outputs(batch.n, dt, False, True, assessor is not None, False)
-    o.fill(batch, assessor)
-    return o.raw_info(), None if assessor is None else o.estimate_info()
 
 
 def features_array(Assessor assessor):
