@@ -24,7 +24,7 @@ from gymnasium.vector.utils import batch_space
 
 from ftc_gym import _ftc_core
 from ftc_gym.config import EnvConfig, FilterConfig, filter_config_of, make_config
-from ftc_gym.core import END_NAMES, CoreSimulator
+from ftc_gym.core import CoreSimulator
 from ftc_gym.env import (
     FTCMecanumEnv,
     ResetNeeded,
@@ -242,7 +242,7 @@ class FTCMecanumVectorEnv(VectorEnv):
         self._ready = True
         self._autoreset[mask] = False
         obs = self._observation()
-        return obs, self._info(None, np.zeros(n, dtype=np.bool_))
+        return obs, self._info(None)
 
     def _reset_one(self, i: int, seed: int | None, seeded: bool, state: np.ndarray | None,
                    progress: float | None = None) -> None:  # fmt: skip
@@ -343,7 +343,7 @@ class FTCMecanumVectorEnv(VectorEnv):
             raise ValueError(f"actions must be finite (wheel commands in [-1, 1]); sub-env "
                              f"{bad} got {self._sim.actions[bad]!r}")  # fmt: skip
         if bad_est >= 0:
-            e = loc.non_finite(bad_est)
+            e = loc.estimator.non_finite(bad_est, self._sim.packets)
             raise NonFiniteEstimate(f"sub-env {bad_est}: {e}", bad_est)
         if n_pending:
             # the sub-envs that ended last step start their next episode now (their
@@ -375,9 +375,11 @@ class FTCMecanumVectorEnv(VectorEnv):
         step wrote, else the info and observation are read from the structs now)."""
         n = self.num_envs
         ended = terminated | truncated
-        info = self._info(terms, ended, outs)
+        info = self._info(terms, outs)
         if ended.any():
-            self._end_info(info, ended, ends)
+            loc = self._loc
+            _ftc_core.end_info(info, ended, ends, self._sim._batch,
+                               None if loc is None else loc.assessor, METRIC_NAMES, _COUNTS)
         obs = self._observation(outs)
         if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
             final_obs = np.empty(n, dtype=object)  # Gymnasium: an object array of obs
@@ -392,7 +394,7 @@ class FTCMecanumVectorEnv(VectorEnv):
             self._finish_resets(ended)
             obs = self._observation()
             # as Gymnasium's SAME_STEP: the returned info of a reset sub-env is its reset info
-            fresh = self._info(None, np.zeros(n, dtype=np.bool_))
+            fresh = self._info(None)
             for k, v in fresh.items():
                 # (the reward terms stay the final step's, as the returned rewards)
                 if not k.startswith("_") and not isinstance(v, dict):
@@ -471,8 +473,7 @@ class FTCMecanumVectorEnv(VectorEnv):
         feats = None if self._loc is None else self._loc.features["obs"]
         return self.regime.observe(self._sim.readings, feats)
 
-    def _info(self, terms: dict[str, np.ndarray] | None, ended: np.ndarray,
-              outs: Any = None) -> dict[str, Any]:  # fmt: skip
+    def _info(self, terms: dict[str, np.ndarray] | None, outs: Any = None) -> dict[str, Any]:
         # the per-robot entries (headings wrapped, as the single env's), in the single
         # env's order: written by the fused step (outs), else in one pass of the binding;
         # terms None: a reset's (the same keys as a step's, all zero)
@@ -480,34 +481,11 @@ class FTCMecanumVectorEnv(VectorEnv):
         if outs is None:
             outs = _ftc_core.Outputs(self.num_envs, self._dt, False, True, loc is not None)
             outs.fill(self._sim._batch, None if loc is None else loc.assessor)
-        info = outs.info(terms, self._randomization())
-        if loc is not None and ended.any():
-            self._localization_info(info, ended)
-        return info
+        return outs.info(terms, self._randomization())
 
     def _randomization(self) -> dict[str, np.ndarray] | None:
         # info["randomization"]: each sub-env's episode's world, when randomized
         return randomization_info(self._sim) if self._randomized else None
-
-    def _localization_info(self, info: dict[str, Any], ended: np.ndarray) -> None:
-        # the metrics of the episodes that ended (zeros elsewhere, masked out)
-        assert self._loc is not None
-        full = _ftc_core.summaries(self._loc.assessor, ended)  # (13, N), one C pass
-        info["localization"] = {
-            key: full[j].astype(np.int64) if key in COUNT_METRICS else full[j]
-            for j, key in enumerate(METRIC_NAMES)
-        }
-        info["_localization"] = ended.copy()
-
-    def _end_info(self, info: dict[str, Any], ended: np.ndarray, ends: np.ndarray) -> None:
-        # as the single env: why the episodes that ended did, masked
-        if self._loc is not None and "localization" not in info:
-            self._localization_info(info, ended)
-        info["is_success"] = (self._sim.outcomes["goal_done"] > 0) & ended
-        info["_is_success"] = ended.copy()
-        # why each ended (the C outcome's end code; "" for the others)
-        info["episode_end"] = _END_NAMES[np.where(ended, ends, 0)]
-        info["_episode_end"] = ended.copy()
 
     def _state_arrays(self) -> tuple[np.ndarray, ...]:
         """Every per-sub-env array a step changes (``(N,)`` each: the C core's robots,
@@ -545,7 +523,6 @@ class FTCMecanumVectorEnv(VectorEnv):
         return tuple(self._seeds)
 
 
-_END_NAMES = np.array(END_NAMES, dtype=object)  # indexed by end code: info["episode_end"]
 _COUNTS = tuple(name in COUNT_METRICS for name in METRIC_NAMES)  # int64 entries
 
 

@@ -139,10 +139,6 @@ cdef extern from "core.h" nogil:
     void ftc_write_outputs(const ftc_outputs *out, int64_t i, const ftc_robot *r,
                            const ftc_packet *k, const ftc_task *t, const ftc_outcome *oc,
                            const ftc_ekf *f, const ftc_score *s, const ftc_features *ft)
-    void ftc_sense(const ftc_params *p, const ftc_image *images, ftc_robot *r,
-                   ftc_packet *out)
-    void ftc_task_reset(const ftc_params *p, const ftc_path_point *path, const ftc_robot *r,
-                        ftc_task *t)
     void ftc_start(const ftc_params *p, ftc_robot *r, ftc_task *t, ftc_outcome *o,
                    const double *state, double progress, const uint64_t *words)
     void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_point *path,
@@ -855,50 +851,20 @@ cdef class Outputs:
     def finish(self, randomization, Batch batch, Assessor assessor, tuple metric_names,
                tuple count_metrics):
         """The fused step's ``(info, ended)`` (this holds the outcome, the raw and the
-        estimate groups): :meth:`info` with the step's reward terms, and where an episode
-        ended (``ended``, (N,) bool) the end entries the vector env adds, each masked by
-        ``ended``: ``localization`` (the episode metrics of ``assessor``'s scores,
-        ``metric_names`` in ``ftc_score_summary``'s order, int64 where ``count_metrics``),
-        ``is_success`` (the episode reached the goal) and ``episode_end``
-        (:data:`END_NAMES`)."""
+        estimate groups): :meth:`info` with the step's reward terms, then, where an
+        episode ended (``ended``, (N,) bool), the end entries (:func:`end_info`)."""
         self._check(batch.n)
-        if assessor.n != batch.n or batch._oc == NULL or self.o.reward == NULL:
-            raise ValueError("finish needs the batch's outcomes and an assessor of its robots")
+        if self.o.reward == NULL:
+            raise ValueError("finish needs the outcome group")
         cdef Py_ssize_t n = self.n, i, count = 0
-        cdef int j
         cdef cnp.ndarray ended = _new(1, n, 0, cnp.NPY_BOOL)
         cdef uint8_t *e = <uint8_t *>cnp.PyArray_DATA(ended)
         for i in range(n):
             e[i] = self.o.terminated[i] | self.o.truncated[i]
             count += e[i]
         cdef dict info = self.info(self.reward_terms(), randomization)
-        if count == 0:
-            return info, ended
-        cdef cnp.ndarray full = _new(2, 13, n, cnp.NPY_FLOAT64)
-        cdef double *fu = <double *>cnp.PyArray_DATA(full)
-        cdef cnp.ndarray success = _new(1, n, 0, cnp.NPY_BOOL)
-        cdef uint8_t *su = <uint8_t *>cnp.PyArray_DATA(success)
-        cdef cnp.ndarray codes = _new(1, n, 0, cnp.NPY_INTP)
-        cdef cnp.npy_intp *co = <cnp.npy_intp *>cnp.PyArray_DATA(codes)
-        cdef double v[13]
-        memset(fu, 0, 13 * n * sizeof(double))
-        for i in range(n):
-            su[i] = e[i] and batch._oc[i].goal_done > 0
-            co[i] = self.o.end[i] if e[i] else 0
-            if e[i]:
-                ftc_score_summary(&assessor._s[i], v)
-                for j in range(13):
-                    fu[j * n + i] = v[j]
-        cdef dict loc = {}
-        for j in range(13):
-            row = full[j]
-            loc[metric_names[j]] = row.astype(np.int64) if count_metrics[j] else row
-        info["localization"] = loc
-        info["_localization"] = ended.copy()
-        info["is_success"] = success
-        info["_is_success"] = ended.copy()
-        info["episode_end"] = _END_NAME_ARRAY.take(codes)
-        info["_episode_end"] = ended.copy()
+        if count:
+            end_info(info, ended, self.ends, batch, assessor, metric_names, count_metrics)
         return info, ended
 
     def info(self, terms, randomization):
@@ -1070,18 +1036,18 @@ cdef class Pipeline:
         cdef uint64_t words[12]
         cdef int64_t i
         for i in range(n):
-            if not sel[i]:
-                continue
-            _draw_words(generators[i].bit_generator, words)
-            ftc_start(b._p, &b._r[i], &b._t[i], NULL if b._oc == NULL else &b._oc[i], st,
-                      progress, words)
-            ftc_sense(b._p, b._im, &b._r[i], &b._k[i])
-            ftc_task_reset(b._p, b._pp, &b._r[i], &b._t[i])
-            if b._o != NULL:
-                ftc_readings(&b._k[i], &b._o[7 * i])
-            self._start_row(i, cov)
-            if outputs is not None:
-                outputs._write(b, a, i)
+            if sel[i]:
+                _draw_words(generators[i].bit_generator, words)
+                ftc_start(b._p, &b._r[i], &b._t[i], NULL if b._oc == NULL else &b._oc[i],
+                          st, progress, words)
+        ftc_reset(b._p, b._im, b._pp, b._r, b._k, b._t, sel, n)  # sensed, task state
+        for i in range(n):
+            if sel[i]:
+                if b._o != NULL:
+                    ftc_readings(&b._k[i], &b._o[7 * i])
+                self._start_row(i, cov)
+                if outputs is not None:
+                    outputs._write(b, a, i)
 
 
 # --- the single env's step, built here (a batch of one robot) ------------------------------
@@ -1347,6 +1313,40 @@ def features_array(Assessor assessor):
     for i in range(assessor.n):
         ftc_write_outputs(&o.o, i, NULL, NULL, NULL, NULL, NULL, NULL, &assessor._ft[i])
     return o.features
+
+
+def end_info(dict info, ended, ends, Batch batch, Assessor assessor, tuple metric_names,
+             tuple count_metrics):
+    """Add to the vector env's ``info`` the entries of the sub-envs whose episode ended
+    (``ended``, ``(N,)`` bool; ``ends``, ``(N,)`` int64 end codes), each masked by
+    ``ended``: with ``assessor``, ``localization`` (the episode metrics, :func:`summaries`,
+    named ``metric_names``, int64 where ``count_metrics``), then ``is_success`` (the
+    episode reached the goal: ``batch``'s outcomes) and ``episode_end``
+    (:data:`END_NAMES`, "" elsewhere)."""
+    cdef Py_ssize_t n = batch.n, i
+    cdef int j
+    if batch._oc == NULL:
+        raise ValueError("batch must be bound to outcomes")
+    cdef const uint8_t *e = <const uint8_t *>_plain_ptr(ended, "ended", np.bool_, (n,),
+                                                        False)
+    cdef const int64_t *en = <const int64_t *>_plain_ptr(ends, "ends", np.int64, (n,), False)
+    if assessor is not None:
+        full = summaries(assessor, ended)
+        info["localization"] = {
+            metric_names[j]: full[j].astype(np.int64) if count_metrics[j] else full[j]
+            for j in range(len(metric_names))}
+        info["_localization"] = ended.copy()
+    cdef cnp.ndarray success = _new(1, n, 0, cnp.NPY_BOOL)
+    cdef uint8_t *su = <uint8_t *>cnp.PyArray_DATA(success)
+    cdef cnp.ndarray codes = _new(1, n, 0, cnp.NPY_INTP)
+    cdef cnp.npy_intp *co = <cnp.npy_intp *>cnp.PyArray_DATA(codes)
+    for i in range(n):
+        su[i] = e[i] and batch._oc[i].goal_done > 0
+        co[i] = en[i] if e[i] else 0
+    info["is_success"] = success
+    info["_is_success"] = ended.copy()
+    info["episode_end"] = _END_NAME_ARRAY.take(codes)
+    info["_episode_end"] = ended.copy()
 
 
 def summaries(Assessor assessor, select):

@@ -168,13 +168,8 @@ class Localization:
         np.copyto(sim.actions, actions)
         bad, bad_est = pipe.step()
         if bad_est >= 0:
-            raise self.non_finite(bad_est)
+            raise self.estimator.non_finite(bad_est, sim.packets)
         return bad
-
-    def non_finite(self, robot: int) -> NonFiniteEstimate:
-        """The error for the paper's EKF estimate of ``robot`` that became non-finite."""
-        return NonFiniteEstimate(f"the EKF estimate of robot {robot} became non-finite: "
-                                 f"{self.ekf['mean'][robot]!r}", robot)  # fmt: skip
 
     @property
     def initial_variance(self) -> np.ndarray:
