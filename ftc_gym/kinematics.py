@@ -41,8 +41,16 @@ def wheel_mix(geometry: RobotGeometry) -> np.ndarray:
 
     Controllers use it to turn a desired ``[xdot, ydot, thetadot]`` into wheel speeds, so
     they can never disagree with the simulated robot.
+
+    The rows of the wheel matrix are orthogonal, so the pseudo-inverse is
+    ``M.T / (row norms squared)``, computed element by element. ``np.linalg.pinv`` gives
+    the same matrix to a few ulps, but its last bits depend on the CPU's BLAS kernels
+    (``[1, 0.9999999999999997, -11.5]`` on an AVX2 machine, ``[1, 1, -11.5]`` under
+    valgrind's CPU), and the controllers' commands with them.
     """
-    mix = np.linalg.pinv(wheel_matrix(geometry))
+    m = wheel_matrix(geometry)
+    norm2 = m[:, 0] * m[:, 0] + m[:, 1] * m[:, 1] + m[:, 2] * m[:, 2] + m[:, 3] * m[:, 3]
+    mix = (m / norm2[:, None]).T.copy()
     mix.setflags(write=False)
     return mix
 

@@ -24,6 +24,8 @@ import math
 
 import numpy as np
 
+from ftc_gym import _ftc_core
+
 __all__ = [
     "NoiseStreams",
     "STREAMS",
@@ -68,10 +70,15 @@ def ziggurat_tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return x, k, f
 
 
-_ZX, _ZKF, _ZF = ziggurat_tables()
+_ZX, _ZKF, _ = ziggurat_tables()
 # frozen into the kernels as constants: per-layer scale of the 52-bit uniform, thresholds
 _ZW = _ZX[:-1] / _U52
 _ZK = _ZKF.astype(np.int64)
+# The curve values as frozen in ziggurat.h. numpy's exp rounds the last bit by the CPU's
+# SIMD code path (13 of the 257 differ between AVX-512 and AVX2 machines), so the
+# recomputed f is the recipe, within an ulp, and the frozen one is what both
+# generators draw with.
+_ZF = np.asarray(_ftc_core.ziggurat_tables()[3], dtype=np.float64)
 
 
 # The kernels keep a stream's four state words in registers while they draw (a

@@ -41,7 +41,7 @@ from ftc_gym.core import (
     CoreSimulator,
 )
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix
-from ftc_gym.noise import _ZF, _ZK, _ZW, ZIGGURAT_R, NoiseStreams
+from ftc_gym.noise import _ZK, _ZW, ZIGGURAT_R, NoiseStreams, ziggurat_tables
 from ftc_gym.state import S
 
 DTYPES = {
@@ -135,7 +135,15 @@ def test_ziggurat_tables_match_noise() -> None:
     assert r == ZIGGURAT_R
     assert_bits_equal(w, _ZW, "w")
     assert np.array_equal(k, _ZK)
-    assert_bits_equal(f, _ZF, "f")
+
+
+def test_ziggurat_curve_is_the_recipe() -> None:
+    """The frozen curve values are exp(-x^2 / 2) of the recipe's edges, to within an ulp
+    (the last bit of numpy's exp depends on the CPU)."""
+    x, _, f = ziggurat_tables()
+    frozen = _ftc_core.ziggurat_tables()[3]
+    assert np.all(np.abs(frozen - f) <= np.spacing(f))
+    assert np.all(np.diff(frozen) > 0.0) and frozen[-1] == 1.0
 
 
 # --- the pieces -----------------------------------------------------------------------

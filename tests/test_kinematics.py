@@ -66,6 +66,13 @@ def test_wheel_mix_is_pseudo_inverse(g):
     np.testing.assert_allclose(mix, expected, atol=1e-12)
 
 
+def test_wheel_mix_bits_do_not_depend_on_the_cpu():
+    """With the reference geometry every entry is exact (pinv's were off by a few ulps,
+    differently on each CPU, and the controllers' golden commands with them)."""
+    expected = np.array([[1, 1, -11.5], [1, -1, 11.5], [1, -1, -11.5], [1, 1, 11.5]])
+    assert np.array_equal(wheel_mix(REF), expected)
+
+
 def test_round_trip_body_wheels_body_batched():
     rng = np.random.default_rng(0)
     v = rng.uniform(-20, 20, size=(50, 3))

@@ -6,7 +6,9 @@ and off-path followers, random poses near and far from the path, NaN poses, jump
 digest the wheel commands and the controller state after every step. The digests in
 ``tests/golden/pursuit.npz`` were recorded from the numba kernel the C one replaced,
 after this file had checked the C commands and state against numba's, bit for bit, after
-every step of every scenario (the numba kernel left the package after that). Regenerate
+every step of every scenario (the numba kernel left the package after that). They were
+re-recorded once, unchanged kernel, when the wheel mix stopped depending on the CPU's BLAS
+(``np.linalg.pinv``'s last bits differed between AVX-512 and AVX2 machines). Regenerate
 only when a change is meant to alter results:
 ``.venv/bin/python tests/test_pursuit_core.py --write``.
 """

@@ -1,9 +1,11 @@
 """Write ``ziggurat.h``: the ziggurat tables of :mod:`ftc_gym.noise` as exact C constants.
 
 The tables are computed once, in Python, by :func:`ftc_gym.noise.ziggurat_tables` (the one
-statement of them) and frozen here as C99 hexadecimal floats, so the C normals are drawn
-from bit-identical tables (``tests/test_core.py`` checks them against that function).
-Run after changing the tables::
+statement of them) and frozen here as C99 hexadecimal floats. ``tests/test_core.py``
+checks the frozen edges and thresholds bit for bit against that function and the curve
+values to within an ulp: numpy's ``exp`` rounds the last bit by the CPU's SIMD path, so
+running this script on another machine can change ``f`` and with it every seeded
+episode. Run only after a deliberate change of the tables::
 
     .venv/bin/python ftc_gym/_core/make_ziggurat.py
 """
