@@ -44,6 +44,7 @@ benchmark-rl-quick: $(VENV)/.built
 
 lint: $(VENV)/.built
 	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
 
 bench: $(VENV)/.built
 	$(PY) benchmarks/bench_step.py

@@ -34,8 +34,14 @@ ext = Extension(
     depends=HEADERS,
     # OpenMP for the opt-in threads (threads=True); robots are independent, so the
     # numbers do not depend on the thread count
-    extra_compile_args=["-O3", "-std=c11", "-ffp-contract=off", "-fno-fast-math",
-                        "-fno-math-errno", "-fopenmp"],
+    extra_compile_args=[
+        "-O3",
+        "-std=c11",
+        "-ffp-contract=off",
+        "-fno-fast-math",
+        "-fno-math-errno",
+        "-fopenmp",
+    ],
     extra_link_args=["-fopenmp"],
     libraries=["m"],
 )
@@ -48,8 +54,7 @@ class BuildExt(build_ext):
         compiler = self.compiler
         compile_all = compiler.compile
 
-        def compile_stale(sources, output_dir=None, extra_postargs=None, depends=None,
-                          **kwargs):  # noqa: ANN001, ANN003, ANN202 - distutils' signature
+        def compile_stale(sources, output_dir=None, extra_postargs=None, depends=None, **kwargs):  # noqa: ANN001, ANN003, ANN202 - distutils' signature
             objects = compiler.object_filenames(sources, output_dir=output_dir)
             for src, obj in zip(sources, objects, strict=True):
                 if not (self.force or newer_group([src, *(depends or [])], obj)):
@@ -57,8 +62,9 @@ class BuildExt(build_ext):
                 args = list(extra_postargs or [])
                 if src == BINDING:  # the last -O / -g wins
                     args += ["-O1", "-g0"]
-                compile_all([src], output_dir=output_dir, extra_postargs=args,
-                            depends=depends, **kwargs)
+                compile_all(
+                    [src], output_dir=output_dir, extra_postargs=args, depends=depends, **kwargs
+                )
             return objects
 
         compiler.compile = compile_stale

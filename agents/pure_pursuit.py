@@ -81,10 +81,12 @@ class PurePursuitConfig:
 
     def __post_init__(self) -> None:
         object.__setattr__(
-            self, "follow_radius",
-            check_range("PurePursuitConfig.follow_radius", self.follow_radius, 0.0,
-                        low_open=True, unit="in"),
-        )  # fmt: skip
+            self,
+            "follow_radius",
+            check_range(
+                "PurePursuitConfig.follow_radius", self.follow_radius, 0.0, low_open=True, unit="in"
+            ),
+        )
         for k in ("x_gains", "y_gains", "theta_gains"):
             if not isinstance(getattr(self, k), PIDGains):
                 raise ValueError(
@@ -92,9 +94,7 @@ class PurePursuitConfig:
                 )
         for k in ("wrap_heading", "reference_search"):
             if not isinstance(getattr(self, k), bool):
-                raise ValueError(
-                    f"PurePursuitConfig.{k} must be a bool, got {getattr(self, k)!r}"
-                )
+                raise ValueError(f"PurePursuitConfig.{k} must be a bool, got {getattr(self, k)!r}")
         if (
             isinstance(self.segments_ahead, bool)
             or not isinstance(self.segments_ahead, int)
@@ -111,8 +111,9 @@ class PurePursuitConfig:
 NEW_EPISODE_JUMP = 24.0
 
 
-def pursuit_params(path: Path | str, config: PurePursuitConfig, geometry: RobotGeometry
-                   ) -> np.ndarray:  # fmt: skip
+def pursuit_params(
+    path: Path | str, config: PurePursuitConfig, geometry: RobotGeometry
+) -> np.ndarray:
     """The C kernel's constants (a 0-d ``PARAMS_DTYPE`` array) for ``config`` on ``path``
     with ``geometry``'s wheel mix (:func:`ftc_gym.kinematics.wheel_mix`) and turn rate per
     rim speed (:func:`ftc_gym.kinematics.turn_rate_per_rim_speed`)."""
@@ -169,13 +170,15 @@ class PurePursuit:
         self._ctrl = np.zeros(n, dtype=CTRL_DTYPE)  # per robot (ftc_pursuit); never reallocated
         self._poses = np.zeros((n, 3))  # the kernel's input and output buffers
         self._out = np.zeros((n, 4))
-        self._kernel = _ftc_core.Pursuit(self._params, self._path, self._headings, self._ctrl,
-                                         self._poses, self._out)  # fmt: skip
+        self._kernel = _ftc_core.Pursuit(
+            self._params, self._path, self._headings, self._ctrl, self._poses, self._out
+        )
         self._last = np.full((n, 2), np.nan)  # the last position acted on (in)
 
     @classmethod
-    def for_env(cls, env: object, config: PurePursuitConfig | None = None, n_envs: int = 1
-                ) -> PurePursuit:  # fmt: skip
+    def for_env(
+        cls, env: object, config: PurePursuitConfig | None = None, n_envs: int = 1
+    ) -> PurePursuit:
         """A controller for ``env``'s path and geometry (``env.unwrapped.config``)."""
         cfg = env.unwrapped.config  # type: ignore[attr-defined]
         return cls(cfg.path, config, cfg.geometry, n_envs=n_envs)

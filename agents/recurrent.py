@@ -28,16 +28,19 @@ class SequenceLstmPolicy(RecurrentActorCriticPolicy):
 
     @staticmethod
     def _process_sequence(
-        features: th.Tensor, lstm_states: tuple[th.Tensor, th.Tensor],
-        episode_starts: th.Tensor, lstm: nn.LSTM,
-    ) -> tuple[th.Tensor, tuple[th.Tensor, th.Tensor]]:  # fmt: skip
+        features: th.Tensor,
+        lstm_states: tuple[th.Tensor, th.Tensor],
+        episode_starts: th.Tensor,
+        lstm: nn.LSTM,
+    ) -> tuple[th.Tensor, tuple[th.Tensor, th.Tensor]]:
         n_seq = lstm_states[0].shape[1]
         # (n_seq * length, features) -> (length, n_seq, features), as sb3-contrib shapes it
         seq = features.reshape((n_seq, -1, lstm.input_size)).swapaxes(0, 1)
         starts = episode_starts.reshape((n_seq, -1)).swapaxes(0, 1)
         if not th.all(starts[1:] == 0.0):
             return RecurrentActorCriticPolicy._process_sequence(
-                features, lstm_states, episode_starts, lstm)
+                features, lstm_states, episode_starts, lstm
+            )
         keep = (1.0 - starts[0]).view(1, n_seq, 1)  # zero the states of new episodes
         out, states = lstm(seq, (keep * lstm_states[0], keep * lstm_states[1]))
         return th.flatten(out.transpose(0, 1), start_dim=0, end_dim=1), states

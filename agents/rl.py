@@ -33,10 +33,26 @@ import numpy as np
 
 import ftc_gym  # noqa: F401  (registers the env)
 
-__all__ = ["ALGOS", "load_hyperparams", "conf_file_for", "make_vec_env_for", "train",
-           "TrainResult", "planned_timesteps", "LearnedPolicy", "SHIPPED_DIR", "ZOO_DIR",
-           "save_policy", "POLICY_FORMAT", "settings_as_data", "merge_settings",
-           "evaluation_env_kwargs", "TRAINING_ONLY", "EVAL_SEED", "conf_env_kwargs"]  # fmt: skip
+__all__ = [
+    "ALGOS",
+    "load_hyperparams",
+    "conf_file_for",
+    "make_vec_env_for",
+    "train",
+    "TrainResult",
+    "planned_timesteps",
+    "LearnedPolicy",
+    "SHIPPED_DIR",
+    "ZOO_DIR",
+    "save_policy",
+    "POLICY_FORMAT",
+    "settings_as_data",
+    "merge_settings",
+    "evaluation_env_kwargs",
+    "TRAINING_ONLY",
+    "EVAL_SEED",
+    "conf_env_kwargs",
+]
 
 ZOO_DIR = FsPath(__file__).with_name("zoo")
 #: The default ``path`` of :func:`load_hyperparams`: the folder of the zoo files (the old
@@ -61,12 +77,25 @@ TRAINING_ONLY = (*CURRICULUM, "reward")
 ENV_KWARGS_FORMAT = "data"
 
 #: rl-baselines3-zoo keys that are not SB3 constructor arguments.
-_ZOO_KEYS = ("n_timesteps", "n_envs", "policy", "normalize", "env_kwargs", "noise_type",
-             "noise_std")  # fmt: skip
+_ZOO_KEYS = (
+    "n_timesteps",
+    "n_envs",
+    "policy",
+    "normalize",
+    "env_kwargs",
+    "noise_type",
+    "noise_std",
+)
 #: rl-baselines3-zoo keys that :func:`train` refuses: the zoo imports them by name (code
 #: from anywhere) and a policy saved here could not carry them to evaluation.
-_ZOO_UNSUPPORTED = ("env_wrapper", "vec_env_wrapper", "callback", "frame_stack",
-                    "monitor_kwargs", "replay_buffer_class")  # fmt: skip
+_ZOO_UNSUPPORTED = (
+    "env_wrapper",
+    "vec_env_wrapper",
+    "callback",
+    "frame_stack",
+    "monitor_kwargs",
+    "replay_buffer_class",
+)
 _SCHEDULED = ("learning_rate", "clip_range", "clip_range_vf")
 
 
@@ -77,8 +106,9 @@ def _algo_class(algo: str) -> Any:
         try:
             from sb3_contrib import RecurrentPPO
         except ImportError as exc:  # pragma: no cover - the rl extra installs it
-            raise ImportError("algo 'ppo_lstm' needs sb3-contrib: pip install "
-                              "'ftc_gym[rl]'") from exc  # fmt: skip
+            raise ImportError(
+                "algo 'ppo_lstm' needs sb3-contrib: pip install 'ftc_gym[rl]'"
+            ) from exc
         return RecurrentPPO
     classes = {"ppo": PPO, "sac": SAC}
     if algo not in classes:
@@ -93,8 +123,9 @@ def conf_file_for(algo: str) -> FsPath:
     return ZOO_DIR / f"{algo}.yml"
 
 
-def load_hyperparams(algo: str, path: str | FsPath | None = None, env_id: str = ENV_ID
-                     ) -> dict[str, Any]:  # fmt: skip
+def load_hyperparams(
+    algo: str, path: str | FsPath | None = None, env_id: str = ENV_ID
+) -> dict[str, Any]:
     """The hyperparameters of ``algo`` for ``env_id``, as the YAML file states them.
 
     ``path``: a zoo file (``{env_id: {...}}``, or its ``default`` entry, as rl_zoo3
@@ -126,10 +157,14 @@ def _read_entry(p: FsPath, env_id: str, algo: str | None) -> dict[str, Any]:
     entry = table.get(env_id, table.get("default"))
     if algo is not None and isinstance(entry, dict) and isinstance(entry.get(algo), dict):
         entry = entry[algo]  # the older layout: env id -> algorithm -> hyperparameters
-    if not isinstance(entry, dict) or any(k in ALGOS and isinstance(v, dict)
-                                          for k, v in entry.items()):  # fmt: skip
-        raise ValueError(f"{p} has no zoo entry {env_id} (nor 'default')"
-                         + (f" for {algo}" if algo else "") + f"; it has {sorted(table)}")
+    if not isinstance(entry, dict) or any(
+        k in ALGOS and isinstance(v, dict) for k, v in entry.items()
+    ):
+        raise ValueError(
+            f"{p} has no zoo entry {env_id} (nor 'default')"
+            + (f" for {algo}" if algo else "")
+            + f"; it has {sorted(table)}"
+        )
     return copy.deepcopy(entry)
 
 
@@ -152,8 +187,11 @@ def settings_as_data(value: Any, name: str = "env_kwargs") -> Any:
             raise ValueError(f"{name} must be finite to be stored as JSON, got {v!r}")
         return v
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: settings_as_data(getattr(value, f.name), f"{name}.{f.name}")
-                for f in dataclasses.fields(value) if f.init}  # fmt: skip
+        return {
+            f.name: settings_as_data(getattr(value, f.name), f"{name}.{f.name}")
+            for f in dataclasses.fields(value)
+            if f.init
+        }
     if isinstance(value, Mapping):
         out = {}
         for k, v in value.items():
@@ -163,8 +201,10 @@ def settings_as_data(value: Any, name: str = "env_kwargs") -> Any:
         return out
     if isinstance(value, (list, tuple, np.ndarray)):
         return [settings_as_data(v, f"{name}[{i}]") for i, v in enumerate(list(value))]
-    raise ValueError(f"{name} must be data (numbers, strings, bools, lists, dicts or settings "
-                     f"dataclasses), got {type(value).__name__} {value!r}")  # fmt: skip
+    raise ValueError(
+        f"{name} must be data (numbers, strings, bools, lists, dicts or settings "
+        f"dataclasses), got {type(value).__name__} {value!r}"
+    )
 
 
 def _description(value: Any) -> Any:
@@ -183,8 +223,7 @@ def _description(value: Any) -> Any:
         return repr(value)
 
 
-def merge_settings(base: Mapping[str, Any], override: Mapping[str, Any] | None
-                   ) -> dict[str, Any]:  # fmt: skip
+def merge_settings(base: Mapping[str, Any], override: Mapping[str, Any] | None) -> dict[str, Any]:
     """``base`` with ``override`` on top; nested dicts merge key by key (``{"timing":
     {"episode_time": 30}}`` keeps the base's ``timing.control_period``)."""
     out = copy.deepcopy(dict(base))
@@ -196,8 +235,9 @@ def merge_settings(base: Mapping[str, Any], override: Mapping[str, Any] | None
     return out
 
 
-def evaluation_env_kwargs(train_kwargs: Mapping[str, Any], keep_reward: bool = False
-                          ) -> dict[str, Any]:  # fmt: skip
+def evaluation_env_kwargs(
+    train_kwargs: Mapping[str, Any], keep_reward: bool = False
+) -> dict[str, Any]:
     """The training env's settings without its curriculum (``random_start``,
     ``random_start_fraction``, ``randomization``) and, unless ``keep_reward``, its reward
     weights: what a policy is evaluated on (path, field, timing, camera, noise, policy
@@ -207,13 +247,30 @@ def evaluation_env_kwargs(train_kwargs: Mapping[str, Any], keep_reward: bool = F
 
 
 #: Constructors an older ``training.json`` may name in its repr strings (read as data).
-_LEGACY_CALLS = ("RewardWeights", "Camera", "Timing", "RobotGeometry", "ProcessNoise",
-                 "EncoderNoise", "FilterConfig", "EnvConfig", "Path", "Waypoint", "Field",
-                 "Image", "CircleObstacle", "RectObstacle")  # fmt: skip
+_LEGACY_CALLS = (
+    "RewardWeights",
+    "Camera",
+    "Timing",
+    "RobotGeometry",
+    "ProcessNoise",
+    "EncoderNoise",
+    "FilterConfig",
+    "EnvConfig",
+    "Path",
+    "Waypoint",
+    "Field",
+    "Image",
+    "CircleObstacle",
+    "RectObstacle",
+)
 
 
-def _literal(text: str, what: str, calls: tuple[str, ...] = ("dict",),
-             classes: Mapping[str, Any] | None = None) -> Any:  # fmt: skip
+def _literal(
+    text: str,
+    what: str,
+    calls: tuple[str, ...] = ("dict",),
+    classes: Mapping[str, Any] | None = None,
+) -> Any:
     """A Python literal parsed WITHOUT eval: constants, lists, tuples, dicts, ``dict(a=1)``
     and calls of the names in ``calls`` with keyword arguments only (read as dicts), and
     ``nn.<Name>`` for the classes in ``classes``. Raises ``ValueError`` naming ``what``."""
@@ -235,16 +292,27 @@ def _literal(text: str, what: str, calls: tuple[str, ...] = ("dict",),
             return tuple(conv(e) for e in n.elts)
         if isinstance(n, ast.Dict) and all(k is not None for k in n.keys):
             return {conv(k): conv(v) for k, v in zip(n.keys, n.values, strict=True)}
-        if (isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id in calls
-                and not n.args and all(k.arg is not None for k in n.keywords)):
+        if (
+            isinstance(n, ast.Call)
+            and isinstance(n.func, ast.Name)
+            and n.func.id in calls
+            and not n.args
+            and all(k.arg is not None for k in n.keywords)
+        ):
             return {k.arg: conv(k.value) for k in n.keywords}
-        if (classes and isinstance(n, ast.Attribute) and isinstance(n.value, ast.Name)
-                and n.value.id == "nn" and n.attr in classes):
+        if (
+            classes
+            and isinstance(n, ast.Attribute)
+            and isinstance(n.value, ast.Name)
+            and n.value.id == "nn"
+            and n.attr in classes
+        ):
             return classes[n.attr]
-        raise ValueError(f"{what}: {text!r} is not a literal that can be read without running "
-                         f"it (numbers, strings, lists, dicts, {', '.join(calls)}(...) with "
-                         "keyword arguments" + (", nn." + "/".join(classes) if classes else "")
-                         + ")")  # fmt: skip
+        raise ValueError(
+            f"{what}: {text!r} is not a literal that can be read without running "
+            f"it (numbers, strings, lists, dicts, {', '.join(calls)}(...) with "
+            "keyword arguments" + (", nn." + "/".join(classes) if classes else "") + ")"
+        )
 
     return conv(tree)
 
@@ -255,7 +323,10 @@ def _legacy_env_kwargs(raw: Mapping[str, Any]) -> dict[str, Any]:
     for k, v in raw.items():
         out[k] = settings_as_data(
             _literal(v, f"training.json env_kwargs.{k} (an older repr string)", _LEGACY_CALLS)
-            if isinstance(v, str) else v, f"env_kwargs.{k}")  # fmt: skip
+            if isinstance(v, str)
+            else v,
+            f"env_kwargs.{k}",
+        )
     return out
 
 
@@ -292,27 +363,34 @@ def _plan(algo: str, hp: Mapping[str, Any], where: str = "") -> _Plan:
 
     bad = [k for k in _ZOO_UNSUPPORTED if k in hp]
     if bad:
-        raise ValueError(f"{where}ftc-gym train does not support the zoo key(s) {bad}: rl_zoo3 "
-                         "imports them by name and a saved policy could not carry them to "
-                         "evaluation; remove them or run python -m rl_zoo3.train")  # fmt: skip
+        raise ValueError(
+            f"{where}ftc-gym train does not support the zoo key(s) {bad}: rl_zoo3 "
+            "imports them by name and a saved policy could not carry them to "
+            "evaluation; remove them or run python -m rl_zoo3.train"
+        )
     kw = {k: copy.deepcopy(v) for k, v in hp.items() if k not in _ZOO_KEYS}
     policy = hp.get("policy", "MlpPolicy")
     if not isinstance(policy, str) or "." in policy:
-        raise ValueError(f"{where}policy must be an SB3 policy name such as 'MlpPolicy' "
-                         f"(no import paths), got {policy!r}")  # fmt: skip
+        raise ValueError(
+            f"{where}policy must be an SB3 policy name such as 'MlpPolicy' "
+            f"(no import paths), got {policy!r}"
+        )
     norm = hp.get("normalize", False)
     if isinstance(norm, str):
         norm = _literal(norm, f"{where}normalize")
     if norm is True:
         norm = {}
     if norm is not False and not isinstance(norm, dict):
-        raise ValueError(f"{where}normalize must be a bool, a dict or a 'dict(...)' string, "
-                         f"got {hp.get('normalize')!r}")  # fmt: skip
+        raise ValueError(
+            f"{where}normalize must be a bool, a dict or a 'dict(...)' string, "
+            f"got {hp.get('normalize')!r}"
+        )
     env_kwargs = hp.get("env_kwargs") or {}
     if not isinstance(env_kwargs, dict):
         raise ValueError(f"{where}env_kwargs must be a mapping, got {env_kwargs!r}")
-    acts = {k: v for k, v in _policy_registry().items() if k in ("Tanh", "ReLU", "ELU",
-                                                                    "LeakyReLU")}  # fmt: skip
+    acts = {
+        k: v for k, v in _policy_registry().items() if k in ("Tanh", "ReLU", "ELU", "LeakyReLU")
+    }
     for key in ("policy_kwargs", "replay_buffer_kwargs"):
         if isinstance(kw.get(key), str):
             kw[key] = _literal(kw[key], f"{where}{key}", classes=acts)
@@ -325,8 +403,10 @@ def _plan(algo: str, hp: Mapping[str, Any], where: str = "") -> _Plan:
             except ValueError:
                 x = math.nan
             if kind != "lin" or not math.isfinite(x):
-                raise ValueError(f"{where}{key} must be a number or 'lin_<number>' (a linear "
-                                 f"schedule to 0), got {v!r}")  # fmt: skip
+                raise ValueError(
+                    f"{where}{key} must be a number or 'lin_<number>' (a linear "
+                    f"schedule to 0), got {v!r}"
+                )
             kw[key] = LinearSchedule(x, 0.0, 1.0)
     if isinstance(kw.get("train_freq"), list):
         kw["train_freq"] = tuple(kw["train_freq"])
@@ -337,15 +417,24 @@ def _plan(algo: str, hp: Mapping[str, Any], where: str = "") -> _Plan:
         kind = str(hp["noise_type"]).strip()
         std = hp.get("noise_std")
         if kind not in kinds or isinstance(std, bool) or not isinstance(std, (int, float)):
-            raise ValueError(f"{where}noise_type must be one of {sorted(kinds)} with a number "
-                             f"noise_std, got {hp['noise_type']!r} / {std!r}")  # fmt: skip
+            raise ValueError(
+                f"{where}noise_type must be one of {sorted(kinds)} with a number "
+                f"noise_std, got {hp['noise_type']!r} / {std!r}"
+            )
         kw["action_noise"] = kinds[kind](mean=np.zeros(4), sigma=float(std) * np.ones(4))
-    return _Plan(_count(hp, "n_timesteps", where), _count(hp, "n_envs", where), policy,
-                 None if norm is False else dict(norm), dict(env_kwargs), kw)  # fmt: skip
+    return _Plan(
+        _count(hp, "n_timesteps", where),
+        _count(hp, "n_envs", where),
+        policy,
+        None if norm is False else dict(norm),
+        dict(env_kwargs),
+        kw,
+    )
 
 
-def planned_timesteps(algo: str, requested: int, n_envs: int,
-                      algo_kwargs: Mapping[str, Any]) -> tuple[int, str]:  # fmt: skip
+def planned_timesteps(
+    algo: str, requested: int, n_envs: int, algo_kwargs: Mapping[str, Any]
+) -> tuple[int, str]:
     """The env steps a run of ``requested`` steps really does, and why.
 
     SB3 stops only between collections: PPO collects whole rollouts of ``n_envs x n_steps``
@@ -365,26 +454,36 @@ def planned_timesteps(algo: str, requested: int, n_envs: int,
         n_steps = int(algo_kwargs.get("n_steps", defaults["n_steps"].default))
         chunk = n_envs * n_steps
         name = "PPO" if algo == "ppo" else "RecurrentPPO"
-        why = (f"{name} collects whole rollouts of n_envs x n_steps = {n_envs} x {n_steps} "
-               f"= {chunk} steps")  # fmt: skip
+        why = (
+            f"{name} collects whole rollouts of n_envs x n_steps = {n_envs} x {n_steps} "
+            f"= {chunk} steps"
+        )
     else:
         tf = algo_kwargs.get("train_freq", defaults["train_freq"].default)
         freq, unit = (tf, "step") if isinstance(tf, int) else (int(tf[0]), str(tf[1]))
         if unit != "step":
-            return requested, (f"SAC collects {freq} whole episode(s) between updates: a "
-                               f"run does at least {requested} steps")  # fmt: skip
+            return requested, (
+                f"SAC collects {freq} whole episode(s) between updates: a "
+                f"run does at least {requested} steps"
+            )
         chunk = n_envs * freq
-        why = (f"SAC steps its {n_envs} env(s) together, train_freq = {freq} steps of each "
-               f"between updates: {chunk} steps at a time")  # fmt: skip
+        why = (
+            f"SAC steps its {n_envs} env(s) together, train_freq = {freq} steps of each "
+            f"between updates: {chunk} steps at a time"
+        )
     planned = -(-requested // chunk) * chunk
     return planned, why
 
 
 # -- envs ----------------------------------------------------------------------------------
 def make_vec_env_for(
-    n_envs: int, seed: int, vec: str = "native", observation: str = "estimate",
-    env_kwargs: dict[str, Any] | None = None, monitor_dir: str | FsPath | None = None,
-) -> Any:  # fmt: skip
+    n_envs: int,
+    seed: int,
+    vec: str = "native",
+    observation: str = "estimate",
+    env_kwargs: dict[str, Any] | None = None,
+    monitor_dir: str | FsPath | None = None,
+) -> Any:
     """A monitored SB3 ``VecEnv`` of ``n_envs`` robots (``vec``: native, subproc, dummy),
     sub-env i seeded ``seed + i``. With ``monitor_dir`` the episodes (return, length,
     time, ``is_success``) go to Monitor CSVs there: ``monitor.csv`` (native: all robots)
@@ -405,10 +504,16 @@ def make_vec_env_for(
         return env
     cls = SubprocVecEnv if vec == "subproc" else DummyVecEnv
     vkw = {"start_method": "fork"} if vec == "subproc" else None
-    return make_vec_env(f"ftc_gym:{ENV_ID}", n_envs=n_envs, seed=seed, env_kwargs=kw,
-                        vec_env_cls=cls, vec_env_kwargs=vkw,
-                        monitor_dir=None if monitor_dir is None else str(monitor_dir),
-                        monitor_kwargs={"info_keywords": ("is_success",)})  # fmt: skip
+    return make_vec_env(
+        f"ftc_gym:{ENV_ID}",
+        n_envs=n_envs,
+        seed=seed,
+        env_kwargs=kw,
+        vec_env_cls=cls,
+        vec_env_kwargs=vkw,
+        monitor_dir=None if monitor_dir is None else str(monitor_dir),
+        monitor_kwargs={"info_keywords": ("is_success",)},
+    )
 
 
 def _env_kwargs(kw: Mapping[str, Any]) -> dict[str, Any]:
@@ -451,8 +556,7 @@ def _episode_stats(model: Any) -> tuple[float | None, float | None]:
     return ret, (float(np.mean(succ)) if succ else None)
 
 
-def _callbacks(planned: int, show_bar: bool, verbose: bool, eval_info: dict[str, Any]
-               ) -> Any:  # fmt: skip
+def _callbacks(planned: int, show_bar: bool, verbose: bool, eval_info: dict[str, Any]) -> Any:
     """The progress callback (SB3 imported here, not at module import)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -472,12 +576,16 @@ def _callbacks(planned: int, show_bar: bool, verbose: bool, eval_info: dict[str,
             if ret is None:
                 parts = ["no episode ended yet"]
             else:
-                parts = [f"return {ret:.2f}",
-                         f"success {100 * succ:.0f} %" if succ is not None else "success -"]
+                parts = [
+                    f"return {ret:.2f}",
+                    f"success {100 * succ:.0f} %" if succ is not None else "success -",
+                ]
             if eval_info.get("mean_return") is not None:
                 s = eval_info.get("success_rate")
-                parts.append(f"eval return {eval_info['mean_return']:.2f}"
-                             + (f", success {100 * s:.0f} %" if s is not None else ""))  # fmt: skip
+                parts.append(
+                    f"eval return {eval_info['mean_return']:.2f}"
+                    + (f", success {100 * s:.0f} %" if s is not None else "")
+                )
             return "  ".join(parts)
 
         def write(self, text: str) -> None:
@@ -516,9 +624,17 @@ def _callbacks(planned: int, show_bar: bool, verbose: bool, eval_info: dict[str,
     return TrainingProgress()
 
 
-def _eval_callback(eval_env: Any, n_envs: int, freq: int, episodes: int, seed: int,
-                   outdir: FsPath, save_best: Any, progress: Any, eval_info: dict[str, Any]
-                   ) -> Any:  # fmt: skip
+def _eval_callback(
+    eval_env: Any,
+    n_envs: int,
+    freq: int,
+    episodes: int,
+    seed: int,
+    outdir: FsPath,
+    save_best: Any,
+    progress: Any,
+    eval_info: dict[str, Any],
+) -> Any:
     """SB3's ``EvalCallback`` on ``eval_env``, re-seeded before every evaluation so that
     each one runs the same held-out episodes (seeds ``seed .. seed + episodes - 1``)."""
     from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
@@ -534,23 +650,32 @@ def _eval_callback(eval_env: Any, n_envs: int, freq: int, episodes: int, seed: i
                 self.eval_env.seed(seed)
                 ok = super()._on_step()
                 succ = self.evaluations_successes[-1] if self.evaluations_successes else []
-                eval_info.update(mean_return=self.last_mean_reward,
-                                 success_rate=float(np.mean(succ)) if succ else None,
-                                 best_mean_return=self.best_mean_reward,
-                                 evaluations=len(self.evaluations_timesteps))  # fmt: skip
+                eval_info.update(
+                    mean_return=self.last_mean_reward,
+                    success_rate=float(np.mean(succ)) if succ else None,
+                    best_mean_return=self.best_mean_reward,
+                    evaluations=len(self.evaluations_timesteps),
+                )
                 s = eval_info["success_rate"]
                 progress.write(
                     f"eval at {self.num_timesteps:,d} steps: return {self.last_mean_reward:.2f}"
                     + (f", success {100 * s:.0f} %" if s is not None else "")
                     + f" ({episodes} episodes, seeds {seed}..{seed + episodes - 1}); best "
-                    f"{self.best_mean_reward:.2f}")  # fmt: skip
+                    f"{self.best_mean_reward:.2f}"
+                )
                 return ok
             return True
 
-    return SeededEval(eval_env, callback_on_new_best=NewBest(), n_eval_episodes=episodes,
-                      eval_freq=max(freq // n_envs, 1), log_path=str(outdir),
-                      best_model_save_path=str(outdir / "best"), deterministic=True,
-                      verbose=0)  # fmt: skip
+    return SeededEval(
+        eval_env,
+        callback_on_new_best=NewBest(),
+        n_eval_episodes=episodes,
+        eval_freq=max(freq // n_envs, 1),
+        log_path=str(outdir),
+        best_model_save_path=str(outdir / "best"),
+        deterministic=True,
+        verbose=0,
+    )
 
 
 def train(
@@ -594,9 +719,13 @@ def train(
     from stable_baselines3.common.vec_env import VecNormalize
 
     _algo_class(algo)
-    for name, v, low in (("eval_freq", eval_freq, 0), ("eval_episodes", eval_episodes, 1),
-                         ("checkpoint_freq", checkpoint_freq, 0), ("seed", seed, 0),
-                         ("eval_seed", eval_seed, 0)):  # fmt: skip
+    for name, v, low in (
+        ("eval_freq", eval_freq, 0),
+        ("eval_episodes", eval_episodes, 1),
+        ("checkpoint_freq", checkpoint_freq, 0),
+        ("seed", seed, 0),
+        ("eval_seed", eval_seed, 0),
+    ):
         if isinstance(v, bool) or not isinstance(v, int) or v < low:
             raise ValueError(f"{name} must be an integer >= {low}, got {v!r}")
     torch.set_num_threads(1)  # measured faster here (4 756 vs 751 steps/s), no thread contention
@@ -616,23 +745,34 @@ def train(
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ValueError(f"n_envs must be an integer >= 1, got {n!r}")
     if eval_freq and eval_seed < seed + n and seed < eval_seed + eval_episodes:
-        raise ValueError(f"eval_seed {eval_seed}..{eval_seed + eval_episodes - 1} overlaps "
-                         f"the training seeds {seed}..{seed + n - 1}: choose another")  # fmt: skip
+        raise ValueError(
+            f"eval_seed {eval_seed}..{eval_seed + eval_episodes - 1} overlaps "
+            f"the training seeds {seed}..{seed + n - 1}: choose another"
+        )
     kw = merge_settings(_env_kwargs(plan.env_kwargs), settings_as_data(env_kwargs or {}))
     if "observation" in kw:
-        raise ValueError("env_kwargs must not set observation: pass observation= "
-                         "(ftc-gym train --observation)")  # fmt: skip
+        raise ValueError(
+            "env_kwargs must not set observation: pass observation= (ftc-gym train --observation)"
+        )
     planned, why = planned_timesteps(algo, total, n, plan.algo_kwargs)
     outdir = FsPath(out)
     outdir.mkdir(parents=True, exist_ok=True)
     meta: dict[str, Any] = {
-        "algo": algo, "timesteps": None, "timesteps_requested": total, "seed": seed,
-        "vec": vec, "n_envs": n, "observation": observation, "wall_time_s": None,
-        "fps": None, "policy_period": kw.get("policy_period"), "env_kwargs": kw,
+        "algo": algo,
+        "timesteps": None,
+        "timesteps_requested": total,
+        "seed": seed,
+        "vec": vec,
+        "n_envs": n,
+        "observation": observation,
+        "wall_time_s": None,
+        "fps": None,
+        "policy_period": kw.get("policy_period"),
+        "env_kwargs": kw,
         "env_kwargs_format": ENV_KWARGS_FORMAT,
         "conf_file": None if conf is None else str(conf),
         "hyperparams": _description(raw_hp),
-    }  # fmt: skip
+    }
     env = make_vec_env_for(n, seed, vec, observation, kw, monitor_dir=outdir)
     if verbose and planned != total:  # the settings are valid: the env was built
         print(f"{why}: {total:,d} steps asked, {planned:,d} will be done", flush=True)
@@ -644,39 +784,69 @@ def train(
         from ftc_gym.agents.recurrent import SequenceLstmPolicy
 
         policy = SequenceLstmPolicy
-    model = _algo_class(algo)(policy, env, seed=seed, device="cpu", verbose=0,
-                              tensorboard_log=None if tensorboard_log is None
-                              else str(tensorboard_log), **plan.algo_kwargs)  # fmt: skip
+    model = _algo_class(algo)(
+        policy,
+        env,
+        seed=seed,
+        device="cpu",
+        verbose=0,
+        tensorboard_log=None if tensorboard_log is None else str(tensorboard_log),
+        **plan.algo_kwargs,
+    )
     eval_info: dict[str, Any] = {}
     progress = _callbacks(planned, progress_bar, verbose, eval_info)
     callbacks: list[Any] = [progress]
     if checkpoint_freq:
-        callbacks.append(CheckpointCallback(max(checkpoint_freq // n, 1),
-                                            str(outdir / "checkpoints"), name_prefix=algo,
-                                            save_vecnormalize=plan.normalize is not None))
+        callbacks.append(
+            CheckpointCallback(
+                max(checkpoint_freq // n, 1),
+                str(outdir / "checkpoints"),
+                name_prefix=algo,
+                save_vecnormalize=plan.normalize is not None,
+            )
+        )
     eval_env = None
     if eval_freq:
         ekw = evaluation_env_kwargs(kw, keep_reward=True)
-        eval_env = make_vec_env_for(eval_episodes, eval_seed, "dummy" if vec == "subproc"
-                                    else vec, observation, ekw)  # fmt: skip
+        eval_env = make_vec_env_for(
+            eval_episodes, eval_seed, "dummy" if vec == "subproc" else vec, observation, ekw
+        )
         if plan.normalize is not None:
-            eval_env = VecNormalize(eval_env, training=False,
-                                    **{"gamma": gamma, **plan.normalize, "norm_reward": False})
+            eval_env = VecNormalize(
+                eval_env, training=False, **{"gamma": gamma, **plan.normalize, "norm_reward": False}
+            )
 
         def save_best(m: Any, parent: Any) -> None:
             best = outdir / "best"
             venv = m.get_vec_normalize_env()
-            bmeta = {**meta, "timesteps": int(m.num_timesteps),
-                     "eval": {"mean_return": float(parent.best_mean_reward),
-                              "episodes": eval_episodes, "seed": eval_seed,
-                              "env_kwargs": ekw}}  # fmt: skip
+            bmeta = {
+                **meta,
+                "timesteps": int(m.num_timesteps),
+                "eval": {
+                    "mean_return": float(parent.best_mean_reward),
+                    "episodes": eval_episodes,
+                    "seed": eval_seed,
+                    "env_kwargs": ekw,
+                },
+            }
             _save_run(best, m.policy, venv, bmeta)
             if venv is not None:
                 venv.save(str(best / "vecnormalize.pkl"))
             eval_info["best_path"] = str(best)
 
-        callbacks.append(_eval_callback(eval_env, n, eval_freq, eval_episodes, eval_seed,
-                                        outdir, save_best, progress, eval_info))  # fmt: skip
+        callbacks.append(
+            _eval_callback(
+                eval_env,
+                n,
+                eval_freq,
+                eval_episodes,
+                eval_seed,
+                outdir,
+                save_best,
+                progress,
+                eval_info,
+            )
+        )
     t0 = time.perf_counter()
     model.learn(total, callback=callbacks, progress_bar=False, tb_log_name=algo.upper())
     wall = time.perf_counter() - t0
@@ -687,31 +857,53 @@ def train(
     model.save(model_path)
     if plan.normalize is not None:
         env.save(str(stats_path))
-    meta.update(timesteps=done, wall_time_s=wall, fps=done / wall, mean_return=ret,
-                success_rate=succ)  # fmt: skip
+    meta.update(
+        timesteps=done, wall_time_s=wall, fps=done / wall, mean_return=ret, success_rate=succ
+    )
     if eval_freq:
-        meta["eval"] = {"freq": eval_freq, "episodes": eval_episodes, "seed": eval_seed,
-                        "env_kwargs": evaluation_env_kwargs(kw, keep_reward=True),
-                        "best_mean_return": eval_info.get("best_mean_return"),
-                        "evaluations": eval_info.get("evaluations", 0)}  # fmt: skip
+        meta["eval"] = {
+            "freq": eval_freq,
+            "episodes": eval_episodes,
+            "seed": eval_seed,
+            "env_kwargs": evaluation_env_kwargs(kw, keep_reward=True),
+            "best_mean_return": eval_info.get("best_mean_return"),
+            "evaluations": eval_info.get("evaluations", 0),
+        }
     _save_run(outdir, model.policy, model.get_vec_normalize_env(), meta)
     env.close()
     if eval_env is not None:
         eval_env.close()
     if verbose:
-        print(f"{done:,d} steps (asked {total:,d}); last 100 training episodes: "
-              + progress.summary(), flush=True)  # fmt: skip
-    return TrainResult(str(model_path), str(stats_path) if plan.normalize is not None else "",
-                       wall, done, done / wall, total, ret, succ,
-                       eval_info.get("best_path", ""))  # fmt: skip
+        print(
+            f"{done:,d} steps (asked {total:,d}); last 100 training episodes: "
+            + progress.summary(),
+            flush=True,
+        )
+    return TrainResult(
+        str(model_path),
+        str(stats_path) if plan.normalize is not None else "",
+        wall,
+        done,
+        done / wall,
+        total,
+        ret,
+        succ,
+        eval_info.get("best_path", ""),
+    )
 
 
 def _save_run(folder: FsPath, policy: Any, venv: Any, meta: dict[str, Any]) -> None:
     """``policy.json`` + ``policy.pt`` (and ``training.json``) for a policy trained with
     the VecNormalize ``venv`` (None: no normalisation)."""
     rms = venv.obs_rms if venv is not None and venv.norm_obs else None
-    save_policy(folder, policy, rms, venv.clip_obs if rms is not None else 10.0,
-                venv.epsilon if rms is not None else 1e-8, meta)  # fmt: skip
+    save_policy(
+        folder,
+        policy,
+        rms,
+        venv.clip_obs if rms is not None else 10.0,
+        venv.epsilon if rms is not None else 1e-8,
+        meta,
+    )
     (folder / "training.json").write_text(json.dumps(meta, indent=2, allow_nan=False) + "\n")
 
 
@@ -730,10 +922,15 @@ def _policy_registry() -> dict[str, Any]:
     from torch.optim import Adam
 
     reg = {
-        "ActorCriticPolicy": ActorCriticPolicy, "SACPolicy": SACPolicy,
-        "FlattenExtractor": FlattenExtractor, "Adam": Adam,
-        "Tanh": nn.Tanh, "ReLU": nn.ReLU, "ELU": nn.ELU, "LeakyReLU": nn.LeakyReLU,
-    }  # fmt: skip
+        "ActorCriticPolicy": ActorCriticPolicy,
+        "SACPolicy": SACPolicy,
+        "FlattenExtractor": FlattenExtractor,
+        "Adam": Adam,
+        "Tanh": nn.Tanh,
+        "ReLU": nn.ReLU,
+        "ELU": nn.ELU,
+        "LeakyReLU": nn.LeakyReLU,
+    }
     try:
         from ftc_gym.agents.recurrent import SequenceLstmPolicy
     except ImportError:  # pragma: no cover - the rl extra installs sb3-contrib
@@ -750,22 +947,30 @@ POLICY_CLASSES = ("ActorCriticPolicy", "SACPolicy", "RecurrentActorCriticPolicy"
 def _recurrent_parameters(policy: Any) -> dict[str, Any]:
     """The LSTM settings of a RecurrentActorCriticPolicy (sb3-contrib does not report them
     in ``_get_constructor_parameters``, so they are read off the policy)."""
-    return {"lstm_hidden_size": int(policy.lstm_actor.hidden_size),
-            "n_lstm_layers": int(policy.lstm_actor.num_layers),
-            "shared_lstm": bool(policy.shared_lstm),
-            "enable_critic_lstm": bool(policy.enable_critic_lstm),
-            "lstm_kwargs": dict(policy.lstm_kwargs) or None}  # fmt: skip
+    return {
+        "lstm_hidden_size": int(policy.lstm_actor.hidden_size),
+        "n_lstm_layers": int(policy.lstm_actor.num_layers),
+        "shared_lstm": bool(policy.shared_lstm),
+        "enable_critic_lstm": bool(policy.enable_critic_lstm),
+        "lstm_kwargs": dict(policy.lstm_kwargs) or None,
+    }
 
 
 def _box_json(space: Any) -> dict[str, Any]:
     """A Box as strict JSON (infinite bounds as the strings "inf" / "-inf")."""
 
     def vals(a: Any) -> list[Any]:
-        return [float(x) if math.isfinite(x) else ("inf" if x > 0 else "-inf")
-                for x in np.asarray(a, dtype=np.float64).ravel()]  # fmt: skip
+        return [
+            float(x) if math.isfinite(x) else ("inf" if x > 0 else "-inf")
+            for x in np.asarray(a, dtype=np.float64).ravel()
+        ]
 
-    return {"low": vals(space.low), "high": vals(space.high), "shape": list(space.shape),
-            "dtype": str(np.dtype(space.dtype))}  # fmt: skip
+    return {
+        "low": vals(space.low),
+        "high": vals(space.high),
+        "shape": list(space.shape),
+        "dtype": str(np.dtype(space.dtype)),
+    }
 
 
 def _box_of(d: dict[str, Any]) -> Any:
@@ -804,8 +1009,14 @@ def _from_json(v: Any, reg: dict[str, Any]) -> Any:
     return v
 
 
-def save_policy(folder: str | FsPath, policy: Any, obs_rms: Any = None, clip_obs: float = 10.0,
-                epsilon: float = 1e-8, meta: dict[str, Any] | None = None) -> FsPath:  # fmt: skip
+def save_policy(
+    folder: str | FsPath,
+    policy: Any,
+    obs_rms: Any = None,
+    clip_obs: float = 10.0,
+    epsilon: float = 1e-8,
+    meta: dict[str, Any] | None = None,
+) -> FsPath:
     """Save an SB3 policy (``model.policy``) in the project's format, which loading cannot
     execute code from: ``policy.pt`` (the weights, read back with ``torch.load(...,
     weights_only=True)``) and ``policy.json`` (the network's settings by name, the
@@ -831,12 +1042,16 @@ def save_policy(folder: str | FsPath, policy: Any, obs_rms: Any = None, clip_obs
         "policy_kwargs": _json_value(params, names),
         "observation_space": _box_json(obs_space),
         "action_space": _box_json(act_space),
-        "normalization": None if obs_rms is None else {
+        "normalization": None
+        if obs_rms is None
+        else {
             "mean": np.asarray(obs_rms.mean, dtype=np.float64).tolist(),
             "var": np.asarray(obs_rms.var, dtype=np.float64).tolist(),
-            "clip_obs": float(clip_obs), "epsilon": float(epsilon)},
+            "clip_obs": float(clip_obs),
+            "epsilon": float(epsilon),
+        },
         "training": meta or {},
-    }  # fmt: skip
+    }
     out = FsPath(folder)
     out.mkdir(parents=True, exist_ok=True)
     torch.save(policy.state_dict(), out / POLICY_WEIGHTS)
@@ -853,8 +1068,14 @@ class LearnedPolicy:
     whatever code it holds, so it needs ``trust_pickle=True`` (``--trust-pickle``).
     """
 
-    def __init__(self, model: Any, obs_rms: Any = None, clip_obs: float = 10.0,
-                 epsilon: float = 1e-8, meta: dict[str, Any] | None = None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        model: Any,
+        obs_rms: Any = None,
+        clip_obs: float = 10.0,
+        epsilon: float = 1e-8,
+        meta: dict[str, Any] | None = None,
+    ) -> None:
         self.model = model
         self.obs_rms = obs_rms
         self.clip_obs = clip_obs
@@ -892,17 +1113,22 @@ class LearnedPolicy:
 
         doc = json.loads((folder / POLICY_JSON).read_text())
         if doc.get("format") != POLICY_FORMAT:
-            raise ValueError(f"{folder / POLICY_JSON}: format must be {POLICY_FORMAT!r}, "
-                             f"got {doc.get('format')!r}")  # fmt: skip
+            raise ValueError(
+                f"{folder / POLICY_JSON}: format must be {POLICY_FORMAT!r}, "
+                f"got {doc.get('format')!r}"
+            )
         reg = _policy_registry()
         if doc["policy_class"] not in POLICY_CLASSES or doc["policy_class"] not in reg:
-            raise ValueError(f"unknown policy_class {doc['policy_class']!r} (one of "
-                             f"{POLICY_CLASSES}; RecurrentActorCriticPolicy needs "
-                             "sb3-contrib)")  # fmt: skip
+            raise ValueError(
+                f"unknown policy_class {doc['policy_class']!r} (one of "
+                f"{POLICY_CLASSES}; RecurrentActorCriticPolicy needs "
+                "sb3-contrib)"
+            )
         policy_cls = reg[doc["policy_class"]]
         kwargs = _from_json(doc["policy_kwargs"], reg)
-        policy = policy_cls(_box_of(doc["observation_space"]), _box_of(doc["action_space"]),
-                            lambda _: 0.0, **kwargs)  # fmt: skip
+        policy = policy_cls(
+            _box_of(doc["observation_space"]), _box_of(doc["action_space"]), lambda _: 0.0, **kwargs
+        )
         state = torch.load(folder / POLICY_WEIGHTS, map_location="cpu", weights_only=True)
         policy.load_state_dict(state)
         policy.set_training_mode(False)
@@ -978,9 +1204,12 @@ class LearnedPolicy:
         return np.clip(o, -self.clip_obs, self.clip_obs).astype(np.float32)
 
     def predict(
-        self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: Any = None,
         deterministic: bool = True,
-    ) -> tuple[np.ndarray, Any]:  # fmt: skip
+    ) -> tuple[np.ndarray, Any]:
         """SB3's ``predict`` on raw env observations (normalised here)."""
         return self.model.predict(
             self.normalize(np.asarray(observation)),

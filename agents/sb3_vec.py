@@ -33,10 +33,10 @@ class FTCSB3VecEnv(VecEnv):
     def __init__(self, num_envs: int, **kwargs: Any) -> None:
         if "autoreset_mode" in kwargs:
             raise ValueError("FTCSB3VecEnv always uses autoreset_mode=SAME_STEP (SB3's API)")
-        self.venv = FTCMecanumVectorEnv(num_envs, autoreset_mode=AutoresetMode.SAME_STEP,
-                                        **kwargs)  # fmt: skip
-        super().__init__(num_envs, self.venv.single_observation_space,
-                         self.venv.single_action_space)  # fmt: skip
+        self.venv = FTCMecanumVectorEnv(num_envs, autoreset_mode=AutoresetMode.SAME_STEP, **kwargs)
+        super().__init__(
+            num_envs, self.venv.single_observation_space, self.venv.single_action_space
+        )
         self._actions: np.ndarray | None = None
         self.render_mode = None
 
@@ -89,9 +89,12 @@ class FTCSB3VecEnv(VecEnv):
         raise AttributeError("FTCSB3VecEnv sub-envs share one configuration; rebuild instead")
 
     def env_method(
-        self, method_name: str, *method_args: Any, indices: VecEnvIndices = None,
+        self,
+        method_name: str,
+        *method_args: Any,
+        indices: VecEnvIndices = None,
         **method_kwargs: Any,
-    ) -> list[Any]:  # fmt: skip
+    ) -> list[Any]:
         """Call a method of the native env once (shared by all sub-envs)."""
         out = getattr(self.venv, method_name)(*method_args, **method_kwargs)
         return [out] * len(self._get_indices(indices))

@@ -14,8 +14,16 @@ from collections.abc import Sequence
 from importlib import metadata
 from typing import Any
 
-__all__ = ["version", "load_average", "usable_cpus", "machine_info", "print_machine",
-           "write_json", "Rates", "time_reproduce_cli"]
+__all__ = [
+    "version",
+    "load_average",
+    "usable_cpus",
+    "machine_info",
+    "print_machine",
+    "write_json",
+    "Rates",
+    "time_reproduce_cli",
+]
 
 
 def version(dist: str) -> str:
@@ -89,8 +97,7 @@ class Rates:
 def time_reproduce_cli(out: str, extra: Sequence[str]) -> tuple[float, str]:
     """Wall time (s) and standard output of ``ftc-gym reproduce --out OUT --no-progress
     EXTRA...`` in a fresh subprocess; ``RuntimeError`` with its stderr if it fails."""
-    cmd = [sys.executable, "-m", "ftc_gym.cli", "reproduce", "--out", out, "--no-progress",
-           *extra]  # fmt: skip
+    cmd = [sys.executable, "-m", "ftc_gym.cli", "reproduce", "--out", out, "--no-progress", *extra]
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     wall = time.perf_counter() - t0

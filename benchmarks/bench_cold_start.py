@@ -174,19 +174,32 @@ def machine_info() -> dict[str, Any]:
     # PYTHONDONTWRITEBYTECODE set: no __pycache__ is written, so an editable install's
     # modules are compiled from source by every child (CartPole's came with .pyc files)
     return _common.machine_info(
-        "numpy", "numba", "gymnasium", "ftc_gym",
-        PYTHONDONTWRITEBYTECODE=os.environ.get("PYTHONDONTWRITEBYTECODE", ""))  # fmt: skip
+        "numpy",
+        "numba",
+        "gymnasium",
+        "ftc_gym",
+        PYTHONDONTWRITEBYTECODE=os.environ.get("PYTHONDONTWRITEBYTECODE", ""),
+    )
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--repeats", type=int, default=3,
-                   help="interleaved rounds (each spawns one child per case)")  # fmt: skip
-    p.add_argument("--warm", action="store_true",
-                   help="keep the caches (inherit NUMBA_CACHE_DIR; one untimed child "
-                        "per case fills them first)")  # fmt: skip
-    p.add_argument("--cases", nargs="+", choices=("single", "vector"),
-                   default=["single", "vector"], help="which pairs to run")  # fmt: skip
+    p.add_argument(
+        "--repeats", type=int, default=3, help="interleaved rounds (each spawns one child per case)"
+    )
+    p.add_argument(
+        "--warm",
+        action="store_true",
+        help="keep the caches (inherit NUMBA_CACHE_DIR; one untimed child "
+        "per case fills them first)",
+    )
+    p.add_argument(
+        "--cases",
+        nargs="+",
+        choices=("single", "vector"),
+        default=["single", "vector"],
+        help="which pairs to run",
+    )
     p.add_argument("--timeout", type=float, default=1800.0, help="seconds per child")
     p.add_argument("--json", default=None, metavar="PATH", help="also write JSON to PATH")
     args = p.parse_args(argv)
@@ -200,8 +213,11 @@ def main(argv: list[str] | None = None) -> int:
     cold = not args.warm
     info = machine_info()
     _common.print_machine(info)
-    caches = ("empty (a fresh NUMBA_CACHE_DIR per child)" if cold
-              else "warm (inherited; filled by one untimed child per case)")  # fmt: skip
+    caches = (
+        "empty (a fresh NUMBA_CACHE_DIR per child)"
+        if cold
+        else "warm (inherited; filled by one untimed child per case)"
+    )
     print(f"settings: repeats={args.repeats} caches={caches} order=interleaved")
     cases = make_cases(args.cases)
     t_start = now()
@@ -220,22 +236,30 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"  round {r + 1}: {c.label}: FAILED ({e})", flush=True)
                 continue
             c.runs.append(ph)
-            print(f"  round {r + 1}: {c.label:<22} total {ph['total']:7.3f} s "
-                  f"(first step {ph['step']:7.3f} s)", flush=True)  # fmt: skip
+            print(
+                f"  round {r + 1}: {c.label:<22} total {ph['total']:7.3f} s "
+                f"(first step {ph['step']:7.3f} s)",
+                flush=True,
+            )
     print(f"(all rounds: {now() - t_start:.1f} s)")
 
     print()
     head = f"{'case':<22} " + " ".join(f"{p:>8}" for p in PHASES) + f" {'min total':>10}"
-    print(f"median seconds per phase over {args.repeats} rounds "
-          f"(caches {'empty' if cold else 'warm'}):")  # fmt: skip
+    print(
+        f"median seconds per phase over {args.repeats} rounds "
+        f"(caches {'empty' if cold else 'warm'}):"
+    )
     print(head)
     print("-" * len(head))
     for c in cases:
         if not c.runs:
             print(f"{c.label:<22} (no successful run)")
             continue
-        print(f"{c.label:<22} " + " ".join(f"{c.median(p):>8.3f}" for p in PHASES)
-              + f" {c.minimum('total'):>10.3f}")  # fmt: skip
+        print(
+            f"{c.label:<22} "
+            + " ".join(f"{c.median(p):>8.3f}" for p in PHASES)
+            + f" {c.minimum('total'):>10.3f}"
+        )
     print()
     print("import split (median s): gymnasium / the rest (the package)")
     for c in cases:
@@ -254,8 +278,10 @@ def main(argv: list[str] | None = None) -> int:
     verdicts = []
     results = []
     print()
-    print(f"target: cold start <= {TARGET_RATIO:.0f}x CartPole "
-          f"(measured with caches {'empty' if cold else 'warm'})")  # fmt: skip
+    print(
+        f"target: cold start <= {TARGET_RATIO:.0f}x CartPole "
+        f"(measured with caches {'empty' if cold else 'warm'})"
+    )
     for c in cases:
         if c.baseline is None:
             continue
@@ -268,14 +294,16 @@ def main(argv: list[str] | None = None) -> int:
         rn = c.minimum("total") / b.minimum("total")
         ok = rm <= TARGET_RATIO and rn <= TARGET_RATIO
         word = "PASS" if ok else "FAIL"
-        phases = ", ".join(f"{p} {c.median(p) - b.median(p):+.3f}"
-                           for p in PHASES[:-1])  # fmt: skip
-        print(f"  {c.label:<22} {c.median('total'):.3f} s vs {b.median('total'):.3f} s: "
-              f"{rm:.2f}x (median) / {rn:.2f}x (min): {word}")  # fmt: skip
+        phases = ", ".join(f"{p} {c.median(p) - b.median(p):+.3f}" for p in PHASES[:-1])
+        print(
+            f"  {c.label:<22} {c.median('total'):.3f} s vs {b.median('total'):.3f} s: "
+            f"{rm:.2f}x (median) / {rn:.2f}x (min): {word}"
+        )
         print(f"  {'':<22} difference per phase (s): {phases}")
         verdicts.append(f"{c.label} {rm:.2f}x / {rn:.2f}x <= {TARGET_RATIO:.0f}x: {word}")
-        results.append({"case": c.label, "baseline": b.label, "ratio_median": rm,
-                        "ratio_min": rn, "pass": ok})  # fmt: skip
+        results.append(
+            {"case": c.label, "baseline": b.label, "ratio_median": rm, "ratio_min": rn, "pass": ok}
+        )
     overall = bool(results) and all(r["pass"] for r in results)
     print()
     print(f"RESULT: {'PASS' if overall else 'FAIL'} -- " + "; ".join(verdicts))
@@ -283,8 +311,16 @@ def main(argv: list[str] | None = None) -> int:
         out = {
             "machine": info,
             "settings": {**vars(args), "caches": "warm" if args.warm else "empty"},
-            "cases": [{"label": c.label, "kind": c.kind, "env_id": c.env_id,
-                       "runs": c.runs, "errors": c.errors} for c in cases],  # fmt: skip
+            "cases": [
+                {
+                    "label": c.label,
+                    "kind": c.kind,
+                    "env_id": c.env_id,
+                    "runs": c.runs,
+                    "errors": c.errors,
+                }
+                for c in cases
+            ],
             "results": results,
             "pass": overall,
         }

@@ -65,12 +65,23 @@ def time_cli(extra: Sequence[str]) -> float:
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     """``--rounds``, ``--cpus``, ``--cli`` and ``--json PATH``."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--rounds", type=int, default=2,
-                   help="default reproductions per backend, interleaved (default 2)")
-    p.add_argument("--cpus", type=int, default=2,
-                   help="the Ray instance's CPUs and the local pool's processes (default 2)")
-    p.add_argument("--cli", action="store_true",
-                   help="also time one `ftc-gym reproduce` subprocess per backend")
+    p.add_argument(
+        "--rounds",
+        type=int,
+        default=2,
+        help="default reproductions per backend, interleaved (default 2)",
+    )
+    p.add_argument(
+        "--cpus",
+        type=int,
+        default=2,
+        help="the Ray instance's CPUs and the local pool's processes (default 2)",
+    )
+    p.add_argument(
+        "--cli",
+        action="store_true",
+        help="also time one `ftc-gym reproduce` subprocess per backend",
+    )
     p.add_argument("--json", default=None, metavar="PATH", help="also write the results here")
     args = p.parse_args(argv)
     if args.rounds < 1:
@@ -110,8 +121,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     from ftc_gym.experiments.runner import import_ray
 
     import_ray("benchmarks/bench_ray.py")
-    print(f"python {platform.python_version()}, {os.cpu_count()} CPUs, "
-          f"load average {os.getloadavg()[0]:.2f}")  # fmt: skip
+    print(
+        f"python {platform.python_version()}, {os.cpu_count()} CPUs, "
+        f"load average {os.getloadavg()[0]:.2f}"
+    )
 
     # The Ray driver lives in a process of its own: this one stays unconnected, so its
     # local pool forks as `ftc-gym reproduce` does (a process connected to Ray cannot fork
@@ -121,8 +134,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     driver = ctx.Process(target=_ray_driver, args=(child_conn, args.cpus), daemon=True)
     driver.start()
     version, t_init, t_first = conn.recv()
-    print(f"ray {version}; start-up: ray.init {t_init:.2f} s, first tasks (worker processes "
-          f"start and import ftc_gym) {t_first:.2f} s; total {t_init + t_first:.2f} s")
+    print(
+        f"ray {version}; start-up: ray.init {t_init:.2f} s, first tasks (worker processes "
+        f"start and import ftc_gym) {t_first:.2f} s; total {t_init + t_first:.2f} s"
+    )
 
     times: dict[str, list[float]] = {"local": [], "ray": []}
     identical = True
@@ -142,8 +157,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 reference = reference or files
                 same = files == reference
                 identical &= same
-                print(f"round {k + 1}, {backend:5s}: {times[backend][-1]:6.2f} s  "
-                      f"(summary.json, trials.csv {'identical' if same else 'DIFFER'})")
+                print(
+                    f"round {k + 1}, {backend:5s}: {times[backend][-1]:6.2f} s  "
+                    f"(summary.json, trials.csv {'identical' if same else 'DIFFER'})"
+                )
     conn.send(None)
     t_shutdown = conn.recv()
     driver.join(timeout=60)
@@ -157,27 +174,43 @@ def main(argv: Sequence[str] | None = None) -> int:
     print("| --- | --- | --- | --- |")
     for b, v in times.items():
         print(f"| {b} | {med[b]:.2f} | {best[b]:.2f} | {', '.join(f'{t:.2f}' for t in v)} |")
-    print(f"ray / local: {r_med:.2f}x (median), {r_best:.2f}x (best); Ray's start-up "
-          f"({t_init + t_first:.2f} s) and shutdown ({t_shutdown:.2f} s) aside")
+    print(
+        f"ray / local: {r_med:.2f}x (median), {r_best:.2f}x (best); Ray's start-up "
+        f"({t_init + t_first:.2f} s) and shutdown ({t_shutdown:.2f} s) aside"
+    )
     cli: dict[str, float] = {}
     if args.cli:
         cli["local"] = time_cli(["--workers", str(args.cpus)])
         cli["ray"] = time_cli(["--workers", str(args.cpus), "--backend", "ray"])
-        print(f"as a user runs it (fresh `ftc-gym reproduce` process, everything included): "
-              f"local {cli['local']:.1f} s, --backend ray {cli['ray']:.1f} s")
+        print(
+            f"as a user runs it (fresh `ftc-gym reproduce` process, everything included): "
+            f"local {cli['local']:.1f} s, --backend ray {cli['ray']:.1f} s"
+        )
     print(f"load average at the end {os.getloadavg()[0]:.2f} (2 cores shared with other work)")
     ok = r_med <= TARGET_RATIO and r_best <= TARGET_RATIO and identical
-    print(f"RESULT: {'PASS' if ok else 'FAIL'} -- ray / local {r_med:.2f}x median, "
-          f"{r_best:.2f}x best (target <= {TARGET_RATIO}x, start-up aside); files "
-          f"{'identical' if identical else 'DIFFER'}")
+    print(
+        f"RESULT: {'PASS' if ok else 'FAIL'} -- ray / local {r_med:.2f}x median, "
+        f"{r_best:.2f}x best (target <= {TARGET_RATIO}x, start-up aside); files "
+        f"{'identical' if identical else 'DIFFER'}"
+    )
     if args.json:
         doc: dict[str, Any] = {
-            "ray_version": version, "cpus": args.cpus, "rounds": args.rounds,
-            "ray_init_s": t_init, "ray_first_tasks_s": t_first, "ray_shutdown_s": t_shutdown,
-            "times_s": times, "median_s": med, "best_s": best, "ratio_median": r_med,
-            "ratio_best": r_best, "identical_files": identical, "cli_s": cli,
-            "target_ratio": TARGET_RATIO, "pass": ok,
-        }  # fmt: skip
+            "ray_version": version,
+            "cpus": args.cpus,
+            "rounds": args.rounds,
+            "ray_init_s": t_init,
+            "ray_first_tasks_s": t_first,
+            "ray_shutdown_s": t_shutdown,
+            "times_s": times,
+            "median_s": med,
+            "best_s": best,
+            "ratio_median": r_med,
+            "ratio_best": r_best,
+            "identical_files": identical,
+            "cli_s": cli,
+            "target_ratio": TARGET_RATIO,
+            "pass": ok,
+        }
         Path(args.json).write_text(json.dumps(doc, indent=2))
         print(f"wrote {args.json}")
     return 0

@@ -66,8 +66,19 @@ EDITED = "ftc_gym/_core/ekf.c"
 BINDING = "ftc_gym/_core/_ftc_core.c"
 ROOT = Path(__file__).resolve().parent.parent
 # what a git-less copy leaves out (build products, caches, environments)
-IGNORE = shutil.ignore_patterns(".git", ".venv", "build", "dist", "*.egg-info", "__pycache__",
-                                "*.so", "_ftc_core.c", "results", "runs", ".*_cache")  # fmt: skip
+IGNORE = shutil.ignore_patterns(
+    ".git",
+    ".venv",
+    "build",
+    "dist",
+    "*.egg-info",
+    "__pycache__",
+    "*.so",
+    "_ftc_core.c",
+    "results",
+    "runs",
+    ".*_cache",
+)
 
 
 @dataclass
@@ -95,8 +106,9 @@ class Build:
 def copy_repo(dst: Path) -> str:
     """Copy the repository's tracked files (working-tree contents) to ``dst``."""
     try:
-        out = subprocess.run(["git", "-C", str(ROOT), "ls-files", "-z"], check=True,
-                             capture_output=True).stdout  # fmt: skip
+        out = subprocess.run(
+            ["git", "-C", str(ROOT), "ls-files", "-z"], check=True, capture_output=True
+        ).stdout
         files = [f for f in out.decode().split("\0") if f]
     except (OSError, subprocess.CalledProcessError):
         files = []
@@ -130,8 +142,7 @@ def parse_log(text: str) -> tuple[list[list[str]], list[str] | None, bool]:
         if not line or line.startswith(("running ", "copying ", "creating ")):
             continue
         args = _split(line)
-        if not args or not re.search(r"(^|/|-)(gcc|cc|clang|icx|c\+\+|g\+\+)(-[\d.]+)?$",
-                                     args[0]):  # fmt: skip
+        if not args or not re.search(r"(^|/|-)(gcc|cc|clang|icx|c\+\+|g\+\+)(-[\d.]+)?$", args[0]):
             continue
         if "-c" in args and "-o" in args:
             compiles.append(args)
@@ -189,9 +200,12 @@ def make_pip_venv(where: Path) -> Path:
     setuptools and Cython come from there, installs go into the venv."""
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(where)], check=True)
     py = where / ("Scripts/python.exe" if os.name == "nt" else "bin/python")
-    site = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()"
-                           "['purelib'])"], check=True, capture_output=True,
-                          text=True).stdout.strip()  # fmt: skip
+    site = subprocess.run(
+        [str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout.strip()
     paths = {sysconfig.get_paths()["purelib"], sysconfig.get_paths()["platlib"]}
     Path(site, "_bench_rebuild_parent.pth").write_text("\n".join(sorted(paths)) + "\n")
     return py
@@ -200,23 +214,30 @@ def make_pip_venv(where: Path) -> Path:
 def machine_info() -> dict[str, Any]:
     """Interpreter, build tools and compiler of this run."""
     try:
-        cc = subprocess.run([sysconfig.get_config_var("CC").split()[0], "--version"],
-                            capture_output=True, text=True).stdout.splitlines()[0]  # fmt: skip
+        cc = subprocess.run(
+            [sysconfig.get_config_var("CC").split()[0], "--version"], capture_output=True, text=True
+        ).stdout.splitlines()[0]
     except (OSError, IndexError, AttributeError):
         cc = "?"
     return _common.machine_info(
-        "setuptools", "Cython", "pip", compiler=cc, **{
+        "setuptools",
+        "Cython",
+        "pip",
+        compiler=cc,
+        **{
             "CC (sysconfig)": sysconfig.get_config_var("CC"),
             "CFLAGS (sysconfig)": sysconfig.get_config_var("CFLAGS"),
             "CC / CFLAGS (environment)": f"{os.environ.get('CC')} / {os.environ.get('CFLAGS')}",
-        })  # fmt: skip
+        },
+    )
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--repeats", type=int, default=3, help="timed edit rebuilds (each kind)")
-    p.add_argument("--file-repeats", type=int, default=2,
-                   help="runs of each isolated compile command (min)")  # fmt: skip
+    p.add_argument(
+        "--file-repeats", type=int, default=2, help="runs of each isolated compile command (min)"
+    )
     p.add_argument("--no-pip", action="store_true", help="skip the pip install -e . part")
     p.add_argument("--keep", action="store_true", help="keep the temporary copy")
     p.add_argument("--json", default=None, metavar="PATH", help="also write JSON to PATH")
@@ -231,8 +252,10 @@ def verdict(label: str, times: list[float]) -> tuple[bool, str]:
         return False, f"{label}: FAIL (no successful run)"
     med, mn = statistics.median(times), min(times)
     ok = med <= TARGET_S and mn <= TARGET_S
-    return ok, (f"{label} {med:.1f} s (median) / {mn:.1f} s (min) <= {TARGET_S:.0f} s: "
-                f"{'PASS' if ok else 'FAIL'}")  # fmt: skip
+    return ok, (
+        f"{label} {med:.1f} s (median) / {mn:.1f} s (min) <= {TARGET_S:.0f} s: "
+        f"{'PASS' if ok else 'FAIL'}"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -243,8 +266,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  {k:<26} {v}")
     missing = [m for m in ("Cython", "setuptools", "wheel") if util.find_spec(m) is None]
     if missing:
-        print(f"\nRESULT: FAIL -- not measured: {', '.join(missing)} not importable by "
-              f"{sys.executable} (pip install \"Cython>=3.0\" wheel)")  # fmt: skip
+        print(
+            f"\nRESULT: FAIL -- not measured: {', '.join(missing)} not importable by "
+            f'{sys.executable} (pip install "Cython>=3.0" wheel)'
+        )
         return 0
     tmp = Path(tempfile.mkdtemp(prefix="ftc_rebuild_"))
     tree = tmp / "repo"
@@ -252,16 +277,19 @@ def main(argv: list[str] | None = None) -> int:
     out: dict[str, Any] = {"machine": info, "settings": vars(args)}
     try:
         how = copy_repo(tree)
-        print(f"settings: repeats={args.repeats} file-repeats={args.file_repeats} "
-              f"edit=touch {EDITED}; copy: {how} -> {tree}")  # fmt: skip
+        print(
+            f"settings: repeats={args.repeats} file-repeats={args.file_repeats} "
+            f"edit=touch {EDITED}; copy: {how} -> {tree}"
+        )
         build_cmd = [sys.executable, "setup.py", "build_ext", "--inplace"]
         builds: list[Build] = []
 
         def step(label: str, cmd: list[str], env: dict[str, str] | None = None) -> Build:
             b = run_build(label, cmd, tree, env)
             builds.append(b)
-            what = (f"{len(b.compiled)} source(s) compiled"
-                    + (", cythonized" if b.cythonized else ""))  # fmt: skip
+            what = f"{len(b.compiled)} source(s) compiled" + (
+                ", cythonized" if b.cythonized else ""
+            )
             status = "" if b.returncode == 0 else f"  FAILED (exit {b.returncode}): {b.tail}"
             where = f" (objects in {b.objects_in})" if b.objects_in else ""
             print(f"  {label:<34} {b.seconds:7.2f} s  {what}{where}{status}", flush=True)
@@ -279,8 +307,19 @@ def main(argv: list[str] | None = None) -> int:
         pips: list[Build] = []
         if not args.no_pip:
             py = make_pip_venv(tmp / "venv")
-            pip_cmd = [str(py), "-m", "pip", "install", "-v", "--no-build-isolation",
-                       "--no-deps", "-I", "--disable-pip-version-check", "-e", "."]  # fmt: skip
+            pip_cmd = [
+                str(py),
+                "-m",
+                "pip",
+                "install",
+                "-v",
+                "--no-build-isolation",
+                "--no-deps",
+                "-I",
+                "--disable-pip-version-check",
+                "-e",
+                ".",
+            ]
             env = dict(os.environ, PIP_NO_INPUT="1")
             pfirst = step("pip: first install -e . (untimed)", pip_cmd, env)
             if pfirst.returncode == 0:
@@ -304,17 +343,25 @@ def main(argv: list[str] | None = None) -> int:
         variants: dict[str, float | None] = {}
         bind = next((c for c in first.compile_cmds if _after(c, "-c").endswith(BINDING)), None)
         if bind is not None:
-            for name, extra in (("-g0 (no debug info)", ["-g0"]), ("-O1", ["-O1"]),
-                                ("-O1 -g0", ["-O1", "-g0"]), ("-O0", ["-O0"])):  # fmt: skip
+            for name, extra in (
+                ("-g0 (no debug info)", ["-g0"]),
+                ("-O1", ["-O1"]),
+                ("-O1 -g0", ["-O1", "-g0"]),
+                ("-O0", ["-O0"]),
+            ):
                 dt = time_command(bind + extra, tree, objs / "variant.o", 1)
                 variants[name] = dt
-                print(f"  {BINDING} with {name:<20} "
-                      + ("failed" if dt is None else f"{dt:7.2f} s"), flush=True)  # fmt: skip
+                print(
+                    f"  {BINDING} with {name:<20} " + ("failed" if dt is None else f"{dt:7.2f} s"),
+                    flush=True,
+                )
         link_s = None
         if first.link_cmd is not None:
             link_s = time_command(first.link_cmd, tree, objs / "link.so", args.file_repeats)
-            print(f"  {'link (-shared)':<32} {'':>13}  "
-                  + ("failed" if link_s is None else f"{link_s:7.2f} s"))  # fmt: skip
+            print(
+                f"  {'link (-shared)':<32} {'':>13}  "
+                + ("failed" if link_s is None else f"{link_s:7.2f} s")
+            )
 
         # -- the split of the edit rebuild
         ok_edits = [b for b in edits if b.returncode == 0]
@@ -325,10 +372,12 @@ def main(argv: list[str] | None = None) -> int:
             e = ok_edits[-1]
             recompiled = e.compiled
             n_all = len(first.compiled)
-            print(f"edit of {EDITED}: build_ext recompiled {len(recompiled)} of {n_all} "
-                  f"sources" + (" (every source of the extension)" if len(recompiled) == n_all
-                                else "") + f"; cythonize {'ran' if e.cythonized else 'skipped'}"
-                  )  # fmt: skip
+            print(
+                f"edit of {EDITED}: build_ext recompiled {len(recompiled)} of {n_all} "
+                f"sources"
+                + (" (every source of the extension)" if len(recompiled) == n_all else "")
+                + f"; cythonize {'ran' if e.cythonized else 'skipped'}"
+            )
             med = statistics.median(et)
             parts = [("setup.py fixed cost (the no-op rebuild)", noop.seconds)]
             for src in recompiled:
@@ -348,22 +397,28 @@ def main(argv: list[str] | None = None) -> int:
             kernels = sum(v for k, v in per_file.items() if v is not None and k != bkey)
             bv = per_file.get(bkey) if bkey is not None else None
             if bv is not None:
-                print(f"  the binding {BINDING}: {bv:.2f} s; all other sources together: "
-                      f"{kernels:.2f} s")  # fmt: skip
+                print(
+                    f"  the binding {BINDING}: {bv:.2f} s; all other sources together: "
+                    f"{kernels:.2f} s"
+                )
             edited = next((v for k, v in per_file.items() if k.endswith(EDITED)), None)
             if edited is not None and link_s is not None:
                 proj = noop.seconds + edited + link_s
-                print(f"projection, if only the edited source were recompiled (per-object "
-                      f"dates, e.g. the kernels in their own objects / static library): "
-                      f"{noop.seconds:.2f} + {edited:.2f} + {link_s:.2f} (link) = "
-                      f"{proj:.2f} s")  # fmt: skip
+                print(
+                    f"projection, if only the edited source were recompiled (per-object "
+                    f"dates, e.g. the kernels in their own objects / static library): "
+                    f"{noop.seconds:.2f} + {edited:.2f} + {link_s:.2f} (link) = "
+                    f"{proj:.2f} s"
+                )
                 out["projected_per_object_s"] = proj
         if pips:
             good = [b for b in pips if b.returncode == 0]
             if good:
                 last = good[-1]
-                print(f"pip install -e . after the edit: recompiled {len(last.compiled)} "
-                      f"source(s); cythonize {'ran' if last.cythonized else 'skipped'}")
+                print(
+                    f"pip install -e . after the edit: recompiled {len(last.compiled)} "
+                    f"source(s); cythonize {'ran' if last.cythonized else 'skipped'}"
+                )
 
         print()
         print(f"target: an edit of one kernel rebuilds in <= {TARGET_S:.0f} s")
@@ -377,16 +432,26 @@ def main(argv: list[str] | None = None) -> int:
             ok = ok and ok2
         print()
         print(f"RESULT: {'PASS' if ok else 'FAIL'} -- " + "; ".join(verdicts))
-        out.update({
-            "builds": [{"label": b.label, "seconds": b.seconds, "returncode": b.returncode,
-                        "compiled": b.compiled, "cythonized": b.cythonized} for b in builds],
-            "per_source_compile_s": per_file,
-            "binding_variants_s": variants,
-            "link_s": link_s,
-            "edit_build_ext_s": et,
-            "edit_pip_s": pt,
-            "pass": ok,
-        })  # fmt: skip
+        out.update(
+            {
+                "builds": [
+                    {
+                        "label": b.label,
+                        "seconds": b.seconds,
+                        "returncode": b.returncode,
+                        "compiled": b.compiled,
+                        "cythonized": b.cythonized,
+                    }
+                    for b in builds
+                ],
+                "per_source_compile_s": per_file,
+                "binding_variants_s": variants,
+                "link_s": link_s,
+                "edit_build_ext_s": et,
+                "edit_pip_s": pt,
+                "pass": ok,
+            }
+        )
     finally:
         if args.keep:
             print(f"kept {tmp}")

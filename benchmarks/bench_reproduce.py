@@ -86,8 +86,14 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         action="store_true",
         help="no untimed cache-filling run first (measure a possibly cold start)",
     )
-    p.add_argument("--json", nargs="?", const="-", default=None, metavar="PATH",
-                   help="write the results as JSON to PATH (stdout without PATH)")  # fmt: skip
+    p.add_argument(
+        "--json",
+        nargs="?",
+        const="-",
+        default=None,
+        metavar="PATH",
+        help="write the results as JSON to PATH (stdout without PATH)",
+    )
     return p.parse_args(argv)
 
 
@@ -95,45 +101,69 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
     quick = ["--quick"] if args.quick else []
     log = sys.stderr if args.json == "-" else sys.stdout
-    print(f"python {platform.python_version()}, {os.cpu_count()} CPUs, "
-          f"load average {os.getloadavg()[0]:.2f}", file=log)  # fmt: skip
+    print(
+        f"python {platform.python_version()}, {os.cpu_count()} CPUs, "
+        f"load average {os.getloadavg()[0]:.2f}",
+        file=log,
+    )
     warm = None
     if not args.no_warmup:
         warm = time_reproduce(["--quick", "--no-figures"])
-        print(f"cold start (untimed warm-up, reproduce --quick --no-figures): "
-              f"{warm['wall_s']:.1f} s", file=log)  # fmt: skip
+        print(
+            f"cold start (untimed warm-up, reproduce --quick --no-figures): {warm['wall_s']:.1f} s",
+            file=log,
+        )
     runs = [time_reproduce(quick), time_reproduce([*quick, "--no-figures"])]
     base = [paper_style_baseline.run_episode(seed) for seed in range(3)]
     base_ep = statistics.median(base)
     print("", file=log)
-    print("| ftc-gym reproduce | wall (s) | episodes | simulated (s) | s / episode | "
-          "s / 15 s simulated | baseline / ours (episode) | baseline / ours (15 s) |",
-          file=log)  # fmt: skip
+    print(
+        "| ftc-gym reproduce | wall (s) | episodes | simulated (s) | s / episode | "
+        "s / 15 s simulated | baseline / ours (episode) | baseline / ours (15 s) |",
+        file=log,
+    )
     print("| --- | --- | --- | --- | --- | --- | --- | --- |", file=log)
     for r in runs:
         r["speedup_per_episode"] = base_ep / r["s_per_episode"]
         r["speedup_per_15s"] = base_ep / r["s_per_15s_simulated"]
-        print(f"| {r['args']} | {r['wall_s']:.1f} | {r['episodes']} | {r['simulated_s']:.0f} | "
-              f"{r['s_per_episode'] * 1e3:.1f} ms | {r['s_per_15s_simulated'] * 1e3:.1f} ms | "
-              f"{r['speedup_per_episode']:.0f}x | {r['speedup_per_15s']:.0f}x |",
-              file=log)  # fmt: skip
+        print(
+            f"| {r['args']} | {r['wall_s']:.1f} | {r['episodes']} | {r['simulated_s']:.0f} | "
+            f"{r['s_per_episode'] * 1e3:.1f} ms | {r['s_per_15s_simulated'] * 1e3:.1f} ms | "
+            f"{r['speedup_per_episode']:.0f}x | {r['speedup_per_15s']:.0f}x |",
+            file=log,
+        )
     print("", file=log)
     for r in runs:
-        print(f"{r['args']}: episodes by experiment {r['episodes_by_experiment']}, "
-              f"{len(r['figures'])} figures", file=log)  # fmt: skip
-    print(f"paper-style baseline: {base_ep:.3f} s per 15 s episode (median of "
-          f"{', '.join(f'{t:.3f}' for t in base)}; one core)", file=log)  # fmt: skip
+        print(
+            f"{r['args']}: episodes by experiment {r['episodes_by_experiment']}, "
+            f"{len(r['figures'])} figures",
+            file=log,
+        )
+    print(
+        f"paper-style baseline: {base_ep:.3f} s per 15 s episode (median of "
+        f"{', '.join(f'{t:.3f}' for t in base)}; one core)",
+        file=log,
+    )
     wall = runs[0]["wall_s"]
     ok = wall < TARGET_S
     note = " (a --quick run; the target is for the full default run)" if args.quick else ""
-    verdict = (f"RESULT: {'PASS' if ok else 'FAIL'} -- default reproduce {wall:.1f} s "
-               f"{'<' if ok else '>='} {TARGET_S:.0f} s{note}")  # fmt: skip
+    verdict = (
+        f"RESULT: {'PASS' if ok else 'FAIL'} -- default reproduce {wall:.1f} s "
+        f"{'<' if ok else '>='} {TARGET_S:.0f} s{note}"
+    )
     print(verdict, file=log)
     if args.json is not None:
-        out = {"runs": runs, "baseline_s_per_episode": base_ep, "baseline_samples_s": base,
-               "warmup_s": None if warm is None else warm["wall_s"],
-               "target_s": TARGET_S, "pass": ok, "quick": args.quick,
-               "cpus": os.cpu_count(), "python": platform.python_version()}  # fmt: skip
+        out = {
+            "runs": runs,
+            "baseline_s_per_episode": base_ep,
+            "baseline_samples_s": base,
+            "warmup_s": None if warm is None else warm["wall_s"],
+            "target_s": TARGET_S,
+            "pass": ok,
+            "quick": args.quick,
+            "cpus": os.cpu_count(),
+            "python": platform.python_version(),
+        }
         text = json.dumps(out, indent=2)
         if args.json == "-":
             print(text)

@@ -100,9 +100,14 @@ def machine_info() -> dict[str, Any]:
     """Interpreter, library versions and CPU facts of this run (numba's version from its
     installed metadata, without importing it: "absent" once it is gone)."""
     return _common.machine_info(
-        "numpy", "numba", "gymnasium", "ftc_gym",
-        implementation=platform.python_implementation(), platform=platform.platform(),
-        processor=platform.processor() or platform.machine())  # fmt: skip
+        "numpy",
+        "numba",
+        "gymnasium",
+        "ftc_gym",
+        implementation=platform.python_implementation(),
+        platform=platform.platform(),
+        processor=platform.processor() or platform.machine(),
+    )
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:

@@ -97,7 +97,6 @@ class Case(_common.Rates):
     def label(self) -> str:
         return f"{self.algo} {self.vec}"
 
-
     def us_per_step(self, parts: list[float]) -> float:
         """Median over the rounds of ``parts[i] / done[i]``, in us per env step."""
         return statistics.median(p / d * 1e6 for p, d in zip(parts, self.done, strict=True))
@@ -148,15 +147,25 @@ def timed_updates(algos: Sequence[str]) -> Iterator[list[float]]:
             cls.train = fn
 
 
-def run_train(c: Case, timesteps: int, seed: int, root: Path, tag: str,
-              acc: list[float]) -> tuple[Any, float, float]:  # fmt: skip
+def run_train(
+    c: Case, timesteps: int, seed: int, root: Path, tag: str, acc: list[float]
+) -> tuple[Any, float, float]:
     """One ``train`` call of case ``c``: its TrainResult, the update time and the wall time
     of the whole call."""
     out = root / f"{tag}-{c.algo}-{c.vec}-{c.observation}"
     acc[0] = 0.0
     t0 = time.perf_counter()
-    res = rl.train(c.algo, timesteps, seed, out, vec=c.vec, observation=c.observation,
-                   checkpoint_freq=0, progress_bar=False, verbose=False)  # fmt: skip
+    res = rl.train(
+        c.algo,
+        timesteps,
+        seed,
+        out,
+        vec=c.vec,
+        observation=c.observation,
+        checkpoint_freq=0,
+        progress_bar=False,
+        verbose=False,
+    )
     return res, acc[0], time.perf_counter() - t0
 
 
@@ -166,8 +175,13 @@ def hyperparams(algo: str) -> tuple[int, int, dict[str, Any] | None, float, dict
     norm = hp.get("normalize", False)
     norm = {} if norm is True else (norm if isinstance(norm, dict) else None)
     kw = rl.conf_env_kwargs(rl.conf_file_for(algo))
-    return int(hp.get("n_envs", 1)), int(hp.get("n_steps", 2048)), norm, float(
-        hp.get("gamma", 0.99)), kw  # fmt: skip
+    return (
+        int(hp.get("n_envs", 1)),
+        int(hp.get("n_steps", 2048)),
+        norm,
+        float(hp.get("gamma", 0.99)),
+        kw,
+    )
 
 
 def env_only_rate(c: Case, seed: int) -> float:
@@ -198,38 +212,65 @@ def env_only_rate(c: Case, seed: int) -> float:
 
 def machine_info() -> dict[str, Any]:
     """Interpreter, library versions and CPU facts of this run."""
-    return _common.machine_info("numpy", "torch", "stable_baselines3", "sb3_contrib",
-                                "gymnasium", "ftc_gym")
+    return _common.machine_info(
+        "numpy", "torch", "stable_baselines3", "sb3_contrib", "gymnasium", "ftc_gym"
+    )
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--timesteps", type=int, default=245_760,
-                   help="env steps per round of PPO on the native env (default 245760 = "
-                        "60 rollouts of 8 x 512)")  # fmt: skip
-    p.add_argument("--baseline-timesteps", type=int, default=40_960,
-                   help="env steps per round on DummyVecEnv / SubprocVecEnv (default 40960 "
-                        "= 10 rollouts)")  # fmt: skip
+    p.add_argument(
+        "--timesteps",
+        type=int,
+        default=245_760,
+        help="env steps per round of PPO on the native env (default 245760 = "
+        "60 rollouts of 8 x 512)",
+    )
+    p.add_argument(
+        "--baseline-timesteps",
+        type=int,
+        default=40_960,
+        help="env steps per round on DummyVecEnv / SubprocVecEnv (default 40960 = 10 rollouts)",
+    )
     p.add_argument("--repeats", type=int, default=1, help="rounds (every case once each)")
-    p.add_argument("--observation", nargs="+", choices=OBSERVATIONS, default=["estimate"],
-                   help="observation regime(s) of the PPO cases (default estimate)")  # fmt: skip
+    p.add_argument(
+        "--observation",
+        nargs="+",
+        choices=OBSERVATIONS,
+        default=["estimate"],
+        help="observation regime(s) of the PPO cases (default estimate)",
+    )
     p.add_argument("--subproc", action="store_true", help="also PPO on SubprocVecEnv")
-    p.add_argument("--recurrent", action="store_true",
-                   help="also RecurrentPPO (ppo_lstm) on the native env, raw "
-                        "observation")  # fmt: skip
-    p.add_argument("--recurrent-timesteps", type=int, default=40_960,
-                   help="env steps per round of RecurrentPPO (default 40960)")  # fmt: skip
+    p.add_argument(
+        "--recurrent",
+        action="store_true",
+        help="also RecurrentPPO (ppo_lstm) on the native env, raw observation",
+    )
+    p.add_argument(
+        "--recurrent-timesteps",
+        type=int,
+        default=40_960,
+        help="env steps per round of RecurrentPPO (default 40960)",
+    )
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--no-warmup", action="store_true",
-                   help="skip the untimed one-rollout run per case")  # fmt: skip
-    p.add_argument("--no-env-only", action="store_true",
-                   help="skip timing the VecEnvs alone (random actions, no policy)")  # fmt: skip
+    p.add_argument(
+        "--no-warmup", action="store_true", help="skip the untimed one-rollout run per case"
+    )
+    p.add_argument(
+        "--no-env-only",
+        action="store_true",
+        help="skip timing the VecEnvs alone (random actions, no policy)",
+    )
     p.add_argument("--json", default=None, metavar="PATH", help="also write JSON to PATH")
     args = p.parse_args(argv)
-    if min(args.timesteps, args.baseline_timesteps, args.recurrent_timesteps,
-           args.repeats) < 1 or args.seed < 0:  # fmt: skip
-        p.error("--timesteps, --baseline-timesteps, --recurrent-timesteps and --repeats "
-                "must be >= 1, --seed >= 0")  # fmt: skip
+    if (
+        min(args.timesteps, args.baseline_timesteps, args.recurrent_timesteps, args.repeats) < 1
+        or args.seed < 0
+    ):
+        p.error(
+            "--timesteps, --baseline-timesteps, --recurrent-timesteps and --repeats "
+            "must be >= 1, --seed >= 0"
+        )
     args.observation = list(dict.fromkeys(args.observation))
     return args
 
@@ -244,17 +285,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     _common.print_machine(info)
     cases = make_cases(args)
     n, n_steps, _, _, _ = hyperparams("ppo")
-    print(f"settings: ppo.yml {n} envs x {n_steps} steps per rollout; native "
-          f"{args.timesteps:,d} steps, {BASELINE_VEC}{'/subproc' if args.subproc else ''} "
-          f"{args.baseline_timesteps:,d}"
-          + (f", ppo_lstm {args.recurrent_timesteps:,d}" if args.recurrent else "")
-          + f" per round; observation {args.observation}; repeats={args.repeats} "
-          f"seed={args.seed} warmup={'off' if args.no_warmup else 'one rollout per case'} "
-          f"order=round-robin", flush=True)  # fmt: skip
+    print(
+        f"settings: ppo.yml {n} envs x {n_steps} steps per rollout; native "
+        f"{args.timesteps:,d} steps, {BASELINE_VEC}{'/subproc' if args.subproc else ''} "
+        f"{args.baseline_timesteps:,d}"
+        + (f", ppo_lstm {args.recurrent_timesteps:,d}" if args.recurrent else "")
+        + f" per round; observation {args.observation}; repeats={args.repeats} "
+        f"seed={args.seed} warmup={'off' if args.no_warmup else 'one rollout per case'} "
+        f"order=round-robin",
+        flush=True,
+    )
 
     t_all = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="bench_training_") as tmp, \
-            timed_updates([c.algo for c in cases]) as acc:  # fmt: skip
+    with (
+        tempfile.TemporaryDirectory(prefix="bench_training_") as tmp,
+        timed_updates([c.algo for c in cases]) as acc,
+    ):
         root = Path(tmp)
         if not args.no_warmup:
             for c in cases:
@@ -262,8 +308,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                 run_train(c, 1, args.seed, root, "warmup", acc)
                 if not args.no_env_only:
                     env_only_rate(c, args.seed)
-                print(f"  warm-up {c.label:<17} {c.observation:<16} "
-                      f"{time.perf_counter() - t0:6.2f} s", flush=True)  # fmt: skip
+                print(
+                    f"  warm-up {c.label:<17} {c.observation:<16} "
+                    f"{time.perf_counter() - t0:6.2f} s",
+                    flush=True,
+                )
         for r in range(args.repeats):
             for c in cases:
                 gc.collect()
@@ -276,9 +325,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                 if not args.no_env_only:
                     gc.collect()
                     c.env_rates.append(env_only_rate(c, args.seed))
-                print(f"  round {r + 1}: {c.label:<17} {c.observation:<16} "
-                      f"{res.timesteps:>9,d} steps in {res.wall_time_s:7.2f} s: "
-                      f"{fmt_rate(res.fps):>7} steps/s", flush=True)  # fmt: skip
+                print(
+                    f"  round {r + 1}: {c.label:<17} {c.observation:<16} "
+                    f"{res.timesteps:>9,d} steps in {res.wall_time_s:7.2f} s: "
+                    f"{fmt_rate(res.fps):>7} steps/s",
+                    flush=True,
+                )
     total_s = time.perf_counter() - t_all
     import torch
 
@@ -287,9 +339,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     base = {c.observation: c for c in cases if c.algo == "ppo" and c.vec == BASELINE_VEC}
     print()
-    head = (f"{'case':<17} {'observation':<16} {'steps/round':>11} {'median steps/s':>15} "
-            f"{'best steps/s':>13} {'vs dummy (median / best)':>25} {'us/step':>8} "
-            f"{'collect':>8} {'update':>8} {'env alone':>10} {'target':>9}")  # fmt: skip
+    head = (
+        f"{'case':<17} {'observation':<16} {'steps/round':>11} {'median steps/s':>15} "
+        f"{'best steps/s':>13} {'vs dummy (median / best)':>25} {'us/step':>8} "
+        f"{'collect':>8} {'update':>8} {'env alone':>10} {'target':>9}"
+    )
     print(head)
     print("-" * len(head))
     rows: list[dict[str, Any]] = []
@@ -302,27 +356,44 @@ def main(argv: Sequence[str] | None = None) -> int:
         target = c.algo == "ppo" and c.vec == "native"
         rs = "" if ratio is None else f"{ratio[0]:.2f}x / {ratio[1]:.2f}x"
         es = "" if env_us is None else f"{env_us:10.1f}"
-        print(f"{c.label:<17} {c.observation:<16} {statistics.median(c.done):>11,.0f} "
-              f"{fmt_rate(c.median):>15} {fmt_rate(c.best):>13} {rs:>25} {learn:>8.1f} "
-              f"{learn - update:>8.1f} {update:>8.1f} {es:>10} "
-              f"{'>= 10,000' if target else '':>9}")  # fmt: skip
-        rows.append({
-            "algo": c.algo, "vec": c.vec, "observation": c.observation,
-            "timesteps_asked": c.timesteps, "timesteps": c.done, "steps_per_s": c.rates,
-            "median_steps_per_s": c.median, "best_steps_per_s": c.best,
-            "ratio_vs_dummy_median_best": ratio, "learn_s": c.learn_s, "update_s": c.update_s,
-            "train_call_s": c.call_s, "us_per_step": learn, "collect_us_per_step":
-            learn - update, "update_us_per_step": update, "env_only_steps_per_s": c.env_rates,
-            "env_only_us_per_step": env_us,
-        })  # fmt: skip
-    print("(us per env step, medians over the rounds: the whole learn = collect + update; "
-          "'env alone' = the VecEnv + VecNormalize with random actions, no policy)")  # fmt: skip
+        print(
+            f"{c.label:<17} {c.observation:<16} {statistics.median(c.done):>11,.0f} "
+            f"{fmt_rate(c.median):>15} {fmt_rate(c.best):>13} {rs:>25} {learn:>8.1f} "
+            f"{learn - update:>8.1f} {update:>8.1f} {es:>10} "
+            f"{'>= 10,000' if target else '':>9}"
+        )
+        rows.append(
+            {
+                "algo": c.algo,
+                "vec": c.vec,
+                "observation": c.observation,
+                "timesteps_asked": c.timesteps,
+                "timesteps": c.done,
+                "steps_per_s": c.rates,
+                "median_steps_per_s": c.median,
+                "best_steps_per_s": c.best,
+                "ratio_vs_dummy_median_best": ratio,
+                "learn_s": c.learn_s,
+                "update_s": c.update_s,
+                "train_call_s": c.call_s,
+                "us_per_step": learn,
+                "collect_us_per_step": learn - update,
+                "update_us_per_step": update,
+                "env_only_steps_per_s": c.env_rates,
+                "env_only_us_per_step": env_us,
+            }
+        )
+    print(
+        "(us per env step, medians over the rounds: the whole learn = collect + update; "
+        "'env alone' = the VecEnv + VecNormalize with random actions, no policy)"
+    )
     if args.repeats > 1:
         print()
         print("per-round steps/s (in measured order):")
         for c in cases:
-            print(f"  {c.label:<17} {c.observation:<16} "
-                  + " ".join(f"{x:>9,.0f}" for x in c.rates))  # fmt: skip
+            print(
+                f"  {c.label:<17} {c.observation:<16} " + " ".join(f"{x:>9,.0f}" for x in c.rates)
+            )
 
     print()
     verdicts = []
@@ -334,38 +405,53 @@ def main(argv: Sequence[str] | None = None) -> int:
         overall = overall and ok
         b = base[c.observation]
         obs = "" if args.observation == ["estimate"] else f" ({c.observation})"
-        line = (f"PPO on the native vector env{obs}: {fmt_rate(c.median)} steps/s "
-                f"(target >= {TARGET_RATE:,.0f}): {'PASS' if ok else 'FAIL'}; "
-                f"{c.median / b.median:.2f}x DummyVecEnv "
-                f"({fmt_rate(b.median)} steps/s)")  # fmt: skip
+        line = (
+            f"PPO on the native vector env{obs}: {fmt_rate(c.median)} steps/s "
+            f"(target >= {TARGET_RATE:,.0f}): {'PASS' if ok else 'FAIL'}; "
+            f"{c.median / b.median:.2f}x DummyVecEnv "
+            f"({fmt_rate(b.median)} steps/s)"
+        )
         print(line)
-        verdicts.append(f"{c.observation} {fmt_rate(c.median)} steps/s >= "
-                        f"{TARGET_RATE:,.0f}: {'PASS' if ok else 'FAIL'} "
-                        f"({c.median / b.median:.2f}x DummyVecEnv)")  # fmt: skip
+        verdicts.append(
+            f"{c.observation} {fmt_rate(c.median)} steps/s >= "
+            f"{TARGET_RATE:,.0f}: {'PASS' if ok else 'FAIL'} "
+            f"({c.median / b.median:.2f}x DummyVecEnv)"
+        )
         learn, update = c.us_per_step(c.learn_s), c.us_per_step(c.update_s)
-        parts = (f"  of its {learn:.1f} us per env step: collect {learn - update:.1f} "
-                 f"({(learn - update) / learn:.0%}), update {update:.1f} "
-                 f"({update / learn:.0%})")  # fmt: skip
+        parts = (
+            f"  of its {learn:.1f} us per env step: collect {learn - update:.1f} "
+            f"({(learn - update) / learn:.0%}), update {update:.1f} "
+            f"({update / learn:.0%})"
+        )
         if c.env_rates:
             env_us = 1e6 / statistics.median(c.env_rates)
             parts += f"; the env alone takes {env_us:.1f} ({env_us / learn:.0%})"
         print(parts)
         budget = 1e6 / TARGET_RATE
-        print(f"  the target allows {budget:.1f} us per env step; the update alone takes "
-              f"{update:.1f}")  # fmt: skip
+        print(
+            f"  the target allows {budget:.1f} us per env step; the update alone takes {update:.1f}"
+        )
     for c in cases:
         if c.algo == "ppo_lstm":
-            print(f"RecurrentPPO (ppo_lstm) on the native vector env, raw observation: "
-                  f"{fmt_rate(c.median)} steps/s (for information)")  # fmt: skip
+            print(
+                f"RecurrentPPO (ppo_lstm) on the native vector env, raw observation: "
+                f"{fmt_rate(c.median)} steps/s (for information)"
+            )
     print()
     print(f"RESULT: {'PASS' if overall else 'FAIL'} -- " + "; ".join(verdicts))
-    print(f"torch threads {threads}; load average at the end {load_end}; "
-          f"total {total_s:.1f} s")  # fmt: skip
+    print(f"torch threads {threads}; load average at the end {load_end}; total {total_s:.1f} s")
 
     if args.json:
-        out = {"machine": info, "settings": vars(args), "results": rows,
-               "target_steps_per_s": TARGET_RATE, "pass": overall, "torch_threads": threads,
-               "load_average_end": load_end, "total_s": total_s}  # fmt: skip
+        out = {
+            "machine": info,
+            "settings": vars(args),
+            "results": rows,
+            "target_steps_per_s": TARGET_RATE,
+            "pass": overall,
+            "torch_threads": threads,
+            "load_average_end": load_end,
+            "total_s": total_s,
+        }
         _common.write_json(args.json, out)
     return 0
 

@@ -109,15 +109,15 @@ class Case(_common.Rates):
     rates: list[float] = field(default_factory=list)  # env-steps/s per round
     ends: int = 0  # episode ends in the counting pass (of ``steps`` steps)
 
-
     @property
     def ends_per_env_step(self) -> float:
         return self.ends / (self.n * self.steps) if self.steps else 0.0
 
 
 def native(n: int, threads: bool, **kw: Any) -> Callable[[], gym.vector.VectorEnv]:
-    return lambda: gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
-                                threads=threads, **kw)  # fmt: skip
+    return lambda: gym.make_vec(
+        ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", threads=threads, **kw
+    )
 
 
 def sync(n: int) -> Callable[[], gym.vector.VectorEnv]:
@@ -143,8 +143,9 @@ def workload_actions(
     return ftc, cp
 
 
-def make_cases(sizes: Sequence[int], workloads: Sequence[str], sync_all: bool,
-               seed: int, stagger: bool) -> list[Case]:  # fmt: skip
+def make_cases(
+    sizes: Sequence[int], workloads: Sequence[str], sync_all: bool, seed: int, stagger: bool
+) -> list[Case]:
     rng = np.random.default_rng(seed)
     cases = []
     for w in workloads:
@@ -288,8 +289,12 @@ def count_pass(env: gym.vector.VectorEnv, actions: np.ndarray, steps: int) -> tu
     return ends, fused
 
 
-STEP_CLASSES = (("no end, no reset", False, False), ("ends only", True, False),
-                ("resets only", False, True), ("ends and resets", True, True))  # fmt: skip
+STEP_CLASSES = (
+    ("no end, no reset", False, False),
+    ("ends only", True, False),
+    ("resets only", False, True),
+    ("ends and resets", True, True),
+)
 
 
 def trace(env: gym.vector.VectorEnv, actions: np.ndarray, steps: int) -> dict[str, Any]:
@@ -320,8 +325,7 @@ def trace(env: gym.vector.VectorEnv, actions: np.ndarray, steps: int) -> dict[st
     x = np.stack([np.ones(steps), ended > 0, resets > 0, ended, resets], axis=1)
     coef, *_ = np.linalg.lstsq(x[keep], ts[keep], rcond=None)
     n = env.num_envs
-    win = [float(ts[i : i + WINDOW].mean()) / n * 1e9
-           for i in range(0, steps - WINDOW + 1, WINDOW)]  # fmt: skip
+    win = [float(ts[i : i + WINDOW].mean()) / n * 1e9 for i in range(0, steps - WINDOW + 1, WINDOW)]
     classes = {}
     for name, e, r in STEP_CLASSES:
         m = ((ended > 0) == e) & ((resets > 0) == r)
@@ -340,13 +344,19 @@ def trace(env: gym.vector.VectorEnv, actions: np.ndarray, steps: int) -> dict[st
         "classes": classes,
         "extra_ns_per_robot_step": extra / n * 1e3,
         "window_ns_per_robot_step": win,
-        "fit_us": dict(zip(("base", "any_end", "any_reset", "per_ended", "per_reset"),
-                           (float(c) * 1e6 for c in coef), strict=True)),  # fmt: skip
+        "fit_us": dict(
+            zip(
+                ("base", "any_end", "any_reset", "per_ended", "per_reset"),
+                (float(c) * 1e6 for c in coef),
+                strict=True,
+            )
+        ),
     }
 
 
-def profile(n: int, seed: int, workloads: Sequence[str], repeats: int, round_time: float,
-            stagger: bool) -> dict[str, Any]:  # fmt: skip
+def profile(
+    n: int, seed: int, workloads: Sequence[str], repeats: int, round_time: float, stagger: bool
+) -> dict[str, Any]:
     """The step at the public level, at ``n`` robots, threads off, per workload.
 
     Rows, all measured round-robin for ``repeats`` rounds (after :func:`stagger_starts`
@@ -375,18 +385,23 @@ def profile(n: int, seed: int, workloads: Sequence[str], repeats: int, round_tim
     for w in workloads:
         acts = workload_actions(w, n, rng)[0]
         st = stagger and w == "driving"
-        for key, cfg, flt in (("C sim", make_config(), False),
-                              ("C sim+filter", make_config(), True),
-                              ("C sim, camera off", make_config(**nocam), False),
-                              ("C sim+filter, camera off", make_config(**nocam), True)):
+        for key, cfg, flt in (
+            ("C sim", make_config(), False),
+            ("C sim+filter", make_config(), True),
+            ("C sim, camera off", make_config(**nocam), False),
+            ("C sim+filter, camera off", make_config(**nocam), True),
+        ):
             b = BareCore(cfg, n, flt, seed)
             if st:
                 stagger_starts(b.step_untimed, acts)
-            rows.append((w, key, b.run, acts))  # fmt: skip
-        for key, kw in (("env raw", {"observation": "raw"}), ("env estimate", {}),
-                        ("env estimate, camera off", nocam),
-                        ("env estimate, off_field_ends_episode=False", nooff),
-                        ("env estimate, both", {**nocam, **nooff})):  # fmt: skip
+            rows.append((w, key, b.run, acts))
+        for key, kw in (
+            ("env raw", {"observation": "raw"}),
+            ("env estimate", {}),
+            ("env estimate, camera off", nocam),
+            ("env estimate, off_field_ends_episode=False", nooff),
+            ("env estimate, both", {**nocam, **nooff}),
+        ):
             env = native(n, False, **kw)()
             env.reset(seed=seed)
             if st:
@@ -406,11 +421,20 @@ def profile(n: int, seed: int, workloads: Sequence[str], repeats: int, round_tim
             gc.collect()
             s = steps[(w, key)]
             times[(w, key)].append(fn(acts, s) / s * 1e6)
-    out: dict[str, Any] = {"n": n, "stagger": stagger, "rows": {}, "counts": {},
-                           "trace_steady": {}, "trace_together": {}}  # fmt: skip
+    out: dict[str, Any] = {
+        "n": n,
+        "stagger": stagger,
+        "rows": {},
+        "counts": {},
+        "trace_steady": {},
+        "trace_together": {},
+    }
     for (w, key), v in times.items():
-        out["rows"].setdefault(w, {})[key] = {"median_us": statistics.median(v),
-                                              "best_us": min(v), "samples_us": v}  # fmt: skip
+        out["rows"].setdefault(w, {})[key] = {
+            "median_us": statistics.median(v),
+            "best_us": min(v),
+            "samples_us": v,
+        }
     for w, key, _, acts in rows:
         env = envs.get((w, key))
         if env is None:
@@ -441,9 +465,11 @@ def print_profile(prof: dict[str, Any]) -> None:
     wls = list(rows)
     budget = 1e9 / TARGET_RATE  # ns per env-step at the target
     print()
-    print(f"profile at N={n}, threads off, driving robots "
-          f"{'staggered' if prof['stagger'] else 'starting together'}; ns per robot-step "
-          f"(us per step / N * 1000), median and best round:")  # fmt: skip
+    print(
+        f"profile at N={n}, threads off, driving robots "
+        f"{'staggered' if prof['stagger'] else 'starting together'}; ns per robot-step "
+        f"(us per step / N * 1000), median and best round:"
+    )
     head = f"  {'row':<44}" + "".join(f" {w + ' median':>14} {w + ' best':>12}" for w in wls)
     two = len(wls) == 2
     if two:
@@ -471,46 +497,67 @@ def print_profile(prof: dict[str, Any]) -> None:
         sim, full = ns(w, "C sim"), ns(w, "C sim+filter")
         sim0, full0 = ns(w, "C sim, camera off"), ns(w, "C sim+filter, camera off")
         pad = " " * (len(w) + 2)
-        print(f"  {w}: kernels {full:.1f} = simulation {sim:.1f} + filter, scoring, features "
-              f"{full - sim:.1f}")  # fmt: skip
-        print(f"{pad}  Python around the kernels: raw env {ns(w, 'env raw') - sim:+.1f}, "
-              f"estimate env {ns(w, est) - full:+.1f}; at the target ({budget:.1f} ns per "
-              f"env-step) these kernels leave {budget - full:+.1f}")  # fmt: skip
-        print(f"{pad}  camera in the kernels: image selection and the fix {sim - sim0:+.1f}, "
-              f"its EKF update {(full - sim) - (full0 - sim0):+.1f}")  # fmt: skip
-        print(f"{pad}  in the env: camera off saves {ns(w, est) - ns(w, est + ', camera off'):+.1f}"
-              f", off_field_ends_episode=False saves "
-              f"{ns(w, est) - ns(w, est + ', off_field_ends_episode=False'):+.1f}, both "
-              f"{ns(w, est) - ns(w, est + ', both'):+.1f}")  # fmt: skip
+        print(
+            f"  {w}: kernels {full:.1f} = simulation {sim:.1f} + filter, scoring, features "
+            f"{full - sim:.1f}"
+        )
+        print(
+            f"{pad}  Python around the kernels: raw env {ns(w, 'env raw') - sim:+.1f}, "
+            f"estimate env {ns(w, est) - full:+.1f}; at the target ({budget:.1f} ns per "
+            f"env-step) these kernels leave {budget - full:+.1f}"
+        )
+        print(
+            f"{pad}  camera in the kernels: image selection and the fix {sim - sim0:+.1f}, "
+            f"its EKF update {(full - sim) - (full0 - sim0):+.1f}"
+        )
+        print(
+            f"{pad}  in the env: camera off saves {ns(w, est) - ns(w, est + ', camera off'):+.1f}"
+            f", off_field_ends_episode=False saves "
+            f"{ns(w, est) - ns(w, est + ', off_field_ends_episode=False'):+.1f}, both "
+            f"{ns(w, est) - ns(w, est + ', both'):+.1f}"
+        )
     print()
-    print("episode ends and camera fixes (untimed count pass after the rounds); every step of "
-          f"{TRACE_STEPS} timed, of the timed estimate env (steady) and of a fresh one whose "
-          "robots start together:")  # fmt: skip
+    print(
+        "episode ends and camera fixes (untimed count pass after the rounds); every step of "
+        f"{TRACE_STEPS} timed, of the timed estimate env (steady) and of a fresh one whose "
+        "robots start together:"
+    )
     for w in wls:
         c = prof["counts"][w][est]
         c_on = prof["counts"][w][est + ", off_field_ends_episode=False"]
         ts, tt = prof["trace_steady"][w], prof["trace_together"][w]
         pad = " " * (len(w) + 2)
         e = c["ends_per_1000_env_steps"]
-        print(f"  {w}: camera fixes on {c['camera_fixes_per_robot_step'] * 100:.1f}% of "
-              f"robot-steps ({c_on['camera_fixes_per_robot_step'] * 100:.1f}% with "
-              f"off_field_ends_episode=False); {e:.2f} ends per 1000 env-steps = "
-              f"{e / 1e3 * 1e9 / ns(w, est):,.0f} resets/s")  # fmt: skip
+        print(
+            f"  {w}: camera fixes on {c['camera_fixes_per_robot_step'] * 100:.1f}% of "
+            f"robot-steps ({c_on['camera_fixes_per_robot_step'] * 100:.1f}% with "
+            f"off_field_ends_episode=False); {e:.2f} ends per 1000 env-steps = "
+            f"{e / 1e3 * 1e9 / ns(w, est):,.0f} resets/s"
+        )
         cl = ts["classes"]
-        parts = [f"{name} {v['steps']} ({v['median_us']:.0f} us)" for name, v in cl.items()
-                 if v["median_us"] is not None]  # fmt: skip
+        parts = [
+            f"{name} {v['steps']} ({v['median_us']:.0f} us)"
+            for name, v in cl.items()
+            if v["median_us"] is not None
+        ]
         print(f"{pad}  steady: steps (median time): " + ", ".join(parts))
-        print(f"{pad}  steady: the steps with ends or resets cost "
-              f"{ts['extra_ns_per_robot_step']:.1f} ns per robot-step more than plain ones "
-              f"(averaged over all steps); fit: any end +{ts['fit_us']['any_end']:.0f} us, "
-              f"any reset +{ts['fit_us']['any_reset']:.0f} us per step")  # fmt: skip
+        print(
+            f"{pad}  steady: the steps with ends or resets cost "
+            f"{ts['extra_ns_per_robot_step']:.1f} ns per robot-step more than plain ones "
+            f"(averaged over all steps); fit: any end +{ts['fit_us']['any_end']:.0f} us, "
+            f"any reset +{ts['fit_us']['any_reset']:.0f} us per step"
+        )
         f = tt["fit_us"]
-        print(f"{pad}  together: {tt['ends']} ends; {f['per_ended']:.2f} us per ended sub-env "
-              f"(its info), {f['per_reset']:.2f} us per reset sub-env; any end "
-              f"+{f['any_end']:.0f} us, any reset +{f['any_reset']:.0f} us per step")  # fmt: skip
+        print(
+            f"{pad}  together: {tt['ends']} ends; {f['per_ended']:.2f} us per ended sub-env "
+            f"(its info), {f['per_reset']:.2f} us per reset sub-env; any end "
+            f"+{f['any_end']:.0f} us, any reset +{f['any_reset']:.0f} us per step"
+        )
         win = tt["window_ns_per_robot_step"]
-        print(f"{pad}  together: mean of each {WINDOW}-step window {min(win):.1f} .. "
-              f"{max(win):.1f} ns per robot-step (where a short round falls matters)")
+        print(
+            f"{pad}  together: mean of each {WINDOW}-step window {min(win):.1f} .. "
+            f"{max(win):.1f} ns per robot-step (where a short round falls matters)"
+        )
     if two:
         d = ns("driving", est) - ns("random", est)
         dk = ns("driving", "C sim+filter") - ns("random", "C sim+filter")
@@ -519,38 +566,62 @@ def print_profile(prof: dict[str, Any]) -> None:
             return ns(w, est) - ns(w, est + other)
 
         dc = effect("driving", ", camera off") - effect("random", ", camera off")
-        doff = (effect("driving", ", off_field_ends_episode=False")
-                - effect("random", ", off_field_ends_episode=False"))  # fmt: skip
-        dx = (prof["trace_steady"]["driving"]["extra_ns_per_robot_step"]
-              - prof["trace_steady"]["random"]["extra_ns_per_robot_step"])  # fmt: skip
+        doff = effect("driving", ", off_field_ends_episode=False") - effect(
+            "random", ", off_field_ends_episode=False"
+        )
+        dx = (
+            prof["trace_steady"]["driving"]["extra_ns_per_robot_step"]
+            - prof["trace_steady"]["random"]["extra_ns_per_robot_step"]
+        )
         print()
-        print(f"driving - random, estimate env: {d:+.1f} ns per robot-step "
-              f"({ns('driving', est):.1f} vs {ns('random', est):.1f}): kernels {dk:+.1f}, "
-              f"steps with ends or resets {dx:+.1f}, the rest {d - dk - dx:+.1f}; "
-              f"the camera's effect {dc:+.1f}, the off-field ends' effect {doff:+.1f}")  # fmt: skip
+        print(
+            f"driving - random, estimate env: {d:+.1f} ns per robot-step "
+            f"({ns('driving', est):.1f} vs {ns('random', est):.1f}): kernels {dk:+.1f}, "
+            f"steps with ends or resets {dx:+.1f}, the rest {d - dk - dx:+.1f}; "
+            f"the camera's effect {dc:+.1f}, the off-field ends' effect {doff:+.1f}"
+        )
 
 
 # -- main ------------------------------------------------------------------------------
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 1024, 16384],
-                   help="numbers of robots N")  # fmt: skip
+    p.add_argument(
+        "--sizes", type=int, nargs="+", default=[1, 64, 1024, 16384], help="numbers of robots N"
+    )
     p.add_argument("--workloads", nargs="+", choices=WORKLOADS, default=list(WORKLOADS))
     p.add_argument("--repeats", type=int, default=5, help="interleaved rounds")
-    p.add_argument("--round-time", type=float, default=0.4,
-                   help="target seconds per timed round (sets the steps per round)")  # fmt: skip
+    p.add_argument(
+        "--round-time",
+        type=float,
+        default=0.4,
+        help="target seconds per timed round (sets the steps per round)",
+    )
     p.add_argument("--min-steps", type=int, default=5, help="minimum steps per round")
-    p.add_argument("--sync-all", action="store_true",
-                   help="also run SyncVectorEnv at N >= 16384 (slow)")  # fmt: skip
+    p.add_argument(
+        "--sync-all", action="store_true", help="also run SyncVectorEnv at N >= 16384 (slow)"
+    )
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--no-stagger", action="store_true",
-                   help="driving: all robots start together (no staggered pre-roll)")  # fmt: skip
-    p.add_argument("--profile", type=int, default=0, metavar="N",
-                   help="also profile the step at N robots (public level)")  # fmt: skip
-    p.add_argument("--profile-repeats", type=int, default=9,
-                   help="interleaved rounds of the profile (its best round is used)")  # fmt: skip
-    p.add_argument("--profile-round-time", type=float, default=0.2,
-                   help="target seconds per profile round")  # fmt: skip
+    p.add_argument(
+        "--no-stagger",
+        action="store_true",
+        help="driving: all robots start together (no staggered pre-roll)",
+    )
+    p.add_argument(
+        "--profile",
+        type=int,
+        default=0,
+        metavar="N",
+        help="also profile the step at N robots (public level)",
+    )
+    p.add_argument(
+        "--profile-repeats",
+        type=int,
+        default=9,
+        help="interleaved rounds of the profile (its best round is used)",
+    )
+    p.add_argument(
+        "--profile-round-time", type=float, default=0.2, help="target seconds per profile round"
+    )
     p.add_argument("--only-profile", action="store_true", help="skip the benchmark")
     p.add_argument("--json", default=None, metavar="PATH", help="also write JSON to PATH")
     args = p.parse_args(argv)
@@ -568,8 +639,7 @@ def check(ok_m: bool, ok_b: bool) -> str:
 
 
 def benchmark(args: argparse.Namespace) -> dict[str, Any]:
-    cases = make_cases(args.sizes, args.workloads, args.sync_all, args.seed,
-                       not args.no_stagger)
+    cases = make_cases(args.sizes, args.workloads, args.sync_all, args.seed, not args.no_stagger)
     for c in cases:
         t0 = time.perf_counter()
         c.env = c.build()
@@ -582,8 +652,11 @@ def benchmark(args: argparse.Namespace) -> dict[str, Any]:
         probe = max(2, min(300, int(20000 / c.n)))
         dt = run_steps(c.env, c.actions, probe)
         c.steps = max(args.min_steps, round(args.round_time * probe / dt))
-        print(f"  built {c.workload:<7} {c.label:<15} N={c.n:<6} in {built:6.2f} s; "
-              f"{c.steps} steps per round", flush=True)  # fmt: skip
+        print(
+            f"  built {c.workload:<7} {c.label:<15} N={c.n:<6} in {built:6.2f} s; "
+            f"{c.steps} steps per round",
+            flush=True,
+        )
     for _ in range(args.repeats):
         for c in cases:
             assert c.env is not None
@@ -604,17 +677,21 @@ def benchmark(args: argparse.Namespace) -> dict[str, Any]:
     for w in args.workloads:
         print()
         print(f"workload {w!r}:")
-        head = (f"{'N':>6}  {'env':<15} {'median env-steps/s':>19} {'best env-steps/s':>17} "
-                f"{'median us/env-step':>19} {'best us/env-step':>17} {'steps/round':>11} "
-                f"{'ends/1000':>9} {'resets/s':>9}")  # fmt: skip
+        head = (
+            f"{'N':>6}  {'env':<15} {'median env-steps/s':>19} {'best env-steps/s':>17} "
+            f"{'median us/env-step':>19} {'best us/env-step':>17} {'steps/round':>11} "
+            f"{'ends/1000':>9} {'resets/s':>9}"
+        )
         print(head)
         print("-" * len(head))
         for c in (c for c in cases if c.workload == w):
             ends = "" if c.label == "cartpole" else f"{c.ends_per_env_step * 1e3:9.2f}"
             rps = "" if c.label == "cartpole" else f"{c.ends_per_env_step * c.median:9,.0f}"
-            print(f"{c.n:>6}  {c.label:<15} {fmt_rate(c.median):>19} {fmt_rate(c.best):>17} "
-                  f"{1e6 / c.median:>19.3f} {1e6 / c.best:>17.3f} {c.steps:>11} "
-                  f"{ends:>9} {rps:>9}")  # fmt: skip
+            print(
+                f"{c.n:>6}  {c.label:<15} {fmt_rate(c.median):>19} {fmt_rate(c.best):>17} "
+                f"{1e6 / c.median:>19.3f} {1e6 / c.best:>17.3f} {c.steps:>11} "
+                f"{ends:>9} {rps:>9}"
+            )
         print()
         print("per-round env-steps/s (in measured order):")
         for c in (c for c in cases if c.workload == w):
@@ -623,8 +700,11 @@ def benchmark(args: argparse.Namespace) -> dict[str, Any]:
         print("ratios (median / best):")
         for n in args.sizes:
             parts = []
-            for lab, other in (("native", "sync"), ("native", "cartpole"),
-                               ("native+threads", "native")):  # fmt: skip
+            for lab, other in (
+                ("native", "sync"),
+                ("native", "cartpole"),
+                ("native+threads", "native"),
+            ):
                 a, b = by.get((w, lab, n)), by.get((w, other, n))
                 if a is None or b is None:
                     continue
@@ -638,8 +718,10 @@ def benchmark(args: argparse.Namespace) -> dict[str, Any]:
         print()
         print(f"targets at N={TARGET_N}, workload {w!r}:")
         w1 = check(nat.median >= TARGET_RATE, nat.best >= TARGET_RATE)
-        print(f"  native rate {fmt_rate(nat.median)} / {fmt_rate(nat.best)} env-steps/s "
-              f"(median / best) >= {TARGET_RATE:.2g}: {w1}")  # fmt: skip
+        print(
+            f"  native rate {fmt_rate(nat.median)} / {fmt_rate(nat.best)} env-steps/s "
+            f"(median / best) >= {TARGET_RATE:.2g}: {w1}"
+        )
         checks = [("rate", w1)]
         if f"{w}:native/sync@{TARGET_N}" in ratios:
             rm, rb = ratios[f"{w}:native/sync@{TARGET_N}"]
@@ -668,7 +750,7 @@ def benchmark(args: argparse.Namespace) -> dict[str, Any]:
                 "ends_per_1000_env_steps": c.ends_per_env_step * 1e3,
             }
             for c in cases
-        ],  # fmt: skip
+        ],
         "ratios_median_best": ratios,
         "pass": overall if TARGET_N in args.sizes else None,
     }
@@ -687,8 +769,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         out["benchmark"] = benchmark(args)
     if args.profile:
-        prof = profile(args.profile, args.seed, args.workloads, args.profile_repeats,
-                       args.profile_round_time, not args.no_stagger)
+        prof = profile(
+            args.profile,
+            args.seed,
+            args.workloads,
+            args.profile_repeats,
+            args.profile_round_time,
+            not args.no_stagger,
+        )
         print_profile(prof)
         out["profile"] = prof
     if args.json:

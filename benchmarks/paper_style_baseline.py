@@ -34,23 +34,50 @@ DT_TRUE, DT_EKF, EPISODE = 0.001, 0.01, 15.0
 RADIUS, KX, KY, KTH = 4.0, 5.0, 5.0, 15.0
 NONE = 99999.0  # "face the direction of travel", as the authors' code writes it
 PATH = [
-    (0, 0, math.pi / 2), (0, 25, math.pi / 6), (50, 50, math.pi / 6), (50, 75, math.pi / 2),
-    (75.3, 71.7, NONE), (87.4, 66.7, NONE), (95.2, 61.7, NONE), (100.7, 56.7, NONE),
-    (104.5, 51.7, NONE), (107.2, 46.7, NONE), (108.7, 31.7, NONE), (107.2, 26.7, NONE),
-    (104.5, 21.7, NONE), (100.7, 16.7, NONE), (95.2, 11.7, NONE), (87.4, 6.7, NONE),
+    (0, 0, math.pi / 2),
+    (0, 25, math.pi / 6),
+    (50, 50, math.pi / 6),
+    (50, 75, math.pi / 2),
+    (75.3, 71.7, NONE),
+    (87.4, 66.7, NONE),
+    (95.2, 61.7, NONE),
+    (100.7, 56.7, NONE),
+    (104.5, 51.7, NONE),
+    (107.2, 46.7, NONE),
+    (108.7, 31.7, NONE),
+    (107.2, 26.7, NONE),
+    (104.5, 21.7, NONE),
+    (100.7, 16.7, NONE),
+    (95.2, 11.7, NONE),
+    (87.4, 6.7, NONE),
     (75.3, 1.7, math.pi),
-]  # fmt: skip
+]
 IMAGES = [((55.0, -20.0), (65.0, -20.0)), ((55.0, 100.0), (65.0, 100.0))]
 FOV = math.radians(70.0)
 
 # wheel speeds from body velocity (the inverse of eq. 23, written out by hand)
-INV_KIN = np.array([
-    [1, 1, -(L + LL)], [1, -1, L + LL], [1, -1, -(L + LL)], [1, 1, L + LL],
-]) / R_WHEEL  # fmt: skip
-H = np.array([
-    [1, 0, 0, 0, 0, 0], [0, 1, 0, 0, 0, 0], [0, 0, 1, 0, 0, 0],
-    [0, 0, 0, 1, 0, -W_ENC], [0, 0, 0, 1, 0, W_ENC], [0, 0, 0, 0, 1, -D_ENC],
-], dtype=float)  # fmt: skip
+INV_KIN = (
+    np.array(
+        [
+            [1, 1, -(L + LL)],
+            [1, -1, L + LL],
+            [1, -1, -(L + LL)],
+            [1, 1, L + LL],
+        ]
+    )
+    / R_WHEEL
+)
+H = np.array(
+    [
+        [1, 0, 0, 0, 0, 0],
+        [0, 1, 0, 0, 0, 0],
+        [0, 0, 1, 0, 0, 0],
+        [0, 0, 0, 1, 0, -W_ENC],
+        [0, 0, 0, 1, 0, W_ENC],
+        [0, 0, 0, 0, 1, -D_ENC],
+    ],
+    dtype=float,
+)
 
 
 def _wrap(a: float) -> float:
@@ -108,8 +135,10 @@ class PurePursuit:
 def _camera(state: np.ndarray) -> tuple[np.ndarray | None, float]:
     best, best_d = None, math.inf
     for p, q in IMAGES:
-        ok = all(abs(_wrap(math.atan2(e[1] - state[1], e[0] - state[0]) - state[2])) <= FOV / 2
-                 for e in (p, q))  # fmt: skip
+        ok = all(
+            abs(_wrap(math.atan2(e[1] - state[1], e[0] - state[0]) - state[2])) <= FOV / 2
+            for e in (p, q)
+        )
         if ok:
             d = math.hypot((p[0] + q[0]) / 2 - state[0], (p[1] + q[1]) / 2 - state[1])
             if d < best_d:
@@ -133,9 +162,13 @@ def simulate(seed: int = 0) -> dict[str, float]:
         for _ in range(sub):  # the truth, at 1 ms
             kin = np.linalg.pinv(INV_KIN)
             x, y, th, vx, vy, w = s
-            pos = np.array([x + DT_TRUE * (vx * math.cos(th) - vy * math.sin(th)),
-                            y + DT_TRUE * (vx * math.sin(th) + vy * math.cos(th)),
-                            th + DT_TRUE * w])  # fmt: skip
+            pos = np.array(
+                [
+                    x + DT_TRUE * (vx * math.cos(th) - vy * math.sin(th)),
+                    y + DT_TRUE * (vx * math.sin(th) + vy * math.cos(th)),
+                    th + DT_TRUE * w,
+                ]
+            )
             pos = pos + rng.normal(0.0, math.sqrt(0.002 * DT_TRUE), 3)
             vel = kin @ u + rng.normal(0.0, math.sqrt(0.45), 3)
             s = np.append(pos, vel)
@@ -149,18 +182,38 @@ def simulate(seed: int = 0) -> dict[str, float]:
         z = np.concatenate([z_cam, enc])
         # EKF predict (eq. 25, 27)
         x, y, th, vx, vy, w = xe
-        A = np.array([
-            [1, 0, DT_EKF * (-vx * math.sin(th) - vy * math.cos(th)), DT_EKF * math.cos(th),
-             -DT_EKF * math.sin(th), 0],
-            [0, 1, DT_EKF * (vx * math.cos(th) - vy * math.sin(th)), DT_EKF * math.sin(th),
-             DT_EKF * math.cos(th), 0],
-            [0, 0, 1, 0, 0, DT_EKF], [0] * 6, [0] * 6, [0] * 6,
-        ])  # fmt: skip
+        A = np.array(
+            [
+                [
+                    1,
+                    0,
+                    DT_EKF * (-vx * math.sin(th) - vy * math.cos(th)),
+                    DT_EKF * math.cos(th),
+                    -DT_EKF * math.sin(th),
+                    0,
+                ],
+                [
+                    0,
+                    1,
+                    DT_EKF * (vx * math.cos(th) - vy * math.sin(th)),
+                    DT_EKF * math.sin(th),
+                    DT_EKF * math.cos(th),
+                    0,
+                ],
+                [0, 0, 1, 0, 0, DT_EKF],
+                [0] * 6,
+                [0] * 6,
+                [0] * 6,
+            ]
+        )
         xp = np.append(
-            [x + DT_EKF * (vx * math.cos(th) - vy * math.sin(th)),
-             y + DT_EKF * (vx * math.sin(th) + vy * math.cos(th)), th + DT_EKF * w],
+            [
+                x + DT_EKF * (vx * math.cos(th) - vy * math.sin(th)),
+                y + DT_EKF * (vx * math.sin(th) + vy * math.cos(th)),
+                th + DT_EKF * w,
+            ],
             np.linalg.pinv(INV_KIN) @ u,
-        )  # fmt: skip
+        )
         Pp = A @ P @ A.T + Q
         # EKF update (eq. 10-12, 31-33)
         R = np.diag([var_cam] * 3 + list(0.002 * z[3:] ** 2 + 0.001))
@@ -173,9 +226,12 @@ def simulate(seed: int = 0) -> dict[str, float]:
     # errors at the 10 ms steps (the authors' "(x, y) RMSE" and the others)
     err = est_hist - truth[::sub]
     rmse = np.sqrt(np.mean(err**2, axis=0))
-    return {"paper_xy": math.sqrt(np.mean(np.hypot(err[:, 0], err[:, 1]))),
-            "rmse_theta": float(rmse[2]), "rmse_xdot": float(rmse[3]),
-            "goal_distance": math.hypot(s[0] - PATH[-1][0], s[1] - PATH[-1][1])}  # fmt: skip
+    return {
+        "paper_xy": math.sqrt(np.mean(np.hypot(err[:, 0], err[:, 1]))),
+        "rmse_theta": float(rmse[2]),
+        "rmse_xdot": float(rmse[3]),
+        "goal_distance": math.hypot(s[0] - PATH[-1][0], s[1] - PATH[-1][1]),
+    }
 
 
 def run_episode(seed: int = 0) -> float:
@@ -190,8 +246,10 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=3)
     a = p.parse_args()
     times = [run_episode(i) for i in range(a.episodes)]
-    print(f"paper-style baseline: median {statistics.median(times):.3f} s per 15 s episode "
-          f"({', '.join(f'{t:.3f}' for t in times)})")  # fmt: skip
+    print(
+        f"paper-style baseline: median {statistics.median(times):.3f} s per 15 s episode "
+        f"({', '.join(f'{t:.3f}' for t in times)})"
+    )
 
 
 if __name__ == "__main__":

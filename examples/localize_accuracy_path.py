@@ -29,8 +29,10 @@ def main() -> None:
         obs, reward, terminated, truncated, info = env.step(action)
         if terminated or truncated:
             break
-    print(f"{args.localization}: {'reached the end' if terminated else 'time limit'} "
-          f"at t = {info['time']:.2f} s")  # fmt: skip
+    print(
+        f"{args.localization}: {'reached the end' if terminated else 'time limit'} "
+        f"at t = {info['time']:.2f} s"
+    )
     for k, v in info["localization"].items():
         print(f"  {k:22s} {v:.4f}" if isinstance(v, float) else f"  {k:22s} {v}")
     env.close()

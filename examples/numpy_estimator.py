@@ -37,8 +37,9 @@ class NumpyEKF:
         filter_config: its noise model (default: the paper's).
     """
 
-    def __init__(self, config: EnvConfig, num_robots: int = 1,
-                 filter_config: FilterConfig | None = None) -> None:  # fmt: skip
+    def __init__(
+        self, config: EnvConfig, num_robots: int = 1, filter_config: FilterConfig | None = None
+    ) -> None:
         fc = FilterConfig() if filter_config is None else filter_config
         self.num_robots = n = int(num_robots)
         self.dt = fc.period_for(config.timing.control_period)  # s
@@ -146,13 +147,19 @@ def main() -> None:
     builtin = episode()
     for k in ("rmse_xy", "paper_xy", "mean_nees", "camera_fixes", "steps"):
         print(f"{k:>14}: built-in {builtin[k]:.6g}   NumpyEKF {ours[k]:.6g}")
-    venv = gym.make_vec("FTCMecanum-v0", num_envs=8, vectorization_mode="vector_entry_point",
-                        estimator=lambda config, n: NumpyEKF(config, n))  # fmt: skip
+    venv = gym.make_vec(
+        "FTCMecanum-v0",
+        num_envs=8,
+        vectorization_mode="vector_entry_point",
+        estimator=lambda config, n: NumpyEKF(config, n),
+    )
     venv.reset(seed=0)
     for _ in range(200):
         venv.step(np.full((8, 4), 0.3, dtype=np.float32))
-    print("vector env, 8 robots, 200 steps: position error (in)",
-          np.round(np.hypot(*(venv.unwrapped.estimates - venv.unwrapped.states)[:, :2].T), 3))
+    print(
+        "vector env, 8 robots, 200 steps: position error (in)",
+        np.round(np.hypot(*(venv.unwrapped.estimates - venv.unwrapped.states)[:, :2].T), 3),
+    )
 
 
 if __name__ == "__main__":

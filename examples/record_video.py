@@ -80,9 +80,11 @@ def record(
     env = gym.make("FTCMecanum-v0", **kwargs)
     controller = PurePursuit.for_env(env)
     env = RecordVideo(
-        RenderEvery(env, every), str(out), episode_trigger=lambda episode: episode == 0,
+        RenderEvery(env, every),
+        str(out),
+        episode_trigger=lambda episode: episode == 0,
         name_prefix=NAME_PREFIX,
-    )  # fmt: skip
+    )
     obs, _ = env.reset(seed=seed)
     start = True
     while True:
@@ -101,10 +103,15 @@ def main(argv: Sequence[str] | None = None) -> None:
     p.add_argument("--out", required=True, help="folder for the mp4 (made if missing)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--observation", choices=("estimate", "truth"), default="estimate")
-    p.add_argument("--every", type=int, default=5,
-                   help="draw a new frame every this many 10 ms control steps")  # fmt: skip
-    p.add_argument("--episode-time", type=float, default=None,
-                   help="the time limit in seconds (default: the env's 15 s)")  # fmt: skip
+    p.add_argument(
+        "--every", type=int, default=5, help="draw a new frame every this many 10 ms control steps"
+    )
+    p.add_argument(
+        "--episode-time",
+        type=float,
+        default=None,
+        help="the time limit in seconds (default: the env's 15 s)",
+    )
     args = p.parse_args(argv)
     path = record(args.out, args.seed, args.observation, args.every, args.episode_time)
     print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB)")

@@ -98,8 +98,9 @@ class SpreadSeeds(gym.vector.VectorWrapper):
     """``reset(seed=s)`` seeds sub-env ``i`` with ``s * num_envs + i`` (gymnasium: ``s + i``),
     so env runners seeded ``s, s + 1, ...`` (RLlib's per-worker seeds) share no seed."""
 
-    def reset(self, *, seed: int | list[int | None] | None = None,
-              options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:  # fmt: skip
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
         if isinstance(seed, int | np.integer):
             seed = [int(seed) * self.num_envs + i for i in range(self.num_envs)]
         return self.env.reset(seed=seed, options=options)
@@ -114,8 +115,11 @@ def make_env(config: dict[str, Any]) -> gym.Env | gym.vector.VectorEnv:
     n = kwargs.pop("num_envs", None)
     if n is None:
         return gym.make(WORKER_ENV_ID, **kwargs)
-    return SpreadSeeds(gym.make_vec(WORKER_ENV_ID, num_envs=int(n),
-                                    vectorization_mode="vector_entry_point", **kwargs))
+    return SpreadSeeds(
+        gym.make_vec(
+            WORKER_ENV_ID, num_envs=int(n), vectorization_mode="vector_entry_point", **kwargs
+        )
+    )
 
 
 def training_env_kwargs() -> dict[str, Any]:
@@ -142,8 +146,9 @@ def on_episode_end(*, episode: Any, metrics_logger: Any, **_: Any) -> None:
     last step), logged with RLlib's mean reduction: ``env_runners/success_rate`` of a
     training result."""
     info = episode.get_infos(-1) or {}
-    metrics_logger.log_value("success_rate", float(bool(info.get("is_success", False))),
-                             reduce="mean", window=100)  # fmt: skip
+    metrics_logger.log_value(
+        "success_rate", float(bool(info.get("is_success", False))), reduce="mean", window=100
+    )
 
 
 def register(ray: Any) -> None:
@@ -189,13 +194,17 @@ def build_config(args: argparse.Namespace) -> Any:
             grad_clip=0.5,
             grad_clip_by="global_norm",
         )
-        .rl_module(model_config=DefaultModelConfig(
-            fcnet_hiddens=[64, 64], fcnet_activation="tanh", vf_share_layers=False,
-            free_log_std=True,
-        ))
+        .rl_module(
+            model_config=DefaultModelConfig(
+                fcnet_hiddens=[64, 64],
+                fcnet_activation="tanh",
+                vf_share_layers=False,
+                free_log_std=True,
+            )
+        )
         .callbacks(on_episode_end=on_episode_end)
         .debugging(seed=args.seed)
-    )  # fmt: skip
+    )
 
 
 class RLlibPolicy:
@@ -208,8 +217,14 @@ class RLlibPolicy:
     module-to-env connector does. ``state`` is returned as given (a feed-forward module).
     """
 
-    def __init__(self, module: Any, obs_mean: np.ndarray, obs_std: np.ndarray, clip: float,
-                 action_space: gym.spaces.Box) -> None:  # fmt: skip
+    def __init__(
+        self,
+        module: Any,
+        obs_mean: np.ndarray,
+        obs_std: np.ndarray,
+        clip: float,
+        action_space: gym.spaces.Box,
+    ) -> None:
         self.module = module
         self.obs_mean = np.asarray(obs_mean, dtype=np.float64)
         self.obs_std = np.asarray(obs_std, dtype=np.float64)
@@ -221,8 +236,13 @@ class RLlibPolicy:
         x = (np.asarray(obs, dtype=np.float64) - self.obs_mean) / (self.obs_std + 1e-8)
         return np.clip(x, -self.clip, self.clip).astype(np.float32)
 
-    def predict(self, observation: np.ndarray, state: Any = None, episode_start: Any = None,
-                deterministic: bool = True) -> tuple[np.ndarray, Any]:  # fmt: skip
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
         """Actions for one observation (16,) or a batch (N, 16): wheel commands in [-1, 1]."""
         import torch
 
@@ -231,7 +251,8 @@ class RLlibPolicy:
         with torch.no_grad():
             out = self.module.forward_inference({"obs": torch.from_numpy(self.normalize(batch))})
             dist = self.module.get_inference_action_dist_cls().from_logits(
-                out["action_dist_inputs"])
+                out["action_dist_inputs"]
+            )
             if deterministic:
                 dist = dist.to_deterministic()
             act = dist.sample().numpy()
@@ -248,17 +269,24 @@ def policy_from_algo(algo: Any) -> RLlibPolicy:
     module.eval()
     states = algo.env_runner_group.foreach_env_runner(
         lambda er: er.get_state(components="env_to_module_connector"),
-        local_env_runner=algo.config.num_env_runners == 0)
+        local_env_runner=algo.config.num_env_runners == 0,
+    )
     pipeline = states[0]["env_to_module_connector"]
     filt = next(v for k, v in pipeline.items() if "MeanStdFilter" in k)
     agent = next(iter(filt.values()))
     stats = RunningStat.from_state(agent["running_stats"][0])
-    return RLlibPolicy(module, stats.mean, stats.std, agent["clip_by_value"],
-                       gym.spaces.Box(-1.0, 1.0, (4,), np.float32))
+    return RLlibPolicy(
+        module,
+        stats.mean,
+        stats.std,
+        agent["clip_by_value"],
+        gym.spaces.Box(-1.0, 1.0, (4,), np.float32),
+    )
 
 
-def evaluate_policy(policy: Any, make_kwargs: dict[str, Any], episodes: int, seed: int,
-                    progress: bool = True) -> dict[str, Any]:  # fmt: skip
+def evaluate_policy(
+    policy: Any, make_kwargs: dict[str, Any], episodes: int, seed: int, progress: bool = True
+) -> dict[str, Any]:
     """``ftc-gym evaluate``'s metrics of ``policy`` over seeds ``seed .. seed + episodes - 1``
     on ``gymnasium.make("FTCMecanum-v0", **make_kwargs)`` (its one evaluation path,
     :func:`~ftc_gym.experiments.runner.run_episode`)."""
@@ -287,52 +315,97 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
             try:
                 v = int(text)
             except ValueError:
-                raise argparse.ArgumentTypeError(f"{name} must be an integer, got {text!r}"
-                                                 ) from None  # fmt: skip
+                raise argparse.ArgumentTypeError(
+                    f"{name} must be an integer, got {text!r}"
+                ) from None
             if v < minimum:
                 raise argparse.ArgumentTypeError(f"{name} must be >= {minimum}, got {v}")
             return v
 
         return parse
 
-    p.add_argument("--timesteps", type=count("--timesteps", 1), default=1_000_000,
-                   help="env steps to sample, in whole iterations of --train-batch-size "
-                   "(default 1000000)")
-    p.add_argument("--seed", type=count("--seed", 0), default=0,
-                   help="RLlib's seed: env runner w's robots get seeds (seed + w) * "
-                   "num_envs + i (default 0)")
-    p.add_argument("--eval-episodes", type=count("--eval-episodes", 1), default=100,
-                   help="held-out evaluation episodes (default 100)")
-    p.add_argument("--eval-seed", type=count("--eval-seed", 0), default=EVAL_SEED,
-                   help=f"first evaluation seed (default {EVAL_SEED}, ftc-gym evaluate's)")
-    p.add_argument("--out", default="runs/rllib_ppo",
-                   help="run folder: checkpoint/, training.json, evaluation.json, "
-                   "evaluation.md (default runs/rllib_ppo)")
-    p.add_argument("--num-env-runners", type=count("--num-env-runners", 0), default=1,
-                   help="remote env runners (default 1; 0: sample in this process)")
-    p.add_argument("--num-envs", type=count("--num-envs", 1), default=8,
-                   help="robots per env runner, one native vector env (default 8)")
-    p.add_argument("--train-batch-size", type=count("--train-batch-size", 1), default=4096,
-                   help="env steps per training iteration (default 4096)")
-    p.add_argument("--minibatch-size", type=count("--minibatch-size", 1), default=512,
-                   help="SGD minibatch (default 512)")
-    p.add_argument("--num-epochs", type=count("--num-epochs", 1), default=5,
-                   help="passes over each iteration's batch (default 5)")
-    p.add_argument("--address", default=None,
-                   help="an existing Ray cluster (auto, HOST:6379, ray://HOST:10001); "
-                   "default: a local Ray instance")
+    p.add_argument(
+        "--timesteps",
+        type=count("--timesteps", 1),
+        default=1_000_000,
+        help="env steps to sample, in whole iterations of --train-batch-size (default 1000000)",
+    )
+    p.add_argument(
+        "--seed",
+        type=count("--seed", 0),
+        default=0,
+        help="RLlib's seed: env runner w's robots get seeds (seed + w) * num_envs + i (default 0)",
+    )
+    p.add_argument(
+        "--eval-episodes",
+        type=count("--eval-episodes", 1),
+        default=100,
+        help="held-out evaluation episodes (default 100)",
+    )
+    p.add_argument(
+        "--eval-seed",
+        type=count("--eval-seed", 0),
+        default=EVAL_SEED,
+        help=f"first evaluation seed (default {EVAL_SEED}, ftc-gym evaluate's)",
+    )
+    p.add_argument(
+        "--out",
+        default="runs/rllib_ppo",
+        help="run folder: checkpoint/, training.json, evaluation.json, "
+        "evaluation.md (default runs/rllib_ppo)",
+    )
+    p.add_argument(
+        "--num-env-runners",
+        type=count("--num-env-runners", 0),
+        default=1,
+        help="remote env runners (default 1; 0: sample in this process)",
+    )
+    p.add_argument(
+        "--num-envs",
+        type=count("--num-envs", 1),
+        default=8,
+        help="robots per env runner, one native vector env (default 8)",
+    )
+    p.add_argument(
+        "--train-batch-size",
+        type=count("--train-batch-size", 1),
+        default=4096,
+        help="env steps per training iteration (default 4096)",
+    )
+    p.add_argument(
+        "--minibatch-size",
+        type=count("--minibatch-size", 1),
+        default=512,
+        help="SGD minibatch (default 512)",
+    )
+    p.add_argument(
+        "--num-epochs",
+        type=count("--num-epochs", 1),
+        default=5,
+        help="passes over each iteration's batch (default 5)",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        help="an existing Ray cluster (auto, HOST:6379, ray://HOST:10001); "
+        "default: a local Ray instance",
+    )
     p.add_argument("--no-progress", action="store_true", help="no evaluation progress bar")
     args = p.parse_args(argv)
     if args.minibatch_size > args.train_batch_size:
-        p.error(f"--minibatch-size ({args.minibatch_size}) must be <= --train-batch-size "
-                f"({args.train_batch_size})")
+        p.error(
+            f"--minibatch-size ({args.minibatch_size}) must be <= --train-batch-size "
+            f"({args.train_batch_size})"
+        )
     # the first training episodes' seeds: (seed + w) * num_envs + i, w = 0 .. runners
     top = (args.seed + args.num_env_runners + 1) * args.num_envs
     eval_end = args.eval_seed + args.eval_episodes
     if args.seed * args.num_envs < eval_end and args.eval_seed < top:
-        p.error(f"the training seeds {args.seed * args.num_envs}..{top - 1} overlap the "
-                f"evaluation seeds {args.eval_seed}..{eval_end - 1}: change --seed or "
-                "--eval-seed")
+        p.error(
+            f"the training seeds {args.seed * args.num_envs}..{top - 1} overlap the "
+            f"evaluation seeds {args.eval_seed}..{eval_end - 1}: change --seed or "
+            "--eval-seed"
+        )
     return args
 
 
@@ -355,8 +428,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     if args.address is None:
-        ray.init(address="local", include_dashboard=False,
-                 num_cpus=max(os.cpu_count() or 1, args.num_env_runners + 1))  # fmt: skip
+        ray.init(
+            address="local",
+            include_dashboard=False,
+            num_cpus=max(os.cpu_count() or 1, args.num_env_runners + 1),
+        )
     else:
         ray.init(address=args.address)
     try:
@@ -367,9 +443,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         sampled = 0
         it = 0
         result: dict[str, Any] = {}
-        print(f"RLlib PPO on {ENV_ID} (estimate): {args.num_env_runners} env runner(s) x "
-              f"{args.num_envs} robots (native vector env), {args.train_batch_size} steps per "
-              f"iteration, {args.timesteps} steps asked", flush=True)
+        print(
+            f"RLlib PPO on {ENV_ID} (estimate): {args.num_env_runners} env runner(s) x "
+            f"{args.num_envs} robots (native vector env), {args.train_batch_size} steps per "
+            f"iteration, {args.timesteps} steps asked",
+            flush=True,
+        )
         while sampled < args.timesteps:
             result = algo.train()
             it += 1
@@ -378,8 +457,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             ret = _fmt(runners.get("episode_return_mean"), "8.3f")
             succ = _fmt(runners.get("success_rate"), "6.1%")
             dt = time.perf_counter() - t0
-            print(f"iter {it:4d}  steps {sampled:9d}  return {ret}  train success {succ}  "
-                  f"{dt:7.1f} s  {sampled / dt:7.0f} steps/s", flush=True)
+            print(
+                f"iter {it:4d}  steps {sampled:9d}  return {ret}  train success {succ}  "
+                f"{dt:7.1f} s  {sampled / dt:7.0f} steps/s",
+                flush=True,
+            )
         wall = time.perf_counter() - t0
         checkpoint = algo.save_to_path(str((out / "checkpoint").resolve()))
         policy = policy_from_algo(algo)
@@ -388,23 +470,38 @@ def main(argv: Sequence[str] | None = None) -> int:
         ray.shutdown()
 
     make_kwargs = {"observation": "estimate", **evaluation_env_kwargs(training_env_kwargs())}
-    res = evaluate_policy(policy, make_kwargs, args.eval_episodes, args.eval_seed,
-                          progress=not args.no_progress)  # fmt: skip
+    res = evaluate_policy(
+        policy, make_kwargs, args.eval_episodes, args.eval_seed, progress=not args.no_progress
+    )
     results = {"rllib-ppo": res}
-    training = {"algo": "PPO (RLlib)", "ray_version": ray.__version__, "timesteps": sampled,
-                "timesteps_requested": args.timesteps, "iterations": it, "wall_time_s": wall,
-                "fps": sampled / wall, "seed": args.seed,
-                "num_env_runners": args.num_env_runners, "num_envs": args.num_envs,
-                "train_batch_size": args.train_batch_size, "env_kwargs": training_env_kwargs(),
-                "reward_scale": REWARD_SCALE, "checkpoint": str(checkpoint)}  # fmt: skip
+    training = {
+        "algo": "PPO (RLlib)",
+        "ray_version": ray.__version__,
+        "timesteps": sampled,
+        "timesteps_requested": args.timesteps,
+        "iterations": it,
+        "wall_time_s": wall,
+        "fps": sampled / wall,
+        "seed": args.seed,
+        "num_env_runners": args.num_env_runners,
+        "num_envs": args.num_envs,
+        "train_batch_size": args.train_batch_size,
+        "env_kwargs": training_env_kwargs(),
+        "reward_scale": REWARD_SCALE,
+        "checkpoint": str(checkpoint),
+    }
     (out / "training.json").write_text(json.dumps(training, indent=2))
     (out / "evaluation.json").write_text(json.dumps(results, indent=2, allow_nan=False))
     (out / "evaluation.md").write_text(table(results, args.eval_seed, args.eval_episodes))
     print(table(results, args.eval_seed, args.eval_episodes))
-    print(f"training budget: {sampled} env steps ({args.timesteps} asked, {it} iterations of "
-          f"{args.train_batch_size}) in {wall:.1f} s ({sampled / wall:.0f} steps/s)")
-    print(f"success rate: {res['success_rate']:.1%} on {args.eval_episodes} held-out seeds "
-          f"({args.eval_seed}..{args.eval_seed + args.eval_episodes - 1})")
+    print(
+        f"training budget: {sampled} env steps ({args.timesteps} asked, {it} iterations of "
+        f"{args.train_batch_size}) in {wall:.1f} s ({sampled / wall:.0f} steps/s)"
+    )
+    print(
+        f"success rate: {res['success_rate']:.1%} on {args.eval_episodes} held-out seeds "
+        f"({args.eval_seed}..{args.eval_seed + args.eval_episodes - 1})"
+    )
     print(f"wrote {out}/checkpoint, training.json, evaluation.json, evaluation.md")
     return 0
 

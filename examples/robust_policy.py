@@ -59,11 +59,14 @@ def run(name: str, noise: float, episodes: int, seed: int) -> dict[str, object]:
     prog = prog / env.unwrapped.config.path.length
     speed = np.concatenate([np.hypot(lg["state"][:, 3], lg["state"][:, 4]) for lg in logs])
     seen = np.concatenate([lg["camera_visible"] for lg in logs]).astype(float)
-    err = np.concatenate([np.hypot(*(lg["estimate"][:, :2] - lg["state"][:, :2]).T)
-                          for lg in logs])  # fmt: skip
+    err = np.concatenate([np.hypot(*(lg["estimate"][:, :2] - lg["state"][:, :2]).T) for lg in logs])
     return {
-        "name": name, "logs": logs, "rows": rows,
-        "speed": binned(prog, speed), "seen": binned(prog, seen), "error": binned(prog, err),
+        "name": name,
+        "logs": logs,
+        "rows": rows,
+        "speed": binned(prog, speed),
+        "seen": binned(prog, seen),
+        "error": binned(prog, err),
         "summary": {
             "success %": 100 * np.mean([r["success"] for r in rows]),
             "mean time (s)": np.mean([r["time_s"] for r in rows]),
@@ -73,7 +76,7 @@ def run(name: str, noise: float, episodes: int, seed: int) -> dict[str, object]:
             "position error (in)": err.mean(),
             "cross-track (in)": np.mean([r["mean_cross_track"] for r in rows]),
         },
-    }  # fmt: skip
+    }
 
 
 def main() -> None:
@@ -117,8 +120,10 @@ def main() -> None:
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    fig.suptitle(f"What the robust policy does differently: noise scale {a.noise_scale:g}, "
-                 f"{a.episodes} held-out episodes per policy (mean per progress bin)")  # fmt: skip
+    fig.suptitle(
+        f"What the robust policy does differently: noise scale {a.noise_scale:g}, "
+        f"{a.episodes} held-out episodes per policy (mean per progress bin)"
+    )
     out = FsPath(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=110)

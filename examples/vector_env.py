@@ -1,6 +1,6 @@
 """Step 1024 robots at once with the native vector env and a batched pure pursuit.
 
-    python examples/vector_env.py [--num-envs 1024] [--steps 1500] [--threads]
+python examples/vector_env.py [--num-envs 1024] [--steps 1500] [--threads]
 """
 
 from __future__ import annotations
@@ -22,8 +22,9 @@ def main() -> None:
     p.add_argument("--threads", action="store_true", help="the C core's threads (opt-in)")
     args = p.parse_args()
     n = args.num_envs
-    envs = gym.make_vec("FTCMecanum-v0", num_envs=n, vectorization_mode="vector_entry_point",
-                        threads=args.threads)  # fmt: skip
+    envs = gym.make_vec(
+        "FTCMecanum-v0", num_envs=n, vectorization_mode="vector_entry_point", threads=args.threads
+    )
     controller = PurePursuit(envs.unwrapped.config.path, n_envs=n)
     obs, _ = envs.reset(seed=0)
     start = np.ones(n, dtype=bool)  # "this observation is an episode's first"

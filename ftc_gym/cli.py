@@ -19,8 +19,13 @@ from ftc_gym.regimes import OBSERVATIONS
 if TYPE_CHECKING:
     from ftc_gym.experiments.profiles import Profile
 
-__all__ = ["main", "build_parser", "parse_env_kwargs", "evaluation_overrides",
-           "benchmark_config_from_args"]
+__all__ = [
+    "main",
+    "build_parser",
+    "parse_env_kwargs",
+    "evaluation_overrides",
+    "benchmark_config_from_args",
+]
 
 
 def _finite_float(name: str):  # noqa: ANN202 - argparse type
@@ -52,26 +57,38 @@ def _positive_int(name: str, minimum: int = 1):  # noqa: ANN202 - argparse type
 #: Profile option -> (flag, help): each reference-code behaviour on its own.
 _PROFILE_FLAGS = {
     "wrap_heading": ("--no-wrap-heading", "do not wrap the controller's heading error"),
-    "reference_search": ("--reference-search",
-                         "the reference controller's look-ahead search (all segments from the "
-                         "end, no limit on the target's jump)"),
-    "camera_every_step": ("--camera-every-step",
-                          "the reference camera: a reading at every step, even with no image "
-                          "in view"),
-    "predicted_gating": ("--predicted-gating",
-                         "fuse a camera reading when an image is in view of the filter's "
-                         "predicted pose"),
-    "raw_heading_innovation": ("--raw-heading-innovation",
-                               "do not wrap the filter's heading innovation"),
-    "jacobian_at_prediction": ("--jacobian-at-prediction",
-                               "evaluate the state Jacobian A at the predicted heading"),
+    "reference_search": (
+        "--reference-search",
+        "the reference controller's look-ahead search (all segments from the "
+        "end, no limit on the target's jump)",
+    ),
+    "camera_every_step": (
+        "--camera-every-step",
+        "the reference camera: a reading at every step, even with no image in view",
+    ),
+    "predicted_gating": (
+        "--predicted-gating",
+        "fuse a camera reading when an image is in view of the filter's predicted pose",
+    ),
+    "raw_heading_innovation": (
+        "--raw-heading-innovation",
+        "do not wrap the filter's heading innovation",
+    ),
+    "jacobian_at_prediction": (
+        "--jacobian-at-prediction",
+        "evaluate the state Jacobian A at the predicted heading",
+    ),
     "zero_initial_covariance": ("--zero-initial-covariance", "start the filter with P0 = 0"),
-    "whole_ms_truth": ("--whole-ms-truth",
-                       "period sweep: advance the truth int(dt / 1 ms) ms per filter step"),
+    "whole_ms_truth": (
+        "--whole-ms-truth",
+        "period sweep: advance the truth int(dt / 1 ms) ms per filter step",
+    ),
     "no_walls": ("--no-walls", "a robot that leaves the field drives on (no walls)"),
-    "full_episode": ("--stop-at-goal",
-                     "end a trial when the robot reaches the goal (default: the full 15 s)"),
-}  # fmt: skip
+    "full_episode": (
+        "--stop-at-goal",
+        "end a trial when the robot reaches the goal (default: the full 15 s)",
+    ),
+}
 
 
 def profile_from_args(args: argparse.Namespace) -> Profile:
@@ -137,22 +154,40 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--quick", action="store_true", help="few trials, for a look in seconds")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
 
-    c = sub.add_parser("reference-check",
-                       help="the --reference-code profile against a plain-numpy "
-                       "transcription of the reference loop, statistically")
-    c.add_argument("--trials", type=_positive_int("--trials", 2), default=100,
-                   help="trials per localization mode (default 100)")
-    c.add_argument("--sweep-trials", type=_positive_int("--sweep-trials", 2), default=10,
-                   help="trials per filter period of the sweep (default 10)")
+    c = sub.add_parser(
+        "reference-check",
+        help="the --reference-code profile against a plain-numpy "
+        "transcription of the reference loop, statistically",
+    )
+    c.add_argument(
+        "--trials",
+        type=_positive_int("--trials", 2),
+        default=100,
+        help="trials per localization mode (default 100)",
+    )
+    c.add_argument(
+        "--sweep-trials",
+        type=_positive_int("--sweep-trials", 2),
+        default=10,
+        help="trials per filter period of the sweep (default 10)",
+    )
     c.add_argument("--seed", type=_positive_int("--seed", 0), default=0)
-    c.add_argument("--workers", type=_positive_int("--workers", 1), default=None,
-                   help="worker processes (default: all cores)")
+    c.add_argument(
+        "--workers",
+        type=_positive_int("--workers", 1),
+        default=None,
+        help="worker processes (default: all cores)",
+    )
     c.add_argument("--out", default=None, help="also write the report to this file")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     t = sub.add_parser("train", help="train a Stable-Baselines3 policy (needs the rl extra)")
-    t.add_argument("--algo", choices=ALGOS, default="ppo",
-                   help="ppo, sac, or ppo_lstm (sb3-contrib's RecurrentPPO)")
+    t.add_argument(
+        "--algo",
+        choices=ALGOS,
+        default="ppo",
+        help="ppo, sac, or ppo_lstm (sb3-contrib's RecurrentPPO)",
+    )
     t.add_argument(
         "--timesteps",
         type=_positive_int("--timesteps", 1),
@@ -161,40 +196,75 @@ def build_parser() -> argparse.ArgumentParser:
         "rollouts (PPO: n_envs x n_steps), announced before training",
     )
     t.add_argument("--seed", type=_positive_int("--seed", 0), default=0)
-    t.add_argument("--out", default="runs/ppo",
-                   help="run folder: model.zip, vecnormalize.pkl, policy.json + policy.pt, "
-                   "training.json, Monitor CSVs (default runs/ppo)")
+    t.add_argument(
+        "--out",
+        default="runs/ppo",
+        help="run folder: model.zip, vecnormalize.pkl, policy.json + policy.pt, "
+        "training.json, Monitor CSVs (default runs/ppo)",
+    )
     t.add_argument(
         "--vec",
         choices=("native", "subproc", "dummy"),
         default="native",
         help="native vector env (default, fastest), SubprocVecEnv or DummyVecEnv",
     )
-    t.add_argument("--observation", choices=OBSERVATIONS, default="estimate",
-                   help="what the policy sees (the regimes of ftc_gym.regimes): estimate "
-                   "(default), estimate_no_var, truth (an oracle), raw (the sensor "
-                   "packet), raw_features (the packet and the path features)")
-    t.add_argument("--n-envs", type=_positive_int("--n-envs", 1), default=None,
-                   help="envs stepped together (default: the conf file's n_envs)")
-    t.add_argument("--conf-file", default=None,
-                   help="rl-baselines3-zoo hyperparameter file (default "
-                   "agents/zoo/<algo>.yml)")
+    t.add_argument(
+        "--observation",
+        choices=OBSERVATIONS,
+        default="estimate",
+        help="what the policy sees (the regimes of ftc_gym.regimes): estimate "
+        "(default), estimate_no_var, truth (an oracle), raw (the sensor "
+        "packet), raw_features (the packet and the path features)",
+    )
+    t.add_argument(
+        "--n-envs",
+        type=_positive_int("--n-envs", 1),
+        default=None,
+        help="envs stepped together (default: the conf file's n_envs)",
+    )
+    t.add_argument(
+        "--conf-file",
+        default=None,
+        help="rl-baselines3-zoo hyperparameter file (default agents/zoo/<algo>.yml)",
+    )
     _env_kwargs_flag(t, "training env settings on top of the conf file's env_kwargs")
-    t.add_argument("--tensorboard", metavar="DIR", default=None,
-                   help="write TensorBoard logs to DIR/<ALGO>_<k> (tensorboard --logdir DIR)")
-    t.add_argument("--eval-freq", type=_positive_int("--eval-freq", 0), default=0,
-                   help="evaluate every N env steps on a separate env (default 0: never); "
-                   "the best policy goes to OUT/best")
-    t.add_argument("--eval-episodes", type=_positive_int("--eval-episodes", 1), default=10,
-                   help="episodes per periodic evaluation (default 10)")
-    t.add_argument("--eval-seed", type=_positive_int("--eval-seed", 0), default=200_000,
-                   help="periodic evaluation episode k uses seed EVAL_SEED + k (default "
-                   "200000: neither training's nor ftc-gym evaluate's seeds)")
-    t.add_argument("--checkpoint-freq", type=_positive_int("--checkpoint-freq", 0),
-                   default=100_000, help="save SB3 checkpoints every N env steps "
-                   "(default 100000; 0: none)")
-    t.add_argument("--no-progress", action="store_true",
-                   help="no progress bar: a line per tenth of the run instead")
+    t.add_argument(
+        "--tensorboard",
+        metavar="DIR",
+        default=None,
+        help="write TensorBoard logs to DIR/<ALGO>_<k> (tensorboard --logdir DIR)",
+    )
+    t.add_argument(
+        "--eval-freq",
+        type=_positive_int("--eval-freq", 0),
+        default=0,
+        help="evaluate every N env steps on a separate env (default 0: never); "
+        "the best policy goes to OUT/best",
+    )
+    t.add_argument(
+        "--eval-episodes",
+        type=_positive_int("--eval-episodes", 1),
+        default=10,
+        help="episodes per periodic evaluation (default 10)",
+    )
+    t.add_argument(
+        "--eval-seed",
+        type=_positive_int("--eval-seed", 0),
+        default=200_000,
+        help="periodic evaluation episode k uses seed EVAL_SEED + k (default "
+        "200000: neither training's nor ftc-gym evaluate's seeds)",
+    )
+    t.add_argument(
+        "--checkpoint-freq",
+        type=_positive_int("--checkpoint-freq", 0),
+        default=100_000,
+        help="save SB3 checkpoints every N env steps (default 100000; 0: none)",
+    )
+    t.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress bar: a line per tenth of the run instead",
+    )
 
     e = sub.add_parser("evaluate", help="evaluate policies on the same held-out seeds")
     e.add_argument(
@@ -212,52 +282,108 @@ def build_parser() -> argparse.ArgumentParser:
         help="first seed (default 100000: never used in training)",
     )
     e.add_argument("--out", default="eval")
-    e.add_argument("--trust-pickle", action="store_true",
-                   help="allow SB3 .zip / .pkl files: loading them RUNS CODE from the file "
-                   "(only for files you trust); the project's own format needs no trust")
-    e.add_argument("--conf-file", default=None,
-                   help="evaluate every policy on this zoo file's env_kwargs (without its "
-                   "curriculum and reward weights)")
+    e.add_argument(
+        "--trust-pickle",
+        action="store_true",
+        help="allow SB3 .zip / .pkl files: loading them RUNS CODE from the file "
+        "(only for files you trust); the project's own format needs no trust",
+    )
+    e.add_argument(
+        "--conf-file",
+        default=None,
+        help="evaluate every policy on this zoo file's env_kwargs (without its "
+        "curriculum and reward weights)",
+    )
     _env_kwargs_flag(e, "env settings for every policy, on top of what each was trained on")
-    e.add_argument("--env", action="append", default=None, metavar="KEY=VALUE",
-                   help="one env setting for every policy, on top of what each was trained "
-                   "on and of --env-kwargs (repeatable: --env camera.fov_deg=90 --env "
-                   "path=cycle); validated as gymnasium.make's keywords, an unknown key or a "
-                   "bad value is refused before any episode runs: " + _ENV_KWARGS_FORMS)
-    e.add_argument("--noise-scale", type=_finite_float("--noise-scale"), default=None,
-                   metavar="X", help="evaluate at noise scale X: every noise variance of the "
-                   "world times X (0: noise-free; the same as --env noise_scale=X); the "
-                   "policies' filters keep their own noise model")
+    e.add_argument(
+        "--env",
+        action="append",
+        default=None,
+        metavar="KEY=VALUE",
+        help="one env setting for every policy, on top of what each was trained "
+        "on and of --env-kwargs (repeatable: --env camera.fov_deg=90 --env "
+        "path=cycle); validated as gymnasium.make's keywords, an unknown key or a "
+        "bad value is refused before any episode runs: " + _ENV_KWARGS_FORMS,
+    )
+    e.add_argument(
+        "--noise-scale",
+        type=_finite_float("--noise-scale"),
+        default=None,
+        metavar="X",
+        help="evaluate at noise scale X: every noise variance of the "
+        "world times X (0: noise-free; the same as --env noise_scale=X); the "
+        "policies' filters keep their own noise model",
+    )
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
-    b = sub.add_parser("benchmark-rl", help="train PPO in every observation regime and a "
-                       "recurrent policy on raw sensors, evaluate all under noise and camera "
-                       "dropout (needs the rl extra; about an hour by default)")
-    b.add_argument("--quick", action="store_true",
-                   help="2 seeds of 8192 steps, 10 episodes at noise 1 and 16 and with "
-                   "dropout: a look in a minute or two (what CI runs)")
-    b.add_argument("--out", default="results/benchmark_rl",
-                   help="output folder (default results/benchmark_rl); finished runs found "
-                   "there with the same settings are reused")
-    b.add_argument("--entries", nargs="+", default=None, metavar="ALGO/REGIME",
-                   help="policy families (default all: " + ", ".join(ENTRY_NAMES) + ")")
-    b.add_argument("--seeds", type=_positive_int("--seeds", 1), default=None,
-                   help="training seeds per family (default 5)")
-    b.add_argument("--timesteps", type=_positive_int("--timesteps", 1), default=None,
-                   help="env steps per training run (default 1000000)")
-    b.add_argument("--episodes", type=_positive_int("--episodes", 1), default=None,
-                   help="held-out evaluation episodes per condition (default 100)")
-    b.add_argument("--noise-scales", nargs="+", type=_finite_float("--noise-scales"),
-                   default=None, metavar="X", help="noise-scale conditions (default 0.5 1 2 "
-                   "4 8 16)")
-    b.add_argument("--workers", type=_positive_int("--workers", 1), default=None,
-                   help="training runs at a time, one core each (default 2)")
-    b.add_argument("--conf-dir", default=None, metavar="DIR",
-                   help="a folder of zoo files (<algo>.yml: hyperparameters and training env "
-                   "settings; default the shipped agents/zoo)")
-    b.add_argument("--no-references", action="store_true",
-                   help="skip pure pursuit and the shipped policies")
+    b = sub.add_parser(
+        "benchmark-rl",
+        help="train PPO in every observation regime and a "
+        "recurrent policy on raw sensors, evaluate all under noise and camera "
+        "dropout (needs the rl extra; about an hour by default)",
+    )
+    b.add_argument(
+        "--quick",
+        action="store_true",
+        help="2 seeds of 8192 steps, 10 episodes at noise 1 and 16 and with "
+        "dropout: a look in a minute or two (what CI runs)",
+    )
+    b.add_argument(
+        "--out",
+        default="results/benchmark_rl",
+        help="output folder (default results/benchmark_rl); finished runs found "
+        "there with the same settings are reused",
+    )
+    b.add_argument(
+        "--entries",
+        nargs="+",
+        default=None,
+        metavar="ALGO/REGIME",
+        help="policy families (default all: " + ", ".join(ENTRY_NAMES) + ")",
+    )
+    b.add_argument(
+        "--seeds",
+        type=_positive_int("--seeds", 1),
+        default=None,
+        help="training seeds per family (default 5)",
+    )
+    b.add_argument(
+        "--timesteps",
+        type=_positive_int("--timesteps", 1),
+        default=None,
+        help="env steps per training run (default 1000000)",
+    )
+    b.add_argument(
+        "--episodes",
+        type=_positive_int("--episodes", 1),
+        default=None,
+        help="held-out evaluation episodes per condition (default 100)",
+    )
+    b.add_argument(
+        "--noise-scales",
+        nargs="+",
+        type=_finite_float("--noise-scales"),
+        default=None,
+        metavar="X",
+        help="noise-scale conditions (default 0.5 1 2 4 8 16)",
+    )
+    b.add_argument(
+        "--workers",
+        type=_positive_int("--workers", 1),
+        default=None,
+        help="training runs at a time, one core each (default 2)",
+    )
+    b.add_argument(
+        "--conf-dir",
+        default=None,
+        metavar="DIR",
+        help="a folder of zoo files (<algo>.yml: hyperparameters and training env "
+        "settings; default the shipped agents/zoo)",
+    )
+    b.add_argument(
+        "--no-references", action="store_true", help="skip pure pursuit and the shipped policies"
+    )
     b.add_argument("--no-progress", action="store_true", help="no progress bar")
-    return p  # fmt: skip
+    return p
 
 
 def benchmark_config_from_args(args: argparse.Namespace) -> Any:
@@ -266,9 +392,15 @@ def benchmark_config_from_args(args: argparse.Namespace) -> Any:
     from ftc_gym.experiments.benchmark_rl import BenchmarkConfig
 
     kw: dict[str, Any] = {}
-    for flag, key in (("entries", "entries"), ("seeds", "seeds"), ("timesteps", "timesteps"),
-                      ("episodes", "episodes"), ("noise_scales", "noise_scales"),
-                      ("workers", "workers"), ("conf_dir", "conf_dir")):  # fmt: skip
+    for flag, key in (
+        ("entries", "entries"),
+        ("seeds", "seeds"),
+        ("timesteps", "timesteps"),
+        ("episodes", "episodes"),
+        ("noise_scales", "noise_scales"),
+        ("workers", "workers"),
+        ("conf_dir", "conf_dir"),
+    ):
         v = getattr(args, flag)
         if v is not None:
             kw[key] = tuple(v) if isinstance(v, list) else v
@@ -277,14 +409,21 @@ def benchmark_config_from_args(args: argparse.Namespace) -> Any:
     return BenchmarkConfig.quick(**kw) if args.quick else BenchmarkConfig(**kw)
 
 
-_ENV_KWARGS_FORMS = ("KEY=VALUE or KEY:VALUE pairs (rl-zoo style; VALUE read as YAML: 0.05, "
-                     "true, cycle, [1, 2], {fov_deg: 90}; a dotted KEY sets one nested field, "
-                     "timing.episode_time=30) or one YAML/JSON mapping")  # fmt: skip
+_ENV_KWARGS_FORMS = (
+    "KEY=VALUE or KEY:VALUE pairs (rl-zoo style; VALUE read as YAML: 0.05, "
+    "true, cycle, [1, 2], {fov_deg: 90}; a dotted KEY sets one nested field, "
+    "timing.episode_time=30) or one YAML/JSON mapping"
+)
 
 
 def _env_kwargs_flag(parser: argparse.ArgumentParser, what: str) -> None:
-    parser.add_argument("--env-kwargs", nargs="+", default=None, metavar="KEY=VALUE",
-                        help=f"{what}: {_ENV_KWARGS_FORMS}")  # fmt: skip
+    parser.add_argument(
+        "--env-kwargs",
+        nargs="+",
+        default=None,
+        metavar="KEY=VALUE",
+        help=f"{what}: {_ENV_KWARGS_FORMS}",
+    )
 
 
 def parse_env_kwargs(tokens: Sequence[str] | None, flag: str = "--env-kwargs") -> dict[str, Any]:
@@ -305,6 +444,7 @@ def parse_env_kwargs(tokens: Sequence[str] | None, flag: str = "--env-kwargs") -
         def load(text: str) -> Any:
             return yaml.safe_load(text)
     except ImportError:  # pyyaml comes with the rl extra; JSON without it
+
         def load(text: str) -> Any:
             try:
                 return json.loads(text)
@@ -317,8 +457,7 @@ def parse_env_kwargs(tokens: Sequence[str] | None, flag: str = "--env-kwargs") -
             try:
                 value = load(tok)
             except Exception as exc:  # noqa: BLE001 - yaml's and json's errors alike
-                raise ValueError(f"{flag}: cannot read {tok!r} as a mapping: {exc}"
-                                 ) from None  # fmt: skip
+                raise ValueError(f"{flag}: cannot read {tok!r} as a mapping: {exc}") from None
             if not isinstance(value, dict) or not all(isinstance(k, str) for k in value):
                 raise ValueError(f"{flag}: {tok!r} is not a mapping of names")
             _set_all(out, value, flag)
@@ -330,8 +469,7 @@ def parse_env_kwargs(tokens: Sequence[str] | None, flag: str = "--env-kwargs") -
         try:
             value = load(text) if text else None
         except Exception as exc:  # noqa: BLE001
-            raise ValueError(f"{flag}: cannot read the value of {key} ({text!r}): {exc}"
-                             ) from None  # fmt: skip
+            raise ValueError(f"{flag}: cannot read the value of {key} ({text!r}): {exc}") from None
         if value == "None":
             value = None
         elif isinstance(value, str) and value.replace(" ", "").startswith("dict("):
@@ -350,8 +488,7 @@ def _set_all(out: dict[str, Any], items: dict[str, Any], flag: str = "--env-kwar
         for part in parents:
             nxt = d.setdefault(part, {})
             if not isinstance(nxt, dict):
-                raise ValueError(f"{flag}: {key} sets a field of {part}, which is "
-                                 f"already {nxt!r}")  # fmt: skip
+                raise ValueError(f"{flag}: {key} sets a field of {part}, which is already {nxt!r}")
             d = nxt
         if isinstance(value, dict) and isinstance(d.get(last), dict):
             d[last].update(value)
@@ -359,8 +496,9 @@ def _set_all(out: dict[str, Any], items: dict[str, Any], flag: str = "--env-kwar
             d[last] = value
 
 
-def evaluation_overrides(env: Sequence[str] | None, noise_scale: float | None,
-                         env_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:  # fmt: skip
+def evaluation_overrides(
+    env: Sequence[str] | None, noise_scale: float | None, env_kwargs: dict[str, Any] | None = None
+) -> dict[str, Any]:
     """``ftc-gym evaluate``'s ``--env KEY=VALUE`` tokens (:func:`parse_env_kwargs`) and
     ``--noise-scale X`` as ``gymnasium.make`` keywords, which go on top of every policy's
     own settings and of ``--env-kwargs`` (``env_kwargs``). ``ValueError`` when two flags
@@ -370,8 +508,10 @@ def evaluation_overrides(env: Sequence[str] | None, noise_scale: float | None,
     if noise_scale is not None:
         for flag, given in (("--env", out), ("--env-kwargs", env_kwargs or {})):
             if "noise_scale" in given:
-                raise ValueError(f"--noise-scale {noise_scale:g} and {flag} noise_scale="
-                                 f"{given['noise_scale']!r} both set the noise scale: give one")
+                raise ValueError(
+                    f"--noise-scale {noise_scale:g} and {flag} noise_scale="
+                    f"{given['noise_scale']!r} both set the noise scale: give one"
+                )
         out["noise_scale"] = noise_scale
     return out
 
@@ -392,33 +532,48 @@ def main(argv: Sequence[str] | None = None) -> int:
                     raise ValueError(str(exc)) from exc
             elif args.address is not None:
                 raise ValueError(f"--address ({args.address!r}) needs --backend ray")
-            start = ("starting Ray and its workers" if args.backend == "ray"
-                     else "starting the worker processes")  # fmt: skip
+            start = (
+                "starting Ray and its workers"
+                if args.backend == "ray"
+                else "starting the worker processes"
+            )
             with slow_start_notice(f"ftc-gym reproduce: {start}", enabled=not args.no_progress):
-                res = reproduce(out=args.out, trials=args.trials, seed=args.seed,
-                                workers=args.workers, figures_on=not args.no_figures,
-                                quick=args.quick, progress=not args.no_progress,
-                                profile=profile_from_args(args), backend=args.backend,
-                                address=args.address)  # fmt: skip
+                res = reproduce(
+                    out=args.out,
+                    trials=args.trials,
+                    seed=args.seed,
+                    workers=args.workers,
+                    figures_on=not args.no_figures,
+                    quick=args.quick,
+                    progress=not args.no_progress,
+                    profile=profile_from_args(args),
+                    backend=args.backend,
+                    address=args.address,
+                )
         except (ValueError, ConnectionError) as exc:  # ConnectionError: --address
             print(f"ftc-gym reproduce: error: {exc}", file=sys.stderr)
             return 2
-        print(f"wrote {res['out']}/report.md, trials.csv, summary.json "
-              f"in {res['elapsed_s']:.1f} s")  # fmt: skip
+        print(f"wrote {res['out']}/report.md, trials.csv, summary.json in {res['elapsed_s']:.1f} s")
         s = res["summary"]
         for m, v in s.items():
-            print(f"  {m:24s} paper_xy {v['paper_xy']['mean']:.3f}  rmse_xy "
-                  f"{v['rmse_xy']['mean']:.3f}  rmse_theta {v['rmse_theta']['mean']:.4f}  "
-                  f"rmse_xdot {v['rmse_xdot']['mean']:.4f}")  # fmt: skip
+            print(
+                f"  {m:24s} paper_xy {v['paper_xy']['mean']:.3f}  rmse_xy "
+                f"{v['rmse_xy']['mean']:.3f}  rmse_theta {v['rmse_theta']['mean']:.4f}  "
+                f"rmse_xdot {v['rmse_xdot']['mean']:.4f}"
+            )
         return 0
     if args.command == "reference-check":
         import os
 
         from ftc_gym.experiments.reference_loop import reference_check
 
-        text = reference_check(args.trials, args.sweep_trials, args.seed,
-                               args.workers or os.cpu_count() or 1,
-                               progress=not args.no_progress)  # fmt: skip
+        text = reference_check(
+            args.trials,
+            args.sweep_trials,
+            args.seed,
+            args.workers or os.cpu_count() or 1,
+            progress=not args.no_progress,
+        )
         print(text)
         if args.out:
             with open(args.out, "w") as fh:
@@ -429,21 +584,35 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         try:
             env_kwargs = parse_env_kwargs(args.env_kwargs)
-            with slow_start_notice("ftc-gym train: loading torch and stable-baselines3, "
-                                   "building the envs", enabled=not args.no_progress):
-                res = train(args.algo, args.timesteps, args.seed, args.out, args.vec,
-                            args.observation, args.n_envs,
-                            checkpoint_freq=args.checkpoint_freq,
-                            progress_bar=not args.no_progress, env_kwargs=env_kwargs,
-                            conf_file=args.conf_file, tensorboard_log=args.tensorboard,
-                            eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
-                            eval_seed=args.eval_seed)  # fmt: skip
+            with slow_start_notice(
+                "ftc-gym train: loading torch and stable-baselines3, building the envs",
+                enabled=not args.no_progress,
+            ):
+                res = train(
+                    args.algo,
+                    args.timesteps,
+                    args.seed,
+                    args.out,
+                    args.vec,
+                    args.observation,
+                    args.n_envs,
+                    checkpoint_freq=args.checkpoint_freq,
+                    progress_bar=not args.no_progress,
+                    env_kwargs=env_kwargs,
+                    conf_file=args.conf_file,
+                    tensorboard_log=args.tensorboard,
+                    eval_freq=args.eval_freq,
+                    eval_episodes=args.eval_episodes,
+                    eval_seed=args.eval_seed,
+                )
         except (ValueError, TypeError, FileNotFoundError) as exc:  # TypeError: unknown options
             print(f"ftc-gym train: error: {exc}", file=sys.stderr)
             return 2
-        print(f"saved {res.model_path} after {res.timesteps} steps in {res.wall_time_s:.1f} s "
-              f"({res.fps:.0f} steps/s)" + (f"; best evaluated policy in {res.best_path}"
-                                            if res.best_path else ""))  # fmt: skip
+        print(
+            f"saved {res.model_path} after {res.timesteps} steps in {res.wall_time_s:.1f} s "
+            f"({res.fps:.0f} steps/s)"
+            + (f"; best evaluated policy in {res.best_path}" if res.best_path else "")
+        )
         return 0
     if args.command == "evaluate":
         from ftc_gym.experiments.evaluation import evaluate, table
@@ -457,14 +626,21 @@ def main(argv: Sequence[str] | None = None) -> int:
                 from ftc_gym.agents.rl import conf_env_kwargs, evaluation_env_kwargs
 
                 env_kwargs = merge_settings(
-                    evaluation_env_kwargs(conf_env_kwargs(args.conf_file)), env_kwargs)
+                    evaluation_env_kwargs(conf_env_kwargs(args.conf_file)), env_kwargs
+                )
             env_kwargs = merge_settings(env_kwargs, given)
-            with slow_start_notice("ftc-gym evaluate: loading the policies (torch)",
-                                   enabled=not args.no_progress):
-                results = evaluate(args.policy, args.episodes, args.seed, args.out,
-                                   progress=not args.no_progress,
-                                   trust_pickle=args.trust_pickle,
-                                   env_kwargs=env_kwargs)  # fmt: skip
+            with slow_start_notice(
+                "ftc-gym evaluate: loading the policies (torch)", enabled=not args.no_progress
+            ):
+                results = evaluate(
+                    args.policy,
+                    args.episodes,
+                    args.seed,
+                    args.out,
+                    progress=not args.no_progress,
+                    trust_pickle=args.trust_pickle,
+                    env_kwargs=env_kwargs,
+                )
         except (ValueError, TypeError, FileNotFoundError) as exc:
             print(f"ftc-gym evaluate: error: {exc}", file=sys.stderr)
             return 2
@@ -476,20 +652,31 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         try:
             cfg = benchmark_config_from_args(args)
-            with slow_start_notice("ftc-gym benchmark-rl: loading torch, starting the "
-                                   "training workers", enabled=not args.no_progress):
-                doc = benchmark_rl(cfg, args.out, progress=not args.no_progress,
-                                   log=lambda line: print(line, file=sys.stderr, flush=True))
+            with slow_start_notice(
+                "ftc-gym benchmark-rl: loading torch, starting the training workers",
+                enabled=not args.no_progress,
+            ):
+                doc = benchmark_rl(
+                    cfg,
+                    args.out,
+                    progress=not args.no_progress,
+                    log=lambda line: print(line, file=sys.stderr, flush=True),
+                )
         except (ValueError, TypeError, FileNotFoundError) as exc:
             print(f"ftc-gym benchmark-rl: error: {exc}", file=sys.stderr)
             return 2
         except KeyboardInterrupt:  # the workers are stopped; finished runs are on disk
-            print(f"ftc-gym benchmark-rl: interrupted; the finished runs are in {args.out}/runs "
-                  "and the same command picks up from them", file=sys.stderr)  # fmt: skip
+            print(
+                f"ftc-gym benchmark-rl: interrupted; the finished runs are in {args.out}/runs "
+                "and the same command picks up from them",
+                file=sys.stderr,
+            )
             return 130
         print((FsPath(args.out) / "benchmark.md").read_text())
-        print(f"wrote {args.out}/benchmark.json, benchmark.md, benchmark.png in "
-              f"{doc['cost']['wall_time_s'] / 60:.1f} min")  # fmt: skip
+        print(
+            f"wrote {args.out}/benchmark.json, benchmark.md, benchmark.png in "
+            f"{doc['cost']['wall_time_s'] / 60:.1f} min"
+        )
         return 0
     return 2  # pragma: no cover - argparse enforces the subcommand
 

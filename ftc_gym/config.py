@@ -46,8 +46,9 @@ FIELD_PATH = {"accuracy": "accuracy", "freight_frenzy": "cycle"}
 PATH_EPISODE_TIME = {"accuracy": 15.0, "cycle": 60.0}
 
 
-def _positive(obj: Any, cls: str, *names: str, unit: str = "in", high: float = 1e6,
-              low: float = 0.0) -> None:  # fmt: skip
+def _positive(
+    obj: Any, cls: str, *names: str, unit: str = "in", high: float = 1e6, low: float = 0.0
+) -> None:
     """Each field in (low, high] (or [low, high] for low > 0), converted to float.
 
     The upper bounds keep every accepted value from overflowing anything downstream
@@ -60,8 +61,7 @@ def _positive(obj: Any, cls: str, *names: str, unit: str = "in", high: float = 1
 
 def _nonnegative(obj: Any, cls: str, *names: str, high: float = 1e6, unit: str = "") -> None:
     for n in names:
-        object.__setattr__(obj, n, check_range(f"{cls}.{n}", getattr(obj, n), 0.0, high,
-                                               unit=unit))  # fmt: skip
+        object.__setattr__(obj, n, check_range(f"{cls}.{n}", getattr(obj, n), 0.0, high, unit=unit))
 
 
 @dataclass(frozen=True)
@@ -151,9 +151,16 @@ class Camera:
         object.__setattr__(
             self,
             "fov_deg",
-            check_range("Camera.fov_deg", self.fov_deg, 0.0, 180.0, low_open=True,
-                        high_open=True, unit="degrees"),
-        )  # fmt: skip
+            check_range(
+                "Camera.fov_deg",
+                self.fov_deg,
+                0.0,
+                180.0,
+                low_open=True,
+                high_open=True,
+                unit="degrees",
+            ),
+        )
         _nonnegative(self, "Camera", "slope", high=1e3)
         _nonnegative(self, "Camera", "floor")
         if not isinstance(self.enabled, bool):
@@ -232,8 +239,17 @@ class RewardWeights:
 MAX_NOISE_SCALE = 1e3
 
 
-def _range(cls: str, name: str, value: Any, low: float, high: float, *, low_open: bool,
-           high_open: bool, unit: str) -> tuple[float, float] | None:  # fmt: skip
+def _range(
+    cls: str,
+    name: str,
+    value: Any,
+    low: float,
+    high: float,
+    *,
+    low_open: bool,
+    high_open: bool,
+    unit: str,
+) -> tuple[float, float] | None:
     """``value`` as a ``(low, high)`` pair of floats with ``low <= high``, both inside the
     interval ``low``..``high`` (open where ``*_open``), or None; else ``ValueError`` naming
     ``cls.name`` and the accepted range."""
@@ -241,18 +257,22 @@ def _range(cls: str, name: str, value: Any, low: float, high: float, *, low_open
         return None
     lb, hb = "(" if low_open else "[", ")" if high_open else "]"
     u = f" {unit}" if unit else ""
-    what = (f"{cls}.{name} must be None or a pair (low, high) with low <= high, both in "
-            f"{lb}{low:g}, {high:g}{hb}{u}")  # fmt: skip
+    what = (
+        f"{cls}.{name} must be None or a pair (low, high) with low <= high, both in "
+        f"{lb}{low:g}, {high:g}{hb}{u}"
+    )
     if isinstance(value, (str, bytes, dict)):
         raise ValueError(f"{what}, got {value!r}")
     try:
         lo, hi = value
     except (TypeError, ValueError):
         raise ValueError(f"{what}, got {value!r}") from None
-    lo = check_range(f"{cls}.{name}[0]", lo, low, high, low_open=low_open,
-                     high_open=high_open, unit=unit)  # fmt: skip
-    hi = check_range(f"{cls}.{name}[1]", hi, low, high, low_open=low_open,
-                     high_open=high_open, unit=unit)  # fmt: skip
+    lo = check_range(
+        f"{cls}.{name}[0]", lo, low, high, low_open=low_open, high_open=high_open, unit=unit
+    )
+    hi = check_range(
+        f"{cls}.{name}[1]", hi, low, high, low_open=low_open, high_open=high_open, unit=unit
+    )
     if lo > hi:
         raise ValueError(f"{what}, got {value!r} (low > high)")
     return (lo, hi)
@@ -295,13 +315,34 @@ class Randomization:
     def __post_init__(self) -> None:
         if not isinstance(self.log_uniform, bool):
             raise ValueError(f"Randomization.log_uniform must be a bool, got {self.log_uniform!r}")
-        object.__setattr__(self, "noise_scale", _range(
-            "Randomization", "noise_scale", self.noise_scale, 0.0, MAX_NOISE_SCALE,
-            low_open=self.log_uniform, high_open=False,
-            unit="(log-uniform)" if self.log_uniform else ""))  # fmt: skip
-        object.__setattr__(self, "fov_deg", _range(
-            "Randomization", "fov_deg", self.fov_deg, 0.0, 180.0, low_open=True,
-            high_open=True, unit="degrees"))  # fmt: skip
+        object.__setattr__(
+            self,
+            "noise_scale",
+            _range(
+                "Randomization",
+                "noise_scale",
+                self.noise_scale,
+                0.0,
+                MAX_NOISE_SCALE,
+                low_open=self.log_uniform,
+                high_open=False,
+                unit="(log-uniform)" if self.log_uniform else "",
+            ),
+        )
+        object.__setattr__(
+            self,
+            "fov_deg",
+            _range(
+                "Randomization",
+                "fov_deg",
+                self.fov_deg,
+                0.0,
+                180.0,
+                low_open=True,
+                high_open=True,
+                unit="degrees",
+            ),
+        )
 
     #: the randomized parameters, in the order they are drawn
     PARAMETERS = ("noise_scale", "fov_deg")
@@ -383,8 +424,13 @@ class EnvConfig:
         path, fld, timing = self.path, self.field, self.timing
         # which of path / field / timing were left to the presets (make_config keeps
         # them so when it replaces the others); a plain attribute, not a field
-        object.__setattr__(self, "_implied", frozenset(
-            k for k, v in (("path", path), ("field", fld), ("timing", timing)) if v is None))
+        object.__setattr__(
+            self,
+            "_implied",
+            frozenset(
+                k for k, v in (("path", path), ("field", fld), ("timing", timing)) if v is None
+            ),
+        )
         if path is None:
             path = FIELD_PATH.get(fld, "accuracy") if isinstance(fld, str) else "accuracy"
         if fld is None:
@@ -419,10 +465,16 @@ class EnvConfig:
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"EnvConfig.{name} must be a bool, got {getattr(self, name)!r}")
         object.__setattr__(
-            self, "random_start_fraction",
-            check_range("EnvConfig.random_start_fraction", self.random_start_fraction, 0.0,
-                        1.0, low_open=True),
-        )  # fmt: skip
+            self,
+            "random_start_fraction",
+            check_range(
+                "EnvConfig.random_start_fraction",
+                self.random_start_fraction,
+                0.0,
+                1.0,
+                low_open=True,
+            ),
+        )
 
 
 def _check_path_fits(path: Path, fld: Field, step: float = 1.0) -> None:
@@ -451,8 +503,11 @@ def _check_path_fits(path: Path, fld: Field, step: float = 1.0) -> None:
                 why = f"is inside the obstacle {ob.name or kind!r}"
                 break
         preset = path.name.rstrip("0123456789")
-        hint = (f" (the {preset!r} path's field is {PATH_FIELD[preset]!r})"
-                if preset in PATH_FIELD else "")  # fmt: skip
+        hint = (
+            f" (the {preset!r} path's field is {PATH_FIELD[preset]!r})"
+            if preset in PATH_FIELD
+            else ""
+        )
         raise ValueError(
             f"path {path.name!r} does not fit field {fld.name!r}: {label(k)} "
             f"({x:g}, {y:g}) {why} (walls x in [{fld.xmin:g}, {fld.xmax:g}], y in "
@@ -461,23 +516,32 @@ def _check_path_fits(path: Path, fld: Field, step: float = 1.0) -> None:
 
 
 #: The nested settings of :class:`EnvConfig`: field name -> its dataclass.
-NESTED = {"geometry": RobotGeometry, "process_noise": ProcessNoise,
-          "encoder_noise": EncoderNoise, "camera": Camera, "timing": Timing,
-          "reward": RewardWeights, "randomization": Randomization}  # fmt: skip
+NESTED = {
+    "geometry": RobotGeometry,
+    "process_noise": ProcessNoise,
+    "encoder_noise": EncoderNoise,
+    "camera": Camera,
+    "timing": Timing,
+    "reward": RewardWeights,
+    "randomization": Randomization,
+}
 
 
 def _hints(unknown: list[str], known: set[str]) -> str:
-    """" (did you mean ...)" for misspelt names, or where a nested setting lives."""
+    """ " (did you mean ...)" for misspelt names, or where a nested setting lives."""
     import difflib
 
     out = []
     for name in unknown:
-        owners = [k for k, cls in NESTED.items()
-                  if name in {f.name for f in dataclasses.fields(cls)}]  # fmt: skip
+        owners = [
+            k for k, cls in NESTED.items() if name in {f.name for f in dataclasses.fields(cls)}
+        ]
         if owners:
             o = owners[0]
-            out.append(f"{name} is a field of {NESTED[o].__name__}: pass "
-                       f"{o}={NESTED[o].__name__}({name}=...)")  # fmt: skip
+            out.append(
+                f"{name} is a field of {NESTED[o].__name__}: pass "
+                f"{o}={NESTED[o].__name__}({name}=...)"
+            )
             continue
         close = difflib.get_close_matches(name, sorted(known), n=1)
         if close:
@@ -485,8 +549,7 @@ def _hints(unknown: list[str], known: set[str]) -> str:
     return f" ({'; '.join(out)})" if out else ""
 
 
-def make_config(config: EnvConfig | dict[str, Any] | None = None, **overrides: Any
-                ) -> EnvConfig:  # fmt: skip
+def make_config(config: EnvConfig | dict[str, Any] | None = None, **overrides: Any) -> EnvConfig:
     """``config`` (default :class:`EnvConfig`; or a dict of its fields, as a spec's JSON
     holds it) with top-level fields replaced by ``overrides``.
 
@@ -504,8 +567,10 @@ def make_config(config: EnvConfig | dict[str, Any] | None = None, **overrides: A
     known = {f.name for f in dataclasses.fields(EnvConfig)}
     unknown = sorted(set(overrides) - known)
     if unknown:
-        raise TypeError(f"unknown EnvConfig option(s) {unknown}{_hints(unknown, known)}; "
-                        f"accepted: {sorted(known)}")  # fmt: skip
+        raise TypeError(
+            f"unknown EnvConfig option(s) {unknown}{_hints(unknown, known)}; "
+            f"accepted: {sorted(known)}"
+        )
     implied = {k: None for k in getattr(base, "_implied", ()) if k not in overrides}
     return dataclasses.replace(base, **implied, **overrides)
 
@@ -554,12 +619,14 @@ class FilterConfig:
 
     def __post_init__(self) -> None:
         # Q's variances keep P positive definite (NEES defined) even with P0 = 0
-        _positive(self, "FilterConfig", "position_var_rate", "velocity_var", unit="",
-                  high=1e12, low=1e-12)  # fmt: skip
+        _positive(
+            self, "FilterConfig", "position_var_rate", "velocity_var", unit="", high=1e12, low=1e-12
+        )
         _nonnegative(self, "FilterConfig", "encoder_slope", "camera_slope", high=1e3)
         # R's floors keep S positive definite and well conditioned: at least 1e-12
-        _positive(self, "FilterConfig", "encoder_floor", "camera_floor", unit="", high=1e12,
-                  low=1e-12)  # fmt: skip
+        _positive(
+            self, "FilterConfig", "encoder_floor", "camera_floor", unit="", high=1e12, low=1e-12
+        )
         try:
             iv = tuple(self.initial_variance)
         except TypeError:

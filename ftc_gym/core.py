@@ -105,8 +105,16 @@ END_NAMES: tuple[str, ...] = _ftc_core.END_NAMES
 
 #: The score's accumulator fields in the order of :mod:`ftc_gym.estimation.metrics`
 #: (``A_SQ`` .. ``A_NIS_N``), for :func:`ftc_gym.estimation.metrics.summarize_batch`.
-ACCUMULATOR_FIELDS = ("sq_error", "distance", "nees_sum", "steps", "fixes", "nis_sum",
-                      "nis_dof", "nis_steps")  # fmt: skip
+ACCUMULATOR_FIELDS = (
+    "sq_error",
+    "distance",
+    "nees_sum",
+    "steps",
+    "fixes",
+    "nis_sum",
+    "nis_dof",
+    "nis_steps",
+)
 
 # the readings of sensor_limits() whose bounds the params carry
 _LIMIT_NAMES = ("E_L", "camera_x", "camera_y", "camera_theta")
@@ -114,8 +122,15 @@ _LIMIT_NAMES = ("E_L", "camera_x", "camera_y", "camera_theta")
 
 #: The fields of a world's noise model and camera that a robot can hold on its own
 #: (:meth:`CoreSimulator.set_world`), in ``ftc_params`` and ``ftc_robot`` alike.
-NOISE_FIELDS = ("std_pos", "std_vel", "encoder_slope", "encoder_floor", "camera_slope",
-                "camera_floor", "half_fov")  # fmt: skip
+NOISE_FIELDS = (
+    "std_pos",
+    "std_vel",
+    "encoder_slope",
+    "encoder_floor",
+    "camera_slope",
+    "camera_floor",
+    "half_fov",
+)
 
 
 #: A robot's episode's world as :meth:`CoreSimulator.set_world` sets it (``worlds``).
@@ -262,9 +277,18 @@ class CoreSimulator(Threaded):
 
     def _bind(self) -> None:
         m = self.model
-        self._batch = _ftc_core.Batch(m.params, m.images, m.path, self.robots, self.packets,
-                                      self.tasks, self.actions, self.readings,
-                                      self.reward_params, self.outcomes)  # fmt: skip
+        self._batch = _ftc_core.Batch(
+            m.params,
+            m.images,
+            m.path,
+            self.robots,
+            self.packets,
+            self.tasks,
+            self.actions,
+            self.readings,
+            self.reward_params,
+            self.outcomes,
+        )
         self._batch.threads = self._threads
 
     def _binding(self) -> Any:
@@ -279,8 +303,9 @@ class CoreSimulator(Threaded):
         self.__dict__.update(state)
         self._bind()
 
-    def start_robot(self, i: int, state: np.ndarray, progress: float,
-                    rng: np.random.Generator) -> None:  # fmt: skip
+    def start_robot(
+        self, i: int, state: np.ndarray, progress: float, rng: np.random.Generator
+    ) -> None:
         """Put robot ``i`` at the true ``state`` (6, see :class:`ftc_gym.state.S`) with path
         progress ``progress`` (in), at rest (wheels 0, tick 0), its noise streams drawn
         from ``rng`` as :meth:`ftc_gym.noise.NoiseStreams.reset_robot` draws them. Call
@@ -288,8 +313,9 @@ class CoreSimulator(Threaded):
         # one call: the streams' words drawn from rng's bit generator, state, wheels 0,
         # tick 0, the world's noise model and camera (own_model 0; set_world gives it its
         # own), task state and outcome cleared
-        self._batch.start_drawn(i, np.ascontiguousarray(state, dtype=np.float64), progress,
-                                rng.bit_generator)  # fmt: skip
+        self._batch.start_drawn(
+            i, np.ascontiguousarray(state, dtype=np.float64), progress, rng.bit_generator
+        )
         self.worlds[i] = self._world0
 
     def set_world(self, i: int, noise_scale: float, fov_deg: float) -> None:
@@ -331,8 +357,10 @@ class CoreSimulator(Threaded):
 
 def check_threads(value: object) -> int:
     """``value`` as a thread count in [1, 256], else ``ValueError`` naming it."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not (
-        1 <= value <= 256
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, np.integer))
+        or not (1 <= value <= 256)
     ):
         raise ValueError(f"threads must be an int in [1, 256], got {value!r}")
     return int(value)
@@ -341,8 +369,10 @@ def check_threads(value: object) -> int:
 def score_accumulators(score: np.ndarray) -> np.ndarray:
     """The metric accumulators ``(N, ACC_DIM)`` of scores ``(N,)`` (:data:`SCORE_DTYPE`),
     laid out as :func:`ftc_gym.estimation.metrics.summarize_batch` reads them."""
-    cols = [np.asarray(score[f], dtype=np.float64).reshape(score.shape[0], -1)
-            for f in ACCUMULATOR_FIELDS]  # fmt: skip
+    cols = [
+        np.asarray(score[f], dtype=np.float64).reshape(score.shape[0], -1)
+        for f in ACCUMULATOR_FIELDS
+    ]
     out = np.concatenate(cols, axis=1)
     assert out.shape[1] == ACC_DIM
     return out
@@ -362,9 +392,13 @@ class CoreFilterModel:
 
     @classmethod
     def from_config(
-        cls, env: EnvConfig, flt: FilterConfig, mode: str, truth_observation: bool = False,
+        cls,
+        env: EnvConfig,
+        flt: FilterConfig,
+        mode: str,
+        truth_observation: bool = False,
         readings_float32: bool = True,
-    ) -> CoreFilterModel:  # fmt: skip
+    ) -> CoreFilterModel:
         """The constants of the paper's EKF and of the policy features.
 
         ``mode``: one of :data:`ftc_gym.estimation.modes.MODES`. ``readings_float32``: the
@@ -377,11 +411,13 @@ class CoreFilterModel:
         fp["mode"] = mode_id(mode)
         fp["n_images"] = world.images.shape[0]
         if flt.camera_gating not in ("true", "predicted"):
-            raise ValueError(f"flt.camera_gating must be 'true' or 'predicted', "
-                             f"got {flt.camera_gating!r}")  # fmt: skip
+            raise ValueError(
+                f"flt.camera_gating must be 'true' or 'predicted', got {flt.camera_gating!r}"
+            )
         if flt.jacobian_at not in ("previous", "predicted"):
-            raise ValueError(f"flt.jacobian_at must be 'previous' or 'predicted', "
-                             f"got {flt.jacobian_at!r}")  # fmt: skip
+            raise ValueError(
+                f"flt.jacobian_at must be 'previous' or 'predicted', got {flt.jacobian_at!r}"
+            )
         fp["gate_predicted"] = 1 if flt.camera_gating == "predicted" else 0
         fp["wrap_innovation"] = 1 if flt.wrap_innovation else 0
         fp["jacobian_predicted"] = 1 if flt.jacobian_at == "predicted" else 0

@@ -48,9 +48,14 @@ def transition(s: np.ndarray, body_vel: np.ndarray, dt: float) -> None:
 
 
 def truth_substeps(
-    s: np.ndarray, body_vel: np.ndarray, dt: float, std_pos: float, std_vel: float,
-    noise: np.ndarray, substeps: int,
-) -> None:  # fmt: skip
+    s: np.ndarray,
+    body_vel: np.ndarray,
+    dt: float,
+    std_pos: float,
+    std_vel: float,
+    noise: np.ndarray,
+    substeps: int,
+) -> None:
     """In place, ``substeps`` truth steps of ``dt`` s under a constant wheel command.
 
     Each step is eq. 25 plus the process noise of eq. 26: the standard normals

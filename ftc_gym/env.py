@@ -60,9 +60,11 @@ def check_seed(seed: Any, name: str = "seed") -> int | None:
 
 
 def parse_reset_options(
-    config: EnvConfig, options: dict[str, Any] | None, n: int | None = None,
+    config: EnvConfig,
+    options: dict[str, Any] | None,
+    n: int | None = None,
     extra: tuple[str, ...] = (),
-) -> tuple[np.ndarray | None, float | None]:  # fmt: skip
+) -> tuple[np.ndarray | None, float | None]:
     """Validate ``reset``'s options before anything changes; returns ``(state, progress)``.
 
     ``state``: a finite 6-vector ``[x, y, theta, xdot, ydot, thetadot]`` (in, rad, in/s,
@@ -91,8 +93,9 @@ def parse_reset_options(
         state = s
     progress = None
     if opts.get("progress") is not None:
-        progress = check_range("options['progress']", opts["progress"], 0.0,
-                               config.path.length, unit="in")  # fmt: skip
+        progress = check_range(
+            "options['progress']", opts["progress"], 0.0, config.path.length, unit="in"
+        )
     return state, progress
 
 
@@ -117,9 +120,11 @@ def validate_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
 
 
 def start_state(
-    config: EnvConfig, rng: np.random.Generator | None, state: np.ndarray | None = None,
+    config: EnvConfig,
+    rng: np.random.Generator | None,
+    state: np.ndarray | None = None,
     progress: float | None = None,
-) -> tuple[np.ndarray, float]:  # fmt: skip
+) -> tuple[np.ndarray, float]:
     """The start state of an episode and its arc length along the path (in).
 
     ``state`` (a validated 6-vector, :func:`parse_reset_options`) and ``progress`` (arc
@@ -145,9 +150,14 @@ def start_state(
     return start, s0
 
 
-def start_episode(sim: CoreSimulator, i: int, config: EnvConfig, rng: np.random.Generator,
-                  state: np.ndarray | None = None, progress: float | None = None
-                  ) -> np.ndarray:  # fmt: skip
+def start_episode(
+    sim: CoreSimulator,
+    i: int,
+    config: EnvConfig,
+    rng: np.random.Generator,
+    state: np.ndarray | None = None,
+    progress: float | None = None,
+) -> np.ndarray:
     """Put robot ``i`` of ``sim`` at its episode's start (:func:`start_state`, drawn from
     ``rng``, then its noise streams' states from the same ``rng``, then, with
     ``config.randomization``, its episode's world: noise scale and camera field of view,

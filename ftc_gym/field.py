@@ -109,8 +109,9 @@ def _as_tuple(name: str, value: object, what: str) -> tuple:
     try:
         return tuple(value)  # type: ignore[arg-type]
     except TypeError:
-        raise ValueError(f"{name} must be a sequence of {what} (may be empty), got {value!r}"
-                         ) from None
+        raise ValueError(
+            f"{name} must be a sequence of {what} (may be empty), got {value!r}"
+        ) from None
 
 
 @dataclass(frozen=True)
@@ -146,9 +147,10 @@ class Field:
                 raise ValueError(f"Field.images[{i}] must be an Image, got {type(im).__name__}")
         obstacles = tuple(
             _obstacle(ob, f"Field.obstacles[{i}]")
-            for i, ob in enumerate(_as_tuple("Field.obstacles", self.obstacles,
-                                             "CircleObstacle / RectObstacle"))
-        )  # fmt: skip
+            for i, ob in enumerate(
+                _as_tuple("Field.obstacles", self.obstacles, "CircleObstacle / RectObstacle")
+            )
+        )
         for i, ob in enumerate(obstacles):
             if not isinstance(ob, (CircleObstacle, RectObstacle)):
                 raise ValueError(

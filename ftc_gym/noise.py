@@ -145,8 +145,9 @@ def _load(st: np.ndarray, o: int):  # noqa: ANN202
     return st[o], st[o + 1], st[o + 2], st[o + 3]
 
 
-def _store(st: np.ndarray, o: int, s0: np.uint64, s1: np.uint64, s2: np.uint64,
-           s3: np.uint64) -> None:  # fmt: skip
+def _store(
+    st: np.ndarray, o: int, s0: np.uint64, s1: np.uint64, s2: np.uint64, s3: np.uint64
+) -> None:
     """Write a stream's state back to ``st[o : o + 4]``."""
     st[o] = s0
     st[o + 1] = s1

@@ -96,8 +96,11 @@ class Path:
                 raise ValueError(
                     f"Path.start must be (x, y, theta) in inches/radians, got {self.start!r}"
                 ) from None
-            start = (check_coord("Path.start[0]", sx), check_coord("Path.start[1]", sy),
-                     check_real("Path.start[2]", sth))  # fmt: skip
+            start = (
+                check_coord("Path.start[0]", sx),
+                check_coord("Path.start[1]", sy),
+                check_real("Path.start[2]", sth),
+            )
         pts.setflags(write=False)
         cum.setflags(write=False)
         object.__setattr__(self, "waypoints", tuple(wps))
@@ -149,12 +152,24 @@ def accuracy_path() -> Path:
     """The localization-test path of paper Figure 7; start state all zeros."""
     h = math.pi
     wps = (
-        (0.0, 0.0, h / 2), (0.0, 25.0, h / 6), (50.0, 50.0, h / 6), (50.0, 75.0, h / 2),
-        (75.3, 71.7, None), (87.4, 66.7, None), (95.2, 61.7, None), (100.7, 56.7, None),
-        (104.5, 51.7, None), (107.2, 46.7, None), (108.7, 31.7, None), (107.2, 26.7, None),
-        (104.5, 21.7, None), (100.7, 16.7, None), (95.2, 11.7, None), (87.4, 6.7, None),
+        (0.0, 0.0, h / 2),
+        (0.0, 25.0, h / 6),
+        (50.0, 50.0, h / 6),
+        (50.0, 75.0, h / 2),
+        (75.3, 71.7, None),
+        (87.4, 66.7, None),
+        (95.2, 61.7, None),
+        (100.7, 56.7, None),
+        (104.5, 51.7, None),
+        (107.2, 46.7, None),
+        (108.7, 31.7, None),
+        (107.2, 26.7, None),
+        (104.5, 21.7, None),
+        (100.7, 16.7, None),
+        (95.2, 11.7, None),
+        (87.4, 6.7, None),
         (75.3, 1.7, h),
-    )  # fmt: skip
+    )
     return Path(tuple(Waypoint(*w) for w in wps), start=(0.0, 0.0, 0.0), name="accuracy")
 
 
@@ -208,9 +223,14 @@ def get_path(path_or_name: Path | str | dict[str, Any] | list[Any]) -> Path:
 
 
 def project_on_path(
-    points: np.ndarray, cumlen: np.ndarray, px: float, py: float, s_prev: float,
-    back: float, ahead: float,
-) -> tuple[float, float, int]:  # fmt: skip
+    points: np.ndarray,
+    cumlen: np.ndarray,
+    px: float,
+    py: float,
+    s_prev: float,
+    back: float,
+    ahead: float,
+) -> tuple[float, float, int]:
     """Nearest point of the path to ``(px, py)`` within the arc-length window
     ``[s_prev - back, s_prev + ahead]`` (inches).
 

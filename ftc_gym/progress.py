@@ -25,8 +25,9 @@ def _cancel_pending() -> None:
 
 
 @contextmanager
-def slow_start_notice(what: str, after: float = 1.0, stream: TextIO | None = None,
-                      enabled: bool = True) -> Iterator[None]:  # fmt: skip
+def slow_start_notice(
+    what: str, after: float = 1.0, stream: TextIO | None = None, enabled: bool = True
+) -> Iterator[None]:
     """Within the block, print ``what`` (one line, to ``stream``, default stderr) once if
     ``after`` seconds pass before the first :func:`progress_bar` appears (``enabled``
     False: never, for a run without progress bars)."""

@@ -50,8 +50,12 @@ __all__ = [
 ]
 
 #: The task features: the columns of :data:`OBS_NAMES` that depend on the path.
-TASK_FEATURE_NAMES = ("lookahead_x_body", "lookahead_y_body", "progress_fraction",
-                      "distance_to_goal")  # fmt: skip
+TASK_FEATURE_NAMES = (
+    "lookahead_x_body",
+    "lookahead_y_body",
+    "progress_fraction",
+    "distance_to_goal",
+)
 _POSE = tuple(range(6))  # x, y, theta, xdot, ydot, thetadot
 _TASK = tuple(OBS_NAMES.index(n) for n in TASK_FEATURE_NAMES)
 _ALL = tuple(range(len(OBS_NAMES)))
@@ -186,5 +190,6 @@ def regime_of(observation: str) -> Regime:
     try:
         return REGIMES[observation]
     except (KeyError, TypeError):
-        raise ValueError(f"observation must be one of {OBSERVATIONS}, got {observation!r}"
-                         ) from None  # fmt: skip
+        raise ValueError(
+            f"observation must be one of {OBSERVATIONS}, got {observation!r}"
+        ) from None

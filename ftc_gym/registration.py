@@ -30,8 +30,11 @@ def episode_settings(
         repeat = ticks_of("policy_period", policy_period, period, step="control period")
     if max_episode_steps is None:
         return config, repeat
-    if (isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, int)
-            or not 1 <= max_episode_steps <= 10**8):  # fmt: skip
+    if (
+        isinstance(max_episode_steps, bool)
+        or not isinstance(max_episode_steps, int)
+        or not 1 <= max_episode_steps <= 10**8
+    ):
         raise ValueError(f"max_episode_steps must be an int in [1, 1e8], got {max_episode_steps!r}")
     t = config.timing
     want = max_episode_steps * repeat * t.substeps
@@ -56,8 +59,10 @@ def _make_episode_steps() -> int | None:
     for _ in range(4):
         if frame is None:
             return None
-        if (frame.f_code.co_name == "make"
-                and frame.f_globals.get("__name__") == "gymnasium.envs.registration"):  # fmt: skip
+        if (
+            frame.f_code.co_name == "make"
+            and frame.f_globals.get("__name__") == "gymnasium.envs.registration"
+        ):
             steps = frame.f_locals.get("max_episode_steps")
             if steps is None:
                 steps = getattr(frame.f_locals.get("env_spec"), "max_episode_steps", None)
@@ -105,17 +110,20 @@ def make_ftc_env(
     fc = filter_config_of(filter_config)
     if max_episode_steps is None:
         max_episode_steps = _make_episode_steps()
-    cfg, repeat = episode_settings(make_config(config, **overrides), policy_period,
-                                   max_episode_steps)  # fmt: skip
+    cfg, repeat = episode_settings(
+        make_config(config, **overrides), policy_period, max_episode_steps
+    )
     env: gym.Env = FTCMecanumEnv(cfg, render_mode=render_mode)
     if regime.estimator:
         from ftc_gym.estimation.wrapper import LocalizationWrapper
 
         env = LocalizationWrapper(env, localization, observation, fc, estimator)
     elif estimator is not None:
-        raise ValueError(f"estimator needs an observation that runs one (one of "
-                         f"{tuple(n for n in OBSERVATIONS if n != 'raw')}); the raw "
-                         "observation runs no estimator")
+        raise ValueError(
+            f"estimator needs an observation that runs one (one of "
+            f"{tuple(n for n in OBSERVATIONS if n != 'raw')}); the raw "
+            "observation runs no estimator"
+        )
     if policy_period is not None:
         from ftc_gym.wrappers import PolicyPeriod
 

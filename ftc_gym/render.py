@@ -31,8 +31,7 @@ from ftc_gym.config import EnvConfig
 from ftc_gym.field import CircleObstacle, RectObstacle
 from ftc_gym.state import S
 
-__all__ = ["Renderer", "HeadlessRenderWarning", "FIGSIZE", "DPI", "IMAGE_COLOR",
-           "HIGHLIGHT_COLOR"]
+__all__ = ["Renderer", "HeadlessRenderWarning", "FIGSIZE", "DPI", "IMAGE_COLOR", "HIGHLIGHT_COLOR"]
 
 #: Figure size (inches) and resolution (dots per inch): frames are 600 x 600 pixels.
 FIGSIZE = (6.0, 6.0)
@@ -170,30 +169,50 @@ class Renderer:
                 )
             elif isinstance(ob, RectObstacle):
                 patch = Rectangle(
-                    (ob.xmin, ob.ymin), ob.xmax - ob.xmin, ob.ymax - ob.ymin,
-                    facecolor="#8c8c8c", edgecolor="#404040", zorder=1,
-                )  # fmt: skip
+                    (ob.xmin, ob.ymin),
+                    ob.xmax - ob.xmin,
+                    ob.ymax - ob.ymin,
+                    facecolor="#8c8c8c",
+                    edgecolor="#404040",
+                    zorder=1,
+                )
             else:  # pragma: no cover - Field validates its obstacles
                 continue
             ax.add_patch(patch)
 
         pts = p.points
         ax.plot(pts[:, 0], pts[:, 1], color="0.45", lw=1.2, marker="o", ms=3.5, zorder=2)
-        ax.plot(*p.end, marker="*", ms=12, color=GOAL_COLOR, mec="black", mew=0.6, ls="none",
-                zorder=2)  # fmt: skip
+        ax.plot(
+            *p.end, marker="*", ms=12, color=GOAL_COLOR, mec="black", mew=0.6, ls="none", zorder=2
+        )
 
-        fig.text(0.02, 0.975, f"FTC mecanum  |  field {f.name!r}  |  path {p.name!r}",
-                 ha="left", va="top", fontsize=10)  # fmt: skip
+        fig.text(
+            0.02,
+            0.975,
+            f"FTC mecanum  |  field {f.name!r}  |  path {p.name!r}",
+            ha="left",
+            va="top",
+            fontsize=10,
+        )
         handles: list[Artist] = [
             Line2D([], [], color="0.45", lw=1.2, marker="o", ms=3.5, label="path"),
-            Line2D([], [], color=GOAL_COLOR, marker="*", ms=10, mec="black", mew=0.6,
-                   ls="none", label="goal"),
+            Line2D(
+                [],
+                [],
+                color=GOAL_COLOR,
+                marker="*",
+                ms=10,
+                mec="black",
+                mew=0.6,
+                ls="none",
+                label="goal",
+            ),
             Patch(facecolor=TRUE_COLOR, alpha=0.5, edgecolor=TRUE_COLOR, label="robot (true)"),
             Line2D([], [], color=HEADING_COLOR, lw=HEADING_LW, label="heading"),
             Line2D([], [], color=ESTIMATE_COLOR, lw=1.4, ls="--", label="estimate"),
             Line2D([], [], color=IMAGE_COLOR, lw=4, label="image"),
             Line2D([], [], color=HIGHLIGHT_COLOR, lw=4, label="image in view"),
-        ]  # fmt: skip
+        ]
         if self._camera_on:
             handles.append(Patch(facecolor=WEDGE_COLOR, alpha=0.35, label="camera FOV"))
         fig.legend(handles=handles, loc="lower center", ncol=4, fontsize=8, frameon=False)
@@ -202,39 +221,72 @@ class Renderer:
         """The artists :meth:`draw` updates, as ``(parent, artist)`` in drawing order."""
         ax, fig = self.ax, self.fig
         tri, quad = np.zeros((3, 2)), np.zeros((4, 2))
-        self._wedge = Polygon(tri, closed=True, facecolor=WEDGE_COLOR, edgecolor=WEDGE_COLOR,
-                              alpha=0.25, lw=0.8, zorder=3, visible=False)  # fmt: skip
+        self._wedge = Polygon(
+            tri,
+            closed=True,
+            facecolor=WEDGE_COLOR,
+            edgecolor=WEDGE_COLOR,
+            alpha=0.25,
+            lw=0.8,
+            zorder=3,
+            visible=False,
+        )
         ax.add_patch(self._wedge)
         self._wedge.set_clip_path(self._walls)
         (self._trail_line,) = ax.plot([], [], color=TRUE_COLOR, lw=1.2, alpha=0.8, zorder=4)
-        (self._est_trail_line,) = ax.plot([], [], color=ESTIMATE_COLOR, lw=1.2, ls="--",
-                                          alpha=0.8, zorder=4.5, visible=False)  # fmt: skip
+        (self._est_trail_line,) = ax.plot(
+            [], [], color=ESTIMATE_COLOR, lw=1.2, ls="--", alpha=0.8, zorder=4.5, visible=False
+        )
         # images sit above the wedge and trails so their colour stays exact
         self._image_lines: list[Line2D] = []
         for im in self.config.field.images:
-            (line,) = ax.plot([im.p1[0], im.p2[0]], [im.p1[1], im.p2[1]], color=IMAGE_COLOR,
-                              lw=6.0, solid_capstyle="butt", zorder=5)  # fmt: skip
+            (line,) = ax.plot(
+                [im.p1[0], im.p2[0]],
+                [im.p1[1], im.p2[1]],
+                color=IMAGE_COLOR,
+                lw=6.0,
+                solid_capstyle="butt",
+                zorder=5,
+            )
             self._image_lines.append(line)
-        self._body = Polygon(quad, closed=True, facecolor=TRUE_COLOR, alpha=0.3,
-                             edgecolor="none", zorder=6)  # fmt: skip
-        self._body_edge = Polygon(quad, closed=True, fill=False, edgecolor=TRUE_COLOR, lw=1.8,
-                                  zorder=6.5)  # fmt: skip
-        self._head = Polygon(tri, closed=True, facecolor=TRUE_COLOR, edgecolor="none",
-                             zorder=7.5)  # fmt: skip
+        self._body = Polygon(
+            quad, closed=True, facecolor=TRUE_COLOR, alpha=0.3, edgecolor="none", zorder=6
+        )
+        self._body_edge = Polygon(
+            quad, closed=True, fill=False, edgecolor=TRUE_COLOR, lw=1.8, zorder=6.5
+        )
+        self._head = Polygon(tri, closed=True, facecolor=TRUE_COLOR, edgecolor="none", zorder=7.5)
         (self._heading_line,) = ax.plot([], [], color=HEADING_COLOR, lw=HEADING_LW, zorder=7)
-        self._est_body = Polygon(quad, closed=True, fill=False, edgecolor=ESTIMATE_COLOR,
-                                 lw=1.6, ls="--", zorder=8, visible=False)  # fmt: skip
-        (self._est_heading,) = ax.plot([], [], color=ESTIMATE_COLOR, lw=1.4, ls="--",
-                                       zorder=8.5, visible=False)  # fmt: skip
+        self._est_body = Polygon(
+            quad,
+            closed=True,
+            fill=False,
+            edgecolor=ESTIMATE_COLOR,
+            lw=1.6,
+            ls="--",
+            zorder=8,
+            visible=False,
+        )
+        (self._est_heading,) = ax.plot(
+            [], [], color=ESTIMATE_COLOR, lw=1.4, ls="--", zorder=8.5, visible=False
+        )
         for patch in (self._body, self._body_edge, self._head, self._est_body):
             ax.add_patch(patch)
-        self._status = fig.text(0.02, 0.935, "", ha="left", va="top", fontsize=9,
-                                family="monospace")  # fmt: skip
+        self._status = fig.text(
+            0.02, 0.935, "", ha="left", va="top", fontsize=9, family="monospace"
+        )
         in_axes: list[Artist] = [
-            self._wedge, self._trail_line, self._est_trail_line, *self._image_lines,
-            self._body, self._body_edge, self._head, self._heading_line, self._est_body,
+            self._wedge,
+            self._trail_line,
+            self._est_trail_line,
+            *self._image_lines,
+            self._body,
+            self._body_edge,
+            self._head,
+            self._heading_line,
+            self._est_body,
             self._est_heading,
-        ]  # fmt: skip
+        ]
         # distinct zorders, so this order is also the one a full redraw uses
         in_axes.sort(key=lambda a: a.get_zorder())
         return [(ax, a) for a in in_axes] + [(fig, self._status)]
@@ -279,8 +331,11 @@ class Renderer:
         self._head.set_xy(_transform(x, y, th, self._arrow))
         self._heading_line.set_data([x, x + tip * math.cos(th)], [y, y + tip * math.sin(th)])
         if self._camera_on:
-            fov = (self._fov_angles if half_fov is None
-                   else np.linspace(-half_fov, half_fov, _ARC_POINTS))  # fmt: skip
+            fov = (
+                self._fov_angles
+                if half_fov is None
+                else np.linspace(-half_fov, half_fov, _ARC_POINTS)
+            )
             a = th + fov
             wedge = np.empty((_ARC_POINTS + 1, 2))
             wedge[0] = (x, y)

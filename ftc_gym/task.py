@@ -19,11 +19,23 @@ __all__ = ["OBS_NAMES", "OBS_DIM", "observation_bounds"]
 
 #: Layout of the policy observation (estimate, or truth for the oracle).
 OBS_NAMES = (
-    "x", "y", "theta", "xdot", "ydot", "thetadot",
-    "log_var_x", "log_var_y", "log_var_theta", "log_var_xdot", "log_var_ydot",
-    "log_var_thetadot", "lookahead_x_body", "lookahead_y_body", "progress_fraction",
+    "x",
+    "y",
+    "theta",
+    "xdot",
+    "ydot",
+    "thetadot",
+    "log_var_x",
+    "log_var_y",
+    "log_var_theta",
+    "log_var_xdot",
+    "log_var_ydot",
+    "log_var_thetadot",
+    "lookahead_x_body",
+    "lookahead_y_body",
+    "progress_fraction",
     "distance_to_goal",
-)  # fmt: skip
+)
 OBS_DIM = len(OBS_NAMES)
 
 
@@ -41,8 +53,34 @@ def observation_bounds(env: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
     sx, sy = f.xmax - f.xmin, f.ymax - f.ymin
     v = 10.0 * g.r * g.max_wheel_speed
     far = 3.0 * math.hypot(sx, sy)
-    hi = np.array([f.xmax + sx, f.ymax + sy, math.pi, v, v, v / (g.L + g.l), *([710.0] * 6),
-                   far, far, 1.0, far])  # fmt: skip
-    lo = np.array([f.xmin - sx, f.ymin - sy, -math.pi, -v, -v, -v / (g.L + g.l),
-                   *([-710.0] * 6), -far, -far, 0.0, 0.0])  # fmt: skip
+    hi = np.array(
+        [
+            f.xmax + sx,
+            f.ymax + sy,
+            math.pi,
+            v,
+            v,
+            v / (g.L + g.l),
+            *([710.0] * 6),
+            far,
+            far,
+            1.0,
+            far,
+        ]
+    )
+    lo = np.array(
+        [
+            f.xmin - sx,
+            f.ymin - sy,
+            -math.pi,
+            -v,
+            -v,
+            -v / (g.L + g.l),
+            *([-710.0] * 6),
+            -far,
+            -far,
+            0.0,
+            0.0,
+        ]
+    )
     return lo, hi

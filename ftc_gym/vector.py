@@ -128,8 +128,9 @@ class FTCMecanumVectorEnv(VectorEnv):
         if not isinstance(threads, bool):
             raise ValueError(f"threads must be a bool, got {threads!r}")
         fc = filter_config_of(filter_config)
-        self.config, self._repeat = episode_settings(make_config(config, **overrides),
-                                                     policy_period, max_episode_steps)  # fmt: skip
+        self.config, self._repeat = episode_settings(
+            make_config(config, **overrides), policy_period, max_episode_steps
+        )
         self.policy_period = policy_period
         self.num_envs = int(num_envs)
         self.observation = observation
@@ -147,9 +148,11 @@ class FTCMecanumVectorEnv(VectorEnv):
         self._sim = CoreSimulator(c, n)
         self.model = self._sim.model
         if estimator is not None and not self._filter:
-            raise ValueError(f"estimator needs an observation that runs one (one of "
-                             f"{tuple(o for o in OBSERVATIONS if o != 'raw')}); the raw "
-                             "observation runs no estimator")  # fmt: skip
+            raise ValueError(
+                f"estimator needs an observation that runs one (one of "
+                f"{tuple(o for o in OBSERVATIONS if o != 'raw')}); the raw "
+                "observation runs no estimator"
+            )
         self._loc = (
             Localization(self._sim, fc, self.localization, regime.truth, estimator)
             if self._filter
@@ -158,9 +161,11 @@ class FTCMecanumVectorEnv(VectorEnv):
         if self._repeat > 1 and self._loc is not None and not self._loc.native:
             # a sub-env whose episode ends inside a policy period is put back where it
             # stopped (_hold): the core's arrays can be, a Python estimator's state cannot
-            raise ValueError("policy_period > control period needs the built-in estimator in "
-                             "the vector env; with your own estimator, use the single env "
-                             "(gymnasium.make(..., policy_period=...)) or no policy_period")
+            raise ValueError(
+                "policy_period > control period needs the built-in estimator in "
+                "the vector env; with your own estimator, use the single env "
+                "(gymnasium.make(..., policy_period=...)) or no policy_period"
+            )
         if threads:
             nt = max(1, min(len(os.sched_getaffinity(0)), 256))
             self._sim.threads = nt
@@ -169,8 +174,11 @@ class FTCMecanumVectorEnv(VectorEnv):
         #: the estimator behind the observation (None with observation="raw")
         self.estimator = None if self._loc is None else self._loc.estimator
         # the observation is the whole policy feature vector (built in one binding pass)
-        self._full = (self._loc is not None and not regime.readings
-                      and regime.dim == self._loc.features["obs"].shape[1])  # fmt: skip
+        self._full = (
+            self._loc is not None
+            and not regime.readings
+            and regime.dim == self._loc.features["obs"].shape[1]
+        )
         proto = FTCMecanumEnv(c)  # the single env's spaces, built in one place
         self.single_action_space = proto.action_space
         self.single_observation_space = regime.space(self.config)
@@ -244,8 +252,14 @@ class FTCMecanumVectorEnv(VectorEnv):
         obs = self._observation()
         return obs, self._info(None)
 
-    def _reset_one(self, i: int, seed: int | None, seeded: bool, state: np.ndarray | None,
-                   progress: float | None = None) -> None:  # fmt: skip
+    def _reset_one(
+        self,
+        i: int,
+        seed: int | None,
+        seeded: bool,
+        state: np.ndarray | None,
+        progress: float | None = None,
+    ) -> None:
         # exactly as FTCMecanumEnv.reset: a seed (or the first reset) makes a new
         # np_random; the start is drawn from it, then the noise streams' states
         if seeded or self._rngs[i] is None:
@@ -340,8 +354,10 @@ class FTCMecanumVectorEnv(VectorEnv):
             bad, bad_est, n_pending = pipe.step_actions(self._actions(actions), pending, outs)
             assert bad != -2
         if bad >= 0:
-            raise ValueError(f"actions must be finite (wheel commands in [-1, 1]); sub-env "
-                             f"{bad} got {self._sim.actions[bad]!r}")  # fmt: skip
+            raise ValueError(
+                f"actions must be finite (wheel commands in [-1, 1]); sub-env "
+                f"{bad} got {self._sim.actions[bad]!r}"
+            )
         if bad_est >= 0:
             e = loc.estimator.non_finite(bad_est, self._sim.packets)
             raise NonFiniteEstimate(f"sub-env {bad_est}: {e}", bad_est)
@@ -350,8 +366,14 @@ class FTCMecanumVectorEnv(VectorEnv):
             # outcome cleared: reward 0, not ended)
             assert pending is not None
             if self._fast_restart:
-                pipe.restart(pending, self._rngs, self._start, self._start_progress,
-                             loc.initial_variance, outs)  # fmt: skip
+                pipe.restart(
+                    pending,
+                    self._rngs,
+                    self._start,
+                    self._start_progress,
+                    loc.initial_variance,
+                    outs,
+                )
             else:
                 idx = np.flatnonzero(pending)
                 for i in idx.tolist():
@@ -361,15 +383,21 @@ class FTCMecanumVectorEnv(VectorEnv):
         if self.autoreset_mode == AutoresetMode.SAME_STEP:
             return self._finish_step(*outs.outcome(), outs)
         # the common step: the entries of _finish_step, built in one binding call
-        info, ended = outs.finish(self._randomization(), self._sim._batch, loc.assessor,
-                                  METRIC_NAMES, _COUNTS)  # fmt: skip
+        info, ended = outs.finish(
+            self._randomization(), self._sim._batch, loc.assessor, METRIC_NAMES, _COUNTS
+        )
         self._autoreset = ended
         obs = outs.features if self._full else self._observation()
         return obs, outs.rewards, outs.flags[0], outs.flags[1], info
 
     def _finish_step(
-        self, rewards: np.ndarray, terms: dict[str, np.ndarray], ends: np.ndarray,
-        terminated: np.ndarray, truncated: np.ndarray, outs: Any = None,
+        self,
+        rewards: np.ndarray,
+        terms: dict[str, np.ndarray],
+        ends: np.ndarray,
+        terminated: np.ndarray,
+        truncated: np.ndarray,
+        outs: Any = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """The step's return from its outcome (``outs``: the :class:`Outputs` the fused
         step wrote, else the info and observation are read from the structs now)."""
@@ -378,8 +406,15 @@ class FTCMecanumVectorEnv(VectorEnv):
         info = self._info(terms, outs)
         if ended.any():
             loc = self._loc
-            _ftc_core.end_info(info, ended, ends, self._sim._batch,
-                               None if loc is None else loc.assessor, METRIC_NAMES, _COUNTS)
+            _ftc_core.end_info(
+                info,
+                ended,
+                ends,
+                self._sim._batch,
+                None if loc is None else loc.assessor,
+                METRIC_NAMES,
+                _COUNTS,
+            )
         obs = self._observation(outs)
         if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
             final_obs = np.empty(n, dtype=object)  # Gymnasium: an object array of obs
@@ -407,8 +442,9 @@ class FTCMecanumVectorEnv(VectorEnv):
             self._autoreset = ended
         return obs, rewards, terminated, truncated, info
 
-    def _advance(self, a: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray,
-                                               np.ndarray, np.ndarray]:  # fmt: skip
+    def _advance(
+        self, a: np.ndarray
+    ) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray]:
         """One control step of every sub-env: ``(rewards, terms, ends, terminated,
         truncated)`` (``ends``: the outcomes' end codes, :data:`ftc_gym.core.END_NAMES`)."""
         if self._loc is None:
@@ -426,8 +462,13 @@ class FTCMecanumVectorEnv(VectorEnv):
         return _ftc_core.outcome_arrays(self._sim._batch)
 
     def _hold(
-        self, a: np.ndarray, restart: np.ndarray | None, rewards: np.ndarray,
-        terms: dict[str, np.ndarray], ends: np.ndarray, terminated: np.ndarray,
+        self,
+        a: np.ndarray,
+        restart: np.ndarray | None,
+        rewards: np.ndarray,
+        terms: dict[str, np.ndarray],
+        ends: np.ndarray,
+        terminated: np.ndarray,
         truncated: np.ndarray,
     ) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray]:
         """The remaining ``repeat - 1`` control steps of a policy period, after the first.

@@ -74,8 +74,9 @@ class Digest:
         self.arrays += 1
         if not sample:
             return
-        for key, v in ([(f"{name}.{f}", a[f]) for f in a.dtype.names] if a.dtype.names
-                       else [(name, a)]):  # fmt: skip
+        for key, v in (
+            [(f"{name}.{f}", a[f]) for f in a.dtype.names] if a.dtype.names else [(name, a)]
+        ):
             flat = np.asarray(v).reshape(-1)
             if flat.size == 0 or flat.dtype.kind not in "fib":
                 continue
@@ -88,8 +89,12 @@ class Digest:
         for a mismatch's message: ``parts`` (the first 16 hex digits of each name's own
         digest) and ``sample``."""
         parts = {k: h.hexdigest()[:16] for k, h in self._parts.items()}
-        return {"sha256": self._h.hexdigest(), "arrays": self.arrays, "parts": parts,
-                "sample": self.sample}  # fmt: skip
+        return {
+            "sha256": self._h.hexdigest(),
+            "arrays": self.arrays,
+            "parts": parts,
+            "sample": self.sample,
+        }
 
     def check(self, request: pytest.FixtureRequest) -> None:
         """Assert the digest equals the stored one of this test case (record mode: store
@@ -103,8 +108,11 @@ class Digest:
             return
         want = _load().get(key)
         if want is None:
-            pytest.fail(f"{key}: no digest in {GOLDEN.name}; record it with "
-                        f"FTC_GOLDEN_RECORD=1 (see tests/_digest.py)", pytrace=False)  # fmt: skip
+            pytest.fail(
+                f"{key}: no digest in {GOLDEN.name}; record it with "
+                f"FTC_GOLDEN_RECORD=1 (see tests/_digest.py)",
+                pytrace=False,
+            )
         msg = compare(key, got, want)
         if msg is not None:
             pytest.fail(msg, pytrace=False)
@@ -123,13 +131,20 @@ def compare(key: str, got: dict[str, Any], want: dict[str, Any]) -> str | None:
     difference between the sampled values (as ``tests/golden_rollouts.py`` reports)."""
     if got["sha256"] == want["sha256"]:
         return None
-    hint = ("if the change is MEANT to alter results, regenerate with FTC_GOLDEN_RECORD=1 "
-            "(see tests/_digest.py) and say so in the commit")  # fmt: skip
-    if (got["arrays"] != want["arrays"] or got["parts"].keys() != want["parts"].keys()
-            or got["sample"].keys() != want["sample"].keys()):  # fmt: skip
-        return (f"{key}: digest differs: {got['arrays']} arrays hashed, the golden file "
-                f"{want['arrays']}; names {sorted(got['parts'])}, the golden file "
-                f"{sorted(want['parts'])}; {hint}")  # fmt: skip
+    hint = (
+        "if the change is MEANT to alter results, regenerate with FTC_GOLDEN_RECORD=1 "
+        "(see tests/_digest.py) and say so in the commit"
+    )
+    if (
+        got["arrays"] != want["arrays"]
+        or got["parts"].keys() != want["parts"].keys()
+        or got["sample"].keys() != want["sample"].keys()
+    ):
+        return (
+            f"{key}: digest differs: {got['arrays']} arrays hashed, the golden file "
+            f"{want['arrays']}; names {sorted(got['parts'])}, the golden file "
+            f"{sorted(want['parts'])}; {hint}"
+        )
     differ = [k for k, v in want["parts"].items() if got["parts"][k] != v]
     head = f"{key}: digest differs in {', '.join(differ) or 'none of the parts'}"
     worst, where = 0.0, ""
@@ -142,10 +157,11 @@ def compare(key: str, got: dict[str, Any], want: dict[str, Any]) -> str | None:
             if d > worst:
                 worst, where = d, f" (in {name}[{i}]: {a!r}, golden {b!r})"
     if worst == 0.0:
-        return (f"{head}; the sampled values agree (the difference lies outside the sample, "
-                f"or in a signed zero or a NaN's bits); {hint}")  # fmt: skip
-    return (f"{head}; largest relative difference in the sampled values: {worst:.3g}{where}; "
-            f"{hint}")  # fmt: skip
+        return (
+            f"{head}; the sampled values agree (the difference lies outside the sample, "
+            f"or in a signed zero or a NaN's bits); {hint}"
+        )
+    return f"{head}; largest relative difference in the sampled values: {worst:.3g}{where}; {hint}"
 
 
 def _load() -> dict[str, Any]:
@@ -161,8 +177,10 @@ def _write(data: dict[str, Any]) -> None:
         for field in ("parts", "sample"):
             lines.append(f"  {json.dumps(field)}: {{")
             items = sorted(e[field].items())
-            lines += [f"   {json.dumps(k)}: {json.dumps(v)}{',' if j < len(items) - 1 else ''}"
-                      for j, (k, v) in enumerate(items)]  # fmt: skip
+            lines += [
+                f"   {json.dumps(k)}: {json.dumps(v)}{',' if j < len(items) - 1 else ''}"
+                for j, (k, v) in enumerate(items)
+            ]
             lines.append("  }," if field == "parts" else "  }")
         lines.append(" }" + ("," if i < len(data) - 1 else ""))
     lines.append("}")

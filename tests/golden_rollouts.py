@@ -61,8 +61,13 @@ def single_env(mode: str) -> dict[str, Any]:
     """1500 steps of the EKF env in ``mode`` (seed 123) under the fixed actions."""
     env = gymnasium.make("FTCMecanum-v0", localization=mode, off_field_ends_episode=False)
     obs, info = env.reset(seed=123)
-    rec: dict[str, list[Any]] = {"obs": [obs], "state": [info["state"]], "reward": [],
-                                 "estimate": [info["estimate"]], "cov": [info["covariance_diag"]]}
+    rec: dict[str, list[Any]] = {
+        "obs": [obs],
+        "state": [info["state"]],
+        "reward": [],
+        "estimate": [info["estimate"]],
+        "cov": [info["covariance_diag"]],
+    }
     for k in range(STEPS):
         obs, r, term, trunc, info = env.step(_actions(k))
         rec["obs"].append(obs)
@@ -83,8 +88,7 @@ def vector_env() -> dict[str, Any]:
     n = 64
     venv = FTCMecanumVectorEnv(n)
     obs, info = venv.reset(seed=7)
-    rec: dict[str, list[Any]] = {"obs": [obs], "state": [info["state"]], "reward": [],
-                                 "ended": []}
+    rec: dict[str, list[Any]] = {"obs": [obs], "state": [info["state"]], "reward": [], "ended": []}
     for k in range(STEPS):
         obs, r, term, trunc, info = venv.step(_actions(k, n))
         rec["obs"].append(obs)
@@ -151,15 +155,18 @@ def single_returns(**kwargs: Any) -> dict[str, Any]:
             rewards.append(out[1])
             if out[2] or out[3]:
                 break
-    return {"sha256": h.hexdigest(), "sample": {"reward": [float(f"{r:.17g}")
-                                                           for r in rewards[::100]]}}
+    return {
+        "sha256": h.hexdigest(),
+        "sample": {"reward": [float(f"{r:.17g}") for r in rewards[::100]]},
+    }
 
 
 def vector_returns(**kwargs: Any) -> dict[str, Any]:
     """Every return of 700 steps of 12 sub-envs (seeds 3 ..; a third drive curves, a third
     full ahead, a third backwards) of the native vector env with ``kwargs``."""
-    env = gymnasium.make_vec("FTCMecanum-v0", num_envs=12,
-                             vectorization_mode="vector_entry_point", **kwargs)
+    env = gymnasium.make_vec(
+        "FTCMecanum-v0", num_envs=12, vectorization_mode="vector_entry_point", **kwargs
+    )
     h = hashlib.sha256()
     for v in env.reset(seed=3):
         _hash_value(h, v)
@@ -176,8 +183,10 @@ def vector_returns(**kwargs: Any) -> dict[str, Any]:
 
 
 def _pack_digest(h: Any, arrays: dict[str, list[Any]]) -> dict[str, Any]:
-    sample = {name: [float(f"{v:.17g}") for v in np.asarray(seq, dtype=np.float64)[::100].ravel()]
-              for name, seq in arrays.items()}  # fmt: skip
+    sample = {
+        name: [float(f"{v:.17g}") for v in np.asarray(seq, dtype=np.float64)[::100].ravel()]
+        for name, seq in arrays.items()
+    }
     return {"sha256": h.hexdigest(), "sample": sample}
 
 
@@ -189,15 +198,19 @@ RETURNS: dict[str, Callable[[], dict[str, Any]]] = {
     "returns/single/raw": lambda: single_returns(observation="raw"),
     "returns/single/estimate": lambda: single_returns(),
     "returns/single/raw_features": lambda: single_returns(observation="raw_features"),
-    "returns/single/paid_once": lambda: single_returns(off_field_ends_episode=False,
-                                                       goal_ends_episode=False),
-    "returns/single/randomized_dropout": lambda: single_returns(camera={"dropout": 0.5},
-                                                                **_RANDOMIZED),
+    "returns/single/paid_once": lambda: single_returns(
+        off_field_ends_episode=False, goal_ends_episode=False
+    ),
+    "returns/single/randomized_dropout": lambda: single_returns(
+        camera={"dropout": 0.5}, **_RANDOMIZED
+    ),
     "returns/vector/next_step": lambda: vector_returns(),
-    "returns/vector/same_step_randomized": lambda: vector_returns(autoreset_mode="SameStep",
-                                                                  **_RANDOMIZED),
+    "returns/vector/same_step_randomized": lambda: vector_returns(
+        autoreset_mode="SameStep", **_RANDOMIZED
+    ),
     "returns/vector/period_estimate_no_var": lambda: vector_returns(
-        policy_period=0.03, observation="estimate_no_var"),
+        policy_period=0.03, observation="estimate_no_var"
+    ),
     "returns/vector/raw": lambda: vector_returns(observation="raw"),
 }
 
@@ -218,12 +231,17 @@ def compare(name: str, got: dict[str, Any], want: dict[str, Any]) -> str | None:
         g = got["sample"].get(k, [])
         if len(g) != len(v):
             return f"{name}: {k} has {len(g)} sampled values, the golden file {len(v)}"
-        d = [abs(a - b) / max(1.0, abs(b)) for a, b in zip(g, v, strict=True)
-             if not (math.isnan(a) and math.isnan(b))]  # fmt: skip
+        d = [
+            abs(a - b) / max(1.0, abs(b))
+            for a, b in zip(g, v, strict=True)
+            if not (math.isnan(a) and math.isnan(b))
+        ]
         worst = max([worst, *d])
-    return (f"{name}: digest differs (largest relative difference in the 1-in-100 sample: "
-            f"{worst:.3g}); if the change is meant to alter results, regenerate with "
-            f"`python tests/golden_rollouts.py --write`")  # fmt: skip
+    return (
+        f"{name}: digest differs (largest relative difference in the 1-in-100 sample: "
+        f"{worst:.3g}); if the change is meant to alter results, regenerate with "
+        f"`python tests/golden_rollouts.py --write`"
+    )
 
 
 def main() -> None:

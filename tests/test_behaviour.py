@@ -84,8 +84,9 @@ def test_hyperparams_env_kwargs_reach_the_training_env() -> None:
 
 
 # -- the estimate observation, computed independently --------------------------------------
-def _independent_features(est: np.ndarray, s_prog: float, lookahead: float = 12.0
-                          ) -> tuple[float, float, float, float]:  # fmt: skip
+def _independent_features(
+    est: np.ndarray, s_prog: float, lookahead: float = 12.0
+) -> tuple[float, float, float, float]:
     """Look-ahead point (body frame), progress fraction, distance to the end, from the
     path's polyline directly."""
     path = get_path("accuracy")
@@ -96,8 +97,7 @@ def _independent_features(est: np.ndarray, s_prog: float, lookahead: float = 12.
     lx, ly = pts[i] + t * (pts[i + 1] - pts[i])
     c, sn = math.cos(est[2]), math.sin(est[2])
     dx, dy = lx - est[0], ly - est[1]
-    return (c * dx + sn * dy, -sn * dx + c * dy, s_prog / cum[-1],
-            math.hypot(*(pts[-1] - est[:2])))  # fmt: skip
+    return (c * dx + sn * dy, -sn * dx + c * dy, s_prog / cum[-1], math.hypot(*(pts[-1] - est[:2])))
 
 
 def test_estimate_observation_contents() -> None:
@@ -108,8 +108,7 @@ def test_estimate_observation_contents() -> None:
         est = info["estimate"]
         np.testing.assert_allclose(obs[:6], est, rtol=1e-6, atol=1e-5)  # float32
         assert obs[2] == pytest.approx(wrap_angle(env.get_wrapper_attr("estimate")[2]), abs=1e-6)
-        np.testing.assert_allclose(obs[6:12], np.log(info["covariance_diag"]), rtol=1e-5,
-                                   atol=1e-5)  # fmt: skip
+        np.testing.assert_allclose(obs[6:12], np.log(info["covariance_diag"]), rtol=1e-5, atol=1e-5)
         # the progress fraction gives back the tracker's arc length
         s_prog = float(obs[14]) * get_path("accuracy").length
         want = _independent_features(est, s_prog)
@@ -147,8 +146,9 @@ def test_summary_json_is_recomputed_from_trials_csv(tmp_path) -> None:  # noqa: 
         for k in SUMMARY_METRICS:
             v = np.array([float(r[k]) for r in rows if r["mode"] == mode])
             assert metrics[k]["mean"] == pytest.approx(v.mean(), rel=1e-12, abs=1e-12), k
-            assert metrics[k]["sem"] == pytest.approx(v.std(ddof=1) / math.sqrt(len(v)),
-                                                      rel=1e-9, abs=1e-12), k  # fmt: skip
+            assert metrics[k]["sem"] == pytest.approx(
+                v.std(ddof=1) / math.sqrt(len(v)), rel=1e-9, abs=1e-12
+            ), k
 
 
 def test_evaluate_seed_and_policy_path(tmp_path) -> None:  # noqa: ANN001
@@ -160,8 +160,7 @@ def test_evaluate_seed_and_policy_path(tmp_path) -> None:  # noqa: ANN001
     b = evaluate(["pure-pursuit"], episodes=2, seed=6, out=tmp_path / "b", progress=False)
     assert a["pure-pursuit"]["mean_cross_track"] != b["pure-pursuit"]["mean_cross_track"]
     by_name = evaluate(["shipped"], episodes=2, seed=5, out=tmp_path / "c", progress=False)
-    by_path = evaluate([str(SHIPPED_DIR)], episodes=2, seed=5, out=tmp_path / "d",
-                       progress=False)  # fmt: skip
+    by_path = evaluate([str(SHIPPED_DIR)], episodes=2, seed=5, out=tmp_path / "d", progress=False)
     assert by_name["shipped"] == by_path[str(SHIPPED_DIR)]
 
 
@@ -178,15 +177,18 @@ def test_fov_reaches_the_camera() -> None:
 def test_geometry_and_control_period_reach_the_simulation() -> None:
     # full forward for one control step from rest: x = (substeps - 1) dt r maxw (the first
     # 1 ms moves with the old, zero velocity)
-    for geom, timing in ((RobotGeometry(r=2.0), Timing()),
-                         (RobotGeometry(max_wheel_speed=10.0), Timing(control_period=0.02)),
-                         (RobotGeometry(), Timing(control_period=0.003))):  # fmt: skip
+    for geom, timing in (
+        (RobotGeometry(r=2.0), Timing()),
+        (RobotGeometry(max_wheel_speed=10.0), Timing(control_period=0.02)),
+        (RobotGeometry(), Timing(control_period=0.003)),
+    ):
         env = FTCMecanumEnv(geometry=geom, timing=timing, noise_scale=0)
         env.reset(seed=0)
         env.step(np.ones(4, dtype=np.float32))
         n = timing.substeps
-        assert env.state[0] == pytest.approx((n - 1) * timing.dt * geom.r * geom.max_wheel_speed,
-                                             rel=1e-12)  # fmt: skip
+        assert env.state[0] == pytest.approx(
+            (n - 1) * timing.dt * geom.r * geom.max_wheel_speed, rel=1e-12
+        )
         assert env.sim_time == pytest.approx(timing.control_period)
 
 

@@ -32,10 +32,13 @@ from ftc_gym.experiments.runner import run_episode, run_episodes  # noqa: E402
 from ftc_gym.vector import FTCMecanumVectorEnv  # noqa: E402
 
 LSTM_HP: dict[str, Any] = {
-    "policy": "MlpLstmPolicy", "n_steps": 64, "batch_size": 256, "n_epochs": 1,
+    "policy": "MlpLstmPolicy",
+    "n_steps": 64,
+    "batch_size": 256,
+    "n_epochs": 1,
     "normalize": {"norm_obs": True, "norm_reward": True, "clip_obs": 10.0},
     "policy_kwargs": {"net_arch": [16], "lstm_hidden_size": 8},
-}  # fmt: skip
+}
 
 
 # -- the recurrent baseline --------------------------------------------------------------
@@ -52,8 +55,9 @@ def test_sequence_lstm_pass_equals_sb3_contribs_step_by_step_loop() -> None:
     torch.testing.assert_close(fast[0], loop[0], rtol=1e-5, atol=1e-6)
     torch.testing.assert_close(fast[1][0], loop[1][0], rtol=1e-5, atol=1e-6)
     # the reset matters: without it the new episodes' outputs differ
-    plain = RecurrentActorCriticPolicy._process_sequence(feats, states, torch.zeros(n_seq *
-                                                         length), lstm)  # fmt: skip
+    plain = RecurrentActorCriticPolicy._process_sequence(
+        feats, states, torch.zeros(n_seq * length), lstm
+    )
     assert not torch.allclose(plain[0], fast[0])
     # a start inside a sequence: sb3-contrib's loop, exactly
     starts[2, 4] = 1.0
@@ -79,8 +83,18 @@ def lstm_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[FsPath, Any]:
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(rl, "_algo_class", capture)
-        train("ppo_lstm", timesteps=512, seed=0, out=out, n_envs=4, observation="raw",
-              checkpoint_freq=0, progress_bar=False, hyperparams=LSTM_HP, verbose=False)
+        train(
+            "ppo_lstm",
+            timesteps=512,
+            seed=0,
+            out=out,
+            n_envs=4,
+            observation="raw",
+            checkpoint_freq=0,
+            progress_bar=False,
+            hyperparams=LSTM_HP,
+            verbose=False,
+        )
     return out, made[0]
 
 
@@ -100,8 +114,9 @@ def test_ppo_lstm_trains_on_raw_and_loads_pickle_free_with_its_memory(lstm_run: 
     start = np.ones(1, dtype=bool)
     for _ in range(30):
         a, state_a = pol.predict(obs[None], state=state_a, episode_start=start)
-        b, state_b = model.predict(pol.normalize(obs[None]), state=state_b,
-                                   episode_start=start, deterministic=True)  # fmt: skip
+        b, state_b = model.predict(
+            pol.normalize(obs[None]), state=state_b, episode_start=start, deterministic=True
+        )
         np.testing.assert_array_equal(a, b)
         start[:] = False
         obs, *_ = env.step(a[0])
@@ -120,8 +135,13 @@ class _MemoryPolicy:
     """A numpy policy with memory (a running sum of observations, reset at episode
     starts) that acts on each row alone: batched and single runs must agree exactly."""
 
-    def predict(self, obs: np.ndarray, state: Any = None, episode_start: Any = None,
-                deterministic: bool = True) -> tuple[np.ndarray, Any]:  # fmt: skip
+    def predict(
+        self,
+        obs: np.ndarray,
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
         o = np.asarray(obs, dtype=np.float64)
         batch = o.reshape(-1, o.shape[-1])
         mem = np.zeros_like(batch) if state is None else state.copy()
@@ -166,36 +186,56 @@ def test_student_t_confidence_intervals() -> None:
         t_quantile_975(0)
 
 
-@pytest.mark.parametrize("kw, msg", [
-    ({"entries": ("ppo/nope",)}, "entries"), ({"entries": ("dqn/raw",)}, "entries"),
-    ({"seeds": 0}, "seeds"), ({"eval_seed": 10}, "eval_seed"), ({"dropout": 1.0}, "dropout"),
-    ({"noise_scales": (-1.0,)}, "noise_scales"), ({"references": ("nope",)}, "references"),
-    ({"noise_scales": (), "dropout": None, "camera_off": False}, "no test condition"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "kw, msg",
+    [
+        ({"entries": ("ppo/nope",)}, "entries"),
+        ({"entries": ("dqn/raw",)}, "entries"),
+        ({"seeds": 0}, "seeds"),
+        ({"eval_seed": 10}, "eval_seed"),
+        ({"dropout": 1.0}, "dropout"),
+        ({"noise_scales": (-1.0,)}, "noise_scales"),
+        ({"references": ("nope",)}, "references"),
+        ({"noise_scales": (), "dropout": None, "camera_off": False}, "no test condition"),
+    ],
+)
 def test_benchmark_config_refuses_bad_settings(kw: dict[str, Any], msg: str) -> None:
     with pytest.raises(ValueError, match=msg):
         BenchmarkConfig(**kw)
 
 
-def test_cli_benchmark_rl_refuses_bad_flags(capsys: pytest.CaptureFixture[str],
-                                           tmp_path: FsPath) -> None:  # fmt: skip
+def test_cli_benchmark_rl_refuses_bad_flags(
+    capsys: pytest.CaptureFixture[str], tmp_path: FsPath
+) -> None:
     assert main(["benchmark-rl", "--entries", "ppo/nope", "--out", str(tmp_path)]) == 2
     assert "entries" in capsys.readouterr().err
     assert not (tmp_path / "benchmark.json").exists()
 
 
 # -- the benchmark's files ---------------------------------------------------------------
-def test_benchmark_rl_writes_tables_figure_json_and_reuses_finished_runs(tmp_path: FsPath
-                                                                        ) -> None:  # fmt: skip
+def test_benchmark_rl_writes_tables_figure_json_and_reuses_finished_runs(tmp_path: FsPath) -> None:
     conf = tmp_path / "zoo"  # the shipped PPO file with small rollouts
     conf.mkdir()
     hp = rl.load_hyperparams("ppo")
-    hp.update(n_envs=2, n_steps=32, batch_size=32,
-              env_kwargs={**hp["env_kwargs"], "timing": {"episode_time": 2.0}})
+    hp.update(
+        n_envs=2,
+        n_steps=32,
+        batch_size=32,
+        env_kwargs={**hp["env_kwargs"], "timing": {"episode_time": 2.0}},
+    )
     (conf / "ppo.yml").write_text(yaml.safe_dump({"FTCMecanum-v0": hp}))
-    cfg = BenchmarkConfig(entries=("ppo/raw_features",), seeds=2, timesteps=64, episodes=3,
-                          noise_scales=(1.0, 4.0), dropout=None, camera_off=True,
-                          references=("pure-pursuit",), workers=1, conf_dir=conf)  # fmt: skip
+    cfg = BenchmarkConfig(
+        entries=("ppo/raw_features",),
+        seeds=2,
+        timesteps=64,
+        episodes=3,
+        noise_scales=(1.0, 4.0),
+        dropout=None,
+        camera_off=True,
+        references=("pure-pursuit",),
+        workers=1,
+        conf_dir=conf,
+    )
     doc = benchmark_rl(cfg, tmp_path, progress=False)
     for f in ("benchmark.json", "benchmark.md", "benchmark.png"):
         assert (tmp_path / f).stat().st_size > 0
@@ -219,8 +259,9 @@ def test_benchmark_rl_writes_tables_figure_json_and_reuses_finished_runs(tmp_pat
     # a second run with the same settings reuses both runs; new settings train anew
     again = benchmark_rl(cfg, tmp_path, progress=False)
     assert again["cost"]["reused_runs"] == 2 and again["runs"] == doc["runs"]
-    job = benchmark_rl_module._Job("ppo/raw_features", 0, tmp_path / "runs" /
-                                   "ppo_raw_features" / "seed0")  # fmt: skip
+    job = benchmark_rl_module._Job(
+        "ppo/raw_features", 0, tmp_path / "runs" / "ppo_raw_features" / "seed0"
+    )
     assert benchmark_rl_module._load_done(job, benchmark_rl_module._run_key(cfg, job.entry, 0))
     for change in ({"episodes": 2}, {"conf_dir": None}):  # other episodes, hyperparameters
         other = BenchmarkConfig(**{**cfg.__dict__, **change})

@@ -84,8 +84,9 @@ def assert_bits_equal(c: np.ndarray, ref: np.ndarray, what: str) -> None:
     if not np.array_equal(bits(c), bits(ref)):
         bad = np.argwhere(bits(c) != bits(ref))
         i = tuple(bad[0])
-        pytest.fail(f"{what}: {len(bad)} values differ, first at {i}: C {c[i]!r} vs "
-                    f"expected {ref[i]!r}")
+        pytest.fail(
+            f"{what}: {len(bad)} values differ, first at {i}: C {c[i]!r} vs expected {ref[i]!r}"
+        )
 
 
 # --- layout ---------------------------------------------------------------------------
@@ -168,11 +169,25 @@ def test_normals_bit_identical_to_numba(request: pytest.FixtureRequest) -> None:
 
 def test_wrap_angle_bit_identical(request: pytest.FixtureRequest) -> None:
     rng = np.random.default_rng(3)
-    vals = np.concatenate([
-        rng.uniform(-20, 20, 20000), rng.uniform(-1e6, 1e6, 2000),
-        [math.pi, -math.pi, 2 * math.pi, -2 * math.pi, 3 * math.pi, 0.0, -0.0, 1e20, -1e20,
-         np.nextafter(math.pi, 4), np.nextafter(-math.pi, -4)],
-    ])  # fmt: skip
+    vals = np.concatenate(
+        [
+            rng.uniform(-20, 20, 20000),
+            rng.uniform(-1e6, 1e6, 2000),
+            [
+                math.pi,
+                -math.pi,
+                2 * math.pi,
+                -2 * math.pi,
+                3 * math.pi,
+                0.0,
+                -0.0,
+                1e20,
+                -1e20,
+                np.nextafter(math.pi, 4),
+                np.nextafter(-math.pi, -4),
+            ],
+        ]
+    )
     c = np.array([_ftc_core.wrap_angle(v) for v in vals])
     assert np.all(np.abs(c) <= math.pi)
     digest = Digest()
@@ -276,8 +291,7 @@ def check_params_against_config(c: CoreModel, config: EnvConfig) -> None:
     assert p["n_images"] == len(c.images) and p["n_path_points"] == len(c.path)
     im = np.stack([c.images[k] for k in ("x1", "y1", "x2", "y2")], axis=-1)
     assert_bits_equal(im, config.field.images_array, "images")
-    assert_bits_equal(np.stack([c.path["x"], c.path["y"]], axis=-1), config.path.points,
-                      "path")  # fmt: skip
+    assert_bits_equal(np.stack([c.path["x"], c.path["y"]], axis=-1), config.path.points, "path")
     assert_bits_equal(c.path["s"], config.path.cumulative_length, "path s")
 
 
@@ -286,8 +300,14 @@ def check_params_against_config(c: CoreModel, config: EnvConfig) -> None:
 #: the C outputs the digest covers (numba's ``control_step`` computed them all)
 ROBOT_FIELDS = ("state", "wheels", "rng", "tick")
 PACKET_FIELDS = ("wheels", "encoders", "camera", "camera_valid", "image", "time", "camera_time")
-TASK_FIELDS = ("progress", "cross_track", "distance_to_goal", "progress_delta", "reached_goal",
-               "off_field")  # fmt: skip
+TASK_FIELDS = (
+    "progress",
+    "cross_track",
+    "distance_to_goal",
+    "progress_delta",
+    "reached_goal",
+    "off_field",
+)
 
 
 class Batch:
@@ -325,8 +345,9 @@ class Batch:
         assert_bits_equal(p["wheels"], r["wheels"], f"{what}: packet wheels")
         time = r["tick"] * self.config.timing.dt
         assert_bits_equal(p["time"], time, f"{what}: time")
-        assert_bits_equal(p["camera_time"], np.where(p["camera_valid"] == 1, time, 0.0),
-                          f"{what}: camera time")  # fmt: skip
+        assert_bits_equal(
+            p["camera_time"], np.where(p["camera_valid"] == 1, time, 0.0), f"{what}: camera time"
+        )
         if reset is not None:
             # at a reset the core measures the goal distance as the step does,
             # sqrt(gx^2 + gy^2) (numba's task_at_reset used math.hypot: 1 ulp apart for
@@ -334,8 +355,11 @@ class Batch:
             g = np.asarray(self.config.path.end)
             gx = g[0] - r["state"][:, S.X]
             gy = g[1] - r["state"][:, S.Y]
-            assert_bits_equal(t["distance_to_goal"][reset], np.sqrt(gx * gx + gy * gy)[reset],
-                              f"{what}: goal distance at reset")  # fmt: skip
+            assert_bits_equal(
+                t["distance_to_goal"][reset],
+                np.sqrt(gx * gx + gy * gy)[reset],
+                f"{what}: goal distance at reset",
+            )
             assert np.all(t["progress_delta"][reset] == 0), what
             assert np.all(t["reached_goal"][reset] == 0), what
             assert np.all(t["off_field"][reset] == 0), what
@@ -356,8 +380,9 @@ def driving_actions(k: int, n: int) -> np.ndarray:
 @pytest.mark.parametrize("seed", [0, 1])
 @pytest.mark.parametrize("workload", ["random", "driving"])
 @pytest.mark.parametrize("cfg", sorted(CONFIGS))
-def test_step_bit_identical_to_control_step(cfg: str, workload: str, seed: int,
-                                            request: pytest.FixtureRequest) -> None:  # fmt: skip
+def test_step_bit_identical_to_control_step(
+    cfg: str, workload: str, seed: int, request: pytest.FixtureRequest
+) -> None:
     n, steps = 64, 300
     batch = Batch(CONFIGS[cfg](), n, seed)
     digest = Digest()
@@ -438,8 +463,9 @@ def test_binding_rejects_bad_arrays() -> None:
     with pytest.raises(ValueError, match="params.substeps must be >= 1"):
         _ftc_core.step(p, m.images, m.path, robots, packets, tasks, actions)
     with pytest.raises(ValueError, match=r"select must have shape \(4,\)"):
-        _ftc_core.reset(m.params, m.images, m.path, robots, packets, tasks,
-                        np.ones(3, dtype=np.bool_))  # fmt: skip
+        _ftc_core.reset(
+            m.params, m.images, m.path, robots, packets, tasks, np.ones(3, dtype=np.bool_)
+        )
     with pytest.raises(ValueError, match="n .robots. must be an int >= 1"):
         CoreSimulator(EnvConfig(), 0)
 
@@ -447,8 +473,16 @@ def test_binding_rejects_bad_arrays() -> None:
 # --- the outcome (task.c) ---------------------------------------------------------------
 
 
-def _outcome_reference(config: EnvConfig, delta: float, cross: float, reached: bool,
-                       off: bool, tick: int, goal_done: bool, off_done: bool) -> tuple:
+def _outcome_reference(
+    config: EnvConfig,
+    delta: float,
+    cross: float,
+    reached: bool,
+    off: bool,
+    tick: int,
+    goal_done: bool,
+    off_done: bool,
+) -> tuple:
     """The rule the envs' reward and ends follow (README "Rewards"), in plain Python:
     ``(reward, terms, reached, off, terminated, truncated, goal_done, off_done, end)``."""
     w = config.reward
@@ -458,13 +492,25 @@ def _outcome_reference(config: EnvConfig, delta: float, cross: float, reached: b
         reached, goal_done = reached and not goal_done, goal_done or reached
     if not config.off_field_ends_episode:  # the penalty is paid once
         off, off_done = off and not off_done, off_done or off
-    terms = (w.progress * delta, -w.cross_track * abs(cross), delta * 0.0 - w.time,
-             w.goal * reached, -w.off_field * off)
+    terms = (
+        w.progress * delta,
+        -w.cross_track * abs(cross),
+        delta * 0.0 - w.time,
+        w.goal * reached,
+        -w.off_field * off,
+    )
     reward = terms[0] + terms[1] + terms[2] + terms[3] + terms[4]
     terminated = (reached and config.goal_ends_episode) or (off and config.off_field_ends_episode)
     truncated = not terminated and tick >= config.timing.episode_ticks
-    end = ("goal" if reached and config.goal_ends_episode else "off_field" if terminated
-           else "time_limit" if truncated else "")  # fmt: skip
+    end = (
+        "goal"
+        if reached and config.goal_ends_episode
+        else "off_field"
+        if terminated
+        else "time_limit"
+        if truncated
+        else ""
+    )
     return reward, terms, reached, off, terminated, truncated, goal_done, off_done, end
 
 
@@ -475,8 +521,11 @@ def test_outcomes_follow_the_reward_rule_over_an_episode(goal_ends: bool, off_en
     its terms, the paid-once flags and both ends bit-equal to the plain-Python rule."""
     from ftc_gym.core import END_NAMES, reward_params
 
-    cfg = make_config(goal_ends_episode=goal_ends, off_field_ends_episode=off_ends,
-                      reward={"progress": 0.3, "cross_track": 0.02, "goal": 7.0})
+    cfg = make_config(
+        goal_ends_episode=goal_ends,
+        off_field_ends_episode=off_ends,
+        reward={"progress": 0.3, "cross_track": 0.02, "goal": 7.0},
+    )
     rp = reward_params(cfg)
     n = 16
     rng = np.random.default_rng(3)
@@ -494,20 +543,36 @@ def test_outcomes_follow_the_reward_rule_over_an_episode(goal_ends: bool, off_en
         _ftc_core.outcomes(rp, robots, tasks, out)
         for i in range(n):
             t = tasks[i]
-            ref = _outcome_reference(cfg, float(t["progress_delta"]), float(t["cross_track"]),
-                                     bool(t["reached_goal"]), bool(t["off_field"]),
-                                     int(robots["tick"][i]), *flags[i])
+            ref = _outcome_reference(
+                cfg,
+                float(t["progress_delta"]),
+                float(t["cross_track"]),
+                bool(t["reached_goal"]),
+                bool(t["off_field"]),
+                int(robots["tick"][i]),
+                *flags[i],
+            )
             reward, terms, reached, off, term, trunc, gd, od, end = ref
             o = out[i]
             assert_bits_equal(o["reward"], reward, f"reward of robot {i} at step {k}")
             assert_bits_equal(o["terms"], np.array(terms, dtype=np.float64), "terms")
-            got = (o["reached"], o["off"], o["terminated"], o["truncated"], o["goal_done"],
-                   o["off_done"])
+            got = (
+                o["reached"],
+                o["off"],
+                o["terminated"],
+                o["truncated"],
+                o["goal_done"],
+                o["off_done"],
+            )
             assert tuple(bool(v) for v in got) == (reached, off, term, trunc, gd, od)
             assert END_NAMES[o["end"]] == end
             flags[i] = (gd, od)
-        seen += [out["reached"].sum(), out["terminated"].sum(), out["truncated"].sum(),
-                 out["off_done"].sum()]
+        seen += [
+            out["reached"].sum(),
+            out["terminated"].sum(),
+            out["truncated"].sum(),
+            out["off_done"].sum(),
+        ]
     assert seen[0] > 0 and seen[2] > 0  # every branch was taken
     assert (seen[1] > 0) == (goal_ends or off_ends)
     assert (seen[3] > 0) == (not off_ends)
@@ -535,9 +600,12 @@ def test_batch_start_sets_every_field_of_a_start_and_checks_its_arguments() -> N
     for name in NOISE_FIELDS:
         assert_bits_equal(r[name], sim.model.params[name], name)
     assert sim.tasks[1].tolist() == (7.5, 0.0, 0.0, 0.0, 0, 0)
-    assert all(v == 0 for v in rfn.structured_to_unstructured(
-        sim.outcomes[["reached", "off", "terminated", "truncated", "goal_done", "off_done"]]
-    )[1])
+    assert all(
+        v == 0
+        for v in rfn.structured_to_unstructured(
+            sim.outcomes[["reached", "off", "terminated", "truncated", "goal_done", "off_done"]]
+        )[1]
+    )
     assert sim.outcomes["reward"][1] == 0.0
     assert sim.robots[[0, 2]].tobytes() == before.tobytes()
     with pytest.raises(IndexError, match="out of range"):
@@ -562,8 +630,9 @@ def test_score_summary_equals_the_readable_metrics() -> None:
     sc = loc.score
     rng = np.random.default_rng(11)
     for name in ("error", "sq_error", "distance", "nees_sum", "nis_sum"):
-        sc[name] = rng.exponential(3.0, sc[name].shape) * rng.choice([0, 1, 1e-300, 1e12],
-                                                                   sc[name].shape)
+        sc[name] = rng.exponential(3.0, sc[name].shape) * rng.choice(
+            [0, 1, 1e-300, 1e12], sc[name].shape
+        )
     sc["steps"] = rng.integers(0, 1500, n)
     sc["steps"][::9] = 0  # an episode without a filter step
     sc["fixes"] = np.minimum(rng.integers(0, 1500, n), sc["steps"])
@@ -601,8 +670,16 @@ def test_camera_select_at_the_edge_of_the_view_decides_as_the_formula() -> None:
             b = rng.choice([-1.0, 1.0]) * (hf + delta)
             bi = rng.uniform(-0.5, 0.5) * hf
             r1, r2 = rng.uniform(1, 100, 2)
-            im = np.array([(x + r1 * math.cos(th + b), y + r1 * math.sin(th + b),
-                            x + r2 * math.cos(th + bi), y + r2 * math.sin(th + bi))])
+            im = np.array(
+                [
+                    (
+                        x + r1 * math.cos(th + b),
+                        y + r1 * math.sin(th + b),
+                        x + r2 * math.cos(th + bi),
+                        y + r2 * math.sin(th + bi),
+                    )
+                ]
+            )
             images = np.zeros(1, dtype=IMAGE_DTYPE)
             images["x1"], images["y1"], images["x2"], images["y2"] = im.T
             got = _ftc_core.camera_select(params, images, x, y, th)

@@ -51,21 +51,35 @@ ENVS = {
 FILTERS = {
     "accuracy": lambda: FilterConfig(),
     "freight_frenzy_cycle": lambda: FilterConfig(),
-    "reference": lambda: FilterConfig(camera_gating="predicted", wrap_innovation=False,
-                                      jacobian_at="predicted", initial_variance=(0.0,) * 6,
-                                      period=0.0117),  # fmt: skip
+    "reference": lambda: FilterConfig(
+        camera_gating="predicted",
+        wrap_innovation=False,
+        jacobian_at="predicted",
+        initial_variance=(0.0,) * 6,
+        period=0.0117,
+    ),
 }
 
 
-EKF_FIELDS = ("mean", "cov", "innovation", "innovation_cov", "nis", "rows", "fused", "rejected",
-              "bad")  # fmt: skip
+EKF_FIELDS = (
+    "mean",
+    "cov",
+    "innovation",
+    "innovation_cov",
+    "nis",
+    "rows",
+    "fused",
+    "rejected",
+    "bad",
+)
 
 
 class FilterRun:
     """N robots of the C simulator, filtered by the C core (as the numba comparison ran)."""
 
-    def __init__(self, cfg: str, mode: str, truth_obs: bool, n: int, seed: int,
-                 float32: bool = True) -> None:  # fmt: skip
+    def __init__(
+        self, cfg: str, mode: str, truth_obs: bool, n: int, seed: int, float32: bool = True
+    ) -> None:
         self.config = ENVS[cfg]()
         flt = FILTERS[cfg]()
         self.n = n
@@ -115,9 +129,13 @@ class FilterRun:
 
 def test_filter_dtypes_are_the_compiled_layout() -> None:
     """The new structs are in the layout test of test_core (DTYPES) with these dtypes."""
-    for name, dt in (("ftc_filter_params", FILTER_PARAMS_DTYPE), ("ftc_ekf", EKF_DTYPE),
-                     ("ftc_score", SCORE_DTYPE), ("ftc_feature_params", FEATURE_PARAMS_DTYPE),
-                     ("ftc_features", FEATURES_DTYPE)):  # fmt: skip
+    for name, dt in (
+        ("ftc_filter_params", FILTER_PARAMS_DTYPE),
+        ("ftc_ekf", EKF_DTYPE),
+        ("ftc_score", SCORE_DTYPE),
+        ("ftc_feature_params", FEATURE_PARAMS_DTYPE),
+        ("ftc_features", FEATURES_DTYPE),
+    ):
         assert DTYPES[name] == dt
 
 
@@ -134,8 +152,9 @@ def test_filter_params_match_the_packed_model(cfg: str, request: pytest.FixtureR
     assert p["mode"] == 3 and p["gate_predicted"] == (flt.camera_gating == "predicted")
 
 
-def check_filter_params_against_config(m: CoreFilterModel, env: EnvConfig,
-                                       flt: FilterConfig) -> None:  # fmt: skip
+def check_filter_params_against_config(
+    m: CoreFilterModel, env: EnvConfig, flt: FilterConfig
+) -> None:
     """The packed values that are the configs' numbers, or eq. 26 / 33 of them."""
     p, t = m.filter_params, m.feature_params
     dt = flt.period_for(env.timing.control_period)
@@ -193,9 +212,9 @@ def test_binding_names_the_bad_parameter() -> None:
 @pytest.mark.parametrize("observation", ["estimate", "truth"])
 @pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("cfg", sorted(ENVS))
-def test_filter_bit_identical_to_localize_step(cfg: str, mode: str, observation: str,
-                                               workload: str,
-                                               request: pytest.FixtureRequest) -> None:  # fmt: skip
+def test_filter_bit_identical_to_localize_step(
+    cfg: str, mode: str, observation: str, workload: str, request: pytest.FixtureRequest
+) -> None:
     n, steps = 64, 300
     run = FilterRun(cfg, mode, observation == "truth", n, seed=len(cfg) + len(mode))
     digest = Digest()

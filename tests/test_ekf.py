@@ -367,8 +367,7 @@ def test_covariance_stays_symmetric_positive_definite_over_100k_robot_steps():
             assert np.abs(P - P.transpose(0, 2, 1)).max() < 1e-12
             ev = np.linalg.eigvalsh(0.5 * (P + P.transpose(0, 2, 1)))
             assert ev.min() > 0.0, (t, ev.min())
-            np.testing.assert_array_equal(np.diagonal(P, axis1=1, axis2=2),
-                                          info["covariance_diag"])  # fmt: skip
+            np.testing.assert_array_equal(np.diagonal(P, axis1=1, axis2=2), info["covariance_diag"])
             checked += 1
     assert checked == 16
     assert ends >= 40  # episodes ended and the filters restarted along the way

@@ -124,8 +124,9 @@ def test_vector_env_runs_a_numpy_estimator_like_single_envs() -> None:
             else:
                 sobs[i], _, t, tr, _ = e.step(acts[i])
                 pending[i] = t or tr
-            np.testing.assert_allclose(obs[i], sobs[i], rtol=1e-6, atol=1e-6,
-                                       err_msg=f"sub-env {i}, step {k}")  # fmt: skip
+            np.testing.assert_allclose(
+                obs[i], sobs[i], rtol=1e-6, atol=1e-6, err_msg=f"sub-env {i}, step {k}"
+            )
         ends += int((term | trunc).sum())
     assert ends >= 3
     assert venv.estimator.num_robots == n
@@ -207,8 +208,15 @@ def test_single_env_stepper_codes_and_its_refusals() -> None:
     with pytest.raises(ValueError, match="one robot"):
         _ftc_core.Stepper(two._batch, 0.001)  # noqa: SLF001
     m = env.sim.model
-    bare = _ftc_core.Batch(m.params, m.images, m.path, env.sim.robots.copy(),
-                           env.sim.packets.copy(), env.sim.tasks.copy(), np.zeros((1, 4)))
+    bare = _ftc_core.Batch(
+        m.params,
+        m.images,
+        m.path,
+        env.sim.robots.copy(),
+        env.sim.packets.copy(),
+        env.sim.tasks.copy(),
+        np.zeros((1, 4)),
+    )
     with pytest.raises(ValueError, match="readings and outcomes"):
         _ftc_core.Stepper(bare, 0.001)
     with pytest.raises(ValueError, match="dt must be > 0"):
@@ -240,8 +248,13 @@ def test_one_call_pipeline_equals_the_separate_steps_and_names_a_bad_estimate() 
         assert l1.advance(a) == -1
         s2.step(a)
         l2.step()
-    for x, y in ((s1.robots, s2.robots), (s1.packets, s2.packets), (l1.ekf, l2.ekf),
-                 (l1.score, l2.score), (l1.features, l2.features)):  # fmt: skip
+    for x, y in (
+        (s1.robots, s2.robots),
+        (s1.packets, s2.packets),
+        (l1.ekf, l2.ekf),
+        (l1.score, l2.score),
+        (l1.features, l2.features),
+    ):
         assert x.tobytes() == y.tobytes()
     l1.ekf["mean"][4, 0] = np.inf
     before = l1.score.copy()
@@ -282,6 +295,7 @@ def test_single_env_paths_agree_and_name_a_non_finite_estimate(between: bool) ->
     """The wrapper's one-call step (the raw env directly beneath) and its general path (a
     wrapper between) return the same steps; an estimate made infinite is named by
     both, with the packet and the raw observation."""
+
     def make(b: bool) -> LocalizationWrapper:
         raw = FTCMecanumEnv()
         return LocalizationWrapper(_Passthrough(raw) if b else raw)
@@ -298,7 +312,10 @@ def test_single_env_paths_agree_and_name_a_non_finite_estimate(between: bool) ->
         for key, v in a[4].items():
             np.testing.assert_array_equal(v, b[4][key], err_msg=key)
     env._loc.ekf["mean"][0, 0] = np.inf  # noqa: SLF001
-    with pytest.raises(NonFiniteEstimate, match=r"(?s)robot 0 became non-finite.*packet.*raw "
-                                                r"observation") as err:
+    with pytest.raises(
+        NonFiniteEstimate,
+        match=r"(?s)robot 0 became non-finite.*packet.*raw "
+        r"observation",
+    ) as err:
         env.step(_actions(0))
     assert err.value.robot == 0

@@ -38,8 +38,9 @@ def test_run_trials_independent_of_workers() -> None:
         assert a.keys() == b.keys()
         assert (a["mode"], a["seed"]) == (t.mode, t.seed)
         for k in a:  # exactly equal, floats included
-            assert a[k] == b[k] or (isinstance(a[k], float) and math.isnan(a[k])
-                                    and math.isnan(b[k])), k  # fmt: skip
+            assert a[k] == b[k] or (
+                isinstance(a[k], float) and math.isnan(a[k]) and math.isnan(b[k])
+            ), k
     with pytest.raises(ValueError, match="workers"):
         run_trials(trials, workers=0)
 
@@ -119,8 +120,9 @@ def test_reproduce_quick_with_figures(tmp_path) -> None:  # noqa: ANN001
 
 def test_filter_periods_are_the_authors_sweep() -> None:
     # 0.01, then +0.001, +0.0017, +0.00289, ... (increment x 1.7), as the reference computes
-    np.testing.assert_allclose(filter_periods(count=5), [0.01, 0.011, 0.0127, 0.01559, 0.020503],
-                               rtol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(
+        filter_periods(count=5), [0.01, 0.011, 0.0127, 0.01559, 0.020503], rtol=1e-12
+    )
     assert len(filter_periods()) == 12
 
 
@@ -183,8 +185,9 @@ def test_differences_report_this_runs_z_values_and_the_ablation() -> None:
     fixed = _paper_summary()
     worse = _paper_summary()
     worse["odometry"]["rmse_xdot"]["mean"] += 1.0
-    text = _differences(summary, Profile(), {"ablation": {"wrap_heading": fixed,
-                                                          "no_walls": worse}})  # fmt: skip
+    text = _differences(
+        summary, Profile(), {"ablation": {"wrap_heading": fixed, "no_walls": worse}}
+    )
     assert "odometry xdot: z = +3.5; within 3 with `wrap_heading` (z +0.0)" in text
     assert "`no_walls` | odometry xdot +3.5 -> +7.1" in text
     # the reference profile compares odometry ydot with the reference implementation's

@@ -143,8 +143,11 @@ def test_cycle_preset_implies_its_field_and_episode_time() -> None:
 
 
 def test_path_outside_its_field_raises_naming_the_fix() -> None:
-    with pytest.raises(ValueError, match=r"'cycle5' does not fit field 'accuracy'.*start.*"
-                       r"outside the walls.*'freight_frenzy'"):
+    with pytest.raises(
+        ValueError,
+        match=r"'cycle5' does not fit field 'accuracy'.*start.*"
+        r"outside the walls.*'freight_frenzy'",
+    ):
         make_config(path="cycle", field="accuracy")
     with pytest.raises(ValueError, match=r"'accuracy' does not fit field 'freight_frenzy'"):
         make_config(path="accuracy", field="freight_frenzy")
@@ -152,12 +155,18 @@ def test_path_outside_its_field_raises_naming_the_fix() -> None:
 
 def test_path_through_an_obstacle_raises() -> None:
     into_hub = [(10.0, 60.0), (48.0, 60.0)]  # ends at the shipping hub's centre
-    with pytest.raises(ValueError, match=r"waypoint 1 \(48, 60\) is inside the obstacle "
-                       r"'shipping hub'"):
+    with pytest.raises(
+        ValueError,
+        match=r"waypoint 1 \(48, 60\) is inside the obstacle "
+        r"'shipping hub'",
+    ):
         make_config(field="freight_frenzy", path=into_hub)
     across_barrier = [(30.0, 80.0), (30.0, 110.0)]  # both ends clear, crosses the barrier
-    with pytest.raises(ValueError, match=r"segment from waypoint 0 to 1, at \(30, 9[34]\).*"
-                       r"barrier \(horizontal\)"):
+    with pytest.raises(
+        ValueError,
+        match=r"segment from waypoint 0 to 1, at \(30, 9[34]\).*"
+        r"barrier \(horizontal\)",
+    ):
         make_config(field="freight_frenzy", path=across_barrier)
 
 

@@ -31,8 +31,10 @@ def test_golden(name: str, golden: dict) -> None:
 def test_compare_reports_a_change(golden: dict) -> None:
     """The comparison itself can fail: a perturbed sample and digest are reported."""
     want = golden["single/model"]
-    bad = {"sha256": "0" * 64,
-           "sample": {k: [x + 1e-3 for x in v] for k, v in want["sample"].items()}}  # fmt: skip
+    bad = {
+        "sha256": "0" * 64,
+        "sample": {k: [x + 1e-3 for x in v] for k, v in want["sample"].items()},
+    }
     msg = compare("single/model", bad, want)
     assert msg is not None and "digest differs" in msg and "--write" in msg
     assert compare("single/model", want, want) is None

@@ -148,8 +148,11 @@ def _consistent_kwargs() -> dict:
     filter would not see) and R does not depend on the readings (slopes 0 in the world
     and in the filter: the filter's R from the noisy reading would otherwise differ
     from the world's R from the true value)."""
-    return dict(timing=Timing(dt=0.001, control_period=0.001, episode_time=3.0),
-                encoder_noise=EncoderNoise(slope=0.0), camera=Camera(slope=0.0))  # fmt: skip
+    return dict(
+        timing=Timing(dt=0.001, control_period=0.001, episode_time=3.0),
+        encoder_noise=EncoderNoise(slope=0.0),
+        camera=Camera(slope=0.0),
+    )
 
 
 @pytest.mark.parametrize("mode", ["model+odometry+camera", "model+odometry"])
@@ -157,9 +160,12 @@ def test_nees_is_chi_square_when_the_model_matches_the_truth(mode):
     """RUNS robots at once on the vector env (batched pure pursuit)."""
     from ftc_gym.vector import FTCMecanumVectorEnv
 
-    venv = FTCMecanumVectorEnv(RUNS, localization=mode,
-                               filter_config=FilterConfig(encoder_slope=0.0, camera_slope=0.0),
-                               **_consistent_kwargs())  # fmt: skip
+    venv = FTCMecanumVectorEnv(
+        RUNS,
+        localization=mode,
+        filter_config=FilterConfig(encoder_slope=0.0, camera_slope=0.0),
+        **_consistent_kwargs(),
+    )
     pp = PurePursuit(venv.config.path, n_envs=RUNS)
     obs, _ = venv.reset(seed=[1000 + r for r in range(RUNS)])
     nees = np.empty((RUNS, len(INSTANTS)))
@@ -260,8 +266,7 @@ def test_reset_clears_the_filter_and_the_accumulators():
     run_episode(used, seed=5, max_steps=300)  # part way, then start over
     fresh = gymnasium.make("FTCMecanum-v0")
     # different start options first, to make sure nothing of them survives either
-    run_episode(used, seed=99, options={"state": [20.0, 30.0, 1.0, 3.0, 0.0, 0.5]},
-                max_steps=50)  # fmt: skip
+    run_episode(used, seed=99, options={"state": [20.0, 30.0, 1.0, 3.0, 0.0, 0.5]}, max_steps=50)
     o_used, i_used = run_episode(used, seed=5)
     o_fresh, i_fresh = run_episode(fresh, seed=5)
     assert len(o_used) == len(o_fresh) > 100
@@ -339,8 +344,9 @@ def test_model_mode_velocity_is_the_commanded_body_velocity():
     env.reset(seed=3)
     for _ in range(200):
         _, _, terminated, truncated, info = env.step(rng.uniform(-1.2, 1.2, 4))
-        np.testing.assert_allclose(info["estimate"][3:], m @ info["wheel_speeds"],
-                                   rtol=1e-12, atol=1e-12)  # fmt: skip
+        np.testing.assert_allclose(
+            info["estimate"][3:], m @ info["wheel_speeds"], rtol=1e-12, atol=1e-12
+        )
         assert info["nis"] == 0.0 and not info["camera_fused"]
         if terminated or truncated:
             env.reset()

@@ -40,8 +40,13 @@ def run(env: gymnasium.Env, pp: PurePursuit, seed: int) -> dict:
         xy.append(info["state"][:2].copy())
         if terminated or truncated:
             break
-    return {"terminated": terminated, "truncated": truncated, "info": info,
-            "mean_ct": float(np.mean(ct)), "xy": np.array(xy)}  # fmt: skip
+    return {
+        "terminated": terminated,
+        "truncated": truncated,
+        "info": info,
+        "mean_ct": float(np.mean(ct)),
+        "xy": np.array(xy),
+    }
 
 
 def finished(res: dict) -> bool:
@@ -84,8 +89,13 @@ def test_finishes_on_the_estimate_with_camera() -> None:
 def test_finishes_all_five_cycles() -> None:
     """The target moves at most one circle diameter of arc length per step, so on the
     cycle path (legs overlap going down and coming back) it cannot jump to a later leg."""
-    env = gymnasium.make("FTCMecanum-v0", observation="truth", field="freight_frenzy",
-                         path="cycle", timing=Timing(episode_time=120.0))  # fmt: skip
+    env = gymnasium.make(
+        "FTCMecanum-v0",
+        observation="truth",
+        field="freight_frenzy",
+        path="cycle",
+        timing=Timing(episode_time=120.0),
+    )
     cfg = env.unwrapped.config
     res = run(env, PurePursuit.for_env(env), 0)
     assert finished(res)
@@ -138,8 +148,11 @@ def test_wheel_commands_desaturated_together() -> None:
     want = np.linalg.pinv(wheel_matrix(GEOM)) @ np.array([100.0 * e, 100.0 * e, w])
     np.testing.assert_allclose(cmd, want / np.abs(want).max(), rtol=1e-12)
     v = body_of(cmd)
-    np.testing.assert_allclose(v / np.linalg.norm(v), [100 * e, 100 * e, w] / np.linalg.norm(
-        [100 * e, 100 * e, w]), rtol=1e-12)  # fmt: skip
+    np.testing.assert_allclose(
+        v / np.linalg.norm(v),
+        [100 * e, 100 * e, w] / np.linalg.norm([100 * e, 100 * e, w]),
+        rtol=1e-12,
+    )
 
 
 def test_heading_error_wrapped_turns_the_short_way() -> None:
@@ -179,8 +192,7 @@ def test_heading_gain_in_paper_units_closed_form(geom: RobotGeometry, err: float
 
     assert math.isclose(turn_rate_per_rim_speed(geom), geom.r / (geom.L + geom.l), rel_tol=1e-12)
     P = 15.0
-    cfg = PurePursuitConfig(x_gains=PIDGains(0.0), y_gains=PIDGains(0.0),
-                            theta_gains=PIDGains(P))  # fmt: skip
+    cfg = PurePursuitConfig(x_gains=PIDGains(0.0), y_gains=PIDGains(0.0), theta_gains=PIDGains(P))
     path = Path((Waypoint(0.0, 0.0, err), Waypoint(10.0, 0.0, err)), start=(0.0, 0.0, 0.0))
     cmd = PurePursuit(path, cfg, geom).act(np.zeros((1, 3)))[0] * geom.max_wheel_speed
     assert np.abs(cmd).max() < geom.max_wheel_speed  # unsaturated
@@ -298,8 +310,11 @@ def test_pid_terms_closed_form() -> None:
         d_k = e - errors[k - 1] if k > 0 else 0.0  # eq. 37 (no previous error at first)
         assert pid(e) == pytest.approx(P * e + I * i_k + D * d_k, abs=1e-12)  # eq. 34
     # each term alone
-    for gains, want in ((PIDGains(1.0), errors), (PIDGains(I=1.0), np.cumsum(errors)),
-                        (PIDGains(D=1.0), [0.0, *np.diff(errors)])):  # fmt: skip
+    for gains, want in (
+        (PIDGains(1.0), errors),
+        (PIDGains(I=1.0), np.cumsum(errors)),
+        (PIDGains(D=1.0), [0.0, *np.diff(errors)]),
+    ):
         pid = PID(gains)
         np.testing.assert_allclose([pid(e) for e in errors], want, atol=1e-12)
     pid.reset()
@@ -360,8 +375,9 @@ def test_cycle_path_on_the_estimate_never_stalls_before_the_end(theta_p: float) 
     estimate's error in the warehouse lane (no image in view driving up it) often
     exceeds the lane's 6.9 in to the wall or, at the end, the 3 in goal tolerance."""
     seeds = (0, 1, 2, 3, 4) if theta_p > 100.0 else (37, 71, 131, 161)
-    env = gymnasium.make("FTCMecanum-v0", field="freight_frenzy", path="cycle",
-                         timing=Timing(episode_time=60.0))  # fmt: skip
+    env = gymnasium.make(
+        "FTCMecanum-v0", field="freight_frenzy", path="cycle", timing=Timing(episode_time=60.0)
+    )
     pp = PurePursuit.for_env(env, PurePursuitConfig(theta_gains=PIDGains(theta_p)))
     for seed in seeds:
         res = run(env, pp, seed)

@@ -45,20 +45,23 @@ PATHS: dict[str, object] = {
     "accuracy": "accuracy",
     "cycle": "cycle",
     # a plain waypoint list, some headings given (rad), the rest face the travel
-    "list": [(0.0, 0.0), (30.0, 0.0, 0.5), (30.0, 30.0), (10.0, 45.0, math.pi),
-             (40.0, 60.0)],
-}  # fmt: skip
+    "list": [(0.0, 0.0), (30.0, 0.0, 0.5), (30.0, 30.0), (10.0, 45.0, math.pi), (40.0, 60.0)],
+}
 STEPS = {"accuracy": 500, "cycle": 1500, "list": 400}  # the followers reach the end
-_PID = {"x_gains": PIDGains(5.0, 0.002, 1.5), "y_gains": PIDGains(4.0, 0.003, 2.0),
-        "theta_gains": PIDGains(15.0, 0.004, 4.0)}  # fmt: skip
+_PID = {
+    "x_gains": PIDGains(5.0, 0.002, 1.5),
+    "y_gains": PIDGains(4.0, 0.003, 2.0),
+    "theta_gains": PIDGains(15.0, 0.004, 4.0),
+}
 CONFIGS = {
     "default": PurePursuitConfig(),
     "ahead0_nowrap": PurePursuitConfig(segments_ahead=0, wrap_heading=False),
     "ahead5_pid": PurePursuitConfig(segments_ahead=5, **_PID),
     "reference": PurePursuitConfig(reference_search=True),
-    "reference_nowrap_pid": PurePursuitConfig(follow_radius=6.0, wrap_heading=False,
-                                              reference_search=True, **_PID),
-}  # fmt: skip
+    "reference_nowrap_pid": PurePursuitConfig(
+        follow_radius=6.0, wrap_heading=False, reference_search=True, **_PID
+    ),
+}
 SCENARIOS = [f"{p}.{c}" for p in PATHS for c in CONFIGS]
 
 N = 8  # robots: see drive()
@@ -209,8 +212,10 @@ def test_golden_digests(scenario: str, golden: dict[str, np.ndarray]) -> None:
     assert got.shape == want.shape, scenario
     if not np.array_equal(got, want):
         k = int(np.flatnonzero(got != want)[0])
-        pytest.fail(f"{scenario}: commands/state differ from the recorded numba results "
-                    f"within steps {k * MARK_EVERY}..{(k + 1) * MARK_EVERY - 1}")
+        pytest.fail(
+            f"{scenario}: commands/state differ from the recorded numba results "
+            f"within steps {k * MARK_EVERY}..{(k + 1) * MARK_EVERY - 1}"
+        )
 
 
 def test_golden_covers_every_scenario(golden: dict[str, np.ndarray]) -> None:
@@ -320,8 +325,9 @@ def test_reference_search_holds_within_a_tenth_of_an_inch(short: float, holds: b
 KIND = {"f": np.float64, "i": np.int64, "u": np.uint64}
 
 
-@pytest.mark.parametrize("name, dt", [("ftc_pursuit_params", PARAMS_DTYPE),
-                                      ("ftc_pursuit", CTRL_DTYPE)])  # fmt: skip
+@pytest.mark.parametrize(
+    "name, dt", [("ftc_pursuit_params", PARAMS_DTYPE), ("ftc_pursuit", CTRL_DTYPE)]
+)
 def test_dtypes_are_the_compiled_layout(name: str, dt: np.dtype) -> None:
     size, fields = _ftc_core.layout()[name]
     assert dt is _ftc_core.DTYPES[name]
@@ -329,14 +335,19 @@ def test_dtypes_are_the_compiled_layout(name: str, dt: np.dtype) -> None:
     assert list(dt.names) == [f[0] for f in fields]
     for fname, offset, fsize, kind, shape in fields:
         sub, off = dt.fields[fname][:2]
-        assert (off, sub.itemsize, sub.shape, sub.base) == (offset, fsize, shape,
-                                                           np.dtype(KIND[kind])), fname
+        assert (off, sub.itemsize, sub.shape, sub.base) == (
+            offset,
+            fsize,
+            shape,
+            np.dtype(KIND[kind]),
+        ), fname
     spans = sorted((f[1], f[1] + f[2]) for f in fields)  # every byte in exactly one field
     assert spans[0][0] == 0 and spans[-1][1] == size
     assert all(a[1] == b[0] for a, b in zip(spans, spans[1:], strict=False))
-    expected = {"ftc_pursuit_params": {"gains": (3, 3), "wheel_mix": (4, 3)},
-                "ftc_pursuit": {"pid_integral": (3,), "pid_prev": (3,),
-                                "pid_has_prev": (3,)}}[name]  # fmt: skip
+    expected = {
+        "ftc_pursuit_params": {"gains": (3, 3), "wheel_mix": (4, 3)},
+        "ftc_pursuit": {"pid_integral": (3,), "pid_prev": (3,), "pid_has_prev": (3,)},
+    }[name]
     for fname, shape in expected.items():
         assert dt.fields[fname][0].shape == shape
 
@@ -347,7 +358,10 @@ def test_pursuit_params_packing() -> None:
     assert p.shape == () and p.dtype == PARAMS_DTYPE
     assert int(p["n_path_points"]) == len(get_path("accuracy").points)
     assert (int(p["segments_ahead"]), int(p["wrap_heading"]), int(p["reference_search"])) == (
-        2, 0, 1)
+        2,
+        0,
+        1,
+    )
     assert float(p["radius"]) == 6.0
     assert p["gains"].tolist() == [[5.0, 0.002, 1.5], [4.0, 0.003, 2.0], [15.0, 0.004, 4.0]]
     assert float(p["max_wheel_speed"]) == GEOM.max_wheel_speed
@@ -357,9 +371,14 @@ def test_pursuit_params_packing() -> None:
 
 def _args(n: int = 2) -> dict[str, np.ndarray]:
     pp = PurePursuit("accuracy", n_envs=n)
-    return {"params": pp._params.copy(), "path": pp._path.copy(),
-            "headings": pp._headings.copy(), "ctrl": np.zeros(n, dtype=CTRL_DTYPE),
-            "poses": np.zeros((n, 3)), "out": np.zeros((n, 4))}  # fmt: skip
+    return {
+        "params": pp._params.copy(),
+        "path": pp._path.copy(),
+        "headings": pp._headings.copy(),
+        "ctrl": np.zeros(n, dtype=CTRL_DTYPE),
+        "poses": np.zeros((n, 3)),
+        "out": np.zeros((n, 4)),
+    }
 
 
 def _with(field: str, value: object) -> dict[str, np.ndarray]:
@@ -405,11 +424,20 @@ def test_arrays_are_checked(arg: str, make: Callable, exc: type, named: str) -> 
         _ftc_core.Pursuit(**a)
 
 
-@pytest.mark.parametrize("field, value", [
-    ("n_path_points", 1), ("segments_ahead", -1), ("wrap_heading", 2),
-    ("reference_search", -1), ("radius", 0.0), ("radius", np.nan), ("radius", np.inf),
-    ("max_wheel_speed", 0.0), ("max_wheel_speed", np.nan),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("n_path_points", 1),
+        ("segments_ahead", -1),
+        ("wrap_heading", 2),
+        ("reference_search", -1),
+        ("radius", 0.0),
+        ("radius", np.nan),
+        ("radius", np.inf),
+        ("max_wheel_speed", 0.0),
+        ("max_wheel_speed", np.nan),
+    ],
+)
 def test_params_are_checked(field: str, value: float) -> None:
     with pytest.raises(ValueError, match=f"params.{field}"):
         _ftc_core.Pursuit(**_with(field, value))

@@ -29,7 +29,8 @@ pytestmark = pytest.mark.ray
 ROOT = Path(__file__).resolve().parents[1]
 HAVE_RAY = importlib.util.find_spec("ray") is not None
 needs_ray = pytest.mark.skipif(
-    not HAVE_RAY, reason="Ray is not installed (the ray extra: pip install 'ftc_gym[ray]')")
+    not HAVE_RAY, reason="Ray is not installed (the ray extra: pip install 'ftc_gym[ray]')"
+)
 
 
 def same_value(a: Any, b: Any) -> bool:
@@ -37,8 +38,11 @@ def same_value(a: Any, b: Any) -> bool:
     if isinstance(a, dict):
         return a.keys() == b.keys() and all(same_value(a[k], b[k]) for k in a)
     if isinstance(a, list | tuple):
-        return (type(a) is type(b) and len(a) == len(b)
-                and all(same_value(x, y) for x, y in zip(a, b, strict=True)))  # fmt: skip
+        return (
+            type(a) is type(b)
+            and len(a) == len(b)
+            and all(same_value(x, y) for x, y in zip(a, b, strict=True))
+        )
     if isinstance(a, np.ndarray):
         return isinstance(b, np.ndarray) and np.array_equal(a, b, equal_nan=a.dtype.kind == "f")
     if isinstance(a, float) and math.isnan(a):
@@ -70,8 +74,9 @@ def test_backend_ray_without_ray_says_how_to_install(tmp_path, monkeypatch, caps
     assert not out.exists()  # refused before anything is written
     with pytest.raises(ImportError, match=r"pip install 'ftc_gym\[ray\]'"):
         run_trials([Trial("model", 0)], backend="ray")
-    assert main(["reproduce", "--quick", "--backend", "ray", "--out", str(out),
-                 "--no-progress"]) == 2  # fmt: skip
+    assert (
+        main(["reproduce", "--quick", "--backend", "ray", "--out", str(out), "--no-progress"]) == 2
+    )
     err = capsys.readouterr().err
     assert "--backend ray needs Ray" in err and "pip install 'ftc_gym[ray]'" in err, err
     assert not out.exists()
@@ -112,8 +117,22 @@ def test_unreachable_cluster_names_the_address(tmp_path, monkeypatch, capsys) ->
     with pytest.raises(ConnectionError, match=r"address='auto': cannot connect .*ray start --head"):
         run_trials([Trial("model", 0)], backend="ray", address="auto")
     out = tmp_path / "res"
-    assert main(["reproduce", "--quick", "--backend", "ray", "--address", "auto", "--out",
-                 str(out), "--no-progress"]) == 2  # fmt: skip
+    assert (
+        main(
+            [
+                "reproduce",
+                "--quick",
+                "--backend",
+                "ray",
+                "--address",
+                "auto",
+                "--out",
+                str(out),
+                "--no-progress",
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err
     assert "error: address='auto': cannot connect to a Ray cluster" in err, err
     assert not out.exists()
@@ -128,8 +147,9 @@ def test_unreachable_cluster_names_the_address(tmp_path, monkeypatch, capsys) ->
 )
 def test_cli_refuses_bad_backend_options(argv, needle, tmp_path, capsys) -> None:  # noqa: ANN001
     try:
-        code = main(["reproduce", "--quick", "--out", str(tmp_path / "res"), "--no-progress",
-                     *argv])  # fmt: skip
+        code = main(
+            ["reproduce", "--quick", "--out", str(tmp_path / "res"), "--no-progress", *argv]
+        )
     except SystemExit as exc:  # argparse's choices
         code = exc.code
     assert code == 2
@@ -144,8 +164,9 @@ def test_cli_refuses_bad_backend_options(argv, needle, tmp_path, capsys) -> None
 def test_run_trials_on_ray_equal_local_for_any_workers(ray_2cpu) -> None:  # noqa: ANN001
     """Batches, a lone recorded trial (its per-step log through Ray's object store) and
     rows in trial order, for 1 and 3 batches per group."""
-    trials = [Trial(mode, 20 + i, record=(mode == "model" and i == 0))
-              for mode in MODES for i in range(3)]  # fmt: skip
+    trials = [
+        Trial(mode, 20 + i, record=(mode == "model" and i == 0)) for mode in MODES for i in range(3)
+    ]
     local = run_trials(trials, workers=1)
     assert "log" in local[0]
     seen: list[int] = []
@@ -170,10 +191,8 @@ def test_reproduce_on_ray_writes_the_local_files(ray_2cpu, tmp_path) -> None:  #
     """3 trials per mode, the tables and the one-option-at-a-time ablation. The local
     run's pool of 2 processes starts beside the open Ray connection (a fork server, not a
     fork: a forked child would share Ray's sockets and crash its raylet)."""
-    a = reproduce(out=tmp_path / "local", trials=3, figures_on=False, progress=False,
-                  workers=2)  # fmt: skip
-    b = reproduce(out=tmp_path / "ray", trials=3, figures_on=False, progress=False,
-                  backend="ray")  # fmt: skip
+    a = reproduce(out=tmp_path / "local", trials=3, figures_on=False, progress=False, workers=2)
+    b = reproduce(out=tmp_path / "ray", trials=3, figures_on=False, progress=False, backend="ray")
     assert_same_files(tmp_path / "local", tmp_path / "ray")
     assert same_value(a["extra"], b["extra"])  # the ablation too
     assert ray_2cpu.get(ray_2cpu.put(7)) == 7  # the instance is alive after both
@@ -185,10 +204,21 @@ def test_cli_reproduce_quick_starts_its_own_ray(tmp_path) -> None:  # noqa: ANN0
     """As a user runs it: a fresh process starts a local 2-CPU Ray instance, runs the
     quick reproduction with figures (recorded trials, cycles, the period sweep) and
     writes the same trials.csv and summary.json as --backend local."""
-    assert main(["reproduce", "--quick", "--out", str(tmp_path / "local"),
-                 "--no-progress"]) == 0  # fmt: skip
-    cmd = [sys.executable, "-m", "ftc_gym.cli", "reproduce", "--quick", "--backend", "ray",
-           "--workers", "2", "--out", str(tmp_path / "ray"), "--no-progress"]
+    assert main(["reproduce", "--quick", "--out", str(tmp_path / "local"), "--no-progress"]) == 0
+    cmd = [
+        sys.executable,
+        "-m",
+        "ftc_gym.cli",
+        "reproduce",
+        "--quick",
+        "--backend",
+        "ray",
+        "--workers",
+        "2",
+        "--out",
+        str(tmp_path / "ray"),
+        "--no-progress",
+    ]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT)
     assert res.returncode == 0, res.stderr[-3000:]
     assert "wrote" in res.stdout
@@ -214,8 +244,13 @@ def test_rllib_example_seeds_every_robot_of_every_runner_apart() -> None:
     ex = _example()
     kw = ex.training_env_kwargs()
     assert kw["random_start"] is True and kw["observation"] == "estimate"  # the zoo's task
-    assert kw["reward"] == {"progress": 0.01, "cross_track": 0.0005, "time": 0.0,
-                            "goal": 1.0, "off_field": 0.1}  # fmt: skip
+    assert kw["reward"] == {
+        "progress": 0.01,
+        "cross_track": 0.0005,
+        "time": 0.0,
+        "goal": 1.0,
+        "off_field": 0.1,
+    }
     n = 3
     starts = []
     for w in (0, 1):
@@ -260,8 +295,9 @@ def test_rllib_policy_adapter_normalizes_and_clips_as_rllib() -> None:
 
             return TorchDiagGaussian
 
-    pol = ex.RLlibPolicy(Module(), rs.mean, rs.std, 10.0,
-                         gym.spaces.Box(-1.0, 1.0, (4,), np.float32))  # fmt: skip
+    pol = ex.RLlibPolicy(
+        Module(), rs.mean, rs.std, 10.0, gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
+    )
     obs = rng.normal(3.0, 20.0, size=(8, 16)).astype(np.float32)
     expect = filt(obs.astype(np.float64), update=False).astype(np.float32)
     np.testing.assert_allclose(pol.normalize(obs), expect, rtol=1e-6, atol=1e-6)
@@ -280,10 +316,27 @@ def test_rllib_example_smoke_run_trains_and_evaluates(tmp_path) -> None:  # noqa
     runner of 2 robots, then the project's evaluation on 2 held-out seeds (~20 s here;
     the timeout keeps it bounded)."""
     out = tmp_path / "run"
-    cmd = [sys.executable, str(ROOT / "examples" / "rllib_ppo.py"), "--timesteps", "400",
-           "--num-env-runners", "1", "--num-envs", "2", "--train-batch-size", "200",
-           "--minibatch-size", "100", "--num-epochs", "1", "--eval-episodes", "2",
-           "--out", str(out), "--no-progress"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        str(ROOT / "examples" / "rllib_ppo.py"),
+        "--timesteps",
+        "400",
+        "--num-env-runners",
+        "1",
+        "--num-envs",
+        "2",
+        "--train-batch-size",
+        "200",
+        "--minibatch-size",
+        "100",
+        "--num-epochs",
+        "1",
+        "--eval-episodes",
+        "2",
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
     res = subprocess.run(cmd, capture_output=True, text=True, timeout=90, cwd=ROOT)
     assert res.returncode == 0, res.stderr[-3000:]
     assert "training budget: " in res.stdout and "success rate: " in res.stdout, res.stdout

@@ -74,8 +74,10 @@ def test_camera_report_validated() -> None:
 def _gated(gating: str, truth_theta: float, est_theta: float) -> bool:
     """One step from rest at (60, 40): is a camera fix fused? The estimate's heading is
     set apart from the truth's (a filter whose prediction is off)."""
-    env = LocalizationWrapper(FTCMecanumEnv(camera=Camera(report="always"), noise_scale=0),
-                              filter_config=FilterConfig(camera_gating=gating))  # fmt: skip
+    env = LocalizationWrapper(
+        FTCMecanumEnv(camera=Camera(report="always"), noise_scale=0),
+        filter_config=FilterConfig(camera_gating=gating),
+    )
     env.reset(seed=0, options={"state": np.array([60.0, 40.0, truth_theta, 0, 0, 0])})
     env.estimator.mean[0, 2] = est_theta  # the test puts the prediction off
     _, _, _, _, info = env.step(np.zeros(4, dtype=np.float32))
@@ -96,8 +98,9 @@ def test_predicted_gating_follows_the_prediction_not_the_truth() -> None:
 
 
 # -- heading innovation, Jacobian, P0, period ---------------------------------------------
-def _one_filter_step(flt: FilterConfig, est: np.ndarray, cam_theta: float,
-                     mode: str = "model+odometry+camera") -> PaperEKF:  # fmt: skip
+def _one_filter_step(
+    flt: FilterConfig, est: np.ndarray, cam_theta: float, mode: str = "model+odometry+camera"
+) -> PaperEKF:
     """A filter step on a crafted packet: rest, camera fix (60, 40, cam_theta) of image 0
     (which one sets R only), from the estimate ``est`` with P0 from ``flt``."""
     ekf = PaperEKF(EnvConfig(camera=Camera(report="always"), noise_scale=0), 1, mode, flt)
@@ -115,8 +118,9 @@ def test_heading_innovation_wrapped_or_not() -> None:
     cam = math.pi - 0.05  # 0.1 rad clockwise of the estimate, across the +-pi seam
     p0 = (1.0, 1.0, 100.0, 1.0, 1.0, 1.0)  # an uncertain heading: the fix dominates
     wrapped = _one_filter_step(FilterConfig(initial_variance=p0), est, cam).mean[0, 2]
-    raw = _one_filter_step(FilterConfig(initial_variance=p0, wrap_innovation=False), est,
-                           cam).mean[0, 2]  # fmt: skip
+    raw = _one_filter_step(FilterConfig(initial_variance=p0, wrap_innovation=False), est, cam).mean[
+        0, 2
+    ]
     assert -math.pi + 0.05 - 0.1 <= wrapped < -math.pi + 0.05  # a small step clockwise
     assert raw > 0.0  # subtracting as they are: +6.18 rad of innovation pulls it round
 
@@ -137,8 +141,9 @@ def test_jacobian_at_predicted_heading_enters_the_covariance() -> None:
         A[0, 3], A[0, 4], A[1, 3], A[1, 4] = dt * c, -dt * s, dt * s, dt * c
         A[2, 5] = dt
         Q = np.diag([0.002 * dt] * 3 + [0.45] * 3)
-        np.testing.assert_allclose(ekf.covariance[0], A @ np.diag(p0) @ A.T + Q, rtol=1e-12,
-                                   atol=1e-15)  # fmt: skip
+        np.testing.assert_allclose(
+            ekf.covariance[0], A @ np.diag(p0) @ A.T + Q, rtol=1e-12, atol=1e-15
+        )
 
 
 def test_zero_initial_covariance() -> None:
@@ -169,8 +174,20 @@ def test_period_setup_whole_ms_truth_like_the_reference(period: float) -> None:
 
 
 def test_reference_periods_are_the_reference_sequence() -> None:
-    want = [0.01, 0.011, 0.0127, 0.01559, 0.020503, 0.0288551, 0.04305367, 0.067191239,
-            0.1082251063, 0.1779826807, 0.2965705572, 0.4981699473]  # fmt: skip
+    want = [
+        0.01,
+        0.011,
+        0.0127,
+        0.01559,
+        0.020503,
+        0.0288551,
+        0.04305367,
+        0.067191239,
+        0.1082251063,
+        0.1779826807,
+        0.2965705572,
+        0.4981699473,
+    ]
     np.testing.assert_allclose(reference_periods(), want, rtol=1e-9)
     assert reference_periods()[2] / 0.001 < 12.71  # 12.7 ms: int() gives 12 truth steps
 
@@ -225,8 +242,15 @@ def test_reference_search_jumps_to_a_later_segment() -> None:
     # a hairpin: out along y = 0, back along y = 2; from (2, 0) the look-ahead circle
     # also crosses the way back, which the reference search takes (the last segment
     # first); ours stays on the current leg
-    path = Path((Waypoint(0.0, 0.0, 0.0), Waypoint(20.0, 0.0, 0.0), Waypoint(20.0, 2.0, 0.0),
-                 Waypoint(0.0, 2.0, 0.0)), start=(0.0, 0.0, 0.0))  # fmt: skip
+    path = Path(
+        (
+            Waypoint(0.0, 0.0, 0.0),
+            Waypoint(20.0, 0.0, 0.0),
+            Waypoint(20.0, 2.0, 0.0),
+            Waypoint(0.0, 2.0, 0.0),
+        ),
+        start=(0.0, 0.0, 0.0),
+    )
     pose = np.array([[2.0, 0.0, 0.0]])
     body = wheel_matrix(RobotGeometry())
     ours = body @ PurePursuit(path).act(pose)[0]
@@ -236,15 +260,15 @@ def test_reference_search_jumps_to_a_later_segment() -> None:
 
 
 # -- the compiled filter against a numpy transcription of the reference filter ------------
-@pytest.mark.parametrize("mode", ["model", "odometry", "model+odometry",
-                                  "model+odometry+camera"])  # fmt: skip
+@pytest.mark.parametrize("mode", ["model", "odometry", "model+odometry", "model+odometry+camera"])
 def test_compiled_reference_filter_equals_numpy_transcription(mode: str) -> None:
     kw = dict(REF.env_kwargs())
     base = _RawRecorder(FTCMecanumEnv(**kw))
     env = LocalizationWrapper(base, localization=mode, filter_config=REF.filter_config())
     cfg = env.unwrapped.config
-    world = ReferenceWorld(cfg.geometry, cfg.field.images_array, np.zeros((2, 3)),
-                           cfg.camera.half_fov)  # fmt: skip
+    world = ReferenceWorld(
+        cfg.geometry, cfg.field.images_array, np.zeros((2, 3)), cfg.camera.half_fov
+    )
     pp = PurePursuit.for_env(env, REF.controller())
     obs, info = env.reset(seed=3)
     x, P = info["estimate"].copy(), np.zeros((6, 6))
@@ -277,11 +301,14 @@ def test_compiled_reference_filter_equals_numpy_transcription(mode: str) -> None
 
 def test_reference_profile_switches_everything() -> None:
     assert REF.is_reference_code and not Profile().is_reference_code
-    assert set(REF.switched()) == {f.name for f in dataclasses.fields(Profile)} - {
-        "full_episode"}
+    assert set(REF.switched()) == {f.name for f in dataclasses.fields(Profile)} - {"full_episode"}
     f = REF.filter_config()
     assert (f.camera_gating, f.wrap_innovation, f.jacobian_at, f.initial_variance) == (
-        "predicted", False, "predicted", (0.0,) * 6)
+        "predicted",
+        False,
+        "predicted",
+        (0.0,) * 6,
+    )
     c = REF.controller()
     assert not c.wrap_heading and c.reference_search
     kw = dict(REF.env_kwargs())
@@ -290,11 +317,17 @@ def test_reference_profile_switches_everything() -> None:
 
 
 # -- the whole profile against an independent transcription of the reference loop ---------
-@pytest.mark.parametrize(("mode", "period"), [
-    ("model", 0.01), ("odometry", 0.01), ("model+odometry", 0.01),
-    ("model+odometry+camera", 0.01), ("model+odometry+camera", reference_periods()[2]),
-    ("model+odometry+camera", reference_periods()[9]),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("mode", "period"),
+    [
+        ("model", 0.01),
+        ("odometry", 0.01),
+        ("model+odometry", 0.01),
+        ("model+odometry+camera", 0.01),
+        ("model+odometry+camera", reference_periods()[2]),
+        ("model+odometry+camera", reference_periods()[9]),
+    ],
+)
 def test_reference_profile_equals_the_reference_loop_noise_free(mode: str, period: float) -> None:
     """Without noise both are deterministic: the compiled env with every reference option
     and the plain-numpy transcription of the reference loop drive the same robot and
@@ -303,10 +336,14 @@ def test_reference_profile_equals_the_reference_loop_noise_free(mode: str, perio
     from ftc_gym.experiments.reference_loop import run_reference_trial
 
     timing, flt = REF.period_setup(period)
-    port = run_reference_trial(0, mode, period, ReferenceWorld.accuracy(noise_scale=0.0),
-                               log=True, float32_io=True)  # fmt: skip
-    env = LocalizationWrapper(FTCMecanumEnv(noise_scale=0, **dict(REF.env_kwargs(timing))),
-                              localization=mode, filter_config=REF.filter_config(flt))
+    port = run_reference_trial(
+        0, mode, period, ReferenceWorld.accuracy(noise_scale=0.0), log=True, float32_io=True
+    )
+    env = LocalizationWrapper(
+        FTCMecanumEnv(noise_scale=0, **dict(REF.env_kwargs(timing))),
+        localization=mode,
+        filter_config=REF.filter_config(flt),
+    )
     pp = PurePursuit.for_env(env, REF.controller())
     obs, info = env.reset(seed=0)
     truth, est = [], []

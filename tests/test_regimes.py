@@ -31,9 +31,11 @@ def _run_core(sim: CoreSimulator, steps: int, seed: int) -> list[np.ndarray]:
     out = []
     for _ in range(steps):
         sim.step(rng.uniform(-1, 1, (sim.n, 4)))
-        for rows, fields in ((sim.robots, ("state", "wheels", "rng", "tick")),
-                             (sim.packets, sim.packets.dtype.names),
-                             (sim.tasks, sim.tasks.dtype.names)):  # fmt: skip
+        for rows, fields in (
+            (sim.robots, ("state", "wheels", "rng", "tick")),
+            (sim.packets, sim.packets.dtype.names),
+            (sim.tasks, sim.tasks.dtype.names),
+        ):
             out += [rows[f].copy() for f in fields]
     return out
 
@@ -115,8 +117,11 @@ def _rollout(env: gym.Env, seed: int, actions: np.ndarray) -> tuple[list, list]:
 
 def test_regimes_are_the_make_options() -> None:
     assert OBSERVATIONS == REGIME_NAMES
-    with pytest.raises(ValueError, match=r"observation must be one of \('estimate', "
-                                         r"'estimate_no_var', 'truth', 'raw', 'raw_features'\)"):
+    with pytest.raises(
+        ValueError,
+        match=r"observation must be one of \('estimate', "
+        r"'estimate_no_var', 'truth', 'raw', 'raw_features'\)",
+    ):
         gym.make("FTCMecanum-v0", observation="estimate_novar")
     with pytest.raises(ValueError, match="observation must be one of"):
         FTCMecanumVectorEnv(2, observation="features")
@@ -124,9 +129,13 @@ def test_regimes_are_the_make_options() -> None:
 
 @pytest.mark.parametrize("observation", REGIME_NAMES)
 def test_observation_matches_its_space_and_names(observation: str) -> None:
-    names = {"estimate": OBS_NAMES, "truth": OBS_NAMES, "raw": RAW_OBS_NAMES,
-             "estimate_no_var": tuple(n for n in OBS_NAMES if not n.startswith("log_var")),
-             "raw_features": RAW_OBS_NAMES + TASK_FEATURE_NAMES}[observation]  # fmt: skip
+    names = {
+        "estimate": OBS_NAMES,
+        "truth": OBS_NAMES,
+        "raw": RAW_OBS_NAMES,
+        "estimate_no_var": tuple(n for n in OBS_NAMES if not n.startswith("log_var")),
+        "raw_features": RAW_OBS_NAMES + TASK_FEATURE_NAMES,
+    }[observation]
     env = gym.make("FTCMecanum-v0", observation=observation, off_field_ends_episode=False)
     space = env.observation_space
     assert space.dtype == np.float32 and space.shape == (len(names),)
@@ -139,8 +148,9 @@ def test_observation_matches_its_space_and_names(observation: str) -> None:
     for obs in obs_list:
         assert obs.dtype == np.float32 and space.contains(obs), obs
     # a world where everything saturates: still inside the space
-    env = gym.make("FTCMecanum-v0", observation=observation, noise_scale=1000.0,
-                   off_field_ends_episode=False)  # fmt: skip
+    env = gym.make(
+        "FTCMecanum-v0", observation=observation, noise_scale=1000.0, off_field_ends_episode=False
+    )
     env.reset(seed=0)
     for a in _actions(200, seed=1) * 3:
         obs, *_ = env.step(a)
@@ -173,8 +183,7 @@ def test_estimate_no_var_is_the_estimate_without_the_variances() -> None:
 
 
 def test_truth_regime_observes_the_true_state() -> None:
-    obs_list, infos = _rollout(gym.make("FTCMecanum-v0", observation="truth"), 6,
-                               _actions(STEPS))  # fmt: skip
+    obs_list, infos = _rollout(gym.make("FTCMecanum-v0", observation="truth"), 6, _actions(STEPS))
     for obs, info in zip(obs_list, infos, strict=True):
         assert np.array_equal(obs[:6], info["state"].astype(np.float32))
 
@@ -308,8 +317,12 @@ def test_randomization_draws_per_sub_env_within_its_ranges_reproducibly() -> Non
 
 
 def test_same_step_autoreset_reports_each_episodes_world() -> None:
-    venv = FTCMecanumVectorEnv(4, randomization=RANGES, autoreset_mode=AutoresetMode.SAME_STEP,
-                               timing={"episode_time": 0.03})  # fmt: skip
+    venv = FTCMecanumVectorEnv(
+        4,
+        randomization=RANGES,
+        autoreset_mode=AutoresetMode.SAME_STEP,
+        timing={"episode_time": 0.03},
+    )
     _, info = venv.reset(seed=1)
     before = info["randomization"]["fov_deg"].copy()
     a = np.zeros((4, 4), dtype=np.float32)
@@ -328,8 +341,9 @@ def test_a_randomized_world_is_the_configured_world_it_drew() -> None:
     bit, through the per-robot model (the draws come after everything else)."""
     acts = _actions(STEPS)
     fixed = gym.make("FTCMecanum-v0", noise_scale=4.0, camera={"fov_deg": 100.0})
-    rand = gym.make("FTCMecanum-v0", randomization={"noise_scale": (4.0, 4.0),
-                                                    "fov_deg": (100.0, 100.0)})  # fmt: skip
+    rand = gym.make(
+        "FTCMecanum-v0", randomization={"noise_scale": (4.0, 4.0), "fov_deg": (100.0, 100.0)}
+    )
     a, ai = _rollout(fixed, 9, acts)
     b, bi = _rollout(rand, 9, acts)
     assert bi[0]["randomization"] == {"noise_scale": 4.0, "fov_deg": 100.0}
@@ -344,8 +358,9 @@ def test_randomization_changes_the_sensors_not_the_filter() -> None:
     """A noisier world gives noisier readings; the filter keeps the paper's model."""
     errs = {}
     for scale in (0.5, 16.0):
-        env = gym.make("FTCMecanum-v0", observation="raw",
-                       randomization={"noise_scale": (scale, scale)})  # fmt: skip
+        env = gym.make(
+            "FTCMecanum-v0", observation="raw", randomization={"noise_scale": (scale, scale)}
+        )
         env.reset(seed=0)
         e = []
         for act in _actions(200):
@@ -356,8 +371,12 @@ def test_randomization_changes_the_sensors_not_the_filter() -> None:
         errs[scale] = float(np.std(e))
     assert errs[16.0] > 4.0 * errs[0.5]  # std ratio sqrt(32) = 5.7
     # the draw is a factor on EnvConfig.noise_scale: on a noise-free world, none
-    quiet = gym.make("FTCMecanum-v0", observation="raw", noise_scale=0.0,
-                     randomization={"noise_scale": (16.0, 16.0)})  # fmt: skip
+    quiet = gym.make(
+        "FTCMecanum-v0",
+        observation="raw",
+        noise_scale=0.0,
+        randomization={"noise_scale": (16.0, 16.0)},
+    )
     _, info = quiet.reset(seed=0)
     assert info["randomization"]["noise_scale"] == 0.0
     r = quiet.unwrapped.sim.robots[0]
@@ -379,10 +398,12 @@ def test_randomization_copies_and_the_renderer_draws_the_episodes_camera() -> No
         o1, *_, i1 = env.step(a)
         o2, *_, i2 = dup.step(a)
         assert np.array_equal(o1, o2) and i1["randomization"] == i2["randomization"]
-    wide = gym.make("FTCMecanum-v0", render_mode="rgb_array",
-                    randomization={"fov_deg": (170.0, 170.0)})  # fmt: skip
-    narrow = gym.make("FTCMecanum-v0", render_mode="rgb_array",
-                      randomization={"fov_deg": (10.0, 10.0)})  # fmt: skip
+    wide = gym.make(
+        "FTCMecanum-v0", render_mode="rgb_array", randomization={"fov_deg": (170.0, 170.0)}
+    )
+    narrow = gym.make(
+        "FTCMecanum-v0", render_mode="rgb_array", randomization={"fov_deg": (10.0, 10.0)}
+    )
     wide.reset(seed=0)
     narrow.reset(seed=0)
     assert not np.array_equal(wide.render(), narrow.render())
@@ -391,10 +412,14 @@ def test_randomization_copies_and_the_renderer_draws_the_episodes_camera() -> No
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"noise_scale": (2.0, 1.0)},
-         r"Randomization.noise_scale must be .*low <= high.*low > high"),
-        ({"noise_scale": (0.0, 4.0)},
-         r"Randomization.noise_scale\[0\] must be in \(0, 1000\] \(log-uniform\), got 0"),
+        (
+            {"noise_scale": (2.0, 1.0)},
+            r"Randomization.noise_scale must be .*low <= high.*low > high",
+        ),
+        (
+            {"noise_scale": (0.0, 4.0)},
+            r"Randomization.noise_scale\[0\] must be in \(0, 1000\] \(log-uniform\), got 0",
+        ),
         ({"noise_scale": (0.0, 4.0), "log_uniform": False}, None),
         ({"noise_scale": (1.0, 2000.0)}, r"Randomization.noise_scale\[1\] must be in \(0, 1000\]"),
         ({"noise_scale": 4.0}, r"Randomization.noise_scale must be None or a pair"),
@@ -419,11 +444,17 @@ def test_bad_ranges_raise_naming_the_parameter(kwargs: dict, match: str | None) 
 
 
 def test_randomization_names_unknown_keys_and_caps_the_scale() -> None:
-    with pytest.raises(ValueError, match=r"EnvConfig.randomization: unknown key\(s\) 'fov' "
-                                         r"\(did you mean 'fov_deg'\?\)"):
+    with pytest.raises(
+        ValueError,
+        match=r"EnvConfig.randomization: unknown key\(s\) 'fov' "
+        r"\(did you mean 'fov_deg'\?\)",
+    ):
         gym.make("FTCMecanum-v0", randomization={"fov": (50, 90)})
-    with pytest.raises(ValueError, match=r"EnvConfig.noise_scale x Randomization.noise_scale"
-                                         r"\[1\] must be in \[0, 1000\], got 100.0 x 16.0"):
+    with pytest.raises(
+        ValueError,
+        match=r"EnvConfig.noise_scale x Randomization.noise_scale"
+        r"\[1\] must be in \[0, 1000\], got 100.0 x 16.0",
+    ):
         gym.make("FTCMecanum-v0", noise_scale=100.0, randomization=RANGES)
     with pytest.raises(ValueError, match="must be a Randomization or a dict"):
         gym.make("FTCMecanum-v0", randomization=(0.5, 16.0))
@@ -432,8 +463,19 @@ def test_randomization_names_unknown_keys_and_caps_the_scale() -> None:
 # -- ftc-gym evaluate --noise-scale X / --env KEY=VALUE ---------------------------------
 def _evaluate(tmp_path: FsPath, name: str, *flags: str) -> dict:
     out = tmp_path / name
-    rc = main(["evaluate", "--policy", "pure-pursuit", "--episodes", "3", "--no-progress",
-               "--out", str(out), *flags])  # fmt: skip
+    rc = main(
+        [
+            "evaluate",
+            "--policy",
+            "pure-pursuit",
+            "--episodes",
+            "3",
+            "--no-progress",
+            "--out",
+            str(out),
+            *flags,
+        ]
+    )
     assert rc == 0
     return json.loads((out / "evaluation.json").read_text())["pure-pursuit"]
 
@@ -448,14 +490,22 @@ def test_evaluate_noise_scale_and_env_flags_set_the_condition(tmp_path: FsPath) 
     # --env: repeatable, nested keys, and the same as --noise-scale for noise_scale
     same = _evaluate(tmp_path, "same", "--env", "noise_scale=4")
     assert same == noisy
-    nested = _evaluate(tmp_path, "nested", "--env", "camera.fov_deg=20", "--env",
-                       "timing.episode_time=2")  # fmt: skip
+    nested = _evaluate(
+        tmp_path, "nested", "--env", "camera.fov_deg=20", "--env", "timing.episode_time=2"
+    )
     assert nested["env_kwargs"]["camera"] == {"fov_deg": 20}
     assert nested["mean_time_s"] == pytest.approx(2.0)
     assert nested["rmse_xy"] != base["rmse_xy"]
     # on top of --env-kwargs, key by key
-    both = _evaluate(tmp_path, "both", "--env-kwargs", "timing.episode_time=3",
-                     "camera.fov_deg=20", "--env", "camera.floor=0.01")  # fmt: skip
+    both = _evaluate(
+        tmp_path,
+        "both",
+        "--env-kwargs",
+        "timing.episode_time=3",
+        "camera.fov_deg=20",
+        "--env",
+        "camera.floor=0.01",
+    )
     assert both["env_kwargs"]["camera"] == {"fov_deg": 20, "floor": 0.01}
     assert both["mean_time_s"] == pytest.approx(3.0)
     # evaluating under randomization is a condition too
@@ -467,25 +517,45 @@ def test_evaluate_noise_scale_and_env_flags_set_the_condition(tmp_path: FsPath) 
     ("flags", "match"),
     [
         (["--env", "bogus=1"], r"unknown EnvConfig option\(s\) \['bogus'\]"),
-        (["--env", "camera.fovdeg=90"], r"EnvConfig.camera: unknown key\(s\) 'fovdeg' "
-                                        r"\(did you mean 'fov_deg'\?\)"),
+        (
+            ["--env", "camera.fovdeg=90"],
+            r"EnvConfig.camera: unknown key\(s\) 'fovdeg' "
+            r"\(did you mean 'fov_deg'\?\)",
+        ),
         (["--env", "camera.fov_deg=400"], r"Camera.fov_deg must be in \(0, 180\) degrees"),
         (["--env", "noise_scale"], r"--env: 'noise_scale' must be KEY=VALUE"),
         (["--noise-scale", "-1"], r"EnvConfig.noise_scale must be in \[0, 1000\], got -1.0"),
-        (["--noise-scale", "4", "--env", "noise_scale=2"],
-         r"--noise-scale 4 and --env noise_scale=2 both set the noise scale: give one"),
-        (["--noise-scale", "4", "--env-kwargs", "noise_scale=2"],
-         r"--noise-scale 4 and --env-kwargs noise_scale=2 both set"),
-        (["--env", "randomization.fov_deg=[10, 200]"],
-         r"Randomization.fov_deg\[1\] must be in \(0, 180\) degrees"),
+        (
+            ["--noise-scale", "4", "--env", "noise_scale=2"],
+            r"--noise-scale 4 and --env noise_scale=2 both set the noise scale: give one",
+        ),
+        (
+            ["--noise-scale", "4", "--env-kwargs", "noise_scale=2"],
+            r"--noise-scale 4 and --env-kwargs noise_scale=2 both set",
+        ),
+        (
+            ["--env", "randomization.fov_deg=[10, 200]"],
+            r"Randomization.fov_deg\[1\] must be in \(0, 180\) degrees",
+        ),
     ],
 )
 def test_evaluate_refuses_unknown_keys_and_bad_values(
     flags: list[str], match: str, tmp_path: FsPath, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "never"
-    rc = main(["evaluate", "--policy", "pure-pursuit", "--episodes", "1", "--no-progress",
-               "--out", str(out), *flags])  # fmt: skip
+    rc = main(
+        [
+            "evaluate",
+            "--policy",
+            "pure-pursuit",
+            "--episodes",
+            "1",
+            "--no-progress",
+            "--out",
+            str(out),
+            *flags,
+        ]
+    )
     assert rc == 2
     assert re.search(match, capsys.readouterr().err)
     assert not out.exists()  # refused before any episode ran
@@ -503,10 +573,13 @@ def test_a_policys_training_randomization_is_not_its_evaluation_world() -> None:
     flags set the condition), so a robust policy is evaluated at the noise asked for."""
     from ftc_gym.agents.rl import LearnedPolicy
 
-    meta = {"observation": "estimate",
-            "env_kwargs": {"random_start": True, "randomization": RANGES,
-                           "camera": {"fov_deg": 80.0}}}  # fmt: skip
+    meta = {
+        "observation": "estimate",
+        "env_kwargs": {"random_start": True, "randomization": RANGES, "camera": {"fov_deg": 80.0}},
+    }
     kw = LearnedPolicy(None, meta=meta).make_kwargs
     assert kw == {"observation": "estimate", "camera": {"fov_deg": 80.0}}
     assert evaluation_overrides(["camera.fov_deg=60"], 8.0) == {
-        "camera": {"fov_deg": 60}, "noise_scale": 8.0}
+        "camera": {"fov_deg": 60},
+        "noise_scale": 8.0,
+    }

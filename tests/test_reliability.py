@@ -105,8 +105,7 @@ def test_failed_single_reset_keeps_the_generator_and_state() -> None:
     env.step(A)
     before = env.unwrapped.np_random.bit_generator.state
     s = env.unwrapped.state
-    for opts in ({"state": [1, 2, 3]}, {"progress": -5.0}, {"bogus": 1},
-                 {"state": [True] * 6}):  # fmt: skip
+    for opts in ({"state": [1, 2, 3]}, {"progress": -5.0}, {"bogus": 1}, {"state": [True] * 6}):
         with pytest.raises(ValueError):
             env.reset(seed=123, options=opts)
         assert env.unwrapped.np_random.bit_generator.state == before
@@ -143,8 +142,26 @@ def _exact(a: float) -> float:
     return math.pi if r == -math.pi else r
 
 
-@pytest.mark.parametrize("a", [0.0, 1.0, -1.0, math.pi, -math.pi, 3 * math.pi, 1e3, -7e5,
-                               1e12, 1e18, -1e18, 1e20, 1.5e300, -1e308, 5e-324])  # fmt: skip
+@pytest.mark.parametrize(
+    "a",
+    [
+        0.0,
+        1.0,
+        -1.0,
+        math.pi,
+        -math.pi,
+        3 * math.pi,
+        1e3,
+        -7e5,
+        1e12,
+        1e18,
+        -1e18,
+        1e20,
+        1.5e300,
+        -1e308,
+        5e-324,
+    ],
+)
 def test_wrap_angle_exact_for_every_finite_angle(a: float) -> None:
     w = wrap_angle(a)
     assert -math.pi < w <= math.pi
@@ -164,27 +181,32 @@ def test_huge_start_heading_gives_observations_inside_the_space() -> None:
 
 
 # -- 7. absurd finite inputs are rejected at construction ---------------------------------
-@pytest.mark.parametrize(("make", "needle"), [
-    (lambda: RobotGeometry(max_wheel_speed=1e300), "max_wheel_speed"),
-    (lambda: Camera(slope=1e300), "Camera.slope"),
-    (lambda: RewardWeights(goal=1e308), "RewardWeights.goal"),
-    (lambda: FilterConfig(encoder_floor=1e-300), "encoder_floor"),
-    (lambda: FilterConfig(camera_floor=1e-300, camera_slope=0.0), "camera_floor"),
-    (lambda: FilterConfig(velocity_var=0.0), "FilterConfig.velocity_var"),
-    (lambda: EncoderNoise(slope=1e10), "EncoderNoise.slope"),
-    (lambda: ProcessNoise(velocity_var=1e300), "velocity_var"),
-    (lambda: EnvConfig(noise_scale=1e300), "noise_scale"),
-    (lambda: Timing(episode_time=1e300), "episode_time"),
-    (lambda: Field(0, 1e300, 0, 10), "Field.xmax"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("make", "needle"),
+    [
+        (lambda: RobotGeometry(max_wheel_speed=1e300), "max_wheel_speed"),
+        (lambda: Camera(slope=1e300), "Camera.slope"),
+        (lambda: RewardWeights(goal=1e308), "RewardWeights.goal"),
+        (lambda: FilterConfig(encoder_floor=1e-300), "encoder_floor"),
+        (lambda: FilterConfig(camera_floor=1e-300, camera_slope=0.0), "camera_floor"),
+        (lambda: FilterConfig(velocity_var=0.0), "FilterConfig.velocity_var"),
+        (lambda: EncoderNoise(slope=1e10), "EncoderNoise.slope"),
+        (lambda: ProcessNoise(velocity_var=1e300), "velocity_var"),
+        (lambda: EnvConfig(noise_scale=1e300), "noise_scale"),
+        (lambda: Timing(episode_time=1e300), "episode_time"),
+        (lambda: Field(0, 1e300, 0, 10), "Field.xmax"),
+    ],
+)
 def test_absurd_config_values_are_rejected_with_the_range(make, needle: str) -> None:  # noqa: ANN001
     with pytest.raises(ValueError, match=needle) as exc:
         make()
     assert "must be in" in str(exc.value)
 
 
-@pytest.mark.parametrize("state", [[3.5e38, 0, 0, 0, 0, 0], [0, 0, 0, 1e300, 0, 0],
-                                   [0, -2e6, 0, 0, 0, 0], [0, 0, 0, 0, 0, 1e5]])  # fmt: skip
+@pytest.mark.parametrize(
+    "state",
+    [[3.5e38, 0, 0, 0, 0, 0], [0, 0, 0, 1e300, 0, 0], [0, -2e6, 0, 0, 0, 0], [0, 0, 0, 0, 0, 1e5]],
+)
 def test_absurd_start_states_are_rejected(state: list[float]) -> None:
     env = gymnasium.make("FTCMecanum-v0")
     with pytest.raises(ValueError, match=r"options\['state'\]\[\d\] must be in"):
@@ -192,9 +214,15 @@ def test_absurd_start_states_are_rejected(state: list[float]) -> None:
 
 
 # -- 8. wrong types raise ValueError, the state unchanged ---------------------------------
-@pytest.mark.parametrize("action", [np.array([0.1, 0.2, 0.3, 0.4]) + 0j,
-                                    ["0.1", "0.2", "0.3", "0.4"], np.array(["1"] * 4),
-                                    [True, False, True, False]])  # fmt: skip
+@pytest.mark.parametrize(
+    "action",
+    [
+        np.array([0.1, 0.2, 0.3, 0.4]) + 0j,
+        ["0.1", "0.2", "0.3", "0.4"],
+        np.array(["1"] * 4),
+        [True, False, True, False],
+    ],
+)
 def test_non_real_actions_are_rejected(action) -> None:  # noqa: ANN001
     env = gymnasium.make("FTCMecanum-v0")
     env.reset(seed=0)
@@ -217,18 +245,23 @@ def test_boolean_start_state_is_rejected() -> None:
 
 
 # -- 9. errors that name the problem ------------------------------------------------------
-@pytest.mark.parametrize(("make", "needle"), [
-    (lambda: FilterConfig(initial_variance=None), "FilterConfig.initial_variance"),
-    (lambda: Field(0, 10, 0, 10, images=None), "Field.images"),
-    (lambda: Field(0, 10, 0, 10, obstacles=None), "Field.obstacles"),
-    (lambda: Path(None), "Path.waypoints"),
-    (lambda: gymnasium.make("FTCMecanum-v0", policy_period=float("nan")), "policy_period"),
-    (lambda: gymnasium.make("FTCMecanum-v0", policy_period=float("inf")), "policy_period"),
-    (lambda: gymnasium.make("FTCMecanum-v0", observation="raw", localization="bogus"),
-     "localization"),
-    (lambda: PurePursuit(n_envs=2.7), "n_envs"),
-    (lambda: PurePursuit(n_envs=0), "n_envs"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("make", "needle"),
+    [
+        (lambda: FilterConfig(initial_variance=None), "FilterConfig.initial_variance"),
+        (lambda: Field(0, 10, 0, 10, images=None), "Field.images"),
+        (lambda: Field(0, 10, 0, 10, obstacles=None), "Field.obstacles"),
+        (lambda: Path(None), "Path.waypoints"),
+        (lambda: gymnasium.make("FTCMecanum-v0", policy_period=float("nan")), "policy_period"),
+        (lambda: gymnasium.make("FTCMecanum-v0", policy_period=float("inf")), "policy_period"),
+        (
+            lambda: gymnasium.make("FTCMecanum-v0", observation="raw", localization="bogus"),
+            "localization",
+        ),
+        (lambda: PurePursuit(n_envs=2.7), "n_envs"),
+        (lambda: PurePursuit(n_envs=0), "n_envs"),
+    ],
+)
 def test_errors_name_the_parameter(make, needle: str) -> None:  # noqa: ANN001
     with pytest.raises(ValueError, match=needle):
         make()
@@ -295,9 +328,12 @@ def test_step_after_end_raises_reset_needed() -> None:
 
 # -- 12. headings in info are wrapped, consistently ---------------------------------------
 def test_info_headings_wrapped_and_consistent() -> None:
-    env = gymnasium.make("FTCMecanum-v0", localization="model+odometry",
-                         off_field_ends_episode=False,
-                         timing=Timing(episode_time=40.0))  # fmt: skip
+    env = gymnasium.make(
+        "FTCMecanum-v0",
+        localization="model+odometry",
+        off_field_ends_episode=False,
+        timing=Timing(episode_time=40.0),
+    )
     env.reset(seed=0)
     spin = np.array([-1.0, 1.0, -1.0, 1.0], dtype=np.float32)  # turn on the spot
     for _ in range(4000):
@@ -306,34 +342,64 @@ def test_info_headings_wrapped_and_consistent() -> None:
     for k in ("state", "estimate"):
         assert -math.pi < info[k][2] <= math.pi, k
     assert info["error"][2] == pytest.approx(
-        wrap_angle(info["estimate"][2] - info["state"][2]), abs=1e-9)
+        wrap_angle(info["estimate"][2] - info["state"][2]), abs=1e-9
+    )
 
 
 # -- property-based: every accepted input gives finite values inside the space ------------
-_configs = st.fixed_dictionaries({
-    "noise_scale": st.sampled_from([0.0, 1.0, 16.0, 1e3]),
-    "geometry": st.builds(RobotGeometry, max_wheel_speed=st.sampled_from([1.0, 30.0, 1e4]),
-                          r=st.sampled_from([0.5, 1.0, 1e3])),
-    "camera": st.builds(Camera, fov_deg=st.sampled_from([1.0, 70.0, 179.0]),
-                        slope=st.sampled_from([0.0, 0.001, 1e3]),
-                        floor=st.sampled_from([0.0, 1e6])),
-    "reward": st.builds(RewardWeights, goal=st.sampled_from([0.0, 1e6])),
-})  # fmt: skip
+_configs = st.fixed_dictionaries(
+    {
+        "noise_scale": st.sampled_from([0.0, 1.0, 16.0, 1e3]),
+        "geometry": st.builds(
+            RobotGeometry,
+            max_wheel_speed=st.sampled_from([1.0, 30.0, 1e4]),
+            r=st.sampled_from([0.5, 1.0, 1e3]),
+        ),
+        "camera": st.builds(
+            Camera,
+            fov_deg=st.sampled_from([1.0, 70.0, 179.0]),
+            slope=st.sampled_from([0.0, 0.001, 1e3]),
+            floor=st.sampled_from([0.0, 1e6]),
+        ),
+        "reward": st.builds(RewardWeights, goal=st.sampled_from([0.0, 1e6])),
+    }
+)
 _state = st.lists(st.floats(-1e6, 1e6), min_size=6, max_size=6).map(
-    lambda s: [s[0], s[1], s[2] * 1e12, s[3] / 100, s[4] / 100, s[5] / 1000])
-_actions = st.lists(st.lists(st.floats(-1e6, 1e6, allow_nan=False), min_size=4, max_size=4),
-                    min_size=1, max_size=12)  # fmt: skip
+    lambda s: [s[0], s[1], s[2] * 1e12, s[3] / 100, s[4] / 100, s[5] / 1000]
+)
+_actions = st.lists(
+    st.lists(st.floats(-1e6, 1e6, allow_nan=False), min_size=4, max_size=4), min_size=1, max_size=12
+)
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(cfg=_configs, state=st.none() | _state, actions=_actions,
-       obs_mode=st.sampled_from(["estimate", "truth", "raw"]),
-       flt=st.sampled_from([None, FilterConfig(encoder_floor=1e-12, camera_floor=1e-12,
-                                               position_var_rate=1e-12, velocity_var=1e-12,
-                                               encoder_slope=0.0, camera_slope=0.0),
-                            FilterConfig(initial_variance=(1e12,) * 6)]))  # fmt: skip
-def test_accepted_inputs_give_finite_values_inside_the_space(cfg, state, actions, obs_mode,  # noqa: ANN001
-                                                             flt) -> None:  # fmt: skip
+@given(
+    cfg=_configs,
+    state=st.none() | _state,
+    actions=_actions,
+    obs_mode=st.sampled_from(["estimate", "truth", "raw"]),
+    flt=st.sampled_from(
+        [
+            None,
+            FilterConfig(
+                encoder_floor=1e-12,
+                camera_floor=1e-12,
+                position_var_rate=1e-12,
+                velocity_var=1e-12,
+                encoder_slope=0.0,
+                camera_slope=0.0,
+            ),
+            FilterConfig(initial_variance=(1e12,) * 6),
+        ]
+    ),
+)
+def test_accepted_inputs_give_finite_values_inside_the_space(
+    cfg,
+    state,
+    actions,
+    obs_mode,  # noqa: ANN001
+    flt,
+) -> None:
     kw = {} if obs_mode == "raw" else {"filter_config": flt}
     env = gymnasium.make("FTCMecanum-v0", observation=obs_mode, **cfg, **kw)
     obs, info = env.reset(seed=0, options=None if state is None else {"state": state})
@@ -349,8 +415,10 @@ def test_accepted_inputs_give_finite_values_inside_the_space(cfg, state, actions
 
 
 @settings(max_examples=40, deadline=None)
-@given(name=st.sampled_from(["max_wheel_speed", "L", "r"]),
-       value=st.sampled_from([0.0, -1.0, 1e300, float("nan"), float("inf"), "x", None, True]))
+@given(
+    name=st.sampled_from(["max_wheel_speed", "L", "r"]),
+    value=st.sampled_from([0.0, -1.0, 1e300, float("nan"), float("inf"), "x", None, True]),
+)
 def test_rejected_inputs_name_the_parameter(name: str, value: object) -> None:
     with pytest.raises((ValueError, TypeError), match=f"RobotGeometry.{name}"):
         RobotGeometry(**{name: value})

@@ -173,9 +173,13 @@ def test_the_estimate_is_drawn_and_unknown_keywords_are_refused(renderer):
     plain = renderer.draw(s, 0, trail, 1.0)
     with_est = renderer.draw(s, 0, trail, 1.0, estimate=_pose(36.0, 15.0, 0.9))
     with_trail = renderer.draw(
-        s, 0, trail, 1.0, estimate=_pose(36.0, 15.0, 0.9),
+        s,
+        0,
+        trail,
+        1.0,
+        estimate=_pose(36.0, 15.0, 0.9),
         estimate_trail=[(0.0, 0.0), (20.0, 50.0), (36.0, 15.0)],
-    )  # fmt: skip
+    )
     assert not np.array_equal(plain, with_est)
     assert not np.array_equal(with_est, with_trail)
     # the dashed outline: the rear edge of an estimate at (80, 60) facing +x is at x = 71,
@@ -290,9 +294,16 @@ def test_human_mode_without_a_display_warns_once_and_opens_no_window(headless):
     assert frame.shape == SHAPE and frame.dtype == np.uint8  # the frame is still made
     (msg,) = _headless_warnings(record)  # once, not once per frame
     # it says what is wrong and what to do instead
-    for words in ("render_mode='human'", "backend is 'Agg'", "$DISPLAY is not set",
-                  "nothing is shown", "render_mode='rgb_array'", "RecordVideo",
-                  "examples/record_video.py", "MPLBACKEND"):  # fmt: skip
+    for words in (
+        "render_mode='human'",
+        "backend is 'Agg'",
+        "$DISPLAY is not set",
+        "nothing is shown",
+        "render_mode='rgb_array'",
+        "RecordVideo",
+        "examples/record_video.py",
+        "MPLBACKEND",
+    ):
         assert words in msg, words
     assert set(plt.get_fignums()) == figs  # no (invisible) pyplot figure is left behind
     r.close()
@@ -337,11 +348,13 @@ def test_human_mode_in_a_headless_process_warns(tmp_path):
         "    env.step(np.full(4, 0.5, dtype=np.float32))\n"
         "env.close()\n"
     )
-    environ = {k: v for k, v in os.environ.items()
-               if k not in ("DISPLAY", "WAYLAND_DISPLAY", "MPLBACKEND")}  # fmt: skip
+    environ = {
+        k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY", "MPLBACKEND")
+    }
     environ["MPLCONFIGDIR"] = str(tmp_path)  # no user matplotlibrc choosing a backend
-    out = subprocess.run([sys.executable, "-c", code], env=environ, capture_output=True,
-                         text=True, timeout=300)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=environ, capture_output=True, text=True, timeout=300
+    )
     assert out.returncode == 0, out.stderr
     assert out.stderr.count("HeadlessRenderWarning") == 1, out.stderr
     assert "render_mode='rgb_array'" in out.stderr
@@ -350,8 +363,16 @@ def test_human_mode_in_a_headless_process_warns(tmp_path):
 def test_the_legend_names_every_kind_of_line(renderer):
     (legend,) = renderer.fig.legends
     labels = [t.get_text() for t in legend.get_texts()]
-    assert labels == ["path", "goal", "robot (true)", "heading", "estimate", "image",
-                      "image in view", "camera FOV"]  # fmt: skip
+    assert labels == [
+        "path",
+        "goal",
+        "robot (true)",
+        "heading",
+        "estimate",
+        "image",
+        "image in view",
+        "camera FOV",
+    ]
     # the heading entry looks like the heading line drawn on the robot
     handle = legend.legend_handles[labels.index("heading")]
     line = renderer._heading_line

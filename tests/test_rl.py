@@ -54,10 +54,24 @@ SAC_HP: dict[str, Any] = {
     "normalize": {"norm_obs": True, "norm_reward": False, "clip_obs": 10.0},
     "policy_kwargs": {"net_arch": [32, 32]},
 }
-TRAINING_KEYS = {"algo", "timesteps", "timesteps_requested", "seed", "vec", "n_envs",
-                 "observation", "wall_time_s", "fps", "env_kwargs", "env_kwargs_format",
-                 "policy_period", "conf_file", "hyperparams", "mean_return",
-                 "success_rate"}  # fmt: skip
+TRAINING_KEYS = {
+    "algo",
+    "timesteps",
+    "timesteps_requested",
+    "seed",
+    "vec",
+    "n_envs",
+    "observation",
+    "wall_time_s",
+    "fps",
+    "env_kwargs",
+    "env_kwargs_format",
+    "policy_period",
+    "conf_file",
+    "hyperparams",
+    "mean_return",
+    "success_rate",
+}
 
 
 def train_ppo(out: FsPath, seed: int = 0) -> tuple[rl.TrainResult, Any]:
@@ -77,8 +91,17 @@ def train_ppo(out: FsPath, seed: int = 0) -> tuple[rl.TrainResult, Any]:
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(rl, "_algo_class", capture)
-        res = train("ppo", timesteps=2048, seed=seed, out=out, vec="native", n_envs=4,
-                    checkpoint_freq=0, progress_bar=False, hyperparams=PPO_HP)  # fmt: skip
+        res = train(
+            "ppo",
+            timesteps=2048,
+            seed=seed,
+            out=out,
+            vec="native",
+            n_envs=4,
+            checkpoint_freq=0,
+            progress_bar=False,
+            hyperparams=PPO_HP,
+        )
     assert len(made) == 1
     return res, made[0]
 
@@ -134,15 +157,28 @@ def test_ppo_smoke_run_writes_model_stats_and_metadata(ppo_run: Any) -> None:
 
 
 def test_sac_smoke_run_on_dummy_vec_env(tmp_path: FsPath) -> None:
-    res = train("sac", timesteps=300, seed=0, out=tmp_path, vec="dummy", n_envs=1,
-                checkpoint_freq=0, progress_bar=False, hyperparams=SAC_HP)  # fmt: skip
+    res = train(
+        "sac",
+        timesteps=300,
+        seed=0,
+        out=tmp_path,
+        vec="dummy",
+        n_envs=1,
+        checkpoint_freq=0,
+        progress_bar=False,
+        hyperparams=SAC_HP,
+    )
     for name in ("model.zip", "vecnormalize.pkl", "training.json", "policy.json", "policy.pt"):
         assert (tmp_path / name).is_file(), name
     assert (res.timesteps, res.timesteps_requested) == (304, 300)  # whole train_freq chunks
     meta = json.loads((tmp_path / "training.json").read_text())
     assert set(meta) == TRAINING_KEYS
-    assert (meta["algo"], meta["vec"], meta["n_envs"], meta["timesteps"]) == ("sac", "dummy", 1,
-                                                                              304)  # fmt: skip
+    assert (meta["algo"], meta["vec"], meta["n_envs"], meta["timesteps"]) == (
+        "sac",
+        "dummy",
+        1,
+        304,
+    )
     sb3 = LearnedPolicy.load(tmp_path / "model.zip", trust_pickle=True)
     assert isinstance(sb3.model, SAC)
     assert sb3.model.num_timesteps == 304
@@ -179,16 +215,30 @@ def test_saved_policy_predicts_as_the_in_memory_model(ppo_run: Any) -> None:
 
 
 def test_load_policy_saved_without_obs_normalisation(tmp_path: FsPath) -> None:
-    hp = {"n_steps": 64, "batch_size": 64, "n_epochs": 1,
-          "normalize": {"norm_obs": False, "norm_reward": True}}  # fmt: skip
-    train("ppo", timesteps=64, seed=0, out=tmp_path, vec="native", n_envs=1, checkpoint_freq=0,
-          progress_bar=False, hyperparams=hp)  # fmt: skip
+    hp = {
+        "n_steps": 64,
+        "batch_size": 64,
+        "n_epochs": 1,
+        "normalize": {"norm_obs": False, "norm_reward": True},
+    }
+    train(
+        "ppo",
+        timesteps=64,
+        seed=0,
+        out=tmp_path,
+        vec="native",
+        n_envs=1,
+        checkpoint_freq=0,
+        progress_bar=False,
+        hyperparams=hp,
+    )
     pol = LearnedPolicy.load(tmp_path)
     assert pol.obs_rms is None
     obs = sample_obs(2)
     np.testing.assert_array_equal(pol.normalize(obs), obs)
-    np.testing.assert_array_equal(pol.predict(obs)[0],
-                                  pol.model.predict(obs, deterministic=True)[0])  # fmt: skip
+    np.testing.assert_array_equal(
+        pol.predict(obs)[0], pol.model.predict(obs, deterministic=True)[0]
+    )
 
 
 def test_training_with_a_fixed_seed_is_reproducible(ppo_run: Any, tmp_path: FsPath) -> None:
@@ -234,8 +284,9 @@ def test_subproc_vec_env_matches_dummy_and_native() -> None:
             res = {k: e.step(a) for k, e in envs.items()}
             for k in ("subproc", "native"):
                 np.testing.assert_array_equal(res[k][0], res["dummy"][0], err_msg=f"{k} {t}")
-                np.testing.assert_allclose(res[k][1], res["dummy"][1], rtol=1e-6,
-                                           err_msg=f"{k} {t}")  # fmt: skip
+                np.testing.assert_allclose(
+                    res[k][1], res["dummy"][1], rtol=1e-6, err_msg=f"{k} {t}"
+                )
                 assert not res[k][2].any()
         assert not np.array_equal(res["dummy"][0][0], res["dummy"][0][1])  # seeds 0 and 1
         again = envs["subproc"].reset()
@@ -313,8 +364,10 @@ def test_robust_policy_holds_up_where_the_shipped_one_fails() -> None:
     from ftc_gym.experiments.benchmark_rl import Condition, _evaluate_policy
     from ftc_gym.experiments.evaluation import load_policy
 
-    conds = [Condition("noise 8", {"noise_scale": 8.0}), Condition("noise 16",
-                                                                 {"noise_scale": 16.0})]
+    conds = [
+        Condition("noise 8", {"noise_scale": 8.0}),
+        Condition("noise 16", {"noise_scale": 16.0}),
+    ]
     got = {}
     for name in ("robust", "shipped"):
         pol, kw = load_policy(name)
@@ -327,8 +380,11 @@ def test_robust_policy_holds_up_where_the_shipped_one_fails() -> None:
 
 
 def test_shipped_policy_succeeds_on_held_out_seeds(tmp_path: FsPath) -> None:
-    for d in (rl.SHIPPED_DIR, rl.SHIPPED_DIR.with_name("shipped_truth"),
-              rl.SHIPPED_DIR.with_name("shipped_robust")):
+    for d in (
+        rl.SHIPPED_DIR,
+        rl.SHIPPED_DIR.with_name("shipped_truth"),
+        rl.SHIPPED_DIR.with_name("shipped_robust"),
+    ):
         assert (d / "policy.json").is_file() and (d / "policy.pt").is_file(), d
         assert not list(d.glob("*.pkl")) and not list(d.glob("*.zip")), d  # nothing pickled
     # measured: 100 / 100 on seeds 100000-100099 (README), so all of the first 5
@@ -342,8 +398,18 @@ def test_shipped_policy_succeeds_on_held_out_seeds(tmp_path: FsPath) -> None:
 
 
 def test_cli_evaluate_pure_pursuit(tmp_path: FsPath, capsys: pytest.CaptureFixture[str]) -> None:
-    rc = main(["evaluate", "--policy", "pure-pursuit", "--episodes", "2", "--out",
-               str(tmp_path), "--no-progress"])  # fmt: skip
+    rc = main(
+        [
+            "evaluate",
+            "--policy",
+            "pure-pursuit",
+            "--episodes",
+            "2",
+            "--out",
+            str(tmp_path),
+            "--no-progress",
+        ]
+    )
     assert rc == 0
     for name in ("evaluation.json", "evaluation.md", "evaluation.png"):
         assert (tmp_path / name).is_file() and (tmp_path / name).stat().st_size > 0, name
@@ -358,8 +424,9 @@ def test_cli_evaluate_pure_pursuit(tmp_path: FsPath, capsys: pytest.CaptureFixtu
 
 
 def test_cli_evaluate_unknown_policy(tmp_path: FsPath, capsys: pytest.CaptureFixture[str]) -> None:
-    rc = main(["evaluate", "--policy", "nope", "--episodes", "1", "--out", str(tmp_path),
-               "--no-progress"])  # fmt: skip
+    rc = main(
+        ["evaluate", "--policy", "nope", "--episodes", "1", "--out", str(tmp_path), "--no-progress"]
+    )
     assert rc == 2
     err = capsys.readouterr().err
     assert "nope" in err
@@ -370,11 +437,14 @@ def test_cli_evaluate_unknown_policy(tmp_path: FsPath, capsys: pytest.CaptureFix
 
 @pytest.mark.parametrize("module", ["ftc_gym", "ftc_gym.agents.pure_pursuit"])
 def test_import_stays_light(module: str) -> None:
-    code = (f"import {module}, sys; "
-            "heavy = [m for m in ('torch', 'stable_baselines3') if m in sys.modules]; "
-            "assert not heavy, heavy")  # fmt: skip
-    proc = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True,
-                          text=True, timeout=60)  # fmt: skip
+    code = (
+        f"import {module}, sys; "
+        "heavy = [m for m in ('torch', 'stable_baselines3') if m in sys.modules]; "
+        "assert not heavy, heavy"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=60
+    )
     assert proc.returncode == 0, proc.stderr
 
 
@@ -405,8 +475,18 @@ def test_pickled_files_are_refused_without_trust(
         LearnedPolicy.load(bad)
     with pytest.raises(ValueError, match="RUN CODE"):
         LearnedPolicy.load(bad / "model.zip")
-    rc = main(["evaluate", "--policy", str(bad), "--episodes", "1", "--out",
-               str(tmp_path / "ev"), "--no-progress"])  # fmt: skip
+    rc = main(
+        [
+            "evaluate",
+            "--policy",
+            str(bad),
+            "--episodes",
+            "1",
+            "--out",
+            str(tmp_path / "ev"),
+            "--no-progress",
+        ]
+    )
     assert rc == 2 and "--trust-pickle" in capsys.readouterr().err
     assert not marker.exists()  # nothing ran
     # with explicit trust the file is loaded (and its payload runs: what the flag says)
@@ -446,8 +526,9 @@ def test_a_zip_path_loads_that_file(ppo_run: Any, tmp_path: FsPath) -> None:
     d.mkdir()
     shutil.copy(out / "model.zip", d / "ppo_estimate.zip")
     shutil.copy(out / "vecnormalize.pkl", d / "vecnormalize.pkl")
-    other = PPO("MlpPolicy", FTCSB3VecEnv(1), seed=123, device="cpu",
-                policy_kwargs={"net_arch": [8]})  # fmt: skip
+    other = PPO(
+        "MlpPolicy", FTCSB3VecEnv(1), seed=123, device="cpu", policy_kwargs={"net_arch": [8]}
+    )
     other.save(d / "model.zip")  # a different model beside it
     want = LearnedPolicy.load(out / "model.zip", trust_pickle=True).predict(obs)[0]
     got = LearnedPolicy.load(d / "ppo_estimate.zip", trust_pickle=True).predict(obs)[0]

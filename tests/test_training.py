@@ -49,19 +49,29 @@ SHORT = {"timing": {"episode_time": 1.0}}  # 100 control steps: episodes end oft
 
 def tiny_ppo(out: FsPath, timesteps: int = 2000, **kw: Any) -> rl.TrainResult:
     """PPO on 4 robots, 1024 steps per rollout."""
-    args: dict[str, Any] = {"seed": 0, "vec": "native", "n_envs": 4, "checkpoint_freq": 0,
-                            "progress_bar": False, "hyperparams": TINY, **kw}  # fmt: skip
+    args: dict[str, Any] = {
+        "seed": 0,
+        "vec": "native",
+        "n_envs": 4,
+        "checkpoint_freq": 0,
+        "progress_bar": False,
+        "hyperparams": TINY,
+        **kw,
+    }
     return train("ppo", timesteps=timesteps, out=out, **args)
 
 
 # -- item 9: the step count, the progress output, Monitor CSVs, TensorBoard -------------
-def test_step_count_is_the_true_one_and_announced(tmp_path: FsPath,
-                                                  capsys: pytest.CaptureFixture[str]) -> None:
+def test_step_count_is_the_true_one_and_announced(
+    tmp_path: FsPath, capsys: pytest.CaptureFixture[str]
+) -> None:
     res = tiny_ppo(tmp_path, 2000, env_kwargs=SHORT, progress_bar=True)
     out, err = capsys.readouterr()
     # said before training: 4 robots x 256 steps per rollout, whole rollouts
-    assert ("PPO collects whole rollouts of n_envs x n_steps = 4 x 256 = 1024 steps: "
-            "2,000 steps asked, 2,048 will be done") in out  # fmt: skip
+    assert (
+        "PPO collects whole rollouts of n_envs x n_steps = 4 x 256 = 1024 steps: "
+        "2,000 steps asked, 2,048 will be done"
+    ) in out
     model = PPO.load(tmp_path / "model.zip", device="cpu")
     assert res.timesteps == model.num_timesteps == 2048
     assert res.timesteps_requested == 2000
@@ -70,17 +80,22 @@ def test_step_count_is_the_true_one_and_announced(tmp_path: FsPath,
     assert (meta["timesteps"], meta["timesteps_requested"]) == (2048, 2000)
     assert "2048/2048" in err  # the bar's total is what will be done, and it ends there
     # the mean return and success rate of the training episodes, in the bar and at the end
-    assert re.search(r"return -?\d+\.\d+, ?success \d+ %|return -?\d+\.\d+  success \d+ %",
-                     err + out)  # fmt: skip
-    assert re.search(r"2,048 steps \(asked 2,000\); last 100 training episodes: return "
-                     r"-?\d+\.\d+  success \d+ %", out)  # fmt: skip
+    assert re.search(
+        r"return -?\d+\.\d+, ?success \d+ %|return -?\d+\.\d+  success \d+ %", err + out
+    )
+    assert re.search(
+        r"2,048 steps \(asked 2,000\); last 100 training episodes: return "
+        r"-?\d+\.\d+  success \d+ %",
+        out,
+    )
     assert res.mean_return is not None and np.isfinite(res.mean_return)
     assert res.success_rate is not None and 0.0 <= res.success_rate <= 1.0
     assert meta["mean_return"] == pytest.approx(res.mean_return)
 
 
-def test_no_rounding_message_when_the_count_is_whole(tmp_path: FsPath,
-                                                     capsys: pytest.CaptureFixture[str]) -> None:
+def test_no_rounding_message_when_the_count_is_whole(
+    tmp_path: FsPath, capsys: pytest.CaptureFixture[str]
+) -> None:
     res = tiny_ppo(tmp_path, 1024, env_kwargs=SHORT)
     out = capsys.readouterr().out
     assert "will be done" not in out
@@ -92,8 +107,10 @@ def test_no_rounding_message_when_the_count_is_whole(tmp_path: FsPath,
 
 def test_planned_timesteps_sac_and_defaults() -> None:
     assert rl.planned_timesteps("sac", 20_000, 2, {"train_freq": 8}) == (
-        20_000, "SAC steps its 2 env(s) together, train_freq = 8 steps of each between "
-        "updates: 16 steps at a time")  # fmt: skip
+        20_000,
+        "SAC steps its 2 env(s) together, train_freq = 8 steps of each between "
+        "updates: 16 steps at a time",
+    )
     assert rl.planned_timesteps("sac", 300, 1, {"train_freq": [8, "step"]})[0] == 304
     assert rl.planned_timesteps("sac", 301, 3, {})[0] == 303  # SB3's default train_freq 1
     assert rl.planned_timesteps("ppo", 100_000, 8, {"n_steps": 512})[0] == 102_400
@@ -105,13 +122,27 @@ def test_planned_timesteps_sac_and_defaults() -> None:
 def test_monitor_csvs_in_the_run_folder(tmp_path: FsPath) -> None:
     native, dummy = tmp_path / "native", tmp_path / "dummy"
     tiny_ppo(native, 1024, env_kwargs=SHORT)
-    train("sac", timesteps=240, seed=0, out=dummy, vec="dummy", n_envs=2, checkpoint_freq=0,
-          progress_bar=False, env_kwargs=SHORT, verbose=False,
-          hyperparams={"learning_starts": 50, "batch_size": 32, "buffer_size": 500,
-                       "train_freq": 4, "policy_kwargs": {"net_arch": [16]}})  # fmt: skip
+    train(
+        "sac",
+        timesteps=240,
+        seed=0,
+        out=dummy,
+        vec="dummy",
+        n_envs=2,
+        checkpoint_freq=0,
+        progress_bar=False,
+        env_kwargs=SHORT,
+        verbose=False,
+        hyperparams={
+            "learning_starts": 50,
+            "batch_size": 32,
+            "buffer_size": 500,
+            "train_freq": 4,
+            "policy_kwargs": {"net_arch": [16]},
+        },
+    )
     assert (native / "monitor.csv").is_file()  # one file for all robots of the native env
-    assert sorted(p.name for p in dummy.glob("*monitor.csv")) == ["0.monitor.csv",
-                                                                  "1.monitor.csv"]  # fmt: skip
+    assert sorted(p.name for p in dummy.glob("*monitor.csv")) == ["0.monitor.csv", "1.monitor.csv"]
     for folder, steps in ((native, 1024), (dummy, 240)):
         rows = []
         for f in sorted(folder.glob("*monitor.csv")):  # SB3's format: a JSON line, then CSV
@@ -143,18 +174,26 @@ def test_periodic_evaluation_on_held_out_seeds_saves_the_best(
     tmp_path: FsPath, capsys: pytest.CaptureFixture[str]
 ) -> None:
     k = 3
-    res = tiny_ppo(tmp_path, 2048, env_kwargs={**SHORT, "random_start": True},
-                   eval_freq=1024, eval_episodes=k)  # fmt: skip
+    res = tiny_ppo(
+        tmp_path, 2048, env_kwargs={**SHORT, "random_start": True}, eval_freq=1024, eval_episodes=k
+    )
     out = capsys.readouterr().out
-    assert len(re.findall(r"eval at [\d,]+ steps: return -?\d+\.\d+, success \d+ % "
-                          r"\(3 episodes, seeds 200000\.\.200002\)", out)) == 2, out  # fmt: skip
+    assert (
+        len(
+            re.findall(
+                r"eval at [\d,]+ steps: return -?\d+\.\d+, success \d+ % "
+                r"\(3 episodes, seeds 200000\.\.200002\)",
+                out,
+            )
+        )
+        == 2
+    ), out
     ev = np.load(tmp_path / "evaluations.npz")
     assert list(ev["timesteps"]) == [1024, 2048]
     assert ev["results"].shape == (2, k) and ev["successes"].shape == (2, k)
     best = FsPath(res.best_path)
     assert best == tmp_path / "best"
-    for name in ("policy.json", "policy.pt", "training.json", "best_model.zip",
-                 "vecnormalize.pkl"):  # fmt: skip
+    for name in ("policy.json", "policy.pt", "training.json", "best_model.zip", "vecnormalize.pkl"):
         assert (best / name).is_file(), name
     meta = json.loads((best / "training.json").read_text())
     i = int(np.argmax(ev["results"].mean(axis=1)))  # the first of equal means is kept
@@ -203,16 +242,26 @@ def cycle_run(tmp_path_factory: pytest.TempPathFactory) -> FsPath:
 
 def test_training_json_holds_env_settings_as_data(tmp_path: FsPath) -> None:
     cam = ftc_gym.Camera(fov_deg=90.0)
-    tiny_ppo(tmp_path, 1024, verbose=False,
-             env_kwargs={"camera": cam, "timing": ftc_gym.Timing(episode_time=1.0),
-                         "noise_scale": np.float64(0.5)})  # fmt: skip
+    tiny_ppo(
+        tmp_path,
+        1024,
+        verbose=False,
+        env_kwargs={
+            "camera": cam,
+            "timing": ftc_gym.Timing(episode_time=1.0),
+            "noise_scale": np.float64(0.5),
+        },
+    )
     text = (tmp_path / "training.json").read_text()
     meta = json.loads(text)
     assert "Camera(" not in text and "Timing(" not in text  # no repr strings
     assert meta["env_kwargs_format"] == "data"
     kw = meta["env_kwargs"]
-    assert kw["noise_scale"] == 0.5 and kw["timing"] == {"dt": 0.001, "control_period": 0.01,
-                                                         "episode_time": 1.0}  # fmt: skip
+    assert kw["noise_scale"] == 0.5 and kw["timing"] == {
+        "dt": 0.001,
+        "control_period": 0.01,
+        "episode_time": 1.0,
+    }
     assert kw["camera"]["fov_deg"] == 90.0
     assert kw == json.loads(json.dumps(kw))  # plain JSON data
     pol_meta = json.loads((tmp_path / "policy.json").read_text())["training"]
@@ -230,8 +279,10 @@ def test_training_json_holds_env_settings_as_data(tmp_path: FsPath) -> None:
 def test_evaluate_defaults_to_the_training_settings(cycle_run: FsPath, tmp_path: FsPath) -> None:
     pol, kw = load_policy(str(cycle_run))
     # the curriculum and the reward weights are left out; the rest is what it trained on
-    assert kw == {"observation": "estimate", **{k: v for k, v in TRAINED_ON.items()
-                                               if k not in ("random_start", "reward")}}
+    assert kw == {
+        "observation": "estimate",
+        **{k: v for k, v in TRAINED_ON.items() if k not in ("random_start", "reward")},
+    }
     res = evaluate([str(cycle_run)], episodes=2, seed=100_000, out=tmp_path, progress=False)
     r = res[str(cycle_run)]
     assert r["mean_time_s"] == pytest.approx(0.5)  # its own 0.5 s time limit, not 15 s
@@ -245,18 +296,37 @@ def test_evaluate_defaults_to_the_training_settings(cycle_run: FsPath, tmp_path:
     assert env.unwrapped.config.random_start is False
 
 
-def test_evaluate_override_on_top_of_the_training_settings(cycle_run: FsPath,
-                                                           tmp_path: FsPath) -> None:
-    res = evaluate([str(cycle_run)], episodes=1, out=tmp_path, progress=False,
-                   env_kwargs={"timing": {"episode_time": 0.3}})  # fmt: skip
+def test_evaluate_override_on_top_of_the_training_settings(
+    cycle_run: FsPath, tmp_path: FsPath
+) -> None:
+    res = evaluate(
+        [str(cycle_run)],
+        episodes=1,
+        out=tmp_path,
+        progress=False,
+        env_kwargs={"timing": {"episode_time": 0.3}},
+    )
     r = res[str(cycle_run)]
     assert r["mean_time_s"] == pytest.approx(0.3)
     assert r["env_kwargs"]["timing"] == {"control_period": 0.02, "episode_time": 0.3}  # merged
     assert r["env_kwargs"]["path"] == "cycle"
     # the CLI: rl-zoo style pairs, a dotted key, and the accuracy path back
-    rc = main(["evaluate", "--policy", str(cycle_run), "--episodes", "1", "--no-progress",
-               "--out", str(tmp_path / "cli"), "--env-kwargs", "timing.episode_time=0.4",
-               "path:accuracy", "field=accuracy"])  # fmt: skip
+    rc = main(
+        [
+            "evaluate",
+            "--policy",
+            str(cycle_run),
+            "--episodes",
+            "1",
+            "--no-progress",
+            "--out",
+            str(tmp_path / "cli"),
+            "--env-kwargs",
+            "timing.episode_time=0.4",
+            "path:accuracy",
+            "field=accuracy",
+        ]
+    )
     assert rc == 0
     r = json.loads((tmp_path / "cli" / "evaluation.json").read_text())[str(cycle_run)]
     assert r["mean_time_s"] == pytest.approx(0.4)
@@ -265,9 +335,13 @@ def test_evaluate_override_on_top_of_the_training_settings(cycle_run: FsPath,
 
 
 def test_pure_pursuit_follows_an_overridden_path(tmp_path: FsPath) -> None:
-    res = evaluate(["pure-pursuit"], episodes=1, out=tmp_path, progress=False,
-                   env_kwargs={"field": "freight_frenzy", "path": "cycle",
-                               "timing": {"episode_time": 4.0}})  # fmt: skip
+    res = evaluate(
+        ["pure-pursuit"],
+        episodes=1,
+        out=tmp_path,
+        progress=False,
+        env_kwargs={"field": "freight_frenzy", "path": "cycle", "timing": {"episode_time": 4.0}},
+    )
     r = res["pure-pursuit"]
     assert r["mean_time_s"] == pytest.approx(4.0)
     assert r["mean_cross_track"] < 3.0  # it follows the cycle path, not the accuracy one
@@ -275,19 +349,35 @@ def test_pure_pursuit_follows_an_overridden_path(tmp_path: FsPath) -> None:
 
 def test_legacy_repr_settings_still_load() -> None:
     """A ``training.json`` from before settings were data (the shipped files' old form)."""
-    old = {"algo": "ppo", "observation": "truth", "policy_period": 0.05,
-           "env_kwargs": {"random_start": "True", "policy_period": "0.05",
-                          "path": "'cycle'", "field": "'freight_frenzy'",
-                          "timing": "Timing(dt=0.001, control_period=0.01, episode_time=5.0)",
-                          "reward": "RewardWeights(progress=1.0, cross_track=0.05, time=0.0, "
-                                    "goal=100.0, off_field=10.0)"}}  # fmt: skip
+    old = {
+        "algo": "ppo",
+        "observation": "truth",
+        "policy_period": 0.05,
+        "env_kwargs": {
+            "random_start": "True",
+            "policy_period": "0.05",
+            "path": "'cycle'",
+            "field": "'freight_frenzy'",
+            "timing": "Timing(dt=0.001, control_period=0.01, episode_time=5.0)",
+            "reward": "RewardWeights(progress=1.0, cross_track=0.05, time=0.0, "
+            "goal=100.0, off_field=10.0)",
+        },
+    }
     pol = LearnedPolicy(None, meta=old)
-    assert pol.env_kwargs["reward"] == {"progress": 1.0, "cross_track": 0.05, "time": 0.0,
-                                        "goal": 100.0, "off_field": 10.0}  # fmt: skip
-    assert pol.make_kwargs == {"observation": "truth", "policy_period": 0.05, "path": "cycle",
-                               "field": "freight_frenzy",
-                               "timing": {"dt": 0.001, "control_period": 0.01,
-                                          "episode_time": 5.0}}  # fmt: skip
+    assert pol.env_kwargs["reward"] == {
+        "progress": 1.0,
+        "cross_track": 0.05,
+        "time": 0.0,
+        "goal": 100.0,
+        "off_field": 10.0,
+    }
+    assert pol.make_kwargs == {
+        "observation": "truth",
+        "policy_period": 0.05,
+        "path": "cycle",
+        "field": "freight_frenzy",
+        "timing": {"dt": 0.001, "control_period": 0.01, "episode_time": 5.0},
+    }
     ftc_gym.make_ftc_env(**pol.make_kwargs)  # a valid env
     bad = LearnedPolicy(None, meta={"env_kwargs": {"path": "__import__('os').system('x')"}})
     with pytest.raises(ValueError, match="env_kwargs.path .*cannot be read|is not a literal"):
@@ -301,10 +391,16 @@ def test_shipped_settings_are_data_and_evaluate_as_before() -> None:
         meta = json.loads((d / "training.json").read_text())
         assert meta == json.loads((d / "policy.json").read_text())["training"]
         assert meta["env_kwargs_format"] == "data"
-        assert meta["env_kwargs"] == {"random_start": True,
-                                      "reward": {"progress": 1.0, "cross_track": 0.05,
-                                                 "time": 0.0, "goal": 100.0,
-                                                 "off_field": 10.0}}  # fmt: skip
+        assert meta["env_kwargs"] == {
+            "random_start": True,
+            "reward": {
+                "progress": 1.0,
+                "cross_track": 0.05,
+                "time": 0.0,
+                "goal": 100.0,
+                "off_field": 10.0,
+            },
+        }
         # evaluated as before: the default env (accuracy path, 15 s) on its observation
         pol = LearnedPolicy.load(d)
         assert pol.make_kwargs == {"observation": meta["observation"]}
@@ -325,8 +421,9 @@ def test_zoo_files_are_the_one_place_of_the_hyperparameters() -> None:
 
 def test_load_hyperparams_reads_older_files_and_default_entries(tmp_path: FsPath) -> None:
     old = tmp_path / "hyperparams.yml"
-    old.write_text("FTCMecanum-v0:\n  ppo: {n_timesteps: 10, n_steps: 64}\n"
-                   "  sac: {n_timesteps: 20}\n")  # fmt: skip
+    old.write_text(
+        "FTCMecanum-v0:\n  ppo: {n_timesteps: 10, n_steps: 64}\n  sac: {n_timesteps: 20}\n"
+    )
     assert load_hyperparams("sac", old) == {"n_timesteps": 20}
     assert load_hyperparams("ppo", old)["n_steps"] == 64
     zoo = tmp_path / "z.yml"
@@ -344,18 +441,35 @@ def test_zoo_entries_read_as_rl_zoo3_reads_them() -> None:
     import torch.nn as nn
     from stable_baselines3.common.utils import LinearSchedule
 
-    plan = rl._plan("ppo", {"n_timesteps": 1e4, "n_envs": 2, "normalize": True,
-                            "learning_rate": "lin_3e-4", "policy_kwargs":
-                            "dict(net_arch=dict(pi=[64], vf=[64]), activation_fn=nn.ReLU)",
-                            "env_kwargs": {"path": "cycle"}, "n_steps": 64})  # fmt: skip
+    plan = rl._plan(
+        "ppo",
+        {
+            "n_timesteps": 1e4,
+            "n_envs": 2,
+            "normalize": True,
+            "learning_rate": "lin_3e-4",
+            "policy_kwargs": "dict(net_arch=dict(pi=[64], vf=[64]), activation_fn=nn.ReLU)",
+            "env_kwargs": {"path": "cycle"},
+            "n_steps": 64,
+        },
+    )
     assert (plan.n_timesteps, plan.n_envs, plan.normalize) == (10_000, 2, {})
-    assert plan.algo_kwargs["policy_kwargs"] == {"net_arch": {"pi": [64], "vf": [64]},
-                                                 "activation_fn": nn.ReLU}  # fmt: skip
+    assert plan.algo_kwargs["policy_kwargs"] == {
+        "net_arch": {"pi": [64], "vf": [64]},
+        "activation_fn": nn.ReLU,
+    }
     lr = plan.algo_kwargs["learning_rate"]
     assert isinstance(lr, LinearSchedule) and lr(1.0) == 3e-4 and lr(0.5) == 1.5e-4
     assert plan.env_kwargs == {"path": "cycle"} and "env_kwargs" not in plan.algo_kwargs
-    s = rl._plan("sac", {"normalize": "dict(norm_obs=True, norm_reward=False)",
-                         "train_freq": [4, "step"], "noise_type": "normal", "noise_std": 0.1})
+    s = rl._plan(
+        "sac",
+        {
+            "normalize": "dict(norm_obs=True, norm_reward=False)",
+            "train_freq": [4, "step"],
+            "noise_type": "normal",
+            "noise_std": 0.1,
+        },
+    )
     assert s.normalize == {"norm_obs": True, "norm_reward": False}
     assert s.algo_kwargs["train_freq"] == (4, "step")
     np.testing.assert_array_equal(s.algo_kwargs["action_noise"]._sigma, np.full(4, 0.1))
@@ -372,32 +486,69 @@ def test_zoo_entries_read_as_rl_zoo3_reads_them() -> None:
         rl._plan("ppo", {"n_envs": 0})
 
 
-def test_cli_train_reads_a_conf_file_and_env_kwargs(tmp_path: FsPath,
-                                                    capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_train_reads_a_conf_file_and_env_kwargs(
+    tmp_path: FsPath, capsys: pytest.CaptureFixture[str]
+) -> None:
     conf = tmp_path / "ppo.yml"
-    conf.write_text(yaml.safe_dump({"FTCMecanum-v0": {
-        "n_timesteps": 512, "n_envs": 2, "policy": "MlpPolicy", "n_steps": 128,
-        "batch_size": 128, "n_epochs": 1, "normalize": "dict(norm_obs=True, norm_reward=False)",
-        "policy_kwargs": "dict(net_arch=[16])",
-        "env_kwargs": {"random_start": True, "timing": {"episode_time": 2.0}}}}))
+    conf.write_text(
+        yaml.safe_dump(
+            {
+                "FTCMecanum-v0": {
+                    "n_timesteps": 512,
+                    "n_envs": 2,
+                    "policy": "MlpPolicy",
+                    "n_steps": 128,
+                    "batch_size": 128,
+                    "n_epochs": 1,
+                    "normalize": "dict(norm_obs=True, norm_reward=False)",
+                    "policy_kwargs": "dict(net_arch=[16])",
+                    "env_kwargs": {"random_start": True, "timing": {"episode_time": 2.0}},
+                }
+            }
+        )
+    )
     out = tmp_path / "run"
-    rc = main(["train", "--conf-file", str(conf), "--out", str(out), "--no-progress",
-               "--checkpoint-freq", "0", "--env-kwargs", "timing.episode_time=1.0",
-               "camera={fov_deg: 80}"])  # fmt: skip
+    rc = main(
+        [
+            "train",
+            "--conf-file",
+            str(conf),
+            "--out",
+            str(out),
+            "--no-progress",
+            "--checkpoint-freq",
+            "0",
+            "--env-kwargs",
+            "timing.episode_time=1.0",
+            "camera={fov_deg: 80}",
+        ]
+    )
     assert rc == 0, capsys.readouterr().err
     assert "saved" in capsys.readouterr().out
     meta = json.loads((out / "training.json").read_text())
     assert meta["conf_file"] == str(conf)
     assert (meta["timesteps"], meta["n_envs"]) == (512, 2)
-    assert meta["env_kwargs"] == {"random_start": True, "timing": {"episode_time": 1.0},
-                                  "camera": {"fov_deg": 80}}  # fmt: skip
+    assert meta["env_kwargs"] == {
+        "random_start": True,
+        "timing": {"episode_time": 1.0},
+        "camera": {"fov_deg": 80},
+    }
     assert meta["hyperparams"]["policy_kwargs"] == "dict(net_arch=[16])"
     pol = LearnedPolicy.load(out)
     assert pol.model.net_arch == [16]
     rc = main(["train", "--conf-file", str(tmp_path / "none.yml"), "--out", str(out)])
     assert rc == 2 and "no hyperparameter file" in capsys.readouterr().err
-    rc = main(["train", "--timesteps", "100", "--out", str(tmp_path / "bad"),
-               "--env-kwargs", "fov_deg=80"])  # fmt: skip
+    rc = main(
+        [
+            "train",
+            "--timesteps",
+            "100",
+            "--out",
+            str(tmp_path / "bad"),
+            "--env-kwargs",
+            "fov_deg=80",
+        ]
+    )
     out_err = capsys.readouterr()
     assert rc == 2 and "fov_deg is a field of Camera" in out_err.err
     assert "will be done" not in out_err.out  # nothing announced for settings that fail
@@ -419,17 +570,36 @@ def test_cli_defaults_match_the_library() -> None:
 
 
 def test_parse_env_kwargs() -> None:
-    got = parse_env_kwargs(["path=cycle", "policy_period:0.05", "timing.episode_time=30",
-                            "timing.control_period=0.02", "camera={fov_deg: 90}",
-                            "reward:dict(goal=50.0)", "random_start=true", "x=None",
-                            '{"noise_scale": 0}'])  # fmt: skip
-    assert got == {"path": "cycle", "policy_period": 0.05,
-                   "timing": {"episode_time": 30, "control_period": 0.02},
-                   "camera": {"fov_deg": 90}, "reward": {"goal": 50.0}, "random_start": True,
-                   "x": None, "noise_scale": 0}  # fmt: skip
+    got = parse_env_kwargs(
+        [
+            "path=cycle",
+            "policy_period:0.05",
+            "timing.episode_time=30",
+            "timing.control_period=0.02",
+            "camera={fov_deg: 90}",
+            "reward:dict(goal=50.0)",
+            "random_start=true",
+            "x=None",
+            '{"noise_scale": 0}',
+        ]
+    )
+    assert got == {
+        "path": "cycle",
+        "policy_period": 0.05,
+        "timing": {"episode_time": 30, "control_period": 0.02},
+        "camera": {"fov_deg": 90},
+        "reward": {"goal": 50.0},
+        "random_start": True,
+        "x": None,
+        "noise_scale": 0,
+    }
     assert parse_env_kwargs(None) == {}
-    for bad, msg in (("novalue", "must be KEY=VALUE"), ("{a: 1", "cannot read"),
-                     ("[1, 2]", "must be KEY=VALUE"), ("r=dict(a=os.x)", "is not a literal")):
+    for bad, msg in (
+        ("novalue", "must be KEY=VALUE"),
+        ("{a: 1", "cannot read"),
+        ("[1, 2]", "must be KEY=VALUE"),
+        ("r=dict(a=os.x)", "is not a literal"),
+    ):
         with pytest.raises(ValueError, match=msg):
             parse_env_kwargs([bad])
     with pytest.raises(ValueError, match="already 1"):
@@ -442,15 +612,33 @@ SMALL_ROLLOUTS = {"ppo_lstm": {"n_envs": 2, "n_steps": 256, "batch_size": 128}}
 
 
 @pytest.mark.parametrize("algo", rl.ALGOS)
-def test_rl_zoo3_trains_on_the_shipped_files(algo: str, tmp_path: FsPath,
-                                            monkeypatch: pytest.MonkeyPatch) -> None:  # fmt: skip
+def test_rl_zoo3_trains_on_the_shipped_files(
+    algo: str, tmp_path: FsPath, monkeypatch: pytest.MonkeyPatch
+) -> None:
     pytest.importorskip("rl_zoo3")
     from rl_zoo3.train import train as zoo_train
 
-    argv = ["rl_zoo3.train", "--algo", algo, "--env", "FTCMecanum-v0", "--gym-packages",
-            "ftc_gym", "--conf-file", str(REPO / "agents" / "zoo" / f"{algo}.yml"),
-            "-n", "512", "-f", str(tmp_path), "--seed", "0", "--device", "cpu",
-            "--eval-freq", "-1"]  # fmt: skip
+    argv = [
+        "rl_zoo3.train",
+        "--algo",
+        algo,
+        "--env",
+        "FTCMecanum-v0",
+        "--gym-packages",
+        "ftc_gym",
+        "--conf-file",
+        str(REPO / "agents" / "zoo" / f"{algo}.yml"),
+        "-n",
+        "512",
+        "-f",
+        str(tmp_path),
+        "--seed",
+        "0",
+        "--device",
+        "cpu",
+        "--eval-freq",
+        "-1",
+    ]
     small = SMALL_ROLLOUTS.get(algo, {})
     if small:  # the zoo's command-line overrides: a rollout of seconds, not minutes
         argv += ["--hyperparams", *(f"{k}:{v}" for k, v in small.items())]
@@ -469,8 +657,10 @@ def test_rl_zoo3_trains_on_the_shipped_files(algo: str, tmp_path: FsPath,
     assert (run / "FTCMecanum-v0" / "vecnormalize.pkl").is_file()  # normalize was read
     # the hyperparameters the zoo used (its config.yml, an OrderedDict) are the file's
     loader = type("ZooLoader", (yaml.SafeLoader,), {})
-    loader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.OrderedDict",
-                           lambda ld, node: dict(ld.construct_sequence(node, deep=True)[0]))
+    loader.add_constructor(
+        "tag:yaml.org,2002:python/object/apply:collections.OrderedDict",
+        lambda ld, node: dict(ld.construct_sequence(node, deep=True)[0]),
+    )
     used = yaml.load((run / "FTCMecanum-v0" / "config.yml").read_text(), Loader=loader)  # noqa: S506
     want = {**load_hyperparams(algo), **small}
     assert set(used) == set(want)
@@ -486,13 +676,17 @@ def test_trajectory_colours_differ_from_the_wall_images(tmp_path: FsPath) -> Non
     t = np.linspace(0.0, 1.0, 5)
     log = {"state": np.stack([t * 10, t * 20, t, t, t, t], axis=1)}
     names = ["shipped", "shipped-truth", "pure-pursuit", "a", "b"]
-    fig = plot_trajectories(tmp_path / "e.png", dict.fromkeys(names, log),
-                            dict.fromkeys(names, cfg))  # fmt: skip
+    fig = plot_trajectories(
+        tmp_path / "e.png", dict.fromkeys(names, log), dict.fromkeys(names, cfg)
+    )
     ax = fig.axes[0]
     images = {to_rgba(ln.get_color()) for ln in ax.lines if ln.get_linewidth() >= 4}
     assert len(images) == 1 and len(cfg.field.images) > 0
-    traces = {ln.get_label(): to_rgba(ln.get_color()) for ln in ax.lines
-              if ln.get_label().endswith("(true)")}  # fmt: skip
+    traces = {
+        ln.get_label(): to_rgba(ln.get_color())
+        for ln in ax.lines
+        if ln.get_label().endswith("(true)")
+    }
     assert len(traces) == len(names)
     assert len(set(traces.values())) == len(names)  # one colour per policy
     assert not images & set(traces.values())  # none is the wall images' colour
@@ -505,11 +699,27 @@ def test_trajectory_colours_differ_from_the_wall_images(tmp_path: FsPath) -> Non
 def test_cli_evaluate_on_a_conf_files_settings(tmp_path: FsPath) -> None:
     """``--conf-file``: every policy on that file's env_kwargs (not its curriculum or reward
     weights), ``--env-kwargs`` on top."""
-    rc = main(["evaluate", "--policy", "pure-pursuit", "--episodes", "1", "--no-progress",
-               "--out", str(tmp_path), "--conf-file", str(REPO / "agents" / "zoo" / "sac.yml"),
-               "--env-kwargs", "timing.episode_time=2.0"])  # fmt: skip
+    rc = main(
+        [
+            "evaluate",
+            "--policy",
+            "pure-pursuit",
+            "--episodes",
+            "1",
+            "--no-progress",
+            "--out",
+            str(tmp_path),
+            "--conf-file",
+            str(REPO / "agents" / "zoo" / "sac.yml"),
+            "--env-kwargs",
+            "timing.episode_time=2.0",
+        ]
+    )
     assert rc == 0
     r = json.loads((tmp_path / "evaluation.json").read_text())["pure-pursuit"]
-    assert r["env_kwargs"] == {"observation": "estimate", "policy_period": 0.05,
-                               "timing": {"episode_time": 2.0}}  # fmt: skip
+    assert r["env_kwargs"] == {
+        "observation": "estimate",
+        "policy_period": 0.05,
+        "timing": {"episode_time": 2.0},
+    }
     assert r["mean_time_s"] == pytest.approx(2.0)

@@ -27,10 +27,25 @@ SHORT = Timing(episode_time=1.0)  # 100 control steps: episodes end often
 SHORT_PATH = Path(((0.0, 0.0), (18.0, 0.0), (18.0, 14.0)), start=(0.0, 0.0, 0.0))
 
 #: info keys of the raw env, and those the EKF wrapper adds (all per sub-env arrays).
-ENV_KEYS = ("state", "wheel_speeds", "camera_visible", "camera_image", "time", "progress",
-            "cross_track", "distance_to_goal")  # fmt: skip
-FILTER_KEYS = ("estimate", "covariance_diag", "error", "nees", "nis", "camera_fused",
-               "rejected_readings")  # fmt: skip
+ENV_KEYS = (
+    "state",
+    "wheel_speeds",
+    "camera_visible",
+    "camera_image",
+    "time",
+    "progress",
+    "cross_track",
+    "distance_to_goal",
+)
+FILTER_KEYS = (
+    "estimate",
+    "covariance_diag",
+    "error",
+    "nees",
+    "nis",
+    "camera_fused",
+    "rejected_readings",
+)
 
 
 def make_vec(n: int, **kwargs: Any) -> FTCMecanumVectorEnv:
@@ -57,17 +72,21 @@ def same_state(a: FTCMecanumVectorEnv, b: FTCMecanumVectorEnv) -> bool:
     )
 
 
-def assert_sub_env_equals(vinfo: dict[str, Any], i: int, info: dict[str, Any],
-                          keys: tuple[str, ...], where: str) -> None:  # fmt: skip
+def assert_sub_env_equals(
+    vinfo: dict[str, Any], i: int, info: dict[str, Any], keys: tuple[str, ...], where: str
+) -> None:
     for k in keys:
         assert vinfo[f"_{k}"][i], (where, k)
         assert same(vinfo[k][i], info[k]), (where, k, vinfo[k][i], info[k])
 
 
 def lockstep(
-    n: int, seed: int, steps: int, act: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    n: int,
+    seed: int,
+    steps: int,
+    act: Callable[[np.ndarray, np.ndarray], np.ndarray],
     **kwargs: Any,
-) -> dict[str, int]:  # fmt: skip
+) -> dict[str, int]:
     """Run the vector env (NEXT_STEP autoreset) beside ``n`` single envs seeded
     ``seed + i`` and assert they agree exactly at every step. ``act(obs, fresh)`` gives
     the ``(n, 4)`` actions (``fresh[i]``: obs[i] is an episode's first observation).
@@ -425,8 +444,7 @@ def test_fused_step_errors_name_the_sub_env_and_change_nothing() -> None:
         env.step(np.zeros((3, 5)))
     with pytest.raises(ValueError, match="numeric"):
         env.step(np.full((3, 4), "x"))
-    assert all(x.tobytes() == y.tobytes() for x, y in zip(before, env._state_arrays(),
-                                                          strict=True))  # fmt: skip
+    assert all(x.tobytes() == y.tobytes() for x, y in zip(before, env._state_arrays(), strict=True))
 
 
 # -- vector-env contract ----------------------------------------------------------------
@@ -523,8 +541,7 @@ def test_bad_actions_raise_and_leave_state_unchanged() -> None:
         venv.step(nan)
     with pytest.raises(ValueError, match="sub-env 2"):
         venv.step(inf)
-    for bad in (np.zeros((n, 3)), np.zeros(4), np.zeros((n + 1, 4)), "left", [["a"] * 4] * n,
-                None):  # fmt: skip
+    for bad in (np.zeros((n, 3)), np.zeros(4), np.zeros((n + 1, 4)), "left", [["a"] * 4] * n, None):
         with pytest.raises(ValueError):
             venv.step(bad)
     # the single env rejects the same kinds of action with ValueError
@@ -618,8 +635,11 @@ def test_step_outputs_check_their_robots_and_are_fresh_aligned_arrays() -> None:
         pipe.restart(np.ones(4, bool), env._rngs[:2], env._start, 0.0, loc.initial_variance)
     first = env.step(a)
     second = env.step(a)
-    for x, y in ((first[0], second[0]), (first[4]["state"], second[4]["state"]),
-                 (first[4]["nees"], second[4]["nees"])):  # fmt: skip
+    for x, y in (
+        (first[0], second[0]),
+        (first[4]["state"], second[4]["state"]),
+        (first[4]["nees"], second[4]["nees"]),
+    ):
         assert not np.shares_memory(x, y)  # each step's arrays are its own
     for key in ("state", "wheel_speeds", "estimate", "camera_visible", "rejected_readings"):
         assert first[4][key].ctypes.data % 64 == 0, key  # threads share no line at a chunk
@@ -637,8 +657,9 @@ def test_policy_period_equals_single_envs_with_ends_inside_the_period() -> None:
     def act(obs: np.ndarray, fresh: np.ndarray) -> np.ndarray:
         return pp.predict(obs, episode_start=fresh)[0]
 
-    c = lockstep(n, 11, 140, act, timing=Timing(episode_time=2.0), path=SHORT_PATH,
-                 policy_period=0.05)  # fmt: skip
+    c = lockstep(
+        n, 11, 140, act, timing=Timing(episode_time=2.0), path=SHORT_PATH, policy_period=0.05
+    )
     assert c["ends"] >= n * 2 and c["goals"] >= n and c["localization"] == c["ends"]
 
 
@@ -647,8 +668,9 @@ def test_policy_period_same_step_equals_sync_vector_env() -> None:
     kw = {"timing": Timing(episode_time=1.0), "policy_period": 0.03}
     mode = AutoresetMode.SAME_STEP
     venv = make_vec(n, autoreset_mode=mode, **kw)
-    sync = gym.vector.SyncVectorEnv([lambda: gym.make(ENV_ID, **kw) for _ in range(n)],
-                                    autoreset_mode=mode)  # fmt: skip
+    sync = gym.vector.SyncVectorEnv(
+        [lambda: gym.make(ENV_ID, **kw) for _ in range(n)], autoreset_mode=mode
+    )
     vo, _ = venv.reset(seed=8)
     so, _ = sync.reset(seed=8)
     rng = np.random.default_rng(4)
@@ -689,9 +711,15 @@ def test_openmp_wait_policy_is_set_only_while_the_core_loads() -> None:
 
     code = "import os, ftc_gym; print(os.environ.get('OMP_WAIT_POLICY'))"
     env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
-                         text=True, check=True)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+    )
     assert out.stdout.strip() == "None"
-    out = subprocess.run([sys.executable, "-c", code], env={**env, "OMP_WAIT_POLICY": "ACTIVE"},
-                         capture_output=True, text=True, check=True)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        env={**env, "OMP_WAIT_POLICY": "ACTIVE"},
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     assert out.stdout.strip() == "ACTIVE"

@@ -7,8 +7,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["Estimator", "EstimatorFactory", "NonFiniteEstimate", "PaperEKF",
-           "LocalizationWrapper"]  # fmt: skip
+__all__ = ["Estimator", "EstimatorFactory", "NonFiniteEstimate", "PaperEKF", "LocalizationWrapper"]
 
 _WHERE = {
     "Estimator": "base",

@@ -99,6 +99,8 @@ def check_estimator(estimator: Any, config: EnvConfig, n: int, where: str) -> Es
             f"got {estimator!r}"
         )
     if est.num_robots != n:
-        raise ValueError(f"{where}: the estimator tracks {est.num_robots} robots, this env "
-                         f"needs {n} (estimator.num_robots must be {n})")  # fmt: skip
+        raise ValueError(
+            f"{where}: the estimator tracks {est.num_robots} robots, this env "
+            f"needs {n} (estimator.num_robots must be {n})"
+        )
     return est

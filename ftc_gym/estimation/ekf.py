@@ -124,10 +124,18 @@ def _chol_solve_flat(w: np.ndarray, so: int, k: int, bo: int, c: int) -> bool:
 
 
 def ekf_update(
-    x: np.ndarray, P: np.ndarray, z: np.ndarray, zp: np.ndarray, H: np.ndarray,
-    R: np.ndarray, mask: np.ndarray, angle: np.ndarray, y_out: np.ndarray, S_out: np.ndarray,
+    x: np.ndarray,
+    P: np.ndarray,
+    z: np.ndarray,
+    zp: np.ndarray,
+    H: np.ndarray,
+    R: np.ndarray,
+    mask: np.ndarray,
+    angle: np.ndarray,
+    y_out: np.ndarray,
+    S_out: np.ndarray,
     work: np.ndarray,
-) -> tuple[int, float]:  # fmt: skip
+) -> tuple[int, float]:
     """In place, the measurement update (eq. 10-12, 16, 18) with the rows where ``mask``.
 
     ``z`` the measurement, ``zp = h(x)`` the predicted one, ``H`` the Jacobian ``(m, n)``,
@@ -157,10 +165,19 @@ def ekf_update(
 
 
 def _update_rows(
-    x: np.ndarray, P: np.ndarray, z: np.ndarray, zp: np.ndarray, H: np.ndarray,
-    R: np.ndarray, mask: np.ndarray, angle: np.ndarray, y_out: np.ndarray, S_out: np.ndarray,
-    work: np.ndarray, k: int,
-) -> tuple[int, float]:  # fmt: skip
+    x: np.ndarray,
+    P: np.ndarray,
+    z: np.ndarray,
+    zp: np.ndarray,
+    H: np.ndarray,
+    R: np.ndarray,
+    mask: np.ndarray,
+    angle: np.ndarray,
+    y_out: np.ndarray,
+    S_out: np.ndarray,
+    work: np.ndarray,
+    k: int,
+) -> tuple[int, float]:
     """The body of :func:`ekf_update` for its ``k`` (> 0) used rows."""
     n = x.shape[0]
     m = z.shape[0]
@@ -341,8 +358,19 @@ class ExtendedKalmanFilter:
         P_prior = self.P.copy()
         y_out = np.zeros(self.dim_z)
         S_out = np.zeros((self.dim_z, self.dim_z))
-        k, nis = ekf_update(self.x, self.P, z, zp, H, np.ascontiguousarray(Rm), msk,
-                            self.angle, y_out, S_out, self._work)  # fmt: skip
+        k, nis = ekf_update(
+            self.x,
+            self.P,
+            z,
+            zp,
+            H,
+            np.ascontiguousarray(Rm),
+            msk,
+            self.angle,
+            y_out,
+            S_out,
+            self._work,
+        )
         if k < 0:
             raise np.linalg.LinAlgError("innovation covariance S is not positive definite")
         self.y = y_out[:k].copy()

@@ -64,8 +64,9 @@ class Localization:
     ) -> None:
         self.sim = sim
         self.n = sim.n
-        self.model = CoreFilterModel.from_config(sim.config, filter_config, localization,
-                                                 truth_observation)  # fmt: skip
+        self.model = CoreFilterModel.from_config(
+            sim.config, filter_config, localization, truth_observation
+        )
         if estimator is None:
             estimator = PaperEKF(sim.config, self.n, localization, filter_config)
         self.estimator = check_estimator(estimator, sim.config, self.n, "estimator")
@@ -78,8 +79,9 @@ class Localization:
 
     def _bind(self) -> None:
         m = self.model
-        self._assess = _ftc_core.Assessor(m.feature_params, m.path, self.ekf, self.sim.robots,
-                                          self.score, self.features)  # fmt: skip
+        self._assess = _ftc_core.Assessor(
+            m.feature_params, m.path, self.ekf, self.sim.robots, self.score, self.features
+        )
         self._assess.threads = getattr(self, "_threads", 1)
 
     @property
@@ -119,8 +121,9 @@ class Localization:
         if self.native and mean0 is None and cov0 is None and progress0 is None:
             # the defaults with the paper's EKF: one call for the filter and the assessor
             mask = np.ones(self.n, dtype=np.bool_) if select is None else select
-            self.pipeline().reset(np.ascontiguousarray(mask, dtype=np.bool_),
-                                  self._initial_variance)
+            self.pipeline().reset(
+                np.ascontiguousarray(mask, dtype=np.bool_), self._initial_variance
+            )
             return
         rows = np.arange(self.n) if select is None else np.flatnonzero(select)
         k = rows.shape[0]
@@ -189,8 +192,12 @@ class Localization:
         if est._packets is not sim.packets:
             est._bind(sim.packets)
         pipe = getattr(self, "_pipe", None)
-        if (pipe is None or pipe.batch is not sim._batch or pipe.flt is not est._filter
-                or pipe.assessor is not self._assess):  # fmt: skip
+        if (
+            pipe is None
+            or pipe.batch is not sim._batch
+            or pipe.flt is not est._filter
+            or pipe.assessor is not self._assess
+        ):
             pipe = self._pipe = _ftc_core.Pipeline(sim._batch, est._filter, self._assess)
         return pipe
 
@@ -201,8 +208,10 @@ class Localization:
         mean = np.asarray(est.mean, dtype=np.float64)
         cov = np.asarray(est.covariance, dtype=np.float64)
         if mean.shape != (n, 6) or cov.shape != (n, 6, 6):
-            raise ValueError(f"estimator.mean must have shape ({n}, 6) and estimator.covariance "
-                             f"({n}, 6, 6), got {mean.shape} and {cov.shape}")  # fmt: skip
+            raise ValueError(
+                f"estimator.mean must have shape ({n}, 6) and estimator.covariance "
+                f"({n}, 6, 6), got {mean.shape} and {cov.shape}"
+            )
         e = self.ekf
         sel = slice(None) if rows is None else rows
         ok = np.isfinite(mean[sel]).all(axis=-1) & np.isfinite(cov[sel]).all(axis=(-2, -1))
@@ -217,5 +226,6 @@ class Localization:
             bad = int(np.arange(n)[sel][np.flatnonzero(~ok)[0]])
             raise NonFiniteEstimate(
                 f"the estimate of robot {bad} ({type(est).__name__}) is not finite: mean "
-                f"{mean[bad]!r}", bad
+                f"{mean[bad]!r}",
+                bad,
             )

@@ -40,9 +40,20 @@ A_NIS_N = 12  # number of steps with an update
 ACC_DIM = 13
 
 METRIC_NAMES = (
-    "rmse_x", "rmse_y", "rmse_xy", "rmse_theta", "rmse_xdot", "rmse_ydot", "rmse_thetadot",
-    "paper_xy", "mean_nees", "mean_nis", "camera_fixes", "steps", "final_position_error",
-)  # fmt: skip
+    "rmse_x",
+    "rmse_y",
+    "rmse_xy",
+    "rmse_theta",
+    "rmse_xdot",
+    "rmse_ydot",
+    "rmse_thetadot",
+    "paper_xy",
+    "mean_nees",
+    "mean_nis",
+    "camera_fixes",
+    "steps",
+    "final_position_error",
+)
 
 
 #: The metrics that count (int64 in a summary; the rest are float64).

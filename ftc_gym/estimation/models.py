@@ -92,9 +92,14 @@ def process_covariance(dt: float, pos_rate: float, vel_var: float, Q: np.ndarray
 
 
 def measurement_covariance(
-    z: np.ndarray, d: float, enc_slope: float, enc_floor: float, cam_slope: float,
-    cam_floor: float, R: np.ndarray,
-) -> None:  # fmt: skip
+    z: np.ndarray,
+    d: float,
+    enc_slope: float,
+    enc_floor: float,
+    cam_slope: float,
+    cam_floor: float,
+    R: np.ndarray,
+) -> None:
     """``R`` of eq. 32: camera rows ``cam_slope d^2 + cam_floor`` (``d``: distance to the
     image centre, in), encoder rows ``enc_slope E_i^2 + enc_floor`` from the readings."""
     R[:, :] = 0.0

@@ -47,15 +47,19 @@ class PaperEKF(Threaded):
         *,
         readings_float32: bool = True,
     ) -> None:
-        if (isinstance(num_robots, bool) or not isinstance(num_robots, (int, np.integer))
-                or num_robots < 1):  # fmt: skip
+        if (
+            isinstance(num_robots, bool)
+            or not isinstance(num_robots, (int, np.integer))
+            or num_robots < 1
+        ):
             raise ValueError(f"num_robots must be an int >= 1, got {num_robots!r}")
         self.config = config
         self.num_robots = int(num_robots)
         self.localization = localization
         self.filter_config = filter_config_of(filter_config)
-        self.model = CoreFilterModel.from_config(config, self.filter_config, localization,
-                                                 False, readings_float32)  # fmt: skip
+        self.model = CoreFilterModel.from_config(
+            config, self.filter_config, localization, False, readings_float32
+        )
         self.ekf = np.zeros(self.num_robots, dtype=EKF_DTYPE)
         self._threads = 1
         self._bind(np.zeros(self.num_robots, dtype=PACKET_DTYPE))
@@ -82,9 +86,11 @@ class PaperEKF(Threaded):
     def reset(self, rows: np.ndarray, mean0: np.ndarray, cov0: np.ndarray) -> None:
         """Start robots ``rows`` at ``mean0`` (``(k, 6)``) with covariance ``cov0``."""
         # the binding checks the shapes ((k,), (k, 6), (k, 6, 6)) and names a wrong one
-        self._filter.reset(np.ascontiguousarray(rows, dtype=np.int64),
-                           np.ascontiguousarray(mean0, dtype=np.float64),
-                           np.ascontiguousarray(cov0, dtype=np.float64))  # fmt: skip
+        self._filter.reset(
+            np.ascontiguousarray(rows, dtype=np.int64),
+            np.ascontiguousarray(mean0, dtype=np.float64),
+            np.ascontiguousarray(cov0, dtype=np.float64),
+        )
 
     def step(self, packets: np.ndarray) -> None:
         """One filter step of the N robots from ``packets`` (``(N,)`` PACKET_DTYPE).
@@ -101,7 +107,8 @@ class PaperEKF(Threaded):
         its packet (of ``packets``) named."""
         return NonFiniteEstimate(
             f"the EKF estimate of robot {robot} became non-finite: "
-            f"{self.ekf['mean'][robot]!r} (packet {packets[robot]!r})", robot
+            f"{self.ekf['mean'][robot]!r} (packet {packets[robot]!r})",
+            robot,
         )
 
     @property
@@ -127,5 +134,4 @@ class PaperEKF(Threaded):
         return cov
 
     def __repr__(self) -> str:
-        return (f"PaperEKF(num_robots={self.num_robots}, "
-                f"localization={self.localization!r})")  # fmt: skip
+        return f"PaperEKF(num_robots={self.num_robots}, localization={self.localization!r})"

@@ -87,7 +87,10 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         # this wrapper with equal arguments
         recorded = None if fc == FilterConfig() else json.loads(json.dumps(dataclasses.asdict(fc)))
         gym.utils.RecordConstructorArgs.__init__(
-            self, localization=localization, observation=observation, filter_config=recorded,
+            self,
+            localization=localization,
+            observation=observation,
+            filter_config=recorded,
             **({} if estimator is None else {"estimator": estimator}),
         )
         gym.Wrapper.__init__(self, env)
@@ -172,7 +175,8 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             out = stepper.step_localized(action, pipe, self._full)
             if type(out) is not tuple:
                 out = self.env.retry_step(
-                    action, out, lambda a: stepper.step_localized(a, pipe, self._full))
+                    action, out, lambda a: stepper.step_localized(a, pipe, self._full)
+                )
             if type(out) is not tuple:  # -4: the estimate became non-finite
                 sim = self.env.unwrapped.sim
                 e = self.estimator.non_finite(0, sim.packets)
@@ -189,8 +193,11 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             _ftc_core.estimate_info(info, self._loc.assessor)
             if self._rendering:
                 self._overlay()
-            obs = (_ftc_core.features_obs(self._loc.assessor) if self._full
-                   else self.regime.observe(raw, self._obs_view))  # fmt: skip
+            obs = (
+                _ftc_core.features_obs(self._loc.assessor)
+                if self._full
+                else self.regime.observe(raw, self._obs_view)
+            )
             out = (obs, reward, terminated, truncated, info)
         if terminated or truncated:
             info["localization"] = self.metrics()
@@ -205,8 +212,10 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def metrics(self) -> dict[str, Any]:
         """The episode's localization metrics so far (``info["localization"]``'s dict)."""
         row = _ftc_core.summaries(self._loc.assessor, _ONE)[:, 0]  # one C call
-        return {k: int(v) if k in COUNT_METRICS else float(v)
-                for k, v in zip(METRIC_NAMES, row.tolist(), strict=True)}  # fmt: skip
+        return {
+            k: int(v) if k in COUNT_METRICS else float(v)
+            for k, v in zip(METRIC_NAMES, row.tolist(), strict=True)
+        }
 
     @property
     def estimate(self) -> np.ndarray:

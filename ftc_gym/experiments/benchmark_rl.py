@@ -35,8 +35,16 @@ import numpy as np
 from ftc_gym.config import make_config
 from ftc_gym.regimes import OBSERVATIONS
 
-__all__ = ["BenchmarkConfig", "Entry", "Condition", "benchmark_rl", "t_quantile_975",
-           "summarize", "ENTRY_NAMES", "REFERENCES"]  # fmt: skip
+__all__ = [
+    "BenchmarkConfig",
+    "Entry",
+    "Condition",
+    "benchmark_rl",
+    "t_quantile_975",
+    "summarize",
+    "ENTRY_NAMES",
+    "REFERENCES",
+]
 
 
 @dataclass(frozen=True)
@@ -126,8 +134,10 @@ class BenchmarkConfig:
         for e in self.entries:
             en = _entry(e) if isinstance(e, str) else None
             if en is None or en.algo not in ALGOS or en.observation not in OBSERVATIONS:
-                raise ValueError(f"BenchmarkConfig.entries: {e!r} is not <algo>/<regime> with "
-                                 f"algo in {ALGOS} and regime in {OBSERVATIONS}")  # fmt: skip
+                raise ValueError(
+                    f"BenchmarkConfig.entries: {e!r} is not <algo>/<regime> with "
+                    f"algo in {ALGOS} and regime in {OBSERVATIONS}"
+                )
         if len(set(self.entries)) != len(self.entries):
             raise ValueError(f"BenchmarkConfig.entries has duplicates: {self.entries}")
         for r in self.references:
@@ -139,16 +149,19 @@ class BenchmarkConfig:
         _check_int("eval_seed", self.eval_seed, 0)
         _check_int("workers", self.workers, 1)
         if self.eval_seed < 1000 * self.seeds + 1024:  # the training envs' seeds
-            raise ValueError(f"BenchmarkConfig.eval_seed ({self.eval_seed}) overlaps the "
-                             "training seeds: use 1000 * seeds + 1024 or more")  # fmt: skip
+            raise ValueError(
+                f"BenchmarkConfig.eval_seed ({self.eval_seed}) overlaps the "
+                "training seeds: use 1000 * seeds + 1024 or more"
+            )
         for x in self.noise_scales:
             if not (math.isfinite(x) and 0.0 <= x <= 1000.0):
                 raise ValueError(f"BenchmarkConfig.noise_scales: each in [0, 1000], got {x!r}")
         if self.dropout is not None and not (
             isinstance(self.dropout, (int, float)) and 0.0 < self.dropout < 1.0
         ):
-            raise ValueError(f"BenchmarkConfig.dropout must be in (0, 1) or None, "
-                             f"got {self.dropout!r}")  # fmt: skip
+            raise ValueError(
+                f"BenchmarkConfig.dropout must be in (0, 1) or None, got {self.dropout!r}"
+            )
         if not isinstance(self.camera_off, bool):
             raise ValueError(f"BenchmarkConfig.camera_off must be a bool, got {self.camera_off!r}")
         if self.conf_dir is not None:
@@ -156,16 +169,23 @@ class BenchmarkConfig:
             for e in self.entries:  # each family's file is there and reads
                 load_hyperparams(_entry(e).algo, self.conf_dir)
         if not self.conditions:
-            raise ValueError("BenchmarkConfig: no test condition (noise_scales empty, no "
-                             "dropout, camera_off False)")  # fmt: skip
+            raise ValueError(
+                "BenchmarkConfig: no test condition (noise_scales empty, no "
+                "dropout, camera_off False)"
+            )
 
     @classmethod
     def quick(cls, **overrides: Any) -> BenchmarkConfig:
         """A look in a minute or two (CI): every family, 2 seeds of 8 192 steps, 10
         episodes at noise 1 and 16 and with dropout; pure pursuit as the reference."""
-        kw: dict[str, Any] = {"seeds": 2, "timesteps": 8192, "episodes": 10,
-                              "noise_scales": (1.0, 16.0), "camera_off": False,
-                              "references": ("pure-pursuit",)}  # fmt: skip
+        kw: dict[str, Any] = {
+            "seeds": 2,
+            "timesteps": 8192,
+            "episodes": 10,
+            "noise_scales": (1.0, 16.0),
+            "camera_off": False,
+            "references": ("pure-pursuit",),
+        }
         return cls(**{**kw, **overrides})
 
     @property
@@ -173,8 +193,12 @@ class BenchmarkConfig:
         """The test conditions, in table order."""
         out = [Condition(f"noise {x:g}", {"noise_scale": x}, x) for x in self.noise_scales]
         if self.dropout is not None:
-            out.append(Condition(f"dropout {100 * self.dropout:g} %",
-                                 {"camera": {"dropout": float(self.dropout)}}))  # fmt: skip
+            out.append(
+                Condition(
+                    f"dropout {100 * self.dropout:g} %",
+                    {"camera": {"dropout": float(self.dropout)}},
+                )
+            )
         if self.camera_off:
             out.append(Condition("camera off", {"camera": {"enabled": False}}))
         return tuple(out)
@@ -182,9 +206,38 @@ class BenchmarkConfig:
 
 # -- statistics ----------------------------------------------------------------------------
 #: Student's t 0.975 quantiles for 1..30 degrees of freedom (two-sided 95 %).
-_T975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201,
-         2.179, 2.160, 2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074,
-         2.069, 2.064, 2.060, 2.056, 2.052, 2.048, 2.045, 2.042)  # fmt: skip
+_T975 = (
+    12.706,
+    4.303,
+    3.182,
+    2.776,
+    2.571,
+    2.447,
+    2.365,
+    2.306,
+    2.262,
+    2.228,
+    2.201,
+    2.179,
+    2.160,
+    2.145,
+    2.131,
+    2.120,
+    2.110,
+    2.101,
+    2.093,
+    2.086,
+    2.080,
+    2.074,
+    2.069,
+    2.064,
+    2.060,
+    2.056,
+    2.052,
+    2.048,
+    2.045,
+    2.042,
+)
 
 
 def t_quantile_975(dof: int) -> float:
@@ -212,8 +265,13 @@ def summarize(values: Sequence[float]) -> dict[str, Any]:
 
 
 # -- one run -------------------------------------------------------------------------------
-def _evaluate_policy(policy: Any, make_kwargs: dict[str, Any], conditions: Sequence[Condition],
-                     episodes: int, eval_seed: int) -> dict[str, dict[str, Any]]:  # fmt: skip
+def _evaluate_policy(
+    policy: Any,
+    make_kwargs: dict[str, Any],
+    conditions: Sequence[Condition],
+    episodes: int,
+    eval_seed: int,
+) -> dict[str, dict[str, Any]]:
     """``{condition: evaluation entry}`` of one policy: ``episodes`` episodes per
     condition stepped together in the native vector env."""
     from ftc_gym.agents.pure_pursuit import PurePursuit
@@ -244,35 +302,56 @@ def _run_key(cfg: BenchmarkConfig, entry: str, seed: int) -> dict[str, Any]:
     from ftc_gym.agents.rl import load_hyperparams, settings_as_data
 
     hp = settings_as_data(load_hyperparams(_entry(entry).algo, cfg.conf_dir), "hyperparams")
-    return {"entry": entry, "seed": seed, "timesteps": cfg.timesteps, "hyperparams": hp,
-            "episodes": cfg.episodes, "eval_seed": cfg.eval_seed,
-            "conditions": [asdict(c) for c in cfg.conditions]}  # fmt: skip
+    return {
+        "entry": entry,
+        "seed": seed,
+        "timesteps": cfg.timesteps,
+        "hyperparams": hp,
+        "episodes": cfg.episodes,
+        "eval_seed": cfg.eval_seed,
+        "conditions": [asdict(c) for c in cfg.conditions],
+    }
 
 
-def _train_and_evaluate(cfg: BenchmarkConfig, entry: str, seed: int, folder: str
-                        ) -> dict[str, Any]:  # fmt: skip
+def _train_and_evaluate(cfg: BenchmarkConfig, entry: str, seed: int, folder: str) -> dict[str, Any]:
     """Train one run, save it in ``folder``, evaluate it in every condition."""
     from ftc_gym.agents.rl import LearnedPolicy, train
 
     e = _entry(entry)
     conf = None if cfg.conf_dir is None else FsPath(cfg.conf_dir) / f"{e.algo}.yml"
-    res = train(e.algo, cfg.timesteps, seed, folder, observation=e.observation,
-                checkpoint_freq=0, progress_bar=False, conf_file=conf,
-                verbose=False)  # fmt: skip
+    res = train(
+        e.algo,
+        cfg.timesteps,
+        seed,
+        folder,
+        observation=e.observation,
+        checkpoint_freq=0,
+        progress_bar=False,
+        conf_file=conf,
+        verbose=False,
+    )
     pol = LearnedPolicy.load(folder)  # the saved, pickle-free policy is what is evaluated
     ev = _evaluate_policy(pol, pol.make_kwargs, cfg.conditions, cfg.episodes, cfg.eval_seed)
-    return {**_run_key(cfg, entry, seed),
-            "train": {"wall_time_s": res.wall_time_s, "fps": res.fps,
-                      "timesteps": res.timesteps, "final_success_rate": res.success_rate},
-            "eval": ev}  # fmt: skip
+    return {
+        **_run_key(cfg, entry, seed),
+        "train": {
+            "wall_time_s": res.wall_time_s,
+            "fps": res.fps,
+            "timesteps": res.timesteps,
+            "final_success_rate": res.success_rate,
+        },
+        "eval": ev,
+    }
 
 
 def _evaluate_reference(cfg: BenchmarkConfig, name: str) -> dict[str, Any]:
     from ftc_gym.experiments.evaluation import load_policy
 
     pol, kw = load_policy(name)
-    return {"reference": name, "eval": _evaluate_policy(pol, kw, cfg.conditions, cfg.episodes,
-                                                        cfg.eval_seed)}  # fmt: skip
+    return {
+        "reference": name,
+        "eval": _evaluate_policy(pol, kw, cfg.conditions, cfg.episodes, cfg.eval_seed),
+    }
 
 
 def _run_job(job: tuple[int, tuple[Any, ...]]) -> tuple[int, dict[str, Any]]:
@@ -308,9 +387,12 @@ def _load_done(job: _Job, key: dict[str, Any]) -> dict[str, Any] | None:
     return res if same else None
 
 
-def benchmark_rl(config: BenchmarkConfig | None = None, out: str | FsPath = "results/benchmark_rl",
-                 progress: bool = True, log: Callable[[str], None] | None = None
-                 ) -> dict[str, Any]:  # fmt: skip
+def benchmark_rl(
+    config: BenchmarkConfig | None = None,
+    out: str | FsPath = "results/benchmark_rl",
+    progress: bool = True,
+    log: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
     """Run the benchmark (see the module docstring); returns ``benchmark.json``'s mapping."""
     cfg = BenchmarkConfig() if config is None else config
     say = log or (lambda s: None)
@@ -322,8 +404,11 @@ def benchmark_rl(config: BenchmarkConfig | None = None, out: str | FsPath = "res
     outdir = FsPath(out)
     outdir.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
-    jobs = [_Job(e, 1000 * k, outdir / "runs" / e.replace("/", "_") / f"seed{1000 * k}")
-            for e in cfg.entries for k in range(cfg.seeds)]  # fmt: skip
+    jobs = [
+        _Job(e, 1000 * k, outdir / "runs" / e.replace("/", "_") / f"seed{1000 * k}")
+        for e in cfg.entries
+        for k in range(cfg.seeds)
+    ]
     todo = []
     for j in jobs:
         j.result = _load_done(j, _run_key(cfg, j.entry, j.seed))
@@ -345,8 +430,10 @@ def benchmark_rl(config: BenchmarkConfig | None = None, out: str | FsPath = "res
             bar.update(1)
         else:
             s = _headline(res)
-            say(f"{j.entry} seed {j.seed}: {res['train']['timesteps']:,d} steps in "
-                f"{res['train']['wall_time_s']:.0f} s; {s}")  # fmt: skip
+            say(
+                f"{j.entry} seed {j.seed}: {res['train']['timesteps']:,d} steps in "
+                f"{res['train']['wall_time_s']:.0f} s; {s}"
+            )
 
     if cfg.workers == 1 or len(todo) <= 1:
         _worker_init()
@@ -376,11 +463,14 @@ def benchmark_rl(config: BenchmarkConfig | None = None, out: str | FsPath = "res
         "runs": results,
         "references": refs,
         "summary": _summary(cfg, results, refs),
-        "cost": {"wall_time_s": wall,
-                 "training_s": float(sum(r["train"]["wall_time_s"] for r in results)),
-                 "reused_runs": len(jobs) - len(todo), "workers": cfg.workers,
-                 "cpus": os.cpu_count()},
-    }  # fmt: skip
+        "cost": {
+            "wall_time_s": wall,
+            "training_s": float(sum(r["train"]["wall_time_s"] for r in results)),
+            "reused_runs": len(jobs) - len(todo),
+            "workers": cfg.workers,
+            "cpus": os.cpu_count(),
+        },
+    }
     (outdir / "benchmark.json").write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
     (outdir / "benchmark.md").write_text(tables(doc))
     plot_benchmark(outdir / "benchmark.png", doc)
@@ -391,19 +481,25 @@ def _headline(res: dict[str, Any]) -> str:
     return ", ".join(f"{c} {100 * v['success_rate']:.0f} %" for c, v in res["eval"].items())
 
 
-def _summary(cfg: BenchmarkConfig, runs: list[dict[str, Any]], refs: list[dict[str, Any]]
-             ) -> dict[str, dict[str, Any]]:  # fmt: skip
+def _summary(
+    cfg: BenchmarkConfig, runs: list[dict[str, Any]], refs: list[dict[str, Any]]
+) -> dict[str, dict[str, Any]]:
     """``{policy: {condition: {"success": summarize(..), "time": summarize(..)}}}``."""
     out: dict[str, dict[str, Any]] = {}
     for e in cfg.entries:
         mine = [r for r in runs if r["entry"] == e]
-        out[e] = {c.name: {"success": summarize([r["eval"][c.name]["success_rate"] for r in mine]),
-                           "time": summarize([r["eval"][c.name]["mean_time_s"] for r in mine])}
-                  for c in cfg.conditions}  # fmt: skip
+        out[e] = {
+            c.name: {
+                "success": summarize([r["eval"][c.name]["success_rate"] for r in mine]),
+                "time": summarize([r["eval"][c.name]["mean_time_s"] for r in mine]),
+            }
+            for c in cfg.conditions
+        }
     for r in refs:
-        out[r["reference"]] = {c: {"success": summarize([v["success_rate"]]),
-                                   "time": summarize([v["mean_time_s"]])}
-                               for c, v in r["eval"].items()}  # fmt: skip
+        out[r["reference"]] = {
+            c: {"success": summarize([v["success_rate"]]), "time": summarize([v["mean_time_s"]])}
+            for c, v in r["eval"].items()
+        }
     return out
 
 
@@ -425,17 +521,21 @@ def tables(doc: dict[str, Any]) -> str:
         "mean ± 95 % confidence half-width across training seeds (references: one "
         f"policy, no interval). Ran in {cost['wall_time_s'] / 60:.1f} min "
         f"({cost['training_s'] / 60:.1f} min of training over {cost['workers']} "
-        f"worker(s); {cost['reused_runs']} run(s) reused).", "",
-        "Success rate (%)", "", head, rule,
-    ]  # fmt: skip
+        f"worker(s); {cost['reused_runs']} run(s) reused).",
+        "",
+        "Success rate (%)",
+        "",
+        head,
+        rule,
+    ]
     summ = doc["summary"]
     for name, row in summ.items():
-        lines.append(f"| {name} | " + " | ".join(_cell(row[k]["success"], 100, 0)
-                                                 for k in conds) + " |")  # fmt: skip
+        lines.append(
+            f"| {name} | " + " | ".join(_cell(row[k]["success"], 100, 0) for k in conds) + " |"
+        )
     lines += ["", "Mean episode time (s; a failure counts its full time limit)", "", head, rule]
     for name, row in summ.items():
-        lines.append(f"| {name} | " + " | ".join(_cell(row[k]["time"], 1, 2)
-                                                 for k in conds) + " |")  # fmt: skip
+        lines.append(f"| {name} | " + " | ".join(_cell(row[k]["time"], 1, 2) for k in conds) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -455,10 +555,15 @@ def plot_benchmark(path: FsPath, doc: dict[str, Any]) -> Any:
     axes = fig.subplots(1, 2)
     xs = np.array([c["noise_scale"] for c in noise], dtype=float)
     xs_plot = np.where(xs > 0, xs, np.nan)  # a log axis: noise 0 has no place on it
-    right = (xs[xs > 0].max() if (xs > 0).any() else 1.0)
+    right = xs[xs > 0].max() if (xs > 0).any() else 1.0
     spots = [right * 2.0 ** (1.5 + 1.2 * j) for j in range(len(other))]
-    limits = {"success": (0.0, 100.0), "time": (0.0, max(
-        (v["time"]["mean"] for row in summ.values() for v in row.values()), default=1.0))}
+    limits = {
+        "success": (0.0, 100.0),
+        "time": (
+            0.0,
+            max((v["time"]["mean"] for row in summ.values() for v in row.values()), default=1.0),
+        ),
+    }
     for k, (name, row) in enumerate(summ.items()):
         ref = name in REFERENCES
         colour = f"C{k % 10}"
@@ -471,12 +576,24 @@ def plot_benchmark(path: FsPath, doc: dict[str, Any]) -> Any:
             ci = [row[c["name"]][what]["ci95"] for c in noise]
             if all(v is not None for v in ci):
                 h = np.array(ci) * scale
-                ax.fill_between(xs_plot, np.clip(m - h, lo, hi), np.clip(m + h, lo, hi),
-                                color=colour, alpha=0.08, lw=0)  # fmt: skip
+                ax.fill_between(
+                    xs_plot,
+                    np.clip(m - h, lo, hi),
+                    np.clip(m + h, lo, hi),
+                    color=colour,
+                    alpha=0.08,
+                    lw=0,
+                )
                 for j, c in enumerate(noise):
                     vals = np.array(row[c["name"]][what]["values"]) * scale
-                    ax.plot(np.full(vals.size, xs_plot[j] * jitter), vals, ".", ms=3,
-                            color=colour, alpha=0.35)  # fmt: skip
+                    ax.plot(
+                        np.full(vals.size, xs_plot[j] * jitter),
+                        vals,
+                        ".",
+                        ms=3,
+                        color=colour,
+                        alpha=0.35,
+                    )
             for j, c in enumerate(other):
                 s = row[c["name"]][what]
                 x = spots[j] * jitter
@@ -484,21 +601,27 @@ def plot_benchmark(path: FsPath, doc: dict[str, Any]) -> Any:
                 if s["ci95"] is not None:
                     mm, hh = s["mean"] * scale, s["ci95"] * scale
                     err = [[mm - max(mm - hh, lo)], [min(mm + hh, hi) - mm]]
-                ax.errorbar([x], [s["mean"] * scale], yerr=err, fmt="s", ms=4, color=colour,
-                            elinewidth=0.8)  # fmt: skip
+                ax.errorbar(
+                    [x], [s["mean"] * scale], yerr=err, fmt="s", ms=4, color=colour, elinewidth=0.8
+                )
     for ax, label in ((axes[0], "success rate (%)"), (axes[1], "mean episode time (s)")):
         ax.set_xscale("log", base=2)
-        ax.set_xticks([*xs[xs > 0], *spots], [f"{x:g}" for x in xs[xs > 0]]
-                      + [c["name"] for c in other], rotation=30)  # fmt: skip
+        ax.set_xticks(
+            [*xs[xs > 0], *spots],
+            [f"{x:g}" for x in xs[xs > 0]] + [c["name"] for c in other],
+            rotation=30,
+        )
         ax.set_xlabel("noise scale (every noise variance times this) | other conditions")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     axes[0].set_ylim(-3, 103)
     axes[1].legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5))
     c = doc["config"]
-    fig.suptitle(f"FTCMecanum-v0 RL benchmark: {c['seeds']} seeds x {c['timesteps']:,d} steps "
-                 f"per family, {c['episodes']} held-out episodes per point\n(lines: mean "
-                 "over seeds; dots: each seed; bands: 95 % intervals; dashed: reference "
-                 "policies)")  # fmt: skip
+    fig.suptitle(
+        f"FTCMecanum-v0 RL benchmark: {c['seeds']} seeds x {c['timesteps']:,d} steps "
+        f"per family, {c['episodes']} held-out episodes per point\n(lines: mean "
+        "over seeds; dots: each seed; bands: 95 % intervals; dashed: reference "
+        "policies)"
+    )
     fig.savefig(path, dpi=110)
     return fig

@@ -32,8 +32,17 @@ __all__ = ["load_policy", "evaluate", "POLICY_NAMES", "TRACE_COLOURS"]
 POLICY_NAMES = ("shipped", "shipped-truth", "robust", "pure-pursuit")
 #: Trajectory colours of ``evaluation.png``, in policy order: none is the wall images'
 #: green (:func:`~ftc_gym.experiments.figures.draw_field`) or the path's and walls' greys.
-TRACE_COLOURS = ("tab:blue", "tab:orange", "tab:purple", "tab:red", "tab:brown", "tab:pink",
-                 "tab:cyan", "tab:olive", "black")  # fmt: skip
+TRACE_COLOURS = (
+    "tab:blue",
+    "tab:orange",
+    "tab:purple",
+    "tab:red",
+    "tab:brown",
+    "tab:pink",
+    "tab:cyan",
+    "tab:olive",
+    "black",
+)
 
 
 def load_policy(name: str, trust_pickle: bool = False) -> tuple[Any, dict[str, Any]]:
@@ -46,8 +55,11 @@ def load_policy(name: str, trust_pickle: bool = False) -> tuple[Any, dict[str, A
         return PurePursuit("accuracy"), {"observation": "estimate"}
     from ftc_gym.agents.rl import SHIPPED_DIR, LearnedPolicy
 
-    folder = {"shipped": SHIPPED_DIR, "shipped-truth": SHIPPED_DIR.with_name("shipped_truth"),
-              "robust": SHIPPED_DIR.with_name("shipped_robust")}  # fmt: skip
+    folder = {
+        "shipped": SHIPPED_DIR,
+        "shipped-truth": SHIPPED_DIR.with_name("shipped_truth"),
+        "robust": SHIPPED_DIR.with_name("shipped_robust"),
+    }
     path = folder.get(name, FsPath(name))
     if name in folder and not path.is_dir():
         raise FileNotFoundError(f"policy {name!r}: {path} is missing from this installation")
@@ -60,8 +72,7 @@ def load_policy(name: str, trust_pickle: bool = False) -> tuple[Any, dict[str, A
     return pol, pol.make_kwargs
 
 
-def summarize_episodes(rows: list[dict[str, Any]], env_kwargs: dict[str, Any]
-                       ) -> dict[str, Any]:  # fmt: skip
+def summarize_episodes(rows: list[dict[str, Any]], env_kwargs: dict[str, Any]) -> dict[str, Any]:
     """One policy's ``evaluation.json`` entry from its episodes' rows
     (:func:`ftc_gym.experiments.runner.run_episode`) and the ``gymnasium.make`` keywords
     they ran with (see :func:`evaluate` for the metrics)."""
@@ -86,9 +97,14 @@ def summarize_episodes(rows: list[dict[str, Any]], env_kwargs: dict[str, Any]
 
 
 def evaluate(
-    policies: list[str], episodes: int = 100, seed: int = 100_000, out: str | FsPath = "eval",
-    progress: bool = True, trust_pickle: bool = False, env_kwargs: dict[str, Any] | None = None,
-) -> dict[str, dict[str, Any]]:  # fmt: skip
+    policies: list[str],
+    episodes: int = 100,
+    seed: int = 100_000,
+    out: str | FsPath = "eval",
+    progress: bool = True,
+    trust_pickle: bool = False,
+    env_kwargs: dict[str, Any] | None = None,
+) -> dict[str, dict[str, Any]]:
     """Evaluate each policy on the same seeds; returns ``evaluation.json``'s mapping.
 
     Each policy runs on ``gymnasium.make`` keywords :func:`load_policy` gives (what it was
@@ -110,8 +126,9 @@ def evaluate(
             try:
                 env = gym.make("FTCMecanum-v0", **kw)
             except (TypeError, ValueError) as exc:
-                raise ValueError(f"policy {name!r}: cannot make FTCMecanum-v0 with {kw}: "
-                                 f"{exc}") from exc  # fmt: skip
+                raise ValueError(
+                    f"policy {name!r}: cannot make FTCMecanum-v0 with {kw}: {exc}"
+                ) from exc
             if isinstance(pol, PurePursuit):
                 pol = PurePursuit.for_env(env)  # the env's path and geometry
             loaded.append((name, pol, kw, env))
@@ -148,19 +165,21 @@ def evaluate(
 def table(results: dict[str, dict[str, Any]], seed: int, episodes: int) -> str:
     """A markdown table of :func:`evaluate`'s results."""
     lines = [
-        f"Seeds {seed}..{seed + episodes - 1} ({episodes} episodes per policy).", "",
+        f"Seeds {seed}..{seed + episodes - 1} ({episodes} episodes per policy).",
+        "",
         "| policy | observation | success | mean time (s) | time to finish (s) | "
         "mean cross-track (in) | (x, y) RMSE (in) |",
         "| --- | --- | --- | --- | --- | --- | --- |",
-    ]  # fmt: skip
+    ]
     for name, r in results.items():
         lines.append(
             f"| {name} | {r['observation']} | {100 * r['success_rate']:.0f} % | "
             f"{r['mean_time_s']:.2f} | {_fmt(r['mean_time_to_finish_s'])} | "
             f"{r['mean_cross_track']:.2f} | {_fmt(r['rmse_xy'])} |"
         )
-    notes = [f"- {name}: `{json.dumps(_settings(r))}`" for name, r in results.items()
-             if _settings(r)]  # fmt: skip
+    notes = [
+        f"- {name}: `{json.dumps(_settings(r))}`" for name, r in results.items() if _settings(r)
+    ]
     if notes:
         lines += ["", "Env settings (beyond the defaults of FTCMecanum-v0):", *notes]
     return "\n".join(lines) + "\n"
@@ -174,8 +193,9 @@ def _fmt(v: float | None) -> str:
     return "—" if v is None else f"{v:.2f}"
 
 
-def plot_trajectories(path: FsPath, logs: dict[str, dict[str, np.ndarray]],
-                      configs: dict[str, Any]) -> Figure:  # fmt: skip
+def plot_trajectories(
+    path: FsPath, logs: dict[str, dict[str, np.ndarray]], configs: dict[str, Any]
+) -> Figure:
     """``evaluation.png``: each policy's true trajectory on the first seed, one panel per
     field and path the policies ran on, each policy in its own colour
     (:data:`TRACE_COLOURS`, never the wall images' green)."""
@@ -196,10 +216,14 @@ def plot_trajectories(path: FsPath, logs: dict[str, dict[str, np.ndarray]],
         draw_field(ax, cfg.field, cfg.path)
         for name in names:
             lg = logs[name]
-            ax.plot(lg["state"][:, 0], lg["state"][:, 1], lw=1.2, color=colour[name],
-                    label=f"{name} (true)")  # fmt: skip
+            ax.plot(
+                lg["state"][:, 0],
+                lg["state"][:, 1],
+                lw=1.2,
+                color=colour[name],
+                label=f"{name} (true)",
+            )
         ax.legend(fontsize=7, loc="upper left")
-        ax.set_title(f"{cfg.path.name} path: trajectories on the first evaluation seed",
-                     fontsize=9)  # fmt: skip
+        ax.set_title(f"{cfg.path.name} path: trajectories on the first evaluation seed", fontsize=9)
     fig.savefig(path, dpi=110, bbox_inches="tight")
     return fig

@@ -18,8 +18,14 @@ from ftc_gym.config import EncoderNoise, ProcessNoise
 from ftc_gym.field import CircleObstacle, Field, RectObstacle
 from ftc_gym.paths import Path
 
-__all__ = ["draw_field", "fig_paths", "fig_velocity_fusion", "fig_covariance", "fig_cycles",
-           "fig_period"]  # fmt: skip
+__all__ = [
+    "draw_field",
+    "fig_paths",
+    "fig_velocity_fusion",
+    "fig_covariance",
+    "fig_cycles",
+    "fig_period",
+]
 
 
 def _save(fig: Figure, path: FsPath) -> FsPath:
@@ -30,17 +36,31 @@ def _save(fig: Figure, path: FsPath) -> FsPath:
 
 def draw_field(ax: Any, field: Field, path: Path | None = None) -> None:
     """Walls, images, obstacles and (optionally) the path's polyline on ``ax`` (inches)."""
-    ax.add_patch(Rectangle((field.xmin, field.ymin), field.xmax - field.xmin,
-                           field.ymax - field.ymin, fill=False, lw=1.5, color="0.2"))  # fmt: skip
+    ax.add_patch(
+        Rectangle(
+            (field.xmin, field.ymin),
+            field.xmax - field.xmin,
+            field.ymax - field.ymin,
+            fill=False,
+            lw=1.5,
+            color="0.2",
+        )
+    )
     for im in field.images:
-        ax.plot([im.p1[0], im.p2[0]], [im.p1[1], im.p2[1]], color="tab:green", lw=5,
-                solid_capstyle="butt")  # fmt: skip
+        ax.plot(
+            [im.p1[0], im.p2[0]],
+            [im.p1[1], im.p2[1]],
+            color="tab:green",
+            lw=5,
+            solid_capstyle="butt",
+        )
     for ob in field.obstacles:
         if isinstance(ob, CircleObstacle):
             ax.add_patch(Circle(ob.centre, ob.radius, color="0.7"))
         elif isinstance(ob, RectObstacle):
-            ax.add_patch(Rectangle((ob.xmin, ob.ymin), ob.xmax - ob.xmin, ob.ymax - ob.ymin,
-                                   color="0.7"))  # fmt: skip
+            ax.add_patch(
+                Rectangle((ob.xmin, ob.ymin), ob.xmax - ob.xmin, ob.ymax - ob.ymin, color="0.7")
+            )
     if path is not None:
         p = path.points
         ax.plot(p[:, 0], p[:, 1], "s--", color="0.5", ms=3, lw=1, label="path")
@@ -52,28 +72,37 @@ def draw_field(ax: Any, field: Field, path: Path | None = None) -> None:
     ax.set_ylabel("y (in)")
 
 
-def fig_paths(out: FsPath, field: Field, path: Path, logs: dict[str, dict[str, np.ndarray]]
-              ) -> FsPath:  # fmt: skip
+def fig_paths(
+    out: FsPath, field: Field, path: Path, logs: dict[str, dict[str, np.ndarray]]
+) -> FsPath:
     """Paper Fig. 7/10: true and estimated trajectories, one panel per mode."""
     fig = Figure(figsize=(5.2 * len(logs), 4.8))
     for k, (mode, log) in enumerate(logs.items()):
         ax = fig.add_subplot(1, len(logs), k + 1)
         draw_field(ax, field, path)
         ax.plot(log["state"][:, 0], log["state"][:, 1], color="k", lw=1.2, label="true")
-        ax.plot(log["estimate"][:, 0], log["estimate"][:, 1], color="tab:red", lw=1.0,
-                label="estimate")  # fmt: skip
+        ax.plot(
+            log["estimate"][:, 0], log["estimate"][:, 1], color="tab:red", lw=1.0, label="estimate"
+        )
         fused = log["camera_fused"].astype(bool)
         if fused.any():
-            ax.plot(log["estimate"][fused, 0], log["estimate"][fused, 1], ".", ms=2,
-                    color="tab:green", label="camera fix fused")  # fmt: skip
+            ax.plot(
+                log["estimate"][fused, 0],
+                log["estimate"][fused, 1],
+                ".",
+                ms=2,
+                color="tab:green",
+                label="camera fix fused",
+            )
         ax.set_title(mode)
         ax.legend(loc="upper left", fontsize=7)
     fig.suptitle("Accuracy-test path (paper Fig. 7 and 10)")
     return _save(fig, out)
 
 
-def fig_velocity_fusion(out: FsPath, logs: dict[str, dict[str, np.ndarray]],
-                        window: tuple[float, float] = (2.0, 5.0)) -> FsPath:  # fmt: skip
+def fig_velocity_fusion(
+    out: FsPath, logs: dict[str, dict[str, np.ndarray]], window: tuple[float, float] = (2.0, 5.0)
+) -> FsPath:
     """Paper Fig. 9: body velocity xdot over time, truth vs model / odometry / fused."""
     fig = Figure(figsize=(9, 6))
     names = ("xdot (in/s)", "ydot (in/s)", "thetadot (rad/s)")
@@ -95,8 +124,9 @@ def fig_velocity_fusion(out: FsPath, logs: dict[str, dict[str, np.ndarray]],
     return _save(fig, out)
 
 
-def fig_covariance(out: FsPath, log: dict[str, np.ndarray], process: ProcessNoise,
-                   encoder: EncoderNoise) -> FsPath:  # fmt: skip
+def fig_covariance(
+    out: FsPath, log: dict[str, np.ndarray], process: ProcessNoise, encoder: EncoderNoise
+) -> FsPath:
     """Paper Fig. 8: summed velocity variances of Q and of R (from the encoder readings)."""
     t = log["time"]
     enc = log["raw"][:, 0:3]
@@ -113,17 +143,26 @@ def fig_covariance(out: FsPath, log: dict[str, np.ndarray], process: ProcessNois
     return _save(fig, out)
 
 
-def fig_cycles(out: FsPath, curves: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
-               field: Field, path: Path, example: dict[str, np.ndarray] | None = None
-               ) -> FsPath:  # fmt: skip
+def fig_cycles(
+    out: FsPath,
+    curves: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
+    field: Field,
+    path: Path,
+    example: dict[str, np.ndarray] | None = None,
+) -> FsPath:
     """Paper Fig. 11-12: the cycle path, and position error against cycles (mean +- sem)."""
     fig = Figure(figsize=(11, 4.8))
     ax0 = fig.add_subplot(1, 2, 1)
     draw_field(ax0, field, path)
     if example is not None:
         ax0.plot(example["state"][:, 0], example["state"][:, 1], "k", lw=0.8, label="true")
-        ax0.plot(example["estimate"][:, 0], example["estimate"][:, 1], "tab:red", lw=0.8,
-                 label="estimate (camera)")  # fmt: skip
+        ax0.plot(
+            example["estimate"][:, 0],
+            example["estimate"][:, 1],
+            "tab:red",
+            lw=0.8,
+            label="estimate (camera)",
+        )
         ax0.legend(fontsize=7, loc="upper right")
     ax0.set_title("Cycle path (paper Fig. 11)")
     ax = fig.add_subplot(1, 2, 2)
@@ -137,8 +176,9 @@ def fig_cycles(out: FsPath, curves: dict[str, tuple[np.ndarray, np.ndarray, np.n
     return _save(fig, out)
 
 
-def fig_period(out: FsPath, periods: Sequence[float], stats: dict[str, Sequence[dict[str, float]]]
-               ) -> FsPath:  # fmt: skip
+def fig_period(
+    out: FsPath, periods: Sequence[float], stats: dict[str, Sequence[dict[str, float]]]
+) -> FsPath:
     """Paper Fig. 13: (x, y) error against the EKF period, log time axis."""
     fig = Figure(figsize=(7, 4))
     ax = fig.add_subplot(1, 1, 1)

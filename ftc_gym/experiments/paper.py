@@ -6,21 +6,44 @@ __all__ = ["PAPER_NO_CAMERA", "PAPER_CAMERA", "TABLE_NO_CAMERA", "TABLE_CAMERA",
 
 #: Table "Localization without Camera": mode -> metric -> value.
 PAPER_NO_CAMERA = {
-    "model": {"paper_xy": 2.2432, "rmse_theta": 0.1179, "rmse_xdot": 0.6692,
-              "rmse_ydot": 0.6717, "rmse_thetadot": 0.6698},
-    "odometry": {"paper_xy": 2.9770, "rmse_theta": 0.1903, "rmse_xdot": 0.4578,
-                 "rmse_ydot": 0.4120, "rmse_thetadot": 0.2286},
-    "model+odometry": {"paper_xy": 2.8704, "rmse_theta": 0.1864, "rmse_xdot": 0.3589,
-                       "rmse_ydot": 0.3271, "rmse_thetadot": 0.1996},
-}  # fmt: skip
+    "model": {
+        "paper_xy": 2.2432,
+        "rmse_theta": 0.1179,
+        "rmse_xdot": 0.6692,
+        "rmse_ydot": 0.6717,
+        "rmse_thetadot": 0.6698,
+    },
+    "odometry": {
+        "paper_xy": 2.9770,
+        "rmse_theta": 0.1903,
+        "rmse_xdot": 0.4578,
+        "rmse_ydot": 0.4120,
+        "rmse_thetadot": 0.2286,
+    },
+    "model+odometry": {
+        "paper_xy": 2.8704,
+        "rmse_theta": 0.1864,
+        "rmse_xdot": 0.3589,
+        "rmse_ydot": 0.3271,
+        "rmse_thetadot": 0.1996,
+    },
+}
 
 #: Table "Localization with Camera".
 PAPER_CAMERA = {
-    "model+odometry": {"paper_xy": 2.8704, "rmse_x": 6.4336, "rmse_y": 8.0909,
-                       "rmse_theta": 0.1864},
-    "model+odometry+camera": {"paper_xy": 1.2140, "rmse_x": 1.6400, "rmse_y": 1.8259,
-                              "rmse_theta": 0.0956},
-}  # fmt: skip
+    "model+odometry": {
+        "paper_xy": 2.8704,
+        "rmse_x": 6.4336,
+        "rmse_y": 8.0909,
+        "rmse_theta": 0.1864,
+    },
+    "model+odometry+camera": {
+        "paper_xy": 1.2140,
+        "rmse_x": 1.6400,
+        "rmse_y": 1.8259,
+        "rmse_theta": 0.0956,
+    },
+}
 
 TABLE_NO_CAMERA = {
     "modes": ("model", "odometry", "model+odometry"),

@@ -133,13 +133,15 @@ class Profile:
     def switched(self) -> list[str]:
         """Names of the options that differ from the default profile."""
         d = Profile()
-        return [f.name for f in dataclasses.fields(self)
-                if getattr(self, f.name) != getattr(d, f.name)]  # fmt: skip
+        return [
+            f.name for f in dataclasses.fields(self) if getattr(self, f.name) != getattr(d, f.name)
+        ]
 
     def controller(self) -> PurePursuitConfig:
         """The pure-pursuit configuration (the paper's gains, in the paper's units)."""
-        return PurePursuitConfig(wrap_heading=self.wrap_heading,
-                                 reference_search=self.reference_search)  # fmt: skip
+        return PurePursuitConfig(
+            wrap_heading=self.wrap_heading, reference_search=self.reference_search
+        )
 
     def filter_config(self, period: float | None = None) -> FilterConfig:
         """The filter's configuration; ``period`` (s): its prediction step if not the
@@ -170,8 +172,9 @@ class Profile:
             kw.append(("timing", timing))
         return tuple(kw)
 
-    def period_setup(self, period: float, episode_time: float = 15.0, dt: float = 0.001
-                     ) -> tuple[Timing, float | None]:  # fmt: skip
+    def period_setup(
+        self, period: float, episode_time: float = 15.0, dt: float = 0.001
+    ) -> tuple[Timing, float | None]:
         """The env's timing and the filter's own period for a filter period (s) of Fig. 13.
 
         Default: the period rounded to whole truth steps (filter = control period), the
@@ -188,6 +191,7 @@ class Profile:
             ticks = max(1, round(period / dt))
             steps = math.ceil(episode_time / (ticks * dt) - 1e-9)
             flt = None
-        timing = Timing(dt=dt, control_period=round(ticks * dt, 12),
-                        episode_time=round(steps * ticks * dt, 12))  # fmt: skip
+        timing = Timing(
+            dt=dt, control_period=round(ticks * dt, 12), episode_time=round(steps * ticks * dt, 12)
+        )
         return timing, flt

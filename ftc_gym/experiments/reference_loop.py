@@ -55,8 +55,9 @@ class ReferenceWorld:
         """The accuracy-test field and path (paper Figure 7)."""
         p = get_path("accuracy")
         path = np.column_stack([p.points, p.headings])
-        return cls(RobotGeometry(), get_field("accuracy").images_array, path,
-                   noise_scale=noise_scale)  # fmt: skip
+        return cls(
+            RobotGeometry(), get_field("accuracy").images_array, path, noise_scale=noise_scale
+        )
 
 
 def _sees(x: float, y: float, th: float, px: float, py: float, half_fov: float) -> bool:
@@ -76,9 +77,15 @@ def _best_image(world: ReferenceWorld, x: float, y: float, th: float) -> float |
 
 
 def reference_filter_step(
-    x: np.ndarray, P: np.ndarray, u: np.ndarray, z: np.ndarray, mode: str, dt: float,
-    world: ReferenceWorld, soft: bool = True,
-) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    x: np.ndarray,
+    P: np.ndarray,
+    u: np.ndarray,
+    z: np.ndarray,
+    mode: str,
+    dt: float,
+    world: ReferenceWorld,
+    soft: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:
     """One step of the reference EKF on wheel speeds ``u`` (rad/s) and the reading
     ``z = [x_m, y_m, theta_m, E_L, E_R, E_a]``; ``soft=False`` drops the camera rows
     where the reference puts R = 1e25. Returns the new mean and covariance."""
@@ -118,8 +125,9 @@ def reference_filter_step(
     return xp + K @ y, Pp - K @ Hr @ Pp
 
 
-def _circle_hits(ax: float, ay: float, bx: float, by: float, cx: float, cy: float, r: float,
-                 ray: bool) -> list[float]:  # fmt: skip
+def _circle_hits(
+    ax: float, ay: float, bx: float, by: float, cx: float, cy: float, r: float, ray: bool
+) -> list[float]:
     """Parameters t of the circle's intersections with a + t (b - a): t in [0, 1], or for
     the path's last segment t >= 0 (a point past the end counts as the end, t = 1)."""
     dx, dy = bx - ax, by - ay
@@ -167,8 +175,7 @@ class _Controller:
         if target is None:
             target = (path[self.index][0], path[self.index][1])
         end = path[-1]
-        if (not self.following_end and (end[0] - target[0]) ** 2 + (end[1] - target[1]) ** 2
-                < 0.01):  # fmt: skip
+        if not self.following_end and (end[0] - target[0]) ** 2 + (end[1] - target[1]) ** 2 < 0.01:
             self.following_end = True
         heading = path[self.index][2]
         if self.following_end:
@@ -185,10 +192,15 @@ class _Controller:
         return u * (MAX_WHEEL / peak)
 
 
-def run_reference_trial(seed: int, mode: str, period: float = 0.01,
-                        world: ReferenceWorld | None = None, episode_time: float = 15.0,
-                        log: bool = False, float32_io: bool = False
-                        ) -> dict[str, object]:  # fmt: skip
+def run_reference_trial(
+    seed: int,
+    mode: str,
+    period: float = 0.01,
+    world: ReferenceWorld | None = None,
+    episode_time: float = 15.0,
+    log: bool = False,
+    float32_io: bool = False,
+) -> dict[str, object]:
     """One trial of the reference loop; returns the metrics (``paper_xy``, ``rmse_xy``,
     ``rmse_x`` ... ``rmse_thetadot``, ``camera_fixes``) and with ``log`` the per-filter-
     step truth and estimate (arrays ``(steps, 6)``). ``float32_io``: round the readings,
@@ -232,8 +244,9 @@ def run_reference_trial(seed: int, mode: str, period: float = 0.01,
             d = math.hypot(truth[0], truth[1])  # the reference: the "image" at (0, 0)
         cam_std = math.sqrt(k * (0.001 * d * d + 0.001))
         enc_std = np.sqrt(k * (0.002 * enc**2 + 0.001))
-        z = np.concatenate([truth[:3] + cam_std * rng.standard_normal(3),
-                            enc + enc_std * rng.standard_normal(3)])  # fmt: skip
+        z = np.concatenate(
+            [truth[:3] + cam_std * rng.standard_normal(3), enc + enc_std * rng.standard_normal(3)]
+        )
         if float32_io:
             z = z.astype(np.float32).astype(np.float64)
         est_new, P = reference_filter_step(est, P, u, z, mode, period, w)
@@ -249,11 +262,16 @@ def run_reference_trial(seed: int, mode: str, period: float = 0.01,
             logs_e.append(est.copy())
     m = acc / steps
     out: dict[str, object] = {
-        "paper_xy": math.sqrt(m[0]), "rmse_xy": math.sqrt(m[1] + m[2]),
-        "rmse_x": math.sqrt(m[1]), "rmse_y": math.sqrt(m[2]), "rmse_theta": math.sqrt(m[3]),
-        "rmse_xdot": math.sqrt(m[4]), "rmse_ydot": math.sqrt(m[5]),
-        "rmse_thetadot": math.sqrt(m[6]), "camera_fixes": int(acc[7]),
-    }  # fmt: skip
+        "paper_xy": math.sqrt(m[0]),
+        "rmse_xy": math.sqrt(m[1] + m[2]),
+        "rmse_x": math.sqrt(m[1]),
+        "rmse_y": math.sqrt(m[2]),
+        "rmse_theta": math.sqrt(m[3]),
+        "rmse_xdot": math.sqrt(m[4]),
+        "rmse_ydot": math.sqrt(m[5]),
+        "rmse_thetadot": math.sqrt(m[6]),
+        "camera_fixes": int(acc[7]),
+    }
     if log:
         out["truth"] = np.array(logs_t)
         out["estimate"] = np.array(logs_e)
@@ -264,8 +282,7 @@ def _predicted_pose(x: np.ndarray, dt: float) -> tuple[float, float, float]:
     """The pose of eq. 25's prediction from ``x`` over ``dt`` (where the reference looks
     for images)."""
     c, s = math.cos(x[2]), math.sin(x[2])
-    return (x[0] + dt * (x[3] * c - x[4] * s), x[1] + dt * (x[3] * s + x[4] * c),
-            x[2] + dt * x[5])  # fmt: skip
+    return (x[0] + dt * (x[3] * c - x[4] * s), x[1] + dt * (x[3] * s + x[4] * c), x[2] + dt * x[5])
 
 
 def _port_job(job: tuple[str, float, list[int]]) -> list[dict[str, object]]:
@@ -273,8 +290,13 @@ def _port_job(job: tuple[str, float, list[int]]) -> list[dict[str, object]]:
     return [run_reference_trial(s, mode, period) for s in seeds]
 
 
-def reference_check(trials: int = 100, sweep_trials: int = 10, seed: int = 0,
-                    workers: int = 1, progress: bool = True) -> str:  # fmt: skip
+def reference_check(
+    trials: int = 100,
+    sweep_trials: int = 10,
+    seed: int = 0,
+    workers: int = 1,
+    progress: bool = True,
+) -> str:
     """``ftc-gym reference-check``: the reference loop (this module, its own random
     draws) against ``reproduce --reference-code`` (the compiled env), statistically.
 
@@ -289,13 +311,25 @@ def reference_check(trials: int = 100, sweep_trials: int = 10, seed: int = 0,
     from ftc_gym.experiments.reproduce import _progress
     from ftc_gym.experiments.runner import Trial, mean_sem, run_trials
 
-    for name, v, lo in (("trials", trials, 2), ("sweep_trials", sweep_trials, 2),
-                        ("seed", seed, 0), ("workers", workers, 1)):  # fmt: skip
+    for name, v, lo in (
+        ("trials", trials, 2),
+        ("sweep_trials", sweep_trials, 2),
+        ("seed", seed, 0),
+        ("workers", workers, 1),
+    ):
         if isinstance(v, bool) or not isinstance(v, int) or v < lo:
             raise ValueError(f"{name} must be an int >= {lo}, got {v!r}")
     prof = Profile.reference_code()
-    metrics = ("paper_xy", "rmse_xy", "rmse_x", "rmse_y", "rmse_theta", "rmse_xdot",
-               "rmse_ydot", "rmse_thetadot")  # fmt: skip
+    metrics = (
+        "paper_xy",
+        "rmse_xy",
+        "rmse_x",
+        "rmse_y",
+        "rmse_theta",
+        "rmse_xdot",
+        "rmse_ydot",
+        "rmse_thetadot",
+    )
     periods = reference_periods()
     cases = [(m, 0.01, trials) for m in MODES]
     cases += [("model+odometry+camera", p, sweep_trials) for p in periods]
@@ -320,9 +354,17 @@ def reference_check(trials: int = 100, sweep_trials: int = 10, seed: int = 0,
     ours_trials = []
     for mode, p, n in cases:
         timing, flt = prof.period_setup(p)
-        ours_trials += [Trial(mode, seed + i, prof.env_kwargs(timing), prof.controller(),
-                              label=f"{mode}/{p!r}", filter_config=prof.filter_config(flt))
-                        for i in range(n)]  # fmt: skip
+        ours_trials += [
+            Trial(
+                mode,
+                seed + i,
+                prof.env_kwargs(timing),
+                prof.controller(),
+                label=f"{mode}/{p!r}",
+                filter_config=prof.filter_config(flt),
+            )
+            for i in range(n)
+        ]
     ours_rows = run_trials(ours_trials, workers, _progress(progress, "reference profile"))
     ours: dict[tuple[str, float], list[dict[str, object]]] = {}
     for r, t in zip(ours_rows, ours_trials, strict=True):
@@ -336,29 +378,44 @@ def reference_check(trials: int = 100, sweep_trials: int = 10, seed: int = 0,
         s = math.hypot(a["sem"], b["sem"])
         return (a["mean"] - b["mean"]) / s if s > 0 else float("nan")
 
-    lines = ["# The compiled reference profile against the reference loop", "",
-             f"{trials} trials per mode (accuracy path, 10 ms) and {sweep_trials} per period "
-             "of the sweep; each side its own random draws (seeds "
-             f"{seed}..). z = (ours - loop) / sqrt(sem_ours^2 + sem_loop^2).", "",
-             "| mode | metric | reference loop | ours (--reference-code) | z |",
-             "| --- | --- | --- | --- | --- |"]  # fmt: skip
+    lines = [
+        "# The compiled reference profile against the reference loop",
+        "",
+        f"{trials} trials per mode (accuracy path, 10 ms) and {sweep_trials} per period "
+        "of the sweep; each side its own random draws (seeds "
+        f"{seed}..). z = (ours - loop) / sqrt(sem_ours^2 + sem_loop^2).",
+        "",
+        "| mode | metric | reference loop | ours (--reference-code) | z |",
+        "| --- | --- | --- | --- | --- |",
+    ]
     worst = 0.0
     for mode in MODES:
         for k in metrics:
             a, b = stat(ours[(mode, 0.01)], k), stat(port[(mode, 0.01)], k)
             zz = z(a, b)
             worst = max(worst, abs(zz))
-            lines.append(f"| {mode} | {k} | {b['mean']:.4f} ± {b['sem']:.4f} | "
-                         f"{a['mean']:.4f} ± {a['sem']:.4f} | {zz:+.1f} |")  # fmt: skip
-    lines += ["", "Fig. 13 sweep, camera mode, true (x, y) RMSE (in):", "",
-              "| period (s) | reference loop | ours | z |", "| --- | --- | --- | --- |"]
+            lines.append(
+                f"| {mode} | {k} | {b['mean']:.4f} ± {b['sem']:.4f} | "
+                f"{a['mean']:.4f} ± {a['sem']:.4f} | {zz:+.1f} |"
+            )
+    lines += [
+        "",
+        "Fig. 13 sweep, camera mode, true (x, y) RMSE (in):",
+        "",
+        "| period (s) | reference loop | ours | z |",
+        "| --- | --- | --- | --- |",
+    ]
     for p in periods:
-        a, b = stat(ours[("model+odometry+camera", p)], "rmse_xy"), stat(
-            port[("model+odometry+camera", p)], "rmse_xy")
+        a, b = (
+            stat(ours[("model+odometry+camera", p)], "rmse_xy"),
+            stat(port[("model+odometry+camera", p)], "rmse_xy"),
+        )
         zz = z(a, b)
         worst = max(worst, abs(zz))
-        lines.append(f"| {p:.6g} | {b['mean']:.3f} ± {b['sem']:.3f} | "
-                     f"{a['mean']:.3f} ± {a['sem']:.3f} | {zz:+.1f} |")  # fmt: skip
+        lines.append(
+            f"| {p:.6g} | {b['mean']:.3f} ± {b['sem']:.3f} | "
+            f"{a['mean']:.3f} ± {a['sem']:.3f} | {zz:+.1f} |"
+        )
     n_entries = len(MODES) * len(metrics) + len(periods)
     lines += ["", f"Largest |z| over the {n_entries} entries: {worst:.1f}.", ""]
     return "\n".join(lines)

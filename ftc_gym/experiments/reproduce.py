@@ -51,12 +51,34 @@ __all__ = ["reproduce", "filter_periods", "SUMMARY_METRICS", "Z_SEM_FACTOR"]
 Z_SEM_FACTOR = math.sqrt(2.0)
 
 SUMMARY_METRICS = (
-    "rmse_x", "rmse_y", "rmse_xy", "rmse_theta", "rmse_xdot", "rmse_ydot", "rmse_thetadot",
-    "paper_xy", "mean_nees", "camera_fixes", "final_position_error",
-)  # fmt: skip
-CSV_FIELDS = ("experiment", "label", "mode", "seed", "period_s", *SUMMARY_METRICS, "mean_nis",
-              "steps", "success", "time_s", "goal_time_s", "mean_cross_track",
-              "ghost_fixes", "left_field")  # fmt: skip
+    "rmse_x",
+    "rmse_y",
+    "rmse_xy",
+    "rmse_theta",
+    "rmse_xdot",
+    "rmse_ydot",
+    "rmse_thetadot",
+    "paper_xy",
+    "mean_nees",
+    "camera_fixes",
+    "final_position_error",
+)
+CSV_FIELDS = (
+    "experiment",
+    "label",
+    "mode",
+    "seed",
+    "period_s",
+    *SUMMARY_METRICS,
+    "mean_nis",
+    "steps",
+    "success",
+    "time_s",
+    "goal_time_s",
+    "mean_cross_track",
+    "ghost_fixes",
+    "left_field",
+)
 
 
 def filter_periods(count: int = 12) -> list[float]:
@@ -71,8 +93,7 @@ def _progress(enabled: bool, desc: str):  # noqa: ANN202 - returns a wrapper fun
             return it
         from ftc_gym.progress import progress_bar
 
-        return progress_bar(it, total=total, desc=desc, unit="ep", leave=True,
-                            dynamic_ncols=True)  # fmt: skip
+        return progress_bar(it, total=total, desc=desc, unit="ep", leave=True, dynamic_ncols=True)
 
     return wrap
 
@@ -84,9 +105,13 @@ def z_value(ours: dict[str, float], paper: float | None) -> float | None:
     return (ours["mean"] - paper) / (Z_SEM_FACTOR * ours["sem"])
 
 
-def _table(title: str, spec: dict[str, Any], paper: dict[str, dict[str, float]],
-           summary: dict[str, dict[str, dict[str, float]]],
-           substitute: dict[str, dict[str, float]] | None = None) -> str:  # fmt: skip
+def _table(
+    title: str,
+    spec: dict[str, Any],
+    paper: dict[str, dict[str, float]],
+    summary: dict[str, dict[str, dict[str, float]]],
+    substitute: dict[str, dict[str, float]] | None = None,
+) -> str:
     """A paper table beside ours; ``substitute`` (mode -> metric -> value) replaces a paper
     value by the reference implementation's (marked with a dagger)."""
     modes = spec["modes"]
@@ -109,11 +134,15 @@ def _table(title: str, spec: dict[str, Any], paper: dict[str, dict[str, float]],
             cells.append("—" if z is None else f"{z:+.1f}")
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
-    lines.append("ours: mean ± standard error over the trials; z = (ours - paper) / (sqrt(2) "
-                 "sem): the paper's 100 trials have about the same spread as ours.")
+    lines.append(
+        "ours: mean ± standard error over the trials; z = (ours - paper) / (sqrt(2) "
+        "sem): the paper's 100 trials have about the same spread as ours."
+    )
     if substitute:
-        lines.append("† compared with the reference implementation's value instead of the "
-                     "paper's (see below).")
+        lines.append(
+            "† compared with the reference implementation's value instead of the "
+            "paper's (see below)."
+        )
     return "\n".join(lines)
 
 
@@ -167,23 +196,56 @@ def reproduce(
         raise ValueError(f"trials must be an int >= 2 (a standard error needs two), got {trials!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"seed must be an int >= 0, got {seed!r}")
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
-                                or workers < 1):  # fmt: skip
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+    ):
         raise ValueError(f"workers must be an int >= 1 or None (all cores), got {workers!r}")
     outdir = FsPath(out)
     if outdir.exists() and not outdir.is_dir():
         raise ValueError(f"out must be a folder, got the existing file {str(outdir)!r}")
     if backend == "ray":  # one Ray connection for every sweep of the run
         with ray_session(address, workers):
-            return _reproduce(outdir, trials, seed, workers or ray_cpus(), figures_on, quick,
-                              progress, profile, ablation, t0, "ray")  # fmt: skip
-    return _reproduce(outdir, trials, seed, workers or os.cpu_count() or 1, figures_on, quick,
-                      progress, profile, ablation, t0, "local")  # fmt: skip
+            return _reproduce(
+                outdir,
+                trials,
+                seed,
+                workers or ray_cpus(),
+                figures_on,
+                quick,
+                progress,
+                profile,
+                ablation,
+                t0,
+                "ray",
+            )
+    return _reproduce(
+        outdir,
+        trials,
+        seed,
+        workers or os.cpu_count() or 1,
+        figures_on,
+        quick,
+        progress,
+        profile,
+        ablation,
+        t0,
+        "local",
+    )
 
 
-def _reproduce(outdir: FsPath, trials: int, seed: int, workers: int, figures_on: bool,
-               quick: bool, progress: bool, profile: Profile, ablation: bool, t0: float,
-               backend: str) -> dict[str, Any]:  # fmt: skip
+def _reproduce(
+    outdir: FsPath,
+    trials: int,
+    seed: int,
+    workers: int,
+    figures_on: bool,
+    quick: bool,
+    progress: bool,
+    profile: Profile,
+    ablation: bool,
+    t0: float,
+    backend: str,
+) -> dict[str, Any]:
     """:func:`reproduce` once its arguments are checked (and Ray connected, for
     ``backend="ray"``)."""
     outdir.mkdir(parents=True, exist_ok=True)
@@ -192,8 +254,15 @@ def _reproduce(outdir: FsPath, trials: int, seed: int, workers: int, figures_on:
 
     # -- the two tables: every mode on seeds seed .. seed + trials - 1 ------------------
     acc_trials = [
-        Trial(mode, seed + i, profile.env_kwargs(), controller, label=mode,
-              record=figures_on and i == 0, filter_config=filter_config)  # fmt: skip
+        Trial(
+            mode,
+            seed + i,
+            profile.env_kwargs(),
+            controller,
+            label=mode,
+            record=figures_on and i == 0,
+            filter_config=filter_config,
+        )
         for mode in MODES
         for i in range(trials)
     ]
@@ -219,8 +288,12 @@ def _reproduce(outdir: FsPath, trials: int, seed: int, workers: int, figures_on:
             {m: logs[m] for m in ("model+odometry", "model+odometry+camera")},
         )
         fig_files["Fig. 7/10: trajectories"] = f.name
-        f = figures.fig_covariance(outdir / "fig08_covariance.png", logs["model+odometry"],
-                                   cfg.process_noise, cfg.encoder_noise)  # fmt: skip
+        f = figures.fig_covariance(
+            outdir / "fig08_covariance.png",
+            logs["model+odometry"],
+            cfg.process_noise,
+            cfg.encoder_noise,
+        )
         fig_files["Fig. 8: Q vs R"] = f.name
         f = figures.fig_velocity_fusion(
             outdir / "fig09_velocity_fusion.png",
@@ -232,19 +305,31 @@ def _reproduce(outdir: FsPath, trials: int, seed: int, workers: int, figures_on:
         n_cyc = 2 if quick else 10
         cyc_path = cycle_path(5)
         # the cycles end at the goal (five cycles, not a fixed time)
-        cyc_kwargs = (*dataclasses.replace(profile, full_episode=False).env_kwargs(),
-                      ("field", "freight_frenzy"), ("path", cyc_path),
-                      ("timing", Timing(episode_time=120.0)))  # fmt: skip
+        cyc_kwargs = (
+            *dataclasses.replace(profile, full_episode=False).env_kwargs(),
+            ("field", "freight_frenzy"),
+            ("path", cyc_path),
+            ("timing", Timing(episode_time=120.0)),
+        )
         cyc_trials = [
             # the controller drives on the true pose, so both modes drive the same robot
             # paths and the curves differ only by the localization (see the report)
-            Trial(mode, seed + i, cyc_kwargs, controller, label=f"cycles/{mode}", record=True,
-                  observation="truth", filter_config=filter_config)  # fmt: skip
+            Trial(
+                mode,
+                seed + i,
+                cyc_kwargs,
+                controller,
+                label=f"cycles/{mode}",
+                record=True,
+                observation="truth",
+                filter_config=filter_config,
+            )
             for mode in ("model+odometry", "model+odometry+camera")
             for i in range(n_cyc)
         ]
-        cyc_rows = run_trials(cyc_trials, workers, _progress(progress, "cycle path"),
-                              backend=backend)
+        cyc_rows = run_trials(
+            cyc_trials, workers, _progress(progress, "cycle path"), backend=backend
+        )
         cycle_len = cyc_path.length / 5.0
         grid = np.linspace(0.0, 5.0, 201)
         curves = {}
@@ -279,9 +364,13 @@ def _reproduce(outdir: FsPath, trials: int, seed: int, workers: int, figures_on:
             r.pop("log", None)
             r["experiment"] = "cycles"
         all_rows += cyc_rows
-        f = figures.fig_cycles(outdir / "fig11_12_cycles.png", curves,
-                               EnvConfig(field="freight_frenzy", path=cyc_path).field,
-                               cyc_path, example)  # fmt: skip
+        f = figures.fig_cycles(
+            outdir / "fig11_12_cycles.png",
+            curves,
+            EnvConfig(field="freight_frenzy", path=cyc_path).field,
+            cyc_path,
+            example,
+        )
         fig_files["Fig. 11/12: cycles"] = f.name
         extra["cycles"] = {"trials_per_mode": n_cyc, "mean_error_after_cycle": end_errors}
 
@@ -292,12 +381,19 @@ def _reproduce(outdir: FsPath, trials: int, seed: int, workers: int, figures_on:
         for p in periods:
             timing, flt_period = profile.period_setup(p)
             per_trials += [
-                Trial("model+odometry+camera", seed + i, profile.env_kwargs(timing), controller,
-                      label=f"period/{p:g}", filter_config=profile.filter_config(flt_period))
+                Trial(
+                    "model+odometry+camera",
+                    seed + i,
+                    profile.env_kwargs(timing),
+                    controller,
+                    label=f"period/{p:g}",
+                    filter_config=profile.filter_config(flt_period),
+                )
                 for i in range(n_per)
-            ]  # fmt: skip
-        per_rows = run_trials(per_trials, workers, _progress(progress, "filter period"),
-                              backend=backend)
+            ]
+        per_rows = run_trials(
+            per_trials, workers, _progress(progress, "filter period"), backend=backend
+        )
         stats: dict[str, list[dict[str, float]]] = {"rmse_xy (true)": [], "paper_xy": []}
         reached, left = [], []
         for p in periods:
@@ -312,8 +408,13 @@ def _reproduce(outdir: FsPath, trials: int, seed: int, workers: int, figures_on:
         all_rows += per_rows
         f = figures.fig_period(outdir / "fig13_period.png", periods, stats)
         fig_files["Fig. 13: filter period"] = f.name
-        extra["period"] = {"periods_s": periods, "trials_per_period": n_per, **stats,
-                           "reached_end": reached, "left_field": left}  # fmt: skip
+        extra["period"] = {
+            "periods_s": periods,
+            "trials_per_period": n_per,
+            **stats,
+            "reached_end": reached,
+            "left_field": left,
+        }
 
     # -- one option at a time: what each reference-code behaviour changes ----------------
     if ablation and not quick:
@@ -332,8 +433,13 @@ def _reproduce(outdir: FsPath, trials: int, seed: int, workers: int, figures_on:
     elapsed = time.perf_counter() - t0
     report = _report(summary, success, trials, seed, profile, fig_files, extra, elapsed)
     (outdir / "report.md").write_text(report)
-    return {"summary": summary, "success": success, "extra": extra, "elapsed_s": elapsed,
-            "out": str(outdir)}  # fmt: skip
+    return {
+        "summary": summary,
+        "success": success,
+        "extra": extra,
+        "elapsed_s": elapsed,
+        "out": str(outdir),
+    }
 
 
 #: Options of the ablation: the reference-code behaviours that act on the accuracy path
@@ -341,8 +447,9 @@ def _reproduce(outdir: FsPath, trials: int, seed: int, workers: int, figures_on:
 ABLATION_OPTIONS = tuple(o for o in Profile.reference_code().switched() if o != "whole_ms_truth")
 
 
-def _ablation(profile: Profile, trials: int, seed: int, workers: int, progress: bool,
-              backend: str = "local") -> dict[str, dict[str, dict[str, dict[str, float]]]]:
+def _ablation(
+    profile: Profile, trials: int, seed: int, workers: int, progress: bool, backend: str = "local"
+) -> dict[str, dict[str, dict[str, dict[str, float]]]]:
     """The accuracy trials once per option of :data:`ABLATION_OPTIONS`, that option alone
     flipped from ``profile``: option -> mode -> metric -> mean/sem."""
     out = {}
@@ -350,16 +457,20 @@ def _ablation(profile: Profile, trials: int, seed: int, workers: int, progress: 
     for opt in ABLATION_OPTIONS:
         flipped = dataclasses.replace(profile, **{opt: not getattr(profile, opt)})
         ctl, flt, kw = flipped.controller(), flipped.filter_config(), flipped.env_kwargs()
-        jobs += [Trial(mode, seed + i, kw, ctl, label=f"{opt}/{mode}", filter_config=flt)
-                 for mode in MODES for i in range(trials)]  # fmt: skip
-    rows = run_trials(jobs, workers, _progress(progress, "one option at a time"),
-                      backend=backend)
+        jobs += [
+            Trial(mode, seed + i, kw, ctl, label=f"{opt}/{mode}", filter_config=flt)
+            for mode in MODES
+            for i in range(trials)
+        ]
+    rows = run_trials(jobs, workers, _progress(progress, "one option at a time"), backend=backend)
     for opt in ABLATION_OPTIONS:
         out[opt] = {
-            m: {k: mean_sem([r[k] for r in rows if r["label"] == f"{opt}/{m}"])
-                for k in SUMMARY_METRICS}
+            m: {
+                k: mean_sem([r[k] for r in rows if r["label"] == f"{opt}/{m}"])
+                for k in SUMMARY_METRICS
+            }
             for m in MODES
-        }  # fmt: skip
+        }
     return out
 
 
@@ -371,18 +482,29 @@ REFERENCE_IMPLEMENTATION = {"odometry": {"rmse_ydot": 0.421}}
 
 def _profile_text(profile: Profile) -> str:
     if profile.is_reference_code:
-        return ("profile **reference code** (every behaviour of the reference implementation "
-                "the numbers depend on, `--reference-code`)")
+        return (
+            "profile **reference code** (every behaviour of the reference implementation "
+            "the numbers depend on, `--reference-code`)"
+        )
     sw = profile.switched()
     if not sw:
-        return ("**default** profile (the paper's equations; heading errors wrapped; the "
-                "camera reports only what it sees from the true pose)")
+        return (
+            "**default** profile (the paper's equations; heading errors wrapped; the "
+            "camera reports only what it sees from the true pose)"
+        )
     return "default profile with " + ", ".join(f"`{o}` switched" for o in sw)
 
 
-def _report(summary: dict[str, Any], success: dict[str, float], trials: int, seed: int,
-            profile: Profile, fig_files: dict[str, str], extra: dict[str, Any],
-            elapsed: float) -> str:  # fmt: skip
+def _report(
+    summary: dict[str, Any],
+    success: dict[str, float],
+    trials: int,
+    seed: int,
+    profile: Profile,
+    fig_files: dict[str, str],
+    extra: dict[str, Any],
+    elapsed: float,
+) -> str:
     sub = REFERENCE_IMPLEMENTATION if profile.is_reference_code else None
     parts = [
         "# ftc_gym: reproduction of Kou & Haggenmiller, section 6",
@@ -399,11 +521,9 @@ def _report(summary: dict[str, Any], success: dict[str, float], trials: int, see
             PAPER_NO_CAMERA,
             summary,
             sub,
-        ),  # fmt: skip
+        ),
         "",
-        _table(
-            "Localization with camera (paper section 6.3)", TABLE_CAMERA, PAPER_CAMERA, summary
-        ),  # fmt: skip
+        _table("Localization with camera (paper section 6.3)", TABLE_CAMERA, PAPER_CAMERA, summary),
         "",
         "Path completed (reached the end within 3 in before 15 s): "
         + ", ".join(f"{m} {100 * s:.0f} %" for m, s in success.items()),
@@ -436,11 +556,13 @@ def _report(summary: dict[str, Any], success: dict[str, float], trials: int, see
             "",
             f"{p['trials_per_period']} trials per period, model+odometry+camera, the "
             "reference code's periods. "
-            + ("As the reference: the truth advances int(dt / 1 ms) ms per filter step of dt, "
-               "the robot drives on when it leaves the field. "
-               if profile.whole_ms_truth else
-               "Each period rounded to whole ms (filter = control period); a trial ends when "
-               "the robot leaves the field (which caps its error at long periods). ")
+            + (
+                "As the reference: the truth advances int(dt / 1 ms) ms per filter step of dt, "
+                "the robot drives on when it leaves the field. "
+                if profile.whole_ms_truth
+                else "Each period rounded to whole ms (filter = control period); a trial ends when "
+                "the robot leaves the field (which caps its error at long periods). "
+            )
             + "`ftc-gym reference-check` holds the reference profile's sweep against a "
             "transcription of the reference loop.",
             "",
@@ -477,8 +599,13 @@ def paper_entries() -> list[tuple[str, str, float]]:
     return out
 
 
-def entry_z(summary: dict[str, Any], mode: str, metric: str, paper: float,
-            substitute: dict[str, dict[str, float]] | None = None) -> float:  # fmt: skip
+def entry_z(
+    summary: dict[str, Any],
+    mode: str,
+    metric: str,
+    paper: float,
+    substitute: dict[str, dict[str, float]] | None = None,
+) -> float:
     """z of one table entry (NaN without a spread); ``substitute`` replaces paper values."""
     ref = (substitute or {}).get(mode, {}).get(metric, paper)
     z = z_value(summary[mode][metric], ref)
@@ -497,34 +624,57 @@ def _differences(summary: dict[str, Any], profile: Profile, extra: dict[str, Any
     if not all(math.isfinite(z) for z in zs.values()):
         return "\n".join([*lines, "(too few trials for standard errors)", ""])
     off = {e: z for e, z in zs.items() if abs(z) > 3.0}
-    lines.append(f"Largest |z| over all {len(zs)} entries of both tables: "
-                 f"{max(abs(z) for z in zs.values()):.1f}.")  # fmt: skip
+    lines.append(
+        f"Largest |z| over all {len(zs)} entries of both tables: "
+        f"{max(abs(z) for z in zs.values()):.1f}."
+    )
     if not off:
-        lines.append("Every entry lies within 3 standard errors (z as in the tables) of the "
-                     + ("paper's value (the reference implementation's where marked)."
-                        if sub else "paper's value."))  # fmt: skip
+        lines.append(
+            "Every entry lies within 3 standard errors (z as in the tables) of the "
+            + (
+                "paper's value (the reference implementation's where marked)."
+                if sub
+                else "paper's value."
+            )
+        )
     else:
-        lines += ["", "Entries more than 3 standard errors from the paper's value, and the "
-                  "single options that (switched alone, same seeds) bring them within 3:", ""]
+        lines += [
+            "",
+            "Entries more than 3 standard errors from the paper's value, and the "
+            "single options that (switched alone, same seeds) bring them within 3:",
+            "",
+        ]
         abl = extra.get("ablation", {})
         paper = paper_entries_map()
         for (m, k), z in off.items():
             alt = {o: entry_z(a, m, k, paper[(m, k)], sub) for o, a in abl.items()}
             fixes = [f"`{o}` (z {za:+.1f})" for o, za in alt.items() if abs(za) <= 3.0]
-            why = ", ".join(fixes) if fixes else ("none of the single options" if abl
-                                                  else "(run without the ablation)")
+            why = (
+                ", ".join(fixes)
+                if fixes
+                else ("none of the single options" if abl else "(run without the ablation)")
+            )
             lines.append(f"- {_name(m, k)}: z = {z:+.1f}; within 3 with {why}")
     if sub:
-        lines += ["", "† odometry ydot: the reference implementation itself gives "
-                  "0.421 ± 0.001 in/s over 100 trials where the paper prints 0.412, so that "
-                  "entry is compared with 0.421."]  # fmt: skip
+        lines += [
+            "",
+            "† odometry ydot: the reference implementation itself gives "
+            "0.421 ± 0.001 in/s over 100 trials where the paper prints 0.412, so that "
+            "entry is compared with 0.421.",
+        ]
     abl = extra.get("ablation")
     if abl:
-        lines += ["", "### One option at a time", "",
-                  "Each reference-code option switched alone from this run's profile (same "
-                  "seeds, the same trials): the entries "
-                  "whose z moves by more than 2.", "",
-                  "| option switched | entries (z here -> z with the option) |", "| --- | --- |"]
+        lines += [
+            "",
+            "### One option at a time",
+            "",
+            "Each reference-code option switched alone from this run's profile (same "
+            "seeds, the same trials): the entries "
+            "whose z moves by more than 2.",
+            "",
+            "| option switched | entries (z here -> z with the option) |",
+            "| --- | --- |",
+        ]
         for o, a in abl.items():
             moved = []
             for m, k, v in paper_entries():
@@ -535,13 +685,16 @@ def _differences(summary: dict[str, Any], profile: Profile, extra: dict[str, Any
         if "predicted_gating" in abl:
             g = abl["predicted_gating"]["model+odometry+camera"]
             h = summary["model+odometry+camera"]
-            lines += ["", f"Camera fixes: this profile's camera-mode filter fused "
-                      f"{h['camera_fixes']['mean']:.0f} fixes per run "
-                      f"({extra.get('ghost_fixes_per_run', 0.0):.0f} of them readings that "
-                      "no real camera delivers: no image in view of the true pose); with "
-                      f"`predicted_gating` switched it fused {g['camera_fixes']['mean']:.0f}, "
-                      f"and its true (x, y) RMSE went from {h['rmse_xy']['mean']:.2f} to "
-                      f"{g['rmse_xy']['mean']:.2f} in."]  # fmt: skip
+            lines += [
+                "",
+                f"Camera fixes: this profile's camera-mode filter fused "
+                f"{h['camera_fixes']['mean']:.0f} fixes per run "
+                f"({extra.get('ghost_fixes_per_run', 0.0):.0f} of them readings that "
+                "no real camera delivers: no image in view of the true pose); with "
+                f"`predicted_gating` switched it fused {g['camera_fixes']['mean']:.0f}, "
+                f"and its true (x, y) RMSE went from {h['rmse_xy']['mean']:.2f} to "
+                f"{g['rmse_xy']['mean']:.2f} in.",
+            ]
     lines += ["", NOTES]
     return "\n".join(lines)
 

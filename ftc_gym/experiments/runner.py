@@ -26,10 +26,21 @@ import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
 from ftc_gym.agents.pure_pursuit import PurePursuit, PurePursuitConfig
 from ftc_gym.config import FilterConfig
 
-__all__ = ["Trial", "EpisodeLog", "run_episode", "run_episodes", "run_trial", "run_trials",
-           "mean_sem",
-           "BACKENDS", "RAY_INSTALL_HINT", "check_backend", "import_ray", "ray_session",
-           "ray_cpus"]
+__all__ = [
+    "Trial",
+    "EpisodeLog",
+    "run_episode",
+    "run_episodes",
+    "run_trial",
+    "run_trials",
+    "mean_sem",
+    "BACKENDS",
+    "RAY_INSTALL_HINT",
+    "check_backend",
+    "import_ray",
+    "ray_session",
+    "ray_cpus",
+]
 
 #: Where :func:`run_trials` runs its batches: ``"local"`` (a process pool here) or
 #: ``"ray"`` (Ray core tasks).
@@ -95,13 +106,16 @@ class Trial:
     @property
     def batch_key(self) -> tuple[Any, ...]:
         """Trials with equal keys can run as one batch of robots."""
-        return (self.mode, self.env_kwargs, self.controller, self.observation,
-                self.filter_config)  # fmt: skip
+        return (self.mode, self.env_kwargs, self.controller, self.observation, self.filter_config)
 
 
-def make_env(mode: str, env_kwargs: dict[str, Any], record_raw: bool = False,
-             observation: str = "estimate", filter_config: FilterConfig | None = None
-             ) -> gym.Env:  # fmt: skip
+def make_env(
+    mode: str,
+    env_kwargs: dict[str, Any],
+    record_raw: bool = False,
+    observation: str = "estimate",
+    filter_config: FilterConfig | None = None,
+) -> gym.Env:
     """The wrapped env in a localization mode (optionally recording the raw packets);
     ``observation="truth"`` lets the controller drive on the true pose while the filter
     runs alongside and is scored."""
@@ -111,14 +125,18 @@ def make_env(mode: str, env_kwargs: dict[str, Any], record_raw: bool = False,
     base: gym.Env = FTCMecanumEnv(**env_kwargs)
     if record_raw:
         base = _RawRecorder(base)
-    return LocalizationWrapper(base, localization=mode, observation=observation,
-                               filter_config=filter_config)  # fmt: skip
+    return LocalizationWrapper(
+        base, localization=mode, observation=observation, filter_config=filter_config
+    )
 
 
 def run_episode(
-    env: gym.Env, policy: Any, seed: int, log: EpisodeLog | None = None,
+    env: gym.Env,
+    policy: Any,
+    seed: int,
+    log: EpisodeLog | None = None,
     raw_source: _RawRecorder | None = None,
-) -> dict[str, Any]:  # fmt: skip
+) -> dict[str, Any]:
     """Run one episode of ``policy`` (SB3 ``predict``) from ``reset(seed=seed)``.
 
     Returns the end-of-episode ``info["localization"]`` metrics plus ``success`` (reached
@@ -173,15 +191,24 @@ def run_episode(
 def run_trial(trial: Trial) -> dict[str, Any]:
     """Run one :class:`Trial` with the pure-pursuit baseline; a flat result row."""
     kwargs = dict(trial.env_kwargs)
-    env = make_env(trial.mode, kwargs, record_raw=trial.record, observation=trial.observation,
-                   filter_config=trial.filter_config)  # fmt: skip
+    env = make_env(
+        trial.mode,
+        kwargs,
+        record_raw=trial.record,
+        observation=trial.observation,
+        filter_config=trial.filter_config,
+    )
     pp = PurePursuit.for_env(env, trial.controller)
     log = EpisodeLog() if trial.record else None
     raw = env.env if trial.record else None
     res = run_episode(env, pp, trial.seed, log, raw)  # type: ignore[arg-type]
     env.close()
-    row: dict[str, Any] = {"label": trial.label or trial.mode, "mode": trial.mode,
-                           "seed": trial.seed, **res}  # fmt: skip
+    row: dict[str, Any] = {
+        "label": trial.label or trial.mode,
+        "mode": trial.mode,
+        "seed": trial.seed,
+        **res,
+    }
     if log is not None:
         row["log"] = log.arrays()
     return row
@@ -201,13 +228,20 @@ def run_batch(trials: Sequence[Trial]) -> list[dict[str, Any]]:
     if any(t.batch_key != t0.batch_key or t.record for t in trials):
         raise ValueError("run_batch needs unrecorded trials with one mode, env and controller")
     n = len(trials)
-    venv = FTCMecanumVectorEnv(n, localization=t0.mode, observation=t0.observation,
-                               filter_config=t0.filter_config, **dict(t0.env_kwargs))  # fmt: skip
+    venv = FTCMecanumVectorEnv(
+        n,
+        localization=t0.mode,
+        observation=t0.observation,
+        filter_config=t0.filter_config,
+        **dict(t0.env_kwargs),
+    )
     cfg = venv.config
     pp = PurePursuit(cfg.path, t0.controller, cfg.geometry, n_envs=n)
     rows = run_episodes(venv, pp, [t.seed for t in trials])
-    return [{"label": t.label or t.mode, "mode": t.mode, "seed": t.seed, **res}
-            for t, res in zip(trials, rows, strict=True)]  # fmt: skip
+    return [
+        {"label": t.label or t.mode, "mode": t.mode, "seed": t.seed, **res}
+        for t, res in zip(trials, rows, strict=True)
+    ]
 
 
 def run_episodes(venv: Any, policy: Any, seeds: Sequence[int]) -> list[dict[str, Any]]:
@@ -290,8 +324,9 @@ def run_trials(
     each group of trials is split into (``None``: the cluster's CPUs).
     """
     check_backend(backend, address)
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
-                                or workers < 1):  # fmt: skip
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+    ):
         raise ValueError(f"workers must be an int >= 1 or None (all cores), got {workers!r}")
     if backend == "ray":
         with ray_session(address, workers):
@@ -299,9 +334,13 @@ def run_trials(
     return _run_trials(trials, workers or os.cpu_count() or 1, progress, batch, "local")
 
 
-def _run_trials(trials: Sequence[Trial], workers: int,
-                progress: Callable[[Iterable[Any], int], Iterable[Any]] | None,
-                batch: bool, backend: str) -> list[dict[str, Any]]:  # fmt: skip
+def _run_trials(
+    trials: Sequence[Trial],
+    workers: int,
+    progress: Callable[[Iterable[Any], int], Iterable[Any]] | None,
+    batch: bool,
+    backend: str,
+) -> list[dict[str, Any]]:
     """:func:`run_trials` once its arguments are checked (and Ray is connected)."""
     wrap = progress or (lambda it, total: it)
     jobs: list[list[int]] = []
@@ -364,17 +403,22 @@ def check_backend(backend: str, address: str | None = None) -> None:
     :data:`BACKENDS` and ``address`` is None or (with ``backend="ray"``) a non-empty
     string."""
     if not isinstance(backend, str) or backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {', '.join(map(repr, BACKENDS))}, "
-                         f"got {backend!r}")  # fmt: skip
+        raise ValueError(
+            f"backend must be one of {', '.join(map(repr, BACKENDS))}, got {backend!r}"
+        )
     if address is None:
         return
     if backend != "ray":
-        raise ValueError(f"address (a Ray cluster's address) needs backend='ray', got "
-                         f"address={address!r} with backend={backend!r}")  # fmt: skip
+        raise ValueError(
+            f"address (a Ray cluster's address) needs backend='ray', got "
+            f"address={address!r} with backend={backend!r}"
+        )
     if not isinstance(address, str) or not address.strip():
-        raise ValueError("address must be a Ray cluster's address, a non-empty string "
-                         "('auto', 'HOST:6379' or 'ray://HOST:10001'), or None to start a "
-                         f"local Ray instance; got {address!r}")  # fmt: skip
+        raise ValueError(
+            "address must be a Ray cluster's address, a non-empty string "
+            "('auto', 'HOST:6379' or 'ray://HOST:10001'), or None to start a "
+            f"local Ray instance; got {address!r}"
+        )
 
 
 def import_ray(what: str = "backend='ray'") -> Any:
@@ -383,8 +427,7 @@ def import_ray(what: str = "backend='ray'") -> Any:
     try:
         import ray
     except ImportError as exc:
-        raise ImportError(f"{what} needs Ray, which is not installed: {RAY_INSTALL_HINT}"
-                          ) from exc  # fmt: skip
+        raise ImportError(f"{what} needs Ray, which is not installed: {RAY_INSTALL_HINT}") from exc
     return ray
 
 
@@ -399,8 +442,9 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
     down at the end of the block.
     """
     check_backend("ray", address)
-    if num_cpus is not None and (isinstance(num_cpus, bool) or not isinstance(num_cpus, int)
-                                 or num_cpus < 1):  # fmt: skip
+    if num_cpus is not None and (
+        isinstance(num_cpus, bool) or not isinstance(num_cpus, int) or num_cpus < 1
+    ):
         raise ValueError(f"num_cpus must be an int >= 1 or None (all cores), got {num_cpus!r}")
     ray = import_ray()
     if ray.is_initialized():
@@ -416,7 +460,8 @@ def ray_session(address: str | None = None, num_cpus: int | None = None) -> Iter
                 f"address={address!r}: cannot connect to a Ray cluster there ({exc}). Start "
                 "one with `ray start --head` (a cluster with token authentication also "
                 "needs RAY_AUTH_MODE=token and its token here: ~/.ray/auth_token or "
-                "RAY_AUTH_TOKEN), or leave address unset for a local Ray instance") from exc
+                "RAY_AUTH_TOKEN), or leave address unset for a local Ray instance"
+            ) from exc
     try:
         yield ray
     finally:
@@ -450,8 +495,10 @@ def _ray_results(job_trials: list[list[Trial]]) -> Iterator[tuple[int, list[dict
 def _ray_job(jt: list[Trial], version: str) -> list[dict[str, Any]]:
     """A Ray task: :func:`_run_jobs` on a worker that runs the driver's ftc_gym version."""
     if ftc_gym.__version__ != version:
-        raise RuntimeError(f"this Ray worker has ftc_gym {ftc_gym.__version__}, the driver "
-                           f"{version}: install the same ftc_gym on every node")  # fmt: skip
+        raise RuntimeError(
+            f"this Ray worker has ftc_gym {ftc_gym.__version__}, the driver "
+            f"{version}: install the same ftc_gym on every node"
+        )
     return _run_jobs(jt)
 
 
