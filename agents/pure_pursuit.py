@@ -177,10 +177,22 @@ class PurePursuit:
 
     @classmethod
     def for_env(
-        cls, env: object, config: PurePursuitConfig | None = None, n_envs: int = 1
+        cls, env: object, config: PurePursuitConfig | None = None, n_envs: int | None = None
     ) -> PurePursuit:
-        """A controller for ``env``'s path and geometry (``env.unwrapped.config``)."""
+        """A controller for ``env``'s path and geometry (``env.unwrapped.config``).
+
+        ``n_envs`` defaults to a vector env's ``num_envs`` (1 for a single env); with a
+        vector env an ``n_envs`` other than its ``num_envs`` raises ``ValueError``.
+        """
         cfg = env.unwrapped.config  # type: ignore[attr-defined]
+        num_envs = getattr(env, "num_envs", None)
+        if n_envs is None:
+            n_envs = 1 if num_envs is None else num_envs
+        elif num_envs is not None and n_envs != num_envs:
+            raise ValueError(
+                f"n_envs={n_envs!r} disagrees with the env's num_envs ({num_envs}): "
+                "leave n_envs out to control every robot of the vector env"
+            )
         return cls(cfg.path, config, cfg.geometry, n_envs=n_envs)
 
     def reset(self, index: int | None = None) -> None:

@@ -177,11 +177,23 @@ class Camera:
         return math.radians(self.fov_deg) / 2.0
 
 
+#: Bounds of :class:`Timing` (s): the truth step's floor keeps a control step's C loop
+#: short, the ceilings keep an episode's truth steps (``tick``, int64 in the core) small.
+MIN_DT = 1e-4
+MAX_PERIOD = 10.0
+MAX_EPISODE_TIME = 1e6
+#: The most truth steps an episode can hold (at ``MIN_DT`` and ``MAX_EPISODE_TIME``).
+MAX_EPISODE_TICKS = round(MAX_EPISODE_TIME / MIN_DT)
+
+
 @dataclass(frozen=True)
 class Timing:
     """Truth step ``dt``, control (and filter) period, and the episode's time limit (s).
 
-    ``control_period`` and ``episode_time`` must be whole multiples of ``dt``.
+    ``dt`` in [1e-4, 10] s (the paper's 1 ms by default); ``control_period`` in
+    [``dt``, 10] s and ``episode_time`` in (0, 1e6] s, each a whole multiple of ``dt``,
+    ``episode_time`` also of ``control_period``. So a control step is at most 1e5 truth
+    steps and an episode at most :data:`MAX_EPISODE_TICKS` (1e10).
     """
 
     dt: float = 0.001
@@ -189,8 +201,9 @@ class Timing:
     episode_time: float = 15.0
 
     def __post_init__(self) -> None:
-        _positive(self, "Timing", "dt", "control_period", unit="s", high=10.0)
-        _positive(self, "Timing", "episode_time", unit="s", high=1e6)
+        _positive(self, "Timing", "dt", unit="s", low=MIN_DT, high=MAX_PERIOD)
+        _positive(self, "Timing", "control_period", unit="s", high=MAX_PERIOD)
+        _positive(self, "Timing", "episode_time", unit="s", high=MAX_EPISODE_TIME)
         ticks_of("Timing.control_period", self.control_period, self.dt)
         ticks_of("Timing.episode_time", self.episode_time, self.dt)
         if self.episode_ticks % self.substeps:

@@ -259,6 +259,24 @@ def test_episode_start_resets_that_robot() -> None:
     assert not pp.holding.any()
 
 
+def test_for_env_takes_the_robot_count_of_a_vector_env() -> None:
+    venv = gymnasium.make_vec(
+        "FTCMecanum-v0", num_envs=3, vectorization_mode="vector_entry_point", path="cycle"
+    )
+    obs, _ = venv.reset(seed=0)
+    pp = PurePursuit.for_env(venv)  # n_envs from venv.num_envs
+    act, _ = pp.predict(obs, episode_start=np.ones(3, dtype=bool))
+    assert act.shape == (3, 4) and venv.action_space.contains(act)
+    assert pp.path == venv.unwrapped.config.path  # the env's path, not the default
+    assert PurePursuit.for_env(venv, n_envs=3).predict(obs)[0].shape == (3, 4)
+    with pytest.raises(ValueError, match=r"n_envs=2 disagrees with the env's num_envs \(3\)"):
+        PurePursuit.for_env(venv, n_envs=2)
+    venv.close()
+    single = gymnasium.make("FTCMecanum-v0")  # no num_envs: one robot unless told
+    assert PurePursuit.for_env(single)._ctrl.shape[0] == 1
+    assert PurePursuit.for_env(single, n_envs=4)._ctrl.shape[0] == 4
+
+
 def test_config_validation() -> None:
     for bad in (np.nan, math.inf, "1"):
         with pytest.raises(ValueError):

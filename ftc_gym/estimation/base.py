@@ -99,8 +99,9 @@ def check_estimator(estimator: Any, config: EnvConfig, n: int, where: str) -> Es
             f"got {estimator!r}"
         )
     if est.num_robots != n:
+        robots = {k: f"{k} robot" + "s" * (k != 1) for k in (est.num_robots, n)}
         raise ValueError(
-            f"{where}: the estimator tracks {est.num_robots} robots, this env "
-            f"needs {n} (estimator.num_robots must be {n})"
+            f"{where}: the estimator tracks {robots[est.num_robots]}, this env "
+            f"needs {robots[n]} (estimator.num_robots must be {n})"
         )
     return est
