@@ -186,101 +186,18 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
     """A four-wheel mecanum FTC robot with dead-wheel odometry and a landmark camera.
 
     Kou & Haggenmiller, "Extended Kalman Filter State Estimation for Autonomous
-    Competition Robots". This is the raw environment: it returns the sensor packet; the
-    registered ``FTCMecanum-v0`` puts the paper's EKF in front of it
-    (:class:`ftc_gym.estimation.wrapper.LocalizationWrapper`).
+    Competition Robots". This is the raw environment: the truth simulated at 1 ms (paper
+    eq. 22-26), the encoders and the camera read every control step (eq. 30-32), and it
+    returns the sensor packet. The registered ``FTCMecanum-v0`` puts the paper's EKF in
+    front of it (:class:`ftc_gym.estimation.wrapper.LocalizationWrapper`) and chooses the
+    observation regime (:mod:`ftc_gym.regimes`).
 
-    ## Description
-    The true robot is simulated at 1 ms (paper eq. 22-26): the body velocity follows the
-    four wheel speeds (eq. 24) and the position integrates it, with process noise
-    (eq. 26) at every 1 ms step. Each 10 ms control step the robot reads three dead-wheel
-    encoder velocities (eq. 30, noise eq. 32) and, when a wall image lies entirely inside
-    the camera's field of view (70 degrees) from the *true* pose, a noisy pose fix
-    (eq. 32). The task is to follow a waypoint path (default: the paper's accuracy-test
-    path, Figure 7) to its end. The noise comes from three independent streams (process,
-    encoder, camera; :mod:`ftc_gym.noise`) whose states are drawn from ``np_random`` at
-    every reset, so a seed fixes the episode.
-
-    ## Action Space
-    ``Box(-1, 1, (4,), float32)``: the command of wheels m1..m4 as a fraction of the
-    maximum wheel speed (30 rad/s), like an FTC motor's ``setPower``. Finite values
-    outside [-1, 1] are clipped (saturation); NaN/inf, a wrong shape or a non-numeric
-    action raise ``ValueError`` and leave the simulation unchanged.
-
-    ## Observation Space
-    This env's own observation (``observation="raw"``) is ``Box((7,), float32)``:
-    ``[E_L, E_R, E_a, camera_x, camera_y, camera_theta, camera_valid]`` -- encoder
-    velocities (in/s), the camera's pose fix (in, in, rad wrapped to (-pi, pi]) and 1.0
-    when the camera saw an image this step. Without an image the camera fields are 0.0
-    and ``camera_valid`` is 0.0. The bounds are the sensors' saturation limits
-    (:func:`ftc_gym.simulator.sensor_limits`: encoders at ten times the fastest
-    dead-wheel speed, camera positions one field size beyond the walls); a reading beyond
-    them is clipped, as a real sensor saturates.
-
-    ``gymnasium.make("FTCMecanum-v0", observation=...)`` chooses the regime, exactly what
-    the policy sees (:mod:`ftc_gym.regimes`; ``obs_names`` names every entry; the vector
-    env's sub-envs see the same, value for value). Each is a float32 ``Box`` with finite
-    bounds where its entries saturate:
-
-    ===================== ===== ===========================================================
-    ``observation=``      shape the policy sees (units)
-    ===================== ===== ===========================================================
-    ``"estimate"``        16    ``x, y`` (in), ``theta`` (rad, wrapped), ``xdot, ydot``
-    (default)                   (in/s, body frame), ``thetadot`` (rad/s) of the EKF
-                                estimate (``localization`` mode); ``log_var_x`` ..
-                                ``log_var_thetadot`` (log of its covariance diagonal, in
-                                [-710, 710]); the task features ``lookahead_x_body,
-                                lookahead_y_body`` (in: the point 12 in further along the
-                                path, in the body frame), ``progress_fraction`` (0..1),
-                                ``distance_to_goal`` (in)
-    ``"estimate_no_var"`` 10    ``"estimate"`` without the six ``log_var_*``
-    ``"truth"``           16    ``"estimate"``'s layout of the true state (an oracle); the
-                                log-variances are the EKF's
-    ``"raw"``             7     the readings above; no filter runs
-    ``"raw_features"``    11    the readings, then the four task features from the paper's
-                                EKF in ``"model+odometry"`` mode (camera-free) running
-                                alongside; the policy never sees that estimate
-    ===================== ===== ===========================================================
-
-    ## Rewards
-    Per step the sum of ``info["reward_terms"]``: ``progress`` (0.1 per inch of arc
-    length gained along the path), ``cross_track`` (-0.01 per inch of distance to the
-    path), ``time`` (-0.01), ``goal`` (+10 on reaching the end), ``off_field`` (-10).
-    Weights: :class:`ftc_gym.config.RewardWeights`.
-
-    ## Starting State
-    The path's start pose (the accuracy path: all zeros) at rest; ``reset(options=
-    {"state": s})`` starts from any 6-vector ``[x, y, theta, xdot, ydot, thetadot]``.
-
-    ## Episode End
-    Terminated when the robot is within ``goal_tolerance`` (3 in) of the path's end on
-    its last segment, or when its centre leaves the field. Truncated at the time limit
-    (``timing.episode_time``: 15 s = 1500 steps on the accuracy path, 60 s on the cycle
-    path); ``gymnasium.make(..., max_episode_steps=N)`` sets that same limit.
-
-    ## Arguments
-    ``gymnasium.make("FTCMecanum-v0", observation="raw", config=EnvConfig(...),
-    render_mode=None, **overrides)``; overrides are :class:`~ftc_gym.config.EnvConfig`
-    fields, e.g. ``noise_scale=0`` (an exactly noise-free world), ``path="cycle"`` (with
-    its field and episode time), ``camera=Camera(fov_deg=90)`` or ``camera={"fov_deg":
-    90}``, ``path=[(0, 0), (40, 0), (40, 30)]``, ``randomization={"noise_scale": (0.5,
-    16), "fov_deg": (50, 90)}`` (:class:`~ftc_gym.config.Randomization`: each episode's
-    noise scale and camera field of view drawn at reset from ``np_random``, after
-    everything else, so with it off, the default, every seed keeps its episode).
-
-    ## Info
-    Every heading in ``info`` is wrapped to (-pi, pi] (the truth's, and with the filter
-    the estimate's and the error's); :attr:`state` has the continuous one.
-    ``state`` (true state), ``wheel_speeds`` (applied, rad/s), ``camera_visible``,
-    ``camera_image`` (index into ``field.images`` or -1), ``time`` (s), ``progress``
-    (arc length, in), ``cross_track`` (in), ``distance_to_goal`` (in), ``reward_terms``;
-    with randomization ``randomization`` (the episode's ``noise_scale`` and ``fov_deg``);
-    on the step that ends an episode ``is_success`` (the robot reached the path's end, on
-    its true pose, at some step: what SB3's ``Monitor`` / ``EvalCallback`` read) and
-    ``episode_end`` (``"goal"``, ``"off_field"`` or ``"time_limit"``).
-
-    ## Version History
-    * v0: initial version.
+    The environment card (action and observation spaces, rewards, starting state, episode
+    end, arguments, ``info``) is written once, in README.md, section "The environment
+    card: FTCMecanum-v0". This env's own observation is the card's ``observation="raw"``:
+    ``Box((7,), float32)``, the readings ``obs_names`` names (encoders in/s, the camera's
+    fix in in and rad, ``camera_valid``), clipped at the sensors' saturation limits
+    (:func:`ftc_gym.simulator.sensor_limits`).
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 100}

@@ -1,32 +1,16 @@
 """The observation regimes of ``FTCMecanum-v0``: exactly what the policy sees.
 
 ``gymnasium.make("FTCMecanum-v0", observation=NAME)`` and the vector env
-(``gymnasium.make_vec(..., observation=NAME)``) take one of :data:`OBSERVATIONS`. Each is
-built from two arrays the core writes every control step, by selecting columns (no
-regime has code of its own in C):
+(``gymnasium.make_vec(..., observation=NAME)``) take one of :data:`OBSERVATIONS`. What
+each regime holds (entries, units, shapes, what it is computed from) is the table of
+README.md's environment card ("The environment card: FTCMecanum-v0", observation space),
+written once there. Here, how they are built: each selects columns of two arrays the core
+writes every control step (no regime has code of its own in C):
 
 - the packet's readings (:data:`ftc_gym.simulator.RAW_OBS_NAMES`, float32, written by the
   simulator), and
 - the policy features of an estimator's mean and covariance (:data:`ftc_gym.task.OBS_NAMES`,
   float64, written by :class:`ftc_gym.estimation.localization.Localization`).
-
-=================== ================================================ =========================
-regime              the policy sees                                  computed from
-=================== ================================================ =========================
-``estimate``        pose + velocity (6), log-variances (6), task     the EKF (``localization``
-                    features (4): 16                                 mode, default with camera)
-``estimate_no_var`` pose + velocity (6), task features (4): 10       the same EKF
-``truth``           the ``estimate`` layout (16) of the true state   truth; log-variances the
-                                                                     EKF's
-``raw``             the readings (7)                                 the sensors only
-``raw_features``    the readings (7), task features (4): 11          readings; features from
-                                                                     the EKF in
-                                                                     ``model+odometry`` mode
-=================== ================================================ =========================
-
-The task features (:data:`TASK_FEATURE_NAMES`) are the point ``FilterConfig.lookahead``
-(12 in) further along the path in the body frame of the estimated pose (in, in), the
-progress along the path (fraction, 0..1) and the distance to the path's end (in).
 """
 
 from __future__ import annotations
@@ -49,7 +33,10 @@ __all__ = [
     "raw_space",
 ]
 
-#: The task features: the columns of :data:`OBS_NAMES` that depend on the path.
+#: The task features: the columns of :data:`OBS_NAMES` that depend on the path. The point
+#: ``FilterConfig.lookahead`` (12 in) further along the path in the body frame of the
+#: estimated pose (in, in), the progress along the path (fraction, 0..1) and the distance
+#: to the path's end (in).
 TASK_FEATURE_NAMES = (
     "lookahead_x_body",
     "lookahead_y_body",
