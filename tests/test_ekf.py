@@ -6,19 +6,16 @@ import math
 
 import numpy as np
 import pytest
+from filterpy.kalman import ExtendedKalmanFilter as FilterpyEKF
 from filterpy.kalman import KalmanFilter
 
 import ftc_gym  # noqa: F401 - registers FTCMecanum-v0
 from ftc_gym.agents.pure_pursuit import PurePursuit
 from ftc_gym.config import RobotGeometry
 from ftc_gym.estimation import models
-from ftc_gym.estimation.ekf import (
-    ExtendedKalmanFilter,
-    ekf_predict,
-    ekf_update,
-    workspace_size,
-)
+from ftc_gym.estimation.ekf import ExtendedKalmanFilter, ekf_predict, ekf_update
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix
+from ftc_gym.state import wrap_angle
 
 DT = 0.01
 
@@ -183,21 +180,73 @@ def test_ekf_equals_closed_form_and_filterpy_on_a_linear_model():
     assert np.abs(ekf.x - x0).max() > 1.0
 
 
-def test_kernels_directly_on_a_linear_model():
+def _wrapped_residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """z - h(x) with the heading row (2) wrapped to (-pi, pi], for filterpy."""
+    y = np.asarray(a, dtype=np.float64) - b
+    y[2] = wrap_angle(y[2])
+    return y
+
+
+def test_paper_model_equals_filterpys_extended_kalman_filter():
+    """The paper's robot (f, A of eq. 25, 27; h, H of eq. 31, 33; Q of eq. 26; R of eq. 32
+    from the readings) filtered by this EKF and by filterpy's ExtendedKalmanFilter on the
+    same noisy readings, the heading turning past +-pi: the same x, P, y, S and K."""
+    g = RobotGeometry()
+    m = np.ascontiguousarray(wheel_matrix(g))
+    e = np.ascontiguousarray(encoder_matrix(g))
+    rng = np.random.default_rng(21)
+    Q = np.empty((6, 6))
+    models.process_covariance(DT, 0.002, 0.45, Q)
+    H = np.empty((6, 6))
+    models.measurement_jacobian(e, H)
+
+    def jac(x: np.ndarray, _u: object = None) -> np.ndarray:
+        A = np.empty((6, 6))
+        models.state_jacobian(np.asarray(x, dtype=np.float64), DT, A)
+        return A
+
+    truth = np.array([20.0, 30.0, 3.0, 0.0, 0.0, 0.0])
+    ours = ExtendedKalmanFilter(6, 6, angle_rows=[2])
+    theirs = FilterpyEKF(6, 6)
+    for f in (ours, theirs):
+        f.x = truth.copy()
+        f.P = np.diag([1.0, 1.0, 0.1, 4.0, 4.0, 1.0])
+        f.Q = Q.copy()
+    for k in range(300):
+        wheels = np.array([-40.0, 70.0, -40.0, 70.0]) + 15.0 * math.sin(0.02 * k)
+        truth = _f(truth, wheels, m) + rng.normal(0.0, [0.01, 0.01, 0.001, 0.5, 0.5, 0.05])
+        z = _h(truth, e) + rng.normal(0.0, [0.5, 0.5, 0.02, 0.3, 0.3, 0.3])
+        z[2] = wrap_angle(z[2])  # the camera reports a wrapped heading
+        R = np.empty((6, 6))
+        d = 10.0 + 5.0 * math.cos(0.1 * k)
+        models.measurement_covariance(z, d, 0.002, 0.001, 0.001, 0.001, R)
+        ours.predict(lambda x, u: _f(x, u, m), jac, wheels)
+        theirs.F = jac(theirs.x)  # A at the state before the prediction (eq. 17)
+        theirs.predict_x = lambda u, w=wheels: setattr(theirs, "x", _f(theirs.x, w, m))
+        theirs.predict()
+        ours.update(z, lambda x: H, lambda x: _h(x, e), R=R)
+        theirs.update(z, lambda x: H, lambda x: _h(x, e), R=R, residual=_wrapped_residual)
+        for name in ("x", "P", "y", "S", "K"):
+            np.testing.assert_allclose(
+                getattr(ours, name), getattr(theirs, name), rtol=1e-9, atol=1e-12, err_msg=name
+            )
+    # the run turned the heading past +-pi several times and the wrap mattered
+    assert abs(ours.x[2]) > 4.0 * math.pi
+    assert abs(z[2] - ours.x[2]) > 1.0
+
+
+def test_functions_directly_on_a_linear_model():
     F, H, Q, R, x0, P0, zs = _linear_problem(seed=11)
     x, P = x0.copy(), P0.copy()
     xk, Pk = x0.copy(), P0.copy()
     mask = np.ones(2, dtype=np.bool_)
     angle = np.zeros(2, dtype=np.bool_)
-    y_out = np.empty(2)
-    S_out = np.empty((2, 2))
-    work = np.full(workspace_size(4, 2), np.nan)  # scratch: its old contents must not matter
     eye = np.eye(4)
     for z in zs:
         x = F @ x
         P = F @ P @ F.T + Q
         xk = F @ xk  # the caller predicts the mean
-        ekf_predict(Pk, F, Q, work)
+        Pk = ekf_predict(Pk, F, Q)
         np.testing.assert_allclose(Pk, P, rtol=0, atol=1e-10)
         S = H @ P @ H.T + R
         K = P @ H.T @ np.linalg.inv(S)
@@ -205,25 +254,26 @@ def test_kernels_directly_on_a_linear_model():
         x = x + K @ y
         ikh = eye - K @ H
         P = ikh @ P @ ikh.T + K @ R @ K.T
-        k, nis = ekf_update(xk, Pk, z, H @ xk, H, R, mask, angle, y_out, S_out, work)
-        assert k == 2
-        assert nis == pytest.approx(float(y @ np.linalg.solve(S, y)), rel=1e-10)
-        np.testing.assert_allclose(y_out, y, rtol=0, atol=1e-10)
-        np.testing.assert_allclose(S_out, S, rtol=0, atol=1e-10)
+        u = ekf_update(xk, Pk, z, H @ xk, H, R, mask, angle)
+        xk, Pk = u.x, u.P
+        assert u.y.shape == (2,)
+        assert u.nis == pytest.approx(float(y @ np.linalg.solve(S, y)), rel=1e-10)
+        np.testing.assert_allclose(u.y, y, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(u.S, S, rtol=0, atol=1e-10)
+        np.testing.assert_allclose(u.K, K, rtol=0, atol=1e-10)
         np.testing.assert_allclose(xk, x, rtol=0, atol=1e-10)
         np.testing.assert_allclose(Pk, P, rtol=0, atol=1e-10)
 
 
 def test_ekf_predict_is_a_p_at_plus_q_for_dense_matrices():
-    """The whole of P is replaced (the lower triangle too, not averaged with the old P)."""
+    """The whole of P is replaced, exactly symmetric."""
     rng = np.random.default_rng(12)
     for n in (1, 3, 6, 9):
         A = rng.normal(size=(n, n))
         P = _random_spd(rng, n, 1.0)
         Q = _random_spd(rng, n, 0.1)
         expected = A @ P @ A.T + Q
-        Pk = P.copy()
-        ekf_predict(Pk, A, Q, np.full(workspace_size(n, 1), np.nan))
+        Pk = ekf_predict(P.copy(), A, Q)
         np.testing.assert_allclose(Pk, expected, rtol=1e-12, atol=1e-12)
         np.testing.assert_array_equal(Pk, Pk.T)
 
@@ -308,6 +358,21 @@ def test_angle_residual_is_wrapped():
 def test_angle_rows_out_of_range_rejected():
     with pytest.raises(ValueError):
         ExtendedKalmanFilter(2, 2, angle_rows=[2])
+
+
+@pytest.mark.parametrize(
+    ("dims", "name"),
+    [((0, 2), "dim_x"), ((2, 0), "dim_z"), ((2.5, 1), "dim_x"), ((1, True), "dim_z")],
+)
+def test_bad_dimensions_rejected_by_name(dims: tuple, name: str):
+    with pytest.raises(ValueError, match=f"{name} must be an int >= 1"):
+        ExtendedKalmanFilter(*dims)
+
+
+def test_mask_of_the_wrong_shape_rejected():
+    f = ExtendedKalmanFilter(2, 2)
+    with pytest.raises(ValueError, match=r"mask must have shape \(2,\)"):
+        f.update(np.zeros(2), lambda s: np.eye(2), lambda s: s, mask=np.ones(3, bool))
 
 
 def test_non_positive_definite_s_raises_and_changes_nothing():

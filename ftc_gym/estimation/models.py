@@ -1,10 +1,12 @@
 """The paper's robot model for the EKF: f, A (eq. 25, 27), h, H (eq. 31, 33), Q (eq. 26),
-R (eq. 32).
+R (eq. 32), over the state of eq. 19 and the measurement of eq. 21.
 
 f and h are the very functions the truth uses (:func:`ftc_gym.dynamics.transition`,
-:func:`ftc_gym.sensors.measurement_function`), here without noise. All functions are
-plain Python that fill caller-provided arrays: the readable statement of the model the
-C filter (``ftc_gym/_core/ekf.c``) runs. Units: inches, radians, seconds.
+:func:`ftc_gym.sensors.measurement_function`), here without noise. Each function fills
+the array it is given. With :mod:`ftc_gym.estimation.ekf` they are the readable
+statement of the filter the C core (``ftc_gym/_core/ekf.c``) runs
+(``tests/test_ekf_oracle.py`` checks that the two agree). Units: inches, radians,
+seconds.
 """
 
 from __future__ import annotations
@@ -31,9 +33,9 @@ __all__ = [
 def predict_state(
     x: np.ndarray, wheels: np.ndarray, m: np.ndarray, dt: float, bv: np.ndarray
 ) -> None:
-    """In place, ``x <- f(x, u)`` of eq. 25: ``u`` the applied wheel speeds (rad/s), ``m`` the
-    wheel matrix (eq. 23), ``dt`` the filter period (s); ``bv`` (3) scratch for the body
-    velocity (no allocation on the hot path)."""
+    """In place, ``x <- f(x, u)`` of eq. 25 (eq. 15): ``u`` the applied wheel speeds (rad/s),
+    ``m`` the wheel matrix (eq. 23), ``dt`` the filter period (s); ``bv`` (3) receives the
+    body velocity ``m u`` (eq. 24)."""
     body_velocity_of(m, wheels, bv)
     transition(x, bv, dt)
 
@@ -68,12 +70,14 @@ def state_jacobian_at(x: np.ndarray, theta: float, dt: float, A: np.ndarray) -> 
 
 
 def measure(x: np.ndarray, e: np.ndarray, out: np.ndarray) -> None:
-    """``out = h(x)`` of eq. 31 (``e``: the encoder matrix of eq. 30)."""
+    """``out = h(x)`` of eq. 31 (eq. 16): the pose (eq. 28), and the encoder readings
+    ``e v`` of the velocity (``e``: the encoder matrix of eq. 30)."""
     measurement_function(x, e, out)
 
 
 def measurement_jacobian(e: np.ndarray, H: np.ndarray) -> None:
-    """``H = dh/dx`` of eq. 33: identity on the pose rows, the encoder matrix on velocity."""
+    """``H = dh/dx`` of eq. 33 (eq. 18): identity on the pose rows, the encoder matrix
+    ``e`` (eq. 30) on the velocity."""
     H[:, :] = 0.0
     H[0, IX] = 1.0
     H[1, IY] = 1.0

@@ -1,0 +1,276 @@
+"""The C filter against the readable one: the paper's EKF written with the numpy oracle.
+
+:class:`OracleFilter` is the paper's filter for one robot, written with the generic EKF
+of :mod:`ftc_gym.estimation.ekf` and the model of :mod:`ftc_gym.estimation.models` (f, A,
+h, H, Q, R of eq. 25-27, 31-33), in the full 6 states, as :mod:`ftc_gym.estimation.modes`
+states each localization mode. The C :class:`PaperEKF` runs the same equations in two
+3-state blocks with its own sums. Both filter the same packets of robots of the C
+simulator driving about (with readings dropped now and then); mean, covariance,
+innovation, NIS and the counts must agree after every step, to rounding.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+from _digest import random_start
+from test_core import driving_actions
+
+from ftc_gym.config import Camera, EnvConfig, FilterConfig
+from ftc_gym.core import CoreSimulator
+from ftc_gym.estimation import models
+from ftc_gym.estimation.ekf import ExtendedKalmanFilter
+from ftc_gym.estimation.modes import MODES
+from ftc_gym.estimation.paper_ekf import PaperEKF
+from ftc_gym.kinematics import encoder_matrix, wheel_matrix
+from ftc_gym.sensors import camera_select
+
+RTOL = 1e-9  # the two filters' sums differ in order and in the blocks: rounding only
+
+CONFIGS = {
+    "paper": lambda: (EnvConfig(), FilterConfig()),
+    # the reference code's options: a camera reading every step, gated on the predicted
+    # pose, raw heading innovation, A at the predicted heading, its own period
+    "reference": lambda: (
+        EnvConfig(camera=Camera(report="always")),
+        FilterConfig(
+            camera_gating="predicted",
+            wrap_innovation=False,
+            jacobian_at="predicted",
+            period=0.0117,
+        ),
+    ),
+}
+
+
+class OracleFilter:
+    """The paper's EKF for one robot in the localization ``mode``, from its packets."""
+
+    def __init__(
+        self, config: EnvConfig, flt: FilterConfig, mode: str, float32: bool = True
+    ) -> None:
+        self.flt = flt
+        self.mode = mode
+        self.float32 = float32
+        self.dt = flt.period_for(config.timing.control_period)  # s
+        self.wheel_matrix = np.ascontiguousarray(wheel_matrix(config.geometry))  # eq. 23
+        self.encoder_matrix = np.ascontiguousarray(encoder_matrix(config.geometry))  # eq. 30
+        self.images = config.field.images_array  # (K, 4): x1, y1, x2, y2 (in)
+        self.half_fov = config.camera.half_fov  # rad
+        self.Q = np.zeros((6, 6))
+        models.process_covariance(self.dt, flt.position_var_rate, flt.velocity_var, self.Q)
+        self.H = np.zeros((6, 6))
+        models.measurement_jacobian(self.encoder_matrix, self.H)
+        self.ekf = ExtendedKalmanFilter(6, 6, angle_rows=[2] if flt.wrap_innovation else [])
+        self.ekf.Q = self.Q
+
+    def reset(self, mean: np.ndarray, cov: np.ndarray) -> None:
+        self.ekf.x = np.array(mean, dtype=np.float64)
+        self.ekf.P = np.array(cov, dtype=np.float64)
+
+    def fx(self, x: np.ndarray, wheels: np.ndarray) -> np.ndarray:
+        """f(x, u) of eq. 25."""
+        out = x.copy()
+        models.predict_state(out, wheels, self.wheel_matrix, self.dt, np.empty(3))
+        return out
+
+    def jacobian(self, x: np.ndarray, _wheels: np.ndarray) -> np.ndarray:
+        """A of eq. 27 at x (eq. 17), or at the predicted heading (the reference code's)."""
+        theta = x[2] + self.dt * x[5] if self.flt.jacobian_at == "predicted" else x[2]
+        A = np.empty((6, 6))
+        models.state_jacobian_at(x, theta, self.dt, A)
+        return A
+
+    def hx(self, x: np.ndarray) -> np.ndarray:
+        """h(x) of eq. 31."""
+        out = np.empty(6)
+        models.measure(x, self.encoder_matrix, out)
+        return out
+
+    def step(self, packet: np.void) -> dict:
+        """Predict with the packet's wheel speeds, update with its readings as the mode
+        says; returns the step's ``rows``, ``fused`` and ``rejected`` counts."""
+        ekf = self.ekf
+        ekf.predict(self.fx, self.jacobian, np.array(packet["wheels"], dtype=np.float64))
+        z = np.concatenate([packet["camera"], packet["encoders"]]).astype(np.float64)
+        if self.float32:  # as the envs' raw observation carries the readings
+            z = z.astype(np.float32).astype(np.float64)
+        mask = np.zeros(6, dtype=np.bool_)
+        mask[3:] = np.isfinite(z[3:])
+        rejected = int((~mask[3:]).sum())
+        image = self.camera_image(packet, ekf.x)
+        if image >= 0:
+            rejected += int((~np.isfinite(z[:3])).sum())
+            if not np.isfinite(z[:3]).all():
+                image = -1
+            mask[:3] = image >= 0
+        if self.mode == "odometry":
+            if mask[3:].all():
+                self.odometry_velocity(z)
+        elif self.mode != "model" and mask.any():
+            ekf.R = self.measurement_covariance(z, image)
+            ekf.update(z, self.measurement_jacobian, self.hx, mask=mask)
+        rows = int(mask.sum()) if self.mode not in ("model", "odometry") else 0
+        return {"rows": rows, "fused": int(image >= 0 and rows > 3), "rejected": rejected}
+
+    def measurement_jacobian(self, _x: np.ndarray) -> np.ndarray:
+        """H of eq. 33 (constant)."""
+        return self.H
+
+    def camera_image(self, packet: np.void, x: np.ndarray) -> int:
+        """The image whose camera reading the filter fuses (-1: none): the one the camera
+        saw, or with ``camera_gating="predicted"`` one in view of the predicted pose x."""
+        if self.mode != "model+odometry+camera" or not packet["camera_valid"]:
+            return -1
+        if self.flt.camera_gating == "predicted":
+            return camera_select(x[0], x[1], x[2], self.images, self.half_fov)[0]
+        return int(packet["image"])
+
+    def measurement_covariance(self, z: np.ndarray, image: int) -> np.ndarray:
+        """R of eq. 32: the camera rows with d the predicted pose's distance to the
+        image's centre (in), the encoder rows from the readings."""
+        d = 0.0
+        if image >= 0:
+            x1, y1, x2, y2 = self.images[image]
+            d = math.hypot(self.ekf.x[0] - 0.5 * (x1 + x2), self.ekf.x[1] - 0.5 * (y1 + y2))
+        f = self.flt
+        R = np.zeros((6, 6))
+        models.measurement_covariance(
+            z, d, f.encoder_slope, f.encoder_floor, f.camera_slope, f.camera_floor, R
+        )
+        return R
+
+    def odometry_velocity(self, z: np.ndarray) -> None:
+        """Mode odometry: the limit of an uninformative velocity prediction (Q's velocity
+        variance -> infinity), v = E^-1 z_enc, P_vv = E^-1 R_enc E^-T, no cross-covariance."""
+        e_inv = np.linalg.inv(self.encoder_matrix)
+        r_enc = self.measurement_covariance(z, -1)[3:, 3:]
+        self.ekf.x[3:] = e_inv @ z[3:]
+        self.ekf.P[3:, 3:] = e_inv @ r_enc @ e_inv.T
+        self.ekf.P[:3, 3:] = 0.0
+        self.ekf.P[3:, :3] = 0.0
+
+
+def drive(
+    cfg: str,
+    mode: str,
+    steps: int,
+    float32: bool = True,
+    oracle_flt: FilterConfig | None = None,
+    oracle: type[OracleFilter] = OracleFilter,
+) -> Iterator[tuple[np.ndarray, list]]:
+    """Yield, after each step, the C filter's ``ekf`` array and the ``oracle`` filters
+    (on ``oracle_flt``, default the C filter's) with their step's counts: 12 robots
+    driving about, readings dropped now and then."""
+    config, flt = CONFIGS[cfg]()
+    n = 12
+    rng = np.random.default_rng(len(cfg) + 7 * len(mode))
+    sim = CoreSimulator(config, n)
+    for i in range(n):
+        state, progress = random_start(i, config, rng)
+        sim.start_robot(i, state, progress, rng)
+    sim.reset()
+    c_filter = PaperEKF(config, n, mode, flt, readings_float32=float32)
+    cov0 = c_filter.initial_covariance(n)
+    c_filter.reset(np.arange(n), sim.robots["state"], cov0)
+    oracles = [oracle(config, oracle_flt or flt, mode, float32) for _ in range(n)]
+    for i, o in enumerate(oracles):
+        o.reset(sim.robots["state"][i], cov0[i])
+    for k in range(steps):
+        sim.step(driving_actions(k, n))
+        p = sim.packets
+        if k % 13 == 5:  # dropped readings: an encoder, a whole or a partial camera fix
+            p["encoders"][k % n, k % 3] = np.nan
+            p["camera"][(k + 1) % n, k % 3] = np.nan
+            p["camera_valid"][(k + 1) % n] = 1
+            p["image"][(k + 1) % n] = 0
+        c_filter.step(p)
+        yield c_filter.ekf, [(o, o.step(p[i])) for i, o in enumerate(oracles)]
+
+
+def close(name: str, got: np.ndarray, want: np.ndarray) -> float:
+    """Assert ``got`` equals ``want`` to RTOL relative to ``want``'s largest entry (at
+    least 1); returns the difference in those units."""
+    scale = max(1.0, float(np.abs(want).max(initial=0.0)))
+    np.testing.assert_allclose(got, want, rtol=RTOL, atol=RTOL * scale, err_msg=name)
+    return float(np.abs(got - want).max(initial=0.0)) / scale
+
+
+def compare(ekf: np.ndarray, oracles: list) -> float:
+    """Assert the C filter's outputs equal the oracles' (the innovation over the rows
+    used, compacted: camera rows, then encoder rows); returns the largest difference of
+    mean and covariance relative to their scale."""
+    worst = 0.0
+    for i, (o, counts) in enumerate(oracles):
+        e = ekf[i]
+        worst = max(worst, close("mean", e["mean"], o.ekf.x), close("cov", e["cov"], o.ekf.P))
+        for name in ("rows", "fused", "rejected"):
+            assert e[name] == counts[name], (i, name)
+        k = counts["rows"]
+        if k:  # the modes with an update
+            close("innovation", e["innovation"][:k], o.ekf.y)
+            close("innovation_cov", e["innovation_cov"][:k, :k], o.ekf.S)
+            close("nis", e["nis"], o.ekf.nis)
+    return worst
+
+
+@pytest.mark.parametrize("mode", MODES)
+@pytest.mark.parametrize("cfg", sorted(CONFIGS))
+def test_c_filter_equals_the_oracle(cfg: str, mode: str) -> None:
+    fused = rows = 0
+    for ekf, oracles in drive(cfg, mode, 300):
+        compare(ekf, oracles)
+        fused += int(ekf["fused"].sum())
+        rows += int(ekf["rows"].sum())
+    # the run exercised what it compares
+    assert (fused > 100) == (mode == "model+odometry+camera")
+    assert (rows > 0) == (mode in ("model+odometry", "model+odometry+camera"))
+
+
+def test_c_filter_equals_the_oracle_with_float64_readings() -> None:
+    for ekf, oracles in drive("paper", "model+odometry+camera", 200, float32=False):
+        compare(ekf, oracles)
+
+
+class SignFlippedA(OracleFilter):
+    """The oracle with a sign of eq. 27 wrong: dx/dtheta."""
+
+    def jacobian(self, x: np.ndarray, wheels: np.ndarray) -> np.ndarray:
+        A = super().jacobian(x, wheels)
+        A[0, 2] = -A[0, 2]
+        return A
+
+
+class SignFlippedH(OracleFilter):
+    """The oracle with a sign of eq. 33 wrong: the left encoder's -W."""
+
+    def measurement_jacobian(self, x: np.ndarray) -> np.ndarray:
+        H = super().measurement_jacobian(x).copy()
+        H[3, 5] = -H[3, 5]
+        return H
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"velocity_var": 0.45 * (1 + 1e-6)},  # one Q entry of eq. 26
+        {"position_var_rate": 0.002 * (1 + 1e-6)},
+        {"camera_slope": 0.001 * (1 + 1e-6)},  # R of eq. 32
+        {"encoder_floor": 0.001 * (1 + 1e-6)},
+        {"wrap_innovation": False},
+        {"jacobian_at": "predicted"},  # A's heading
+        SignFlippedA,
+        SignFlippedH,
+    ],
+)
+def test_the_comparison_catches_a_small_model_difference(change: dict | type) -> None:
+    """An oracle with one constant of the model off by 1e-6, a sign wrong or an option
+    flipped is told apart from the C filter within 100 steps: the test above is not
+    vacuous."""
+    kw = {"oracle": change} if isinstance(change, type) else {"oracle_flt": FilterConfig(**change)}
+    with pytest.raises(AssertionError):
+        for ekf, oracles in drive("paper", "model+odometry+camera", 100, **kw):
+            compare(ekf, oracles)
