@@ -1,8 +1,9 @@
 /* The estimation layer: the paper's EKF (eq. 9-18 with the robot model of eq. 25-27,
- * 31-33) for one robot, from its packet alone, as
- * ftc_gym.estimation.localizer._localize_one does it with ftc_gym.estimation.ekf and
- * .models, operation for operation (the same sums in the same order, the same skipped
- * zero terms), so the numbers are bit-identical. No path, no truth here. */
+ * 31-33) for one robot, from its packet alone. ftc_gym/estimation/ekf.py and models.py
+ * state the same equations in numpy (tests/test_ekf_oracle.py ties the two together);
+ * the numbers here are bit-identical to the goldens in tests/golden/core.json, so every
+ * sum keeps its order and its skipped zero terms (built with -ffp-contract=off). No
+ * path, no truth here. */
 #include <math.h>
 #include <string.h>
 
@@ -73,7 +74,7 @@ static inline void measurement_covariance(const double z[N6], double d, double e
 /* --- the generic EKF (ftc_gym.estimation.ekf) --------------------------------------- */
 
 /* In place, P <- A P A^T + Q (eq. 9), symmetrised: the upper triangle computed, then
- * mirrored (ekf_predict). */
+ * mirrored; A's zero entries skipped. */
 static inline void ekf_predict(double P[N6][N6], const double A[N6][N6],
                                const double Q[N6][N6]) {
     double ap[N6][N6];
@@ -102,23 +103,17 @@ static inline void ekf_predict(double P[N6][N6], const double A[N6][N6],
         for (int j = 0; j < i; j++) P[i][j] = P[j][i];
 }
 
-/* A 3-state block of the 6-state arrays: element (i, j) at base[i * stride + j]. */
+/* A 3-state block of the 6-state arrays: its element (i, j) at base[i * N6 + j]. */
 #define AT(base, i, j) (base)[(i) * N6 + (j)]
 
-/* Clear a block's update outputs: y_out (3), its 3x3 of S_out and *nis. */
-static inline void clear_outputs(double *y_out, double *S_out, double *nis) {
-    FTC_UNROLL
-    for (int i = 0; i < N3; i++) {
-        y_out[i] = 0.0;
-        FTC_UNROLL
-        for (int j = 0; j < N3; j++) AT(S_out, i, j) = 0.0;
-    }
-    *nis = 0.0;
-}
+/* Inlined into each caller, whose constant arguments (Q, k, no mask) unroll the loops. */
+#define FTC_INLINE static inline __attribute__((always_inline))
 
-/* --- both 3-state blocks with all their rows at once ------------------------------- */
+/* --- the update of a 3-state block (eq. 10-12, 16, 18), step by step ---------------- */
 
-/* One block's update problem (the arguments of ekf_update3). */
+/* One block's update problem: x (3), P (3x3 in a 6x6 array), z, zp = h(x) (3), H and R
+ * (3x3 in 6x6 arrays), its angle rows; the outputs y_out (3), S_out (3x3 in a 6x6 array)
+ * and *nis. */
 typedef struct ftc_block {
     double *x, *P;
     const double *z, *zp, *H, *R;
@@ -126,312 +121,244 @@ typedef struct ftc_block {
     double *y_out, *S_out, *nis;
 } ftc_block;
 
-/* The update of Q (1 or 2) blocks that use all their rows: update_rows' operations with
- * k = 3 for each value (so the same numbers); with Q = 2 the blocks' dependency chains
- * side by side (their divisions and square roots overlap). The outputs y_out, S_out and
- * *nis must be cleared (clear_outputs). st[p]: 3, or -1 when block p's S is not positive
- * definite (then its x and P are unchanged and *nis is NaN, as ekf_update3 leaves them). */
-static inline __attribute__((always_inline)) void update_all_rows(const int Q,
-                                                                   const ftc_block *blk,
-                                                                   int st[]) {
-    enum { n = N3, c = N3 + 1 };
-    double hs[2][9], rs[2][9], y[2][3], po[2][9], so[2][9], ro[2][12];
-    double io[2][9], to[2][9], ko[2][9];
-    int ok[2] = {1, 1};
+enum { C4 = N3 + 1 }; /* the row stride of the right-hand sides [H P | y] */
+
+/* The scratch of Q (1 or 2) block updates over their k (1 to 3) used rows, each k x k
+ * matrix at row stride k. */
+typedef struct ftc_update_work {
+    double hs[2][N3 * N3]; /* H's used rows, k x 3 */
+    double rs[2][N3 * N3]; /* R over the used rows, k x k */
+    double y[2][N3];       /* the residual z - zp, wrapped on angle rows */
+    double po[2][N3 * N3]; /* P H^T, 3 x k */
+    double so[2][N3 * N3]; /* S = H P H^T + R, k x k; then its Cholesky factor */
+    double ro[2][N3 * C4]; /* [H P | y], k x 4; solved in place: [K^T | S^-1 y] */
+    double io[2][N3 * N3]; /* I - K H */
+    double to[2][N3 * N3]; /* (I - K H) P */
+    double ko[2][N3 * N3]; /* K R, 3 x k */
+    int ok[2];             /* 0: that block's S is not positive definite */
+} ftc_update_work;
+
+/* Clear a block's update outputs: y_out (3), its 3x3 of S_out and *nis. */
+static inline void clear_outputs(const ftc_block *b) {
     FTC_UNROLL
-    for (int p = 0; p < Q; p++) {
-        const ftc_block *b = &blk[p];
+    for (int i = 0; i < N3; i++) {
+        b->y_out[i] = 0.0;
         FTC_UNROLL
-        for (int i = 0; i < N3; i++) {
-            const double d = b->z[i] - b->zp[i];
-            y[p][i] = b->angle[i] ? ftc_wrap(d) : d;
-            FTC_UNROLL
-            for (int j = 0; j < n; j++) hs[p][i * n + j] = AT(b->H, i, j);
-            FTC_UNROLL
-            for (int q = 0; q < N3; q++) rs[p][i * N3 + q] = AT(b->R, i, q);
-        }
+        for (int j = 0; j < N3; j++) AT(b->S_out, i, j) = 0.0;
     }
+    *b->nis = 0.0;
+}
+
+/* Block p's k used rows (where mask; mask NULL: all 3), compacted: the residual y = z - zp
+ * (wrapped to (-pi, pi] on angle rows), H's rows, R's rows and columns. */
+FTC_INLINE void gather_rows(const ftc_block *b, const int *mask, const int k,
+                            ftc_update_work *w, const int p) {
+    int a = 0;
     FTC_UNROLL
-    for (int r = 0; r < n; r++)
+    for (int i = 0; i < N3; i++) {
+        if (mask && !mask[i]) continue;
+        const double d = b->z[i] - b->zp[i];
+        w->y[p][a] = b->angle[i] ? ftc_wrap(d) : d;
         FTC_UNROLL
-        for (int bb = 0; bb < N3; bb++)
+        for (int j = 0; j < N3; j++) w->hs[p][a * N3 + j] = AT(b->H, i, j);
+        int c = 0;
+        FTC_UNROLL
+        for (int q = 0; q < N3; q++)
+            if (!mask || mask[q]) w->rs[p][a * k + c++] = AT(b->R, i, q);
+        a++;
+    }
+}
+
+/* P H^T and S = H P H^T + R (the matrix eq. 10 inverts) of the Q blocks, H's zero entries
+ * skipped; with Q = 2 the blocks' dependency chains side by side. */
+FTC_INLINE void innovation_covariance(const int Q, const int k, const ftc_block *blk,
+                                      ftc_update_work *w) {
+    FTC_UNROLL
+    for (int r = 0; r < N3; r++)
+        FTC_UNROLL
+        for (int b = 0; b < k; b++)
             FTC_UNROLL
             for (int p = 0; p < Q; p++) {
                 double acc = 0.0;
                 FTC_UNROLL
-                for (int j = 0; j < n; j++) {
-                    const double h = hs[p][bb * n + j];
+                for (int j = 0; j < N3; j++) {
+                    const double h = w->hs[p][b * N3 + j];
                     if (h != 0.0) acc += AT(blk[p].P, r, j) * h;
                 }
-                po[p][r * N3 + bb] = acc;
+                w->po[p][r * k + b] = acc;
             }
     FTC_UNROLL
-    for (int a2 = 0; a2 < N3; a2++)
+    for (int a = 0; a < k; a++)
         FTC_UNROLL
-        for (int bb = 0; bb < N3; bb++)
+        for (int b = 0; b < k; b++)
             FTC_UNROLL
             for (int p = 0; p < Q; p++) {
-                double acc = rs[p][a2 * N3 + bb];
+                double acc = w->rs[p][a * k + b];
                 FTC_UNROLL
-                for (int j = 0; j < n; j++) {
-                    const double h = hs[p][a2 * n + j];
-                    if (h != 0.0) acc += h * po[p][j * N3 + bb];
+                for (int j = 0; j < N3; j++) {
+                    const double h = w->hs[p][a * N3 + j];
+                    if (h != 0.0) acc += h * w->po[p][j * k + b];
                 }
-                so[p][a2 * N3 + bb] = acc;
+                w->so[p][a * k + b] = acc;
             }
+}
+
+/* The outputs y_out and S_out (compacted to the used rows), and the right-hand sides
+ * [H P | y] of the solve with S. */
+FTC_INLINE void store_outputs(const int Q, const int k, const ftc_block *blk,
+                              ftc_update_work *w) {
     FTC_UNROLL
-    for (int p = 0; p < Q; p++) {
+    for (int p = 0; p < Q; p++)
         FTC_UNROLL
-        for (int a2 = 0; a2 < N3; a2++) {
-            blk[p].y_out[a2] = y[p][a2];
+        for (int a = 0; a < k; a++) {
+            blk[p].y_out[a] = w->y[p][a];
             FTC_UNROLL
-            for (int bb = 0; bb < N3; bb++) AT(blk[p].S_out, a2, bb) = so[p][a2 * N3 + bb];
+            for (int b = 0; b < k; b++) AT(blk[p].S_out, a, b) = w->so[p][a * k + b];
             FTC_UNROLL
-            for (int j = 0; j < n; j++) ro[p][a2 * c + j] = po[p][j * N3 + a2];
-            ro[p][a2 * c + n] = y[p][a2];
+            for (int j = 0; j < N3; j++) w->ro[p][a * C4 + j] = w->po[p][j * k + a];
+            w->ro[p][a * C4 + N3] = w->y[p][a];
         }
-    }
-    double *const sp[2] = {so[0], so[1]}, *const rp[2] = {ro[0], ro[1]};
-    ftc_chol_solve_q(Q, N3, sp, c, rp, ok);
+}
+
+/* NIS = y^T S^-1 y and x += K y (eq. 11) for the blocks whose S was positive definite;
+ * st[p] = k, or -1 (*nis NaN, x untouched). */
+FTC_INLINE void correct_mean(const int Q, const int k, const ftc_block *blk,
+                             const ftc_update_work *w, int st[]) {
     FTC_UNROLL
     for (int p = 0; p < Q; p++) {
-        if (!ok[p]) {
+        st[p] = w->ok[p] ? k : -1;
+        if (!w->ok[p]) {
             *blk[p].nis = NAN;
-            st[p] = -1;
             continue;
         }
-        st[p] = N3;
-        double s_nis = 0.0;
+        double nis = 0.0;
         FTC_UNROLL
-        for (int a2 = 0; a2 < N3; a2++) s_nis += y[p][a2] * ro[p][a2 * c + n];
-        *blk[p].nis = s_nis;
+        for (int a = 0; a < k; a++) nis += w->y[p][a] * w->ro[p][a * C4 + N3];
+        *blk[p].nis = nis;
     }
     FTC_UNROLL
-    for (int j = 0; j < n; j++) /* x += K y */
+    for (int j = 0; j < N3; j++)
         FTC_UNROLL
         for (int p = 0; p < Q; p++) {
-            if (!ok[p]) continue;
+            if (!w->ok[p]) continue;
             double acc = 0.0;
             FTC_UNROLL
-            for (int a2 = 0; a2 < N3; a2++) acc += ro[p][a2 * c + j] * y[p][a2];
+            for (int a = 0; a < k; a++) acc += w->ro[p][a * C4 + j] * w->y[p][a];
             blk[p].x[j] += acc;
         }
+}
+
+/* I - K H, (I - K H) P and K R of the Q blocks (K^T is ro's first 3 columns). */
+FTC_INLINE void joseph_factors(const int Q, const int k, const ftc_block *blk,
+                               ftc_update_work *w) {
     FTC_UNROLL
-    for (int r = 0; r < n; r++)
+    for (int r = 0; r < N3; r++)
         FTC_UNROLL
-        for (int j = 0; j < n; j++)
+        for (int j = 0; j < N3; j++)
             FTC_UNROLL
             for (int p = 0; p < Q; p++) {
                 double acc = r == j ? 1.0 : 0.0;
                 FTC_UNROLL
-                for (int a2 = 0; a2 < N3; a2++) acc -= ro[p][a2 * c + r] * hs[p][a2 * n + j];
-                io[p][r * n + j] = acc;
+                for (int a = 0; a < k; a++)
+                    acc -= w->ro[p][a * C4 + r] * w->hs[p][a * N3 + j];
+                w->io[p][r * N3 + j] = acc;
             }
     FTC_UNROLL
-    for (int r = 0; r < n; r++)
+    for (int r = 0; r < N3; r++)
         FTC_UNROLL
-        for (int j = 0; j < n; j++)
+        for (int j = 0; j < N3; j++)
             FTC_UNROLL
             for (int p = 0; p < Q; p++) {
                 double acc = 0.0;
                 FTC_UNROLL
-                for (int q = 0; q < n; q++) acc += io[p][r * n + q] * AT(blk[p].P, q, j);
-                to[p][r * n + j] = acc;
+                for (int q = 0; q < N3; q++) acc += w->io[p][r * N3 + q] * AT(blk[p].P, q, j);
+                w->to[p][r * N3 + j] = acc;
             }
     FTC_UNROLL
-    for (int r = 0; r < n; r++)
+    for (int r = 0; r < N3; r++)
         FTC_UNROLL
-        for (int bb = 0; bb < N3; bb++)
+        for (int b = 0; b < k; b++)
             FTC_UNROLL
             for (int p = 0; p < Q; p++) {
                 double acc = 0.0;
                 FTC_UNROLL
-                for (int a2 = 0; a2 < N3; a2++) acc += ro[p][a2 * c + r] * rs[p][a2 * N3 + bb];
-                ko[p][r * N3 + bb] = acc;
+                for (int a = 0; a < k; a++) acc += w->ro[p][a * C4 + r] * w->rs[p][a * k + b];
+                w->ko[p][r * k + b] = acc;
             }
+}
+
+/* P = (I - K H) P (I - K H)^T + K R K^T (eq. 12 in Joseph form) for the blocks whose S
+ * was positive definite, symmetrised: the upper triangle, then mirrored. */
+FTC_INLINE void joseph_covariance(const int Q, const int k, const ftc_block *blk,
+                                  const ftc_update_work *w) {
     FTC_UNROLL
-    for (int r = 0; r < n; r++)
+    for (int r = 0; r < N3; r++)
         FTC_UNROLL
-        for (int j = r; j < n; j++)
+        for (int j = r; j < N3; j++)
             FTC_UNROLL
             for (int p = 0; p < Q; p++) {
-                if (!ok[p]) continue;
+                if (!w->ok[p]) continue;
                 double acc = 0.0;
                 FTC_UNROLL
-                for (int q = 0; q < n; q++) acc += to[p][r * n + q] * io[p][j * n + q];
+                for (int q = 0; q < N3; q++) acc += w->to[p][r * N3 + q] * w->io[p][j * N3 + q];
                 FTC_UNROLL
-                for (int bb = 0; bb < N3; bb++) acc += ko[p][r * N3 + bb] * ro[p][bb * c + j];
+                for (int b = 0; b < k; b++) acc += w->ko[p][r * k + b] * w->ro[p][b * C4 + j];
                 AT(blk[p].P, r, j) = acc;
             }
     FTC_UNROLL
     for (int p = 0; p < Q; p++) {
-        if (!ok[p]) continue;
+        if (!w->ok[p]) continue;
         FTC_UNROLL
-        for (int r = 0; r < n; r++)
+        for (int r = 0; r < N3; r++)
             FTC_UNROLL
             for (int j = 0; j < r; j++) AT(blk[p].P, r, j) = AT(blk[p].P, j, r);
     }
 }
 
-/* ekf_update3 of two blocks that use all their rows, together (the same numbers). */
-static void ekf_update3_pair(const ftc_block *blk, int st[2]) {
-    clear_outputs(blk[0].y_out, blk[0].S_out, blk[0].nis);
-    clear_outputs(blk[1].y_out, blk[1].S_out, blk[1].nis);
-    update_all_rows(2, blk, st);
+/* The measurement update of Q (1 or 2) blocks over k used rows each (where mask; mask
+ * NULL: all 3 rows): y = z - zp, S = H P H^T + R, K = P H^T S^-1, x += K y, Joseph-form
+ * P. The outputs must be cleared (clear_outputs). st[p]: k, or -1 when block p's S is not
+ * positive definite (its x and P unchanged, *nis NaN). */
+FTC_INLINE void update_blocks(const int Q, const int k, const ftc_block *blk,
+                              const int *mask, int st[]) {
+    ftc_update_work w;
+    w.ok[0] = w.ok[1] = 1;
+    /* with a mask, only po's used entries are read, which GCC cannot prove once unrolled */
+    if (mask) memset(w.po[0], 0, sizeof(w.po[0]));
+    FTC_UNROLL
+    for (int p = 0; p < Q; p++) gather_rows(&blk[p], mask, k, &w, p);
+    innovation_covariance(Q, k, blk, &w);
+    store_outputs(Q, k, blk, &w);
+    ftc_chol_solve_q(Q, k, (double *const[]){w.so[0], w.so[1]}, C4,
+                     (double *const[]){w.ro[0], w.ro[1]}, w.ok);
+    correct_mean(Q, k, blk, &w, st);
+    if (Q == 1 && !w.ok[0]) return;
+    joseph_factors(Q, k, blk, &w);
+    joseph_covariance(Q, k, blk, &w);
 }
 
-/* The measurement update (eq. 10-12, 16, 18) of a 3-state block with the rows where
- * mask (ekf_update / _update_rows): x (3), P (3x3 in a 6x6 array), z, zp = h(x) (3),
- * H and R (3x3 in 6x6 arrays). y = z - zp (wrapped where angle), S = H P H^T + R,
- * K = P H^T S^-1, x += K y, Joseph-form P, symmetrised. Writes the used rows' y and S
- * compacted to y_out (3) and S_out (3x3 in 6x6, rest zero). Returns the rows used (0:
- * nothing changed; -1: S not positive definite) and *nis = y^T S^-1 y. */
-static inline __attribute__((always_inline)) int update_rows(
-    double *x, double *P, const double *z, const double *zp, const double *H,
-    const double *R, const int *mask, const int *angle, double *y_out, double *S_out,
-    double *nis, const int k);
-
-static int ekf_update3(double *x, double *P, const double *z, const double *zp,
-                       const double *H, const double *R, const int *mask, const int *angle,
-                       double *y_out, double *S_out, double *nis) {
-    clear_outputs(y_out, S_out, nis);
+/* The update of one block with the rows where mask. Returns the rows used (0: nothing
+ * changed; -1: S not positive definite). */
+static int ekf_update3(const ftc_block *b, const int *mask) {
+    clear_outputs(b);
     int k = 0;
     FTC_UNROLL
     for (int i = 0; i < N3; i++)
         if (mask[i]) k++;
     if (k == 0) return 0;
-    if (k == N3) { /* all rows: the unrolled body with k = 3 (as numba's literal sizes) */
-        const ftc_block blk = {x, P, z, zp, H, R, angle, y_out, S_out, nis};
-        int st;
-        update_all_rows(1, &blk, &st);
-        return st;
-    }
-    return update_rows(x, P, z, zp, H, R, mask, angle, y_out, S_out, nis, k);
+    int st;
+    if (k == N3) /* all rows: k known at compile time, the loops unrolled */
+        update_blocks(1, N3, b, NULL, &st);
+    else
+        update_blocks(1, k, b, mask, &st);
+    return st;
 }
 
-/* The body of ekf_update3 for its k (1 or 2) used rows (_update_rows; all 3 rows:
- * update_all_rows). */
-static inline __attribute__((always_inline)) int update_rows(
-    double *x, double *P, const double *z, const double *zp, const double *H,
-    const double *R, const int *mask, const int *angle, double *y_out, double *S_out,
-    double *nis, const int k) {
-    enum { n = N3, m = N3, c = N3 + 1 };
-    /* po zeroed: only its used entries are read, which GCC cannot prove once unrolled */
-    double hs[N3 * n], rs[N3 * N3], y[N3], po[n * N3] = {0}, so[N3 * N3], ro[N3 * c];
-    double io[n * n], to[n * n], ko[n * N3];
-    int a = 0;
-    FTC_UNROLL
-    for (int i = 0; i < m; i++) {
-        if (!mask[i]) continue;
-        const double d = z[i] - zp[i];
-        y[a] = angle[i] ? ftc_wrap(d) : d;
-        FTC_UNROLL
-        for (int j = 0; j < n; j++) hs[a * n + j] = AT(H, i, j);
-        int b = 0;
-        FTC_UNROLL
-        for (int q = 0; q < m; q++)
-            if (mask[q]) {
-                rs[a * k + b] = AT(R, i, q);
-                b++;
-            }
-        a++;
-    }
-    FTC_UNROLL
-    for (int r = 0; r < n; r++)
-        FTC_UNROLL
-        for (int b = 0; b < k; b++) {
-            double acc = 0.0;
-            FTC_UNROLL
-            for (int j = 0; j < n; j++) {
-                const double h = hs[b * n + j];
-                if (h != 0.0) acc += AT(P, r, j) * h;
-            }
-            po[r * k + b] = acc;
-        }
-    FTC_UNROLL
-    for (int a2 = 0; a2 < k; a2++)
-        FTC_UNROLL
-        for (int b = 0; b < k; b++) {
-            double acc = rs[a2 * k + b];
-            FTC_UNROLL
-            for (int j = 0; j < n; j++) {
-                const double h = hs[a2 * n + j];
-                if (h != 0.0) acc += h * po[j * k + b];
-            }
-            so[a2 * k + b] = acc;
-        }
-    FTC_UNROLL
-    for (int a2 = 0; a2 < k; a2++) {
-        y_out[a2] = y[a2];
-        FTC_UNROLL
-        for (int b = 0; b < k; b++) AT(S_out, a2, b) = so[a2 * k + b];
-    }
-    FTC_UNROLL
-    for (int a2 = 0; a2 < k; a2++) {
-        FTC_UNROLL
-        for (int j = 0; j < n; j++) ro[a2 * c + j] = po[j * k + a2];
-        ro[a2 * c + n] = y[a2];
-    }
-    int ok = 1;
-    ftc_chol_solve_q(1, k, (double *const[]){so}, c, (double *const[]){ro}, &ok);
-    if (!ok) {
-        *nis = NAN;
-        return -1;
-    }
-    double s_nis = 0.0;
-    FTC_UNROLL
-    for (int a2 = 0; a2 < k; a2++) s_nis += y[a2] * ro[a2 * c + n];
-    *nis = s_nis;
-    FTC_UNROLL
-    for (int j = 0; j < n; j++) { /* x += K y */
-        double acc = 0.0;
-        FTC_UNROLL
-        for (int a2 = 0; a2 < k; a2++) acc += ro[a2 * c + j] * y[a2];
-        x[j] += acc;
-    }
-    FTC_UNROLL
-    for (int r = 0; r < n; r++)
-        FTC_UNROLL
-        for (int j = 0; j < n; j++) {
-            double acc = r == j ? 1.0 : 0.0;
-            FTC_UNROLL
-            for (int a2 = 0; a2 < k; a2++) acc -= ro[a2 * c + r] * hs[a2 * n + j];
-            io[r * n + j] = acc;
-        }
-    FTC_UNROLL
-    for (int r = 0; r < n; r++)
-        FTC_UNROLL
-        for (int j = 0; j < n; j++) {
-            double acc = 0.0;
-            FTC_UNROLL
-            for (int q = 0; q < n; q++) acc += io[r * n + q] * AT(P, q, j);
-            to[r * n + j] = acc;
-        }
-    FTC_UNROLL
-    for (int r = 0; r < n; r++)
-        FTC_UNROLL
-        for (int b = 0; b < k; b++) {
-            double acc = 0.0;
-            FTC_UNROLL
-            for (int a2 = 0; a2 < k; a2++) acc += ro[a2 * c + r] * rs[a2 * k + b];
-            ko[r * k + b] = acc;
-        }
-    FTC_UNROLL
-    for (int r = 0; r < n; r++)
-        FTC_UNROLL
-        for (int j = r; j < n; j++) {
-            double acc = 0.0;
-            FTC_UNROLL
-            for (int q = 0; q < n; q++) acc += to[r * n + q] * io[j * n + q];
-            FTC_UNROLL
-            for (int b = 0; b < k; b++) acc += ko[r * k + b] * ro[b * c + j];
-            AT(P, r, j) = acc;
-        }
-    FTC_UNROLL
-    for (int r = 0; r < n; r++)
-        FTC_UNROLL
-        for (int j = 0; j < r; j++) AT(P, r, j) = AT(P, j, r);
-    return k;
+/* ekf_update3 of two blocks that use all their rows, together (the same numbers). */
+static void ekf_update3_pair(const ftc_block *blk, int st[2]) {
+    clear_outputs(&blk[0]);
+    clear_outputs(&blk[1]);
+    update_blocks(2, N3, blk, NULL, st);
 }
 
 /* --- the filter step ----------------------------------------------------------------- */
@@ -452,26 +379,30 @@ __attribute__((noinline)) static double to_float32(double v) {
     return (double)f;
 }
 
-void ftc_ekf_step(const ftc_filter_params *fp, const ftc_image *images, const ftc_packet *pk,
-                  ftc_ekf *f) {
-    const int64_t mode = fp->mode;
+/* Predict (eq. 15, 9, 17): A at the old state (or, with jacobian_predicted, at the
+ * predicted heading), x <- f(x, u) with the packet's wheel speeds, P <- A P A^T + Q. */
+static inline void predict(const ftc_filter_params *fp, const ftc_packet *pk, double x[N6],
+                           double P[N6][N6]) {
     const double dt = fp->dt;
-    double *x = f->mean;
-    double (*P)[N6] = f->cov;
-    double A[N6][N6], R[N6][N6], S_out[N6][N6];
-    double z[N6], zp[N6], y_out[N6];
-    int mask[N6], angle[N6];
-    for (int j = 0; j < N6; j++) angle[j] = j == 2 && fp->wrap_innovation;
-    f->bad = 0;
-    /* -- predict (eq. 15, 9, 17): A at the old state, or at the predicted heading */
+    double A[N6][N6];
     if (fp->jacobian_predicted)
         state_jacobian_at(x, x[FTC_THETA] + dt * x[FTC_THETADOT], dt, A);
     else
         state_jacobian_at(x, x[FTC_THETA], dt, A);
     predict_state(x, pk->wheels, fp->wheel_matrix, dt);
     ekf_predict(P, (const double(*)[N6])A, (const double(*)[N6])fp->process_cov);
-    /* -- measurement z = [x_m, y_m, theta_m, E_L, E_R, E_a] (eq. 21) */
-    int64_t rejected = 0;
+}
+
+/* The measurement z = [x_m, y_m, theta_m, E_L, E_R, E_a] of eq. 21 from the packet (its
+ * readings rounded to float32 first with readings_float32) and mask, the rows to use:
+ * the finite encoder readings; the camera's when the mode fuses it, the camera reported
+ * a reading, an image is in view (of the true pose, or with gate_predicted of the
+ * predicted pose x) and all three are finite. Adds the non-finite readings looked at to
+ * *rejected. Returns the image whose reading is fused, or -1. */
+static inline int64_t assemble_measurement(const ftc_filter_params *fp,
+                                           const ftc_image *images, const ftc_packet *pk,
+                                           const double x[N6], double z[N6], int mask[N6],
+                                           int64_t *rejected) {
     for (int j = 0; j < 3; j++) {
         z[j] = pk->camera[j];
         z[3 + j] = pk->encoders[j];
@@ -483,118 +414,151 @@ void ftc_ekf_step(const ftc_filter_params *fp, const ftc_image *images, const ft
         if (isfinite(z[j]))
             mask[j] = 1;
         else
-            rejected++;
+            ++*rejected;
     }
-    const int with_camera = mode == FTC_MODE_MODEL_ODOMETRY_CAMERA;
-    const int valid = pk->camera_valid != 0;
-    int64_t k_use = pk->image;
-    if (fp->gate_predicted && with_camera && valid) {
+    if (fp->mode != FTC_MODE_MODEL_ODOMETRY_CAMERA || pk->camera_valid == 0) return -1;
+    int64_t image = pk->image;
+    if (fp->gate_predicted) {
         /* the reference code: fuse the reading when an image is in view of the PREDICTED
          * pose, whatever the true camera saw */
         double unused = 0.0;
-        k_use = ftc_camera_select_in(images, fp->n_images, fp->half_fov, x[0], x[1], x[2],
+        image = ftc_camera_select_in(images, fp->n_images, fp->half_fov, x[0], x[1], x[2],
                                      &unused);
     }
-    int cam_ok = with_camera && valid && k_use >= 0;
-    if (cam_ok) {
-        for (int j = 0; j < 3; j++) {
-            if (isfinite(z[j])) {
-                mask[j] = 1;
-            } else {
-                rejected++;
-                cam_ok = 0;
-            }
-        }
-        if (!cam_ok) mask[0] = mask[1] = mask[2] = 0;
-    }
-    int64_t rows = 0;
-    double nis = 0.0;
-    if (mode == FTC_MODE_ODOMETRY) {
-        if (mask[3] && mask[4] && mask[5]) {
-            /* the limit of an uninformative velocity prediction: v = E^-1 z_enc */
-            const double (*einv)[3] = fp->encoder_inverse;
-            measurement_covariance(z, 0.0, fp->encoder_slope, fp->encoder_floor, 1.0, 1.0, R);
-            for (int a = 0; a < 3; a++) {
-                double acc = 0.0;
-                for (int b = 0; b < 3; b++) acc += einv[a][b] * z[3 + b];
-                x[3 + a] = acc;
-            }
-            for (int a = 0; a < 3; a++)
-                for (int b = 0; b < 3; b++) {
-                    double acc = 0.0;
-                    for (int q = 0; q < 3; q++) acc += einv[a][q] * R[3 + q][3 + q] * einv[b][q];
-                    P[3 + a][3 + b] = acc;
-                }
-            for (int a = 0; a < 3; a++)
-                for (int b = 0; b < 3; b++) {
-                    P[a][3 + b] = 0.0;
-                    P[3 + b][a] = 0.0;
-                }
-        }
-    } else if (mode != FTC_MODE_MODEL) {
-        double d = 0.0;
-        if (cam_ok) {
-            const ftc_image *im = &images[k_use];
-            const double cx = 0.5 * (im->x1 + im->x2);
-            const double cy = 0.5 * (im->y1 + im->y2);
-            d = hypot(x[0] - cx, x[1] - cy);
-        }
-        measurement_covariance(z, d, fp->encoder_slope, fp->encoder_floor, fp->camera_slope,
-                               fp->camera_floor, R);
-        for (int j = 0; j < N6; j++)
-            if (!mask[j]) z[j] = 0.0; /* dropped rows: keep NaN out of all arithmetic */
-        /* h(x) of eq. 31 */
-        zp[0] = x[FTC_X];
-        zp[1] = x[FTC_Y];
-        zp[2] = x[FTC_THETA];
-        for (int i = 0; i < 3; i++) {
-            const double *e = fp->encoder_matrix[i];
-            zp[3 + i] = e[0] * x[FTC_XDOT] + e[1] * x[FTC_YDOT] + e[2] * x[FTC_THETADOT];
-        }
-        /* After eq. 27's prediction the pose/velocity cross-covariance is exactly zero and
-         * H (eq. 33) is block diagonal: two 3-state updates, camera rows on the pose,
-         * encoder rows on the velocity (as the numba filter does). */
-        const double *H = &fp->measurement_jacobian[0][0];
-        double nis_c, nis_e;
-        int kc, ke;
-        if (mask[0] && mask[1] && mask[2] && mask[3] && mask[4] && mask[5]) {
-            /* a camera fix and all encoders: both blocks together (the same numbers) */
-            const ftc_block blk[2] = {
-                {&x[0], &P[0][0], &z[0], &zp[0], H, &R[0][0], &angle[0], &y_out[0],
-                 &S_out[0][0], &nis_c},
-                {&x[3], &P[3][3], &z[3], &zp[3], H + 3 * N6 + 3, &R[3][3], &angle[3],
-                 &y_out[3], &S_out[3][3], &nis_e}};
-            int st[2];
-            ekf_update3_pair(blk, st);
-            kc = st[0];
-            ke = st[1];
+    if (image < 0) return -1;
+    int finite = 1;
+    for (int j = 0; j < 3; j++) {
+        if (isfinite(z[j])) {
+            mask[j] = 1;
         } else {
-            kc = ekf_update3(&x[0], &P[0][0], &z[0], &zp[0], H, &R[0][0], &mask[0],
-                             &angle[0], &y_out[0], &S_out[0][0], &nis_c);
-            ke = ekf_update3(&x[3], &P[3][3], &z[3], &zp[3], H + 3 * N6 + 3, &R[3][3],
-                             &mask[3], &angle[3], &y_out[3], &S_out[3][3], &nis_e);
+            ++*rejected;
+            finite = 0;
         }
-        if (kc < 0 || ke < 0) {
+    }
+    if (finite) return image;
+    mask[0] = mask[1] = mask[2] = 0;
+    return -1;
+}
+
+/* Mode odometry with all three encoder readings: the limit of an uninformative velocity
+ * prediction (ftc_gym.estimation.modes), v = E^-1 z_enc, P_vv = E^-1 R_enc E^-T and a
+ * zero pose/velocity cross-covariance; the pose keeps its prediction. */
+static inline void odometry_velocity(const ftc_filter_params *fp, const double z[N6],
+                                     double x[N6], double P[N6][N6]) {
+    const double (*einv)[3] = fp->encoder_inverse;
+    double R[N6][N6];
+    measurement_covariance(z, 0.0, fp->encoder_slope, fp->encoder_floor, 1.0, 1.0, R);
+    for (int a = 0; a < 3; a++) {
+        double acc = 0.0;
+        for (int b = 0; b < 3; b++) acc += einv[a][b] * z[3 + b];
+        x[3 + a] = acc;
+    }
+    for (int a = 0; a < 3; a++)
+        for (int b = 0; b < 3; b++) {
+            double acc = 0.0;
+            for (int q = 0; q < 3; q++) acc += einv[a][q] * R[3 + q][3 + q] * einv[b][q];
+            P[3 + a][3 + b] = acc;
+        }
+    for (int a = 0; a < 3; a++)
+        for (int b = 0; b < 3; b++) {
+            P[a][3 + b] = 0.0;
+            P[3 + b][a] = 0.0;
+        }
+}
+
+/* zp = h(x) of eq. 31: the pose, and the encoder readings E v of the velocity (eq. 30). */
+static inline void predicted_measurement(const ftc_filter_params *fp, const double x[N6],
+                                         double zp[N6]) {
+    zp[0] = x[FTC_X];
+    zp[1] = x[FTC_Y];
+    zp[2] = x[FTC_THETA];
+    for (int i = 0; i < 3; i++) {
+        const double *e = fp->encoder_matrix[i];
+        zp[3 + i] = e[0] * x[FTC_XDOT] + e[1] * x[FTC_YDOT] + e[2] * x[FTC_THETADOT];
+    }
+}
+
+/* f's innovation and its covariance, compacted: the kc camera rows, then the ke encoder
+ * rows of y_out and S_out (the blocks' outputs); the rest zero. */
+static inline void store_innovation(ftc_ekf *f, int kc, int ke, const double y_out[N6],
+                                    const double S_out[N6][N6]) {
+    /* ekf_update3 wrote each block's 3 x 3 of S_out before returning its rows (<= 3);
+     * GCC, once the loops are unrolled, cannot prove it and warns */
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+    memset(f->innovation, 0, sizeof(f->innovation));
+    memset(f->innovation_cov, 0, sizeof(f->innovation_cov));
+    for (int a = 0; a < kc; a++) {
+        f->innovation[a] = y_out[a];
+        for (int b = 0; b < kc; b++) f->innovation_cov[a][b] = S_out[a][b];
+    }
+    for (int a = 0; a < ke; a++) {
+        f->innovation[kc + a] = y_out[3 + a];
+        for (int b = 0; b < ke; b++) f->innovation_cov[kc + a][kc + b] = S_out[3 + a][3 + b];
+    }
+#pragma GCC diagnostic pop
+}
+
+/* The update (eq. 10-12, 16, 18) with the rows where mask: R of eq. 32 (d: the predicted
+ * pose's distance to the fused image's centre, image >= 0), h(x) of eq. 31, then the
+ * camera rows on the pose and the encoder rows on the velocity as two 3-state updates
+ * (after eq. 27's prediction the pose/velocity cross-covariance is exactly zero and H of
+ * eq. 33 is block diagonal), the innovation stored in f. Returns the rows used, or -1
+ * when an S was not positive definite; *nis = y^T S^-1 y. */
+static inline int64_t measurement_update(const ftc_filter_params *fp, const ftc_image *images,
+                                         int64_t image, double z[N6], const int mask[N6],
+                                         ftc_ekf *f, double *nis) {
+    double *x = f->mean;
+    double R[N6][N6], S_out[N6][N6], zp[N6], y_out[N6], nis_c, nis_e;
+    int angle[N6], st[2];
+    double d = 0.0;
+    if (image >= 0) {
+        const ftc_image *im = &images[image];
+        d = hypot(x[0] - 0.5 * (im->x1 + im->x2), x[1] - 0.5 * (im->y1 + im->y2));
+    }
+    measurement_covariance(z, d, fp->encoder_slope, fp->encoder_floor, fp->camera_slope,
+                           fp->camera_floor, R);
+    for (int j = 0; j < N6; j++) {
+        if (!mask[j]) z[j] = 0.0; /* dropped rows: keep NaN out of all arithmetic */
+        angle[j] = j == 2 && fp->wrap_innovation;
+    }
+    predicted_measurement(fp, x, zp);
+    const double *H = &fp->measurement_jacobian[0][0];
+    const ftc_block blk[2] = {
+        {&x[0], &f->cov[0][0], &z[0], &zp[0], H, &R[0][0], &angle[0], &y_out[0], &S_out[0][0],
+         &nis_c},
+        {&x[3], &f->cov[3][3], &z[3], &zp[3], H + 3 * N6 + 3, &R[3][3], &angle[3], &y_out[3],
+         &S_out[3][3], &nis_e}};
+    if (mask[0] && mask[1] && mask[2] && mask[3] && mask[4] && mask[5]) {
+        ekf_update3_pair(blk, st); /* a camera fix and all encoders: both blocks together */
+    } else {
+        st[0] = ekf_update3(&blk[0], &mask[0]);
+        st[1] = ekf_update3(&blk[1], &mask[3]);
+    }
+    if (st[0] < 0 || st[1] < 0) return -1;
+    store_innovation(f, st[0], st[1], y_out, (const double(*)[N6])S_out);
+    *nis = nis_c + nis_e;
+    return st[0] + st[1];
+}
+
+void ftc_ekf_step(const ftc_filter_params *fp, const ftc_image *images, const ftc_packet *pk,
+                  ftc_ekf *f) {
+    double *x = f->mean;
+    double z[N6];
+    int mask[N6];
+    int64_t rejected = 0, rows = 0;
+    double nis = 0.0;
+    f->bad = 0;
+    predict(fp, pk, x, f->cov);
+    const int64_t image = assemble_measurement(fp, images, pk, x, z, mask, &rejected);
+    if (fp->mode == FTC_MODE_ODOMETRY) {
+        if (mask[3] && mask[4] && mask[5]) odometry_velocity(fp, z, x, f->cov);
+    } else if (fp->mode != FTC_MODE_MODEL) {
+        rows = measurement_update(fp, images, image, z, mask, f, &nis);
+        if (rows < 0) {
             f->bad = 1;
             return;
         }
-        rows = kc + ke;
-        nis = nis_c + nis_e;
-        /* ekf_update3 wrote each block's 3 x 3 of S_out before returning its rows (<= 3);
-         * GCC, once the loops are unrolled, cannot prove it and warns */
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
-        memset(f->innovation, 0, sizeof(f->innovation));
-        memset(f->innovation_cov, 0, sizeof(f->innovation_cov));
-        for (int a = 0; a < kc; a++) {
-            f->innovation[a] = y_out[a];
-            for (int b = 0; b < kc; b++) f->innovation_cov[a][b] = S_out[a][b];
-        }
-        for (int a = 0; a < ke; a++) {
-            f->innovation[kc + a] = y_out[3 + a];
-            for (int b = 0; b < ke; b++) f->innovation_cov[kc + a][kc + b] = S_out[3 + a][3 + b];
-        }
-#pragma GCC diagnostic pop
     }
     for (int j = 0; j < N6; j++)
         if (!isfinite(x[j])) {
@@ -603,6 +567,6 @@ void ftc_ekf_step(const ftc_filter_params *fp, const ftc_image *images, const ft
         }
     f->nis = nis;
     f->rows = rows;
-    f->fused = (cam_ok && rows > 3) ? 1 : 0;
+    f->fused = (image >= 0 && rows > 3) ? 1 : 0;
     f->rejected = rejected;
 }
