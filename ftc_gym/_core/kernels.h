@@ -14,7 +14,7 @@
  * its own. The same operations in the same order. */
 #define FTC_UNROLL _Pragma("GCC unroll 16")
 
-/* Python's max(a, b) / min(a, b) as numba compiles them: b when b > a (b < a), else a. */
+/* max(a, b) / min(a, b) as Python's builtins pick: b when b > a (b < a), else a. */
 static inline double ftc_max(double a, double b) { return b > a ? b : a; }
 static inline double ftc_min(double a, double b) { return b < a ? b : a; }
 /* min(max(v, lo), hi) */
@@ -35,8 +35,8 @@ static inline double ftc_wrap(double a) {
 }
 
 /* Solve S[p] X = B[p] in place of B[p] by Cholesky for the Q problems p (1 or 2): S[p]
- * (k x k, row stride k) becomes its lower factor, B[p] is k x c (row stride c). Each
- * value by the operations of ftc_gym.estimation.ekf.cholesky_solve_inplace; with Q = 2
+ * (k x k, row stride k) becomes its lower factor L, column by column; B[p] is k x c (row
+ * stride c), each column solved forward (L w = b), then backward (L^T x = w). With Q = 2
  * the problems' independent chains side by side (their divisions and square roots
  * overlap). ok[p] becomes 0 when S[p] is not positive definite (its B[p] is then not a
  * solution; nothing else is touched). The one Cholesky solve of the filter and scoring. */

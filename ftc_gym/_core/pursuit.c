@@ -1,6 +1,6 @@
-/* The pure-pursuit path follower (paper section 5) and its PIDs (eq. 34-37), batched; the
- * same operations in the same order as the numba kernel it replaces
- * (ftc_gym.agents.pure_pursuit), so the commands are bit-identical. */
+/* The pure-pursuit path follower (paper section 5) and its PIDs (eq. 34-37), batched, as
+ * ftc_gym.agents.pure_pursuit.PurePursuit runs it; the commands are bit-identical to the
+ * goldens in tests/golden/pursuit.npz (tests/test_pursuit_core.py). */
 #include <math.h>
 
 #include "core.h"

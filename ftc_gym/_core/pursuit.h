@@ -52,7 +52,7 @@ typedef struct ftc_pursuit {
  * poses (n x 3: x, y in, theta rad) on the path path[0..n_path_points) with waypoint
  * headings (rad, NaN: face the direction of travel), updating ctrl[0..n) in place. A
  * robot with a non-finite pose gets zero commands and its state is not touched.
- * Reproduces the numba pure_pursuit_step the package used to run, bit for bit. */
+ * Bit-identical to the goldens in tests/golden/pursuit.npz (tests/test_pursuit_core.py). */
 void ftc_pursuit_step(const ftc_pursuit_params *p, const ftc_path_point *path,
                       const double *headings, const double *poses, ftc_pursuit *ctrl,
                       double *out, int64_t n);

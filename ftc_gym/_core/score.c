@@ -1,6 +1,6 @@
 /* The scoring layer, the only one that sees both the truth and the estimate: this step's
- * error, NEES and the episode's accumulators, as ftc_gym.estimation.localizer scores a
- * step and ftc_gym.estimation.metrics.accumulate adds it, in the same order. */
+ * error, NEES and the episode's accumulators, added as ftc_gym.estimation.metrics.accumulate
+ * adds them, in the same order; bit-identical to the goldens in tests/golden/core.json. */
 #include <math.h>
 
 #include "core.h"
@@ -13,7 +13,7 @@ void ftc_score_update(const ftc_ekf *f, const double truth[FTC_STATE_DIM], ftc_s
     err[FTC_THETA] = ftc_wrap(err[FTC_THETA]);
     /* NEES = err^T P^-1 err. P is block diagonal in every mode by construction (the
      * prediction zeroes the pose/velocity cross-covariance, the updates are per block,
-     * odometry mode zeroes it): two 3x3 solves, as the numba filter does. */
+     * odometry mode zeroes it): two 3x3 solves. */
     double l1[3][3], l2[3][3], s1[3], s2[3];
     FTC_UNROLL
     for (int a = 0; a < 3; a++) {

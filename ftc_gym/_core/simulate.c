@@ -1,5 +1,6 @@
-/* The simulation layer: wheel saturation and the 1 ms truth (paper eq. 22-26), as
- * ftc_gym.simulator.control_step and ftc_gym.dynamics do it, in the same order. */
+/* The simulation layer: wheel saturation and the 1 ms truth (paper eq. 22-26), with
+ * ftc_gym.dynamics' operations in the same order; bit-identical to the goldens in
+ * tests/golden/core.json. */
 #include <math.h>
 
 #include "core.h"
@@ -48,8 +49,8 @@ void ftc_simulate(const ftc_params *p, ftc_robot *r, const double action[FTC_WHE
     const double sv = r->own_model ? r->std_vel : p->std_vel;
     ftc_stream_state st = ftc_stream_load(r->rng[FTC_STREAM_PROCESS]);
     /* The process normals (six per truth step) are drawn a block of truth steps at a
-     * time, then the block is integrated: the same numbers in the same order as numba's
-     * one block of 6 * substeps, and the integration's sin/cos calls overlap without
+     * time, then the block is integrated: the same numbers in the same order as drawing
+     * all 6 * substeps at once, and the integration's sin/cos calls overlap without
      * the draws' branch mispredictions between them (~1.6x faster than interleaved). */
     double z[FTC_STATE_DIM * FTC_SUBSTEP_BLOCK];
     for (int64_t k0 = 0; k0 < p->substeps; k0 += FTC_SUBSTEP_BLOCK) {
