@@ -182,8 +182,9 @@ def drive(
     for k in range(steps):
         sim.step(driving_actions(k, n))
         p = sim.packets
-        if k % 13 == 5:  # dropped readings: an encoder, a whole or a partial camera fix
+        if k % 13 == 5:  # dropped readings: one or two encoders, a partial camera fix
             p["encoders"][k % n, k % 3] = np.nan
+            p["encoders"][(k + 2) % n, [k % 3, (k + 1) % 3]] = np.nan
             p["camera"][(k + 1) % n, k % 3] = np.nan
             p["camera_valid"][(k + 1) % n] = 1
             p["image"][(k + 1) % n] = 0
@@ -220,14 +221,21 @@ def compare(ekf: np.ndarray, oracles: list) -> float:
 @pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("cfg", sorted(CONFIGS))
 def test_c_filter_equals_the_oracle(cfg: str, mode: str) -> None:
-    fused = rows = 0
+    fused = 0
+    rows: set[int] = set()
     for ekf, oracles in drive(cfg, mode, 300):
         compare(ekf, oracles)
         fused += int(ekf["fused"].sum())
-        rows += int(ekf["rows"].sum())
-    # the run exercised what it compares
+        rows.update(ekf["rows"].tolist())
+    # the run exercised what it compares: updates with 1, 2 and 3 encoder rows, and with
+    # a camera fix besides
     assert (fused > 100) == (mode == "model+odometry+camera")
-    assert (rows > 0) == (mode in ("model+odometry", "model+odometry+camera"))
+    if mode == "model+odometry+camera":
+        assert rows >= {1, 2, 3, 4, 5, 6}
+    elif mode == "model+odometry":
+        assert rows == {1, 2, 3}
+    else:
+        assert rows == {0}
 
 
 def test_c_filter_equals_the_oracle_with_float64_readings() -> None:
