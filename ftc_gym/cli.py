@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 from ftc_gym.agents.rl import ALGOS
 from ftc_gym.experiments.benchmark_rl import ENTRY_NAMES
+from ftc_gym.output import check_file, check_folder
 from ftc_gym.progress import slow_start_notice
 from ftc_gym.regimes import OBSERVATIONS
 
@@ -25,6 +26,7 @@ __all__ = [
     "parse_env_kwargs",
     "evaluation_overrides",
     "benchmark_config_from_args",
+    "COMMANDS",
 ]
 
 
@@ -101,289 +103,6 @@ def profile_from_args(args: argparse.Namespace) -> Profile:
         if getattr(args, flag.lstrip("-").replace("-", "_")):
             changes[name] = not getattr(Profile(), name)
     return dataclasses.replace(base, **changes)
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``ftc-gym``."""
-    p = argparse.ArgumentParser(prog="ftc-gym", description=__doc__)
-    sub = p.add_subparsers(dest="command", required=True)
-    r = sub.add_parser("reproduce", help="reproduce the paper's tables and figures")
-    r.add_argument(
-        "--trials",
-        type=_positive_int("--trials", 2),
-        default=100,
-        help="trials per localization mode (default 100, as the paper)",
-    )
-    r.add_argument(
-        "--seed",
-        type=_positive_int("--seed", 0),
-        default=0,
-        help="trial i of every mode uses seed + i (default 0)",
-    )
-    r.add_argument(
-        "--workers",
-        type=_positive_int("--workers", 1),
-        default=None,
-        help="worker processes (default: all cores); with --backend ray the batches per "
-        "group of trials and a local instance's CPUs (default: the cluster's CPUs); "
-        "results do not depend on it",
-    )
-    r.add_argument(
-        "--backend",
-        choices=("local", "ray"),
-        default="local",
-        help="where the trials run: local processes (default) or Ray tasks (needs the ray "
-        "extra: pip install 'ftc_gym[ray]'); results are identical",
-    )
-    r.add_argument(
-        "--address",
-        default=None,
-        help="with --backend ray: the Ray cluster to run on (auto, HOST:6379 or "
-        "ray://HOST:10001; default: start a local Ray instance for the run)",
-    )
-    r.add_argument("--out", default="results", help="output folder (default ./results)")
-    r.add_argument(
-        "--reference-code",
-        action="store_true",
-        help="behave exactly like the paper's reference implementation: all of the "
-        "options below (see ftc_gym/experiments/profiles.py)",
-    )
-    for flag, help_text in _PROFILE_FLAGS.values():
-        r.add_argument(flag, action="store_true", help=help_text)
-    r.add_argument("--no-figures", action="store_true", help="the two tables only")
-    r.add_argument("--quick", action="store_true", help="few trials, for a look in seconds")
-    r.add_argument("--no-progress", action="store_true", help="no progress bar")
-
-    c = sub.add_parser(
-        "reference-check",
-        help="the --reference-code profile against a plain-numpy "
-        "transcription of the reference loop, statistically",
-    )
-    c.add_argument(
-        "--trials",
-        type=_positive_int("--trials", 2),
-        default=100,
-        help="trials per localization mode (default 100)",
-    )
-    c.add_argument(
-        "--sweep-trials",
-        type=_positive_int("--sweep-trials", 2),
-        default=10,
-        help="trials per filter period of the sweep (default 10)",
-    )
-    c.add_argument("--seed", type=_positive_int("--seed", 0), default=0)
-    c.add_argument(
-        "--workers",
-        type=_positive_int("--workers", 1),
-        default=None,
-        help="worker processes (default: all cores)",
-    )
-    c.add_argument("--out", default=None, help="also write the report to this file")
-    c.add_argument("--no-progress", action="store_true", help="no progress bar")
-
-    t = sub.add_parser("train", help="train a Stable-Baselines3 policy (needs the rl extra)")
-    t.add_argument(
-        "--algo",
-        choices=ALGOS,
-        default="ppo",
-        help="ppo, sac, or ppo_lstm (sb3-contrib's RecurrentPPO)",
-    )
-    t.add_argument(
-        "--timesteps",
-        type=_positive_int("--timesteps", 1),
-        default=None,
-        help="total env steps (default: the conf file's n_timesteps); rounded up to whole "
-        "rollouts (PPO: n_envs x n_steps), announced before training",
-    )
-    t.add_argument("--seed", type=_positive_int("--seed", 0), default=0)
-    t.add_argument(
-        "--out",
-        default="runs/ppo",
-        help="run folder: model.zip, vecnormalize.pkl, policy.json + policy.pt, "
-        "training.json, Monitor CSVs (default runs/ppo)",
-    )
-    t.add_argument(
-        "--vec",
-        choices=("native", "subproc", "dummy"),
-        default="native",
-        help="native vector env (default, fastest), SubprocVecEnv or DummyVecEnv",
-    )
-    t.add_argument(
-        "--observation",
-        choices=OBSERVATIONS,
-        default="estimate",
-        help="what the policy sees (the regimes of ftc_gym.regimes): estimate "
-        "(default), estimate_no_var, truth (an oracle), raw (the sensor "
-        "packet), raw_features (the packet and the path features)",
-    )
-    t.add_argument(
-        "--n-envs",
-        type=_positive_int("--n-envs", 1),
-        default=None,
-        help="envs stepped together (default: the conf file's n_envs)",
-    )
-    t.add_argument(
-        "--conf-file",
-        default=None,
-        help="rl-baselines3-zoo hyperparameter file (default agents/zoo/<algo>.yml)",
-    )
-    _env_kwargs_flag(t, "training env settings on top of the conf file's env_kwargs")
-    t.add_argument(
-        "--tensorboard",
-        metavar="DIR",
-        default=None,
-        help="write TensorBoard logs to DIR/<ALGO>_<k> (tensorboard --logdir DIR)",
-    )
-    t.add_argument(
-        "--eval-freq",
-        type=_positive_int("--eval-freq", 0),
-        default=0,
-        help="evaluate every N env steps on a separate env (default 0: never); "
-        "the best policy goes to OUT/best",
-    )
-    t.add_argument(
-        "--eval-episodes",
-        type=_positive_int("--eval-episodes", 1),
-        default=10,
-        help="episodes per periodic evaluation (default 10)",
-    )
-    t.add_argument(
-        "--eval-seed",
-        type=_positive_int("--eval-seed", 0),
-        default=200_000,
-        help="periodic evaluation episode k uses seed EVAL_SEED + k (default "
-        "200000: neither training's nor ftc-gym evaluate's seeds)",
-    )
-    t.add_argument(
-        "--checkpoint-freq",
-        type=_positive_int("--checkpoint-freq", 0),
-        default=100_000,
-        help="save SB3 checkpoints every N env steps (default 100000; 0: none)",
-    )
-    t.add_argument(
-        "--no-progress",
-        action="store_true",
-        help="no progress bar: a line per tenth of the run instead",
-    )
-
-    e = sub.add_parser("evaluate", help="evaluate policies on the same held-out seeds")
-    e.add_argument(
-        "--policy",
-        action="append",
-        required=True,
-        help="shipped (PPO on the estimate) | shipped-truth (the oracle) | robust (PPO on "
-        "the estimate, trained under randomized noise) | pure-pursuit | PATH (repeatable)",
-    )
-    e.add_argument("--episodes", type=_positive_int("--episodes", 1), default=100)
-    e.add_argument(
-        "--seed",
-        type=_positive_int("--seed", 0),
-        default=100_000,
-        help="first seed (default 100000: never used in training)",
-    )
-    e.add_argument("--out", default="eval")
-    e.add_argument(
-        "--trust-pickle",
-        action="store_true",
-        help="allow SB3 .zip / .pkl files: loading them RUNS CODE from the file "
-        "(only for files you trust); the project's own format needs no trust",
-    )
-    e.add_argument(
-        "--conf-file",
-        default=None,
-        help="evaluate every policy on this zoo file's env_kwargs (without its "
-        "curriculum and reward weights)",
-    )
-    _env_kwargs_flag(e, "env settings for every policy, on top of what each was trained on")
-    e.add_argument(
-        "--env",
-        action="append",
-        default=None,
-        metavar="KEY=VALUE",
-        help="one env setting for every policy, on top of what each was trained "
-        "on and of --env-kwargs (repeatable: --env camera.fov_deg=90 --env "
-        "path=cycle); validated as gymnasium.make's keywords, an unknown key or a "
-        "bad value is refused before any episode runs: " + _ENV_KWARGS_FORMS,
-    )
-    e.add_argument(
-        "--noise-scale",
-        type=_finite_float("--noise-scale"),
-        default=None,
-        metavar="X",
-        help="evaluate at noise scale X: every noise variance of the "
-        "world times X (0: noise-free; the same as --env noise_scale=X); the "
-        "policies' filters keep their own noise model",
-    )
-    e.add_argument("--no-progress", action="store_true", help="no progress bar")
-    b = sub.add_parser(
-        "benchmark-rl",
-        help="train PPO in every observation regime and a "
-        "recurrent policy on raw sensors, evaluate all under noise and camera "
-        "dropout (needs the rl extra; about an hour by default)",
-    )
-    b.add_argument(
-        "--quick",
-        action="store_true",
-        help="2 seeds of 8192 steps, 10 episodes at noise 1 and 16 and with "
-        "dropout: a look in a minute or two (what CI runs)",
-    )
-    b.add_argument(
-        "--out",
-        default="results/benchmark_rl",
-        help="output folder (default results/benchmark_rl); finished runs found "
-        "there with the same settings are reused",
-    )
-    b.add_argument(
-        "--entries",
-        nargs="+",
-        default=None,
-        metavar="ALGO/REGIME",
-        help="policy families (default all: " + ", ".join(ENTRY_NAMES) + ")",
-    )
-    b.add_argument(
-        "--seeds",
-        type=_positive_int("--seeds", 1),
-        default=None,
-        help="training seeds per family (default 5)",
-    )
-    b.add_argument(
-        "--timesteps",
-        type=_positive_int("--timesteps", 1),
-        default=None,
-        help="env steps per training run (default 1000000)",
-    )
-    b.add_argument(
-        "--episodes",
-        type=_positive_int("--episodes", 1),
-        default=None,
-        help="held-out evaluation episodes per condition (default 100)",
-    )
-    b.add_argument(
-        "--noise-scales",
-        nargs="+",
-        type=_finite_float("--noise-scales"),
-        default=None,
-        metavar="X",
-        help="noise-scale conditions (default 0.5 1 2 4 8 16)",
-    )
-    b.add_argument(
-        "--workers",
-        type=_positive_int("--workers", 1),
-        default=None,
-        help="training runs at a time, one core each (default 2)",
-    )
-    b.add_argument(
-        "--conf-dir",
-        default=None,
-        metavar="DIR",
-        help="a folder of zoo files (<algo>.yml: hyperparameters and training env "
-        "settings; default the shipped agents/zoo)",
-    )
-    b.add_argument(
-        "--no-references", action="store_true", help="skip pure pursuit and the shipped policies"
-    )
-    b.add_argument("--no-progress", action="store_true", help="no progress bar")
-    return p
 
 
 def benchmark_config_from_args(args: argparse.Namespace) -> Any:
@@ -516,169 +235,542 @@ def evaluation_overrides(
     return out
 
 
+def _fail(command: str, exc: BaseException) -> int:
+    """Print ``exc`` as the command's error; the exit status of a refused command."""
+    print(f"ftc-gym {command}: error: {exc}", file=sys.stderr)
+    return 2
+
+
+# -- reproduce -----------------------------------------------------------------------------
+def add_reproduce(sub: Any) -> None:
+    """``ftc-gym reproduce``: the paper's tables and figures."""
+    r = sub.add_parser("reproduce", help="reproduce the paper's tables and figures")
+    r.add_argument(
+        "--trials",
+        type=_positive_int("--trials", 2),
+        default=100,
+        help="trials per localization mode (default 100, as the paper)",
+    )
+    r.add_argument(
+        "--seed",
+        type=_positive_int("--seed", 0),
+        default=0,
+        help="trial i of every mode uses seed + i (default 0)",
+    )
+    r.add_argument(
+        "--workers",
+        type=_positive_int("--workers", 1),
+        default=None,
+        help="worker processes (default: all cores); with --backend ray the batches per "
+        "group of trials and a local instance's CPUs (default: the cluster's CPUs); "
+        "results do not depend on it",
+    )
+    r.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="where the trials run: local processes (default) or Ray tasks (needs the ray "
+        "extra: pip install 'ftc_gym[ray]'); results are identical",
+    )
+    r.add_argument(
+        "--address",
+        default=None,
+        help="with --backend ray: the Ray cluster to run on (auto, HOST:6379 or "
+        "ray://HOST:10001; default: start a local Ray instance for the run)",
+    )
+    r.add_argument("--out", default="results", help="output folder (default ./results)")
+    r.add_argument(
+        "--reference-code",
+        action="store_true",
+        help="behave exactly like the paper's reference implementation: all of the "
+        "options below (see ftc_gym/experiments/profiles.py)",
+    )
+    for flag, help_text in _PROFILE_FLAGS.values():
+        r.add_argument(flag, action="store_true", help=help_text)
+    r.add_argument("--no-figures", action="store_true", help="the two tables only")
+    r.add_argument("--quick", action="store_true", help="few trials, for a look in seconds")
+    r.add_argument("--no-progress", action="store_true", help="no progress bar")
+    r.set_defaults(run=run_reproduce)
+
+
+def _check_backend(args: argparse.Namespace) -> None:
+    if args.backend == "ray":
+        from ftc_gym.experiments.runner import import_ray
+
+        try:
+            import_ray("--backend ray")
+        except ImportError as exc:
+            raise ValueError(str(exc)) from exc
+    elif args.address is not None:
+        raise ValueError(f"--address ({args.address!r}) needs --backend ray")
+
+
+def run_reproduce(args: argparse.Namespace) -> int:
+    """Run ``ftc-gym reproduce``; print where the results went and a line per mode."""
+    from ftc_gym.experiments.reproduce import reproduce
+
+    try:
+        check_folder(args.out, "--out")
+        _check_backend(args)
+        start = (
+            "starting Ray and its workers"
+            if args.backend == "ray"
+            else "starting the worker processes"
+        )
+        with slow_start_notice(f"ftc-gym reproduce: {start}", enabled=not args.no_progress):
+            res = reproduce(
+                out=args.out,
+                trials=args.trials,
+                seed=args.seed,
+                workers=args.workers,
+                figures_on=not args.no_figures,
+                quick=args.quick,
+                progress=not args.no_progress,
+                profile=profile_from_args(args),
+                backend=args.backend,
+                address=args.address,
+            )
+    except (ValueError, ConnectionError) as exc:  # ConnectionError: --address
+        return _fail("reproduce", exc)
+    print(f"wrote {res['out']}/report.md, trials.csv, summary.json in {res['elapsed_s']:.1f} s")
+    for m, v in res["summary"].items():
+        print(
+            f"  {m:24s} paper_xy {v['paper_xy']['mean']:.3f}  rmse_xy "
+            f"{v['rmse_xy']['mean']:.3f}  rmse_theta {v['rmse_theta']['mean']:.4f}  "
+            f"rmse_xdot {v['rmse_xdot']['mean']:.4f}"
+        )
+    return 0
+
+
+# -- reference-check -----------------------------------------------------------------------
+def add_reference_check(sub: Any) -> None:
+    """``ftc-gym reference-check``: the reference profile against the numpy transcription."""
+    c = sub.add_parser(
+        "reference-check",
+        help="the --reference-code profile against a plain-numpy "
+        "transcription of the reference loop, statistically",
+    )
+    c.add_argument(
+        "--trials",
+        type=_positive_int("--trials", 2),
+        default=100,
+        help="trials per localization mode (default 100)",
+    )
+    c.add_argument(
+        "--sweep-trials",
+        type=_positive_int("--sweep-trials", 2),
+        default=10,
+        help="trials per filter period of the sweep (default 10)",
+    )
+    c.add_argument(
+        "--seed",
+        type=_positive_int("--seed", 0),
+        default=0,
+        help="trial i of every mode (and of every period of the sweep) uses seed + i (default 0)",
+    )
+    c.add_argument(
+        "--workers",
+        type=_positive_int("--workers", 1),
+        default=None,
+        help="worker processes (default: all cores)",
+    )
+    c.add_argument(
+        "--out", default=None, help="also write the report to this file (checked before the run)"
+    )
+    c.add_argument("--no-progress", action="store_true", help="no progress bar")
+    c.set_defaults(run=run_reference_check)
+
+
+def run_reference_check(args: argparse.Namespace) -> int:
+    """Run ``ftc-gym reference-check``; print the report (and write it to ``--out``)."""
+    import os
+
+    from ftc_gym.experiments.reference_loop import reference_check
+
+    out = None
+    if args.out is not None:
+        try:
+            out = check_file(args.out, "--out")
+        except ValueError as exc:
+            return _fail("reference-check", exc)
+    text = reference_check(
+        args.trials,
+        args.sweep_trials,
+        args.seed,
+        args.workers or os.cpu_count() or 1,
+        progress=not args.no_progress,
+    )
+    print(text)
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text)
+    return 0
+
+
+# -- train ---------------------------------------------------------------------------------
+def add_train(sub: Any) -> None:
+    """``ftc-gym train``: a Stable-Baselines3 policy."""
+    t = sub.add_parser("train", help="train a Stable-Baselines3 policy (needs the rl extra)")
+    t.add_argument(
+        "--algo",
+        choices=ALGOS,
+        default="ppo",
+        help="ppo, sac, or ppo_lstm (sb3-contrib's RecurrentPPO)",
+    )
+    t.add_argument(
+        "--timesteps",
+        type=_positive_int("--timesteps", 1),
+        default=None,
+        help="total env steps (default: the conf file's n_timesteps); rounded up to whole "
+        "rollouts (PPO: n_envs x n_steps), announced before training",
+    )
+    t.add_argument(
+        "--seed",
+        type=_positive_int("--seed", 0),
+        default=0,
+        help="the model's seed; training env i starts from seed + i (default 0)",
+    )
+    t.add_argument(
+        "--out",
+        default="runs/ppo",
+        help="run folder, new or empty: model.zip, vecnormalize.pkl, policy.json + "
+        "policy.pt, training.json, Monitor CSVs (default runs/ppo)",
+    )
+    t.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace a previous run in --out (all of it: best/, checkpoints/ and "
+        "evaluations.npz too), once the new run is done",
+    )
+    t.add_argument(
+        "--vec",
+        choices=("native", "subproc", "dummy"),
+        default="native",
+        help="native vector env (default, fastest), SubprocVecEnv or DummyVecEnv",
+    )
+    t.add_argument(
+        "--observation",
+        choices=OBSERVATIONS,
+        default="estimate",
+        help="what the policy sees (the regimes of ftc_gym.regimes): estimate "
+        "(default), estimate_no_var, truth (an oracle), raw (the sensor "
+        "packet), raw_features (the packet and the path features)",
+    )
+    t.add_argument(
+        "--n-envs",
+        type=_positive_int("--n-envs", 1),
+        default=None,
+        help="envs stepped together (default: the conf file's n_envs)",
+    )
+    t.add_argument(
+        "--conf-file",
+        default=None,
+        help="rl-baselines3-zoo hyperparameter file (default agents/zoo/<algo>.yml)",
+    )
+    _env_kwargs_flag(t, "training env settings on top of the conf file's env_kwargs")
+    _add_train_logging(t)
+    t.set_defaults(run=run_train)
+
+
+def _add_train_logging(t: argparse.ArgumentParser) -> None:
+    """``train``'s flags for TensorBoard, periodic evaluation, checkpoints and progress."""
+    t.add_argument(
+        "--tensorboard",
+        metavar="DIR",
+        default=None,
+        help="write TensorBoard logs to DIR/<ALGO>_<k> (tensorboard --logdir DIR)",
+    )
+    t.add_argument(
+        "--eval-freq",
+        type=_positive_int("--eval-freq", 0),
+        default=0,
+        help="evaluate every N env steps on a separate env (default 0: never); "
+        "the best policy goes to OUT/best",
+    )
+    t.add_argument(
+        "--eval-episodes",
+        type=_positive_int("--eval-episodes", 1),
+        default=10,
+        help="episodes per periodic evaluation (default 10)",
+    )
+    t.add_argument(
+        "--eval-seed",
+        type=_positive_int("--eval-seed", 0),
+        default=200_000,
+        help="periodic evaluation episode k uses seed EVAL_SEED + k (default "
+        "200000: neither training's nor ftc-gym evaluate's seeds)",
+    )
+    t.add_argument(
+        "--checkpoint-freq",
+        type=_positive_int("--checkpoint-freq", 0),
+        default=100_000,
+        help="save SB3 checkpoints every N env steps (default 100000; 0: none)",
+    )
+    t.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress bar: a line per tenth of the run instead",
+    )
+
+
+def run_train(args: argparse.Namespace) -> int:
+    """Run ``ftc-gym train``; print where the model went."""
+    from ftc_gym.agents.rl import train
+
+    try:
+        check_folder(args.out, "--out")
+        env_kwargs = parse_env_kwargs(args.env_kwargs)
+        with slow_start_notice(
+            "ftc-gym train: loading torch and stable-baselines3, building the envs",
+            enabled=not args.no_progress,
+        ):
+            res = train(
+                args.algo,
+                args.timesteps,
+                args.seed,
+                args.out,
+                args.vec,
+                args.observation,
+                args.n_envs,
+                checkpoint_freq=args.checkpoint_freq,
+                progress_bar=not args.no_progress,
+                env_kwargs=env_kwargs,
+                conf_file=args.conf_file,
+                tensorboard_log=args.tensorboard,
+                eval_freq=args.eval_freq,
+                eval_episodes=args.eval_episodes,
+                eval_seed=args.eval_seed,
+                overwrite=args.overwrite,
+            )
+    except (ValueError, TypeError, FileNotFoundError) as exc:  # TypeError: unknown options
+        return _fail("train", exc)
+    print(
+        f"saved {res.model_path} after {res.timesteps} steps in {res.wall_time_s:.1f} s "
+        f"({res.fps:.0f} steps/s)"
+        + (f"; best evaluated policy in {res.best_path}" if res.best_path else "")
+    )
+    return 0
+
+
+# -- evaluate ------------------------------------------------------------------------------
+def add_evaluate(sub: Any) -> None:
+    """``ftc-gym evaluate``: policies on the same held-out seeds."""
+    e = sub.add_parser("evaluate", help="evaluate policies on the same held-out seeds")
+    e.add_argument(
+        "--policy",
+        action="append",
+        required=True,
+        help="shipped (PPO on the estimate) | shipped-truth (the oracle) | robust (PPO on "
+        "the estimate, trained under randomized noise) | pure-pursuit | PATH (repeatable)",
+    )
+    e.add_argument(
+        "--episodes",
+        type=_positive_int("--episodes", 1),
+        default=100,
+        help="episodes per policy, seeds SEED .. SEED + EPISODES - 1 (default 100)",
+    )
+    e.add_argument(
+        "--seed",
+        type=_positive_int("--seed", 0),
+        default=100_000,
+        help="first seed (default 100000: never used in training)",
+    )
+    e.add_argument(
+        "--out",
+        default="eval",
+        help="output folder: evaluation.json, evaluation.md, evaluation.png (default ./eval)",
+    )
+    e.add_argument(
+        "--trust-pickle",
+        action="store_true",
+        help="allow SB3 .zip / .pkl files: loading them RUNS CODE from the file "
+        "(only for files you trust); the project's own format needs no trust",
+    )
+    e.add_argument(
+        "--conf-file",
+        default=None,
+        help="evaluate every policy on this zoo file's env_kwargs (without its "
+        "curriculum and reward weights)",
+    )
+    _env_kwargs_flag(e, "env settings for every policy, on top of what each was trained on")
+    e.add_argument(
+        "--env",
+        action="append",
+        default=None,
+        metavar="KEY=VALUE",
+        help="one env setting for every policy, on top of what each was trained "
+        "on and of --env-kwargs (repeatable: --env camera.fov_deg=90 --env "
+        "path=cycle); validated as gymnasium.make's keywords, an unknown key or a "
+        "bad value is refused before any episode runs: " + _ENV_KWARGS_FORMS,
+    )
+    e.add_argument(
+        "--noise-scale",
+        type=_finite_float("--noise-scale"),
+        default=None,
+        metavar="X",
+        help="evaluate at noise scale X: every noise variance of the "
+        "world times X (0: noise-free; the same as --env noise_scale=X); the "
+        "policies' filters keep their own noise model",
+    )
+    e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    e.set_defaults(run=run_evaluate)
+
+
+def _evaluation_env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    """``evaluate``'s env settings: the conf file's, ``--env-kwargs``, ``--env`` and
+    ``--noise-scale``, each on top of the one before."""
+    from ftc_gym.agents.rl import merge_settings
+
+    env_kwargs = parse_env_kwargs(args.env_kwargs)
+    given = evaluation_overrides(args.env, args.noise_scale, env_kwargs)
+    if args.conf_file is not None:
+        from ftc_gym.agents.rl import conf_env_kwargs, evaluation_env_kwargs
+
+        env_kwargs = merge_settings(
+            evaluation_env_kwargs(conf_env_kwargs(args.conf_file)), env_kwargs
+        )
+    return merge_settings(env_kwargs, given)
+
+
+def run_evaluate(args: argparse.Namespace) -> int:
+    """Run ``ftc-gym evaluate``; print the table."""
+    from ftc_gym.experiments.evaluation import evaluate, table
+
+    try:
+        check_folder(args.out, "--out")
+        env_kwargs = _evaluation_env_kwargs(args)
+        with slow_start_notice(
+            "ftc-gym evaluate: loading the policies (torch)", enabled=not args.no_progress
+        ):
+            results = evaluate(
+                args.policy,
+                args.episodes,
+                args.seed,
+                args.out,
+                progress=not args.no_progress,
+                trust_pickle=args.trust_pickle,
+                env_kwargs=env_kwargs,
+            )
+    except (ValueError, TypeError, FileNotFoundError) as exc:
+        return _fail("evaluate", exc)
+    print(table(results, args.seed, args.episodes))
+    print(f"wrote {args.out}/evaluation.json, evaluation.md, evaluation.png")
+    return 0
+
+
+# -- benchmark-rl --------------------------------------------------------------------------
+def add_benchmark_rl(sub: Any) -> None:
+    """``ftc-gym benchmark-rl``: PPO in every observation regime, under noise and dropout."""
+    b = sub.add_parser(
+        "benchmark-rl",
+        help="train PPO in every observation regime and a "
+        "recurrent policy on raw sensors, evaluate all under noise and camera "
+        "dropout (needs the rl extra; 36 min by default on a 2-core machine)",
+    )
+    b.add_argument(
+        "--quick",
+        action="store_true",
+        help="2 seeds of 8192 steps, 10 episodes at noise 1 and 16 and with "
+        "dropout: a look in a minute or two (what CI runs)",
+    )
+    b.add_argument(
+        "--out",
+        default="results/benchmark_rl",
+        help="output folder (default results/benchmark_rl); finished runs found "
+        "there with the same settings are reused",
+    )
+    b.add_argument(
+        "--entries",
+        nargs="+",
+        default=None,
+        metavar="ALGO/REGIME",
+        help="policy families (default all: " + ", ".join(ENTRY_NAMES) + ")",
+    )
+    for flag, what in (
+        ("--seeds", "training seeds per family (default 5)"),
+        ("--timesteps", "env steps per training run (default 1000000)"),
+        ("--episodes", "held-out evaluation episodes per condition (default 100)"),
+    ):
+        b.add_argument(flag, type=_positive_int(flag, 1), default=None, help=what)
+    b.add_argument(
+        "--noise-scales",
+        nargs="+",
+        type=_finite_float("--noise-scales"),
+        default=None,
+        metavar="X",
+        help="noise-scale conditions (default 0.5 1 2 4 8 16)",
+    )
+    b.add_argument(
+        "--workers",
+        type=_positive_int("--workers", 1),
+        default=None,
+        help="training runs at a time, one core each (default 2)",
+    )
+    b.add_argument(
+        "--conf-dir",
+        default=None,
+        metavar="DIR",
+        help="a folder of zoo files (<algo>.yml: hyperparameters and training env "
+        "settings; default the shipped agents/zoo)",
+    )
+    b.add_argument(
+        "--no-references", action="store_true", help="skip pure pursuit and the shipped policies"
+    )
+    b.add_argument("--no-progress", action="store_true", help="no progress bar")
+    b.set_defaults(run=run_benchmark_rl)
+
+
+def run_benchmark_rl(args: argparse.Namespace) -> int:
+    """Run ``ftc-gym benchmark-rl``; print its tables."""
+    from ftc_gym.experiments.benchmark_rl import benchmark_rl
+
+    try:
+        check_folder(args.out, "--out")
+        cfg = benchmark_config_from_args(args)
+        with slow_start_notice(
+            "ftc-gym benchmark-rl: loading torch, starting the training workers",
+            enabled=not args.no_progress,
+        ):
+            doc = benchmark_rl(
+                cfg,
+                args.out,
+                progress=not args.no_progress,
+                log=lambda line: print(line, file=sys.stderr, flush=True),
+            )
+    except (ValueError, TypeError, FileNotFoundError) as exc:
+        return _fail("benchmark-rl", exc)
+    except KeyboardInterrupt:  # the workers are stopped; finished runs are on disk
+        print(
+            f"ftc-gym benchmark-rl: interrupted; the finished runs are in {args.out}/runs "
+            "and the same command picks up from them",
+            file=sys.stderr,
+        )
+        return 130
+    print((FsPath(args.out) / "benchmark.md").read_text())
+    print(
+        f"wrote {args.out}/benchmark.json, benchmark.md, benchmark.png in "
+        f"{doc['cost']['wall_time_s'] / 60:.1f} min"
+    )
+    return 0
+
+
+#: The subcommands: each adds its parser (which names its ``run_<command>``).
+COMMANDS = (add_reproduce, add_reference_check, add_train, add_evaluate, add_benchmark_rl)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``ftc-gym``."""
+    p = argparse.ArgumentParser(prog="ftc-gym", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+    for add in COMMANDS:
+        add(sub)
+    return p
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``ftc-gym`` console command."""
     args = build_parser().parse_args(argv)
-    if args.command == "reproduce":
-        from ftc_gym.experiments.reproduce import reproduce
-
-        try:
-            if args.backend == "ray":
-                from ftc_gym.experiments.runner import import_ray
-
-                try:
-                    import_ray("--backend ray")
-                except ImportError as exc:
-                    raise ValueError(str(exc)) from exc
-            elif args.address is not None:
-                raise ValueError(f"--address ({args.address!r}) needs --backend ray")
-            start = (
-                "starting Ray and its workers"
-                if args.backend == "ray"
-                else "starting the worker processes"
-            )
-            with slow_start_notice(f"ftc-gym reproduce: {start}", enabled=not args.no_progress):
-                res = reproduce(
-                    out=args.out,
-                    trials=args.trials,
-                    seed=args.seed,
-                    workers=args.workers,
-                    figures_on=not args.no_figures,
-                    quick=args.quick,
-                    progress=not args.no_progress,
-                    profile=profile_from_args(args),
-                    backend=args.backend,
-                    address=args.address,
-                )
-        except (ValueError, ConnectionError) as exc:  # ConnectionError: --address
-            print(f"ftc-gym reproduce: error: {exc}", file=sys.stderr)
-            return 2
-        print(f"wrote {res['out']}/report.md, trials.csv, summary.json in {res['elapsed_s']:.1f} s")
-        s = res["summary"]
-        for m, v in s.items():
-            print(
-                f"  {m:24s} paper_xy {v['paper_xy']['mean']:.3f}  rmse_xy "
-                f"{v['rmse_xy']['mean']:.3f}  rmse_theta {v['rmse_theta']['mean']:.4f}  "
-                f"rmse_xdot {v['rmse_xdot']['mean']:.4f}"
-            )
-        return 0
-    if args.command == "reference-check":
-        import os
-
-        from ftc_gym.experiments.reference_loop import reference_check
-
-        text = reference_check(
-            args.trials,
-            args.sweep_trials,
-            args.seed,
-            args.workers or os.cpu_count() or 1,
-            progress=not args.no_progress,
-        )
-        print(text)
-        if args.out:
-            with open(args.out, "w") as fh:
-                fh.write(text)
-        return 0
-    if args.command == "train":
-        from ftc_gym.agents.rl import train
-
-        try:
-            env_kwargs = parse_env_kwargs(args.env_kwargs)
-            with slow_start_notice(
-                "ftc-gym train: loading torch and stable-baselines3, building the envs",
-                enabled=not args.no_progress,
-            ):
-                res = train(
-                    args.algo,
-                    args.timesteps,
-                    args.seed,
-                    args.out,
-                    args.vec,
-                    args.observation,
-                    args.n_envs,
-                    checkpoint_freq=args.checkpoint_freq,
-                    progress_bar=not args.no_progress,
-                    env_kwargs=env_kwargs,
-                    conf_file=args.conf_file,
-                    tensorboard_log=args.tensorboard,
-                    eval_freq=args.eval_freq,
-                    eval_episodes=args.eval_episodes,
-                    eval_seed=args.eval_seed,
-                )
-        except (ValueError, TypeError, FileNotFoundError) as exc:  # TypeError: unknown options
-            print(f"ftc-gym train: error: {exc}", file=sys.stderr)
-            return 2
-        print(
-            f"saved {res.model_path} after {res.timesteps} steps in {res.wall_time_s:.1f} s "
-            f"({res.fps:.0f} steps/s)"
-            + (f"; best evaluated policy in {res.best_path}" if res.best_path else "")
-        )
-        return 0
-    if args.command == "evaluate":
-        from ftc_gym.experiments.evaluation import evaluate, table
-
-        try:
-            from ftc_gym.agents.rl import merge_settings
-
-            env_kwargs = parse_env_kwargs(args.env_kwargs)
-            given = evaluation_overrides(args.env, args.noise_scale, env_kwargs)
-            if args.conf_file is not None:
-                from ftc_gym.agents.rl import conf_env_kwargs, evaluation_env_kwargs
-
-                env_kwargs = merge_settings(
-                    evaluation_env_kwargs(conf_env_kwargs(args.conf_file)), env_kwargs
-                )
-            env_kwargs = merge_settings(env_kwargs, given)
-            with slow_start_notice(
-                "ftc-gym evaluate: loading the policies (torch)", enabled=not args.no_progress
-            ):
-                results = evaluate(
-                    args.policy,
-                    args.episodes,
-                    args.seed,
-                    args.out,
-                    progress=not args.no_progress,
-                    trust_pickle=args.trust_pickle,
-                    env_kwargs=env_kwargs,
-                )
-        except (ValueError, TypeError, FileNotFoundError) as exc:
-            print(f"ftc-gym evaluate: error: {exc}", file=sys.stderr)
-            return 2
-        print(table(results, args.seed, args.episodes))
-        print(f"wrote {args.out}/evaluation.json, evaluation.md, evaluation.png")
-        return 0
-    if args.command == "benchmark-rl":
-        from ftc_gym.experiments.benchmark_rl import benchmark_rl
-
-        try:
-            cfg = benchmark_config_from_args(args)
-            with slow_start_notice(
-                "ftc-gym benchmark-rl: loading torch, starting the training workers",
-                enabled=not args.no_progress,
-            ):
-                doc = benchmark_rl(
-                    cfg,
-                    args.out,
-                    progress=not args.no_progress,
-                    log=lambda line: print(line, file=sys.stderr, flush=True),
-                )
-        except (ValueError, TypeError, FileNotFoundError) as exc:
-            print(f"ftc-gym benchmark-rl: error: {exc}", file=sys.stderr)
-            return 2
-        except KeyboardInterrupt:  # the workers are stopped; finished runs are on disk
-            print(
-                f"ftc-gym benchmark-rl: interrupted; the finished runs are in {args.out}/runs "
-                "and the same command picks up from them",
-                file=sys.stderr,
-            )
-            return 130
-        print((FsPath(args.out) / "benchmark.md").read_text())
-        print(
-            f"wrote {args.out}/benchmark.json, benchmark.md, benchmark.png in "
-            f"{doc['cost']['wall_time_s'] / 60:.1f} min"
-        )
-        return 0
-    return 2  # pragma: no cover - argparse enforces the subcommand
+    return args.run(args)
 
 
 if __name__ == "__main__":

@@ -17,7 +17,7 @@ pytest.importorskip("sb3_contrib")
 import torch  # noqa: E402
 from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy  # noqa: E402
 
-from ftc_gym.agents import rl  # noqa: E402
+from ftc_gym.agents import rl, training  # noqa: E402
 from ftc_gym.agents.recurrent import SequenceLstmPolicy  # noqa: E402
 from ftc_gym.agents.rl import LearnedPolicy, train  # noqa: E402
 from ftc_gym.cli import main  # noqa: E402
@@ -70,7 +70,7 @@ def test_sequence_lstm_pass_equals_sb3_contribs_step_by_step_loop() -> None:
 def lstm_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[FsPath, Any]:
     out = tmp_path_factory.mktemp("ppo_lstm")
     made: list[Any] = []
-    orig = rl._algo_class
+    orig = training._algo_class
 
     def capture(algo: str) -> Any:
         cls = orig(algo)
@@ -82,7 +82,7 @@ def lstm_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[FsPath, Any]:
         return build
 
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(rl, "_algo_class", capture)
+        mp.setattr(training, "_algo_class", capture)
         train(
             "ppo_lstm",
             timesteps=512,

@@ -27,7 +27,7 @@ from stable_baselines3.common.vec_env import (  # noqa: E402
 )
 
 import ftc_gym  # noqa: E402
-from ftc_gym.agents import rl  # noqa: E402
+from ftc_gym.agents import rl, training  # noqa: E402
 from ftc_gym.agents.rl import LearnedPolicy, load_hyperparams, make_vec_env_for, train  # noqa: E402
 from ftc_gym.agents.sb3_vec import FTCSB3VecEnv  # noqa: E402
 from ftc_gym.cli import main  # noqa: E402
@@ -77,7 +77,7 @@ TRAINING_KEYS = {
 def train_ppo(out: FsPath, seed: int = 0) -> tuple[rl.TrainResult, Any]:
     """The PPO smoke run, and the in-memory model ``train`` built (captured)."""
     made: list[Any] = []
-    orig = rl._algo_class
+    orig = training._algo_class
 
     def capture(algo: str) -> Any:
         cls = orig(algo)
@@ -90,7 +90,7 @@ def train_ppo(out: FsPath, seed: int = 0) -> tuple[rl.TrainResult, Any]:
         return build
 
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(rl, "_algo_class", capture)
+        mp.setattr(training, "_algo_class", capture)
         res = train(
             "ppo",
             timesteps=2048,

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from ftc_gym.config import make_config
+from ftc_gym.output import check_folder
 from ftc_gym.regimes import OBSERVATIONS
 
 __all__ = [
@@ -315,10 +316,15 @@ def _run_key(cfg: BenchmarkConfig, entry: str, seed: int) -> dict[str, Any]:
 
 def _train_and_evaluate(cfg: BenchmarkConfig, entry: str, seed: int, folder: str) -> dict[str, Any]:
     """Train one run, save it in ``folder``, evaluate it in every condition."""
+    import shutil
+
     from ftc_gym.agents.rl import LearnedPolicy, train
 
     e = _entry(entry)
     conf = None if cfg.conf_dir is None else FsPath(cfg.conf_dir) / f"{e.algo}.yml"
+    # the folder is this benchmark's own: a run there without a matching result.json is
+    # stale (other settings) or was cut short, and is trained again from scratch
+    shutil.rmtree(folder, ignore_errors=True)
     res = train(
         e.algo,
         cfg.timesteps,
@@ -401,7 +407,7 @@ def benchmark_rl(
             make_config(None, **c.env_kwargs)
         except (TypeError, ValueError) as exc:
             raise ValueError(f"condition {c.name!r}: {exc}") from exc
-    outdir = FsPath(out)
+    outdir = check_folder(out, "out")
     outdir.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     jobs = [
@@ -416,6 +422,37 @@ def benchmark_rl(
             todo.append(j)
     if len(todo) < len(jobs):
         say(f"reusing {len(jobs) - len(todo)} finished run(s) in {outdir / 'runs'}")
+    _run_jobs(cfg, todo, progress, say)
+    refs = []
+    for name in cfg.references:
+        try:
+            refs.append(_evaluate_reference(cfg, name))
+        except (FileNotFoundError, ValueError) as exc:  # e.g. no robust policy shipped
+            say(f"reference {name!r} skipped: {exc}")
+    results = [j.result for j in jobs]
+    doc = {
+        "config": {**asdict(cfg), "conditions": [asdict(c) for c in cfg.conditions]},
+        "runs": results,
+        "references": refs,
+        "summary": _summary(cfg, results, refs),
+        "cost": {
+            "wall_time_s": time.perf_counter() - t_start,
+            "training_s": float(sum(r["train"]["wall_time_s"] for r in results)),
+            "reused_runs": len(jobs) - len(todo),
+            "workers": cfg.workers,
+            "cpus": os.cpu_count(),
+        },
+    }
+    (outdir / "benchmark.json").write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
+    (outdir / "benchmark.md").write_text(tables(doc))
+    plot_benchmark(outdir / "benchmark.png", doc)
+    return doc
+
+
+def _run_jobs(
+    cfg: BenchmarkConfig, todo: list[_Job], progress: bool, say: Callable[[str], None]
+) -> None:
+    """Train and evaluate the runs of ``todo``, each result saved as it comes."""
     bar = None
     if progress and todo:
         from ftc_gym.progress import progress_bar
@@ -450,31 +487,6 @@ def benchmark_rl(
                 finish(todo[k], res)
     if bar is not None:
         bar.close()
-    refs = []
-    for name in cfg.references:
-        try:
-            refs.append(_evaluate_reference(cfg, name))
-        except (FileNotFoundError, ValueError) as exc:  # e.g. no robust policy shipped
-            say(f"reference {name!r} skipped: {exc}")
-    wall = time.perf_counter() - t_start
-    results = [j.result for j in jobs]
-    doc = {
-        "config": {**asdict(cfg), "conditions": [asdict(c) for c in cfg.conditions]},
-        "runs": results,
-        "references": refs,
-        "summary": _summary(cfg, results, refs),
-        "cost": {
-            "wall_time_s": wall,
-            "training_s": float(sum(r["train"]["wall_time_s"] for r in results)),
-            "reused_runs": len(jobs) - len(todo),
-            "workers": cfg.workers,
-            "cpus": os.cpu_count(),
-        },
-    }
-    (outdir / "benchmark.json").write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
-    (outdir / "benchmark.md").write_text(tables(doc))
-    plot_benchmark(outdir / "benchmark.png", doc)
-    return doc
 
 
 def _headline(res: dict[str, Any]) -> str:
@@ -554,56 +566,18 @@ def plot_benchmark(path: FsPath, doc: dict[str, Any]) -> Any:
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, 2)
     xs = np.array([c["noise_scale"] for c in noise], dtype=float)
-    xs_plot = np.where(xs > 0, xs, np.nan)  # a log axis: noise 0 has no place on it
     right = xs[xs > 0].max() if (xs > 0).any() else 1.0
     spots = [right * 2.0 ** (1.5 + 1.2 * j) for j in range(len(other))]
-    limits = {
-        "success": (0.0, 100.0),
-        "time": (
-            0.0,
-            max((v["time"]["mean"] for row in summ.values() for v in row.values()), default=1.0),
-        ),
-    }
+    top = max((v["time"]["mean"] for row in summ.values() for v in row.values()), default=1.0)
+    panels = (
+        (axes[0], "success", 100.0, (0.0, 100.0)),
+        (axes[1], "time", 1.0, (0.0, top)),
+    )
     for k, (name, row) in enumerate(summ.items()):
-        ref = name in REFERENCES
-        colour = f"C{k % 10}"
-        style = {"ls": "--" if ref else "-", "marker": "o", "ms": 3, "color": colour}
         jitter = 2.0 ** (0.5 * (k / max(len(summ) - 1, 1) - 0.5))  # side by side
-        for ax, what, scale in ((axes[0], "success", 100.0), (axes[1], "time", 1.0)):
-            lo, hi = limits[what]
-            m = np.array([row[c["name"]][what]["mean"] for c in noise]) * scale
-            ax.plot(xs_plot, m, label=name, **style)
-            ci = [row[c["name"]][what]["ci95"] for c in noise]
-            if all(v is not None for v in ci):
-                h = np.array(ci) * scale
-                ax.fill_between(
-                    xs_plot,
-                    np.clip(m - h, lo, hi),
-                    np.clip(m + h, lo, hi),
-                    color=colour,
-                    alpha=0.08,
-                    lw=0,
-                )
-                for j, c in enumerate(noise):
-                    vals = np.array(row[c["name"]][what]["values"]) * scale
-                    ax.plot(
-                        np.full(vals.size, xs_plot[j] * jitter),
-                        vals,
-                        ".",
-                        ms=3,
-                        color=colour,
-                        alpha=0.35,
-                    )
-            for j, c in enumerate(other):
-                s = row[c["name"]][what]
-                x = spots[j] * jitter
-                err = None
-                if s["ci95"] is not None:
-                    mm, hh = s["mean"] * scale, s["ci95"] * scale
-                    err = [[mm - max(mm - hh, lo)], [min(mm + hh, hi) - mm]]
-                ax.errorbar(
-                    [x], [s["mean"] * scale], yerr=err, fmt="s", ms=4, color=colour, elinewidth=0.8
-                )
+        for ax, what, scale, limits in panels:
+            where = _Where(noise, other, xs, spots, jitter)
+            _plot_policy(ax, name, row, what, scale, limits, f"C{k % 10}", where)
     for ax, label in ((axes[0], "success rate (%)"), (axes[1], "mean episode time (s)")):
         ax.set_xscale("log", base=2)
         ax.set_xticks(
@@ -625,3 +599,51 @@ def plot_benchmark(path: FsPath, doc: dict[str, Any]) -> Any:
     )
     fig.savefig(path, dpi=110)
     return fig
+
+
+@dataclass(frozen=True)
+class _Where:
+    """Where a policy's points go on :func:`plot_benchmark`'s axes."""
+
+    noise: list[dict[str, Any]]  # the noise-scale conditions
+    other: list[dict[str, Any]]  # the others, at ``spots`` right of them
+    xs: np.ndarray  # the noise scales
+    spots: list[float]
+    jitter: float  # this policy's factor on x, so that policies stand side by side
+
+
+def _plot_policy(
+    ax: Any,
+    name: str,
+    row: dict[str, Any],
+    what: str,
+    scale: float,
+    limits: tuple[float, float],
+    colour: str,
+    at: _Where,
+) -> None:
+    """One policy's ``what`` (success or time) on ``ax``: the line over noise scales, its
+    band and per-seed dots, and a point with an error bar per other condition."""
+    lo, hi = limits
+    ref = name in REFERENCES
+    xs_plot = np.where(at.xs > 0, at.xs, np.nan)  # a log axis: noise 0 has no place on it
+    m = np.array([row[c["name"]][what]["mean"] for c in at.noise]) * scale
+    ax.plot(xs_plot, m, label=name, ls="--" if ref else "-", marker="o", ms=3, color=colour)
+    ci = [row[c["name"]][what]["ci95"] for c in at.noise]
+    if all(v is not None for v in ci):
+        h = np.array(ci) * scale
+        ax.fill_between(
+            xs_plot, np.clip(m - h, lo, hi), np.clip(m + h, lo, hi), color=colour, alpha=0.08, lw=0
+        )
+        for j, c in enumerate(at.noise):
+            vals = np.array(row[c["name"]][what]["values"]) * scale
+            x = np.full(vals.size, xs_plot[j] * at.jitter)
+            ax.plot(x, vals, ".", ms=3, color=colour, alpha=0.35)
+    for j, c in enumerate(at.other):
+        s = row[c["name"]][what]
+        err = None
+        if s["ci95"] is not None:
+            mm, hh = s["mean"] * scale, s["ci95"] * scale
+            err = [[mm - max(mm - hh, lo)], [min(mm + hh, hi) - mm]]
+        x = at.spots[j] * at.jitter
+        ax.errorbar([x], [s["mean"] * scale], yerr=err, fmt="s", ms=4, color=colour, elinewidth=0.8)

@@ -26,6 +26,7 @@ from ftc_gym.agents.pure_pursuit import PurePursuit
 from ftc_gym.agents.rl import merge_settings, settings_as_data
 from ftc_gym.experiments.figures import draw_field
 from ftc_gym.experiments.runner import EpisodeLog, run_episode
+from ftc_gym.output import check_folder
 
 __all__ = ["load_policy", "evaluate", "POLICY_NAMES", "TRACE_COLOURS"]
 
@@ -63,11 +64,11 @@ def load_policy(name: str, trust_pickle: bool = False) -> tuple[Any, dict[str, A
     path = folder.get(name, FsPath(name))
     if name in folder and not path.is_dir():
         raise FileNotFoundError(f"policy {name!r}: {path} is missing from this installation")
-    if not (path.is_dir() or (path.is_file() and path.suffix == ".zip")):
-        raise ValueError(
-            f"policy must be one of {POLICY_NAMES} or a folder/zip saved by `ftc-gym train`, "
-            f"got {name!r}"
-        )
+    kinds = f"one of {POLICY_NAMES} or a folder/zip saved by `ftc-gym train`"
+    if not path.exists():
+        raise FileNotFoundError(f"policy {name!r}: there is no folder or file {path} ({kinds})")
+    if not (path.is_dir() or path.suffix == ".zip"):
+        raise ValueError(f"policy {name!r}: {path} is a file but not an SB3 .zip (policy: {kinds})")
     pol = LearnedPolicy.load(path, trust_pickle=trust_pickle)
     return pol, pol.make_kwargs
 
@@ -117,6 +118,7 @@ def evaluate(
     """
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an int >= 1, got {episodes!r}")
+    check_folder(out, "out")
     override = settings_as_data(dict(env_kwargs or {}), "env_kwargs")
     loaded: list[tuple[str, Any, dict[str, Any], gym.Env]] = []
     try:  # every policy and its settings are checked before any episode runs
