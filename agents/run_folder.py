@@ -42,8 +42,8 @@ def check_run_folder(out: str | os.PathLike[str], overwrite: bool, name: str = "
         )
     if not overwrite:
         raise ValueError(
-            f"{name} {p} already holds a training run: pass overwrite=True "
-            "(ftc-gym train --overwrite) to replace it, or choose another folder"
+            f"{name} {p} already holds a training run: to replace it pass --overwrite "
+            "(ftc-gym train) or overwrite=True (train), or choose another folder"
         )
     return p
 

@@ -544,6 +544,12 @@ def run_train(args: argparse.Namespace) -> int:
             )
     except (ValueError, TypeError, FileNotFoundError) as exc:  # TypeError: unknown options
         return _fail("train", exc)
+    except KeyboardInterrupt:
+        print(
+            "ftc-gym train: interrupted; the run's files are removed, except its checkpoints",
+            file=sys.stderr,
+        )
+        return 130
     print(
         f"saved {res.model_path} after {res.timesteps} steps in {res.wall_time_s:.1f} s "
         f"({res.fps:.0f} steps/s)"

@@ -107,6 +107,18 @@ def test_weights_that_do_not_fit_the_architecture(
         LearnedPolicy.load(policy_copy)
 
 
+def test_evaluate_a_policy_whose_settings_name_another_observation(
+    policy_copy: FsPath, tmp_path: FsPath, capsys: pytest.CaptureFixture[str]
+) -> None:
+    js = policy_copy / "policy.json"
+    doc = json.loads(js.read_text())
+    doc["training"]["observation"] = "estimate_no_var"  # 10 values; the network takes 16
+    js.write_text(json.dumps(doc))
+    rc, err = run(capsys, *evaluate_args(policy_copy, tmp_path / "ev"))
+    assert rc == 2 and "takes observations of shape (16,)" in err
+    assert "'estimate_no_var' observation its training.json names has shape (10,)" in err
+
+
 @pytest.mark.parametrize(
     ("net_arch", "message"),
     [
@@ -354,3 +366,17 @@ def test_one_add_and_run_pair_per_command() -> None:
     for name, p in subparsers().items():
         run_fn = p.get_default("run")
         assert run_fn is getattr(cli, "run_" + name.replace("-", "_")), name
+
+
+def test_an_interrupted_train_says_what_is_left(
+    tmp_path: FsPath, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pytest.importorskip("stable_baselines3")
+    from ftc_gym.agents import rl
+
+    def stopped(*args: Any, **kwargs: Any) -> Any:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(rl, "train", stopped)
+    rc, err = run(capsys, "train", "--out", str(tmp_path / "run"), "--no-progress")
+    assert rc == 130 and "interrupted; the run's files are removed, except its checkpoints" in err

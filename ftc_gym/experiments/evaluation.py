@@ -73,6 +73,27 @@ def load_policy(name: str, trust_pickle: bool = False) -> tuple[Any, dict[str, A
     return pol, pol.make_kwargs
 
 
+def _policy_env(name: str, pol: Any, kw: dict[str, Any]) -> tuple[Any, gym.Env]:
+    """The env a policy runs on, checked to give the observations its network takes;
+    pure pursuit is set up for the env's path and geometry."""
+    try:
+        env = gym.make("FTCMecanum-v0", **kw)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"policy {name!r}: cannot make FTCMecanum-v0 with {kw}: {exc}") from exc
+    if isinstance(pol, PurePursuit):
+        return PurePursuit.for_env(env), env
+    want = getattr(getattr(pol.model, "observation_space", None), "shape", None)
+    got = env.observation_space.shape
+    if want is not None and tuple(want) != tuple(got):
+        env.close()
+        raise ValueError(
+            f"policy {name!r}: its network takes observations of shape {tuple(want)}, but "
+            f"the {kw.get('observation')!r} observation its training.json names has shape "
+            f"{tuple(got)}"
+        )
+    return pol, env
+
+
 def summarize_episodes(rows: list[dict[str, Any]], env_kwargs: dict[str, Any]) -> dict[str, Any]:
     """One policy's ``evaluation.json`` entry from its episodes' rows
     (:func:`ftc_gym.experiments.runner.run_episode`) and the ``gymnasium.make`` keywords
@@ -125,14 +146,7 @@ def evaluate(
         for name in policies:
             pol, make_kwargs = load_policy(name, trust_pickle)
             kw = merge_settings(make_kwargs, override)
-            try:
-                env = gym.make("FTCMecanum-v0", **kw)
-            except (TypeError, ValueError) as exc:
-                raise ValueError(
-                    f"policy {name!r}: cannot make FTCMecanum-v0 with {kw}: {exc}"
-                ) from exc
-            if isinstance(pol, PurePursuit):
-                pol = PurePursuit.for_env(env)  # the env's path and geometry
+            pol, env = _policy_env(name, pol, kw)
             loaded.append((name, pol, kw, env))
     except BaseException:
         for *_, env in loaded:
