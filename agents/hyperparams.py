@@ -49,8 +49,9 @@ _ZOO_KEYS = (
     "noise_type",
     "noise_std",
 )
-#: rl-baselines3-zoo keys that :func:`train` refuses: the zoo imports them by name (code
-#: from anywhere) and a policy saved here could not carry them to evaluation.
+#: rl-baselines3-zoo keys that :func:`~ftc_gym.agents.training.train` refuses: the zoo
+#: imports them by name (code from anywhere) and a policy saved here could not carry them
+#: to evaluation.
 _ZOO_UNSUPPORTED = (
     "env_wrapper",
     "vec_env_wrapper",

@@ -39,8 +39,9 @@ def read_policy_json(path: FsPath, policy_format: str) -> dict[str, Any]:
     missing = [k for k in REQUIRED if k not in doc]
     if missing:
         raise ValueError(f"{path} lacks {', '.join(missing)} (a damaged or foreign file)")
-    if not isinstance(doc["policy_kwargs"], dict):
-        raise ValueError(f"{path}: policy_kwargs must be a JSON object")
+    for key in ("policy_kwargs", "training"):
+        if not isinstance(doc.get(key, {}), dict):
+            raise ValueError(f"{path}: {key} must be a JSON object")
     return doc
 
 

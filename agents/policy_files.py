@@ -356,7 +356,7 @@ class LearnedPolicy:
         """``gymnasium.make`` keywords to evaluate on what the policy was trained on: the
         observation and the training env's settings (path, field, timing, camera, policy
         period, ...) without the curriculum and the reward weights
-        (:func:`evaluation_env_kwargs`)."""
+        (:func:`~ftc_gym.agents.settings.evaluation_env_kwargs`)."""
         return {"observation": self.observation, **evaluation_env_kwargs(self.env_kwargs)}
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:

@@ -94,9 +94,10 @@ class TrainResult:
     """Where a training run saved its files, and what it cost.
 
     ``timesteps`` is the true count (``model.num_timesteps``), ``timesteps_requested``
-    the count asked for (see :func:`planned_timesteps`); ``mean_return`` and
-    ``success_rate`` are over the last (up to) 100 training episodes (None if none ended);
-    ``best_path`` is the best evaluated policy's folder ("" without periodic evaluation).
+    the count asked for (see :func:`~ftc_gym.agents.hyperparams.planned_timesteps`);
+    ``mean_return`` and ``success_rate`` are over the last (up to) 100 training episodes
+    (None if none ended); ``best_path`` is the best evaluated policy's folder ("" without
+    periodic evaluation).
     """
 
     model_path: str

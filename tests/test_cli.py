@@ -76,6 +76,10 @@ def test_evaluate_a_broken_policy_json(
     js.write_text(json.dumps({"format": "ftc_gym.policy/1", "policy_class": "ActorCriticPolicy"}))
     rc, err = run(capsys, *evaluate_args(policy_copy, tmp_path / "ev"))
     assert rc == 2 and f"{js} lacks policy_kwargs, observation_space, action_space" in err
+    doc = json.loads((SHIPPED / "policy.json").read_text())
+    js.write_text(json.dumps({**doc, "training": ["not", "settings"]}))
+    rc, err = run(capsys, *evaluate_args(policy_copy, tmp_path / "ev"))
+    assert rc == 2 and f"{js}: training must be a JSON object" in err
 
 
 def test_evaluate_a_missing_folder(tmp_path: FsPath, capsys: pytest.CaptureFixture[str]) -> None:
