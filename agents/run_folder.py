@@ -45,6 +45,8 @@ def check_run_folder(out: str | os.PathLike[str], overwrite: bool, name: str = "
             f"{name} {p} already holds a training run: to replace it pass --overwrite "
             "(ftc-gym train) or overwrite=True (train), or choose another folder"
         )
+    if not os.access(p.absolute().parent, os.W_OK | os.X_OK):  # the new run goes beside it
+        raise ValueError(f"{name} {p}: replacing it needs a writable {p.absolute().parent}")
     return p
 
 

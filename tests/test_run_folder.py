@@ -65,3 +65,19 @@ def test_output_checks_name_the_parameter(tmp_path: FsPath) -> None:
     ):
         with pytest.raises(ValueError, match=message):
             call()
+
+
+def test_overwrite_needs_a_writable_parent(
+    tmp_path: FsPath, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import os
+
+    from ftc_gym.agents import run_folder as rf
+
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "training.json").write_text("old")
+    real = os.access
+    monkeypatch.setattr(rf.os, "access", lambda p, mode: real(p, mode) and FsPath(p) != tmp_path)
+    with pytest.raises(ValueError, match=f"replacing it needs a writable {tmp_path}"):
+        check_run_folder(out, overwrite=True)
