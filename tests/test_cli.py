@@ -342,8 +342,8 @@ def test_every_option_has_help() -> None:
     assert "./eval" in helps["out"] and "100" in helps["episodes"]
 
 
-def test_benchmark_time_agrees_with_the_readme() -> None:
-    readme = (REPO / "README.md").read_text()
+def test_benchmark_time_agrees_with_the_docs() -> None:
+    readme = (REPO / "docs" / "rl.md").read_text()
     said = re.search(r"ftc-gym benchmark-rl +# the full run: (\d+) min", readme)
     assert said is not None
     p = build_parser()
