@@ -384,3 +384,13 @@ def test_an_interrupted_train_says_what_is_left(
     monkeypatch.setattr(rl, "train", stopped)
     rc, err = run(capsys, "train", "--out", str(tmp_path / "run"), "--no-progress")
     assert rc == 130 and "interrupted; the run's files are removed, except its checkpoints" in err
+
+
+def test_cli_reproduce_into_an_existing_file(tmp_path, capsys) -> None:  # noqa: ANN001
+    from ftc_gym.cli import main
+
+    f = tmp_path / "taken"
+    f.write_text("x")
+    assert main(["reproduce", "--quick", "--no-figures", "--no-progress", "--out", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert "error" in err and "Traceback" not in err and err.count("\n") == 1

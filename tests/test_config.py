@@ -2,12 +2,30 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
+
+import gymnasium
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
-from ftc_gym.config import MAX_EPISODE_TICKS, Timing
+from ftc_gym import make_config
+from ftc_gym.agents.pure_pursuit import PurePursuit
+from ftc_gym.config import (
+    MAX_EPISODE_TICKS,
+    Camera,
+    EncoderNoise,
+    EnvConfig,
+    FilterConfig,
+    ProcessNoise,
+    RewardWeights,
+    RobotGeometry,
+    Timing,
+)
+from ftc_gym.field import Field
+from ftc_gym.paths import Path
 
 DT_RANGE = r"Timing\.dt must be in \[0\.0001, 10\] s"
 
@@ -52,3 +70,95 @@ def test_default_timing_is_unchanged() -> None:
     t = Timing()
     assert (t.dt, t.control_period, t.episode_time) == (0.001, 0.01, 15.0)
     assert (t.substeps, t.episode_ticks, t.max_control_steps) == (10, 15_000, 1500)
+
+
+def test_nested_settings_accept_dicts_validated_the_same_way() -> None:
+    cfg = make_config(camera={"fov_deg": 90}, reward={"goal": 5.0}, timing={"episode_time": 4})
+    assert cfg.camera == Camera(fov_deg=90.0) and cfg.reward == RewardWeights(goal=5.0)
+    assert cfg.timing == Timing(episode_time=4.0)
+    with pytest.raises(ValueError, match="Camera.fov_deg"):
+        make_config(camera={"fov_deg": 400})
+    with pytest.raises(ValueError, match=r"EnvConfig.camera: unknown key\(s\) 'fov'.*'fov_deg'"):
+        make_config(camera={"fov": 90})
+    with pytest.raises(ValueError, match="must be a Camera or a dict"):
+        make_config(camera=90)
+
+
+def test_config_as_json_data_builds_the_same_world() -> None:
+    cfg = EnvConfig(field="freight_frenzy", camera=Camera(fov_deg=60), noise_scale=0.2)
+    data = json.loads(json.dumps(dataclasses.asdict(cfg)))
+    assert make_config(data) == cfg
+
+
+def test_field_and_path_from_dicts_name_unknown_keys() -> None:
+    with pytest.raises(ValueError, match=r"field: unknown key\(s\) 'xmn'.*'xmin'"):
+        make_config(field={"xmn": 0, "xmax": 10, "ymin": 0, "ymax": 10})
+    with pytest.raises(ValueError, match=r"Path.waypoints\[1\]: unknown key\(s\) 'head'"):
+        make_config(path={"waypoints": [{"x": 0, "y": 0}, {"x": 5, "y": 0, "head": 1}]})
+
+
+@pytest.mark.parametrize(
+    ("make", "needle"),
+    [
+        (lambda: RobotGeometry(max_wheel_speed=1e300), "max_wheel_speed"),
+        (lambda: Camera(slope=1e300), "Camera.slope"),
+        (lambda: RewardWeights(goal=1e308), "RewardWeights.goal"),
+        (lambda: FilterConfig(encoder_floor=1e-300), "encoder_floor"),
+        (lambda: FilterConfig(camera_floor=1e-300, camera_slope=0.0), "camera_floor"),
+        (lambda: FilterConfig(velocity_var=0.0), "FilterConfig.velocity_var"),
+        (lambda: EncoderNoise(slope=1e10), "EncoderNoise.slope"),
+        (lambda: ProcessNoise(velocity_var=1e300), "velocity_var"),
+        (lambda: EnvConfig(noise_scale=1e300), "noise_scale"),
+        (lambda: Timing(episode_time=1e300), "episode_time"),
+        (lambda: Field(0, 1e300, 0, 10), "Field.xmax"),
+    ],
+)
+def test_absurd_config_values_are_rejected_with_the_range(make, needle: str) -> None:  # noqa: ANN001
+    with pytest.raises(ValueError, match=needle) as exc:
+        make()
+    assert "must be in" in str(exc.value)
+
+
+@pytest.mark.parametrize(
+    "state",
+    [[3.5e38, 0, 0, 0, 0, 0], [0, 0, 0, 1e300, 0, 0], [0, -2e6, 0, 0, 0, 0], [0, 0, 0, 0, 0, 1e5]],
+)
+def test_absurd_start_states_are_rejected(state: list[float]) -> None:
+    env = gymnasium.make("FTCMecanum-v0")
+    with pytest.raises(ValueError, match=r"options\['state'\]\[\d\] must be in"):
+        env.reset(seed=0, options={"state": state})
+
+
+def test_boolean_start_state_is_rejected() -> None:
+    env = gymnasium.make("FTCMecanum-v0")
+    with pytest.raises(ValueError, match="real numbers"):
+        env.reset(seed=0, options={"state": [True, False, True, False, True, False]})
+
+
+@pytest.mark.parametrize(
+    ("make", "needle"),
+    [
+        (lambda: FilterConfig(initial_variance=None), "FilterConfig.initial_variance"),
+        (lambda: Field(0, 10, 0, 10, images=None), "Field.images"),
+        (lambda: Field(0, 10, 0, 10, obstacles=None), "Field.obstacles"),
+        (lambda: Path(None), "Path.waypoints"),
+        (lambda: gymnasium.make("FTCMecanum-v0", policy_period=float("nan")), "policy_period"),
+        (lambda: gymnasium.make("FTCMecanum-v0", policy_period=float("inf")), "policy_period"),
+        (
+            lambda: gymnasium.make("FTCMecanum-v0", observation="raw", localization="bogus"),
+            "localization",
+        ),
+        (lambda: PurePursuit(n_envs=2.7), "n_envs"),
+        (lambda: PurePursuit(n_envs=0), "n_envs"),
+    ],
+)
+def test_errors_name_the_parameter(make, needle: str) -> None:  # noqa: ANN001
+    with pytest.raises(ValueError, match=needle):
+        make()
+
+
+def test_nested_setting_at_top_level_gets_a_hint() -> None:
+    with pytest.raises(TypeError, match=r"fov_deg is a field of Camera: pass camera=Camera"):
+        gymnasium.make("FTCMecanum-v0", fov_deg=90)
+    with pytest.raises(TypeError, match="did you mean 'noise_scale'"):
+        gymnasium.make("FTCMecanum-v0", noise_scal=0.5)

@@ -11,7 +11,9 @@ from filterpy.kalman import KalmanFilter
 
 import ftc_gym  # noqa: F401 - registers FTCMecanum-v0
 from ftc_gym.agents.pure_pursuit import PurePursuit
-from ftc_gym.config import RobotGeometry
+from ftc_gym.config import (
+    RobotGeometry,
+)
 from ftc_gym.estimation import models
 from ftc_gym.estimation.ekf import ExtendedKalmanFilter, ekf_predict, ekf_update
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix
@@ -436,3 +438,16 @@ def test_covariance_stays_symmetric_positive_definite_over_100k_robot_steps():
             checked += 1
     assert checked == 16
     assert ends >= 40  # episodes ended and the filters restarted along the way
+
+
+def test_ekf_rejects_wrong_shapes() -> None:
+    f = ExtendedKalmanFilter(2, 1)
+    with pytest.raises(ValueError, match="FJacobian"):
+        f.predict(lambda x, u: x, lambda x, u: np.eye(3))
+    with pytest.raises(ValueError, match=r"R must have shape \(1, 1\)"):
+        f.update(np.array([1.0]), lambda x: np.ones((1, 2)), lambda x: x[:1], R=np.eye(2))
+    with pytest.raises(ValueError, match="HJacobian"):
+        f.update(np.array([1.0]), lambda x: np.ones((2, 2)), lambda x: x[:1])
+    with pytest.raises(ValueError, match="z must have shape"):
+        f.update(np.array([1.0, 2.0]), lambda x: np.ones((1, 2)), lambda x: x[:1])
+    np.testing.assert_array_equal(f.x, np.zeros(2))  # nothing changed

@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import math
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
+from ftc_gym import EnvConfig, Timing, make_config
 from ftc_gym.field import (
     CircleObstacle,
     Field,
@@ -226,3 +228,56 @@ def test_path_and_field_validation():
         Field(0, 1, 0, 1, images=("not an image",))
     with pytest.raises(ValueError, match="CircleObstacle.radius"):
         CircleObstacle((0, 0), 0.0)
+
+
+ENV_ID = "FTCMecanum-v0"
+
+
+def test_cycle_preset_implies_its_field_and_episode_time() -> None:
+    cfg = make_config(path="cycle")
+    assert cfg.field.name == "freight_frenzy" and cfg.timing.episode_time == 60.0
+    assert make_config(field="freight_frenzy").path.name == "cycle5"
+    assert make_config(field="freight_frenzy").timing.episode_time == 60.0
+    # replacing the path of a default config keeps what the default left to presets
+    assert make_config(EnvConfig(), path="cycle").field.name == "freight_frenzy"
+    # the preset's episode time fills a partial timing dict; explicit values win
+    assert make_config(path="cycle", timing={"control_period": 0.02}).timing.episode_time == 60
+    assert make_config(path="cycle", timing=Timing()).timing.episode_time == 15.0
+    env = gym.make(ENV_ID, path="cycle")
+    env.reset(seed=0)
+    _, _, terminated, truncated, info = env.step(np.zeros(4, dtype=np.float32))
+    assert not (terminated or truncated) and info["reward_terms"]["off_field"] == 0.0
+
+
+def test_path_outside_its_field_raises_naming_the_fix() -> None:
+    with pytest.raises(
+        ValueError,
+        match=r"'cycle5' does not fit field 'accuracy'.*start.*"
+        r"outside the walls.*'freight_frenzy'",
+    ):
+        make_config(path="cycle", field="accuracy")
+    with pytest.raises(ValueError, match=r"'accuracy' does not fit field 'freight_frenzy'"):
+        make_config(path="accuracy", field="freight_frenzy")
+
+
+def test_path_through_an_obstacle_raises() -> None:
+    into_hub = [(10.0, 60.0), (48.0, 60.0)]  # ends at the shipping hub's centre
+    with pytest.raises(
+        ValueError,
+        match=r"waypoint 1 \(48, 60\) is inside the obstacle "
+        r"'shipping hub'",
+    ):
+        make_config(field="freight_frenzy", path=into_hub)
+    across_barrier = [(30.0, 80.0), (30.0, 110.0)]  # both ends clear, crosses the barrier
+    with pytest.raises(
+        ValueError,
+        match=r"segment from waypoint 0 to 1, at \(30, 9[34]\).*"
+        r"barrier \(horizontal\)",
+    ):
+        make_config(field="freight_frenzy", path=across_barrier)
+
+
+def test_path_accepts_a_plain_list_of_waypoints() -> None:
+    cfg = make_config(path=[(0, 0), (20, 0), (20, 20, np.pi / 2)])
+    assert len(cfg.path.waypoints) == 3 and cfg.path.start == (0.0, 0.0, 0.0)
+    assert cfg.path.waypoints[2].heading == pytest.approx(np.pi / 2)

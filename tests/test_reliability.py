@@ -19,19 +19,13 @@ import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
 from ftc_gym.agents.pure_pursuit import PurePursuit
 from ftc_gym.config import (
     Camera,
-    EncoderNoise,
-    EnvConfig,
     FilterConfig,
-    ProcessNoise,
     RewardWeights,
     RobotGeometry,
     Timing,
 )
 from ftc_gym.env import ResetNeeded
-from ftc_gym.estimation.ekf import ExtendedKalmanFilter
-from ftc_gym.field import Field
-from ftc_gym.paths import Path
-from ftc_gym.state import wrap_angle, wrap_angle_array
+from ftc_gym.state import wrap_angle
 from ftc_gym.vector import FTCMecanumVectorEnv
 
 A = np.array([0.5, 0.3, 0.4, 0.6], dtype=np.float32)
@@ -137,36 +131,6 @@ def test_reset_info_has_true_task_values_and_step_keys() -> None:
 
 
 # -- 6. wrap_angle for every finite angle -------------------------------------------------
-def _exact(a: float) -> float:
-    r = math.remainder(a, 2.0 * math.pi)
-    return math.pi if r == -math.pi else r
-
-
-@pytest.mark.parametrize(
-    "a",
-    [
-        0.0,
-        1.0,
-        -1.0,
-        math.pi,
-        -math.pi,
-        3 * math.pi,
-        1e3,
-        -7e5,
-        1e12,
-        1e18,
-        -1e18,
-        1e20,
-        1.5e300,
-        -1e308,
-        5e-324,
-    ],
-)
-def test_wrap_angle_exact_for_every_finite_angle(a: float) -> None:
-    w = wrap_angle(a)
-    assert -math.pi < w <= math.pi
-    assert w == pytest.approx(_exact(a), abs=1e-15)
-    assert wrap_angle_array(np.array([a]))[0] == w
 
 
 def test_huge_start_heading_gives_observations_inside_the_space() -> None:
@@ -181,36 +145,6 @@ def test_huge_start_heading_gives_observations_inside_the_space() -> None:
 
 
 # -- 7. absurd finite inputs are rejected at construction ---------------------------------
-@pytest.mark.parametrize(
-    ("make", "needle"),
-    [
-        (lambda: RobotGeometry(max_wheel_speed=1e300), "max_wheel_speed"),
-        (lambda: Camera(slope=1e300), "Camera.slope"),
-        (lambda: RewardWeights(goal=1e308), "RewardWeights.goal"),
-        (lambda: FilterConfig(encoder_floor=1e-300), "encoder_floor"),
-        (lambda: FilterConfig(camera_floor=1e-300, camera_slope=0.0), "camera_floor"),
-        (lambda: FilterConfig(velocity_var=0.0), "FilterConfig.velocity_var"),
-        (lambda: EncoderNoise(slope=1e10), "EncoderNoise.slope"),
-        (lambda: ProcessNoise(velocity_var=1e300), "velocity_var"),
-        (lambda: EnvConfig(noise_scale=1e300), "noise_scale"),
-        (lambda: Timing(episode_time=1e300), "episode_time"),
-        (lambda: Field(0, 1e300, 0, 10), "Field.xmax"),
-    ],
-)
-def test_absurd_config_values_are_rejected_with_the_range(make, needle: str) -> None:  # noqa: ANN001
-    with pytest.raises(ValueError, match=needle) as exc:
-        make()
-    assert "must be in" in str(exc.value)
-
-
-@pytest.mark.parametrize(
-    "state",
-    [[3.5e38, 0, 0, 0, 0, 0], [0, 0, 0, 1e300, 0, 0], [0, -2e6, 0, 0, 0, 0], [0, 0, 0, 0, 0, 1e5]],
-)
-def test_absurd_start_states_are_rejected(state: list[float]) -> None:
-    env = gymnasium.make("FTCMecanum-v0")
-    with pytest.raises(ValueError, match=r"options\['state'\]\[\d\] must be in"):
-        env.reset(seed=0, options={"state": state})
 
 
 # -- 8. wrong types raise ValueError, the state unchanged ---------------------------------
@@ -238,56 +172,7 @@ def test_non_real_actions_are_rejected(action) -> None:  # noqa: ANN001
         v.step([action, action])
 
 
-def test_boolean_start_state_is_rejected() -> None:
-    env = gymnasium.make("FTCMecanum-v0")
-    with pytest.raises(ValueError, match="real numbers"):
-        env.reset(seed=0, options={"state": [True, False, True, False, True, False]})
-
-
 # -- 9. errors that name the problem ------------------------------------------------------
-@pytest.mark.parametrize(
-    ("make", "needle"),
-    [
-        (lambda: FilterConfig(initial_variance=None), "FilterConfig.initial_variance"),
-        (lambda: Field(0, 10, 0, 10, images=None), "Field.images"),
-        (lambda: Field(0, 10, 0, 10, obstacles=None), "Field.obstacles"),
-        (lambda: Path(None), "Path.waypoints"),
-        (lambda: gymnasium.make("FTCMecanum-v0", policy_period=float("nan")), "policy_period"),
-        (lambda: gymnasium.make("FTCMecanum-v0", policy_period=float("inf")), "policy_period"),
-        (
-            lambda: gymnasium.make("FTCMecanum-v0", observation="raw", localization="bogus"),
-            "localization",
-        ),
-        (lambda: PurePursuit(n_envs=2.7), "n_envs"),
-        (lambda: PurePursuit(n_envs=0), "n_envs"),
-    ],
-)
-def test_errors_name_the_parameter(make, needle: str) -> None:  # noqa: ANN001
-    with pytest.raises(ValueError, match=needle):
-        make()
-
-
-def test_ekf_rejects_wrong_shapes() -> None:
-    f = ExtendedKalmanFilter(2, 1)
-    with pytest.raises(ValueError, match="FJacobian"):
-        f.predict(lambda x, u: x, lambda x, u: np.eye(3))
-    with pytest.raises(ValueError, match=r"R must have shape \(1, 1\)"):
-        f.update(np.array([1.0]), lambda x: np.ones((1, 2)), lambda x: x[:1], R=np.eye(2))
-    with pytest.raises(ValueError, match="HJacobian"):
-        f.update(np.array([1.0]), lambda x: np.ones((2, 2)), lambda x: x[:1])
-    with pytest.raises(ValueError, match="z must have shape"):
-        f.update(np.array([1.0, 2.0]), lambda x: np.ones((1, 2)), lambda x: x[:1])
-    np.testing.assert_array_equal(f.x, np.zeros(2))  # nothing changed
-
-
-def test_cli_reproduce_into_an_existing_file(tmp_path, capsys) -> None:  # noqa: ANN001
-    from ftc_gym.cli import main
-
-    f = tmp_path / "taken"
-    f.write_text("x")
-    assert main(["reproduce", "--quick", "--no-figures", "--no-progress", "--out", str(f)]) == 2
-    err = capsys.readouterr().err
-    assert "error" in err and "Traceback" not in err and err.count("\n") == 1
 
 
 # -- 10. both checkers are silent on the EKF env ------------------------------------------
@@ -456,19 +341,3 @@ def test_is_success_and_episode_end_single_and_vector() -> None:
 
 
 # -- issue 10, item 14: smaller things ----------------------------------------------------
-def test_nested_setting_at_top_level_gets_a_hint() -> None:
-    with pytest.raises(TypeError, match=r"fov_deg is a field of Camera: pass camera=Camera"):
-        gymnasium.make("FTCMecanum-v0", fov_deg=90)
-    with pytest.raises(TypeError, match="did you mean 'noise_scale'"):
-        gymnasium.make("FTCMecanum-v0", noise_scal=0.5)
-
-
-def test_py_typed_and_plain_help(capsys) -> None:  # noqa: ANN001
-    from pathlib import Path as FsPath
-
-    from ftc_gym.cli import main
-
-    assert (FsPath(ftc_gym.__file__).parent / "py.typed").is_file()
-    with pytest.raises(SystemExit):
-        main(["--help"])
-    assert "``" not in capsys.readouterr().out
