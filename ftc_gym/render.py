@@ -322,9 +322,31 @@ class Renderer:
                 f"camera_image must be -1 or an index into the field's {self._n_images} "
                 f"images, got {camera_image!r}"
             )
+        e = None if estimate is None else _pose("estimate", estimate)
+        self._draw_robot(s, half_fov)
+        if k != self._highlighted:
+            if self._highlighted >= 0:
+                self._image_lines[self._highlighted].set_color(IMAGE_COLOR)
+            if k >= 0:
+                self._image_lines[k].set_color(HIGHLIGHT_COLOR)
+            self._highlighted = k
+        self._trail_line.set_data(*_xy(trail))
+        self._draw_estimate(e, estimate_trail)
+        status = [f"t = {float(sim_time):.2f} s"]
+        status.append(f"camera: {(self.config.field.images[k].name or f'#{k}') if k >= 0 else '-'}")
+        if e is not None:
+            status.append(f"estimate error: {math.hypot(e[S.X] - s[S.X], e[S.Y] - s[S.Y]):.2f} in")
+        self._status.set_text("   ".join(status))
+
+        frame = self._render()
+        if self.human:
+            self._show(frame)
+        return frame
+
+    def _draw_robot(self, s: np.ndarray, half_fov: float | None) -> None:
+        """Place the true robot's body, heading and camera wedge at the state ``s``."""
         x, y, th = float(s[S.X]), float(s[S.Y]), float(s[S.THETA])
         tip = self._heading_tip
-
         corners = _transform(x, y, th, self._corners)
         self._body.set_xy(corners)
         self._body_edge.set_xy(corners)
@@ -344,35 +366,21 @@ class Renderer:
             self._wedge.set_xy(wedge)
             self._wedge.set_visible(True)
 
-        if k != self._highlighted:
-            if self._highlighted >= 0:
-                self._image_lines[self._highlighted].set_color(IMAGE_COLOR)
-            if k >= 0:
-                self._image_lines[k].set_color(HIGHLIGHT_COLOR)
-            self._highlighted = k
-        self._trail_line.set_data(*_xy(trail))
-
-        status = [f"t = {float(sim_time):.2f} s"]
-        status.append(f"camera: {(self.config.field.images[k].name or f'#{k}') if k >= 0 else '-'}")
-        if estimate is not None:
-            e = _pose("estimate", estimate)
+    def _draw_estimate(self, e: np.ndarray | None, trail: Trail) -> None:
+        """Place the estimate's outline and heading at ``e`` (hidden for None) and its
+        trail of ``(x, y)`` points (in; hidden when empty)."""
+        if e is not None:
             ex, ey, eth = float(e[S.X]), float(e[S.Y]), float(e[S.THETA])
+            tip = self._heading_tip
             self._est_body.set_xy(_transform(ex, ey, eth, self._corners))
             self._est_heading.set_data(
                 [ex, ex + tip * math.cos(eth)], [ey, ey + tip * math.sin(eth)]
             )
-            status.append(f"estimate error: {math.hypot(ex - x, ey - y):.2f} in")
-        self._est_body.set_visible(estimate is not None)
-        self._est_heading.set_visible(estimate is not None)
-        ext, eyt = _xy(estimate_trail)
+        self._est_body.set_visible(e is not None)
+        self._est_heading.set_visible(e is not None)
+        ext, eyt = _xy(trail)
         self._est_trail_line.set_data(ext, eyt)
         self._est_trail_line.set_visible(ext.size > 0)
-        self._status.set_text("   ".join(status))
-
-        frame = self._render()
-        if self.human:
-            self._show(frame)
-        return frame
 
     def _render(self) -> np.ndarray:
         """Rasterise: the saved background plus the moving artists (or the whole figure)."""

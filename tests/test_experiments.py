@@ -174,10 +174,10 @@ def _paper_summary(sem: float = 0.1) -> dict:
 
 def test_differences_report_this_runs_z_values_and_the_ablation() -> None:
     from ftc_gym.experiments.profiles import Profile
-    from ftc_gym.experiments.reproduce import _differences
+    from ftc_gym.experiments.report import differences
 
     summary = _paper_summary()
-    text = _differences(summary, Profile(), {})
+    text = differences(summary, Profile(), {})
     assert "Largest |z| over all 21 entries of both tables: 0.0" in text
     assert "Every entry lies within 3 standard errors" in text
     # odometry xdot 0.5 above the paper's: z = 0.5 / (sqrt(2) 0.1) = +3.5
@@ -185,15 +185,13 @@ def test_differences_report_this_runs_z_values_and_the_ablation() -> None:
     fixed = _paper_summary()
     worse = _paper_summary()
     worse["odometry"]["rmse_xdot"]["mean"] += 1.0
-    text = _differences(
-        summary, Profile(), {"ablation": {"wrap_heading": fixed, "no_walls": worse}}
-    )
+    text = differences(summary, Profile(), {"ablation": {"wrap_heading": fixed, "no_walls": worse}})
     assert "odometry xdot: z = +3.5; within 3 with `wrap_heading` (z +0.0)" in text
     assert "`no_walls` | odometry xdot +3.5 -> +7.1" in text
     # the reference profile compares odometry ydot with the reference implementation's
     ref = _paper_summary()
     ref["odometry"]["rmse_ydot"]["mean"] = 0.421
-    text = _differences(ref, Profile.reference_code(), {})
+    text = differences(ref, Profile.reference_code(), {})
     assert "Every entry lies within 3" in text and "0.421" in text
     summary["model"]["rmse_theta"]["sem"] = 0.0  # no spread: no claim at all
-    assert "too few trials" in _differences(summary, Profile(), {})
+    assert "too few trials" in differences(summary, Profile(), {})

@@ -38,6 +38,7 @@ __all__ = ["ReferenceWorld", "reference_filter_step", "run_reference_trial", "FO
 FOLLOW_RADIUS = 4.0
 GAINS = (5.0, 5.0, 15.0)
 MAX_WHEEL = 30.0
+DT_TRUE = 0.001  # the truth step (s)
 
 
 @dataclass(frozen=True)
@@ -208,17 +209,13 @@ def run_reference_trial(
     Gymnasium env hands them over (for a step-for-step comparison with it)."""
     w = ReferenceWorld.accuracy() if world is None else world
     rng = np.random.default_rng(seed)
-    g = w.geometry
-    M, E = wheel_matrix(g), encoder_matrix(g)
-    k = w.noise_scale
-    dt_true = 0.001
-    q_std = np.sqrt(k * np.array([0.002 * dt_true] * 3 + [0.45] * 3))
     steps = int(episode_time / period)
-    sub = int(period / dt_true)
+    sub = int(period / DT_TRUE)
     truth = np.array(get_path("accuracy").start + (0.0, 0.0, 0.0), dtype=np.float64)
     est = truth.copy()
     P = np.zeros((6, 6))
     ctl = _Controller(w)
+    M, E = wheel_matrix(w.geometry), encoder_matrix(w.geometry)
     acc = np.zeros(8)  # sums: dist, dx2, dy2, dth2, dvx2, dvy2, dw2, fused
     logs_t, logs_e = [], []
     for _ in range(steps):
@@ -229,24 +226,8 @@ def run_reference_trial(
         u = ctl.step(pose)
         if float32_io:  # the env's action: float32 fractions of the top wheel speed
             u = (u / MAX_WHEEL).astype(np.float32).astype(np.float64) * MAX_WHEEL
-        bv = M @ u
-        for _ in range(sub):
-            c, s = math.cos(truth[2]), math.sin(truth[2])
-            nxt = truth.copy()
-            nxt[0] += dt_true * (truth[3] * c - truth[4] * s)
-            nxt[1] += dt_true * (truth[3] * s + truth[4] * c)
-            nxt[2] += dt_true * truth[5]
-            nxt[3:] = bv
-            truth = nxt + q_std * rng.standard_normal(6)
-        enc = E @ truth[3:]
-        d = _best_image(w, truth[0], truth[1], truth[2])
-        if d is None:
-            d = math.hypot(truth[0], truth[1])  # the reference: the "image" at (0, 0)
-        cam_std = math.sqrt(k * (0.001 * d * d + 0.001))
-        enc_std = np.sqrt(k * (0.002 * enc**2 + 0.001))
-        z = np.concatenate(
-            [truth[:3] + cam_std * rng.standard_normal(3), enc + enc_std * rng.standard_normal(3)]
-        )
+        truth = _advance_truth(truth, M @ u, sub, w, rng)
+        z = _read_sensors(truth, E, w, rng)
         if float32_io:
             z = z.astype(np.float32).astype(np.float64)
         est_new, P = reference_filter_step(est, P, u, z, mode, period, w)
@@ -260,8 +241,53 @@ def run_reference_trial(
         if log:
             logs_t.append(truth.copy())
             logs_e.append(est.copy())
+    out = _metrics(acc, steps)
+    if log:
+        out["truth"] = np.array(logs_t)
+        out["estimate"] = np.array(logs_e)
+    return out
+
+
+def _advance_truth(
+    truth: np.ndarray, bv: np.ndarray, sub: int, w: ReferenceWorld, rng: np.random.Generator
+) -> np.ndarray:
+    """``sub`` truth steps of 1 ms (eq. 22-26) at the body velocity ``bv`` (in/s, rad/s),
+    each with process noise drawn from ``rng``."""
+    q_std = np.sqrt(w.noise_scale * np.array([0.002 * DT_TRUE] * 3 + [0.45] * 3))
+    for _ in range(sub):
+        c, s = math.cos(truth[2]), math.sin(truth[2])
+        nxt = truth.copy()
+        nxt[0] += DT_TRUE * (truth[3] * c - truth[4] * s)
+        nxt[1] += DT_TRUE * (truth[3] * s + truth[4] * c)
+        nxt[2] += DT_TRUE * truth[5]
+        nxt[3:] = bv
+        truth = nxt + q_std * rng.standard_normal(6)
+    return truth
+
+
+def _read_sensors(
+    truth: np.ndarray, E: np.ndarray, w: ReferenceWorld, rng: np.random.Generator
+) -> np.ndarray:
+    """The reading ``[x_m, y_m, theta_m, E_L, E_R, E_a]`` of the truth: a camera pose at
+    every step (noise from the distance to the image in view, or to (0, 0)) and the
+    encoders (in, rad, in/s; ``E`` the encoder matrix, eq. 30)."""
+    k = w.noise_scale
+    enc = E @ truth[3:]
+    d = _best_image(w, truth[0], truth[1], truth[2])
+    if d is None:
+        d = math.hypot(truth[0], truth[1])  # the reference: the "image" at (0, 0)
+    cam_std = math.sqrt(k * (0.001 * d * d + 0.001))
+    enc_std = np.sqrt(k * (0.002 * enc**2 + 0.001))
+    return np.concatenate(
+        [truth[:3] + cam_std * rng.standard_normal(3), enc + enc_std * rng.standard_normal(3)]
+    )
+
+
+def _metrics(acc: np.ndarray, steps: int) -> dict[str, object]:
+    """A trial's metrics from the sums ``acc`` over its ``steps`` filter steps of the
+    distance, the six squared errors and the fused camera fixes."""
     m = acc / steps
-    out: dict[str, object] = {
+    return {
         "paper_xy": math.sqrt(m[0]),
         "rmse_xy": math.sqrt(m[1] + m[2]),
         "rmse_x": math.sqrt(m[1]),
@@ -272,10 +298,6 @@ def run_reference_trial(
         "rmse_thetadot": math.sqrt(m[6]),
         "camera_fixes": int(acc[7]),
     }
-    if log:
-        out["truth"] = np.array(logs_t)
-        out["estimate"] = np.array(logs_e)
-    return out
 
 
 def _predicted_pose(x: np.ndarray, dt: float) -> tuple[float, float, float]:
@@ -285,9 +307,22 @@ def _predicted_pose(x: np.ndarray, dt: float) -> tuple[float, float, float]:
     return (x[0] + dt * (x[3] * c - x[4] * s), x[1] + dt * (x[3] * s + x[4] * c), x[2] + dt * x[5])
 
 
-def _port_job(job: tuple[str, float, list[int]]) -> list[dict[str, object]]:
-    mode, period, seeds = job
-    return [run_reference_trial(s, mode, period) for s in seeds]
+#: The accuracy-path metrics the check compares, per mode.
+CHECK_METRICS = (
+    "paper_xy",
+    "rmse_xy",
+    "rmse_x",
+    "rmse_y",
+    "rmse_theta",
+    "rmse_xdot",
+    "rmse_ydot",
+    "rmse_thetadot",
+)
+
+#: One group of the check: (mode, filter period (s), trials); and the rows of each
+#: group, by its index in the list of cases (the camera mode at 10 ms is in two groups).
+Case = tuple[str, float, int]
+Rows = dict[int, list[dict[str, object]]]
 
 
 def reference_check(
@@ -304,13 +339,6 @@ def reference_check(
     ``sweep_trials`` per period of Fig. 13's sweep (camera mode); returns a markdown
     report with the two-sample z of every entry, (a - b) / sqrt(sem_a^2 + sem_b^2).
     """
-    from concurrent.futures import ProcessPoolExecutor
-
-    from ftc_gym.estimation.modes import MODES
-    from ftc_gym.experiments.profiles import Profile, reference_periods
-    from ftc_gym.experiments.reproduce import _progress
-    from ftc_gym.experiments.runner import Trial, mean_sem, run_trials
-
     for name, v, lo in (
         ("trials", trials, 2),
         ("sweep_trials", sweep_trials, 2),
@@ -319,84 +347,110 @@ def reference_check(
     ):
         if isinstance(v, bool) or not isinstance(v, int) or v < lo:
             raise ValueError(f"{name} must be an int >= {lo}, got {v!r}")
-    prof = Profile.reference_code()
-    metrics = (
-        "paper_xy",
-        "rmse_xy",
-        "rmse_x",
-        "rmse_y",
-        "rmse_theta",
-        "rmse_xdot",
-        "rmse_ydot",
-        "rmse_thetadot",
-    )
-    periods = reference_periods()
+    return _check(_cases(trials, sweep_trials), seed, workers, progress)
+
+
+def _cases(trials: int, sweep_trials: int) -> list[Case]:
+    """Every mode at 10 ms, then the camera mode at each period of the sweep."""
+    from ftc_gym.estimation.modes import MODES
+    from ftc_gym.experiments.profiles import reference_periods
+
     cases = [(m, 0.01, trials) for m in MODES]
-    cases += [("model+odometry+camera", p, sweep_trials) for p in periods]
-    # the port: chunks of seeds over processes
-    jobs = []
-    for mode, p, n in cases:
+    return cases + [("model+odometry+camera", p, sweep_trials) for p in reference_periods()]
+
+
+def _check(cases: list[Case], seed: int, workers: int, progress: bool) -> str:
+    """Both sides' trials of ``cases`` on seeds from ``seed``, and the report."""
+    port = _run_loop(cases, seed, workers, progress)
+    ours = _run_profile(cases, seed, workers, progress)
+    return _check_report(port, ours, cases, seed)
+
+
+def _port_job(job: tuple[str, float, list[int]]) -> list[dict[str, object]]:
+    mode, period, seeds = job
+    return [run_reference_trial(s, mode, period) for s in seeds]
+
+
+def _run_loop(cases: list[Case], seed: int, workers: int, progress: bool) -> Rows:
+    """The reference loop's rows per (mode, period): chunks of seeds over processes."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from ftc_gym.experiments.runner import progress_wrap
+
+    jobs, groups = [], []
+    for g, (mode, p, n) in enumerate(cases):
         seeds = list(range(seed, seed + n))
         parts = max(1, min(workers * 2, n))
         jobs += [(mode, p, seeds[k * n // parts : (k + 1) * n // parts]) for k in range(parts)]
-    port: dict[tuple[str, float], list[dict[str, object]]] = {}
-    bar = _progress(progress, "reference loop")
+        groups += [g] * parts
+    port: Rows = {}
+    bar = progress_wrap(progress, "reference loop")
     with ProcessPoolExecutor(max_workers=workers) as pool:
         results = pool.map(_port_job, jobs)
 
         def rows():  # noqa: ANN202
-            for job, res in zip(jobs, results, strict=True):
-                port.setdefault((job[0], job[1]), []).extend(res)
+            for g, res in zip(groups, results, strict=True):
+                port.setdefault(g, []).extend(res)
                 yield from res
 
         for _ in bar(rows(), sum(n for _, _, n in cases)):
             pass
-    ours_trials = []
-    for mode, p, n in cases:
+    return port
+
+
+def _run_profile(cases: list[Case], seed: int, workers: int, progress: bool) -> Rows:
+    """The compiled env's rows per (mode, period) with ``Profile.reference_code()``."""
+    from ftc_gym.experiments.profiles import Profile
+    from ftc_gym.experiments.runner import Trial, progress_wrap, run_trials
+
+    prof = Profile.reference_code()
+    trials, groups = [], []
+    for g, (mode, p, n) in enumerate(cases):
         timing, flt = prof.period_setup(p)
-        ours_trials += [
-            Trial(
-                mode,
-                seed + i,
-                prof.env_kwargs(timing),
-                prof.controller(),
-                label=f"{mode}/{p!r}",
-                filter_config=prof.filter_config(flt),
-            )
-            for i in range(n)
-        ]
-    ours_rows = run_trials(ours_trials, workers, _progress(progress, "reference profile"))
-    ours: dict[tuple[str, float], list[dict[str, object]]] = {}
-    for r, t in zip(ours_rows, ours_trials, strict=True):
-        mode, p = t.label.split("/")
-        ours.setdefault((mode, float(p)), []).append(r)
+        kw, ctl, fc = prof.env_kwargs(timing), prof.controller(), prof.filter_config(flt)
+        trials += [Trial(mode, seed + i, kw, ctl, filter_config=fc) for i in range(n)]
+        groups += [g] * n
+    rows = run_trials(trials, workers, progress_wrap(progress, "reference profile"))
+    ours: Rows = {}
+    for g, r in zip(groups, rows, strict=True):
+        ours.setdefault(g, []).append(r)
+    return ours
 
-    def stat(rows: list[dict[str, object]], k: str) -> dict[str, float]:
-        return mean_sem([float(r[k]) for r in rows])  # type: ignore[arg-type]
 
-    def z(a: dict[str, float], b: dict[str, float]) -> float:
-        s = math.hypot(a["sem"], b["sem"])
-        return (a["mean"] - b["mean"]) / s if s > 0 else float("nan")
+def _stat(rows: list[dict[str, object]], k: str) -> dict[str, float]:
+    from ftc_gym.experiments.runner import mean_sem
+
+    return mean_sem([float(r[k]) for r in rows])  # type: ignore[arg-type]
+
+
+def _z(a: dict[str, float], b: dict[str, float]) -> float:
+    """The two-sample z of two mean/sem pairs (NaN without a spread)."""
+    s = math.hypot(a["sem"], b["sem"])
+    return (a["mean"] - b["mean"]) / s if s > 0 else float("nan")
+
+
+def _check_report(port: Rows, ours: Rows, cases: list[Case], seed: int) -> str:
+    """The markdown report: every mode's metrics, then the sweep's true (x, y) RMSE."""
+    from ftc_gym.estimation.modes import MODES
 
     lines = [
         "# The compiled reference profile against the reference loop",
         "",
-        f"{trials} trials per mode (accuracy path, 10 ms) and {sweep_trials} per period "
-        "of the sweep; each side its own random draws (seeds "
+        f"{cases[0][2]} trials per mode (accuracy path, 10 ms) and {cases[-1][2]} per "
+        "period of the sweep; each side its own random draws (seeds "
         f"{seed}..). z = (ours - loop) / sqrt(sem_ours^2 + sem_loop^2).",
         "",
         "| mode | metric | reference loop | ours (--reference-code) | z |",
         "| --- | --- | --- | --- | --- |",
     ]
-    worst = 0.0
-    for mode in MODES:
-        for k in metrics:
-            a, b = stat(ours[(mode, 0.01)], k), stat(port[(mode, 0.01)], k)
-            zz = z(a, b)
-            worst = max(worst, abs(zz))
+    zs = []
+    for g, (mode, _, _) in enumerate(cases[: len(MODES)]):
+        for k in CHECK_METRICS:
+            a, b = _stat(ours[g], k), _stat(port[g], k)
+            zs.append(_z(a, b))
             lines.append(
                 f"| {mode} | {k} | {b['mean']:.4f} ± {b['sem']:.4f} | "
-                f"{a['mean']:.4f} ± {a['sem']:.4f} | {zz:+.1f} |"
+                f"{a['mean']:.4f} ± {a['sem']:.4f} | {zs[-1]:+.1f} |"
             )
     lines += [
         "",
@@ -405,17 +459,13 @@ def reference_check(
         "| period (s) | reference loop | ours | z |",
         "| --- | --- | --- | --- |",
     ]
-    for p in periods:
-        a, b = (
-            stat(ours[("model+odometry+camera", p)], "rmse_xy"),
-            stat(port[("model+odometry+camera", p)], "rmse_xy"),
-        )
-        zz = z(a, b)
-        worst = max(worst, abs(zz))
+    for g, (_, p, _) in enumerate(cases[len(MODES) :], start=len(MODES)):
+        a, b = _stat(ours[g], "rmse_xy"), _stat(port[g], "rmse_xy")
+        zs.append(_z(a, b))
         lines.append(
             f"| {p:.6g} | {b['mean']:.3f} ± {b['sem']:.3f} | "
-            f"{a['mean']:.3f} ± {a['sem']:.3f} | {zz:+.1f} |"
+            f"{a['mean']:.3f} ± {a['sem']:.3f} | {zs[-1]:+.1f} |"
         )
-    n_entries = len(MODES) * len(metrics) + len(periods)
-    lines += ["", f"Largest |z| over the {n_entries} entries: {worst:.1f}.", ""]
+    worst = max([0.0, *(abs(z) for z in zs)])
+    lines += ["", f"Largest |z| over the {len(zs)} entries: {worst:.1f}.", ""]
     return "\n".join(lines)

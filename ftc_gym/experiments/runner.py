@@ -34,6 +34,7 @@ __all__ = [
     "run_trial",
     "run_trials",
     "mean_sem",
+    "progress_wrap",
     "BACKENDS",
     "RAY_INSTALL_HINT",
     "check_backend",
@@ -514,6 +515,20 @@ def _warm_up(trial: Trial) -> None:
     obs, _ = env.reset(seed=0)
     env.step(pp.predict(obs)[0])
     env.close()
+
+
+def progress_wrap(enabled: bool, desc: str) -> Callable[[Iterable[Any], int], Iterable[Any]]:
+    """A ``progress`` argument of :func:`run_trials`: a bar named ``desc`` over the rows
+    (trials, "ep"), or the rows unchanged when not ``enabled``."""
+
+    def wrap(it: Iterable[Any], total: int) -> Iterable[Any]:
+        if not enabled:
+            return it
+        from ftc_gym.progress import progress_bar
+
+        return progress_bar(it, total=total, desc=desc, unit="ep", leave=True, dynamic_ncols=True)
+
+    return wrap
 
 
 def mean_sem(values: Sequence[float]) -> dict[str, float]:
