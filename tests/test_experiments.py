@@ -5,10 +5,13 @@ from __future__ import annotations
 import csv
 import json
 import math
+import shutil
+from pathlib import Path
 
 import gymnasium
 import numpy as np
 import pytest
+from _bad_out import bad_out, listing
 
 import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
 from ftc_gym.cli import main
@@ -96,8 +99,14 @@ def test_reproduce_qualitative_results(reproduced) -> None:  # noqa: ANN001
     assert all(mean(m, "camera_fixes") == 0 for m in MODES if "camera" not in m)
 
 
-def test_reproduce_quick_with_figures(tmp_path) -> None:  # noqa: ANN001
-    res = reproduce(out=tmp_path, quick=True, figures_on=True, progress=False)
+@pytest.fixture(scope="module")
+def quick_figures(tmp_path_factory: pytest.TempPathFactory):  # noqa: ANN201
+    out = tmp_path_factory.mktemp("quick") / "res"
+    return out, reproduce(out=out, quick=True, figures_on=True, progress=False)
+
+
+def test_reproduce_quick_with_figures(quick_figures) -> None:  # noqa: ANN001
+    tmp_path, res = quick_figures
     report = (tmp_path / "report.md").read_text()
     pngs = sorted(tmp_path.glob("*.png"))
     assert len(pngs) == 5
@@ -116,6 +125,60 @@ def test_reproduce_quick_with_figures(tmp_path) -> None:  # noqa: ANN001
     # quick: 5 trials x 4 modes, 2 x 2 cycle runs, 3 per filter period
     assert kinds.count("accuracy") == 20 and kinds.count("cycles") == 4
     assert kinds.count("period") == 3 * len(filter_periods())
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+def test_an_interrupted_reproduce_leaves_the_previous_run_whole(
+    quick_figures,  # noqa: ANN001
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Interrupted in the writer of its last file, a run into a previous run's folder
+    leaves that run's files as they were (no new figure beside the old report, nothing
+    left beside the folder); a finished run replaces them all."""
+    from ftc_gym.experiments import reproduce as reproduce_module
+
+    out = tmp_path / "res"
+    shutil.copytree(quick_figures[0], out)
+    before = _files(out)
+    assert len(before) == 8  # 5 figures, report.md, trials.csv, summary.json
+
+    def interrupted(path: Path, text: str) -> None:
+        path.write_text(text[: len(text) // 2])
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(reproduce_module, "_write_report", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        reproduce(out=out, quick=True, seed=7, progress=False)
+    assert _files(out) == before
+    assert [p.name for p in tmp_path.iterdir()] == ["res"]
+    monkeypatch.undo()
+    res = reproduce(out=out, quick=True, seed=7, figures_on=False, progress=False)
+    after = _files(out)
+    assert set(after) == {"report.md", "trials.csv", "summary.json"}  # old figures gone
+    assert after["summary.json"] != before["summary.json"]
+    assert json.loads(after["summary.json"]) == res["summary"]
+    assert [p.name for p in tmp_path.iterdir()] == ["res"]
+
+
+@pytest.mark.parametrize("kind", ["empty", "file", "under a file", "foreign", "unwritable"])
+def test_reproduce_refuses_a_bad_out_before_any_trial(
+    kind: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from ftc_gym.experiments import reproduce as reproduce_module
+
+    def no_trials(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a trial ran")
+
+    monkeypatch.setattr(reproduce_module, "run_trials", no_trials)
+    out, needle = bad_out(kind, tmp_path)
+    before = listing(tmp_path)
+    with pytest.raises(ValueError, match=needle):
+        reproduce(out=out, quick=True, progress=False)
+    assert listing(tmp_path) == before
 
 
 def test_filter_periods_are_the_authors_sweep() -> None:

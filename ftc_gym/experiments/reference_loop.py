@@ -24,11 +24,13 @@ Units: inches, radians, seconds.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
 
 from ftc_gym.config import RobotGeometry
+from ftc_gym.experiments.output import check_out_file, staged_file
 from ftc_gym.field import get_field
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix, wheel_mix
 from ftc_gym.paths import get_path
@@ -331,6 +333,7 @@ def reference_check(
     seed: int = 0,
     workers: int = 1,
     progress: bool = True,
+    out: str | os.PathLike[str] | None = None,
 ) -> str:
     """``ftc-gym reference-check``: the reference loop (this module, its own random
     draws) against ``reproduce --reference-code`` (the compiled env), statistically.
@@ -338,6 +341,10 @@ def reference_check(
     Both run ``trials`` trials per localization mode on the accuracy path and
     ``sweep_trials`` per period of Fig. 13's sweep (camera mode); returns a markdown
     report with the two-sample z of every entry, (a - b) / sqrt(sem_a^2 + sem_b^2).
+    ``out``: also write the report to this file (replaced if it exists), through a file
+    beside it renamed into place at the end, so an interrupted check leaves it as it
+    was; an empty path, an existing folder or a location that cannot be written raises
+    ``ValueError`` naming ``out`` before any trial runs.
     """
     for name, v, lo in (
         ("trials", trials, 2),
@@ -347,7 +354,14 @@ def reference_check(
     ):
         if isinstance(v, bool) or not isinstance(v, int) or v < lo:
             raise ValueError(f"{name} must be an int >= {lo}, got {v!r}")
-    return _check(_cases(trials, sweep_trials), seed, workers, progress)
+    path = None if out is None else check_out_file(out)
+    cases = _cases(trials, sweep_trials)
+    if path is None:
+        return _check(cases, seed, workers, progress)
+    with staged_file(path) as stage:
+        text = _check(cases, seed, workers, progress)
+        stage.write_text(text)
+    return text
 
 
 def _cases(trials: int, sweep_trials: int) -> list[Case]:

@@ -5,7 +5,8 @@ modes (trial i of every mode on seed ``seed + i``); the two tables of paper sect
 beside the paper's numbers. Figures: 7/10 (trajectories), 8 (Q vs R), 9 (velocity
 fusion), 11/12 (error over Freight Frenzy cycles, with and without camera), 13 (error
 against the filter period). Outputs: ``report.md`` (:mod:`ftc_gym.experiments.report`),
-``trials.csv``, ``summary.json`` and PNGs in the output folder.
+``trials.csv``, ``summary.json`` and PNGs in the output folder, written into a staging
+folder beside it and renamed into place at the end (:mod:`ftc_gym.experiments.output`).
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ import numpy as np
 from ftc_gym.config import EnvConfig, Timing
 from ftc_gym.estimation.modes import MODES
 from ftc_gym.experiments import figures
+from ftc_gym.experiments.output import check_out_folder, staged_folder
 from ftc_gym.experiments.profiles import Profile, reference_periods
 from ftc_gym.experiments.report import Z_SEM_FACTOR, report
 from ftc_gym.experiments.runner import (
@@ -45,6 +47,7 @@ __all__ = [
     "SUMMARY_METRICS",
     "Z_SEM_FACTOR",
     "FIGURE_FILES",
+    "OUTPUT_FILES",
 ]
 
 SUMMARY_METRICS = (
@@ -84,6 +87,8 @@ FIGURE_FILES = {
     "Fig. 11/12: cycles": "fig11_12_cycles.png",
     "Fig. 13: filter period": "fig13_period.png",
 }
+#: Every file a run may write; the output folder holds nothing else.
+OUTPUT_FILES = ("trials.csv", "summary.json", "report.md", *FIGURE_FILES.values())
 #: Fig. 11/12's modes and their labels; five cycles of the Freight Frenzy path.
 CYCLE_LABELS = {
     "model+odometry": "odometry + model",
@@ -138,6 +143,12 @@ def reproduce(
 ) -> dict[str, Any]:
     """Run the paper's experiments and write the report; returns the summary dict.
 
+    ``out``: the output folder: a new one, an empty one, or a previous run's (which this
+    run replaces whole). Every file goes to a staging folder beside it, renamed to
+    ``out`` when all are written, so an interrupted run leaves ``out`` as it was. An
+    empty path, an existing file, a folder holding other files or a location that
+    cannot be written raises ``ValueError`` naming ``out`` before any trial runs.
+
     ``profile`` (:class:`~ftc_gym.experiments.profiles.Profile`): the default, or the
     reference code's behaviours (``Profile.reference_code()``), or any mix of them;
     ``wrap_heading=False`` is short for a profile with that one option switched.
@@ -165,15 +176,12 @@ def reproduce(
     if quick:
         trials = min(trials, 5)
     _check_counts(trials, seed, workers)
-    outdir = FsPath(out)
-    if outdir.exists() and not outdir.is_dir():
-        raise ValueError(f"out must be a folder, got the existing file {str(outdir)!r}")
+    outdir = check_out_folder(out, OUTPUT_FILES)
     # one Ray connection for every sweep of the run
     session = ray_session(address, workers) if backend == "ray" else contextlib.nullcontext()
-    with session:
-        outdir.mkdir(parents=True, exist_ok=True)
+    with staged_folder(outdir) as stage, session:
         n = workers or (ray_cpus() if backend == "ray" else os.cpu_count() or 1)
-        run = _Run(profile, trials, seed, n, quick, progress, backend, outdir)
+        run = _Run(profile, trials, seed, n, quick, progress, backend, stage)
         res = _reproduce(run, figures_on, ablation, t0)
     return {**res, "out": str(FsPath(out))}
 
@@ -399,5 +407,5 @@ def _write(folder: FsPath, rows: list[dict[str, Any]], summary: dict[str, Any], 
 
 
 def _write_report(path: FsPath, text: str) -> None:
-    """The last file of a run."""
+    """The last file of a run (an interrupted write leaves the previous results whole)."""
     path.write_text(text)

@@ -1,0 +1,144 @@
+"""Atomic results: a run writes into a staging folder (or file) beside its ``out`` and
+renames it into place when everything is written, so an interrupted run leaves the
+previous results whole, never a mixture of old and new files.
+
+The checks (:func:`check_out_folder`, :func:`check_out_file`) and the staging's creation
+raise ``ValueError`` naming ``out``, so a caller runs them before any trial.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import shutil
+from collections.abc import Collection, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+__all__ = ["check_out_folder", "check_out_file", "staged_folder", "staged_file"]
+
+
+def _out_path(out: object) -> Path:
+    """``out`` as an absolute path whose nearest existing ancestor is a folder."""
+    text = os.fspath(out) if isinstance(out, str | os.PathLike) else None
+    if not isinstance(text, str) or not text.strip():
+        raise ValueError(f"out must be a non-empty path (str or os.PathLike), got {out!r}")
+    path = Path(text).resolve()
+    if not path.name:
+        raise ValueError(f"out must name a folder or file below the root, got {text!r}")
+    for above in path.parents:
+        if above.exists():
+            if not above.is_dir():
+                raise ValueError(f"out {text!r} lies under {str(above)!r}, a file, not a folder")
+            break
+    return path
+
+
+def check_out_folder(out: object, names: Collection[str]) -> Path:
+    """``out`` (a folder) as an absolute path; ``ValueError`` for an empty path, an
+    existing file, or an existing folder holding entries other than ``names`` (a
+    previous run's files, which the new run replaces: anything else would be lost)."""
+    path = _out_path(out)
+    cwd = Path.cwd()
+    if path == cwd or path in cwd.parents:
+        raise ValueError(
+            f"out must not be the current folder or one above it (the run replaces out "
+            f"whole), got {os.fspath(out)!r}"
+        )
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"out must be a folder, got the existing file {os.fspath(out)!r}")
+    if path.is_dir():
+        foreign = sorted(p.name for p in path.iterdir() if p.name not in names)
+        if foreign:
+            shown = ", ".join(foreign[:5]) + (", ..." if len(foreign) > 5 else "")
+            raise ValueError(
+                f"out {os.fspath(out)!r} holds {len(foreign)} entries this run does not write "
+                f"({shown}); the run replaces the whole folder: give a new folder, an "
+                "empty one, or one holding only a previous run's results"
+            )
+    return path
+
+
+def check_out_file(out: object) -> Path:
+    """``out`` (a file, replaced if it exists) as an absolute path; ``ValueError`` for
+    an empty path or an existing folder."""
+    path = _out_path(out)
+    if path.is_dir():
+        raise ValueError(f"out must be a file, got the existing folder {os.fspath(out)!r}")
+    return path
+
+
+def _stage_name(out: Path) -> Path:
+    """A fresh hidden name beside ``out`` (made with the usual permissions, unlike
+    ``tempfile``'s private 0o700 / 0o600, since it becomes ``out``)."""
+    return out.with_name(f".{out.name}.partial-{os.getpid()}-{secrets.token_hex(4)}")
+
+
+def _unwritable(out: Path, exc: OSError) -> ValueError:
+    return ValueError(
+        f"out {str(out)!r} cannot be written: making a file beside it in "
+        f"{str(out.parent)!r} failed ({exc.strerror or exc})"
+    )
+
+
+@contextmanager
+def staged_folder(out: Path) -> Iterator[Path]:
+    """A new empty folder beside ``out`` (checked by :func:`check_out_folder`); when the
+    block ends normally it becomes ``out`` (a previous ``out`` is renamed aside first,
+    then removed), when it raises it is removed and ``out`` is left as it was.
+    ``ValueError`` naming ``out`` when the folder cannot be made there."""
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        stage = _stage_name(out)
+        stage.mkdir()
+    except OSError as exc:
+        raise _unwritable(out, exc) from exc
+    try:
+        yield stage
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise
+    _publish(stage, out)
+
+
+def _publish(stage: Path, out: Path) -> None:
+    """Rename the finished ``stage`` to ``out``: a previous ``out`` is renamed aside first
+    (whole under that name for the instant between the renames) and removed after. If a
+    rename fails, ``out`` is put back and ``OSError`` says where this run's files are."""
+    old = stage.with_name(stage.name.replace(".partial-", ".old-"))
+    had_old = out.exists()
+    try:
+        if had_old:
+            os.rename(out, old)
+        try:
+            os.rename(stage, out)
+        except OSError:
+            if had_old:
+                os.rename(old, out)
+            raise
+    except OSError as exc:
+        raise OSError(
+            f"out {str(out)!r} was not replaced ({exc.strerror or exc}); this run's files "
+            f"are in {str(stage)!r}"
+        ) from exc
+    if had_old:
+        shutil.rmtree(old)
+
+
+@contextmanager
+def staged_file(out: Path) -> Iterator[Path]:
+    """A new empty file beside ``out`` (checked by :func:`check_out_file`); when the block
+    ends normally it replaces ``out`` (one rename), when it raises it is removed.
+    ``ValueError`` naming ``out`` when the file cannot be made there."""
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        stage = _stage_name(out)
+        stage.open("x").close()
+    except OSError as exc:
+        raise _unwritable(out, exc) from exc
+    try:
+        yield stage
+    except BaseException:
+        stage.unlink(missing_ok=True)
+        raise
+    os.replace(stage, out)
