@@ -28,6 +28,12 @@ __all__ = [
 ]
 
 
+#: The true path is drawn over the estimate, thin and black on a wide pale red band, so
+#: both show where they overlap (the camera keeps them within an inch).
+TRUE_STYLE: dict[str, Any] = {"color": "black", "lw": 0.9, "zorder": 4}
+ESTIMATE_STYLE: dict[str, Any] = {"color": "tab:red", "lw": 2.2, "alpha": 0.45, "zorder": 3}
+
+
 def _save(fig: Figure, path: FsPath) -> FsPath:
     FigureCanvasAgg(fig)
     fig.savefig(path, dpi=110, bbox_inches="tight")
@@ -72,6 +78,13 @@ def draw_field(ax: Any, field: Field, path: Path | None = None) -> None:
     ax.set_ylabel("y (in)")
 
 
+def _truth_and_estimate(ax: Any, log: dict[str, np.ndarray], estimate_label: str) -> None:
+    """A recorded run's true (x, y) path (in) drawn over its estimated one (zorder), the
+    truth first in the legend."""
+    ax.plot(log["state"][:, 0], log["state"][:, 1], label="true", **TRUE_STYLE)
+    ax.plot(log["estimate"][:, 0], log["estimate"][:, 1], label=estimate_label, **ESTIMATE_STYLE)
+
+
 def fig_paths(
     out: FsPath, field: Field, path: Path, logs: dict[str, dict[str, np.ndarray]]
 ) -> FsPath:
@@ -80,10 +93,7 @@ def fig_paths(
     for k, (mode, log) in enumerate(logs.items()):
         ax = fig.add_subplot(1, len(logs), k + 1)
         draw_field(ax, field, path)
-        ax.plot(log["state"][:, 0], log["state"][:, 1], color="k", lw=1.2, label="true")
-        ax.plot(
-            log["estimate"][:, 0], log["estimate"][:, 1], color="tab:red", lw=1.0, label="estimate"
-        )
+        _truth_and_estimate(ax, log, "estimate")
         fused = log["camera_fused"].astype(bool)
         if fused.any():
             ax.plot(
@@ -92,6 +102,7 @@ def fig_paths(
                 ".",
                 ms=2,
                 color="tab:green",
+                zorder=3.5,  # on the estimate's band, under the truth
                 label="camera fix fused",
             )
         ax.set_title(mode)
@@ -155,14 +166,7 @@ def fig_cycles(
     ax0 = fig.add_subplot(1, 2, 1)
     draw_field(ax0, field, path)
     if example is not None:
-        ax0.plot(example["state"][:, 0], example["state"][:, 1], "k", lw=0.8, label="true")
-        ax0.plot(
-            example["estimate"][:, 0],
-            example["estimate"][:, 1],
-            "tab:red",
-            lw=0.8,
-            label="estimate (camera)",
-        )
+        _truth_and_estimate(ax0, example, "estimate (camera)")
         ax0.legend(fontsize=7, loc="upper right")
     ax0.set_title("Cycle path (paper Fig. 11)")
     ax = fig.add_subplot(1, 2, 2)

@@ -36,8 +36,9 @@ def _out_path(out: object) -> Path:
 
 def check_out_folder(out: object, names: Collection[str]) -> Path:
     """``out`` (a folder) as an absolute path; ``ValueError`` for an empty path, an
-    existing file, or an existing folder holding entries other than ``names`` (a
-    previous run's files, which the new run replaces: anything else would be lost)."""
+    existing file, the current folder or one above it, or an existing folder holding
+    entries other than ``names`` (a previous run's files, which the new run replaces:
+    anything else would be lost)."""
     path = _out_path(out)
     cwd = Path.cwd()
     if path == cwd or path in cwd.parents:
