@@ -181,6 +181,22 @@ def test_reproduce_refuses_a_bad_out_before_any_trial(
     assert listing(tmp_path) == before
 
 
+@pytest.mark.parametrize(
+    ("kwargs", "needle"),
+    [
+        ({"trials": "x", "quick": True}, r"trials must be an int >= 2 .*got 'x'"),
+        ({"trials": 1, "quick": True}, r"trials must be an int >= 2"),
+        ({"seed": -1}, r"seed must be an int >= 0"),
+        ({"workers": 0}, r"workers must be an int >= 1"),
+        ({"profile": "reference"}, r"profile must be a Profile"),
+    ],
+)
+def test_reproduce_names_a_bad_argument(kwargs: dict, needle: str, tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match=needle):
+        reproduce(out=tmp_path / "res", progress=False, **kwargs)
+    assert not (tmp_path / "res").exists()
+
+
 def test_filter_periods_are_the_authors_sweep() -> None:
     # 0.01, then +0.001, +0.0017, +0.00289, ... (increment x 1.7), as the reference computes
     np.testing.assert_allclose(

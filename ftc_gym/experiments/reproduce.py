@@ -173,9 +173,9 @@ def reproduce(
     if backend == "ray":
         import_ray()  # before anything is written
     profile = _checked_profile(profile, wrap_heading)
+    _check_counts(trials, seed, workers)
     if quick:
         trials = min(trials, 5)
-    _check_counts(trials, seed, workers)
     outdir = check_out_folder(out, OUTPUT_FILES)
     # one Ray connection for every sweep of the run
     session = ray_session(address, workers) if backend == "ray" else contextlib.nullcontext()
