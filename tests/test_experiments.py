@@ -5,10 +5,13 @@ from __future__ import annotations
 import csv
 import json
 import math
+import shutil
+from pathlib import Path
 
 import gymnasium
 import numpy as np
 import pytest
+from _bad_out import bad_out, listing
 
 import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
 from ftc_gym.cli import main
@@ -96,8 +99,14 @@ def test_reproduce_qualitative_results(reproduced) -> None:  # noqa: ANN001
     assert all(mean(m, "camera_fixes") == 0 for m in MODES if "camera" not in m)
 
 
-def test_reproduce_quick_with_figures(tmp_path) -> None:  # noqa: ANN001
-    res = reproduce(out=tmp_path, quick=True, figures_on=True, progress=False)
+@pytest.fixture(scope="module")
+def quick_figures(tmp_path_factory: pytest.TempPathFactory):  # noqa: ANN201
+    out = tmp_path_factory.mktemp("quick") / "res"
+    return out, reproduce(out=out, quick=True, figures_on=True, progress=False)
+
+
+def test_reproduce_quick_with_figures(quick_figures) -> None:  # noqa: ANN001
+    tmp_path, res = quick_figures
     report = (tmp_path / "report.md").read_text()
     pngs = sorted(tmp_path.glob("*.png"))
     assert len(pngs) == 5
@@ -116,6 +125,76 @@ def test_reproduce_quick_with_figures(tmp_path) -> None:  # noqa: ANN001
     # quick: 5 trials x 4 modes, 2 x 2 cycle runs, 3 per filter period
     assert kinds.count("accuracy") == 20 and kinds.count("cycles") == 4
     assert kinds.count("period") == 3 * len(filter_periods())
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+def test_an_interrupted_reproduce_leaves_the_previous_run_whole(
+    quick_figures,  # noqa: ANN001
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Interrupted in the writer of its last file, a run into a previous run's folder
+    leaves that run's files as they were (no new figure beside the old report, nothing
+    left beside the folder); a finished run replaces them all."""
+    from ftc_gym.experiments import reproduce as reproduce_module
+
+    out = tmp_path / "res"
+    shutil.copytree(quick_figures[0], out)
+    before = _files(out)
+    assert len(before) == 8  # 5 figures, report.md, trials.csv, summary.json
+
+    def interrupted(path: Path, text: str) -> None:
+        path.write_text(text[: len(text) // 2])
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(reproduce_module, "_write_report", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        reproduce(out=out, quick=True, seed=7, progress=False)
+    assert _files(out) == before
+    assert [p.name for p in tmp_path.iterdir()] == ["res"]
+    monkeypatch.undo()
+    res = reproduce(out=out, quick=True, seed=7, figures_on=False, progress=False)
+    after = _files(out)
+    assert set(after) == {"report.md", "trials.csv", "summary.json"}  # old figures gone
+    assert after["summary.json"] != before["summary.json"]
+    assert json.loads(after["summary.json"]) == res["summary"]
+    assert [p.name for p in tmp_path.iterdir()] == ["res"]
+
+
+@pytest.mark.parametrize("kind", ["empty", "file", "under a file", "foreign", "unwritable"])
+def test_reproduce_refuses_a_bad_out_before_any_trial(
+    kind: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from ftc_gym.experiments import reproduce as reproduce_module
+
+    def no_trials(*args: object, **kwargs: object) -> None:
+        raise AssertionError("a trial ran")
+
+    monkeypatch.setattr(reproduce_module, "run_trials", no_trials)
+    out, needle = bad_out(kind, tmp_path)
+    before = listing(tmp_path)
+    with pytest.raises(ValueError, match=needle):
+        reproduce(out=out, quick=True, progress=False)
+    assert listing(tmp_path) == before
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "needle"),
+    [
+        ({"trials": "x", "quick": True}, r"trials must be an int >= 2 .*got 'x'"),
+        ({"trials": 1, "quick": True}, r"trials must be an int >= 2"),
+        ({"seed": -1}, r"seed must be an int >= 0"),
+        ({"workers": 0}, r"workers must be an int >= 1"),
+        ({"profile": "reference"}, r"profile must be a Profile"),
+    ],
+)
+def test_reproduce_names_a_bad_argument(kwargs: dict, needle: str, tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match=needle):
+        reproduce(out=tmp_path / "res", progress=False, **kwargs)
+    assert not (tmp_path / "res").exists()
 
 
 def test_filter_periods_are_the_authors_sweep() -> None:
@@ -174,10 +253,10 @@ def _paper_summary(sem: float = 0.1) -> dict:
 
 def test_differences_report_this_runs_z_values_and_the_ablation() -> None:
     from ftc_gym.experiments.profiles import Profile
-    from ftc_gym.experiments.reproduce import _differences
+    from ftc_gym.experiments.report import differences
 
     summary = _paper_summary()
-    text = _differences(summary, Profile(), {})
+    text = differences(summary, Profile(), {})
     assert "Largest |z| over all 21 entries of both tables: 0.0" in text
     assert "Every entry lies within 3 standard errors" in text
     # odometry xdot 0.5 above the paper's: z = 0.5 / (sqrt(2) 0.1) = +3.5
@@ -185,15 +264,13 @@ def test_differences_report_this_runs_z_values_and_the_ablation() -> None:
     fixed = _paper_summary()
     worse = _paper_summary()
     worse["odometry"]["rmse_xdot"]["mean"] += 1.0
-    text = _differences(
-        summary, Profile(), {"ablation": {"wrap_heading": fixed, "no_walls": worse}}
-    )
+    text = differences(summary, Profile(), {"ablation": {"wrap_heading": fixed, "no_walls": worse}})
     assert "odometry xdot: z = +3.5; within 3 with `wrap_heading` (z +0.0)" in text
     assert "`no_walls` | odometry xdot +3.5 -> +7.1" in text
     # the reference profile compares odometry ydot with the reference implementation's
     ref = _paper_summary()
     ref["odometry"]["rmse_ydot"]["mean"] = 0.421
-    text = _differences(ref, Profile.reference_code(), {})
+    text = differences(ref, Profile.reference_code(), {})
     assert "Every entry lies within 3" in text and "0.421" in text
     summary["model"]["rmse_theta"]["sem"] = 0.0  # no spread: no claim at all
-    assert "too few trials" in _differences(summary, Profile(), {})
+    assert "too few trials" in differences(summary, Profile(), {})
