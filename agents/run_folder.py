@@ -13,12 +13,11 @@ from __future__ import annotations
 import os
 import shutil
 import sys
-import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path as FsPath
 
-from ftc_gym.output import check_folder
+from ftc_gym.output import check_folder, publish, stage_name
 
 __all__ = ["RUN_MARKERS", "check_run_folder", "run_folder"]
 
@@ -89,7 +88,8 @@ def run_folder(out: str | os.PathLike[str], overwrite: bool = False) -> Iterator
     final = check_run_folder(out, overwrite)
     replacing = final.is_dir() and any(final.iterdir())
     if replacing:
-        work = FsPath(tempfile.mkdtemp(prefix=f".{final.name}.new-", dir=final.parent))
+        work = stage_name(final.absolute())
+        work.mkdir()
         made: FsPath | None = work
     else:
         made = _highest_missing(final)
@@ -101,7 +101,4 @@ def run_folder(out: str | os.PathLike[str], overwrite: bool = False) -> Iterator
         _clean_up(work, made)
         raise
     if replacing:
-        old = FsPath(tempfile.mkdtemp(prefix=f".{final.name}.old-", dir=final.parent))
-        final.rename(old / final.name)
-        work.rename(final)
-        shutil.rmtree(old)
+        publish(work, final.absolute())

@@ -1,17 +1,37 @@
-"""Output locations (a command's ``--out``) checked before any work is done.
+"""Output locations: checked before any work is done, written atomically.
 
-Each check raises ``ValueError`` naming the parameter (``--out`` for the CLI) and what is
-wrong: an empty path, a file where a folder belongs (or the reverse), a folder that cannot
-be made because a file is in the way, or a folder the user cannot write in. Nothing is
-created: a command that fails later leaves no empty folder behind.
+The checks raise ``ValueError`` naming the parameter (``--out`` for the CLI, ``out`` for
+the Python functions) and what is wrong: an empty path, a file where a folder belongs (or
+the reverse), a folder that cannot be made because a file is in the way, or one the user
+cannot write in. Nothing is created by a check, so a command that fails later leaves no
+empty folder behind.
+
+Results that must not mix with a previous run's (``reproduce``, ``reference_check``, a
+replaced training run) are written into a staging folder (or file) beside ``out`` and
+renamed into place when everything is written (:func:`staged_folder`,
+:func:`staged_file`, :func:`publish`): an interrupted run leaves the previous results
+whole.
 """
 
 from __future__ import annotations
 
 import os
+import secrets
+import shutil
+from collections.abc import Collection, Iterator
+from contextlib import contextmanager
 from pathlib import Path as FsPath
 
-__all__ = ["check_folder", "check_file"]
+__all__ = [
+    "check_folder",
+    "check_file",
+    "check_out_folder",
+    "check_out_file",
+    "staged_folder",
+    "staged_file",
+    "stage_name",
+    "publish",
+]
 
 
 def _nearest_existing(p: FsPath) -> FsPath:
@@ -63,3 +83,128 @@ def check_file(path: str | os.PathLike[str], name: str = "--out") -> FsPath:
         return p
     _check_parent(p, name)
     return p
+
+
+def _out_path(out: object) -> FsPath:
+    """``out`` as an absolute path whose nearest existing ancestor is a folder."""
+    text = os.fspath(out) if isinstance(out, str | os.PathLike) else None
+    if not isinstance(text, str) or not text.strip():
+        raise ValueError(f"out must be a non-empty path (str or os.PathLike), got {out!r}")
+    path = FsPath(text).resolve()
+    if not path.name:
+        raise ValueError(f"out must name a folder or file below the root, got {text!r}")
+    above = _nearest_existing(path.parent)
+    if not above.is_dir():
+        raise ValueError(f"out {text!r} lies under {str(above)!r}, a file, not a folder")
+    return path
+
+
+def check_out_folder(out: object, names: Collection[str]) -> FsPath:
+    """``out`` (a folder) as an absolute path; ``ValueError`` for an empty path, an
+    existing file, the current folder or one above it, or an existing folder holding
+    entries other than ``names`` (a previous run's files, which the new run replaces:
+    anything else would be lost)."""
+    path = _out_path(out)
+    cwd = FsPath.cwd()
+    if path == cwd or path in cwd.parents:
+        raise ValueError(
+            f"out must not be the current folder or one above it (the run replaces out "
+            f"whole), got {os.fspath(out)!r}"
+        )
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"out must be a folder, got the existing file {os.fspath(out)!r}")
+    if path.is_dir():
+        foreign = sorted(p.name for p in path.iterdir() if p.name not in names)
+        if foreign:
+            shown = ", ".join(foreign[:5]) + (", ..." if len(foreign) > 5 else "")
+            raise ValueError(
+                f"out {os.fspath(out)!r} holds {len(foreign)} entries this run does not write "
+                f"({shown}); the run replaces the whole folder: give a new folder, an "
+                "empty one, or one holding only a previous run's results"
+            )
+    return path
+
+
+def check_out_file(out: object) -> FsPath:
+    """``out`` (a file, replaced if it exists) as an absolute path; ``ValueError`` for
+    an empty path or an existing folder."""
+    path = _out_path(out)
+    if path.is_dir():
+        raise ValueError(f"out must be a file, got the existing folder {os.fspath(out)!r}")
+    return path
+
+
+def stage_name(out: FsPath) -> FsPath:
+    """A fresh hidden name beside ``out`` (made with the usual permissions, unlike
+    ``tempfile``'s private 0o700 / 0o600, since it becomes ``out``)."""
+    return out.with_name(f".{out.name}.partial-{os.getpid()}-{secrets.token_hex(4)}")
+
+
+def _unwritable(out: FsPath, exc: OSError) -> ValueError:
+    return ValueError(
+        f"out {str(out)!r} cannot be written: making a file beside it in "
+        f"{str(out.parent)!r} failed ({exc.strerror or exc})"
+    )
+
+
+@contextmanager
+def staged_folder(out: FsPath) -> Iterator[FsPath]:
+    """A new empty folder beside ``out`` (checked by :func:`check_out_folder`); when the
+    block ends normally it becomes ``out`` (a previous ``out`` is renamed aside first,
+    then removed), when it raises it is removed and ``out`` is left as it was.
+    ``ValueError`` naming ``out`` when the folder cannot be made there."""
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        stage = stage_name(out)
+        stage.mkdir()
+    except OSError as exc:
+        raise _unwritable(out, exc) from exc
+    try:
+        yield stage
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise
+    publish(stage, out)
+
+
+def publish(stage: FsPath, out: FsPath) -> None:
+    """Rename the finished ``stage`` to ``out``: a previous ``out`` is renamed aside first
+    (whole under that name for the instant between the renames) and removed after. If a
+    rename fails, ``out`` is put back and ``OSError`` says where this run's files are."""
+    old = stage.with_name(stage.name.replace(".partial-", ".old-"))
+    had_old = out.exists()
+    try:
+        if had_old:
+            os.rename(out, old)
+        try:
+            os.rename(stage, out)
+        except OSError:
+            if had_old:
+                os.rename(old, out)
+            raise
+    except OSError as exc:
+        raise OSError(
+            f"out {str(out)!r} was not replaced ({exc.strerror or exc}); this run's files "
+            f"are in {str(stage)!r}"
+        ) from exc
+    if had_old:
+        shutil.rmtree(old)
+
+
+@contextmanager
+def staged_file(out: FsPath) -> Iterator[FsPath]:
+    """A new empty file beside ``out`` (checked by :func:`check_out_file`); when the block
+    ends normally it replaces ``out`` (one rename), when it raises it is removed.
+    ``ValueError`` naming ``out`` when the file cannot be made there."""
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        stage = stage_name(out)
+        stage.open("x").close()
+    except OSError as exc:
+        raise _unwritable(out, exc) from exc
+    try:
+        yield stage
+    except BaseException:
+        stage.unlink(missing_ok=True)
+        raise
+    os.replace(stage, out)

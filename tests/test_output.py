@@ -1,4 +1,4 @@
-"""Atomic results (:mod:`ftc_gym.experiments.output`): the checks of ``out`` and the
+"""Atomic results (:mod:`ftc_gym.output`): the checks of ``out`` and the
 staging folder / file that becomes ``out`` only when everything is written."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from _bad_out import UNWRITABLE
 
-from ftc_gym.experiments.output import check_out_file, check_out_folder, staged_file, staged_folder
+from ftc_gym.output import check_out_file, check_out_folder, staged_file, staged_folder
 
 NAMES = ("report.md", "summary.json")
 

@@ -30,9 +30,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from ftc_gym.config import RobotGeometry
-from ftc_gym.experiments.output import check_out_file, staged_file
 from ftc_gym.field import get_field
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix, wheel_mix
+from ftc_gym.output import check_out_file, staged_file
 from ftc_gym.paths import get_path
 
 __all__ = ["ReferenceWorld", "reference_filter_step", "run_reference_trial", "FOLLOW_RADIUS"]

@@ -6,7 +6,7 @@ beside the paper's numbers. Figures: 7/10 (trajectories), 8 (Q vs R), 9 (velocit
 fusion), 11/12 (error over Freight Frenzy cycles, with and without camera), 13 (error
 against the filter period). Outputs: ``report.md`` (:mod:`ftc_gym.experiments.report`),
 ``trials.csv``, ``summary.json`` and PNGs in the output folder, written into a staging
-folder beside it and renamed into place at the end (:mod:`ftc_gym.experiments.output`).
+folder beside it and renamed into place at the end (:mod:`ftc_gym.output`).
 """
 
 from __future__ import annotations
@@ -26,7 +26,6 @@ import numpy as np
 from ftc_gym.config import EnvConfig, Timing
 from ftc_gym.estimation.modes import MODES
 from ftc_gym.experiments import figures
-from ftc_gym.experiments.output import check_out_folder, staged_folder
 from ftc_gym.experiments.profiles import Profile, reference_periods
 from ftc_gym.experiments.report import Z_SEM_FACTOR, report
 from ftc_gym.experiments.runner import (
@@ -39,6 +38,7 @@ from ftc_gym.experiments.runner import (
     ray_session,
     run_trials,
 )
+from ftc_gym.output import check_out_folder, staged_folder
 from ftc_gym.paths import Path, cycle_path
 
 __all__ = [
