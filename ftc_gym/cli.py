@@ -291,10 +291,9 @@ def run_reference_check(args: argparse.Namespace) -> int:
 
     from ftc_gym.experiments.reference_loop import reference_check
 
-    out = None
     if args.out is not None:
         try:
-            out = check_file(args.out, "--out")
+            check_file(args.out, "--out")
         except ValueError as exc:
             return _fail("reference-check", exc)
     text = reference_check(
@@ -303,11 +302,9 @@ def run_reference_check(args: argparse.Namespace) -> int:
         args.seed,
         args.workers or os.cpu_count() or 1,
         progress=not args.no_progress,
+        out=args.out,  # written atomically
     )
     print(text)
-    if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(text)
     return 0
 
 
