@@ -348,7 +348,7 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         (see :func:`start_state`)."""
         # everything is validated before anything changes: a reset that raises leaves the
         # env exactly as it was (its generator included)
-        check_seed(seed)
+        seed = check_seed(seed)  # a numpy integer becomes the int Gymnasium accepts
         state, progress = parse_reset_options(self.config, options)
         super().reset(seed=seed)
         start = start_episode(self.sim, 0, self.config, self.np_random, state, progress)

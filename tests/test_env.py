@@ -527,3 +527,49 @@ def test_reset_state_option_is_used():
     env2 = make(noise_scale=0.0, field="freight_frenzy", path="cycle")
     _, info = env2.reset(seed=0)
     np.testing.assert_allclose(info["state"], [6.875, 130.0, math.pi / 2, 0, 0, 0])
+
+
+# --- byte order and numpy seeds ------------------------------------------------------
+
+
+def _single_env_paths():
+    """Every single-env step path: the raw env's one call, the wrapper's one call (the
+    raw env beneath), the wrapper's general path (a wrapper between)."""
+    from ftc_gym.estimation.wrapper import LocalizationWrapper
+
+    raw = FTCMecanumEnv()
+    between = LocalizationWrapper(gym.Wrapper(FTCMecanumEnv()))
+    return {"raw": raw, "wrapper": LocalizationWrapper(FTCMecanumEnv()), "between": between}
+
+
+@pytest.mark.parametrize("path", ["raw", "wrapper", "between"])
+@pytest.mark.parametrize("dtype", [">f8", ">f4"])
+def test_big_endian_actions_are_read_by_value(path, dtype):
+    """A non-native byte order is converted, not read as native floats: the wheels turn
+    at 15 rad/s for 0.5 (not 8.5e-318), on every path; a big-endian NaN is refused."""
+    env, ref = _single_env_paths()[path], _single_env_paths()[path]
+    env.reset(seed=5)
+    ref.reset(seed=5)
+    a = np.array([0.5, -0.25, 0.125, 1.0])
+    out = env.step(a.astype(dtype))
+    want = ref.step(a.astype(dtype[1:]))
+    np.testing.assert_array_equal(out[4]["wheel_speeds"], [15.0, -7.5, 3.75, 30.0])
+    np.testing.assert_array_equal(out[0], want[0])
+    np.testing.assert_array_equal(out[4]["state"], want[4]["state"])
+    state = env.unwrapped.state
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.array([0.0, NAN, 0.0, 0.0]).astype(dtype))
+    np.testing.assert_array_equal(env.unwrapped.state, state)
+
+
+def test_numpy_integer_seeds_are_accepted_and_bad_seeds_refused():
+    env, ref = FTCMecanumEnv(), FTCMecanumEnv()
+    for seed in (np.int64(5), np.uint8(5), np.int32(5)):
+        obs, info = env.reset(seed=seed)
+        obs_r, info_r = ref.reset(seed=5)
+        np.testing.assert_array_equal(obs, obs_r)
+        a = random_actions(1, seed=4)[0]
+        np.testing.assert_array_equal(env.step(a)[0], ref.step(a)[0])
+    for bad in (True, np.bool_(True), 5.0, np.float64(5.0), -1, np.int64(-3), "5"):
+        with pytest.raises(ValueError, match="seed must be None or an int >= 0"):
+            env.reset(seed=bad)

@@ -723,3 +723,42 @@ def test_openmp_wait_policy_is_set_only_while_the_core_loads() -> None:
         check=True,
     )
     assert out.stdout.strip() == "ACTIVE"
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {},  # the fused step
+        {"autoreset_mode": AutoresetMode.SAME_STEP},
+        {"policy_period": 0.02},  # the general path
+        {"observation": "raw"},
+    ],
+    ids=["fused", "same_step", "policy_period", "raw"],
+)
+@pytest.mark.parametrize("dtype", [">f8", ">f4"])
+def test_big_endian_actions_are_read_by_value(kwargs: dict, dtype: str) -> None:
+    """A non-native byte order is converted on every step path (wheels at 15 rad/s for
+    0.5, not 8.5e-318); a big-endian NaN is refused and changes nothing."""
+    n = 2
+    venv, ref = make_vec(n, **kwargs), make_vec(n, **kwargs)
+    venv.reset(seed=5)
+    ref.reset(seed=5)
+    a = np.tile([0.5, -0.25, 0.125, 1.0], (n, 1))
+    out, want = venv.step(a.astype(dtype)), ref.step(a.astype(dtype[1:]))
+    assert same(out[4]["wheel_speeds"], np.tile([15.0, -7.5, 3.75, 30.0], (n, 1)))
+    assert same(out[0], want[0]) and same(out[4]["state"], want[4]["state"])
+    bad = np.zeros((n, 4))
+    bad[1, 3] = np.nan
+    before = venv.states
+    with pytest.raises(ValueError, match="sub-env 1"):
+        venv.step(bad.astype(dtype))
+    assert same(venv.states, before)
+
+
+def test_numpy_integer_seeds_are_accepted_and_bad_seeds_refused() -> None:
+    venv, ref = make_vec(2), make_vec(2)
+    for seed in (np.int64(5), [np.int64(5), np.uint16(6)]):
+        assert same(venv.reset(seed=seed)[0], ref.reset(seed=5)[0])
+    for bad in (True, 5.0, -1, np.int64(-3), [5, True], [5, 6.0]):
+        with pytest.raises(ValueError, match="seed"):
+            venv.reset(seed=bad)

@@ -983,7 +983,8 @@ cdef class Pipeline:
         if (not isinstance(actions, cnp.ndarray) or cnp.PyArray_NDIM(<cnp.ndarray>actions) != 2
                 or cnp.PyArray_DIMS(<cnp.ndarray>actions)[0] != n
                 or cnp.PyArray_DIMS(<cnp.ndarray>actions)[1] != 4
-                or not cnp.PyArray_IS_C_CONTIGUOUS(<cnp.ndarray>actions)):
+                or not cnp.PyArray_IS_C_CONTIGUOUS(<cnp.ndarray>actions)
+                or not cnp.PyArray_ISNOTSWAPPED(<cnp.ndarray>actions)):
             return -2, -1, 0
         cdef int typ = cnp.PyArray_TYPE(<cnp.ndarray>actions)
         cdef const uint8_t *pend = NULL
@@ -1133,7 +1134,7 @@ cdef class Stepper:
             return 0
         arr = <cnp.ndarray>action
         if (cnp.PyArray_NDIM(arr) != 1 or cnp.PyArray_DIMS(arr)[0] != 4
-                or not cnp.PyArray_IS_C_CONTIGUOUS(arr)):
+                or not cnp.PyArray_IS_C_CONTIGUOUS(arr) or not cnp.PyArray_ISNOTSWAPPED(arr)):
             return 0
         typ = cnp.PyArray_TYPE(arr)
         if typ == cnp.NPY_FLOAT32:
