@@ -34,7 +34,7 @@ Estimation, scoring and policy features (:class:`ftc_gym.estimation.paper_ekf.Pa
 - :data:`SCORE_DTYPE`: ``error`` (estimate - truth, heading wrapped), ``nees`` and the
   episode accumulators of :mod:`ftc_gym.estimation.metrics` (:func:`score_accumulators`).
 - :data:`FEATURE_PARAMS_DTYPE`, :data:`FEATURES_DTYPE`: the policy observation
-  (:data:`ftc_gym.task.OBS_NAMES`) and its progress tracker.
+  (:data:`ftc_gym.observations.OBS_NAMES`) and its progress tracker.
 
 This layer reproduced the numba kernels it replaced bit for bit; the goldens they
 recorded hold it there (``tests/test_golden.py``, ``tests/test_core.py``,
@@ -56,8 +56,7 @@ from ftc_gym.estimation.metrics import ACC_DIM
 from ftc_gym.estimation.models import measurement_jacobian, process_covariance
 from ftc_gym.estimation.modes import mode_id
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix
-from ftc_gym.simulator import RAW_OBS_NAMES, sensor_limits
-from ftc_gym.task import OBS_DIM, observation_bounds
+from ftc_gym.observations import OBS_DIM, RAW_OBS_NAMES, observation_bounds, sensor_limits
 
 __all__ = [
     "PARAMS_DTYPE",
@@ -264,7 +263,7 @@ class CoreSimulator(Threaded):
         self.reward_params = reward_params(config)
         self.actions = np.zeros((self.n, 4))
         #: ``(N, 7)`` float32: the packets' readings as the raw observation
-        #: (:data:`ftc_gym.simulator.RAW_OBS_NAMES`), written by every step and reset
+        #: (:data:`ftc_gym.observations.RAW_OBS_NAMES`), written by every step and reset
         self.readings = np.zeros((self.n, len(RAW_OBS_NAMES)), dtype=np.float32)
         #: ``(N,)``: each robot's episode's ``noise_scale`` and camera ``fov_deg`` (degrees):
         #: the world's, or those :meth:`set_world` gave it (``info["randomization"]``)

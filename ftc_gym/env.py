@@ -12,8 +12,8 @@ from ftc_gym import _ftc_core
 from ftc_gym._validate import check_range
 from ftc_gym.config import EnvConfig, make_config
 from ftc_gym.core import CoreSimulator
+from ftc_gym.observations import RAW_OBS_NAMES
 from ftc_gym.regimes import raw_space
-from ftc_gym.simulator import RAW_OBS_NAMES
 from ftc_gym.state import STATE_DIM
 
 __all__ = [

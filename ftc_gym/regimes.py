@@ -37,8 +37,7 @@ import numpy as np
 from gymnasium import spaces
 
 from ftc_gym.config import EnvConfig
-from ftc_gym.simulator import RAW_OBS_NAMES, sensor_limits
-from ftc_gym.task import OBS_NAMES, observation_bounds
+from ftc_gym.observations import OBS_NAMES, RAW_OBS_NAMES, observation_bounds, sensor_limits
 
 __all__ = [
     "Regime",

@@ -2,7 +2,7 @@
 
 The structs' dtypes must agree with the compiled layout, and one C step of a batch must
 give bit-identical truth, wheel speeds, packets, image indices, task values and noise
-stream states to what the numba ``ftc_gym.simulator.control_step`` (and ``sense`` at a
+stream states to what the numba control step the C core replaced (and its sensing at a
 reset) computed, and so must the pieces (normals, ``wrap_angle``, ``project_on_path``,
 ``camera_select``, the packed constants). The numba kernels are gone: their results are
 SHA-256 digests in ``tests/golden/core.json``, recorded while every bit-for-bit

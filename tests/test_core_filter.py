@@ -39,7 +39,7 @@ from ftc_gym.estimation.metrics import summarize_batch
 from ftc_gym.estimation.modes import MODES
 from ftc_gym.estimation.paper_ekf import PaperEKF
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix
-from ftc_gym.task import observation_bounds
+from ftc_gym.observations import observation_bounds
 
 ENVS = {
     "accuracy": lambda: EnvConfig(),

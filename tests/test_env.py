@@ -26,7 +26,7 @@ from ftc_gym import (
     Timing,
     Waypoint,
 )
-from ftc_gym.simulator import sensor_limits
+from ftc_gym.observations import sensor_limits
 
 INFO_KEYS = {
     "state",

@@ -19,9 +19,8 @@ from ftc_gym.cli import evaluation_overrides, main
 from ftc_gym.config import EnvConfig, Randomization
 from ftc_gym.core import NOISE_FIELDS, CoreSimulator, noise_fields
 from ftc_gym.estimation.wrapper import LocalizationWrapper
+from ftc_gym.observations import OBS_NAMES, RAW_OBS_NAMES
 from ftc_gym.regimes import OBSERVATIONS, TASK_FEATURE_NAMES
-from ftc_gym.simulator import RAW_OBS_NAMES
-from ftc_gym.task import OBS_NAMES
 from ftc_gym.vector import FTCMecanumVectorEnv
 
 

@@ -5,7 +5,7 @@ scoring and policy features the envs report: what the wrapper (N = 1) and the ve
 Per control step: ``estimator.step(sim.packets)`` (the estimator sees the packets only),
 then one C call (:class:`ftc_gym._ftc_core.Assessor`) that scores the estimate against
 the truth (error, NEES, NIS, the episode's accumulators: :mod:`ftc_gym.estimation.metrics`)
-and computes the policy observation (:data:`ftc_gym.task.OBS_NAMES`) from
+and computes the policy observation (:data:`ftc_gym.observations.OBS_NAMES`) from
 the estimate (or, for the oracle, the truth). The paper's EKF (:class:`PaperEKF`) is
 assessed on its own C arrays; any other :class:`~ftc_gym.estimation.base.Estimator` has
 its mean and covariance copied into an array of the same layout first.

@@ -1,6 +1,6 @@
 """The localization modes of the paper's tables (section 6.2-6.3), chosen by name.
 
-How each maps onto the filter (:func:`ftc_gym.task.localize_step`):
+How each maps onto the filter (``ekf.c``, ``ftc_ekf_step``):
 
 ``"model"``
     Prediction only (eq. 15 and 9): ``x <- f(x, u)``, ``P <- A P A^T + Q``; no update.

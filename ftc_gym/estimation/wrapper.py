@@ -29,7 +29,7 @@ OBSERVATION_MODES = tuple(name for name, r in REGIMES.items() if r.estimator)
 
 
 def observation_space(config: EnvConfig) -> spaces.Box:
-    """The ``(16,)`` float32 space of :data:`~ftc_gym.task.OBS_NAMES`:
+    """The ``(16,)`` float32 space of :data:`~ftc_gym.observations.OBS_NAMES`:
     finite bounds, where the observation saturates (:func:`ftc_gym.regimes.feature_space`)."""
     return feature_space(config)
 
@@ -45,7 +45,7 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     reported an image, as the localization mode says (:mod:`ftc_gym.estimation.modes`).
 
     Observation (``observation="estimate"``, ``(16,)`` float32,
-    :data:`~ftc_gym.task.OBS_NAMES`): the estimated state (heading wrapped to (-pi, pi]),
+    :data:`~ftc_gym.observations.OBS_NAMES`): the estimated state (heading wrapped to (-pi, pi]),
     the log of the covariance's diagonal, the point ``lookahead`` inches further along the
     path in the body frame (in), the progress along the path (fraction) and the distance
     to the path's end (in) -- all from the estimate only. With ``observation="truth"``
