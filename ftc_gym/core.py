@@ -57,6 +57,7 @@ from ftc_gym.estimation.models import measurement_jacobian, process_covariance
 from ftc_gym.estimation.modes import mode_id
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix
 from ftc_gym.observations import OBS_DIM, RAW_OBS_NAMES, observation_bounds, sensor_limits
+from ftc_gym.schema import END_NAMES, REWARD_TERMS
 
 __all__ = [
     "PARAMS_DTYPE",
@@ -97,10 +98,6 @@ FEATURES_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_features"]
 REWARD_PARAMS_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_reward_params"]
 OUTCOME_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_outcome"]
 
-#: The named reward terms (``info["reward_terms"]``), in ``OUTCOME_DTYPE``'s ``terms`` order.
-REWARD_TERMS: tuple[str, ...] = _ftc_core.REWARD_TERMS
-#: ``info["episode_end"]`` by ``OUTCOME_DTYPE``'s ``end`` code ("": the episode runs on).
-END_NAMES: tuple[str, ...] = _ftc_core.END_NAMES
 
 #: The score's accumulator fields in the order of :mod:`ftc_gym.estimation.metrics`
 #: (``A_SQ`` .. ``A_NIS_N``), for :func:`ftc_gym.estimation.metrics.summarize_batch`.
@@ -293,6 +290,12 @@ class CoreSimulator(Threaded):
     def _binding(self) -> Any:
         return self._batch
 
+    @property
+    def batch(self) -> Any:
+        """The C binding of these arrays (:class:`ftc_gym._ftc_core.Batch`), for the layers
+        that step them together with their own (the paper's EKF, the envs' outputs)."""
+        return self._batch
+
     def __getstate__(self) -> dict[str, Any]:
         """Pickling and ``copy.deepcopy``: the arrays are copied, the C binding is rebuilt
         on the copy's own arrays (a copy continues exactly as the original would)."""
@@ -338,20 +341,11 @@ class CoreSimulator(Threaded):
 
     def step(self, actions: np.ndarray) -> None:
         """One control step of all robots; ``actions``: ``(N, 4)`` wheel commands
-        (fractions of the max wheel speed, clipped to [-1, 1]). Raises ``ValueError``
-        naming the first robot whose action is not finite (then nothing changed)."""
-        bad = self.try_step(actions)
-        if bad >= 0:
-            raise ValueError(
-                f"actions[{bad}] must be finite (wheel commands in [-1, 1]), "
-                f"got {self.actions[bad]!r}"
-            )
-
-    def try_step(self, actions: np.ndarray) -> int:
-        """As :meth:`step`, but returns -1, or the first robot whose action is not finite
-        (then nothing changed), instead of raising."""
+        (fractions of the max wheel speed, clipped to [-1, 1]). Raises
+        :class:`~ftc_gym.errors.NonFiniteAction` (a ``ValueError``) naming the first robot
+        whose action is not finite (then nothing changed)."""
         np.copyto(self.actions, actions)
-        return int(self._batch.step())
+        self._batch.step()
 
 
 def check_threads(value: object) -> int:

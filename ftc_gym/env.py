@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, SupportsFloat
+from typing import TYPE_CHECKING, Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
@@ -12,9 +12,14 @@ from ftc_gym import _ftc_core
 from ftc_gym._validate import check_range
 from ftc_gym.config import EnvConfig, make_config
 from ftc_gym.core import CoreSimulator
+from ftc_gym.errors import ResetNeeded
 from ftc_gym.observations import RAW_OBS_NAMES
 from ftc_gym.regimes import raw_space
+from ftc_gym.schema import SCHEMA
 from ftc_gym.state import STATE_DIM
+
+if TYPE_CHECKING:
+    from ftc_gym.estimation.localization import Localization
 
 __all__ = [
     "FTCMecanumEnv",
@@ -31,11 +36,6 @@ __all__ = [
 #: inches, |xdot|, |ydot| in in/s, |thetadot| in rad/s (the heading may be any finite
 #: angle). Beyond them the 1 ms integration of a single step could overflow.
 STATE_LIMITS = (1e6, 1e6, None, 1e4, 1e4, 1e3)
-
-
-class ResetNeeded(gym.error.ResetNeeded, RuntimeError):
-    """``step()`` before ``reset()`` or after the episode ended: Gymnasium's
-    ``ResetNeeded``, and a ``RuntimeError`` (what earlier versions raised)."""
 
 
 def _real_array(name: str, value: Any, what: str) -> np.ndarray:
@@ -102,7 +102,7 @@ def parse_reset_options(
 _FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
 
 
-def validate_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
+def validate_action(action: Any, shape: tuple[int, ...] = (4,)) -> np.ndarray:
     """``action`` as a float64 array of ``shape``, or ``ValueError`` saying what is wrong.
 
     Finiteness is checked by the C core (cheaper there); this checks type and shape:
@@ -117,6 +117,11 @@ def validate_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
     if a.shape != shape:
         raise ValueError(f"action must have shape {shape}, got shape {a.shape}")
     return a
+
+
+def _checked_action(action: Any) -> np.ndarray:
+    # the one-call step's conversion of any other action (validated first)
+    return np.ascontiguousarray(validate_action(action), dtype=np.float64)
 
 
 def start_state(
@@ -321,7 +326,7 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         self._state_view = sim.robots["state"][0]
         self._image_view = sim.packets["image"]
         self._readings_view = sim.readings[0]
-        self._stepper = _ftc_core.Stepper(sim._batch, self._dt)
+        self._stepper = _ftc_core.Stepper(SCHEMA, sim.batch, self._dt, _checked_action)
         self._stepper.needs_reset = needs_reset
         # info["randomization"]: the episode's world, held by the simulator's robot
         self._stepper.world = randomization_info(sim, 0) if self._randomized else None
@@ -362,23 +367,32 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         """Advance one control step (10 truth steps of 1 ms by default)."""
         out = self._stepper.step(action)  # one C call; the return values built in the binding
-        if type(out) is not tuple:
-            out = self.retry_step(action, out, self._stepper.step)
         if self.render_mode is not None:
             self._after_step_render()
         return out
 
-    def retry_step(self, action: Any, code: int, step: Any) -> Any:
-        """What a step call that did not step (``code``, :meth:`ftc_gym._ftc_core.Stepper.step`)
-        means: a reset is needed (``ResetNeeded``), the action is converted after
-        validation and stepped again by ``step``, or it is not finite (``ValueError``)."""
-        if code == -3:
-            raise ResetNeeded("call reset() before step() (and after an episode ends)")
-        if code == -1:  # not a (4,) float32/float64 array: validated, converted, again
-            code = step(np.ascontiguousarray(validate_action(action, (4,))))
-        if code == -2:
-            raise ValueError(f"action must be finite (wheel commands in [-1, 1]), got {action!r}")
-        return code
+    def step_estimated(
+        self, action: Any, localization: Localization, features: bool
+    ) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        """:meth:`step`, then ``localization``'s estimator, scoring and features (a
+        :class:`~ftc_gym.estimation.localization.Localization` on this env's simulator):
+        with the paper's EKF all in the same C call. ``info`` adds the estimate's entries;
+        the observation is the policy features with ``features``, else the raw readings.
+        What :class:`~ftc_gym.estimation.wrapper.LocalizationWrapper` calls when this env
+        is directly beneath it; raises as :meth:`step`, and
+        :class:`~ftc_gym.estimation.base.NonFiniteEstimate` after a step that made the
+        estimate non-finite."""
+        if localization.native:
+            out = self._stepper.step(action, localization.pipeline(), features)
+        else:  # a user's estimator: the step, then the estimator on its packet, scored
+            out = self._stepper.step(action)
+            localization.step()
+            _ftc_core.estimate_info(SCHEMA, out[4], localization.assessor)
+            if features:
+                out = (localization.features["obs"][0].astype(np.float32), *out[1:])
+        if self.render_mode is not None:
+            self._after_step_render()
+        return out
 
     def _after_step_render(self) -> None:
         self._trail.append((float(self._state_view[0]), float(self._state_view[1])))

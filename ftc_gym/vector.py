@@ -1,13 +1,14 @@
 """``FTCMecanumVectorEnv``: N robots per step through the C core.
 
 ``gymnasium.make_vec("FTCMecanum-v0", num_envs=N, vectorization_mode="vector_entry_point")``.
-The physics, sensors and path tracking are one C call per control step
-(:class:`ftc_gym.core.CoreSimulator`), the estimator one more (the paper's EKF,
-:class:`ftc_gym.estimation.paper_ekf.PaperEKF`, or your own
-:class:`~ftc_gym.estimation.base.Estimator`), scoring and the policy features a third
-(:class:`ftc_gym.estimation.localization.Localization`): the same calls the single env
-makes at N = 1. The noise of sub-env ``i`` comes from its own generator exactly as a
-single env seeded with the same seed draws it, so sub-env ``i`` seeded ``s + i`` equals
+A step is one C call for every robot (``ftc_pipeline_step``: the physics, sensors and path
+tracking of :class:`ftc_gym.core.CoreSimulator`, with the paper's EKF
+:class:`ftc_gym.estimation.paper_ekf.PaperEKF` its scoring and policy features too), which
+writes each robot's share of the return (:mod:`ftc_gym.schema`); your own
+:class:`~ftc_gym.estimation.base.Estimator` runs after it, then scoring and features
+(:class:`ftc_gym.estimation.localization.Localization`): the stages the single env runs
+at N = 1. The noise of sub-env ``i`` comes from its own generator exactly as a single
+env seeded with the same seed draws it, so sub-env ``i`` seeded ``s + i`` equals
 ``gymnasium.make("FTCMecanum-v0")`` reset with seed ``s + i``, step for step, through
 resets.
 """
@@ -27,19 +28,20 @@ from ftc_gym.config import EnvConfig, FilterConfig, filter_config_of, make_confi
 from ftc_gym.core import CoreSimulator
 from ftc_gym.env import (
     FTCMecanumEnv,
-    ResetNeeded,
     check_seed,
     parse_reset_options,
     randomization_info,
     start_episode,
     start_state,
 )
+from ftc_gym.errors import NonFiniteAction, ResetNeeded
 from ftc_gym.estimation.base import Estimator, EstimatorFactory, NonFiniteEstimate
 from ftc_gym.estimation.localization import Localization
 from ftc_gym.estimation.metrics import COUNT_METRICS, METRIC_NAMES
 from ftc_gym.estimation.modes import mode_id
-from ftc_gym.regimes import regime_of
+from ftc_gym.regimes import Regime, regime_of
 from ftc_gym.registration import OBSERVATIONS, episode_settings
+from ftc_gym.schema import SCHEMA
 from ftc_gym.state import STATE_DIM
 
 __all__ = ["FTCMecanumVectorEnv"]
@@ -108,64 +110,27 @@ class FTCMecanumVectorEnv(VectorEnv):
         estimator: Estimator | EstimatorFactory | None = None,
         **overrides: Any,
     ) -> None:
-        if (
-            isinstance(num_envs, bool)
-            or not isinstance(num_envs, (int, np.integer))
-            or (num_envs < 1)
-        ):
-            raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
-        regime = regime_of(observation)
-        mode_id(localization)
-        try:
-            autoreset_mode = AutoresetMode(autoreset_mode)
-        except ValueError:
-            raise ValueError(
-                f"autoreset_mode must be one of {[m.value for m in _AUTORESET_MODES]}, "
-                f"got {autoreset_mode!r}"
-            ) from None
-        if render_mode is not None:
-            raise ValueError("FTCMecanumVectorEnv does not render; use the single env")
-        if not isinstance(threads, bool):
-            raise ValueError(f"threads must be a bool, got {threads!r}")
-        fc = filter_config_of(filter_config)
+        regime, autoreset_mode = _check_arguments(
+            num_envs, observation, localization, autoreset_mode, render_mode, threads, estimator
+        )
         self.config, self._repeat = episode_settings(
             make_config(config, **overrides), policy_period, max_episode_steps
         )
         self.policy_period = policy_period
-        self.num_envs = int(num_envs)
+        self.num_envs = n = int(num_envs)
         self.observation = observation
         self.regime = regime
         #: the mode of the estimator behind the observation
         self.localization = regime.localization(localization)
-        self.filter_config = fc
+        self.filter_config = filter_config_of(filter_config)
         self.render_mode = None
         self.metadata = {**self.metadata, "autoreset_mode": autoreset_mode}
         self.autoreset_mode = autoreset_mode
         self.threads = threads
         c = self.config
-        n = self.num_envs
-        self._filter = regime.estimator
         self._sim = CoreSimulator(c, n)
         self.model = self._sim.model
-        if estimator is not None and not self._filter:
-            raise ValueError(
-                f"estimator needs an observation that runs one (one of "
-                f"{tuple(o for o in OBSERVATIONS if o != 'raw')}); the raw "
-                "observation runs no estimator"
-            )
-        self._loc = (
-            Localization(self._sim, fc, self.localization, regime.truth, estimator)
-            if self._filter
-            else None
-        )
-        if self._repeat > 1 and self._loc is not None and not self._loc.native:
-            # a sub-env whose episode ends inside a policy period is put back where it
-            # stopped (_hold): the core's arrays can be, a Python estimator's state cannot
-            raise ValueError(
-                "policy_period > control period needs the built-in estimator in "
-                "the vector env; with your own estimator, use the single env "
-                "(gymnasium.make(..., policy_period=...)) or no policy_period"
-            )
+        self._loc = self._localization(estimator)
         if threads:
             nt = max(1, min(len(os.sched_getaffinity(0)), 256))
             self._sim.threads = nt
@@ -179,26 +144,40 @@ class FTCMecanumVectorEnv(VectorEnv):
             and not regime.readings
             and regime.dim == self._loc.features["obs"].shape[1]
         )
-        proto = FTCMecanumEnv(c)  # the single env's spaces, built in one place
-        self.single_action_space = proto.action_space
-        self.single_observation_space = regime.space(self.config)
+        self.single_action_space = FTCMecanumEnv(c).action_space  # the single env's
+        self.single_observation_space = regime.space(c)
         #: the name of each entry of a sub-env's observation
         self.obs_names = regime.names
         self.action_space = batch_space(self.single_action_space, n)
         self.observation_space = batch_space(self.single_observation_space, n)
         self._dt = c.timing.dt
         self._randomized = c.randomization.enabled
-        # the paper's EKF, one control step per policy step: the fused step (_step_fused)
-        self._fused = self._loc is not None and self._loc.native and self._repeat == 1
-        # ... and the NEXT_STEP restarts in one C call when nothing is drawn but the noise
-        # streams (no random start, no randomization: start_episode's draws are its own)
+        # the NEXT_STEP restarts in one C call when nothing is drawn but the noise streams
+        # (no random start, no randomization: start_episode's draws are its own)
         self._fast_restart = not c.random_start and not c.randomization.enabled
-        if self._fast_restart:
-            self._start, self._start_progress = start_state(c, None)
+        self._start = start_state(c, None) if self._fast_restart else None
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._seeds: list[int | None] = [None] * n
         self._autoreset = np.zeros(n, dtype=np.bool_)
         self._ready = False
+
+    def _localization(self, estimator: Estimator | EstimatorFactory | None) -> Any:
+        """The estimator, scoring and features behind the observation (None for the raw
+        observation)."""
+        if not self.regime.estimator:
+            return None
+        loc = Localization(
+            self._sim, self.filter_config, self.localization, self.regime.truth, estimator
+        )
+        if self._repeat > 1 and not loc.native:
+            # a sub-env whose episode ends inside a policy period is put back where it
+            # stopped (_hold): the core's arrays can be, a Python estimator's state cannot
+            raise ValueError(
+                "policy_period > control period needs the built-in estimator in "
+                "the vector env; with your own estimator, use the single env "
+                "(gymnasium.make(..., policy_period=...)) or no policy_period"
+            )
+        return loc
 
     # -- reset -----------------------------------------------------------------------
     def reset(
@@ -250,7 +229,7 @@ class FTCMecanumVectorEnv(VectorEnv):
         self._ready = True
         self._autoreset[mask] = False
         obs = self._observation()
-        return obs, self._info(None)
+        return obs, self._info()
 
     def _reset_one(
         self,
@@ -278,49 +257,88 @@ class FTCMecanumVectorEnv(VectorEnv):
     def step(
         self, actions: Any
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        """Step all sub-envs (autoresetting those that ended, per ``autoreset_mode``)."""
+        """Step all sub-envs (autoresetting those that ended, per ``autoreset_mode``).
+
+        One sequence whatever the options: the control step of every sub-env, its share of
+        the return written by the C step as it goes (:class:`ftc_gym._ftc_core.Outputs`;
+        the paper's EKF in the same call, a user's estimator after it); the NEXT_STEP
+        restarts of the sub-envs that ended last step (their action ignored); the rest of
+        a policy period (:meth:`_hold`); then the return (SAME_STEP: with the resets)."""
         if not self._ready:
             raise ResetNeeded("call reset() before step()")
         pending = self._autoreset
-        next_step = self.autoreset_mode == AutoresetMode.NEXT_STEP
-        if self._fused and (next_step or not pending.any()):
-            # (a pending sub-env under DISABLED raises, below; SAME_STEP leaves none)
-            return self._step_fused(actions, pending if next_step else None)
-        any_pending = bool(pending.any())
-        disabled = self.autoreset_mode == AutoresetMode.DISABLED
-        a = self._actions(actions)
-        if next_step and any_pending:
-            a[pending] = 0.0
-        elif disabled and any_pending:
+        mode = self.autoreset_mode
+        if mode == AutoresetMode.DISABLED and pending.any():
             raise RuntimeError(
                 "sub-envs "
                 f"{np.flatnonzero(pending).tolist()} ended: reset them with "
                 "reset(options={'reset_mask': mask}) (autoreset_mode=DISABLED)"
             )
-        rewards, terms, ends, terminated, truncated = self._advance(a)
-        restart = None
-        if next_step and any_pending:
-            # the sub-envs that ended last step start their next episode now
-            restart = pending
-            idx = np.flatnonzero(pending)  # few: integer indexing is the cheap kind
-            for i in idx.tolist():
-                self._reset_one(i, None, False, None)
-            self._finish_resets(pending)
-            rewards[idx] = 0.0
-            terminated[idx] = False
-            truncated[idx] = False
-            for k in terms:
-                terms[k][idx] = 0.0
+        outs = self._outputs(outcome=True)
+        restart = pending if mode == AutoresetMode.NEXT_STEP else None
+        if self._advance(actions, restart, outs):
+            # the sub-envs that ended last step start their next episode now (their
+            # outcome cleared: reward 0, not ended)
+            self._restart(pending, outs)
+        else:
+            restart = None
         if self._repeat > 1:
-            rewards, terms, ends, terminated, truncated = self._hold(
-                a, restart, rewards, terms, ends, terminated, truncated
-            )
-        return self._finish_step(rewards, terms, ends, terminated, truncated)
+            self._hold(restart, outs)
+        if mode == AutoresetMode.SAME_STEP:
+            return self._same_step(outs)
+        loc = self._loc
+        info, ended = outs.finish(
+            self._randomization(),
+            self._sim.batch,
+            None if loc is None else loc.assessor,
+            METRIC_NAMES,
+            _COUNTS,
+        )
+        self._autoreset = ended
+        rewards, _, _, terminated, truncated = outs.outcome()
+        return self._observation(outs), rewards, terminated, truncated, info
+
+    def _outputs(self, outcome: bool) -> Any:
+        """New arrays for a step's (``outcome``) or a reset's return."""
+        has_estimate = self._loc is not None
+        return _ftc_core.Outputs(
+            SCHEMA, self.num_envs, self._dt, outcome, True, has_estimate, self._full
+        )
+
+    def _advance(self, actions: Any, pending: np.ndarray | None, outs: Any) -> int:
+        """One control step of every sub-env (the rows where ``pending`` at 0), written into
+        ``outs``: the pending count. The errors name the sub-env."""
+        try:
+            if self._loc is None:
+                return self._sim.batch.step_actions(actions, pending, outs, self._actions)
+            return self._loc.advance(actions, pending, outs, self._actions)
+        except NonFiniteAction as e:
+            raise NonFiniteAction(
+                f"actions must be finite (wheel commands in [-1, 1]); sub-env {e.robot} got "
+                f"{self._sim.actions[e.robot]!r}",
+                e.robot,
+            ) from None
+        except NonFiniteEstimate as e:
+            raise NonFiniteEstimate(f"sub-env {e.robot}: {e}", e.robot) from None
+
+    def _restart(self, select: np.ndarray, outs: Any) -> None:
+        """Start the next episode of the sub-envs where ``select``, their entries rewritten
+        in ``outs``: one C call when nothing is drawn but the noise streams."""
+        loc = self._loc
+        if self._fast_restart and loc is not None and loc.native:
+            start, progress = self._start
+            pipe = loc.pipeline()
+            pipe.restart(select, self._rngs, start, progress, loc.initial_variance, outs)
+            return
+        idx = np.flatnonzero(select)  # few: integer indexing is the cheap kind
+        for i in idx.tolist():
+            self._reset_one(i, None, False, None)
+        self._finish_resets(select)
+        outs.fill(self._sim.batch, None if loc is None else loc.assessor, idx)
 
     def _actions(self, actions: Any) -> np.ndarray:
-        """``actions`` as a new ``(N, 4)`` C-contiguous float64 array (its ignored rows get
-        zeroed), or
-        ``ValueError`` saying what is wrong."""
+        """``actions`` as a new ``(N, 4)`` C-contiguous float64 array, or ``ValueError``
+        saying what is wrong."""
         n = self.num_envs
         try:
             raw = np.asarray(actions)
@@ -336,148 +354,54 @@ class FTCMecanumVectorEnv(VectorEnv):
             raise ValueError(f"actions must have shape ({n}, 4), got shape {a.shape}")
         return a
 
-    def _step_fused(
-        self, actions: Any, pending: np.ndarray | None
+    def _same_step(
+        self, outs: Any
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        """:meth:`step` with the paper's EKF and one control step per policy step: the C
-        step writes every robot's share of the return as it goes (:class:`Outputs`), the
-        NEXT_STEP restarts of ``pending`` sub-envs are one more call that rewrites theirs.
-        The same numbers as the general path (``FTCMecanumVectorEnv(..., estimator=...)``
-        or a policy period), which the tests hold it to."""
-        loc = self._loc
-        assert loc is not None
-        pipe = loc.pipeline()
-        pipe.threads = max(self._sim.threads, loc.threads)
-        outs = _ftc_core.Outputs(self.num_envs, self._dt, True, True, True, self._full)
-        bad, bad_est, n_pending = pipe.step_actions(actions, pending, outs)
-        if bad == -2:  # not a C-contiguous (N, 4) float32/float64 array: convert it
-            bad, bad_est, n_pending = pipe.step_actions(self._actions(actions), pending, outs)
-            assert bad != -2
-        if bad >= 0:
-            raise ValueError(
-                f"actions must be finite (wheel commands in [-1, 1]); sub-env "
-                f"{bad} got {self._sim.actions[bad]!r}"
-            )
-        if bad_est >= 0:
-            e = loc.estimator.non_finite(bad_est, self._sim.packets)
-            raise NonFiniteEstimate(f"sub-env {bad_est}: {e}", bad_est)
-        if n_pending:
-            # the sub-envs that ended last step start their next episode now (their
-            # outcome cleared: reward 0, not ended)
-            assert pending is not None
-            if self._fast_restart:
-                pipe.restart(
-                    pending,
-                    self._rngs,
-                    self._start,
-                    self._start_progress,
-                    loc.initial_variance,
-                    outs,
-                )
-            else:
-                idx = np.flatnonzero(pending)
-                for i in idx.tolist():
-                    self._reset_one(i, None, False, None)
-                self._finish_resets(pending)
-                outs.fill(self._sim._batch, loc.assessor, idx)
-        if self.autoreset_mode == AutoresetMode.SAME_STEP:
-            return self._finish_step(*outs.outcome(), outs)
-        # the common step: the entries of _finish_step, built in one binding call
-        info, ended = outs.finish(
-            self._randomization(), self._sim._batch, loc.assessor, METRIC_NAMES, _COUNTS
-        )
-        self._autoreset = ended
-        obs = outs.features if self._full else self._observation()
-        return obs, outs.rewards, outs.flags[0], outs.flags[1], info
-
-    def _finish_step(
-        self,
-        rewards: np.ndarray,
-        terms: dict[str, np.ndarray],
-        ends: np.ndarray,
-        terminated: np.ndarray,
-        truncated: np.ndarray,
-        outs: Any = None,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        """The step's return from its outcome (``outs``: the :class:`Outputs` the fused
-        step wrote, else the info and observation are read from the structs now)."""
-        n = self.num_envs
+        """The SAME_STEP return: the sub-envs that ended are reset within the step; their
+        final observation and info go to ``info["final_obs"]`` / ``info["final_info"]``."""
+        rewards, terms, ends, terminated, truncated = outs.outcome()
         ended = terminated | truncated
-        info = self._info(terms, outs)
-        if ended.any():
-            loc = self._loc
-            _ftc_core.end_info(
-                info,
-                ended,
-                ends,
-                self._sim._batch,
-                None if loc is None else loc.assessor,
-                METRIC_NAMES,
-                _COUNTS,
-            )
+        info = outs.info(self._randomization())
         obs = self._observation(outs)
-        if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
-            final_obs = np.empty(n, dtype=object)  # Gymnasium: an object array of obs
-            for i in np.flatnonzero(ended):
-                final_obs[i] = obs[i]
-            info["final_obs"] = final_obs
-            info["_final_obs"] = ended.copy()
-            info["final_info"] = _select(info, ended)
-            info["_final_info"] = ended.copy()
-            for i in np.flatnonzero(ended):
-                self._reset_one(int(i), None, False, None)
-            self._finish_resets(ended)
-            obs = self._observation()
-            # as Gymnasium's SAME_STEP: the returned info of a reset sub-env is its reset info
-            fresh = self._info(None)
-            for k, v in fresh.items():
-                # (the reward terms stay the final step's, as the returned rewards)
-                if not k.startswith("_") and not isinstance(v, dict):
-                    info[k][ended] = v[ended]
-                elif k == "randomization":  # the new episode's world
-                    for kk, vv in v.items():
-                        info[k][kk][ended] = vv[ended]
-            self._autoreset[:] = False
-        else:
-            self._autoreset = ended
+        if not ended.any():
+            return obs, rewards, terminated, truncated, info
+        loc = self._loc
+        assessor = None if loc is None else loc.assessor
+        _ftc_core.end_info(
+            info, ended, ends, self._sim.batch, assessor, METRIC_NAMES, _COUNTS, SCHEMA
+        )
+        final_obs = np.empty(self.num_envs, dtype=object)  # Gymnasium: an object array
+        for i in np.flatnonzero(ended):
+            final_obs[i] = obs[i]
+        info["final_obs"] = final_obs
+        info["_final_obs"] = ended.copy()
+        info["final_info"] = _select(info, ended)
+        info["_final_info"] = ended.copy()
+        for i in np.flatnonzero(ended):
+            self._reset_one(int(i), None, False, None)
+        self._finish_resets(ended)
+        obs = self._observation()
+        # as Gymnasium's SAME_STEP: the returned info of a reset sub-env is its reset info
+        for k, v in self._info().items():
+            # (the reward terms stay the final step's, as the returned rewards)
+            if not k.startswith("_") and not isinstance(v, dict):
+                info[k][ended] = v[ended]
+            elif k == "randomization":  # the new episode's world
+                for kk, vv in v.items():
+                    info[k][kk][ended] = vv[ended]
+        self._autoreset[:] = False
         return obs, rewards, terminated, truncated, info
 
-    def _advance(
-        self, a: np.ndarray
-    ) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray]:
-        """One control step of every sub-env: ``(rewards, terms, ends, terminated,
-        truncated)`` (``ends``: the outcomes' end codes, :data:`ftc_gym.core.END_NAMES`)."""
-        if self._loc is None:
-            bad = self._sim.try_step(a)
-        else:
-            try:
-                bad = self._loc.advance(a)  # one C call with the paper's EKF
-            except NonFiniteEstimate as e:
-                raise NonFiniteEstimate(f"sub-env {e.robot}: {e}", e.robot) from None
-        if bad >= 0:
-            raise ValueError(
-                f"actions must be finite (wheel commands in [-1, 1]); sub-env {bad} got {a[bad]!r}"
-            )
-        # the outcomes (reward terms, paid-once rules, ends) the C step wrote (task.c)
-        return _ftc_core.outcome_arrays(self._sim._batch)
-
-    def _hold(
-        self,
-        a: np.ndarray,
-        restart: np.ndarray | None,
-        rewards: np.ndarray,
-        terms: dict[str, np.ndarray],
-        ends: np.ndarray,
-        terminated: np.ndarray,
-        truncated: np.ndarray,
-    ) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray]:
-        """The remaining ``repeat - 1`` control steps of a policy period, after the first.
+    def _hold(self, restart: np.ndarray | None, outs: Any) -> None:
+        """The remaining ``repeat - 1`` control steps of a policy period, after the first,
+        with the same actions; the rewards and terms summed into ``outs``.
 
         Every kernel step advances all robots, so a sub-env whose episode ended (or that
         just restarted, ``restart``) is saved when it stops and put back afterwards: each
         sub-env ends exactly where a single env under ``PolicyPeriod`` does, with the
         rewards and terms summed in the same order.
         """
+        rewards, terms, ends, terminated, truncated = outs.outcome()
         live = ~(terminated | truncated)
         if restart is not None:
             live &= ~restart
@@ -486,13 +410,15 @@ class FTCMecanumVectorEnv(VectorEnv):
         for _ in range(self._repeat - 1):
             if not live.any():
                 break
-            r2, t2, e2, te2, tr2 = self._advance(a)
-            rewards = np.where(live, rewards + r2, rewards)
+            held = _ftc_core.Outputs(SCHEMA, self.num_envs, self._dt, True, False, False)
+            self._advance(self._sim.actions, None, held)
+            r2, t2, e2, te2, tr2 = held.outcome()
+            rewards[:] = np.where(live, rewards + r2, rewards)
             for k in terms:
-                terms[k] = np.where(live, terms[k] + t2[k], terms[k])
-            ends = np.where(live, e2, ends)
-            terminated = np.where(live, te2, terminated)
-            truncated = np.where(live, tr2, truncated)
+                terms[k][:] = np.where(live, terms[k] + t2[k], terms[k])
+            ends[:] = np.where(live, e2, ends)
+            terminated[:] = np.where(live, te2, terminated)
+            truncated[:] = np.where(live, tr2, truncated)
             stop = live & (te2 | tr2)
             if stop.any():
                 idx = np.flatnonzero(stop)
@@ -502,27 +428,26 @@ class FTCMecanumVectorEnv(VectorEnv):
         frozen = np.flatnonzero(~live)
         for r, sv in zip(rows, saved, strict=True):
             r[frozen] = sv[frozen]
-        return rewards, terms, ends, terminated, truncated
+        loc = self._loc
+        outs.fill(self._sim.batch, None if loc is None else loc.assessor, outcome=False)
 
     def _observation(self, outs: Any = None) -> np.ndarray:
         # the regime's columns of the readings (RAW_OBS_NAMES, written by the core) and
         # of the policy features (OBS_NAMES), as the single env selects them
         if self._full:
             if outs is not None:
-                return outs.features
-            return _ftc_core.features_array(self._loc.assessor)
+                return outs["features"]
+            return _ftc_core.features_array(SCHEMA, self._loc.assessor)
         feats = None if self._loc is None else self._loc.features["obs"]
         return self.regime.observe(self._sim.readings, feats)
 
-    def _info(self, terms: dict[str, np.ndarray] | None, outs: Any = None) -> dict[str, Any]:
-        # the per-robot entries (headings wrapped, as the single env's), in the single
-        # env's order: written by the fused step (outs), else in one pass of the binding;
-        # terms None: a reset's (the same keys as a step's, all zero)
+    def _info(self) -> dict[str, Any]:
+        # a reset's info: the per-robot entries (headings wrapped, as the single env's) in
+        # one pass of the binding, the reward terms all zero
         loc = self._loc
-        if outs is None:
-            outs = _ftc_core.Outputs(self.num_envs, self._dt, False, True, loc is not None)
-            outs.fill(self._sim._batch, None if loc is None else loc.assessor)
-        return outs.info(terms, self._randomization())
+        outs = self._outputs(outcome=False)
+        outs.fill(self._sim.batch, None if loc is None else loc.assessor)
+        return outs.info(self._randomization())
 
     def _randomization(self) -> dict[str, np.ndarray] | None:
         # info["randomization"]: each sub-env's episode's world, when randomized
@@ -562,6 +487,41 @@ class FTCMecanumVectorEnv(VectorEnv):
     def np_random_seeds(self) -> tuple[int | None, ...]:
         """The seed each sub-env's generator was made from (``None``: entropy)."""
         return tuple(self._seeds)
+
+
+def _check_arguments(
+    num_envs: Any,
+    observation: str,
+    localization: str,
+    autoreset_mode: Any,
+    render_mode: Any,
+    threads: Any,
+    estimator: Any,
+) -> tuple[Regime, AutoresetMode]:
+    """The vector env's arguments checked before anything is built: its regime and
+    autoreset mode, else ``ValueError`` naming the argument."""
+    if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+        raise ValueError(f"num_envs must be an int >= 1, got {num_envs!r}")
+    regime = regime_of(observation)
+    mode_id(localization)
+    try:
+        mode = AutoresetMode(autoreset_mode)
+    except ValueError:
+        raise ValueError(
+            f"autoreset_mode must be one of {[m.value for m in _AUTORESET_MODES]}, "
+            f"got {autoreset_mode!r}"
+        ) from None
+    if render_mode is not None:
+        raise ValueError("FTCMecanumVectorEnv does not render; use the single env")
+    if not isinstance(threads, bool):
+        raise ValueError(f"threads must be a bool, got {threads!r}")
+    if estimator is not None and not regime.estimator:
+        raise ValueError(
+            f"estimator needs an observation that runs one (one of "
+            f"{tuple(o for o in OBSERVATIONS if o != 'raw')}); the raw "
+            "observation runs no estimator"
+        )
+    return regime, mode
 
 
 _COUNTS = tuple(name in COUNT_METRICS for name in METRIC_NAMES)  # int64 entries

@@ -40,6 +40,7 @@ from ftc_gym.core import (
     CoreModel,
     CoreSimulator,
 )
+from ftc_gym.errors import NonFiniteAction
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix
 from ftc_gym.noise import _ZK, _ZW, ZIGGURAT_R, NoiseStreams, ziggurat_tables
 from ftc_gym.state import S
@@ -436,7 +437,12 @@ def test_binding_rejects_bad_arrays() -> None:
     tasks = np.zeros(n, dtype=TASK_DTYPE)
     actions = np.zeros((n, 4))
     args = [m.params, m.images, m.path, robots, packets, tasks, actions]
-    assert _ftc_core.step(*args) == -1
+    assert _ftc_core.step(*args) is None  # stepped
+    nan = actions.copy()
+    nan[2, 1] = np.nan
+    with pytest.raises(NonFiniteAction, match=r"actions\[2\] must be finite") as err:
+        _ftc_core.step(*args[:6], nan)
+    assert err.value.robot == 2
     cases = [
         (3, np.zeros(n, dtype=TASK_DTYPE), TypeError, "robots must have the dtype"),
         (4, np.zeros(n + 1, dtype=PACKET_DTYPE), ValueError, r"packets must have shape \(4,\)"),
@@ -591,7 +597,7 @@ def test_batch_start_sets_every_field_of_a_start_and_checks_its_arguments() -> N
     before = sim.robots[[0, 2]].copy()
     state = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
     words = np.arange(1, 13, dtype=np.uint64)
-    sim._batch.start(1, state, 7.5, words)  # noqa: SLF001
+    sim.batch.start(1, state, 7.5, words)
     r = sim.robots[1]
     assert_bits_equal(r["state"], state, "state")
     assert_bits_equal(r["wheels"], np.zeros(4), "wheels")
@@ -609,11 +615,11 @@ def test_batch_start_sets_every_field_of_a_start_and_checks_its_arguments() -> N
     assert sim.outcomes["reward"][1] == 0.0
     assert sim.robots[[0, 2]].tobytes() == before.tobytes()
     with pytest.raises(IndexError, match="out of range"):
-        sim._batch.start(3, state, 0.0, words)  # noqa: SLF001
+        sim.batch.start(3, state, 0.0, words)
     with pytest.raises(ValueError, match="shape"):
-        sim._batch.start(0, state[:5].copy(), 0.0, words)  # noqa: SLF001
+        sim.batch.start(0, state[:5].copy(), 0.0, words)
     with pytest.raises(TypeError, match="uint64"):
-        sim._batch.start(0, state, 0.0, words.astype(np.int64))  # noqa: SLF001
+        sim.batch.start(0, state, 0.0, words.astype(np.int64))
 
 
 def test_score_summary_equals_the_readable_metrics() -> None:

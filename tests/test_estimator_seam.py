@@ -15,6 +15,7 @@ import ftc_gym  # noqa: F401
 from ftc_gym.config import EnvConfig, FilterConfig
 from ftc_gym.core import PACKET_DTYPE
 from ftc_gym.env import FTCMecanumEnv
+from ftc_gym.errors import NonFiniteAction
 from ftc_gym.estimation.base import Estimator, NonFiniteEstimate
 from ftc_gym.estimation.paper_ekf import PaperEKF
 from ftc_gym.estimation.wrapper import LocalizationWrapper
@@ -183,30 +184,41 @@ def test_builtin_filter_is_the_default_estimator_and_pickles() -> None:
     np.testing.assert_array_equal(np.array(a), np.array(b))
 
 
-def test_single_env_stepper_codes_and_its_refusals() -> None:
-    """The single env's one-call step (``_ftc_core.Stepper``): an action that is not a
-    ``(4,)`` float32/float64 ndarray is refused (-1), a non-finite one too (-2, nothing
-    changed), a step before a reset (-3); a batch of more robots or one without readings
-    and outcomes cannot be stepped by it."""
+def test_single_env_stepper_errors_and_its_refusals() -> None:
+    """The single env's one-call step (``_ftc_core.Stepper``) raises instead of returning
+    codes: a step before a reset (``ResetNeeded``), an action that is not a ``(4,)``
+    float32/float64 ndarray of native byte order without a converter (``TypeError``) or
+    that its converter refuses (``ValueError``), a non-finite one (``NonFiniteAction``,
+    nothing changed); a batch of more robots or one without readings and outcomes cannot
+    be stepped by it."""
     from ftc_gym import _ftc_core
     from ftc_gym.core import CoreSimulator
+    from ftc_gym.errors import NonFiniteAction, ResetNeeded
+    from ftc_gym.schema import SCHEMA
 
     env = FTCMecanumEnv()
-    st = env._stepper  # noqa: SLF001
-    assert st.step(np.zeros(4)) == -3  # no reset yet
+    st = _ftc_core.Stepper(SCHEMA, env.sim.batch, 0.001)  # no converter
+    with pytest.raises(ResetNeeded, match="reset"):
+        st.step(np.zeros(4))  # no reset yet
     env.reset(seed=4)
-    assert st.step(np.zeros(3)) == -1
-    assert st.step(np.zeros(4, np.int64)) == -1
-    assert st.step([0.0] * 4) == -1
-    assert st.step(np.zeros((4, 2))[:, 0]) == -1  # not contiguous
+    st.started()
+    for bad in (np.zeros(3), np.zeros(4, np.int64), [0.0] * 4, np.zeros((4, 2))[:, 0]):
+        with pytest.raises(TypeError, match=r"shape \(4,\)"):
+            st.step(bad)
+    st.convert = lambda a: np.ascontiguousarray(np.asarray(a, dtype=np.float64))
+    assert type(st.step([0.0] * 4)) is tuple  # converted, then stepped
+    with pytest.raises(ValueError, match="action must have shape"):
+        env.step(np.zeros(3))  # the env's converter names what is wrong
     before = env.sim.robots.copy()
-    assert st.step(np.array([0, np.nan, 0, 0])) == -2
+    with pytest.raises(NonFiniteAction, match="action must be finite") as err:
+        env.step(np.array([0, np.nan, 0, 0]))
+    assert err.value.robot == 0
     np.testing.assert_array_equal(env.sim.robots, before)  # nothing changed
-    out = st.step(_actions(0))
+    out = env.step(_actions(0))
     assert type(out) is tuple and len(out) == 5
     two = CoreSimulator(EnvConfig(), 2)
     with pytest.raises(ValueError, match="one robot"):
-        _ftc_core.Stepper(two._batch, 0.001)  # noqa: SLF001
+        _ftc_core.Stepper(SCHEMA, two.batch, 0.001)
     m = env.sim.model
     bare = _ftc_core.Batch(
         m.params,
@@ -218,9 +230,9 @@ def test_single_env_stepper_codes_and_its_refusals() -> None:
         np.zeros((1, 4)),
     )
     with pytest.raises(ValueError, match="readings and outcomes"):
-        _ftc_core.Stepper(bare, 0.001)
+        _ftc_core.Stepper(SCHEMA, bare, 0.001)
     with pytest.raises(ValueError, match="dt must be > 0"):
-        _ftc_core.Stepper(env.sim._batch, 0.0)  # noqa: SLF001
+        _ftc_core.Stepper(SCHEMA, env.sim.batch, 0.0)
 
 
 def test_one_call_pipeline_equals_the_separate_steps_and_names_a_bad_estimate() -> None:
@@ -245,7 +257,7 @@ def test_one_call_pipeline_equals_the_separate_steps_and_names_a_bad_estimate() 
     act = np.random.default_rng(1)
     for _ in range(50):
         a = act.uniform(-1, 1, (n, 4))
-        assert l1.advance(a) == -1
+        assert l1.advance(a) == 0  # no pending robot
         s2.step(a)
         l2.step()
     for x, y in (
@@ -270,7 +282,9 @@ def test_one_call_pipeline_equals_the_separate_steps_and_names_a_bad_estimate() 
     bad = np.zeros((n, 4))
     bad[2, 1] = np.nan
     state = s1.robots.copy()
-    assert l1.advance(bad) == 2  # a non-finite action: nothing changed
+    with pytest.raises(NonFiniteAction, match=r"actions\[2\]") as e:
+        l1.advance(bad)  # a non-finite action: nothing changed
+    assert e.value.robot == 2
     assert s1.robots.tobytes() == state.tobytes()
 
 
@@ -279,7 +293,7 @@ def test_the_fused_vector_step_names_the_first_non_finite_estimate(threads: bool
     n = 300  # enough robots for the threads to start
     venv = FTCMecanumVectorEnv(n, threads=threads)
     venv.reset(seed=0)
-    assert venv._fused
+    assert venv._loc.native  # the paper's EKF: stepped in the one C call
     venv.estimator.ekf["mean"][[290, 17, 200], 2] = np.inf
     with pytest.raises(NonFiniteEstimate, match="sub-env 17") as err:
         venv.step(np.zeros((n, 4), np.float32))
@@ -301,7 +315,7 @@ def test_single_env_paths_agree_and_name_a_non_finite_estimate(between: bool) ->
         return LocalizationWrapper(_Passthrough(raw) if b else raw)
 
     env, ref = make(between), make(not between)
-    assert (env._fast is None) == between  # noqa: SLF001
+    assert env._direct != between  # noqa: SLF001
     for e in (env, ref):
         e.reset(seed=8)
     for k in range(60):

@@ -16,8 +16,9 @@ import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
 
-from ftc_gym import Path, Timing
+from ftc_gym import Path, Timing, _ftc_core
 from ftc_gym.agents.pure_pursuit import PurePursuit
+from ftc_gym.schema import END_NAMES, OUTPUTS, REWARD_TERMS, SCHEMA
 from ftc_gym.vector import FTCMecanumVectorEnv
 
 ENV_ID = "FTCMecanum-v0"
@@ -402,15 +403,16 @@ def same_tree(a: Any, b: Any, where: str) -> None:
     ],
     ids=["fast-restart", "random-start", "threads", "same-step"],
 )
-def test_fused_step_equals_the_general_path(n: int, kwargs: dict[str, Any]) -> None:
-    """The fused step (the C step writes the return as it goes, restarts in one call)
-    returns exactly what the general path (kernel step, then the structs read and the
-    restarts done in Python) returns, through autoresets, for every kind of action
-    array; an action of a sub-env being reset is ignored even when it is not finite."""
+def test_restarts_in_one_call_equal_the_python_sequence(n: int, kwargs: dict[str, Any]) -> None:
+    """The step with its NEXT_STEP restarts in one C call (``Pipeline.restart``) returns
+    exactly what the step with the restarts done in Python (``start_episode``, the
+    simulator's and the estimator's resets, the entries read from the structs) returns,
+    through autoresets, for every kind of action array; an action of a sub-env being
+    reset is ignored even when it is not finite."""
     fused = make_vec(n, timing=SHORT, **kwargs)
     general = make_vec(n, timing=SHORT, **kwargs)
-    assert fused._fused and fused._fast_restart == (not kwargs.get("random_start", False))
-    general._fused = False
+    assert fused._fast_restart == (not kwargs.get("random_start", False))
+    general._fast_restart = False
     same_tree(fused.reset(seed=2), general.reset(seed=2), "reset")
     rng = np.random.default_rng(4)
     ends = 0
@@ -592,7 +594,6 @@ def test_unknown_override_and_step_before_reset() -> None:
 def test_core_bindings_check_their_array_sizes() -> None:
     # The C core reads raw pointers: every size it relies on is checked when the arrays
     # are bound, and a wrong array raises naming it, writing nothing.
-    from ftc_gym import _ftc_core
     from ftc_gym.config import EnvConfig
     from ftc_gym.core import EKF_DTYPE, PACKET_DTYPE, CoreSimulator
     from ftc_gym.estimation.paper_ekf import PaperEKF
@@ -620,7 +621,6 @@ def test_core_bindings_check_their_array_sizes() -> None:
 
 
 def test_step_outputs_check_their_robots_and_are_fresh_aligned_arrays() -> None:
-    from ftc_gym import _ftc_core
 
     env = make_vec(4)
     env.reset(seed=0)
@@ -628,11 +628,11 @@ def test_step_outputs_check_their_robots_and_are_fresh_aligned_arrays() -> None:
     pipe = loc.pipeline()
     a = np.zeros((4, 4), np.float32)
     with pytest.raises(ValueError, match="outputs must hold 4 robots, they hold 3"):
-        pipe.step_actions(a, None, _ftc_core.Outputs(3, 0.001))
+        pipe.step_actions(a, None, _ftc_core.Outputs(SCHEMA, 3, 0.001))
     with pytest.raises(ValueError, match="need an assessor"):
-        _ftc_core.Outputs(4, 0.001).fill(env._sim._batch)
+        _ftc_core.Outputs(SCHEMA, 4, 0.001).fill(env._sim.batch)
     with pytest.raises(ValueError, match="generators must hold one per robot"):
-        pipe.restart(np.ones(4, bool), env._rngs[:2], env._start, 0.0, loc.initial_variance)
+        pipe.restart(np.ones(4, bool), env._rngs[:2], env._start[0], 0.0, loc.initial_variance)
     first = env.step(a)
     second = env.step(a)
     for x, y in (
@@ -762,3 +762,59 @@ def test_numpy_integer_seeds_are_accepted_and_bad_seeds_refused() -> None:
     for bad in (True, 5.0, -1, np.int64(-3), [5, True], [5, 6.0]):
         with pytest.raises(ValueError, match="seed"):
             venv.reset(seed=bad)
+
+
+# -- the return schema (ftc_gym.schema): every step output declared once, in C -----------
+def _names(group: str) -> list[str]:
+    return [o.name for o in OUTPUTS if o.group == group]
+
+
+def test_the_schema_table_names_every_output_once_in_its_group() -> None:
+    assert len({o.name for o in OUTPUTS}) == len(OUTPUTS)
+    assert _names("outcome") == ["reward", "reward_terms", "end", "terminated", "truncated"]
+    assert _names("raw") == list(ENV_KEYS)
+    assert _names("estimate") == list(FILTER_KEYS)
+    width = {o.name: o.width for o in OUTPUTS}
+    assert width["reward_terms"] == len(REWARD_TERMS) and width["features"] == 16
+    assert width["state"] == 6 and width["wheel_speeds"] == 4 and width["nees"] == 0
+
+
+def test_outputs_allocate_each_output_as_the_table_says() -> None:
+    n = 3
+    outs = _ftc_core.Outputs(SCHEMA, n, 0.001, True, True, True, True)
+    for o in OUTPUTS:
+        a = outs[o.name]
+        want = (len(REWARD_TERMS), n) if o.name == "reward_terms" else (n, o.width)
+        assert a.dtype == o.dtype and a.shape == (want if o.width else (n,)), o.name
+        assert a.ctypes.data % 64 == 0 and a.flags.c_contiguous, o.name
+    raw_only = _ftc_core.Outputs(SCHEMA, n, 0.001, False, True, False, False)
+    with pytest.raises(KeyError, match="reward"):
+        raw_only["reward"]
+
+
+def test_both_envs_info_keys_come_from_the_table() -> None:
+    """The single env's info is the N = 1 view of the vector env's: the same keys in the
+    same order (raw entries, reward_terms, the estimate's), scalars where the vector env
+    has (N,) arrays; the vector env adds one "_key" mask per key."""
+    keys = [*_names("raw"), "reward_terms", *_names("estimate")]
+    env = gym.make("FTCMecanum-v0")
+    _, info = env.reset(seed=1)
+    assert list(info) == keys
+    _, _, _, _, info = env.step(np.zeros(4, np.float32))
+    assert list(info) == keys
+    assert type(info["nees"]) is float and type(info["camera_visible"]) is bool
+    assert type(info["camera_image"]) is int and info["state"].shape == (6,)
+    venv = FTCMecanumVectorEnv(2)
+    _, vinfo = venv.reset(seed=1)
+    assert list(vinfo) == keys + ["_" + k for k in keys]
+    _, _, _, _, vinfo = venv.step(np.zeros((2, 4), np.float32))
+    assert list(vinfo) == keys + ["_" + k for k in keys]
+    assert vinfo["nees"].shape == (2,) and vinfo["state"].shape == (2, 6)
+    assert list(vinfo["reward_terms"]) == list(REWARD_TERMS) == list(info["reward_terms"])
+
+
+def test_the_schema_checks_the_names_against_the_c_enums() -> None:
+    with pytest.raises(ValueError, match="term_names must name the 5 reward terms"):
+        _ftc_core.Schema(REWARD_TERMS[:4], END_NAMES)
+    with pytest.raises(ValueError, match="end_names must name the 4 episode ends"):
+        _ftc_core.Schema(REWARD_TERMS, (*END_NAMES, "extra"))

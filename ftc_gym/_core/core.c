@@ -40,39 +40,47 @@ int64_t ftc_step(const ftc_params *p, const ftc_image *images, const ftc_path_po
     return -1;
 }
 
-int64_t ftc_step_localize(const ftc_params *p, const ftc_image *images,
-                          const ftc_path_point *path, ftc_robot *robots, ftc_packet *packets,
-                          ftc_task *tasks, const double *actions,
-                          const ftc_filter_params *fp, const ftc_image *filter_images,
-                          const ftc_feature_params *tp, const ftc_path_point *feature_path,
-                          ftc_ekf *ekf, ftc_score *score, ftc_features *feat,
-                          const ftc_reward_params *rp, ftc_outcome *outcomes,
-                          float *readings, const ftc_outputs *out, int64_t n,
-                          int64_t threads, int64_t *first_bad_estimate) {
+/* Robot i's stages of pl after its simulation step; returns 1 when its estimate became
+ * non-finite. */
+static inline int after_step(const ftc_pipeline *pl, const ftc_outputs *out, int64_t i) {
+    ftc_robot *r = &pl->robots[i];
+    ftc_packet *k = &pl->packets[i];
+    ftc_ekf *f = NULL;
+    int bad = 0;
+    if (pl->filter_params != NULL) {
+        f = &pl->ekf[i];
+        ftc_ekf_step(pl->filter_params, pl->filter_images, k, f);
+        bad = f->bad != 0;
+        if (!bad) {
+            const ftc_feature_params *tp = pl->feature_params;
+            ftc_score_update(f, r->state, &pl->score[i]);
+            const double *src = tp->truth_observation ? r->state : f->mean;
+            ftc_features_update(tp, pl->feature_path, src, &f->cov[0][0], &pl->features[i]);
+        }
+    }
+    if (pl->readings != NULL) ftc_readings(k, &pl->readings[FTC_READINGS * i]);
+    ftc_outcome *oc = pl->outcomes == NULL ? NULL : &pl->outcomes[i];
+    if (oc != NULL) ftc_outcomes(pl->reward_params, r, &pl->tasks[i], oc, 1);
+    if (out != NULL)
+        ftc_write_outputs(out, i, r, k, &pl->tasks[i], oc, f, f == NULL ? NULL : &pl->score[i],
+                          f == NULL ? NULL : &pl->features[i]);
+    return bad;
+}
+
+int64_t ftc_pipeline_step(const ftc_pipeline *pl, const ftc_outputs *out,
+                          int64_t *first_bad_estimate) {
     *first_bad_estimate = -1;
-    const int64_t bad = first_bad_action(actions, n);
+    const int64_t n = pl->n;
+    const int64_t bad = first_bad_action(pl->actions, n);
     if (bad >= 0) return bad;
     int64_t first_bad = n; /* the first robot whose estimate became non-finite, found in the
                               pass (no second pass over the ekf array) */
-#pragma omp parallel for schedule(dynamic, FTC_THREAD_CHUNK) num_threads((int)threads) \
-    if (threads > 1 && n >= FTC_THREAD_MIN_ROBOTS) reduction(min : first_bad)
+#pragma omp parallel for schedule(dynamic, FTC_THREAD_CHUNK) num_threads((int)pl->threads) \
+    if (pl->threads > 1 && n >= FTC_THREAD_MIN_ROBOTS) reduction(min : first_bad)
     for (int64_t i = 0; i < n; i++) {
-        ftc_robot *r = &robots[i];
-        ftc_packet *k = &packets[i];
-        step_robot(p, images, path, r, k, &tasks[i], &actions[FTC_WHEELS * i]);
-        ftc_ekf *f = &ekf[i];
-        ftc_ekf_step(fp, filter_images, k, f);
-        if (!f->bad) {
-            ftc_score_update(f, r->state, &score[i]);
-            const double *src = tp->truth_observation ? r->state : f->mean;
-            ftc_features_update(tp, feature_path, src, &f->cov[0][0], &feat[i]);
-        } else if (i < first_bad) {
-            first_bad = i;
-        }
-        if (readings != NULL) ftc_readings(k, &readings[FTC_READINGS * i]);
-        ftc_outcome *oc = outcomes == NULL ? NULL : &outcomes[i];
-        if (oc != NULL) ftc_outcomes(rp, r, &tasks[i], oc, 1);
-        if (out != NULL) ftc_write_outputs(out, i, r, k, &tasks[i], oc, f, &score[i], &feat[i]);
+        step_robot(pl->params, pl->images, pl->path, &pl->robots[i], &pl->packets[i],
+                   &pl->tasks[i], &pl->actions[FTC_WHEELS * i]);
+        if (after_step(pl, out, i) && i < first_bad) first_bad = i;
     }
     if (first_bad < n) *first_bad_estimate = first_bad;
     return -1;
@@ -107,44 +115,82 @@ void ftc_readings(const ftc_packet *k, float out[FTC_READINGS]) {
     out[6] = (float)k->camera_valid;
 }
 
+const ftc_output_info ftc_output_table[FTC_OUTPUTS] = {
+    [FTC_OUT_REWARD] = {"reward", FTC_GROUP_OUTCOME, 'f', 0, 0},
+    [FTC_OUT_TERMS] = {"reward_terms", FTC_GROUP_OUTCOME, 'f', FTC_TERMS, 1},
+    [FTC_OUT_END] = {"end", FTC_GROUP_OUTCOME, 'i', 0, 0},
+    [FTC_OUT_TERMINATED] = {"terminated", FTC_GROUP_OUTCOME, 'b', 0, 0},
+    [FTC_OUT_TRUNCATED] = {"truncated", FTC_GROUP_OUTCOME, 'b', 0, 0},
+    [FTC_OUT_STATE] = {"state", FTC_GROUP_RAW, 'f', FTC_STATE_DIM, 0},
+    [FTC_OUT_WHEELS] = {"wheel_speeds", FTC_GROUP_RAW, 'f', FTC_WHEELS, 0},
+    [FTC_OUT_VISIBLE] = {"camera_visible", FTC_GROUP_RAW, 'b', 0, 0},
+    [FTC_OUT_IMAGE] = {"camera_image", FTC_GROUP_RAW, 'i', 0, 0},
+    [FTC_OUT_TIME] = {"time", FTC_GROUP_RAW, 'f', 0, 0},
+    [FTC_OUT_PROGRESS] = {"progress", FTC_GROUP_RAW, 'f', 0, 0},
+    [FTC_OUT_CROSS_TRACK] = {"cross_track", FTC_GROUP_RAW, 'f', 0, 0},
+    [FTC_OUT_DISTANCE_TO_GOAL] = {"distance_to_goal", FTC_GROUP_RAW, 'f', 0, 0},
+    [FTC_OUT_ESTIMATE] = {"estimate", FTC_GROUP_ESTIMATE, 'f', FTC_STATE_DIM, 0},
+    [FTC_OUT_COVARIANCE_DIAG] = {"covariance_diag", FTC_GROUP_ESTIMATE, 'f', FTC_STATE_DIM, 0},
+    [FTC_OUT_ERROR] = {"error", FTC_GROUP_ESTIMATE, 'f', FTC_STATE_DIM, 0},
+    [FTC_OUT_NEES] = {"nees", FTC_GROUP_ESTIMATE, 'f', 0, 0},
+    [FTC_OUT_NIS] = {"nis", FTC_GROUP_ESTIMATE, 'f', 0, 0},
+    [FTC_OUT_FUSED] = {"camera_fused", FTC_GROUP_ESTIMATE, 'b', 0, 0},
+    [FTC_OUT_REJECTED] = {"rejected_readings", FTC_GROUP_ESTIMATE, 'i', 0, 0},
+    [FTC_OUT_FEATURES] = {"features", FTC_GROUP_FEATURES, 'g', FTC_OBS_DIM, 0},
+};
+
+/* The typed addresses of output k (NULL when not allocated). */
+#define OUT_F(out, k) ((double *)(out)->data[k])
+#define OUT_I(out, k) ((int64_t *)(out)->data[k])
+#define OUT_B(out, k) ((uint8_t *)(out)->data[k])
+
+static void write_outcome(const ftc_outputs *out, int64_t i, const ftc_outcome *oc) {
+    const int64_t n = out->n;
+    OUT_F(out, FTC_OUT_REWARD)[i] = oc->reward;
+    for (int j = 0; j < FTC_TERMS; j++) OUT_F(out, FTC_OUT_TERMS)[j * n + i] = oc->terms[j];
+    OUT_I(out, FTC_OUT_END)[i] = oc->end;
+    OUT_B(out, FTC_OUT_TERMINATED)[i] = oc->terminated != 0;
+    OUT_B(out, FTC_OUT_TRUNCATED)[i] = oc->truncated != 0;
+}
+
+static void write_raw(const ftc_outputs *out, int64_t i, const ftc_robot *r,
+                      const ftc_packet *k, const ftc_task *t) {
+    double *st = &OUT_F(out, FTC_OUT_STATE)[FTC_STATE_DIM * i];
+    memcpy(st, r->state, sizeof(r->state));
+    st[FTC_THETA] = ftc_wrap(st[FTC_THETA]);
+    memcpy(&OUT_F(out, FTC_OUT_WHEELS)[FTC_WHEELS * i], r->wheels, sizeof(r->wheels));
+    OUT_I(out, FTC_OUT_IMAGE)[i] = k->image;
+    OUT_B(out, FTC_OUT_VISIBLE)[i] = k->image >= 0;
+    OUT_F(out, FTC_OUT_TIME)[i] = (double)r->tick * out->dt;
+    OUT_F(out, FTC_OUT_PROGRESS)[i] = t->progress;
+    OUT_F(out, FTC_OUT_CROSS_TRACK)[i] = t->cross_track;
+    OUT_F(out, FTC_OUT_DISTANCE_TO_GOAL)[i] = t->distance_to_goal;
+}
+
+static void write_estimate(const ftc_outputs *out, int64_t i, const ftc_ekf *f,
+                           const ftc_score *s) {
+    double *es = &OUT_F(out, FTC_OUT_ESTIMATE)[FTC_STATE_DIM * i];
+    memcpy(es, f->mean, sizeof(f->mean));
+    es[FTC_THETA] = ftc_wrap(es[FTC_THETA]);
+    for (int j = 0; j < FTC_STATE_DIM; j++)
+        OUT_F(out, FTC_OUT_COVARIANCE_DIAG)[FTC_STATE_DIM * i + j] = f->cov[j][j];
+    memcpy(&OUT_F(out, FTC_OUT_ERROR)[FTC_STATE_DIM * i], s->error, sizeof(s->error));
+    OUT_F(out, FTC_OUT_NEES)[i] = s->nees;
+    OUT_F(out, FTC_OUT_NIS)[i] = f->nis;
+    OUT_B(out, FTC_OUT_FUSED)[i] = f->fused > 0;
+    OUT_I(out, FTC_OUT_REJECTED)[i] = f->rejected;
+}
+
 void ftc_write_outputs(const ftc_outputs *out, int64_t i, const ftc_robot *r,
                        const ftc_packet *k, const ftc_task *t, const ftc_outcome *oc,
                        const ftc_ekf *f, const ftc_score *s, const ftc_features *ft) {
-    const int64_t n = out->n;
-    if (out->reward != NULL && oc != NULL) {
-        out->reward[i] = oc->reward;
-        for (int j = 0; j < FTC_TERMS; j++) out->terms[j * n + i] = oc->terms[j];
-        out->end[i] = oc->end;
-        out->terminated[i] = oc->terminated != 0;
-        out->truncated[i] = oc->truncated != 0;
-    }
-    if (out->state != NULL) {
-        double *st = &out->state[FTC_STATE_DIM * i];
-        memcpy(st, r->state, sizeof(r->state));
-        st[FTC_THETA] = ftc_wrap(st[FTC_THETA]);
-        memcpy(&out->wheels[FTC_WHEELS * i], r->wheels, sizeof(r->wheels));
-        out->image[i] = k->image;
-        out->visible[i] = k->image >= 0;
-        out->time[i] = (double)r->tick * out->dt;
-        out->progress[i] = t->progress;
-        out->cross_track[i] = t->cross_track;
-        out->distance_to_goal[i] = t->distance_to_goal;
-    }
-    if (out->estimate != NULL && f != NULL && s != NULL) {
-        double *es = &out->estimate[FTC_STATE_DIM * i];
-        memcpy(es, f->mean, sizeof(f->mean));
-        es[FTC_THETA] = ftc_wrap(es[FTC_THETA]);
-        for (int j = 0; j < FTC_STATE_DIM; j++)
-            out->covariance_diag[FTC_STATE_DIM * i + j] = f->cov[j][j];
-        memcpy(&out->error[FTC_STATE_DIM * i], s->error, sizeof(s->error));
-        out->nees[i] = s->nees;
-        out->nis[i] = f->nis;
-        out->fused[i] = f->fused > 0;
-        out->rejected[i] = f->rejected;
-    }
-    if (out->features != NULL && ft != NULL)
-        for (int j = 0; j < FTC_OBS_DIM; j++)
-            out->features[FTC_OBS_DIM * i + j] = (float)ft->obs[j];
+    if (out->data[FTC_OUT_REWARD] != NULL && oc != NULL) write_outcome(out, i, oc);
+    if (out->data[FTC_OUT_STATE] != NULL && r != NULL) write_raw(out, i, r, k, t);
+    if (out->data[FTC_OUT_ESTIMATE] != NULL && f != NULL && s != NULL)
+        write_estimate(out, i, f, s);
+    float *obs = (float *)out->data[FTC_OUT_FEATURES];
+    if (obs != NULL && ft != NULL)
+        for (int j = 0; j < FTC_OBS_DIM; j++) obs[FTC_OBS_DIM * i + j] = (float)ft->obs[j];
 }
 
 void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_point *path,

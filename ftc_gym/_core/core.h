@@ -106,7 +106,7 @@ typedef struct ftc_task {
 
 /* --- the episode's outcome (task.c): reward terms and termination ------------------ */
 
-/* The reward terms, in ftc_gym.env.REWARD_TERMS's order. */
+/* The reward terms, in ftc_gym.schema.REWARD_TERMS's order. */
 enum ftc_term { FTC_TERM_PROGRESS, FTC_TERM_CROSS_TRACK, FTC_TERM_TIME, FTC_TERM_GOAL,
                 FTC_TERM_OFF_FIELD, FTC_TERMS };
 
@@ -119,8 +119,9 @@ typedef struct ftc_reward_params {
     int64_t max_ticks;               /* truth steps of the time limit (truncation) */
 } ftc_reward_params;
 
-/* Why an episode ended (ftc_gym.core.END_NAMES names them). */
-enum ftc_end { FTC_END_NONE, FTC_END_GOAL, FTC_END_OFF_FIELD, FTC_END_TIME_LIMIT };
+/* Why an episode ended (ftc_gym.schema.END_NAMES names them). */
+enum ftc_end { FTC_END_NONE, FTC_END_GOAL, FTC_END_OFF_FIELD, FTC_END_TIME_LIMIT,
+               FTC_ENDS };
 
 /* A robot's outcome of its last control step, and the episode's paid-once flags. */
 typedef struct ftc_outcome {
@@ -148,8 +149,8 @@ typedef struct ftc_filter_params {
     int64_t gate_predicted;      /* 1: camera_gating "predicted" (the reference code) */
     int64_t wrap_innovation;     /* 1: wrap the heading innovation to (-pi, pi] */
     int64_t jacobian_predicted;  /* 1: eq. 17's A at the predicted heading */
-    int64_t readings_float32;    /* 1: round the readings to float32 first (the envs' raw
-                                    observation, which the numba filter reads) */
+    int64_t readings_float32;    /* 1: round the readings to float32 first (as the envs'
+                                    raw observation carries them) */
     double dt;                   /* s: the filter's prediction period (eq. 25, 26) */
     double encoder_slope;        /* R's encoder rows: slope * E^2 + floor (eq. 32), 1 */
     double encoder_floor;        /* in^2/s^2 */
@@ -196,7 +197,7 @@ typedef struct ftc_score {
 
 /* --- policy features (task.c): the observation's pose, log-variances and path terms -- */
 
-enum { FTC_OBS_DIM = 16 };  /* ftc_gym.estimation.localizer.OBS_NAMES */
+enum { FTC_OBS_DIM = 16 };  /* ftc_gym.observations.OBS_NAMES */
 
 typedef struct ftc_feature_params {
     int64_t n_path_points;       /* points in the ftc_path_point array (>= 2) */
@@ -234,47 +235,55 @@ extern const ftc_type_info ftc_types[];
 
 /* --- the envs' returns, written per robot (core.c) --------------------------------- */
 
-enum { FTC_READINGS = 7 };  /* ftc_gym.simulator.RAW_OBS_NAMES */
+enum { FTC_READINGS = 7 };  /* ftc_gym.observations.RAW_OBS_NAMES */
 
 /* The raw observation of a packet (RAW_OBS_NAMES: E_L, E_R, E_a, camera x, y, theta,
  * valid), each rounded to float32. */
 void ftc_readings(const ftc_packet *k, float out[FTC_READINGS]);
 
-/* Where each robot's share of the vector env's return goes: arrays over the n robots of
- * a batch, robot i at index i (n x d blocks row-major; the (n,) entries of one group may
- * be rows of one block). Not a layout Python sees as a dtype: the binding allocates the
- * arrays and fills in their addresses. A group whose first pointer is NULL is skipped:
- * the outcome (reward .. truncated), the raw env's info (state .. distance_to_goal),
- * the estimate's info (estimate .. rejected), the policy features. Headings are wrapped
- * to (-pi, pi], flags are 0/1 bytes. */
+/* The return schema: every output of a control step, declared once. The envs derive
+ * from this table the arrays a step writes (ftc_write_outputs), the info keys with their
+ * "_key" masks (the vector env) and the single env's values (its N = 1 view):
+ * ftc_gym.schema. Groups: the outcome (the step's reward .. truncated; the reward terms
+ * are info["reward_terms"]), the raw env's info entries, the estimate's info entries, the
+ * policy features (the observation). Headings are wrapped to (-pi, pi]. */
+enum ftc_output {
+    FTC_OUT_REWARD, FTC_OUT_TERMS, FTC_OUT_END, FTC_OUT_TERMINATED, FTC_OUT_TRUNCATED,
+    FTC_OUT_STATE, FTC_OUT_WHEELS, FTC_OUT_VISIBLE, FTC_OUT_IMAGE, FTC_OUT_TIME,
+    FTC_OUT_PROGRESS, FTC_OUT_CROSS_TRACK, FTC_OUT_DISTANCE_TO_GOAL,
+    FTC_OUT_ESTIMATE, FTC_OUT_COVARIANCE_DIAG, FTC_OUT_ERROR, FTC_OUT_NEES, FTC_OUT_NIS,
+    FTC_OUT_FUSED, FTC_OUT_REJECTED,
+    FTC_OUT_FEATURES,
+    FTC_OUTPUTS
+};
+enum ftc_output_group { FTC_GROUP_OUTCOME, FTC_GROUP_RAW, FTC_GROUP_ESTIMATE,
+                        FTC_GROUP_FEATURES, FTC_GROUPS };
+
+/* One output: robot i's entries are data[i * width .. + width) (width 0: data[i]), or,
+ * with by_row, data[j * n + i] for j < width (each of the width rows its own (n,)). */
+typedef struct ftc_output_info {
+    const char *name;   /* the info key (the outcome's: the step's return values) */
+    int64_t group;      /* enum ftc_output_group */
+    char kind;          /* 'f': double, 'i': int64_t, 'b': a 0/1 byte, 'g': float */
+    int64_t width;      /* entries per robot; 0: one, a scalar */
+    int64_t by_row;     /* 1: width x n rows (the reward terms) */
+} ftc_output_info;
+
+/* The schema, in enum ftc_output's order (core.c). */
+extern const ftc_output_info ftc_output_table[FTC_OUTPUTS];
+
+/* Where a step's outputs for n robots go: data[k] holds output k (enum ftc_output) laid
+ * out as its ftc_output_info says, robot i at index i. The binding allocates whole
+ * groups; a group whose first output's pointer is NULL is skipped. */
 typedef struct ftc_outputs {
-    int64_t n;                  /* robots the arrays hold */
-    double dt;                  /* s per truth step: time = tick * dt */
-    double *reward;             /* (n,) */
-    double *terms;              /* FTC_TERMS x n (enum ftc_term rows) */
-    int64_t *end;               /* (n,) enum ftc_end */
-    uint8_t *terminated;        /* (n,) */
-    uint8_t *truncated;         /* (n,) */
-    double *state;              /* n x 6, the true state */
-    double *wheels;             /* n x 4, rad/s */
-    uint8_t *visible;           /* (n,) an image in view */
-    int64_t *image;             /* (n,) its index, -1 for none */
-    double *time;               /* (n,) s */
-    double *progress;           /* (n,) in */
-    double *cross_track;        /* (n,) in */
-    double *distance_to_goal;   /* (n,) in */
-    double *estimate;           /* n x 6 */
-    double *covariance_diag;    /* n x 6 */
-    double *error;              /* n x 6 */
-    double *nees;               /* (n,) */
-    double *nis;                /* (n,) */
-    uint8_t *fused;             /* (n,) */
-    int64_t *rejected;          /* (n,) */
-    float *features;            /* n x FTC_OBS_DIM, float32 */
+    int64_t n;                 /* robots the arrays hold */
+    double dt;                 /* s per truth step: time = tick * dt */
+    void *data[FTC_OUTPUTS];
 } ftc_outputs;
 
-/* Robot i's entries of out from its structs (f, s: NULL skips the estimate's group; ft:
- * NULL skips the features; oc: NULL skips the outcome). */
+/* Robot i's entries of out from its structs: each group whose outputs are allocated and
+ * whose structs are given (oc: the outcome; f and s: the estimate; ft: the features;
+ * r, k, t: the raw entries). */
 void ftc_write_outputs(const ftc_outputs *out, int64_t i, const ftc_robot *r,
                        const ftc_packet *k, const ftc_task *t, const ftc_outcome *oc,
                        const ftc_ekf *f, const ftc_score *s, const ftc_features *ft);
@@ -291,29 +300,47 @@ enum { FTC_THREAD_CHUNK = 16 };
 
 /* One control step of robots[0..n), in place; actions is n x 4 (fractions of the max
  * wheel speed). Returns -1, or the index of the first robot whose action is not finite
- * (then nothing has changed). Reproduces ftc_gym.simulator.control_step. */
+ * (then nothing has changed). */
 int64_t ftc_step(const ftc_params *p, const ftc_image *images, const ftc_path_point *path,
                  ftc_robot *robots, ftc_packet *packets, ftc_task *tasks,
                  const double *actions, int64_t n, int64_t threads);
 
-/* ftc_step, then the paper's EKF (ftc_filter_step), scoring and features (ftc_assess)
- * of each robot in the same pass over the robots: one loop (one parallel region with
- * threads) for the whole control step, the same numbers as the three calls. In the same
- * pass, each robot's raw observation (ftc_readings, into readings: n x FTC_READINGS),
- * its outcome (ftc_outcomes) and, when out is not NULL, its share of the env's return
- * (ftc_write_outputs): written while the robot's structs are in cache, and by the
- * thread that stepped it. readings, outcomes (with rp) and out may each be NULL.
- * Returns -1, or the first robot whose action is not finite (then nothing changed);
+/* Everything one control step of n robots reads and writes, filled once by the binding:
+ * the simulation (always), then each stage whose pointers are set (NULL: skipped): the
+ * raw observation (readings: n x FTC_READINGS, ftc_readings), the outcomes (with
+ * reward_params, ftc_outcomes), and the paper's EKF with scoring and features
+ * (filter_params with the ekf, score and features arrays: ftc_ekf_step, then
+ * ftc_score_update and ftc_features_update of the robots whose estimate stays finite). */
+typedef struct ftc_pipeline {
+    int64_t n;                              /* robots */
+    int64_t threads;                        /* OpenMP threads (see FTC_THREAD_MIN_ROBOTS) */
+    const ftc_params *params;               /* the simulation */
+    const ftc_image *images;
+    const ftc_path_point *path;
+    ftc_robot *robots;
+    ftc_packet *packets;
+    ftc_task *tasks;
+    const double *actions;                  /* n x FTC_WHEELS */
+    float *readings;                        /* the raw observation, or NULL */
+    const ftc_reward_params *reward_params; /* the outcomes, or NULL */
+    ftc_outcome *outcomes;
+    const ftc_filter_params *filter_params; /* the paper's EKF and the assessment, or NULL */
+    const ftc_image *filter_images;
+    ftc_ekf *ekf;
+    const ftc_feature_params *feature_params;
+    const ftc_path_point *feature_path;
+    ftc_score *score;
+    ftc_features *features;
+} ftc_pipeline;
+
+/* One control step of pl's robots through its stages, robot by robot in one pass (one
+ * parallel region with threads): the same numbers as the stages' separate calls. When
+ * out is not NULL each robot's share of the env's return is written too
+ * (ftc_write_outputs), while its structs are in cache and by the thread that stepped
+ * it. Returns -1, or the first robot whose action is not finite (then nothing changed);
  * *first_bad_estimate: -1, or the first robot whose estimate became non-finite. */
-int64_t ftc_step_localize(const ftc_params *p, const ftc_image *images,
-                          const ftc_path_point *path, ftc_robot *robots, ftc_packet *packets,
-                          ftc_task *tasks, const double *actions,
-                          const ftc_filter_params *fp, const ftc_image *filter_images,
-                          const ftc_feature_params *tp, const ftc_path_point *feature_path,
-                          ftc_ekf *ekf, ftc_score *score, ftc_features *feat,
-                          const ftc_reward_params *rp, ftc_outcome *outcomes,
-                          float *readings, const ftc_outputs *out, int64_t n,
-                          int64_t threads, int64_t *first_bad_estimate);
+int64_t ftc_pipeline_step(const ftc_pipeline *pl, const ftc_outputs *out,
+                          int64_t *first_bad_estimate);
 
 /* Put robot r at the start of an episode: true state (6), at rest (wheels 0, tick 0), its
  * noise streams' states words (FTC_STREAMS x FTC_STREAM_WORDS; a stream whose four words
@@ -324,8 +351,8 @@ void ftc_start(const ftc_params *p, ftc_robot *r, ftc_task *t, ftc_outcome *o,
                const double state[FTC_STATE_DIM], double progress, const uint64_t *words);
 
 /* At a reset, for the robots where select[i]: the packet of the current state without
- * moving (ftc_gym.simulator.sense) and the task state at the current progress
- * (ftc_gym.simulator.task_at_reset); progress_delta and the flags become 0. */
+ * moving (ftc_sense) and the task state at the current progress (ftc_task_reset);
+ * progress_delta and the flags become 0. */
 void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_point *path,
                ftc_robot *robots, ftc_packet *packets, ftc_task *tasks,
                const uint8_t *select, int64_t n);

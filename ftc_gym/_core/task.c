@@ -1,6 +1,6 @@
-/* The task layer: path progress, cross-track error, goal and off-field flags, as
- * ftc_gym.simulator.control_step / task_at_reset and ftc_gym.paths.project_on_path do
- * them, in the same order. */
+/* The task layer: path progress, cross-track error, goal and off-field flags (the path
+ * projection as ftc_gym.paths.project_on_path does it, in the same order), the outcome
+ * of each control step, and the policy features. */
 #include <math.h>
 
 #include "core.h"
@@ -133,7 +133,7 @@ void ftc_outcomes(const ftc_reward_params *rp, const ftc_robot *robots, const ft
     for (int64_t i = 0; i < n; i++) outcome_update(rp, &robots[i], &tasks[i], &out[i]);
 }
 
-/* --- policy features (ftc_gym.estimation.localizer._observe) ------------------------ */
+/* --- policy features (ftc_gym.observations.OBS_NAMES) ------------------------------ */
 
 void ftc_point_at_arclength(const ftc_path_point *path, int64_t n, double s, double *x,
                             double *y) {

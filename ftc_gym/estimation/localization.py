@@ -107,6 +107,12 @@ class Localization:
             self.ekf = self.estimator.ekf
         self._bind()
 
+    def attach(self, sim: CoreSimulator) -> None:
+        """Read ``sim`` (a copy of the simulator this was built on, same world and N)
+        from now on: what a copied env's copied localization does."""
+        self.sim = sim
+        self._bind()
+
     def reset(
         self,
         select: np.ndarray | None = None,
@@ -154,25 +160,31 @@ class Localization:
         finally:  # the robots whose estimate is finite are scored even so
             self._assess.step()
 
-    def advance(self, actions: np.ndarray) -> int:
-        """The simulator's control step from ``actions`` (``(N, 4)``), then :meth:`step`:
-        with the paper's EKF one C call for both (each robot simulated, sensed, filtered,
-        scored in one pass; one parallel region with threads), else the two steps.
-        Returns -1, or the first robot whose action is not finite (then nothing changed).
-        Raises :class:`~ftc_gym.estimation.base.NonFiniteEstimate` as :meth:`step`."""
-        if not self.native:
-            bad = self.sim.try_step(actions)
-            if bad < 0:
-                self.step()
-            return bad
-        sim = self.sim
-        pipe = self.pipeline()
-        pipe.threads = max(sim.threads, self.threads)
-        np.copyto(sim.actions, actions)
-        bad, bad_est = pipe.step()
-        if bad_est >= 0:
-            raise self.estimator.non_finite(bad_est, sim.packets)
-        return bad
+    def advance(
+        self,
+        actions: Any,
+        pending: np.ndarray | None = None,
+        outputs: Any = None,
+        convert: Any = None,
+    ) -> int:
+        """The simulator's control step from ``actions`` (``(N, 4)``; anything but a
+        C-contiguous float32/float64 array goes through ``convert`` first), the rows where
+        ``pending`` (``(N,)`` bool) is set held at 0, then :meth:`step`; each robot's
+        share of the return written into ``outputs`` (an :class:`ftc_gym._ftc_core.Outputs`,
+        or None). With the paper's EKF one C call for both (each robot simulated, sensed,
+        filtered, scored in one pass; one parallel region with threads), else the two
+        steps and the outputs filled after. Returns the pending count. Raises
+        :class:`~ftc_gym.errors.NonFiniteAction` (then nothing changed) and
+        :class:`~ftc_gym.estimation.base.NonFiniteEstimate` as :meth:`step`."""
+        if self.native:
+            pipe = self.pipeline()
+            pipe.threads = max(self.sim.threads, self.threads)
+            return pipe.step_actions(actions, pending, outputs, convert)
+        count = self.sim.batch.step_actions(actions, pending, outputs, convert)
+        self.step()
+        if outputs is not None:
+            outputs.fill(self.sim.batch, self._assess)
+        return count
 
     @property
     def initial_variance(self) -> np.ndarray:
@@ -188,17 +200,16 @@ class Localization:
     def pipeline(self) -> Any:
         """The one-call step of the simulator and the paper's EKF
         (:class:`ftc_gym._ftc_core.Pipeline`), bound to the current arrays."""
-        est, sim = self.estimator, self.sim
-        if est._packets is not sim.packets:
-            est._bind(sim.packets)
+        sim = self.sim
+        flt = self.estimator.binding(sim.packets)
         pipe = getattr(self, "_pipe", None)
         if (
             pipe is None
-            or pipe.batch is not sim._batch
-            or pipe.flt is not est._filter
+            or pipe.batch is not sim.batch
+            or pipe.flt is not flt
             or pipe.assessor is not self._assess
         ):
-            pipe = self._pipe = _ftc_core.Pipeline(sim._batch, est._filter, self._assess)
+            pipe = self._pipe = _ftc_core.Pipeline(sim.batch, flt, self._assess)
         return pipe
 
     def _copy_in(self, rows: np.ndarray | None) -> None:

@@ -16,7 +16,6 @@ import numpy as np
 from ftc_gym import _ftc_core
 from ftc_gym.config import EnvConfig, FilterConfig, filter_config_of
 from ftc_gym.core import EKF_DTYPE, PACKET_DTYPE, CoreFilterModel, Threaded
-from ftc_gym.estimation.base import NonFiniteEstimate
 
 __all__ = ["PaperEKF"]
 
@@ -94,22 +93,21 @@ class PaperEKF(Threaded):
 
     def step(self, packets: np.ndarray) -> None:
         """One filter step of the N robots from ``packets`` (``(N,)`` PACKET_DTYPE).
-        Raises :class:`NonFiniteEstimate` naming the first robot whose estimate became
-        non-finite (its ``ekf["bad"]`` is 1; the others are stepped)."""
-        if packets is not self._packets:
-            self._bind(packets)  # checked once; the same array again costs nothing
-        bad = self._filter.step()
+        Raises :class:`~ftc_gym.estimation.base.NonFiniteEstimate` naming the first robot
+        whose estimate became non-finite (its ``ekf["bad"]`` is 1; the others are
+        stepped)."""
+        flt = self.binding(packets)
+        bad = flt.step()
         if bad >= 0:
-            raise self.non_finite(bad, packets)
+            raise flt.non_finite(bad)
 
-    def non_finite(self, robot: int, packets: np.ndarray) -> NonFiniteEstimate:
-        """The error for robot ``robot``'s estimate having become non-finite: its mean and
-        its packet (of ``packets``) named."""
-        return NonFiniteEstimate(
-            f"the EKF estimate of robot {robot} became non-finite: "
-            f"{self.ekf['mean'][robot]!r} (packet {packets[robot]!r})",
-            robot,
-        )
+    def binding(self, packets: np.ndarray) -> _ftc_core.Filter:
+        """The C filter of :attr:`ekf` reading ``packets`` (``(N,)`` PACKET_DTYPE):
+        :class:`ftc_gym._ftc_core.Filter`, checked once per packets array (the same array
+        again costs nothing), for the layers that step it with the simulation."""
+        if packets is not self._packets:
+            self._bind(packets)
+        return self._filter
 
     @property
     def mean(self) -> np.ndarray:

@@ -18,6 +18,7 @@ from ftc_gym.estimation.localization import Localization
 from ftc_gym.estimation.metrics import COUNT_METRICS, METRIC_NAMES
 from ftc_gym.estimation.modes import MODES, mode_id
 from ftc_gym.regimes import REGIMES, feature_space
+from ftc_gym.schema import SCHEMA
 
 __all__ = ["LocalizationWrapper", "OBSERVATION_MODES", "observation_space"]
 
@@ -122,19 +123,16 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._bind_views()
         self._est_trail: list[tuple[float, float]] = []
 
-    _VIEWS = ("_mean_view", "_cov_view", "_obs_view", "_fast")
+    _VIEWS = ("_mean_view", "_cov_view", "_obs_view")
 
     def _bind_views(self) -> None:
         loc = self._loc
         self._mean_view = loc.ekf["mean"][0]
         self._cov_view = loc.ekf["cov"][0]
         self._obs_view = loc.features["obs"][0]
-        # the one-call step (the raw env's C step, the paper's EKF, scoring, features and
-        # both info dicts in the binding) when nothing can come between: the raw env
-        # itself beneath, not rendering, the built-in filter
-        base = self.env.unwrapped
-        direct = type(self.env) is FTCMecanumEnv and not self._rendering and loc.native
-        self._fast = (base._stepper, loc.pipeline()) if direct else None
+        # the raw env itself beneath: its step runs the estimator too (step_estimated: with
+        # the paper's EKF one C call, the info built in the binding)
+        self._direct = type(self.env) is FTCMecanumEnv
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickling and ``copy.deepcopy``: the views are rebuilt on the copy's arrays."""
@@ -143,8 +141,7 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         # the copied raw env has its own simulator: the copied Localization must read it
-        self._loc.sim = self.env.unwrapped.sim
-        self._loc._bind()
+        self._loc.attach(self.env.unwrapped.sim)
         self._bind_views()
 
     @property
@@ -159,49 +156,33 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         continuous) with the configured initial covariance, clear the metrics."""
         raw, info = self.env.reset(seed=seed, options=options)
         self._loc.reset()
-        _ftc_core.estimate_info(info, self._loc.assessor)
+        _ftc_core.estimate_info(SCHEMA, info, self._loc.assessor)
         if self._rendering:
             self._est_trail = []
             self._overlay()
-        if self._full:
-            return _ftc_core.features_obs(self._loc.assessor), info
         return self.regime.observe(raw, self._obs_view), info
 
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         """Step the env, run one estimator step on its packet, return the observation."""
-        fast = self._fast
-        if fast is not None:  # one call: the step's return values built in the binding
-            stepper, pipe = fast
-            out = stepper.step_localized(action, pipe, self._full)
-            if type(out) is not tuple:
-                out = self.env.retry_step(
-                    action, out, lambda a: stepper.step_localized(a, pipe, self._full)
+        try:
+            if self._direct:  # the raw env beneath: its step runs the estimator too
+                raw, reward, terminated, truncated, info = self.env.step_estimated(
+                    action, self._loc, self._full
                 )
-            if type(out) is not tuple:  # -4: the estimate became non-finite
-                sim = self.env.unwrapped.sim
-                e = self.estimator.non_finite(0, sim.packets)
-                raise NonFiniteEstimate(f"{e} (raw observation {sim.readings[0]!r})", 0)
-            raw, reward, terminated, truncated, info = out
-            if not self._full:
-                out = (self.regime.observe(raw, self._obs_view), *out[1:])
-        else:
-            raw, reward, terminated, truncated, info = self.env.step(action)
-            try:
+            else:  # a wrapper between: its step, then the estimator's
+                raw, reward, terminated, truncated, info = self.env.step(action)
                 self._loc.step()
-            except NonFiniteEstimate as e:
-                raise NonFiniteEstimate(f"{e} (raw observation {raw!r})", e.robot) from None
-            _ftc_core.estimate_info(info, self._loc.assessor)
-            if self._rendering:
-                self._overlay()
-            obs = (
-                _ftc_core.features_obs(self._loc.assessor)
-                if self._full
-                else self.regime.observe(raw, self._obs_view)
-            )
-            out = (obs, reward, terminated, truncated, info)
+                _ftc_core.estimate_info(SCHEMA, info, self._loc.assessor)
+        except NonFiniteEstimate as e:
+            readings = self.env.unwrapped.sim.readings[0]
+            raise NonFiniteEstimate(f"{e} (raw observation {readings!r})", e.robot) from None
+        if self._rendering:
+            self._overlay()
+        # (step_estimated returned the policy features themselves when they are all of it)
+        obs = raw if self._direct and self._full else self.regime.observe(raw, self._obs_view)
         if terminated or truncated:
             info["localization"] = self.metrics()
-        return out
+        return obs, reward, terminated, truncated, info
 
     def _overlay(self) -> None:
         """Hand the estimate to the raw env's renderer (only when rendering)."""
