@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, SupportsFloat
+from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
@@ -17,9 +17,6 @@ from ftc_gym.observations import RAW_OBS_NAMES
 from ftc_gym.regimes import raw_space
 from ftc_gym.schema import SCHEMA
 from ftc_gym.state import STATE_DIM
-
-if TYPE_CHECKING:
-    from ftc_gym.estimation.localization import Localization
 
 __all__ = [
     "FTCMecanumEnv",
@@ -372,24 +369,17 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         return out
 
     def step_estimated(
-        self, action: Any, localization: Localization, features: bool
+        self, action: Any, stages: Any, features: bool
     ) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
-        """:meth:`step`, then ``localization``'s estimator, scoring and features (a
-        :class:`~ftc_gym.estimation.localization.Localization` on this env's simulator):
-        with the paper's EKF all in the same C call. ``info`` adds the estimate's entries;
-        the observation is the policy features with ``features``, else the raw readings.
-        What :class:`~ftc_gym.estimation.wrapper.LocalizationWrapper` calls when this env
-        is directly beneath it; raises as :meth:`step`, and
+        """:meth:`step` with the paper's EKF, scoring and features in the same C call:
+        ``stages`` is their :class:`ftc_gym._ftc_core.Pipeline` on this env's simulator
+        (:meth:`ftc_gym.estimation.localization.Localization.pipeline`). ``info`` adds the
+        estimate's entries; the observation is the policy features with ``features``, else
+        the raw readings. What :class:`~ftc_gym.estimation.wrapper.LocalizationWrapper`
+        calls when this env is directly beneath it; raises as :meth:`step`, and
         :class:`~ftc_gym.estimation.base.NonFiniteEstimate` after a step that made the
         estimate non-finite."""
-        if localization.native:
-            out = self._stepper.step(action, localization.pipeline(), features)
-        else:  # a user's estimator: the step, then the estimator on its packet, scored
-            out = self._stepper.step(action)
-            localization.step()
-            _ftc_core.estimate_info(SCHEMA, out[4], localization.assessor)
-            if features:
-                out = (localization.features["obs"][0].astype(np.float32), *out[1:])
+        out = self._stepper.step(action, stages, features)
         if self.render_mode is not None:
             self._after_step_render()
         return out

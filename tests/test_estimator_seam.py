@@ -315,7 +315,7 @@ def test_single_env_paths_agree_and_name_a_non_finite_estimate(between: bool) ->
         return LocalizationWrapper(_Passthrough(raw) if b else raw)
 
     env, ref = make(between), make(not between)
-    assert env._direct != between  # noqa: SLF001
+    assert (env._stages is None) == between  # noqa: SLF001
     for e in (env, ref):
         e.reset(seed=8)
     for k in range(60):

@@ -1069,9 +1069,13 @@ cdef object _reward_terms(Outputs o, Py_ssize_t row, bint zero):
     cdef Py_ssize_t n = o.n
     cdef int j
     cdef const double *terms = <const double *>o.o.data[FTC_OUT_TERMS]
+    cdef tuple names = o.schema.term_names
+    cdef dict values
     if row >= 0:
-        return {name: 0.0 if zero else terms[j * n + row]
-                for j, name in enumerate(o.schema.term_names)}
+        values = {}
+        for j in range(FTC_TERMS):
+            values[<str>names[j]] = 0.0 if zero else terms[j * n + row]
+        return values
     if not zero:
         return o.reward_terms()
     z = _new(2, FTC_TERMS, n, cnp.NPY_FLOAT64)

@@ -123,16 +123,17 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._bind_views()
         self._est_trail: list[tuple[float, float]] = []
 
-    _VIEWS = ("_mean_view", "_cov_view", "_obs_view")
+    _VIEWS = ("_mean_view", "_cov_view", "_obs_view", "_stages")
 
     def _bind_views(self) -> None:
         loc = self._loc
         self._mean_view = loc.ekf["mean"][0]
         self._cov_view = loc.ekf["cov"][0]
         self._obs_view = loc.features["obs"][0]
-        # the raw env itself beneath: its step runs the estimator too (step_estimated: with
-        # the paper's EKF one C call, the info built in the binding)
-        self._direct = type(self.env) is FTCMecanumEnv
+        # the raw env itself beneath and the paper's EKF: the env's step runs the filter,
+        # scoring and features in the same C call (step_estimated)
+        direct = type(self.env) is FTCMecanumEnv and loc.native
+        self._stages = loc.pipeline() if direct else None
 
     def __getstate__(self) -> dict[str, Any]:
         """Pickling and ``copy.deepcopy``: the views are rebuilt on the copy's arrays."""
@@ -165,11 +166,11 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         """Step the env, run one estimator step on its packet, return the observation."""
         try:
-            if self._direct:  # the raw env beneath: its step runs the estimator too
+            if self._stages is not None:  # one C call
                 raw, reward, terminated, truncated, info = self.env.step_estimated(
-                    action, self._loc, self._full
+                    action, self._stages, self._full
                 )
-            else:  # a wrapper between: its step, then the estimator's
+            else:  # a wrapper between or a user's estimator: the env's step, then its
                 raw, reward, terminated, truncated, info = self.env.step(action)
                 self._loc.step()
                 _ftc_core.estimate_info(SCHEMA, info, self._loc.assessor)
@@ -179,7 +180,8 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         if self._rendering:
             self._overlay()
         # (step_estimated returned the policy features themselves when they are all of it)
-        obs = raw if self._direct and self._full else self.regime.observe(raw, self._obs_view)
+        direct_full = self._full and self._stages is not None
+        obs = raw if direct_full else self.regime.observe(raw, self._obs_view)
         if terminated or truncated:
             info["localization"] = self.metrics()
         return obs, reward, terminated, truncated, info
