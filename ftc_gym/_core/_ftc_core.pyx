@@ -31,6 +31,10 @@ cimport numpy as cnp
 from ftc_gym.errors import NonFiniteAction, ResetNeeded
 from ftc_gym.estimation.base import NonFiniteEstimate
 
+cdef extern from "Python.h":
+    # a dict with room for minused entries (no resizing while an info is filled)
+    dict _PyDict_NewPresized(Py_ssize_t minused)
+
 cdef extern from "numpy/arrayobject.h":
     # (steals a reference to descr)
     object PyArray_NewFromDescr(PyTypeObject *subtype, cnp.dtype descr, int nd,
@@ -1072,7 +1076,7 @@ cdef object _reward_terms(Outputs o, Py_ssize_t row, bint zero):
     cdef tuple names = o.schema.term_names
     cdef dict values
     if row >= 0:
-        values = {}
+        values = _PyDict_NewPresized(FTC_TERMS)
         for j in range(FTC_TERMS):
             values[<str>names[j]] = 0.0 if zero else terms[j * n + row]
         return values
@@ -1098,9 +1102,9 @@ cdef dict _info(Outputs o, Py_ssize_t row, object randomization, bint zero_terms
     ``row`` -1 the vector env's: each entry an array over the robots, with a ``"_key"``
     mask (all true, one shared array); else robot ``row``'s (the single env's: Python
     scalars and new arrays)."""
-    cdef dict info = {}
+    cdef dict info = _PyDict_NewPresized(FTC_OUTPUTS if row >= 0 else 2 * FTC_OUTPUTS)
     _add_group(info, o, FTC_GROUP_RAW, row)
-    zero = zero_terms or not o.groups[FTC_GROUP_OUTCOME]
+    cdef bint zero = zero_terms or not o.groups[FTC_GROUP_OUTCOME]
     info["reward_terms"] = _reward_terms(o, row, zero)
     if randomization is not None:
         info["randomization"] = randomization
