@@ -12,8 +12,10 @@ from ftc_gym import _ftc_core
 from ftc_gym._validate import check_range
 from ftc_gym.config import EnvConfig, make_config
 from ftc_gym.core import CoreSimulator
+from ftc_gym.errors import ResetNeeded
+from ftc_gym.observations import RAW_OBS_NAMES
 from ftc_gym.regimes import raw_space
-from ftc_gym.simulator import RAW_OBS_NAMES
+from ftc_gym.schema import SCHEMA
 from ftc_gym.state import STATE_DIM
 
 __all__ = [
@@ -31,11 +33,6 @@ __all__ = [
 #: inches, |xdot|, |ydot| in in/s, |thetadot| in rad/s (the heading may be any finite
 #: angle). Beyond them the 1 ms integration of a single step could overflow.
 STATE_LIMITS = (1e6, 1e6, None, 1e4, 1e4, 1e3)
-
-
-class ResetNeeded(gym.error.ResetNeeded, RuntimeError):
-    """``step()`` before ``reset()`` or after the episode ended: Gymnasium's
-    ``ResetNeeded``, and a ``RuntimeError`` (what earlier versions raised)."""
 
 
 def _real_array(name: str, value: Any, what: str) -> np.ndarray:
@@ -102,7 +99,7 @@ def parse_reset_options(
 _FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
 
 
-def validate_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
+def validate_action(action: Any, shape: tuple[int, ...] = (4,)) -> np.ndarray:
     """``action`` as a float64 array of ``shape``, or ``ValueError`` saying what is wrong.
 
     Finiteness is checked by the C core (cheaper there); this checks type and shape:
@@ -117,6 +114,11 @@ def validate_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
     if a.shape != shape:
         raise ValueError(f"action must have shape {shape}, got shape {a.shape}")
     return a
+
+
+def _checked_action(action: Any) -> np.ndarray:
+    # the one-call step's conversion of any other action (validated first)
+    return np.ascontiguousarray(validate_action(action), dtype=np.float64)
 
 
 def start_state(
@@ -238,7 +240,7 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         self._state_view = sim.robots["state"][0]
         self._image_view = sim.packets["image"]
         self._readings_view = sim.readings[0]
-        self._stepper = _ftc_core.Stepper(sim._batch, self._dt)
+        self._stepper = _ftc_core.Stepper(SCHEMA, sim.batch, self._dt, _checked_action)
         self._stepper.needs_reset = needs_reset
         # info["randomization"]: the episode's world, held by the simulator's robot
         self._stepper.world = randomization_info(sim, 0) if self._randomized else None
@@ -265,7 +267,7 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         (see :func:`start_state`)."""
         # everything is validated before anything changes: a reset that raises leaves the
         # env exactly as it was (its generator included)
-        check_seed(seed)
+        seed = check_seed(seed)  # a numpy integer becomes the int Gymnasium accepts
         state, progress = parse_reset_options(self.config, options)
         super().reset(seed=seed)
         start = start_episode(self.sim, 0, self.config, self.np_random, state, progress)
@@ -279,23 +281,25 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         """Advance one control step (10 truth steps of 1 ms by default)."""
         out = self._stepper.step(action)  # one C call; the return values built in the binding
-        if type(out) is not tuple:
-            out = self.retry_step(action, out, self._stepper.step)
         if self.render_mode is not None:
             self._after_step_render()
         return out
 
-    def retry_step(self, action: Any, code: int, step: Any) -> Any:
-        """What a step call that did not step (``code``, :meth:`ftc_gym._ftc_core.Stepper.step`)
-        means: a reset is needed (``ResetNeeded``), the action is converted after
-        validation and stepped again by ``step``, or it is not finite (``ValueError``)."""
-        if code == -3:
-            raise ResetNeeded("call reset() before step() (and after an episode ends)")
-        if code == -1:  # not a (4,) float32/float64 array: validated, converted, again
-            code = step(np.ascontiguousarray(validate_action(action, (4,))))
-        if code == -2:
-            raise ValueError(f"action must be finite (wheel commands in [-1, 1]), got {action!r}")
-        return code
+    def step_estimated(
+        self, action: Any, stages: Any, features: bool
+    ) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        """:meth:`step` with the paper's EKF, scoring and features in the same C call:
+        ``stages`` is their :class:`ftc_gym._ftc_core.Pipeline` on this env's simulator
+        (:meth:`ftc_gym.estimation.localization.Localization.pipeline`). ``info`` adds the
+        estimate's entries; the observation is the policy features with ``features``, else
+        the raw readings. What :class:`~ftc_gym.estimation.wrapper.LocalizationWrapper`
+        calls when this env is directly beneath it; raises as :meth:`step`, and
+        :class:`~ftc_gym.estimation.base.NonFiniteEstimate` after a step that made the
+        estimate non-finite."""
+        out = self._stepper.step(action, stages, features)
+        if self.render_mode is not None:
+            self._after_step_render()
+        return out
 
     def _after_step_render(self) -> None:
         self._trail.append((float(self._state_view[0]), float(self._state_view[1])))
