@@ -199,7 +199,7 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
     card: FTCMecanum-v0". This env's own observation is the card's ``observation="raw"``:
     ``Box((7,), float32)``, the readings ``obs_names`` names (encoders in/s, the camera's
     fix in in and rad, ``camera_valid``), clipped at the sensors' saturation limits
-    (:func:`ftc_gym.simulator.sensor_limits`).
+    (:func:`ftc_gym.observations.sensor_limits`).
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 100}

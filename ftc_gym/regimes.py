@@ -7,9 +7,9 @@ README.md's environment card ("The environment card: FTCMecanum-v0", observation
 written once there. Here, how they are built: each selects columns of two arrays the core
 writes every control step (no regime has code of its own in C):
 
-- the packet's readings (:data:`ftc_gym.simulator.RAW_OBS_NAMES`, float32, written by the
+- the packet's readings (:data:`ftc_gym.observations.RAW_OBS_NAMES`, float32, written by the
   simulator), and
-- the policy features of an estimator's mean and covariance (:data:`ftc_gym.task.OBS_NAMES`,
+- the policy features of an estimator's mean and covariance (:data:`ftc_gym.observations.OBS_NAMES`,
   float64, written by :class:`ftc_gym.estimation.localization.Localization`).
 """
 
@@ -57,7 +57,7 @@ def _f32_box(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def feature_space(config: EnvConfig) -> spaces.Box:
     """The ``(16,)`` float32 space of the policy features (:data:`OBS_NAMES`): finite
-    bounds where they saturate (:func:`~ftc_gym.task.observation_bounds`)."""
+    bounds where they saturate (:func:`~ftc_gym.observations.observation_bounds`)."""
     low, high = _f32_box(*observation_bounds(config))
     low[14], high[14] = 0.0, 1.0  # progress_fraction
     low[15] = 0.0  # distance_to_goal
@@ -66,7 +66,7 @@ def feature_space(config: EnvConfig) -> spaces.Box:
 
 def raw_space(config: EnvConfig) -> spaces.Box:
     """The ``(7,)`` float32 space of the readings (:data:`RAW_OBS_NAMES`): the sensors'
-    saturation limits (:func:`~ftc_gym.simulator.sensor_limits`); ``camera_valid`` in
+    saturation limits (:func:`~ftc_gym.observations.sensor_limits`); ``camera_valid`` in
     {0, 1}."""
     low, high = _f32_box(*sensor_limits(config))
     low[-1], high[-1] = 0.0, 1.0

@@ -6,7 +6,7 @@ speeds, encoder readings, camera fix and image index) against their true states.
 covariance, innovation and its covariance, NIS, NEES, errors, accumulators, flags, the
 observation (and its progress tracker) and the end-of-episode
 :func:`ftc_gym.estimation.metrics.summarize_batch` metrics must be bit-identical to what
-the numba ``ftc_gym.estimation.localizer.localize_step`` computed on the same packets.
+the numba filter that preceded the C one computed on the same packets.
 The numba kernels are gone: their results are SHA-256 digests in
 ``tests/golden/core.json``, recorded while every bit-for-bit comparison with them held
 (``tests/_digest.py``), and each test case checks the digest of the same C arrays, raw
