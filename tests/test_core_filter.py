@@ -18,7 +18,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from _digest import Digest, random_start, sampled
-from test_core import DTYPES, assert_bits_equal, driving_actions
+from conftest import assert_bits_equal, driving_actions
+from test_core import DTYPES
 
 from ftc_gym import _ftc_core
 from ftc_gym.config import Camera, EnvConfig, FilterConfig, make_config
@@ -314,12 +315,17 @@ def test_filter_updates_with_covariances_not_positive_definite(
     pk["image"] = rng.integers(0, m.images.shape[0], n)
     flt = _ftc_core.Filter(m.filter_params, m.images, pk, ekf)
     digest = Digest()
+    raised: list[int] = []  # the robot each NonFiniteEstimate names
     for k in range(5):
         pk["encoders"] = rng.normal(0, 20, (n, 3))
         pk["camera"] = rng.normal(0, 30, (n, 3))
-        flt.step()
+        try:  # every robot is stepped even so
+            flt.step()
+        except NonFiniteEstimate as e:
+            raised.append(e.robot)
         digest.add("ekf", ekf.view(np.uint8).reshape(n, -1), sample=False)
         digest.add("mean", ekf["mean"], sample=k == 4)
     bad = ekf["bad"] > 0
     assert bad[cam_bad].mean() > 0.5 and not bad[~cam_bad].any()
+    assert raised and all(bad[r] for r in raised)
     digest.check(request)

@@ -564,14 +564,16 @@ cdef class Filter:
         self.packets, self.ekf = packets, ekf
 
     def step(self):
-        """One filter step of all robots from their packets: -1, or the first robot whose
-        estimate became non-finite (its ``ekf["bad"]`` is 1; :meth:`non_finite` is its
-        error). The others are stepped."""
+        """One filter step of all robots from their packets. Raises
+        :class:`~ftc_gym.estimation.base.NonFiniteEstimate` (:meth:`non_finite`) naming the
+        first robot whose estimate became non-finite (its ``ekf["bad"]`` is 1), after
+        every robot was stepped."""
         cdef int64_t first_bad
         with nogil:
             first_bad = ftc_filter_step(self.c_params, self.c_images, self.c_packets,
                                         self.c_ekf, self.n, self.threads)
-        return first_bad
+        if first_bad >= 0:
+            raise self.non_finite(first_bad)
 
     def non_finite(self, Py_ssize_t robot):
         """The error for robot ``robot``'s estimate having become non-finite: a
@@ -1120,6 +1122,33 @@ cdef dict _info(Outputs o, Py_ssize_t row, object randomization, bint zero_terms
     return info
 
 
+cdef void _add_end(dict info, Schema schema, Py_ssize_t row, Py_ssize_t n,
+                   const uint8_t *ended, const int64_t *ends, const ftc_outcome *oc):
+    """The end entries of both envs: ``is_success`` (the episode reached the goal) and
+    ``episode_end`` (``schema``'s end name). With ``row`` >= 0 robot ``row``'s, as Python
+    values (the single env, whose episode ended); with ``row`` -1 arrays over the ``n``
+    robots, each with its ``"_key"`` mask ``ended`` (the vector env; ``ends``: the end
+    codes, read where ``ended``; False and "" elsewhere)."""
+    if row >= 0:
+        info["is_success"] = oc[row].goal_done != 0
+        info["episode_end"] = schema.end_names[oc[row].end]
+        return
+    cdef Py_ssize_t i
+    cdef cnp.ndarray success = _new(1, n, 0, cnp.NPY_BOOL)
+    cdef uint8_t *su = <uint8_t *>cnp.PyArray_DATA(success)
+    cdef cnp.ndarray codes = _new(1, n, 0, cnp.NPY_INTP)
+    cdef cnp.npy_intp *co = <cnp.npy_intp *>cnp.PyArray_DATA(codes)
+    cdef cnp.ndarray mask = _new(1, n, 0, cnp.NPY_BOOL)
+    memcpy(cnp.PyArray_DATA(mask), ended, n)
+    for i in range(n):
+        su[i] = ended[i] and oc[i].goal_done > 0
+        co[i] = ends[i] if ended[i] else 0
+    info["is_success"] = success
+    info["_is_success"] = mask
+    info["episode_end"] = schema.end_name_array.take(codes)
+    info["_episode_end"] = mask.copy()
+
+
 cdef class Stepper:
     """The single env's control step in one call: its one robot through
     ``ftc_pipeline_step`` (the simulation; with a :class:`Pipeline` the paper's EKF,
@@ -1205,8 +1234,7 @@ cdef class Stepper:
         cdef const ftc_outcome *o = self.batch.stages.outcomes
         if o.end:
             self.needs_reset = True
-            info["is_success"] = o.goal_done != 0
-            info["episode_end"] = self.outputs.schema.end_names[o.end]
+            _add_end(info, self.outputs.schema, 0, 1, NULL, NULL, o)
         return (obs, o.reward, o.terminated != 0, o.truncated != 0, info)
 
 
@@ -1239,7 +1267,7 @@ def end_info(dict info, ended, ends, Batch batch, Assessor assessor, tuple metri
     named ``metric_names``, int64 where ``count_metrics``), then ``is_success`` (the
     episode reached the goal: ``batch``'s outcomes) and ``episode_end`` (``schema``'s end
     names, "" elsewhere)."""
-    cdef Py_ssize_t n = batch.n, i
+    cdef Py_ssize_t n = batch.n
     cdef int j
     cdef const ftc_outcome *oc = batch.stages.outcomes
     if oc == NULL:
@@ -1252,17 +1280,7 @@ def end_info(dict info, ended, ends, Batch batch, Assessor assessor, tuple metri
             metric_names[j]: full[j].astype(np.int64) if count_metrics[j] else full[j]
             for j in range(len(metric_names))}
         info["_localization"] = ended.copy()
-    cdef cnp.ndarray success = _new(1, n, 0, cnp.NPY_BOOL)
-    cdef uint8_t *su = <uint8_t *>cnp.PyArray_DATA(success)
-    cdef cnp.ndarray codes = _new(1, n, 0, cnp.NPY_INTP)
-    cdef cnp.npy_intp *co = <cnp.npy_intp *>cnp.PyArray_DATA(codes)
-    for i in range(n):
-        su[i] = e[i] and oc[i].goal_done > 0
-        co[i] = en[i] if e[i] else 0
-    info["is_success"] = success
-    info["_is_success"] = ended.copy()
-    info["episode_end"] = schema.end_name_array.take(codes)
-    info["_episode_end"] = ended.copy()
+    _add_end(info, schema, -1, n, e, en, oc)
 
 
 def summaries(Assessor assessor, select):

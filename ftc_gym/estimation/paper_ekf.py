@@ -96,10 +96,7 @@ class PaperEKF(Threaded):
         Raises :class:`~ftc_gym.estimation.base.NonFiniteEstimate` naming the first robot
         whose estimate became non-finite (its ``ekf["bad"]`` is 1; the others are
         stepped)."""
-        flt = self.binding(packets)
-        bad = flt.step()
-        if bad >= 0:
-            raise flt.non_finite(bad)
+        self.binding(packets).step()
 
     def binding(self, packets: np.ndarray) -> _ftc_core.Filter:
         """The C filter of :attr:`ekf` reading ``packets`` (``(N,)`` PACKET_DTYPE):
