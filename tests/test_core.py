@@ -18,6 +18,7 @@ import numpy as np
 import numpy.lib.recfunctions as rfn
 import pytest
 from _digest import Digest, random_start, sampled
+from conftest import assert_bits_equal, driving_actions
 
 from ftc_gym import _ftc_core
 from ftc_gym.agents.pure_pursuit import CTRL_DTYPE as PURSUIT_DTYPE
@@ -71,23 +72,6 @@ CONFIGS = {
     "noise_free": lambda: EnvConfig(noise_scale=0.0),
     "camera_off": lambda: EnvConfig(camera=Camera(enabled=False)),
 }
-
-
-def bits(a: np.ndarray) -> np.ndarray:
-    """The raw bits of a float64 array (so -0.0 != 0.0 and no tolerance hides anything)."""
-    return np.ascontiguousarray(a, dtype=np.float64).view(np.uint64)
-
-
-def assert_bits_equal(c: np.ndarray, ref: np.ndarray, what: str) -> None:
-    c = np.asarray(c, dtype=np.float64)
-    ref = np.asarray(ref, dtype=np.float64)
-    assert c.shape == ref.shape, what
-    if not np.array_equal(bits(c), bits(ref)):
-        bad = np.argwhere(bits(c) != bits(ref))
-        i = tuple(bad[0])
-        pytest.fail(
-            f"{what}: {len(bad)} values differ, first at {i}: C {c[i]!r} vs expected {ref[i]!r}"
-        )
 
 
 # --- layout ---------------------------------------------------------------------------
@@ -364,18 +348,6 @@ class Batch:
             assert np.all(t["progress_delta"][reset] == 0), what
             assert np.all(t["reached_goal"][reset] == 0), what
             assert np.all(t["off_field"][reset] == 0), what
-
-
-def driving_actions(k: int, n: int) -> np.ndarray:
-    """Smooth commands: robot i drives curves of its own (some straight out of the field,
-    some turning on the spot past the images), a quarter stands still."""
-    i = np.arange(n)[:, None]
-    t = 0.02 * k + 0.37 * i
-    a = 0.5 * np.sin(t + np.arange(4) * 0.7 + 0.1 * i) + 0.4 * np.cos(0.3 * i)
-    a[i[:, 0] % 4 == 1] = 0.0  # the robots started at the goal stay there
-    a[i[:, 0] % 8 == 2] = 1.1  # full speed ahead, clipped to 1
-    a[i[:, 0] % 8 == 3] = [-0.6, 0.6, -0.6, 0.6]  # turn on the spot
-    return a
 
 
 @pytest.mark.parametrize("seed", [0, 1])

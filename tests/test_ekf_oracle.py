@@ -17,7 +17,7 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 from _digest import random_start
-from test_core import driving_actions
+from conftest import driving_actions
 
 from ftc_gym.config import Camera, EnvConfig, FilterConfig
 from ftc_gym.core import CoreSimulator

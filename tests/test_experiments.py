@@ -11,7 +11,7 @@ from pathlib import Path
 import gymnasium
 import numpy as np
 import pytest
-from _bad_out import bad_out, listing
+from conftest import bad_out, listing
 
 import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
 from ftc_gym.cli import main
@@ -274,3 +274,36 @@ def test_differences_report_this_runs_z_values_and_the_ablation() -> None:
     assert "Every entry lies within 3" in text and "0.421" in text
     summary["model"]["rmse_theta"]["sem"] = 0.0  # no spread: no claim at all
     assert "too few trials" in differences(summary, Profile(), {})
+
+
+def test_reproduce_seed_and_profile_options_change_the_trials(tmp_path) -> None:  # noqa: ANN001
+    from ftc_gym.experiments.profiles import Profile
+    from ftc_gym.experiments.reproduce import reproduce
+
+    kw = dict(trials=3, figures_on=False, progress=False, ablation=False)
+    a = reproduce(out=tmp_path / "a", seed=0, **kw)["summary"]
+    b = reproduce(out=tmp_path / "b", seed=10, **kw)["summary"]
+    c = reproduce(out=tmp_path / "c", seed=0, wrap_heading=False, **kw)["summary"]
+    d = reproduce(out=tmp_path / "d", seed=0, profile=Profile(wrap_heading=False), **kw)
+    key = ("model+odometry", "rmse_xdot")
+    assert a[key[0]][key[1]] != b[key[0]][key[1]]  # other seeds, other trials
+    assert a[key[0]][key[1]] != c[key[0]][key[1]]  # the long turn changes the velocities
+    assert c == d["summary"]  # the flag and the profile option are the same thing
+    with open(tmp_path / "b" / "trials.csv", newline="") as fh:
+        assert sorted({int(r["seed"]) for r in csv.DictReader(fh)}) == [10, 11, 12]
+
+
+def test_summary_json_is_recomputed_from_trials_csv(tmp_path) -> None:  # noqa: ANN001
+    from ftc_gym.experiments.reproduce import SUMMARY_METRICS, reproduce
+
+    reproduce(out=tmp_path, trials=4, figures_on=False, progress=False, ablation=False)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    with open(tmp_path / "trials.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    for mode, metrics in summary.items():
+        for k in SUMMARY_METRICS:
+            v = np.array([float(r[k]) for r in rows if r["mode"] == mode])
+            assert metrics[k]["mean"] == pytest.approx(v.mean(), rel=1e-12, abs=1e-12), k
+            assert metrics[k]["sem"] == pytest.approx(
+                v.std(ddof=1) / math.sqrt(len(v)), rel=1e-9, abs=1e-12
+            ), k

@@ -66,3 +66,68 @@ def test_c_functions_over_the_limit_are_counted(tmp_path: Path) -> None:
 def test_readme_lines(tmp_path: Path) -> None:
     (tmp_path / "README.md").write_text("# x\n\ntext\n")
     assert house_counts.readme_lines(tmp_path) == 3
+
+
+_PYX = """
+cdef int64_t _run(const ftc_pipeline *pl) except -2:
+    return ftc_pipeline_step(pl)
+
+
+cdef object _step_actions(pl, actions):
+    return _run(pl)
+
+
+cdef dict _info(o):
+    cdef dict info = _PyDict_NewPresized(4)
+    return info
+
+
+cdef class Batch:
+    def step_actions(self, actions):
+        return _step_actions(&self.stages, actions)
+
+
+cdef class Stepper:
+    def step(self, action):
+        _run(&self.stages)
+        return _info(self)
+"""
+
+
+def _tree(tmp_path: Path, pyx: str, vector: str, env_info: str = "") -> Path:
+    files = {
+        "ftc_gym/_core/_ftc_core.pyx": pyx,
+        "ftc_gym/env.py": f"def step(self, a):\n    return self._stepper.step(a)\n{env_info}",
+        "ftc_gym/estimation/wrapper.py": "def step(self, a):\n    return self.env.step(a)\n",
+        "ftc_gym/vector.py": vector,
+        "ftc_gym/estimation/localization.py": "def advance(self, a):\n    return 0\n",
+    }
+    for name, text in files.items():
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / name).write_text(text)
+    return tmp_path
+
+
+def test_step_paths_follow_each_env_to_the_c_step(tmp_path: Path) -> None:
+    one = "def step(self, a):\n    return self._sim.batch.step_actions(a)\n"
+    root = _tree(tmp_path, _PYX, one)
+    assert house_counts.step_paths(root) == {
+        "single env": ["Stepper.step"],
+        "vector env": ["_step_actions"],
+    }
+    # a second binding method with its own call of the C step is a second path
+    pyx = _PYX + "\n    def step_actions(self, actions):\n        return _run(&self.stages)\n"
+    (tmp_path / "ftc_gym/_core/_ftc_core.pyx").write_text(pyx)
+    assert house_counts.step_paths(root)["vector env"] == ["Stepper.step_actions", "_step_actions"]
+
+
+def test_info_builders_count_every_new_info_dict(tmp_path: Path) -> None:
+    vector = "def step(self, a):\n    return self._sim.batch.step_actions(a)\n"
+    root = _tree(tmp_path, _PYX, vector)
+    assert house_counts.info_builders(root) == ["ftc_gym/_core/_ftc_core.pyx:_info"]
+    copy = "\n\ndef _info(self):\n    info = {'state': self.state}\n    return info\n"
+    root = _tree(tmp_path, _PYX, vector, env_info=copy)
+    assert house_counts.info_builders(root) == [
+        "ftc_gym/_core/_ftc_core.pyx:_info",
+        "ftc_gym/env.py:_info",
+    ]

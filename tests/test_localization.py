@@ -18,6 +18,8 @@ from ftc_gym.env import FTCMecanumEnv
 from ftc_gym.estimation.modes import MODES
 from ftc_gym.estimation.wrapper import LocalizationWrapper
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix
+from ftc_gym.paths import get_path
+from ftc_gym.state import wrap_angle
 
 TWO_PI = 2.0 * math.pi
 
@@ -466,3 +468,46 @@ def test_nees_is_err_pinv_err_and_p_stays_block_diagonal(mode):
         assert info["nees"] == pytest.approx(expect, rel=1e-9)
         if terminated or truncated:
             break
+
+
+A = np.array([0.6, 0.5, 0.55, 0.6], dtype=np.float32)
+
+
+def _independent_features(
+    est: np.ndarray, s_prog: float, lookahead: float = 12.0
+) -> tuple[float, float, float, float]:
+    """Look-ahead point (body frame), progress fraction, distance to the end, from the
+    path's polyline directly."""
+    path = get_path("accuracy")
+    pts, cum = path.points, path.cumulative_length
+    s = min(s_prog + lookahead, cum[-1])
+    i = min(int(np.searchsorted(cum, s, side="right")) - 1, len(pts) - 2)
+    t = (s - cum[i]) / (cum[i + 1] - cum[i])
+    lx, ly = pts[i] + t * (pts[i + 1] - pts[i])
+    c, sn = math.cos(est[2]), math.sin(est[2])
+    dx, dy = lx - est[0], ly - est[1]
+    return (c * dx + sn * dy, -sn * dx + c * dy, s_prog / cum[-1], math.hypot(*(pts[-1] - est[:2])))
+
+
+def test_estimate_observation_contents() -> None:
+    env = gymnasium.make("FTCMecanum-v0")
+    obs, info = env.reset(seed=5)
+    for _ in range(200):
+        obs, _, term, trunc, info = env.step(A * 0.5)
+        est = info["estimate"]
+        np.testing.assert_allclose(obs[:6], est, rtol=1e-6, atol=1e-5)  # float32
+        assert obs[2] == pytest.approx(wrap_angle(env.get_wrapper_attr("estimate")[2]), abs=1e-6)
+        np.testing.assert_allclose(obs[6:12], np.log(info["covariance_diag"]), rtol=1e-5, atol=1e-5)
+        # the progress fraction gives back the tracker's arc length
+        s_prog = float(obs[14]) * get_path("accuracy").length
+        want = _independent_features(est, s_prog)
+        np.testing.assert_allclose(obs[12:16], want, rtol=1e-4, atol=2e-4)
+        if term or trunc:
+            break
+
+
+def test_initial_variance_reaches_the_filter() -> None:
+    iv = (1.0, 2.0, 0.5, 3.0, 4.0, 5.0)
+    env = LocalizationWrapper(FTCMecanumEnv(), filter_config=FilterConfig(initial_variance=iv))
+    env.reset(seed=0)
+    np.testing.assert_array_equal(np.diag(env.covariance), iv)

@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 
 import pytest
-from _bad_out import UNWRITABLE
+from conftest import UNWRITABLE
 
 from ftc_gym.output import check_out_file, check_out_folder, staged_file, staged_folder
 

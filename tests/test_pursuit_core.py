@@ -24,6 +24,7 @@ from pathlib import Path as FsPath
 
 import numpy as np
 import pytest
+from conftest import bits
 
 from ftc_gym import _ftc_core
 from ftc_gym.agents.pid import PIDGains
@@ -82,11 +83,6 @@ def ctrl_rows(ctrl: np.ndarray) -> np.ndarray:
     r[:, 4::3] = ctrl["pid_prev"]
     r[:, 5::3] = ctrl["pid_has_prev"]
     return r
-
-
-def bits(a: np.ndarray) -> np.ndarray:
-    """Raw float64 bits (-0.0 != 0.0, no tolerance)."""
-    return np.ascontiguousarray(a, dtype=np.float64).view(np.uint64)
 
 
 Stepper = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]

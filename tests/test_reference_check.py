@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 
 import pytest
-from _bad_out import bad_out, listing
+from conftest import bad_out, listing
 
 from ftc_gym.experiments import reference_loop
 from ftc_gym.experiments.reference_loop import _cases, _run_loop, _run_profile, reference_check

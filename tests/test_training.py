@@ -19,6 +19,9 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
+
+import gymnasium
+import pytest
 import torch  # noqa: E402
 import yaml  # noqa: E402
 from stable_baselines3 import PPO  # noqa: E402
@@ -723,3 +726,14 @@ def test_cli_evaluate_on_a_conf_files_settings(tmp_path: FsPath) -> None:
         "timing": {"episode_time": 2.0},
     }
     assert r["mean_time_s"] == pytest.approx(2.0)
+
+
+def test_hyperparams_env_kwargs_reach_the_training_env() -> None:
+    pytest.importorskip("stable_baselines3")
+    from ftc_gym.agents.rl import _env_kwargs, load_hyperparams
+
+    kw = _env_kwargs(load_hyperparams("ppo")["env_kwargs"])
+    env = gymnasium.make("FTCMecanum-v0", **kw)
+    cfg = env.unwrapped.config
+    assert cfg.random_start is True
+    assert (cfg.reward.progress, cfg.reward.goal, cfg.reward.time) == (1.0, 100.0, 0.0)

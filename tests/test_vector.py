@@ -8,6 +8,8 @@ with Gymnasium's autoreset semantics, and keep the vector-env contract (spaces, 
 
 from __future__ import annotations
 
+import copy
+import pickle
 from collections.abc import Callable
 from typing import Any
 
@@ -818,3 +820,42 @@ def test_the_schema_checks_the_names_against_the_c_enums() -> None:
         _ftc_core.Schema(REWARD_TERMS[:4], END_NAMES)
     with pytest.raises(ValueError, match="end_names must name the 4 episode ends"):
         _ftc_core.Schema(REWARD_TERMS, (*END_NAMES, "extra"))
+
+
+A = np.array([0.5, 0.3, 0.4, 0.6], dtype=np.float32)
+
+
+@pytest.mark.parametrize("how", ["deepcopy", "pickle"])
+def test_copied_vector_env_continues_as_the_original(how: str) -> None:
+    v = FTCMecanumVectorEnv(4)
+    v.reset(seed=0)
+    for _ in range(5):
+        v.step(np.tile(A, (4, 1)))
+    c = copy.deepcopy(v) if how == "deepcopy" else pickle.loads(pickle.dumps(v))
+    for _ in range(10):
+        a, b = v.step(np.tile(A, (4, 1))), c.step(np.tile(A, (4, 1)))
+        np.testing.assert_array_equal(a[0], b[0])
+        np.testing.assert_array_equal(a[1], b[1])
+    np.testing.assert_array_equal(v.reset(seed=3)[0], c.reset(seed=3)[0])
+
+
+def test_bad_seed_list_leaves_vector_env_unchanged() -> None:
+    v = FTCMecanumVectorEnv(4)
+    v.reset(seed=0)
+    for _ in range(10):
+        v.step(np.tile(A, (4, 1)))
+    states, est = v.states, v.estimates
+    for bad in ([5, 6, -1, 7], [5, 6, 1.5, 7], [5, 6, True, 7], [5, 6, 7], 3.2):
+        with pytest.raises(ValueError, match="seed"):
+            v.reset(seed=bad)
+        np.testing.assert_array_equal(v.states, states)
+        np.testing.assert_array_equal(v.estimates, est)
+    with pytest.raises(ValueError, match="options\\['state'\\]"):
+        v.reset(seed=1, options={"state": np.full((4, 6), np.nan)})
+    np.testing.assert_array_equal(v.states, states)
+    # and stepping goes on as if nothing happened
+    ref = FTCMecanumVectorEnv(4)
+    ref.reset(seed=0)
+    for _ in range(10):
+        ref.step(np.tile(A, (4, 1)))
+    np.testing.assert_array_equal(v.step(np.tile(A, (4, 1)))[0], ref.step(np.tile(A, (4, 1)))[0])
