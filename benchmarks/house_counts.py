@@ -9,6 +9,15 @@
   scope whose preceding text ends with ``)``: a function body (a struct, enum or
   initializer brace follows a name or ``=``). Its length runs from the line holding the
   function's name to the line of its closing brace.
+- Step paths per env: the binding methods each env's modules call to advance the robots
+  (``env.py`` and ``estimation/wrapper.py`` for the single env: calls on ``_stepper``;
+  ``vector.py`` and ``estimation/localization.py`` for the vector env: ``step_actions``
+  calls), each followed in ``_ftc_core.pyx`` to the function that calls ``_run`` (the one
+  caller of the C step ``ftc_pipeline_step``): the number of distinct such functions is
+  the env's step paths (target 1 each).
+- ``info`` builders: functions in the binding and the env modules that make a new
+  ``info`` dict (``info = {...}``, ``dict(...)`` or ``_PyDict_NewPresized``); the end
+  entries and the estimate's are added to it by helpers (target 1).
 - README.md's line count (target <= 250).
 - ``ruff format --check .`` (the ruff beside this interpreter).
 
@@ -126,6 +135,102 @@ def long_c_functions(root: Path, limit: int = C_LIMIT) -> list[Long]:
     return sorted(out, key=lambda f: -f.lines)
 
 
+_PYX = "ftc_gym/_core/_ftc_core.pyx"
+_DEF = re.compile(r"^([ \t]*)(?:cdef|cpdef|def)[ \t]+(?:[\w.*]+[ \t]+)*?(\w+)[ \t]*\(", re.M)
+_CLASS = re.compile(r"^cdef class (\w+)|^class (\w+)", re.M)
+
+
+def pyx_functions(text: str) -> dict[str, str]:
+    """Every function of a Cython source by qualified name (``Class.method`` inside a
+    class) with its body's text (up to the next definition at its indentation or less)."""
+    heads = []
+    for m in _DEF.finditer(text):
+        heads.append((m.start(), len(m.group(1)), m.group(2)))
+    classes = [(m.start(), m.group(1) or m.group(2)) for m in _CLASS.finditer(text)]
+    out: dict[str, str] = {}
+    for k, (start, indent, name) in enumerate(heads):
+        end = len(text)
+        for s2, ind2, _ in heads[k + 1 :]:
+            if ind2 <= indent:
+                end = s2
+                break
+        if indent:
+            owner = [c for pos, c in classes if pos < start]
+            name = f"{owner[-1]}.{name}" if owner else name
+        else:
+            later = [pos for pos, _ in classes if pos > start]
+            end = min([end, *later])
+        out[name] = text[start:end]
+    return out
+
+
+def _implementation(funcs: dict[str, str], name: str, seen: tuple[str, ...] = ()) -> str | None:
+    """The function ``name`` reaches that calls ``_run(`` itself (following the module's
+    other functions it calls), or None."""
+    body = funcs.get(name, "")
+    if re.search(r"\b_run\(", body.split("\n", 1)[-1]):
+        return name
+    for other in funcs:
+        short = other.rsplit(".", 1)[-1]
+        if other not in seen and other != name and "." not in other:
+            if re.search(rf"\b{short}\(", body.split("\n", 1)[-1]):
+                found = _implementation(funcs, other, (*seen, name))
+                if found:
+                    return found
+    return None
+
+
+def step_paths(root: Path) -> dict[str, list[str]]:
+    """Per env, the distinct binding functions its steps run through (see the docstring)."""
+    funcs = pyx_functions((root / _PYX).read_text())
+    envs = {
+        "single env": (
+            ("ftc_gym/env.py", "ftc_gym/estimation/wrapper.py"),
+            r"_stepper\.(\w+)\(",
+            "Stepper",
+        ),
+        "vector env": (
+            ("ftc_gym/vector.py", "ftc_gym/estimation/localization.py"),
+            r"\.(step_actions)\(",
+            None,
+        ),
+    }
+    out: dict[str, list[str]] = {}
+    for env, (files, pattern, owner) in envs.items():
+        called = set()
+        for f in files:
+            called.update(re.findall(pattern, (root / f).read_text()))
+        paths = set()
+        for method in called:
+            names = [n for n in funcs if n.rsplit(".", 1)[-1] == method]
+            if owner is not None:
+                names = [n for n in names if n.startswith(owner + ".")]
+            for n in names:
+                impl = _implementation(funcs, n)
+                if impl:
+                    paths.add(impl)
+        out[env] = sorted(paths)
+    return out
+
+
+def info_builders(root: Path) -> list[str]:
+    """``file:function`` of every function that makes a new ``info`` dict."""
+    new_info = re.compile(r"\binfo\s*(?::\s*[\w\[\], ]+)?=\s*(?:\{|dict\(|_PyDict_NewPresized)")
+    found = [
+        f"{_PYX}:{n}"
+        for n, body in pyx_functions((root / _PYX).read_text()).items()
+        if new_info.search(body)
+    ]
+    for f in ("ftc_gym/env.py", "ftc_gym/vector.py", "ftc_gym/estimation/wrapper.py"):
+        tree = ast.parse((root / f).read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                src = ast.get_source_segment((root / f).read_text(), node) or ""
+                if new_info.search(src):
+                    found.append(f"{f}:{node.name}")
+    return found
+
+
 def readme_lines(root: Path) -> int:
     """Lines of ``root/README.md``."""
     return len((root / "README.md").read_text().splitlines())
@@ -163,6 +268,17 @@ def main(argv: list[str] | None = None) -> int:
         "python": _report_long("Python functions", long_python_functions(root), PY_LIMIT),
         "c": _report_long("C functions", long_c_functions(root), C_LIMIT),
     }
+    paths = step_paths(root)
+    for env, impl in paths.items():
+        ok = len(impl) == 1
+        results[env] = ok
+        print(f"{env} step paths: {len(impl)} ({', '.join(impl)}) (target 1): {_verdict(ok)}")
+    builders = info_builders(root)
+    results["info"] = len(builders) == 1
+    print(
+        f"info builders: {len(builders)} ({', '.join(builders)}) (target 1): "
+        f"{_verdict(results['info'])}"
+    )
     n = readme_lines(root)
     results["readme"] = n <= README_LIMIT
     print(f"README.md: {n} lines (target <= {README_LIMIT}): {_verdict(results['readme'])}")
