@@ -10,7 +10,7 @@ Results that must not mix with a previous run's (``reproduce``, ``reference_chec
 replaced training run) are written into a staging folder (or file) beside ``out`` and
 renamed into place when everything is written (:func:`staged_folder`,
 :func:`staged_file`, :func:`publish`): an interrupted run leaves the previous results
-whole.
+whole, and a results folder keeps the entries another command wrote there.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ __all__ = [
     "staged_file",
     "stage_name",
     "publish",
+    "publish_entries",
 ]
 
 
@@ -101,27 +102,18 @@ def _out_path(out: object) -> FsPath:
 
 def check_out_folder(out: object, names: Collection[str]) -> FsPath:
     """``out`` (a folder) as an absolute path; ``ValueError`` for an empty path, an
-    existing file, the current folder or one above it, or an existing folder holding
-    entries other than ``names`` (a previous run's files, which the new run replaces:
-    anything else would be lost)."""
+    existing file, or the current folder or one above it. A run replaces the entries
+    ``names`` of an existing folder (a previous run's results) and leaves any other entry
+    (another command's results, a user's notes) as it is."""
     path = _out_path(out)
     cwd = FsPath.cwd()
     if path == cwd or path in cwd.parents:
         raise ValueError(
-            f"out must not be the current folder or one above it (the run replaces out "
-            f"whole), got {os.fspath(out)!r}"
+            f"out must not be the current folder or one above it (the results go in a "
+            f"folder of their own), got {os.fspath(out)!r}"
         )
     if path.exists() and not path.is_dir():
         raise ValueError(f"out must be a folder, got the existing file {os.fspath(out)!r}")
-    if path.is_dir():
-        foreign = sorted(p.name for p in path.iterdir() if p.name not in names)
-        if foreign:
-            shown = ", ".join(foreign[:5]) + (", ..." if len(foreign) > 5 else "")
-            raise ValueError(
-                f"out {os.fspath(out)!r} holds {len(foreign)} entries this run does not write "
-                f"({shown}); the run replaces the whole folder: give a new folder, an "
-                "empty one, or one holding only a previous run's results"
-            )
     return path
 
 
@@ -148,11 +140,12 @@ def _unwritable(out: FsPath, exc: OSError) -> ValueError:
 
 
 @contextmanager
-def staged_folder(out: FsPath) -> Iterator[FsPath]:
-    """A new empty folder beside ``out`` (checked by :func:`check_out_folder`); when the
-    block ends normally it becomes ``out`` (a previous ``out`` is renamed aside first,
-    then removed), when it raises it is removed and ``out`` is left as it was.
-    ``ValueError`` naming ``out`` when the folder cannot be made there."""
+def staged_folder(out: FsPath, names: Collection[str]) -> Iterator[FsPath]:
+    """A new empty folder beside ``out`` (checked by :func:`check_out_folder`) to write a
+    run's results in: when the block ends normally its entries replace the entries
+    ``names`` of ``out`` (:func:`publish_entries`; a new ``out`` is the staging folder
+    renamed), when it raises it is removed and ``out`` is left as it was. ``ValueError``
+    naming ``out`` when the folder cannot be made there."""
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         stage = stage_name(out)
@@ -164,7 +157,39 @@ def staged_folder(out: FsPath) -> Iterator[FsPath]:
     except BaseException:
         shutil.rmtree(stage, ignore_errors=True)
         raise
-    publish(stage, out)
+    if out.exists():
+        publish_entries(stage, out, names)
+    else:
+        publish(stage, out)
+
+
+def publish_entries(stage: FsPath, out: FsPath, names: Collection[str]) -> None:
+    """Move the finished ``stage``'s entries into the existing folder ``out``: first the
+    entries ``names`` of a previous run are moved aside (into a hidden folder beside
+    ``out``), then the new ones are renamed in, then the old ones are removed; entries of
+    ``out`` not in ``names`` are left alone. A failed rename puts the previous entries
+    back and raises ``OSError`` saying where this run's files are."""
+    old = stage.with_name(stage.name.replace(".partial-", ".old-"))
+    old.mkdir()
+    moved: list[str] = []
+    try:
+        for name in sorted(set(names) & {p.name for p in out.iterdir()}):
+            os.rename(out / name, old / name)
+        for entry in sorted(stage.iterdir()):
+            os.rename(entry, out / entry.name)
+            moved.append(entry.name)
+    except OSError as exc:
+        for name in moved:
+            os.rename(out / name, stage / name)
+        for entry in old.iterdir():
+            os.rename(entry, out / entry.name)
+        old.rmdir()
+        raise OSError(
+            f"out {str(out)!r} was not updated ({exc.strerror or exc}); this run's files "
+            f"are in {str(stage)!r}"
+        ) from exc
+    shutil.rmtree(old)
+    stage.rmdir()
 
 
 def publish(stage: FsPath, out: FsPath) -> None:

@@ -62,7 +62,6 @@ def bad_out(kind: str, tmp_path: Path) -> tuple[object, str]:
         "file": (f, r"out must be a folder, got the existing file"),
         "folder": (tmp_path / "theirs", r"out must be a file, got the existing folder"),
         "under a file": (f / "out", r"out '.*f.txt/out' lies under .*f.txt', a file"),
-        "foreign": (tmp_path / "theirs", r"out '.*theirs' holds 1 entries .*\(notes.txt\)"),
         "unwritable": (UNWRITABLE, r"out '/proc/ftc_gym_out' cannot be written"),
     }[kind]
 

@@ -128,7 +128,7 @@ def test_reproduce_quick_with_figures(quick_figures) -> None:  # noqa: ANN001
 
 
 def _files(folder: Path) -> dict[str, bytes]:
-    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file()}
 
 
 def test_an_interrupted_reproduce_leaves_the_previous_run_whole(
@@ -145,6 +145,10 @@ def test_an_interrupted_reproduce_leaves_the_previous_run_whole(
     shutil.copytree(quick_figures[0], out)
     before = _files(out)
     assert len(before) == 8  # 5 figures, report.md, trials.csv, summary.json
+    # another command's results beside them (make benchmark-rl-quick writes
+    # results/benchmark_rl_quick) stay through both runs
+    (out / "benchmark_rl_quick").mkdir()
+    (out / "benchmark_rl_quick" / "report.md").write_text("theirs")
 
     def interrupted(path: Path, text: str) -> None:
         path.write_text(text[: len(text) // 2])
@@ -159,12 +163,13 @@ def test_an_interrupted_reproduce_leaves_the_previous_run_whole(
     res = reproduce(out=out, quick=True, seed=7, figures_on=False, progress=False)
     after = _files(out)
     assert set(after) == {"report.md", "trials.csv", "summary.json"}  # old figures gone
+    assert (out / "benchmark_rl_quick" / "report.md").read_text() == "theirs"
     assert after["summary.json"] != before["summary.json"]
     assert json.loads(after["summary.json"]) == res["summary"]
     assert [p.name for p in tmp_path.iterdir()] == ["res"]
 
 
-@pytest.mark.parametrize("kind", ["empty", "file", "under a file", "foreign", "unwritable"])
+@pytest.mark.parametrize("kind", ["empty", "file", "under a file", "unwritable"])
 def test_reproduce_refuses_a_bad_out_before_any_trial(
     kind: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

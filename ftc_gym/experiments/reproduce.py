@@ -143,11 +143,11 @@ def reproduce(
 ) -> dict[str, Any]:
     """Run the paper's experiments and write the report; returns the summary dict.
 
-    ``out``: the output folder: a new one, an empty one, or a previous run's (which this
-    run replaces whole). Every file goes to a staging folder beside it, renamed to
-    ``out`` when all are written, so an interrupted run leaves ``out`` as it was. An
-    empty path, an existing file, a folder holding other files or a location that
-    cannot be written raises ``ValueError`` naming ``out`` before any trial runs.
+    ``out``: the output folder. Every file goes to a staging folder beside it and is
+    moved in when all are written, replacing a previous run's files
+    (:data:`OUTPUT_FILES`) and leaving anything else there alone, so an interrupted run
+    leaves ``out`` as it was. An empty path, an existing file or a location that cannot
+    be written raises ``ValueError`` naming ``out`` before any trial runs.
 
     ``profile`` (:class:`~ftc_gym.experiments.profiles.Profile`): the default, or the
     reference code's behaviours (``Profile.reference_code()``), or any mix of them;
@@ -179,7 +179,7 @@ def reproduce(
     outdir = check_out_folder(out, OUTPUT_FILES)
     # one Ray connection for every sweep of the run
     session = ray_session(address, workers) if backend == "ray" else contextlib.nullcontext()
-    with staged_folder(outdir) as stage, session:
+    with staged_folder(outdir, OUTPUT_FILES) as stage, session:
         n = workers or (ray_cpus() if backend == "ray" else os.cpu_count() or 1)
         run = _Run(profile, trials, seed, n, quick, progress, backend, stage)
         res = _reproduce(run, figures_on, ablation, t0)
