@@ -182,7 +182,12 @@ def add_reproduce(sub: Any) -> None:
         help="with --backend ray: the Ray cluster to run on (auto, HOST:6379 or "
         "ray://HOST:10001; default: start a local Ray instance for the run)",
     )
-    r.add_argument("--out", default="results", help="output folder (default ./results)")
+    r.add_argument(
+        "--out",
+        default="results",
+        help="output folder (default ./results); a previous run's files there are replaced "
+        "when the run ends, anything else is left alone",
+    )
     r.add_argument(
         "--reference-code",
         action="store_true",
