@@ -3,9 +3,10 @@
 ``NumpyEKF`` is the paper's filter (model + odometry + camera) written out in numpy,
 batched over N robots, as an example of the :class:`ftc_gym.estimation.Estimator`
 protocol: ``num_robots``, ``reset(rows, mean0, cov0)``, ``step(packets)``, ``mean``,
-``covariance``. It reads only the packets (the applied wheel speeds, the encoders and the
-camera fix); the env scores it (RMSE, NEES) and builds the policy observation from its
-mean and covariance exactly as for the built-in C filter.
+``covariance``, and the optional ``nis``, ``fused``, ``rows``. It reads only the
+packets (the applied wheel speeds, the encoders and the camera fix); the env scores it
+(RMSE, NEES) and builds the policy observation from its mean and covariance exactly as
+for the built-in C filter.
 
     .venv/bin/python examples/numpy_estimator.py            # one episode each way
 
@@ -20,12 +21,8 @@ from __future__ import annotations
 import numpy as np
 
 from ftc_gym.config import EnvConfig, FilterConfig
+from ftc_gym.estimation import wrap_angle_array
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix
-
-
-def _wrap(a: np.ndarray) -> np.ndarray:
-    """Angles (rad) wrapped to (-pi, pi]."""
-    return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
 
 
 class NumpyEKF:
@@ -34,7 +31,11 @@ class NumpyEKF:
     Args:
         config: the world: the wheel and encoder matrices, the camera images, the period.
         num_robots: N.
-        filter_config: its noise model (default: the paper's).
+        filter_config: its noise model: Q (eq. 26) from ``position_var_rate`` and
+            ``velocity_var``, R (eq. 32) from the slopes and floors, and its period
+            (default: the paper's). The envs pass theirs: ``gymnasium.make(...,
+            estimator=NumpyEKF, filter_config=...)`` calls
+            ``NumpyEKF(config, n, filter_config=...)``.
     """
 
     def __init__(
@@ -90,7 +91,7 @@ class NumpyEKF:
         cam = (packets["camera_valid"] > 0) & (packets["image"] >= 0)
         z = np.concatenate([packets["camera"], enc], axis=1)
         y = z - x @ self.H.T
-        y[:, 2] = _wrap(y[:, 2])
+        y[:, 2] = wrap_angle_array(y[:, 2])
         d2 = np.zeros(n)
         if cam.any():
             d = x[cam, :2] - self.centres[packets["image"][cam]]
@@ -143,7 +144,7 @@ def main() -> None:
             done = term or trunc
         return info["localization"]
 
-    ours = episode(estimator=lambda config, n: NumpyEKF(config, n))
+    ours = episode(estimator=NumpyEKF)  # a factory: NumpyEKF(config, n, filter_config=...)
     builtin = episode()
     for k in ("rmse_xy", "paper_xy", "mean_nees", "camera_fixes", "steps"):
         print(f"{k:>14}: built-in {builtin[k]:.6g}   NumpyEKF {ours[k]:.6g}")
@@ -151,7 +152,7 @@ def main() -> None:
         "FTCMecanum-v0",
         num_envs=8,
         vectorization_mode="vector_entry_point",
-        estimator=lambda config, n: NumpyEKF(config, n),
+        estimator=NumpyEKF,
     )
     venv.reset(seed=0)
     for _ in range(200):

@@ -100,8 +100,9 @@ def make_ftc_env(
     :class:`~ftc_gym.config.EnvConfig` or a dict of its fields), ``render_mode`` and
     EnvConfig fields as keywords go to :class:`~ftc_gym.env.FTCMecanumEnv`. ``estimator``:
     your own :class:`~ftc_gym.estimation.base.Estimator` (for one robot) or a factory
-    ``(config, n) -> Estimator`` instead of the paper's EKF (see the README's "Adding an
-    estimator"); a spec holding one does not round-trip through JSON.
+    ``(config, n[, filter_config=]) -> Estimator`` (given ``filter_config`` when it takes
+    that keyword: :func:`~ftc_gym.estimation.base.check_estimator`) instead of the paper's
+    EKF (docs/estimators.md); a spec holding one does not round-trip through JSON.
     """
     regime = regime_of(observation)
     from ftc_gym.estimation.modes import mode_id

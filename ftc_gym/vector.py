@@ -36,6 +36,7 @@ from ftc_gym.env import (
 )
 from ftc_gym.errors import NonFiniteAction, ResetNeeded
 from ftc_gym.estimation.base import Estimator, EstimatorFactory, NonFiniteEstimate
+from ftc_gym.estimation.checks import parse_estimator_start
 from ftc_gym.estimation.localization import Localization
 from ftc_gym.estimation.metrics import COUNT_METRICS, METRIC_NAMES
 from ftc_gym.estimation.modes import mode_id
@@ -83,7 +84,8 @@ class FTCMecanumVectorEnv(VectorEnv):
             (sets ``Timing.episode_time``).
         estimator: the estimator behind the observation: an
             :class:`~ftc_gym.estimation.base.Estimator` for ``num_envs`` robots or a factory
-            ``(config, n) -> Estimator`` (default: the paper's EKF in ``localization``
+            ``(config, n[, filter_config=]) -> Estimator`` (given ``filter_config`` when it
+            takes that keyword; default: the paper's EKF in ``localization``
             mode, :class:`~ftc_gym.estimation.paper_ekf.PaperEKF`). It reads the packets
             only; scoring and the policy features come from its mean and covariance.
 
@@ -186,7 +188,10 @@ class FTCMecanumVectorEnv(VectorEnv):
         """Reset all sub-envs (or those in ``options["reset_mask"]``).
 
         ``seed=s`` seeds sub-env i with ``s + i``; a list gives one seed per sub-env.
-        ``options={"state": s}``: start states, ``(6,)`` for all or ``(N, 6)``.
+        ``options={"state": s}``: start states, ``(6,)`` for all or ``(N, 6)``;
+        ``options={"estimator_start": m}``: the estimators' start means instead of the
+        true start states (``(6,)`` or ``(N, 6)``, in, rad, in/s, rad/s; ``"truth"``: the
+        default), with the configured initial covariance.
         """
         n = self.num_envs
         # everything is validated before any sub-env changes: a reset that raises leaves
@@ -216,6 +221,7 @@ class FTCMecanumVectorEnv(VectorEnv):
                     f"options['reset_mask'] must be a boolean array of shape ({n},), got {mask!r}"
                 )
             mask = m.astype(np.bool_)
+        mean0 = self._estimator_start(opts.pop("estimator_start", None))
         state, progress = parse_reset_options(self.config, opts, n)
         starts = None
         if state is not None:
@@ -225,7 +231,7 @@ class FTCMecanumVectorEnv(VectorEnv):
             st = None if starts is None else starts[i]
             # as gymnasium.Env.reset: seed None keeps the sub-env's generator
             self._reset_one(int(i), seeds[i], seeds[i] is not None, st, progress)
-        self._finish_resets(mask)
+        self._finish_resets(mask, mean0)
         self._ready = True
         self._autoreset[mask] = False
         obs = self._observation()
@@ -247,11 +253,22 @@ class FTCMecanumVectorEnv(VectorEnv):
         assert rng is not None
         start_episode(self._sim, i, self.config, rng, state, progress)  # outcome cleared
 
-    def _finish_resets(self, mask: np.ndarray) -> None:
-        """Sense and start the filter of the sub-envs just reset (``mask``)."""
+    def _estimator_start(self, value: Any) -> np.ndarray | None:
+        """``options["estimator_start"]`` as ``(N, 6)`` means, or None for the truth."""
+        mean0 = parse_estimator_start(value, self.num_envs)
+        if mean0 is not None and self._loc is None:
+            raise ValueError(
+                "options['estimator_start'] needs an observation that runs an estimator "
+                f"(observation={self.observation!r} runs none)"
+            )
+        return mean0
+
+    def _finish_resets(self, mask: np.ndarray, mean0: np.ndarray | None = None) -> None:
+        """Sense and start the filter of the sub-envs just reset (``mask``), at
+        ``mean0`` (``(N, 6)``; None: the truth)."""
         self._sim.reset(mask)
         if self._loc is not None:
-            self._loc.reset(mask)
+            self._loc.reset(mask, mean0)
 
     # -- step ------------------------------------------------------------------------
     def step(
@@ -319,7 +336,7 @@ class FTCMecanumVectorEnv(VectorEnv):
                 e.robot,
             ) from None
         except NonFiniteEstimate as e:
-            raise NonFiniteEstimate(f"sub-env {e.robot}: {e}", e.robot) from None
+            raise type(e)(f"sub-env {e.robot}: {e}", e.robot) from None
 
     def _restart(self, select: np.ndarray, outs: Any) -> None:
         """Start the next episode of the sub-envs where ``select``, their entries rewritten

@@ -62,6 +62,21 @@ def test_the_example_is_an_estimator() -> None:
     assert np.isfinite(info["estimate"]).all()
 
 
+def test_the_example_reads_its_noise_model_from_the_filter_settings() -> None:
+    fc = FilterConfig(velocity_var=0.7, encoder_floor=0.01)
+    env = gym.make("FTCMecanum-v0", estimator=NumpyEKF, filter_config=fc)
+    est = env.get_wrapper_attr("estimator")
+    assert est.fc == fc
+    assert est.Q[3, 3] == 0.7
+    # the same settings in the built-in filter: the two still agree (the default's
+    # noise model would not: its estimates differ by more than 1e-3 in)
+    ref = gym.make("FTCMecanum-v0", filter_config=fc)
+    default = gym.make("FTCMecanum-v0")
+    e1, e2, e3 = (np.array(_run(e, 300)[1]) for e in (env, ref, default))
+    assert np.abs(e1 - e2)[:, :2].max() < 1e-3
+    assert np.abs(e1 - e3)[:, :2].max() > 1e-3
+
+
 def test_numpy_ekf_through_make_tracks_the_builtin_filter() -> None:
     """The same equations in numpy and in C, on the same packets: the estimates agree to
     float32 rounding of the readings (the C filter reads them rounded) over a whole

@@ -7,20 +7,36 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["Estimator", "EstimatorFactory", "NonFiniteEstimate", "PaperEKF", "LocalizationWrapper"]
+__all__ = [
+    "Estimator",
+    "EstimatorFactory",
+    "NonFiniteEstimate",
+    "DegenerateEstimate",
+    "PaperEKF",
+    "LocalizationWrapper",
+    "wrap_angle",
+    "wrap_angle_array",
+]
 
 _WHERE = {
     "Estimator": "base",
     "EstimatorFactory": "base",
     "NonFiniteEstimate": "base",
+    "DegenerateEstimate": "base",
     "PaperEKF": "paper_ekf",
     "LocalizationWrapper": "wrapper",
 }
+#: the angle-wrap helpers (:mod:`ftc_gym.state`): headings to (-pi, pi], radians
+_STATE = ("wrap_angle", "wrap_angle_array")
 
 
 def __getattr__(name: str) -> Any:
     # imported on first use: ftc_gym.core imports this package's metrics, and the names
     # here import ftc_gym.core
+    if name in _STATE:
+        from ftc_gym import state
+
+        return getattr(state, name)
     if name in _WHERE:
         import importlib
 

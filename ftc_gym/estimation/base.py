@@ -4,7 +4,8 @@ An :class:`Estimator` is batched over N robots. The envs (the single env through
 :class:`~ftc_gym.estimation.wrapper.LocalizationWrapper` at N = 1, the vector env at N)
 call it the same way every control step::
 
-    estimator.reset(rows, mean0, cov0)   # robots `rows` start an episode
+    estimator.reset(rows, mean0, cov0)   # robots `rows` start an episode (at the truth,
+                                         # or at reset(options={"estimator_start": m}))
     estimator.step(packets)              # one control step's packets, (N,) PACKET_DTYPE
     estimator.mean, estimator.covariance # (N, 6) and (N, 6, 6), read right after
 
@@ -12,13 +13,19 @@ The packet (:data:`ftc_gym.core.PACKET_DTYPE`) is the estimator's only input: ``
 (s), ``wheels`` (the applied wheel speeds, rad/s), ``encoders`` (E_L, E_R, E_a in in/s,
 eq. 30-32), ``camera`` (a pose fix x, y in, theta rad), ``camera_valid`` (1 when the fix
 is a reading), ``image`` (the image seen, -1 for none) and ``camera_time`` (s, the fix's
-capture time). An estimator never sees the truth, the path or the env; scoring (error,
-NEES, the episode's RMSE) and the policy features are computed from its mean and
-covariance by the env, the same for every estimator.
+capture time). The packets of a step are read at the step's end: the wheels applied
+during it, the encoders and the camera at its last millisecond (the step order:
+:mod:`ftc_gym.core`). The reset's packet is not passed to :meth:`Estimator.step`: the
+first step's are those after the first control step. A user's estimator gets a
+read-only view (the simulator's own array with the paper's EKF). An estimator never sees
+the truth, the path or the env; scoring (error, NEES, the episode's RMSE) and the policy
+features are computed from its mean and covariance by the env, the same for every
+estimator.
 
 The state order is ``[x, y, theta, xdot, ydot, thetadot]`` (eq. 19): field-frame position
 (in, rad), body-frame velocity (in/s, rad/s). The heading may be continuous (unwrapped);
-the envs wrap it where they report it.
+the envs wrap it where they report it. Wrap a heading difference (an innovation) with
+:func:`ftc_gym.estimation.wrap_angle_array` (to (-pi, pi], rad; ``wrap_angle`` for one).
 
 The paper's EKF (:class:`ftc_gym.estimation.paper_ekf.PaperEKF`) runs in C behind this
 protocol. A filter of your own in plain numpy plugs into the same places
@@ -27,25 +34,46 @@ protocol. A filter of your own in plain numpy plugs into the same places
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from ftc_gym.config import FilterConfig
+
 if TYPE_CHECKING:
     from ftc_gym.config import EnvConfig
 
-__all__ = ["Estimator", "EstimatorFactory", "check_estimator", "NonFiniteEstimate"]
+__all__ = [
+    "Estimator",
+    "EstimatorFactory",
+    "check_estimator",
+    "NonFiniteEstimate",
+    "DegenerateEstimate",
+]
 
 
 @runtime_checkable
 class Estimator(Protocol):
     """A state estimator for N robots (see the module docstring for the call order).
 
-    Optional attributes the envs read when present (``(N,)`` arrays, for scoring and
-    ``info``): ``nis`` (the normalised innovation squared of the last update, 0 without
-    one), ``rows`` (the measurement rows it used), ``fused`` (1 when the last step used a
-    camera fix), ``rejected`` (readings dropped as non-finite).
+    Optional attributes the envs read right after :meth:`step` when present, each an
+    ``(N,)`` array of numbers (any shape of N entries is flattened):
+
+    - ``nis`` (float, finite, >= 0): the normalised innovation squared of the last
+      update (0 without one); summed into the episode's NIS over the steps with
+      ``rows > 0``; ``info["nis"]``.
+    - ``rows`` (int in [0, 6]): the measurement rows the last update used (the NIS's
+      degrees of freedom).
+    - ``fused`` (int, 0 or 1): 1 when the last step used a camera fix;
+      ``info["camera_fused"]`` and the episode's ``camera_fixes``.
+    - ``rejected`` (int >= 0): readings dropped (e.g. as non-finite);
+      ``info["rejected_readings"]``.
+
+    Absent attributes read as 0. A wrong shape or a non-numeric value raises
+    ``ValueError`` naming the attribute; a value out of its range raises
+    :class:`DegenerateEstimate` naming it and the robot.
     """
 
     #: N, the robots this estimator tracks
@@ -72,9 +100,11 @@ class Estimator(Protocol):
         ...
 
 
-#: Builds an estimator for a world and a number of robots: ``factory(config, n)``. What
+#: Builds an estimator for a world and a number of robots: ``factory(config, n)``, or
+#: ``factory(config, n, filter_config=fc)`` when it accepts a ``filter_config`` keyword
+#: (a parameter of that name, or ``**kwargs``; see :func:`check_estimator`). What
 #: ``gymnasium.make(..., estimator=...)`` and the vector env take besides an instance.
-EstimatorFactory = Callable[["EnvConfig", int], Estimator]
+EstimatorFactory = Callable[..., Estimator]
 
 
 class NonFiniteEstimate(RuntimeError):
@@ -85,13 +115,46 @@ class NonFiniteEstimate(RuntimeError):
         self.robot = robot
 
 
-def check_estimator(estimator: Any, config: EnvConfig, n: int, where: str) -> Estimator:
-    """``estimator`` (an :class:`Estimator` for ``n`` robots, or a factory
-    ``(config, n) -> Estimator``) as a checked instance; ``ValueError`` naming ``where``
-    otherwise."""
+class DegenerateEstimate(NonFiniteEstimate):
+    """An estimator's output is finite but unusable: a covariance diagonal <= 0, a mean
+    beyond :data:`ftc_gym.env.STATE_LIMITS`, a NaN or negative ``nis``, an
+    optional count out of range (``robot``: the first). Caught where a NaN estimate is."""
+
+
+def _takes_filter_config(factory: Callable[..., Any]) -> bool:
+    """Whether ``factory`` accepts a ``filter_config`` keyword."""
+    try:
+        params = inspect.signature(factory).parameters.values()
+    except (TypeError, ValueError):  # no signature (some builtins): the two arguments
+        return False
+    return any(
+        (p.name == "filter_config" and p.kind is not p.POSITIONAL_ONLY) or p.kind is p.VAR_KEYWORD
+        for p in params
+    )
+
+
+def check_estimator(
+    estimator: Any,
+    config: EnvConfig,
+    n: int,
+    where: str,
+    filter_config: FilterConfig | None = None,
+) -> Estimator:
+    """``estimator`` (an :class:`Estimator` for ``n`` robots, or a factory) as a checked
+    instance; ``ValueError`` naming ``where`` otherwise.
+
+    A factory is called ``factory(config, n, filter_config=filter_config)`` when it
+    accepts a ``filter_config`` keyword (a parameter of that name or ``**kwargs``), else
+    ``factory(config, n)``: ``config`` the world's :class:`~ftc_gym.config.EnvConfig`,
+    ``n`` the number of robots, ``filter_config`` the env's
+    :class:`~ftc_gym.config.FilterConfig` (the ``filter_config=`` given to the env, or the
+    paper's defaults)."""
     est = estimator
     if not isinstance(est, Estimator) and callable(est):
-        est = est(config, n)
+        if _takes_filter_config(est):
+            est = est(config, n, filter_config=filter_config or FilterConfig())
+        else:
+            est = est(config, n)
     if not isinstance(est, Estimator):
         raise ValueError(
             f"{where}: estimator must implement ftc_gym.estimation.Estimator (num_robots, "

@@ -27,13 +27,11 @@ from ftc_gym.core import (
     CoreSimulator,
     check_threads,
 )
-from ftc_gym.estimation.base import Estimator, NonFiniteEstimate, check_estimator
+from ftc_gym.estimation.base import Estimator, check_estimator
+from ftc_gym.estimation.checks import first_fault, read_outputs
 from ftc_gym.estimation.paper_ekf import PaperEKF
 
 __all__ = ["Localization"]
-
-# the optional per-robot diagnostics an estimator may carry, and the ftc_ekf fields they fill
-_OPTIONAL = ("nis", "rows", "fused", "rejected")
 
 
 class Localization:
@@ -69,7 +67,7 @@ class Localization:
         )
         if estimator is None:
             estimator = PaperEKF(sim.config, self.n, localization, filter_config)
-        self.estimator = check_estimator(estimator, sim.config, self.n, "estimator")
+        self.estimator = check_estimator(estimator, sim.config, self.n, "estimator", filter_config)
         self.native = isinstance(self.estimator, PaperEKF)
         self.ekf = self.estimator.ekf if self.native else np.zeros(self.n, dtype=EKF_DTYPE)
         self.score = np.zeros(self.n, dtype=SCORE_DTYPE)
@@ -146,18 +144,28 @@ class Localization:
         p0 = np.ascontiguousarray(np.asarray(src, dtype=np.float64)[rows])
         self.estimator.reset(rows, m0, c0)
         if not self.native:
-            self._copy_in(rows)
+            self._copy_in(rows, stepped=False)
         self._assess.reset(rows, p0)
 
     def step(self) -> None:
         """The estimator's step on the simulator's packets, then scoring and features.
         Raises :class:`~ftc_gym.estimation.base.NonFiniteEstimate` naming the first robot
-        whose estimate became non-finite (no NaN goes on silently)."""
+        whose estimate became non-finite, :class:`~ftc_gym.estimation.base.DegenerateEstimate`
+        for a finite but unusable output (no NaN goes on silently); a user's estimator
+        reads the packets through a read-only view."""
+        if self.native:
+            try:
+                self.estimator.step(self.sim.packets)
+            finally:  # the robots whose estimate is finite are scored even so
+                self._assess.step()
+            return
+        # a user's estimator gets a read-only view: it cannot change what the env reports
+        packets = self.sim.packets.view()
+        packets.flags.writeable = False
         try:
-            self.estimator.step(self.sim.packets)
-            if not self.native:
-                self._copy_in(None)
-        finally:  # the robots whose estimate is finite are scored even so
+            self.estimator.step(packets)
+            self._copy_in(np.arange(self.n), stepped=True)
+        finally:
             self._assess.step()
 
     def advance(
@@ -212,31 +220,19 @@ class Localization:
             pipe = self._pipe = _ftc_core.Pipeline(sim.batch, flt, self._assess)
         return pipe
 
-    def _copy_in(self, rows: np.ndarray | None) -> None:
-        """A Python estimator's mean and covariance (and its optional diagnostics) into
-        ``ekf``, checked: shapes, and finite values."""
-        est, n = self.estimator, self.n
-        mean = np.asarray(est.mean, dtype=np.float64)
-        cov = np.asarray(est.covariance, dtype=np.float64)
-        if mean.shape != (n, 6) or cov.shape != (n, 6, 6):
-            raise ValueError(
-                f"estimator.mean must have shape ({n}, 6) and estimator.covariance "
-                f"({n}, 6, 6), got {mean.shape} and {cov.shape}"
-            )
+    def _copy_in(self, rows: np.ndarray, stepped: bool) -> None:
+        """A Python estimator's mean and covariance (and its optional diagnostics) of
+        robots ``rows`` into ``ekf``, checked (:mod:`ftc_gym.estimation.checks`): a wrong
+        shape or kind raises ``ValueError`` before anything is copied; robots whose values
+        fail are marked ``bad`` (not scored), then the first is named."""
+        est = self.estimator
+        mean, cov, optional = outputs = read_outputs(est, self.n)
+        bad, error = first_fault(est, outputs, rows, stepped)
         e = self.ekf
-        sel = slice(None) if rows is None else rows
-        ok = np.isfinite(mean[sel]).all(axis=-1) & np.isfinite(cov[sel]).all(axis=(-2, -1))
-        e["bad"][sel] = ~ok  # scoring skips these robots
-        e["mean"][sel] = mean[sel]
-        e["cov"][sel] = cov[sel]
-        for name in _OPTIONAL:
-            v = getattr(est, name, None)
-            if v is not None:
-                e[name][sel] = np.asarray(v).reshape(n)[sel]
-        if not ok.all():
-            bad = int(np.arange(n)[sel][np.flatnonzero(~ok)[0]])
-            raise NonFiniteEstimate(
-                f"the estimate of robot {bad} ({type(est).__name__}) is not finite: mean "
-                f"{mean[bad]!r}",
-                bad,
-            )
+        e["bad"][rows] = bad  # scoring skips these robots
+        e["mean"][rows] = mean[rows]
+        e["cov"][rows] = cov[rows]
+        for name, v in optional.items():
+            e[name][rows] = v[rows]
+        if error is not None:
+            raise error

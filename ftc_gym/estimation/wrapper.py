@@ -14,6 +14,7 @@ from ftc_gym import _ftc_core
 from ftc_gym.config import EnvConfig, FilterConfig, filter_config_of
 from ftc_gym.env import FTCMecanumEnv
 from ftc_gym.estimation.base import Estimator, EstimatorFactory, NonFiniteEstimate
+from ftc_gym.estimation.checks import parse_estimator_start
 from ftc_gym.estimation.localization import Localization
 from ftc_gym.estimation.metrics import COUNT_METRICS, METRIC_NAMES
 from ftc_gym.estimation.modes import MODES, mode_id
@@ -72,7 +73,8 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         filter_config: the paper's EKF's noise model (default: the paper's), and the
             observation's look-ahead distance.
         estimator: your own :class:`~ftc_gym.estimation.base.Estimator` for one robot, or a
-            factory ``(config, n) -> Estimator``, instead of the paper's EKF.
+            factory ``(config, n[, filter_config=]) -> Estimator``
+            (:func:`~ftc_gym.estimation.base.check_estimator`), instead of the paper's EKF.
     """
 
     def __init__(
@@ -153,10 +155,17 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Reset the env, start the estimator at the true start state (its heading
-        continuous) with the configured initial covariance, clear the metrics."""
-        raw, info = self.env.reset(seed=seed, options=options)
-        self._loc.reset()
+        """Reset the env, start the estimator with the configured initial covariance at
+        the true start state (its heading continuous), clear the metrics.
+
+        ``options={"estimator_start": mean}`` starts the estimator at ``mean`` instead
+        (``(6,)``, in, rad, in/s, rad/s; e.g. the truth plus an offset, read from
+        ``info["state"]`` of an earlier reset); ``"truth"`` is the default. The other
+        options go to the env."""
+        opts = dict(options or {})
+        mean0 = parse_estimator_start(opts.pop("estimator_start", None))
+        raw, info = self.env.reset(seed=seed, options=opts if options is not None else None)
+        self._loc.reset(mean0=mean0)
         _ftc_core.estimate_info(SCHEMA, info, self._loc.assessor)
         if self._rendering:
             self._est_trail = []
@@ -176,7 +185,7 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 _ftc_core.estimate_info(SCHEMA, info, self._loc.assessor)
         except NonFiniteEstimate as e:
             readings = self.env.unwrapped.sim.readings[0]
-            raise NonFiniteEstimate(f"{e} (raw observation {readings!r})", e.robot) from None
+            raise type(e)(f"{e} (raw observation {readings!r})", e.robot) from None
         if self._rendering:
             self._overlay()
         # (step_estimated returned the policy features themselves when they are all of it)
