@@ -13,6 +13,14 @@ so no offset is written in Python. Fields keep their C names:
 - :data:`PACKET_DTYPE`: what the simulator hands to estimation: ``time`` (s), ``wheels``
   (4, applied, rad/s), ``encoders`` (E_L, E_R, E_a in in/s, eq. 30-32), ``camera``
   (x, y in, theta rad; eq. 32), ``camera_time`` (s), ``camera_valid``, ``image`` (-1: none).
+  The step order of a control step of ``substeps`` 1 ms truth steps (``ftc_step``): the
+  action is clipped to [-1, 1] and scaled to ``wheels`` (held for the whole step); the
+  truth takes ``substeps`` steps of eq. 25-26, each moving the pose with the body
+  velocity before it, then setting the velocity to ``M wheels`` (eq. 24) plus process
+  noise; then the sensors read the state after the last of them: the encoders its body
+  velocity (the step's last millisecond, noise of eq. 32), the camera its pose. ``time``
+  and ``camera_time`` (when ``camera_valid``, else 0) are that instant, the step's end
+  (ticks * 1 ms). A reset senses the start state (``time`` 0, ``wheels`` 0).
 - :data:`TASK_DTYPE`: ``progress`` (arc length, in), ``progress_delta`` (in),
   ``cross_track`` (in, positive left), ``distance_to_goal`` (in), ``reached_goal``,
   ``off_field``.
