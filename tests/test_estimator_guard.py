@@ -150,6 +150,9 @@ def test_a_degenerate_output_is_named_with_its_robot(
         venv.step(np.zeros((3, 4), np.float32))
     assert err.value.robot == 1
     assert isinstance(err.value, NonFiniteEstimate)  # caught where a NaN estimate is
+    # the robot at fault is not scored, the others are
+    np.testing.assert_array_equal(venv._loc.score["steps"], [1, 0, 1])  # noqa: SLF001
+    assert np.isfinite(venv._loc.score["nees_sum"]).all()  # noqa: SLF001
 
 
 @pytest.mark.parametrize(
