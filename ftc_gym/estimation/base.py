@@ -158,8 +158,8 @@ def check_estimator(
     if not isinstance(est, Estimator):
         raise ValueError(
             f"{where}: estimator must implement ftc_gym.estimation.Estimator (num_robots, "
-            f"reset, step, mean, covariance) or be a factory (config, n) -> Estimator, "
-            f"got {estimator!r}"
+            f"reset, step, mean, covariance) or be a factory (config, n[, filter_config=]) "
+            f"-> Estimator, got {estimator!r}"
         )
     if est.num_robots != n:
         robots = {k: f"{k} robot" + "s" * (k != 1) for k in (est.num_robots, n)}

@@ -45,7 +45,8 @@ class Localization:
         localization: the built-in filter's mode (:data:`ftc_gym.estimation.modes.MODES`).
         truth_observation: the policy features from the true state (the oracle).
         estimator: an :class:`~ftc_gym.estimation.base.Estimator` for ``sim.n`` robots, or
-            a factory ``(config, n) -> Estimator``; None: :class:`PaperEKF`.
+            a factory ``(config, n[, filter_config=]) -> Estimator`` (given ``filter_config``
+            when it takes that keyword); None: :class:`PaperEKF`.
 
     ``ekf`` (:data:`~ftc_gym.core.EKF_DTYPE`: ``mean``, ``cov``, ``nis``, ``fused`` ...),
     ``score`` (:data:`~ftc_gym.core.SCORE_DTYPE`) and ``features``
