@@ -38,7 +38,7 @@ from ftc_gym.errors import NonFiniteAction, ResetNeeded
 from ftc_gym.estimation.base import Estimator, EstimatorFactory, NonFiniteEstimate
 from ftc_gym.estimation.checks import parse_estimator_start
 from ftc_gym.estimation.localization import Localization
-from ftc_gym.estimation.metrics import COUNT_METRICS, METRIC_NAMES
+from ftc_gym.estimation.metrics import COUNT_FLAGS, METRIC_NAMES
 from ftc_gym.estimation.modes import mode_id
 from ftc_gym.regimes import Regime, regime_of
 from ftc_gym.registration import OBSERVATIONS, episode_settings
@@ -309,7 +309,7 @@ class FTCMecanumVectorEnv(VectorEnv):
             self._sim.batch,
             None if loc is None else loc.assessor,
             METRIC_NAMES,
-            _COUNTS,
+            COUNT_FLAGS,
         )
         self._autoreset = ended
         rewards, _, _, terminated, truncated = outs.outcome()
@@ -385,7 +385,7 @@ class FTCMecanumVectorEnv(VectorEnv):
         loc = self._loc
         assessor = None if loc is None else loc.assessor
         _ftc_core.end_info(
-            info, ended, ends, self._sim.batch, assessor, METRIC_NAMES, _COUNTS, SCHEMA
+            info, ended, ends, self._sim.batch, assessor, METRIC_NAMES, COUNT_FLAGS, SCHEMA
         )
         final_obs = np.empty(self.num_envs, dtype=object)  # Gymnasium: an object array
         for i in np.flatnonzero(ended):
@@ -539,9 +539,6 @@ def _check_arguments(
             "observation runs no estimator"
         )
     return regime, mode
-
-
-_COUNTS = tuple(name in COUNT_METRICS for name in METRIC_NAMES)  # int64 entries
 
 
 def _select(info: dict[str, Any], mask: np.ndarray) -> dict[str, Any]:

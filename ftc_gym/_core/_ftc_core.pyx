@@ -1268,19 +1268,32 @@ def end_info(dict info, ended, ends, Batch batch, Assessor assessor, tuple metri
     episode reached the goal: ``batch``'s outcomes) and ``episode_end`` (``schema``'s end
     names, "" elsewhere)."""
     cdef Py_ssize_t n = batch.n
-    cdef int j
     cdef const ftc_outcome *oc = batch.stages.outcomes
     if oc == NULL:
         raise ValueError("batch must be bound to outcomes")
     cdef const uint8_t *e = _mask(ended, "ended", n)
     cdef const int64_t *en = <const int64_t *>_numbers(ends, "ends", np.int64, (n,), False)
     if assessor is not None:
-        full = summaries(assessor, ended)
-        info["localization"] = {
-            metric_names[j]: full[j].astype(np.int64) if count_metrics[j] else full[j]
-            for j in range(len(metric_names))}
+        info["localization"] = localization_info(assessor, ended, metric_names, count_metrics)
         info["_localization"] = ended.copy()
     _add_end(info, schema, -1, n, e, en, oc)
+
+
+def localization_info(Assessor assessor, select, tuple metric_names, tuple count_metrics,
+                      Py_ssize_t row=-1):
+    """``info["localization"]`` of both envs: the episode metrics (:func:`summaries`) of
+    the robots where ``select``, named ``metric_names`` (``count_metrics``: which are
+    counts). With ``row`` >= 0 robot ``row``'s, as Python numbers (ints for the counts:
+    the single env); with -1 an ``(N,)`` array each (int64 for the counts, zeros where
+    not ``select``: the vector env)."""
+    full = summaries(assessor, select)
+    cdef Py_ssize_t j
+    if row >= 0:
+        vals = full[:, row].tolist()
+        return {metric_names[j]: int(vals[j]) if count_metrics[j] else float(vals[j])
+                for j in range(len(metric_names))}
+    return {metric_names[j]: full[j].astype(np.int64) if count_metrics[j] else full[j]
+            for j in range(len(metric_names))}
 
 
 def summaries(Assessor assessor, select):

@@ -27,6 +27,7 @@ __all__ = [
     "localization_metrics",
     "METRIC_NAMES",
     "COUNT_METRICS",
+    "COUNT_FLAGS",
 ]
 
 A_SQ = 0  # 6: sums of squared errors per state
@@ -58,6 +59,8 @@ METRIC_NAMES = (
 
 #: The metrics that count (int64 in a summary; the rest are float64).
 COUNT_METRICS = frozenset({"camera_fixes", "steps"})
+#: Per entry of :data:`METRIC_NAMES`: True for the counts (ints in ``info``).
+COUNT_FLAGS: tuple[bool, ...] = tuple(name in COUNT_METRICS for name in METRIC_NAMES)
 
 
 def accumulate(

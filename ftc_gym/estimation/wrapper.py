@@ -16,7 +16,7 @@ from ftc_gym.env import FTCMecanumEnv
 from ftc_gym.estimation.base import Estimator, EstimatorFactory, NonFiniteEstimate
 from ftc_gym.estimation.checks import parse_estimator_start
 from ftc_gym.estimation.localization import Localization
-from ftc_gym.estimation.metrics import COUNT_METRICS, METRIC_NAMES
+from ftc_gym.estimation.metrics import COUNT_FLAGS, METRIC_NAMES
 from ftc_gym.estimation.modes import MODES, mode_id
 from ftc_gym.regimes import REGIMES, feature_space
 from ftc_gym.schema import SCHEMA
@@ -203,11 +203,7 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def metrics(self) -> dict[str, Any]:
         """The episode's localization metrics so far (``info["localization"]``'s dict)."""
-        row = _ftc_core.summaries(self._loc.assessor, _ONE)[:, 0]  # one C call
-        return {
-            k: int(v) if k in COUNT_METRICS else float(v)
-            for k, v in zip(METRIC_NAMES, row.tolist(), strict=True)
-        }
+        return _ftc_core.localization_info(self._loc.assessor, _ONE, METRIC_NAMES, COUNT_FLAGS, 0)
 
     @property
     def estimate(self) -> np.ndarray:
