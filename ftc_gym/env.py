@@ -56,6 +56,27 @@ def check_seed(seed: Any, name: str = "seed") -> int | None:
     return int(seed)
 
 
+def check_state(name: str, value: Any, n: int | None = None, alternative: str = "") -> np.ndarray:
+    """``value`` as a finite state ``[x, y, theta, xdot, ydot, thetadot]`` (in, rad, in/s,
+    rad/s) inside :data:`STATE_LIMITS`: shape ``(6,)``, or ``(n, 6)`` for a batch of
+    ``n``. ``ValueError`` naming ``name`` (and ``alternative``, what else it may be)."""
+    shapes = ((STATE_DIM,),) if n is None else ((STATE_DIM,), (n, STATE_DIM))
+    want = "shape (6,)" if n is None else f"shape (6,) or ({n}, 6)"
+    what = (
+        f"{alternative}a finite {want} [x, y, theta, xdot, ydot, thetadot] (in, rad, in/s, rad/s)"
+    )
+    s = _real_array(name, value, what)
+    if s.shape not in shapes or not np.isfinite(s).all():
+        raise ValueError(f"{name} must be {what}, got {value!r}")
+    for j, lim in enumerate(STATE_LIMITS):
+        if lim is not None and np.abs(s[..., j]).max() > lim:
+            raise ValueError(
+                f"{name}[{j}] must be in [-{lim:g}, {lim:g}] "
+                f"({('in', 'in', 'rad', 'in/s', 'in/s', 'rad/s')[j]}), got {value!r}"
+            )
+    return s
+
+
 def parse_reset_options(
     config: EnvConfig,
     options: dict[str, Any] | None,
@@ -75,19 +96,7 @@ def parse_reset_options(
         raise ValueError(f"unknown reset option(s) {unknown}; accepted: {list(known)}")
     state = None
     if opts.get("state") is not None:
-        shapes = ((STATE_DIM,),) if n is None else ((STATE_DIM,), (n, STATE_DIM))
-        want = "shape (6,)" if n is None else f"shape (6,) or ({n}, 6)"
-        what = f"a finite {want} [x, y, theta, xdot, ydot, thetadot] (in, rad, in/s, rad/s)"
-        s = _real_array("options['state']", opts["state"], what)
-        if s.shape not in shapes or not np.isfinite(s).all():
-            raise ValueError(f"options['state'] must be {what}, got {opts['state']!r}")
-        for j, lim in enumerate(STATE_LIMITS):
-            if lim is not None and np.abs(s[..., j]).max() > lim:
-                raise ValueError(
-                    f"options['state'][{j}] must be in [-{lim:g}, {lim:g}] "
-                    f"({('in', 'in', 'rad', 'in/s', 'in/s', 'rad/s')[j]}), got {opts['state']!r}"
-                )
-        state = s
+        state = check_state("options['state']", opts["state"], n)
     progress = None
     if opts.get("progress") is not None:
         progress = check_range(

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from ftc_gym.env import STATE_LIMITS
+from ftc_gym.env import STATE_LIMITS, check_state
 from ftc_gym.estimation.base import DegenerateEstimate, NonFiniteEstimate
 from ftc_gym.state import STATE_DIM
 
@@ -25,9 +25,6 @@ OPTIONAL = {"nis": False, "rows": True, "fused": True, "rejected": True}
 _UNITS = ("in", "in", "rad", "in/s", "in/s", "rad/s")
 _NAMES = ("x", "y", "theta", "xdot", "ydot", "thetadot")
 _LIMITS = np.array([np.inf if v is None else v for v in STATE_LIMITS])
-_BOUNDS = ", ".join(
-    f"|{_NAMES[j]}| <= {_LIMITS[j]:g} {_UNITS[j]}" for j in np.flatnonzero(np.isfinite(_LIMITS))
-)
 _RANGES = {  # the optional attributes' accepted values
     "nis": (lambda v: np.isfinite(v) & (v >= 0), "finite and >= 0"),
     "rows": (lambda v: (v >= 0) & (v <= 6), "a count in [0, 6]"),
@@ -127,17 +124,11 @@ def parse_estimator_start(value: Any, n: int | None = None) -> np.ndarray | None
     ``(n or 1, 6)``; anything else ``ValueError`` naming the option."""
     if value is None or (isinstance(value, str) and value == "truth"):
         return None
-    want = "(6,)" if n is None else f"(6,) or ({n}, 6)"
-    what = (
-        f"options['estimator_start'] must be 'truth' or a finite {want} mean [x, y, theta, "
-        f"xdot, ydot, thetadot] (in, rad, in/s, rad/s) with {_BOUNDS}, got {value!r}"
-    )
+    name = "options['estimator_start']"
     a = np.asarray(None if isinstance(value, str) else value)
-    if a.dtype.kind not in "iuf" or a.shape not in ((6,), (n or 1, 6)):
-        raise ValueError(what)
-    a = a.astype(np.float64)
-    if not (np.isfinite(a).all() and (np.abs(a) <= _LIMITS).all()):
-        raise ValueError(what)
+    if a.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must be 'truth' or a finite mean of real numbers, got {value!r}")
+    a = check_state(name, a, n, alternative="'truth' or ")
     out = np.empty((n or 1, STATE_DIM))
     out[:] = a
     return out
