@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from ftc_gym.config import EnvConfig, Timing
+from ftc_gym.estimation.metrics import METRIC_NAMES
 from ftc_gym.estimation.modes import MODES
 from ftc_gym.experiments import figures
 from ftc_gym.experiments.profiles import Profile, reference_periods
@@ -50,19 +51,8 @@ __all__ = [
     "OUTPUT_FILES",
 ]
 
-SUMMARY_METRICS = (
-    "rmse_x",
-    "rmse_y",
-    "rmse_xy",
-    "rmse_theta",
-    "rmse_xdot",
-    "rmse_ydot",
-    "rmse_thetadot",
-    "paper_xy",
-    "mean_nees",
-    "camera_fixes",
-    "final_position_error",
-)
+#: The episode metrics the summary averages: all but the mean NIS and the step count.
+SUMMARY_METRICS = tuple(m for m in METRIC_NAMES if m not in ("mean_nis", "steps"))
 CSV_FIELDS = (
     "experiment",
     "label",
