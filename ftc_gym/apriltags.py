@@ -22,9 +22,12 @@ give no position fix, so the DECODE field localizes on its two goal tags (20, 24
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+
+from ftc_gym._validate import check_coord, check_range, check_real
 
 __all__ = ["AprilTag", "TAG_LIBRARIES", "tag_library"]
 
@@ -48,14 +51,13 @@ class AprilTag:
         where = f"AprilTag {self.name!r}"
         if isinstance(self.id, bool) or not isinstance(self.id, int) or self.id < 0:
             raise ValueError(f"{where}: id must be an int >= 0, got {self.id!r}")
-        if not (isinstance(self.size, (int, float)) and 0.0 < self.size <= 100.0):
-            raise ValueError(f"{where}: size must be in (0, 100] in, got {self.size!r}")
+        check_range(f"{where}: size", self.size, 0.0, 100.0, low_open=True, unit="in")
         if (self.position is None) != (self.quaternion is None):
             raise ValueError(f"{where}: position and quaternion must be given together")
         if self.position is None:
             return
-        _finite(where, "position", self.position, 3)
-        q = _finite(where, "quaternion", self.quaternion, 4)
+        _numbers(f"{where}: position", self.position, 3, check_coord)
+        q = _numbers(f"{where}: quaternion", self.quaternion, 4, check_real)
         norm = math.sqrt(sum(v * v for v in q))
         if abs(norm - 1.0) > QUATERNION_TOLERANCE:
             raise ValueError(
@@ -100,14 +102,17 @@ class AprilTag:
         return math.asin(max(-1.0, min(1.0, float(self.normal[2]))))
 
 
-def _finite(where: str, name: str, value: object, n: int) -> tuple[float, ...]:
+def _numbers(
+    name: str, value: object, n: int, check: Callable[[str, object], float]
+) -> tuple[float, ...]:
+    """``value`` as ``n`` numbers, each passed by ``check`` (named ``name[i]``)."""
     try:
-        vals = tuple(float(v) for v in value)  # type: ignore[union-attr]
-    except (TypeError, ValueError):
-        raise ValueError(f"{where}: {name} must be {n} real numbers, got {value!r}") from None
-    if len(vals) != n or not all(math.isfinite(v) for v in vals):
-        raise ValueError(f"{where}: {name} must be {n} finite numbers, got {value!r}")
-    return vals
+        vals = tuple(value)  # type: ignore[arg-type]
+    except TypeError:
+        vals = ()
+    if len(vals) != n:
+        raise ValueError(f"{name} must be {n} numbers, got {value!r}")
+    return tuple(check(f"{name}[{i}]", v) for i, v in enumerate(vals))
 
 
 _FACES_PLUS_X = (0.5, -0.5, -0.5, 0.5)  # a tag on the -X wall (the audience wall)

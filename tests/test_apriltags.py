@@ -81,9 +81,11 @@ def test_decode_localizes_on_its_two_goal_tags_only() -> None:
         ({"size": 0.0}, r"size must be in \(0, 100\] in"),
         ({"quaternion": None}, r"position and quaternion must be given together"),
         ({"quaternion": (1.0, 0.0, 0.0, 0.1)}, r"quaternion \(w, x, y, z\) must have norm 1"),
-        ({"position": (0.0, math.nan, 1.0)}, r"position must be 3 finite numbers"),
-        ({"position": (0.0, 1.0)}, r"position must be 3 finite numbers"),
-        ({"position": "abc"}, r"position must be 3 real numbers"),
+        ({"position": (0.0, math.nan, 1.0)}, r"position\[1\] must be finite"),
+        ({"position": (0.0, 1e7, 1.0)}, r"position\[1\] must be in \[-1e\+06, 1e\+06\] in"),
+        ({"position": (0.0, 1.0)}, r"position must be 3 numbers"),
+        ({"position": "abc"}, r"position\[0\] must be a real number"),
+        ({"quaternion": 5}, r"quaternion must be 4 numbers"),
     ],
 )
 def test_bad_tags_name_the_parameter(kwargs: dict, needle: str) -> None:
