@@ -24,11 +24,16 @@ from setuptools.modified import newer_group
 
 CORE = "ftc_gym/_core"
 BINDING = f"{CORE}/_ftc_core.c"
-HEADERS = [f"{CORE}/{n}.h" for n in ("core", "kernels", "noise", "ziggurat", "pursuit")]
+HEADERS = [
+    f"{CORE}/{n}.h" for n in ("core", "filter_model", "kernels", "noise", "ziggurat", "pursuit")
+]
 ext = Extension(
     "ftc_gym._ftc_core",
     sources=[f"{CORE}/_ftc_core.pyx"]
-    + [f"{CORE}/{n}.c" for n in ("core", "simulate", "sense", "task", "ekf", "score", "pursuit")],
+    + [
+        f"{CORE}/{n}.c"
+        for n in ("core", "simulate", "sense", "task", "ekf", "ukf", "pf", "score", "pursuit")
+    ],
     include_dirs=[CORE, numpy.get_include()],
     define_macros=[("NPY_NO_DEPRECATED_API", "NPY_1_7_API_VERSION")],
     depends=HEADERS,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import math
 import sys
 from collections.abc import Sequence
@@ -13,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 from ftc_gym.agents.rl import ALGOS
 from ftc_gym.cli_env_kwargs import ENV_KWARGS_FORMS as _ENV_KWARGS_FORMS
 from ftc_gym.cli_env_kwargs import evaluation_overrides, parse_env_kwargs
+from ftc_gym.estimation.builtin import ESTIMATORS as ESTIMATOR_NAMES
 from ftc_gym.experiments.benchmark_rl import ENTRY_NAMES
 from ftc_gym.output import check_file, check_folder
 from ftc_gym.progress import slow_start_notice
@@ -196,10 +198,45 @@ def add_reproduce(sub: Any) -> None:
     )
     for flag, help_text in _PROFILE_FLAGS.values():
         r.add_argument(flag, action="store_true", help=help_text)
+    _estimator_flags(r, "every trial")
     r.add_argument("--no-figures", action="store_true", help="the two tables only")
     r.add_argument("--quick", action="store_true", help="few trials, for a look in seconds")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.set_defaults(run=run_reproduce)
+
+
+def _estimator_flags(p: Any, who: str) -> None:
+    """``--estimator NAME`` and ``--filter-config FILE``, for ``who``."""
+    p.add_argument(
+        "--estimator",
+        choices=ESTIMATOR_NAMES,
+        default=None,
+        help=f"the built-in estimator of {who} (default ekf, the paper's)",
+    )
+    p.add_argument(
+        "--filter-config",
+        default=None,
+        metavar="FILE",
+        help=f"the filter configuration of {who}: a JSON file of FilterConfig fields (what "
+        "ftc-gym tune writes) or a preset (paper, consistent); default the paper's",
+    )
+
+
+def _estimator_settings(args: argparse.Namespace) -> dict[str, Any]:
+    """The env keywords of ``--estimator`` and ``--filter-config`` (the file read and
+    checked here: a bad one is refused before anything runs)."""
+    from ftc_gym.config import filter_config_of
+
+    out: dict[str, Any] = {}
+    if args.estimator is not None:
+        out["estimator"] = args.estimator
+    if args.filter_config is not None:
+        try:
+            fc = filter_config_of(args.filter_config)
+        except (ValueError, FileNotFoundError) as exc:
+            raise ValueError(f"--filter-config: {exc}") from None
+        out["filter_config"] = json.loads(json.dumps(dataclasses.asdict(fc)))
+    return out
 
 
 def _check_backend(args: argparse.Namespace) -> None:
@@ -221,6 +258,7 @@ def run_reproduce(args: argparse.Namespace) -> int:
     try:
         check_folder(args.out, "--out")
         _check_backend(args)
+        est = _estimator_settings(args)
         start = (
             "starting Ray and its workers"
             if args.backend == "ray"
@@ -238,6 +276,8 @@ def run_reproduce(args: argparse.Namespace) -> int:
                 profile=profile_from_args(args),
                 backend=args.backend,
                 address=args.address,
+                estimator=est.get("estimator", "ekf"),
+                filter_config=est.get("filter_config"),
             )
     except (ValueError, ConnectionError) as exc:  # ConnectionError: --address
         return _fail("reproduce", exc)
@@ -524,6 +564,7 @@ def add_evaluate(sub: Any) -> None:
         "world times X (0: noise-free; the same as --env noise_scale=X); the "
         "policies' filters keep their own noise model",
     )
+    _estimator_flags(e, "every policy's env")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     e.set_defaults(run=run_evaluate)
 
@@ -541,7 +582,7 @@ def _evaluation_env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
         env_kwargs = merge_settings(
             evaluation_env_kwargs(conf_env_kwargs(args.conf_file)), env_kwargs
         )
-    return merge_settings(env_kwargs, given)
+    return merge_settings(env_kwargs, {**given, **_estimator_settings(args)})
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
@@ -666,8 +707,157 @@ def run_benchmark_rl(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- tune ----------------------------------------------------------------------------------
+def add_tune(sub: Any) -> None:
+    """``ftc-gym tune``: fit the filter's noise scales to consistency (needs the tune extra)."""
+    from ftc_gym.estimation.modes import MODES
+    from ftc_gym.experiments.tune import COSTS, DEFAULT_SCALES, SCALES
+
+    t = sub.add_parser(
+        "tune",
+        help="fit the filter's Q and R scales by minimising a consistency cost over a "
+        "batched Monte Carlo run (Optuna; needs the tune extra: pip install 'ftc_gym[tune]')",
+    )
+    t.add_argument(
+        "--out",
+        required=True,
+        help="output folder: filter_config.json, trials.json, report.md, cost.png",
+    )
+    for flag, low, default, what in (
+        ("--trials", 1, 50, "Optuna trials (default 50)"),
+        ("--robots", 1, 100, "robots per trial's Monte Carlo run (default 100)"),
+        ("--seed", 0, 0, "robot i uses seed + i in every trial, and the TPE sampler (default 0)"),
+    ):
+        t.add_argument(flag, type=_positive_int(flag, low), default=default, help=what)
+    t.add_argument(
+        "--start",
+        default=None,
+        metavar="FILE",
+        help="a filter config JSON (or a preset: paper, consistent) to start from (the "
+        "search is relative to it; default the paper's FilterConfig)",
+    )
+    t.add_argument(
+        "--estimator",
+        choices=ESTIMATOR_NAMES,
+        default="ekf",
+        help="the built-in estimator to tune (default ekf, the paper's)",
+    )
+    t.add_argument(
+        "--cost",
+        choices=COSTS,
+        default="nees",
+        help="nees: |log(ANEES/6)| (default); nis: |log(ANIS/rows per update)|, innovations "
+        "only; nees+nis: their sum",
+    )
+    t.add_argument(
+        "--mode", choices=MODES, default="model+odometry+camera", help="localization mode"
+    )
+    t.add_argument(
+        "--scales",
+        nargs="+",
+        choices=sorted(SCALES),
+        default=list(DEFAULT_SCALES),
+        help=f"the scale factors searched (default {' '.join(DEFAULT_SCALES)})",
+    )
+    t.add_argument(
+        "--episode-time",
+        type=_finite_float("--episode-time"),
+        default=15.0,
+        help="seconds per episode, a whole number of control periods (default 15)",
+    )
+    t.add_argument("--no-progress", action="store_true", help="no progress bar")
+    t.set_defaults(run=run_tune)
+
+
+def run_tune(args: argparse.Namespace) -> int:
+    """Run ``ftc-gym tune``; print the report."""
+    from ftc_gym.config import filter_config_of
+    from ftc_gym.experiments.tune import TuneSettings, tune
+    from ftc_gym.experiments.tune_report import report
+
+    try:
+        check_folder(args.out, "--out")
+        start = None if args.start is None else filter_config_of(args.start)
+        settings = TuneSettings(
+            trials=args.trials,
+            robots=args.robots,
+            seed=args.seed,
+            cost=args.cost,
+            mode=args.mode,
+            scales=tuple(args.scales),
+            episode_time=args.episode_time,
+            estimator=args.estimator,
+        )
+        doc = tune(args.out, settings, start=start, progress=not args.no_progress)
+    except (ValueError, FileNotFoundError, ImportError) as exc:
+        return _fail("tune", exc)
+    print(report(doc))
+    print(f"wrote {args.out}/filter_config.json, trials.json, report.md, cost.png")
+    return 0
+
+
 #: The subcommands: each adds its parser (which names its ``run_<command>``).
-COMMANDS = (add_reproduce, add_reference_check, add_train, add_evaluate, add_benchmark_rl)
+# -- compare-estimators ---------------------------------------------------------------------
+def add_compare_estimators(sub: Any) -> None:
+    """``ftc-gym compare-estimators``: estimators side by side on the same seeded runs."""
+    from ftc_gym.estimation.modes import MODES
+    from ftc_gym.experiments.compare import ESTIMATORS
+
+    c = sub.add_parser(
+        "compare-estimators",
+        help="estimators side by side on the same seeds (the peers need the peers extra)",
+    )
+    c.add_argument("--out", default="compare", help="output folder (default ./compare)")
+    c.add_argument(
+        "--trials", type=_positive_int("--trials", 2), default=100, help="runs per row (100)"
+    )
+    c.add_argument(
+        "--seed", type=_positive_int("--seed", 0), default=0, help="trial i uses seed + i (0)"
+    )
+    c.add_argument(
+        "--estimators",
+        default=",".join(ESTIMATORS),
+        help=f"comma-separated, among {', '.join(ESTIMATORS)} (default: all)",
+    )
+    c.add_argument(
+        "--modes", default=",".join(MODES), help="comma-separated localization modes (all)"
+    )
+    c.add_argument("--no-figures", action="store_true", help="no error_bounds.png")
+    c.add_argument("--no-progress", action="store_true", help="no progress bar")
+    c.set_defaults(run=run_compare_estimators)
+
+
+def run_compare_estimators(args: argparse.Namespace) -> int:
+    """Run ``ftc-gym compare-estimators``; print where the tables went."""
+    from ftc_gym.experiments.compare import check_estimators, check_modes, compare_estimators
+
+    try:
+        check_folder(args.out, "--out")
+        names, modes = check_estimators(args.estimators), check_modes(args.modes)
+        res = compare_estimators(
+            out=args.out,
+            trials=args.trials,
+            seed=args.seed,
+            estimators=names,
+            modes=modes,
+            figures_on=not args.no_figures,
+            progress=not args.no_progress,
+        )
+    except (ValueError, ImportError) as exc:  # ImportError: a peer without its extra
+        return _fail("compare-estimators", exc)
+    print(f"wrote {res['out']}/table.md, results.json in {res['elapsed_s']:.1f} s")
+    return 0
+
+
+COMMANDS = (
+    add_reproduce,
+    add_reference_check,
+    add_train,
+    add_evaluate,
+    add_benchmark_rl,
+    add_compare_estimators,
+    add_tune,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -8,7 +8,10 @@ value raises ``ValueError`` naming the parameter and the accepted range.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+import os
+import pathlib
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -615,6 +618,22 @@ class FilterConfig:
     - ``period`` (s): the filter's prediction step, for Q and eq. 25; None (default) is
       the control period. The reference code's period sweep advances the truth by whole
       milliseconds per filter step while its filter integrates over the nominal period.
+
+    Options beyond the paper (the defaults keep every number of the paper's filter):
+
+    - ``prediction``: ``"paper"`` moves the pose for the whole period with the previous
+      step's velocity (eq. 25); ``"substep"`` predicts in the truth's own steps
+      (``TimingConfig.dt``): the first with the previous velocity, the rest with the new
+      wheel speeds' (eq. 24), Q of eq. 26 of one sub-step added at each. Every estimator.
+    - ``gate``: None (default), or a quantile in (0, 1): a camera fix whose NIS exceeds
+      that quantile of chi-square with its row count is not fused (counted in
+      ``info["camera_gated"]`` and the summary's ``gated_fixes``). Every estimator.
+    - ``ukf_alpha``, ``ukf_beta``, ``ukf_kappa``: the UKF's scaled sigma points (Van der
+      Merwe 2004; the spread is ``alpha^2 (n + kappa) - n`` around n = 6).
+    - ``particles`` (count), ``resample_threshold`` (fraction of the particles; systematic
+      resampling when the effective sample size falls below it), ``roughening`` (the
+      constant K of Gordon et al. 1993's roughening after a resampling, 0: none): the
+      particle filter's.
     """
 
     position_var_rate: float = 0.002
@@ -629,6 +648,14 @@ class FilterConfig:
     wrap_innovation: bool = True
     jacobian_at: str = "previous"
     period: float | None = None
+    prediction: str = "paper"
+    gate: float | None = None
+    ukf_alpha: float = 1e-3
+    ukf_beta: float = 2.0
+    ukf_kappa: float = 0.0
+    particles: int = 512
+    resample_threshold: float = 0.5
+    roughening: float = 0.0
 
     def __post_init__(self) -> None:
         # Q's variances keep P positive definite (NEES defined) even with P0 = 0
@@ -671,18 +698,129 @@ class FilterConfig:
             )
         if self.period is not None:
             _positive(self, "FilterConfig", "period", unit="s")
+        self._check_options()
+
+    def _check_options(self) -> None:
+        """The options beyond the paper (prediction, gate, UKF, PF)."""
+        if self.prediction not in PREDICTIONS:
+            raise ValueError(
+                f"FilterConfig.prediction must be one of {PREDICTIONS}, got {self.prediction!r}"
+            )
+        if self.gate is not None:
+            g = check_range(
+                "FilterConfig.gate (a chi-square quantile, or None)",
+                self.gate,
+                0.0,
+                1.0,
+                low_open=True,
+                high_open=True,
+            )
+            object.__setattr__(self, "gate", g)
+        object.__setattr__(
+            self, "ukf_alpha", check_range("FilterConfig.ukf_alpha", self.ukf_alpha, 1e-6, 10.0)
+        )
+        object.__setattr__(
+            self, "ukf_beta", check_range("FilterConfig.ukf_beta", self.ukf_beta, 0.0, 100.0)
+        )
+        kappa = check_range("FilterConfig.ukf_kappa", self.ukf_kappa, -5.9, 100.0)
+        object.__setattr__(self, "ukf_kappa", kappa)
+        if (
+            isinstance(self.particles, bool)
+            or not isinstance(self.particles, (int, np.integer))
+            or not 1 <= self.particles <= 1_000_000
+        ):
+            raise ValueError(
+                "FilterConfig.particles must be an int in [1, 1000000] (particles per robot), "
+                f"got {self.particles!r}"
+            )
+        object.__setattr__(self, "particles", int(self.particles))
+        frac = check_range(
+            "FilterConfig.resample_threshold (fraction of the particles)",
+            self.resample_threshold,
+            0.0,
+            1.0,
+        )
+        object.__setattr__(self, "resample_threshold", frac)
+        object.__setattr__(
+            self, "roughening", check_range("FilterConfig.roughening", self.roughening, 0.0, 10.0)
+        )
 
     def period_for(self, control_period: float) -> float:
         """The filter's prediction step (s): :attr:`period`, or the control period."""
         return control_period if self.period is None else self.period
 
 
-def filter_config_of(value: FilterConfig | dict[str, Any] | None) -> FilterConfig:
-    """A :class:`FilterConfig` from itself, a dict of its fields (a spec's JSON) or None."""
+#: FilterConfig.prediction's choices: the paper's one-step prediction, or the truth's steps.
+PREDICTIONS = ("paper", "substep")
+
+
+def filter_config_presets() -> dict[str, FilterConfig]:
+    """The named :class:`FilterConfig` presets ``filter_config=`` accepts:
+
+    - ``"paper"``: the paper's filter as the paper tunes it (the defaults).
+    - ``"consistent"``: the paper's noise model with the sub-stepped prediction
+      (``prediction="substep"``): the filter then moves like the truth and adds its
+      noise where the truth does, and its ANEES lies inside the 95 % band on the accuracy
+      path (measured by ``ftc-gym compare-estimators``; docs/estimators.md).
+    """
+    return {"paper": FilterConfig(), "consistent": FilterConfig(prediction="substep")}
+
+
+def filter_config_of(
+    value: FilterConfig | dict[str, Any] | str | os.PathLike | None,
+) -> FilterConfig:
+    """A :class:`FilterConfig` from itself, a dict of its fields (a spec's JSON), a preset's
+    name (:func:`filter_config_presets`), a JSON file of its fields (what ``ftc-gym tune``
+    writes; a path ending in ``.json`` or naming a file: :func:`read_filter_config`) or
+    None (the paper's)."""
     if value is None:
         return FilterConfig()
     if isinstance(value, dict):
         return from_dict(FilterConfig, value, "filter_config")
+    if isinstance(value, (str, os.PathLike)):
+        return _filter_config_named(value)
     if not isinstance(value, FilterConfig):
-        raise ValueError(f"filter_config must be a FilterConfig or a dict, got {value!r}")
+        raise ValueError(
+            f"filter_config must be a FilterConfig, a dict, a preset name "
+            f"{tuple(filter_config_presets())} or a JSON file, got {value!r}"
+        )
     return value
+
+
+def _filter_config_named(value: str | os.PathLike) -> FilterConfig:
+    """The preset named ``value``, or the FilterConfig in the JSON file ``value``."""
+    presets = filter_config_presets()
+    if isinstance(value, str) and value in presets:
+        return presets[value]
+    path = pathlib.Path(value)
+    if path.suffix != ".json" and not path.is_file():
+        raise ValueError(
+            f"filter_config {str(value)!r} is neither a preset {tuple(presets)} nor a JSON file"
+        )
+    return read_filter_config(path)
+
+
+def read_filter_config(path: str | os.PathLike[str]) -> FilterConfig:
+    """The :class:`FilterConfig` in a JSON file (an object of its fields, as
+    ``ftc-gym tune`` writes ``filter_config.json``). ``FileNotFoundError`` for a missing
+    file, ``ValueError`` naming the file for one that is not such an object."""
+    p = pathlib.Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise FileNotFoundError(f"filter config file {str(p)!r} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"filter config file {str(p)!r} cannot be read: {exc}") from None
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"filter config file {str(p)!r} is not JSON: {exc}") from None
+    if not isinstance(value, dict):
+        raise ValueError(
+            f"filter config file {str(p)!r} must hold a JSON object of FilterConfig's "
+            f"fields, got {type(value).__name__}"
+        )
+    try:
+        return filter_config_of(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"filter config file {str(p)!r}: {exc}") from None

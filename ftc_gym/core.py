@@ -76,6 +76,8 @@ __all__ = [
     "TASK_DTYPE",
     "FILTER_PARAMS_DTYPE",
     "EKF_DTYPE",
+    "PARTICLE_DTYPE",
+    "PF_STATE_DTYPE",
     "SCORE_DTYPE",
     "FEATURE_PARAMS_DTYPE",
     "FEATURES_DTYPE",
@@ -99,6 +101,8 @@ ROBOT_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_robot"]
 PACKET_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_packet"]
 TASK_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_task"]
 FILTER_PARAMS_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_filter_params"]
+PARTICLE_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_particle"]
+PF_STATE_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_pf_state"]
 EKF_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_ekf"]
 SCORE_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_score"]
 FEATURE_PARAMS_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_feature_params"]
@@ -118,6 +122,8 @@ ACCUMULATOR_FIELDS = (
     "nis_sum",
     "nis_dof",
     "nis_steps",
+    "gated",
+    "nees_inside",
 )
 
 # the readings of sensor_limits() whose bounds the params carry
@@ -379,6 +385,44 @@ def score_accumulators(score: np.ndarray) -> np.ndarray:
     return out
 
 
+#: The built-in estimators by name, in the C core's order (enum ftc_estimator_kind).
+ESTIMATOR_KINDS = ("ekf", "ukf", "pf")
+
+
+def _prediction(fp: np.ndarray, env: EnvConfig, flt: FilterConfig) -> None:
+    """The prediction's sub-steps, their length and Q of eq. 26 for one sub-step:
+    ``FilterConfig.prediction`` "paper" takes one step of the filter period, "substep"
+    the truth's steps (``TimingConfig.dt``) within it (at least one)."""
+    period = flt.period_for(env.timing.control_period)
+    substeps = 1
+    if flt.prediction == "substep":
+        substeps = max(1, round(period / env.timing.dt))
+    dt = period / substeps
+    fp["substeps"] = substeps
+    fp["dt"] = dt
+    q = np.zeros((6, 6))
+    process_covariance(dt, flt.position_var_rate, flt.velocity_var, q)  # eq. 26
+    fp["process_cov"] = q
+
+
+def _estimator_options(fp: np.ndarray, flt: FilterConfig, estimator: str) -> None:
+    """The estimator's kind, the camera gate's thresholds and the UKF's and PF's settings."""
+    if estimator not in ESTIMATOR_KINDS:
+        raise ValueError(f"estimator must be one of {ESTIMATOR_KINDS}, got {estimator!r}")
+    fp["kind"] = ESTIMATOR_KINDS.index(estimator)
+    if flt.gate is not None:
+        from ftc_gym.estimation.consistency import chi2_quantile
+
+        fp["gate"] = 1
+        fp["gate_threshold"] = [0.0] + [chi2_quantile(flt.gate, k) for k in (1, 2, 3)]
+    fp["ukf_alpha"] = flt.ukf_alpha
+    fp["ukf_beta"] = flt.ukf_beta
+    fp["ukf_kappa"] = flt.ukf_kappa
+    fp["particles"] = flt.particles if estimator == "pf" else 0
+    fp["resample_fraction"] = flt.resample_threshold
+    fp["roughening"] = flt.roughening
+
+
 @dataclass(frozen=True)
 class CoreFilterModel:
     """The estimator's and the task features' constants for the C core, read-only: one
@@ -399,41 +443,31 @@ class CoreFilterModel:
         mode: str,
         truth_observation: bool = False,
         readings_float32: bool = True,
+        estimator: str = "ekf",
     ) -> CoreFilterModel:
-        """The constants of the paper's EKF and of the policy features.
+        """The constants of a built-in estimator and of the policy features.
 
         ``mode``: one of :data:`ftc_gym.estimation.modes.MODES`. ``readings_float32``: the
         filter reads the packet's encoder and camera readings rounded to float32, as the
         envs' raw observation carries them (float32), so a filter on the observation
-        and one on the packet agree bit for bit.
+        and one on the packet agree bit for bit. ``estimator``: one of
+        :data:`ESTIMATOR_KINDS` (the C filter that reads these constants).
         """
         world = CoreModel.from_config(env)
         fp = np.zeros((), dtype=FILTER_PARAMS_DTYPE)
         fp["mode"] = mode_id(mode)
         fp["n_images"] = world.images.shape[0]
-        if flt.camera_gating not in ("true", "predicted"):
-            raise ValueError(
-                f"flt.camera_gating must be 'true' or 'predicted', got {flt.camera_gating!r}"
-            )
-        if flt.jacobian_at not in ("previous", "predicted"):
-            raise ValueError(
-                f"flt.jacobian_at must be 'previous' or 'predicted', got {flt.jacobian_at!r}"
-            )
         fp["gate_predicted"] = 1 if flt.camera_gating == "predicted" else 0
         fp["wrap_innovation"] = 1 if flt.wrap_innovation else 0
         fp["jacobian_predicted"] = 1 if flt.jacobian_at == "predicted" else 0
         fp["readings_float32"] = 1 if readings_float32 else 0
-        dt = flt.period_for(env.timing.control_period)
-        fp["dt"] = dt
         fp["encoder_slope"] = flt.encoder_slope
         fp["encoder_floor"] = flt.encoder_floor
         fp["camera_slope"] = flt.camera_slope
         fp["camera_floor"] = flt.camera_floor
         fp["half_fov"] = env.camera.half_fov
         fp["initial_variance"] = np.asarray(flt.initial_variance, dtype=np.float64)
-        q = np.zeros((6, 6))
-        process_covariance(dt, flt.position_var_rate, flt.velocity_var, q)  # eq. 26
-        fp["process_cov"] = q
+        _prediction(fp, env, flt)
         e = np.ascontiguousarray(encoder_matrix(env.geometry))
         h = np.zeros((6, 6))
         measurement_jacobian(e, h)  # eq. 33
@@ -441,6 +475,7 @@ class CoreFilterModel:
         fp["wheel_matrix"] = wheel_matrix(env.geometry)  # eq. 23
         fp["encoder_matrix"] = e  # eq. 30
         fp["encoder_inverse"] = np.linalg.inv(e)
+        _estimator_options(fp, flt, estimator)
         tp = np.zeros((), dtype=FEATURE_PARAMS_DTYPE)
         tp["n_path_points"] = world.path.shape[0]
         tp["truth_observation"] = 1 if truth_observation else 0

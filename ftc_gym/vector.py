@@ -140,6 +140,8 @@ class FTCMecanumVectorEnv(VectorEnv):
                 self._loc.threads = nt
         #: the estimator behind the observation (None with observation="raw")
         self.estimator = None if self._loc is None else self._loc.estimator
+        #: its name: a built-in's (``"ekf"``, ``"ukf"``, ``"pf"``), else its class's
+        self.estimator_name = None if self._loc is None else self._loc.estimator_name
         # the observation is the whole policy feature vector (built in one binding pass)
         self._full = (
             self._loc is not None
@@ -235,7 +237,11 @@ class FTCMecanumVectorEnv(VectorEnv):
         self._ready = True
         self._autoreset[mask] = False
         obs = self._observation()
-        return obs, self._info()
+        info = self._info()
+        if self._loc is not None:  # which estimator runs, per sub-env as every entry
+            info["estimator"] = np.full(n, self._loc.estimator_name, dtype=object)
+            info["_estimator"] = np.ones(n, dtype=np.bool_)
+        return obs, info
 
     def _reset_one(
         self,
@@ -268,7 +274,7 @@ class FTCMecanumVectorEnv(VectorEnv):
         ``mean0`` (``(N, 6)``; None: the truth)."""
         self._sim.reset(mask)
         if self._loc is not None:
-            self._loc.reset(mask, mean0)
+            self._loc.reset(mask, mean0, rngs=self._rngs)
 
     # -- step ------------------------------------------------------------------------
     def step(
@@ -345,6 +351,10 @@ class FTCMecanumVectorEnv(VectorEnv):
         if self._fast_restart and loc is not None and loc.native:
             start, progress = self._start
             pipe = loc.pipeline()
+            seed = getattr(loc.estimator, "seed", None)
+            if seed is not None:
+                rows = np.flatnonzero(select)
+                seed(rows, [self._rngs[i] for i in rows.tolist()])
             pipe.restart(select, self._rngs, start, progress, loc.initial_variance, outs)
             return
         idx = np.flatnonzero(select)  # few: integer indexing is the cheap kind
@@ -478,6 +488,9 @@ class FTCMecanumVectorEnv(VectorEnv):
         rows = [sim.robots, sim.packets, sim.tasks, sim.readings, sim.outcomes]
         if loc is not None:
             rows += [loc.ekf, loc.score, loc.features]
+            pf = getattr(loc.estimator, "pf", None)
+            if loc.native and pf is not None:  # the particle filter's own state
+                rows += [pf, loc.estimator.particles.reshape(self.num_envs, -1)]
         return tuple(rows)
 
     # -- accessors -------------------------------------------------------------------

@@ -13,6 +13,11 @@ arrays (which outputs differ) and a small sample of the values (how large the di
 is): a few values spread over every sampled array (a rollout samples every 100th step,
 its last step and its resets).
 
+Fields added to a struct after its digests were recorded (:data:`ADDED_FIELDS`) are left
+out of the hash: the digest still pins every field it pinned, bit for bit, and the new
+fields have their own tests. Record mode keeps leaving them out, so the digests keep
+meaning "the fields the numba kernels had".
+
 Record mode (``FTC_GOLDEN_RECORD=1``) rewrites the entries of the tests that run, from
 the C path. Regenerate only when a change is MEANT to alter results, and say so in the
 commit::
@@ -30,7 +35,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.lib.recfunctions as rfn
 import pytest
+
+from ftc_gym import _ftc_core
+from ftc_gym.estimation.metrics import METRIC_NAMES
 
 GOLDEN = Path(__file__).parent / "golden" / "core.json"
 #: ``FTC_GOLDEN_RECORD=1``: write the digests instead of checking them.
@@ -40,6 +49,47 @@ RECORD = os.environ.get("FTC_GOLDEN_RECORD", "") not in ("", "0")
 SAMPLE = 6
 #: a rollout samples every this many steps, its last step and its resets
 EVERY = 100
+
+
+#: Per C struct, the fields added after its digests were recorded (issue 24: the
+#: estimators by name, the camera gate, the sub-stepped prediction, consistency counts).
+ADDED_FIELDS: dict[str, tuple[str, ...]] = {
+    "ftc_filter_params": (
+        "kind",
+        "substeps",
+        "gate",
+        "gate_threshold",
+        "ukf_alpha",
+        "ukf_beta",
+        "ukf_kappa",
+        "particles",
+        "resample_fraction",
+        "roughening",
+    ),
+    "ftc_ekf": ("gated",),
+    "ftc_score": ("gated", "nees_inside"),
+}
+
+
+#: The ``info["localization"]`` metrics when the digests (here and in golden_rollouts.py)
+#: were recorded: METRIC_NAMES' first 13 (rmse_x .. final_position_error).
+RECORDED_METRICS = 13
+#: The metrics added after them (issue 24: consistency and gating), left out.
+ADDED_METRICS = frozenset(METRIC_NAMES[RECORDED_METRICS:])
+
+#: The metric accumulators' columns when the digests were recorded (A_SQ .. A_NIS_N of
+#: ftc_gym.estimation.metrics; issue 24 appended the gate's and the NEES band's counts).
+RECORDED_ACCUMULATORS = 13
+
+
+def recorded_fields(a: np.ndarray) -> np.ndarray:
+    """``a`` without the fields of :data:`ADDED_FIELDS` (packed: the bytes the struct had
+    when its digests were recorded, the new fields being appended at its end)."""
+    for type_name, added in ADDED_FIELDS.items():
+        if a.dtype == _ftc_core.DTYPES[type_name]:
+            kept = [f for f in a.dtype.names if f not in added]
+            return rfn.repack_fields(a[kept])
+    return a
 
 
 def sampled(k: int, steps: int) -> bool:
@@ -62,7 +112,7 @@ class Digest:
         structured one too); ``sample``: keep a few of its values (of each field of a
         structured array; raw uint64 generator words are never sampled: a relative
         difference of them means nothing)."""
-        a = np.ascontiguousarray(values)
+        a = np.ascontiguousarray(recorded_fields(np.asarray(values)))
         if a.dtype.hasobject:
             raise TypeError(f"{name}: object arrays have no stable bytes")
         fields = ",".join(a.dtype.names or ())

@@ -2,7 +2,9 @@
 
 - Bit-level comparison: :func:`bits`, :func:`assert_bits_equal` (no tolerance; -0.0 and
   0.0 differ).
-- :func:`driving_actions`: the smooth seeded commands the filter and core tests drive with.
+- :func:`simulator`, :func:`driving_actions` and :func:`drop_readings`: the C simulator's
+  robots started as the core tests' batches, the smooth seeded commands the filter and
+  core tests drive with, and the readings the filter tests drop now and then.
 - Bad ``out`` arguments of the functions that write results (``reproduce``,
   ``reference_check``): :func:`bad_out`, :func:`listing`, :data:`UNWRITABLE`.
 """
@@ -13,6 +15,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _digest import random_start
+
+from ftc_gym.config import EnvConfig
+from ftc_gym.core import CoreSimulator
 
 
 def bits(a: np.ndarray) -> np.ndarray:
@@ -32,6 +38,18 @@ def assert_bits_equal(c: np.ndarray, ref: np.ndarray, what: str) -> None:
         )
 
 
+def simulator(config: EnvConfig, n: int, seed: int) -> CoreSimulator:
+    """``n`` robots of the core tests' batches (:func:`_digest.random_start`, drawn from
+    ``default_rng(seed)``, which also seeds each robot's noise), reset."""
+    rng = np.random.default_rng(seed)
+    sim = CoreSimulator(config, n)
+    for i in range(n):
+        state, progress = random_start(i, config, rng)
+        sim.start_robot(i, state, progress, rng)
+    sim.reset()
+    return sim
+
+
 def driving_actions(k: int, n: int) -> np.ndarray:
     """Smooth commands: robot i drives curves of its own (some straight out of the field,
     some turning on the spot past the images), a quarter stands still."""
@@ -42,6 +60,19 @@ def driving_actions(k: int, n: int) -> np.ndarray:
     a[i[:, 0] % 8 == 2] = 1.1  # full speed ahead, clipped to 1
     a[i[:, 0] % 8 == 3] = [-0.6, 0.6, -0.6, 0.6]  # turn on the spot
     return a
+
+
+def drop_readings(p: np.ndarray, k: int) -> None:
+    """In place, at step ``k`` of the packets ``p`` (one per robot): now and then (``k % 13
+    == 5``) one or two encoder readings go missing, and a camera fix of image 0 with one
+    entry missing is reported."""
+    n = p.shape[0]
+    if k % 13 == 5:
+        p["encoders"][k % n, k % 3] = np.nan
+        p["encoders"][(k + 2) % n, [k % 3, (k + 1) % 3]] = np.nan
+        p["camera"][(k + 1) % n, k % 3] = np.nan
+        p["camera_valid"][(k + 1) % n] = 1
+        p["image"][(k + 1) % n] = 0
 
 
 #: A location no one can write, root included (Linux).

@@ -24,10 +24,16 @@ from typing import Any
 
 import gymnasium
 import numpy as np
+from _digest import ADDED_METRICS
 
 import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
 
 GOLDEN = Path(__file__).parent / "golden" / "golden.json"
+#: ``info`` keys added after the returns were recorded (issue 24: the camera gate and
+#: the estimator's name), left out of the digests, which keep pinning every entry they
+#: pinned; the new keys have their own tests.
+ADDED_INFO = frozenset({"camera_gated", "_camera_gated", "estimator", "_estimator"})
+
 MODES = ("model", "odometry", "model+odometry", "model+odometry+camera")
 STEPS = 1500
 
@@ -77,7 +83,8 @@ def single_env(mode: str) -> dict[str, Any]:
         rec["cov"].append(info["covariance_diag"])
         if term or trunc:
             break
-    rec["summary"] = [[float(v) for v in info["localization"].values()]]
+    loc = info["localization"]
+    rec["summary"] = [[float(v) for k, v in loc.items() if k not in ADDED_METRICS]]
     return _pack(rec)
 
 
@@ -107,7 +114,7 @@ def reproduce_summary() -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as d:
         res = reproduce(out=d, trials=10, figures_on=False, progress=False, ablation=False)
     s = res["summary"]
-    flat = [[s[m][k]["mean"], s[m][k]["sem"]] for m in s for k in s[m]]
+    flat = [[s[m][k]["mean"], s[m][k]["sem"]] for m in s for k in s[m] if k not in ADDED_METRICS]
     return _pack({"summary": flat})
 
 
@@ -115,7 +122,13 @@ def _hash_value(h: Any, v: Any, path: str = "") -> None:
     """Feed ``v`` into ``h``: dicts by sorted key, arrays by dtype, shape and bytes (object
     arrays element by element), anything else by its type's name and repr."""
     if isinstance(v, dict):
-        for k in sorted(v):
+        if path.endswith("/localization"):
+            added = ADDED_METRICS
+        elif path in ("", "/final_info"):
+            added = ADDED_INFO
+        else:
+            added = frozenset()
+        for k in sorted(set(v) - added):
             h.update(f"{path}/{k}".encode())
             _hash_value(h, v[k], f"{path}/{k}")
     elif isinstance(v, np.ndarray):

@@ -247,6 +247,8 @@ FOLDER_COMMANDS = {
     "train": ["train", "--timesteps", "64", "--no-progress"],
     "evaluate": ["evaluate", "--policy", "pure-pursuit", "--episodes", "1", "--no-progress"],
     "benchmark-rl": ["benchmark-rl", "--quick", "--no-progress"],
+    "compare-estimators": ["compare-estimators", "--trials", "2", "--no-progress"],
+    "tune": ["tune", "--trials", "2", "--robots", "2", "--no-progress"],
 }
 
 
@@ -257,9 +259,18 @@ def no_work(monkeypatch: pytest.MonkeyPatch) -> None:
     def never(*args: Any, **kwargs: Any) -> Any:
         raise AssertionError("the command started its work before checking --out")
 
-    from ftc_gym.experiments import benchmark_rl, evaluation, reference_loop, reproduce
+    from ftc_gym.experiments import (
+        benchmark_rl,
+        compare,
+        evaluation,
+        reference_loop,
+        reproduce,
+        tune,
+    )
 
     monkeypatch.setattr(reproduce, "reproduce", never)
+    monkeypatch.setattr(compare, "compare_estimators", never)
+    monkeypatch.setattr(tune, "tune", never)
     monkeypatch.setattr(reference_loop, "reference_check", never)
     monkeypatch.setattr(evaluation, "evaluate", never)
     monkeypatch.setattr(benchmark_rl, "benchmark_rl", never)
@@ -333,7 +344,15 @@ def subparsers() -> dict[str, argparse.ArgumentParser]:
 
 def test_every_option_has_help() -> None:
     parsers = subparsers()
-    assert set(parsers) == {"reproduce", "reference-check", "train", "evaluate", "benchmark-rl"}
+    assert set(parsers) == {
+        "reproduce",
+        "reference-check",
+        "train",
+        "evaluate",
+        "benchmark-rl",
+        "compare-estimators",
+        "tune",
+    }
     for name, p in parsers.items():
         for action in p._actions:
             if action.option_strings and action.dest != "help":

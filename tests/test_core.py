@@ -33,7 +33,9 @@ from ftc_gym.core import (
     OUTCOME_DTYPE,
     PACKET_DTYPE,
     PARAMS_DTYPE,
+    PARTICLE_DTYPE,
     PATH_POINT_DTYPE,
+    PF_STATE_DTYPE,
     REWARD_PARAMS_DTYPE,
     ROBOT_DTYPE,
     SCORE_DTYPE,
@@ -62,6 +64,8 @@ DTYPES = {
     "ftc_outcome": OUTCOME_DTYPE,
     "ftc_pursuit_params": PURSUIT_PARAMS_DTYPE,
     "ftc_pursuit": PURSUIT_DTYPE,
+    "ftc_particle": PARTICLE_DTYPE,
+    "ftc_pf_state": PF_STATE_DTYPE,
 }
 KIND = {"f": np.float64, "i": np.int64, "u": np.uint64}
 

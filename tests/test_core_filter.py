@@ -17,7 +17,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _digest import Digest, random_start, sampled
+from _digest import (
+    ADDED_METRICS,
+    RECORDED_ACCUMULATORS,
+    Digest,
+    random_start,
+    recorded_fields,
+    sampled,
+)
 from conftest import assert_bits_equal, driving_actions
 from test_core import DTYPES
 
@@ -115,7 +122,7 @@ class FilterRun:
             digest.add(name, e[name], sample)
         digest.add("error", s["error"], sample)
         digest.add("nees", s["nees"], sample)
-        digest.add("accumulators", score_accumulators(s), sample)
+        digest.add("accumulators", score_accumulators(s)[:, :RECORDED_ACCUMULATORS], sample)
         digest.add("obs progress", ft["progress"], sample)
         digest.add("observation", ft["obs"], sample)
 
@@ -240,7 +247,7 @@ def test_filter_bit_identical_to_localize_step(
             run.start(sel)
             run.record(digest, True)
     summary = run.summaries()
-    for key in sorted(summary):
+    for key in sorted(set(summary) - ADDED_METRICS):
         digest.add(f"summary {key}", summary[key])
     # the run exercised what it compares
     assert (fused > 100) == (mode == "model+odometry+camera")
@@ -323,7 +330,8 @@ def test_filter_updates_with_covariances_not_positive_definite(
             flt.step()
         except NonFiniteEstimate as e:
             raised.append(e.robot)
-        digest.add("ekf", ekf.view(np.uint8).reshape(n, -1), sample=False)
+        recorded = np.ascontiguousarray(recorded_fields(ekf))
+        digest.add("ekf", recorded.view(np.uint8).reshape(n, -1), sample=False)
         digest.add("mean", ekf["mean"], sample=k == 4)
     bad = ekf["bad"] > 0
     assert bad[cam_bad].mean() > 0.5 and not bad[~cam_bad].any()

@@ -7,26 +7,29 @@ states each localization mode. The C :class:`PaperEKF` runs the same equations i
 3-state blocks with its own sums. Both filter the same packets of robots of the C
 simulator driving about (with readings dropped now and then); mean, covariance,
 innovation, NIS and the counts must agree after every step, to rounding.
+
+The options beyond the paper are stated here too: ``prediction="substep"`` (the
+prediction in the truth's 1 ms steps, Q of eq. 26 of one sub-step added at each) and the
+camera's chi-square ``gate`` (the NIS of the fix alone against the predicted pose, over
+``chi2_quantile(gate, 3)``: not fused). The gated configs see outliers: camera fixes
+shifted by up to 6 in and 0.3 rad every third step.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterator
 
 import numpy as np
 import pytest
-from _digest import random_start
-from conftest import driving_actions
+from conftest import driving_actions, drop_readings, simulator
 
 from ftc_gym.config import Camera, EnvConfig, FilterConfig
-from ftc_gym.core import CoreSimulator
 from ftc_gym.estimation import models
-from ftc_gym.estimation.ekf import ExtendedKalmanFilter
+from ftc_gym.estimation.consistency import chi2_quantile
+from ftc_gym.estimation.ekf import ExtendedKalmanFilter, ekf_update
 from ftc_gym.estimation.modes import MODES
 from ftc_gym.estimation.paper_ekf import PaperEKF
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix
-from ftc_gym.sensors import camera_select
 
 RTOL = 1e-9  # the two filters' sums differ in order and in the blocks: rounding only
 
@@ -43,6 +46,9 @@ CONFIGS = {
             period=0.0117,
         ),
     ),
+    "substep": lambda: (EnvConfig(), FilterConfig(prediction="substep")),
+    "gated": lambda: (EnvConfig(), FilterConfig(gate=0.99)),
+    "substep_gated": lambda: (EnvConfig(), FilterConfig(prediction="substep", gate=0.99)),
 }
 
 
@@ -55,7 +61,13 @@ class OracleFilter:
         self.flt = flt
         self.mode = mode
         self.float32 = float32
-        self.dt = flt.period_for(config.timing.control_period)  # s
+        period = flt.period_for(config.timing.control_period)  # s
+        # "substep": the truth's own steps within the period
+        self.substeps = round(period / config.timing.dt) if flt.prediction == "substep" else 1
+        self.substeps = max(1, self.substeps)
+        self.dt = period / self.substeps  # s, one sub-step
+        # the largest NIS of a camera fix (3 rows) that the gate lets through
+        self.gate_threshold = None if flt.gate is None else chi2_quantile(flt.gate, 3)
         self.wheel_matrix = np.ascontiguousarray(wheel_matrix(config.geometry))  # eq. 23
         self.encoder_matrix = np.ascontiguousarray(encoder_matrix(config.geometry))  # eq. 30
         self.images = config.field.images_array  # (K, 4): x1, y1, x2, y2 (in)
@@ -79,9 +91,8 @@ class OracleFilter:
 
     def jacobian(self, x: np.ndarray, _wheels: np.ndarray) -> np.ndarray:
         """A of eq. 27 at x (eq. 17), or at the predicted heading (the reference code's)."""
-        theta = x[2] + self.dt * x[5] if self.flt.jacobian_at == "predicted" else x[2]
         A = np.empty((6, 6))
-        models.state_jacobian_at(x, theta, self.dt, A)
+        models.filter_jacobian(x, self.dt, self.flt.jacobian_at, A)
         return A
 
     def hx(self, x: np.ndarray) -> np.ndarray:
@@ -91,22 +102,22 @@ class OracleFilter:
         return out
 
     def step(self, packet: np.void) -> dict:
-        """Predict with the packet's wheel speeds, update with its readings as the mode
-        says; returns the step's ``rows``, ``fused`` and ``rejected`` counts."""
+        """Predict with the packet's wheel speeds (in ``substeps`` sub-steps), gate the
+        camera fix, update with the readings as the mode says; returns the step's
+        ``rows``, ``fused``, ``rejected`` and ``gated`` counts."""
         ekf = self.ekf
-        ekf.predict(self.fx, self.jacobian, np.array(packet["wheels"], dtype=np.float64))
-        z = np.concatenate([packet["camera"], packet["encoders"]]).astype(np.float64)
-        if self.float32:  # as the envs' raw observation carries the readings
-            z = z.astype(np.float32).astype(np.float64)
-        mask = np.zeros(6, dtype=np.bool_)
-        mask[3:] = np.isfinite(z[3:])
-        rejected = int((~mask[3:]).sum())
-        image = self.camera_image(packet, ekf.x)
-        if image >= 0:
-            rejected += int((~np.isfinite(z[:3])).sum())
-            if not np.isfinite(z[:3]).all():
-                image = -1
-            mask[:3] = image >= 0
+        wheels = np.array(packet["wheels"], dtype=np.float64)
+        for _ in range(self.substeps):  # each: A at the state before it, f, A P A^T + Q
+            ekf.predict(self.fx, self.jacobian, wheels)
+        fuses_camera = self.mode == "model+odometry+camera"
+        image = models.camera_image(
+            packet, fuses_camera, self.flt.camera_gating, ekf.x, self.images, self.half_fov
+        )
+        z, mask, image, rejected = models.measurement(packet, image, self.float32)
+        gated = image >= 0 and not self.passes_gate(z, image)
+        if gated:  # the fix is not fused
+            image = -1
+            mask[:3] = False
         if self.mode == "odometry":
             if mask[3:].all():
                 self.odometry_velocity(z)
@@ -114,44 +125,40 @@ class OracleFilter:
             ekf.R = self.measurement_covariance(z, image)
             ekf.update(z, self.measurement_jacobian, self.hx, mask=mask)
         rows = int(mask.sum()) if self.mode not in ("model", "odometry") else 0
-        return {"rows": rows, "fused": int(image >= 0 and rows > 3), "rejected": rejected}
+        fused = int(image >= 0 and rows > 3)
+        return {"rows": rows, "fused": fused, "rejected": rejected, "gated": int(gated)}
+
+    def passes_gate(self, z: np.ndarray, image: int) -> bool:
+        """Whether the camera fix z[:3] of ``image`` passes the gate: the NIS of an update
+        with the fix alone (H the identity on the pose, R's camera rows of eq. 32) at most
+        the chi-square quantile of 3 rows. Always without a gate; never when S is not
+        positive definite."""
+        if self.gate_threshold is None:
+            return True
+        R = self.measurement_covariance(z, image)[:3, :3]
+        x, P = self.ekf.x[:3], self.ekf.P[:3, :3]
+        angle = np.array([False, False, self.flt.wrap_innovation])
+        try:
+            nis = ekf_update(x, P, z[:3], x, np.eye(3), R, angle=angle).nis
+        except np.linalg.LinAlgError:
+            return False
+        return nis <= self.gate_threshold
 
     def measurement_jacobian(self, _x: np.ndarray) -> np.ndarray:
         """H of eq. 33 (constant)."""
         return self.H
 
-    def camera_image(self, packet: np.void, x: np.ndarray) -> int:
-        """The image whose camera reading the filter fuses (-1: none): the one the camera
-        saw, or with ``camera_gating="predicted"`` one in view of the predicted pose x."""
-        if self.mode != "model+odometry+camera" or not packet["camera_valid"]:
-            return -1
-        if self.flt.camera_gating == "predicted":
-            return camera_select(x[0], x[1], x[2], self.images, self.half_fov)[0]
-        return int(packet["image"])
-
     def measurement_covariance(self, z: np.ndarray, image: int) -> np.ndarray:
         """R of eq. 32: the camera rows with d the predicted pose's distance to the
         image's centre (in), the encoder rows from the readings."""
-        d = 0.0
-        if image >= 0:
-            x1, y1, x2, y2 = self.images[image]
-            d = math.hypot(self.ekf.x[0] - 0.5 * (x1 + x2), self.ekf.x[1] - 0.5 * (y1 + y2))
-        f = self.flt
-        R = np.zeros((6, 6))
-        models.measurement_covariance(
-            z, d, f.encoder_slope, f.encoder_floor, f.camera_slope, f.camera_floor, R
-        )
-        return R
+        return models.filter_measurement_covariance(z, self.ekf.x, image, self.images, self.flt)
 
     def odometry_velocity(self, z: np.ndarray) -> None:
         """Mode odometry: the limit of an uninformative velocity prediction (Q's velocity
         variance -> infinity), v = E^-1 z_enc, P_vv = E^-1 R_enc E^-T, no cross-covariance."""
         e_inv = np.linalg.inv(self.encoder_matrix)
         r_enc = self.measurement_covariance(z, -1)[3:, 3:]
-        self.ekf.x[3:] = e_inv @ z[3:]
-        self.ekf.P[3:, 3:] = e_inv @ r_enc @ e_inv.T
-        self.ekf.P[:3, 3:] = 0.0
-        self.ekf.P[3:, :3] = 0.0
+        models.odometry_velocity(z, e_inv, r_enc, self.ekf.x, self.ekf.P)
 
 
 def drive(
@@ -167,12 +174,7 @@ def drive(
     driving about, readings dropped now and then."""
     config, flt = CONFIGS[cfg]()
     n = 12
-    rng = np.random.default_rng(len(cfg) + 7 * len(mode))
-    sim = CoreSimulator(config, n)
-    for i in range(n):
-        state, progress = random_start(i, config, rng)
-        sim.start_robot(i, state, progress, rng)
-    sim.reset()
+    sim = simulator(config, n, len(cfg) + 7 * len(mode))
     c_filter = PaperEKF(config, n, mode, flt, readings_float32=float32)
     cov0 = c_filter.initial_covariance(n)
     c_filter.reset(np.arange(n), sim.robots["state"], cov0)
@@ -182,12 +184,10 @@ def drive(
     for k in range(steps):
         sim.step(driving_actions(k, n))
         p = sim.packets
-        if k % 13 == 5:  # dropped readings: one or two encoders, a partial camera fix
-            p["encoders"][k % n, k % 3] = np.nan
-            p["encoders"][(k + 2) % n, [k % 3, (k + 1) % 3]] = np.nan
-            p["camera"][(k + 1) % n, k % 3] = np.nan
-            p["camera_valid"][(k + 1) % n] = 1
-            p["image"][(k + 1) % n] = 0
+        drop_readings(p, k)  # one or two encoders, a partial camera fix
+        if flt.gate is not None and k % 3 == 1:  # outliers, of all sizes, for the gate
+            p["camera"][:, 0] += 1.5 * (k % 9) - 6.0  # in
+            p["camera"][:, 2] += 0.1 * (k % 7) - 0.3  # rad
         c_filter.step(p)
         yield c_filter.ekf, [(o, o.step(p[i])) for i, o in enumerate(oracles)]
 
@@ -208,7 +208,7 @@ def compare(ekf: np.ndarray, oracles: list) -> float:
     for i, (o, counts) in enumerate(oracles):
         e = ekf[i]
         worst = max(worst, close("mean", e["mean"], o.ekf.x), close("cov", e["cov"], o.ekf.P))
-        for name in ("rows", "fused", "rejected"):
+        for name in ("rows", "fused", "rejected", "gated"):
             assert e[name] == counts[name], (i, name)
         k = counts["rows"]
         if k:  # the modes with an update
@@ -221,12 +221,17 @@ def compare(ekf: np.ndarray, oracles: list) -> float:
 @pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("cfg", sorted(CONFIGS))
 def test_c_filter_equals_the_oracle(cfg: str, mode: str) -> None:
-    fused = 0
+    fused = gated = 0
     rows: set[int] = set()
     for ekf, oracles in drive(cfg, mode, 300):
         compare(ekf, oracles)
         fused += int(ekf["fused"].sum())
+        gated += int(ekf["gated"].sum())
         rows.update(ekf["rows"].tolist())
+    # the gate had fixes to reject (the outliers), and let most through
+    camera = mode == "model+odometry+camera"
+    assert (gated > 50) == (camera and CONFIGS[cfg]()[1].gate is not None)
+    assert gated <= fused / 5
     # the run exercised what it compares: updates with 1, 2 and 3 encoder rows, and with
     # a camera fix besides
     assert (fused > 100) == (mode == "model+odometry+camera")
@@ -281,4 +286,25 @@ def test_the_comparison_catches_a_small_model_difference(change: dict | type) ->
     kw = {"oracle": change} if isinstance(change, type) else {"oracle_flt": FilterConfig(**change)}
     with pytest.raises(AssertionError):
         for ekf, oracles in drive("paper", "model+odometry+camera", 100, **kw):
+            compare(ekf, oracles)
+
+
+@pytest.mark.parametrize(
+    ("cfg", "change"),
+    [
+        ("substep", {"prediction": "paper"}),  # one step of 10 ms instead of ten of 1 ms
+        ("gated", {"gate": None}),
+        ("gated", {"gate": 0.9}),  # the threshold of another quantile
+        ("substep_gated", {"prediction": "substep", "gate": 0.99, "wrap_innovation": False}),
+        ("substep_gated", {"gate": 0.99}),
+    ],
+)
+def test_the_comparison_catches_a_different_prediction_or_gate(cfg: str, change: dict) -> None:
+    """An oracle with the sub-steps or the gate's threshold other than the C filter's is
+    told apart within 100 steps: the sub-stepped and gated configs above are not
+    vacuous."""
+    with pytest.raises(AssertionError):
+        for ekf, oracles in drive(
+            cfg, "model+odometry+camera", 100, oracle_flt=FilterConfig(**change)
+        ):
             compare(ekf, oracles)

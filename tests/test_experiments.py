@@ -58,7 +58,9 @@ def reproduced(tmp_path_factory: pytest.TempPathFactory):  # noqa: ANN201
 def test_reproduce_files_and_layout(reproduced) -> None:  # noqa: ANN001
     out, res = reproduced
     summary = json.loads((out / "summary.json").read_text())
-    assert list(summary) == list(MODES)
+    assert list(summary) == [*MODES, "run"]
+    run = summary.pop("run")
+    assert run["estimator"] == "ekf" and run["filter_config"]["prediction"] == "paper"
     names = localization_metric_names()
     for mode in MODES:
         assert set(summary[mode]) == set(SUMMARY_METRICS)
@@ -165,7 +167,9 @@ def test_an_interrupted_reproduce_leaves_the_previous_run_whole(
     assert set(after) == {"report.md", "trials.csv", "summary.json"}  # old figures gone
     assert (out / "benchmark_rl_quick" / "report.md").read_text() == "theirs"
     assert after["summary.json"] != before["summary.json"]
-    assert json.loads(after["summary.json"]) == res["summary"]
+    written = json.loads(after["summary.json"])
+    assert written.pop("run")["trials"] == res["extra"]["consistency"]["model"]["runs"]
+    assert written == res["summary"]
     assert [p.name for p in tmp_path.iterdir()] == ["res"]
 
 
@@ -303,6 +307,7 @@ def test_summary_json_is_recomputed_from_trials_csv(tmp_path) -> None:  # noqa: 
 
     reproduce(out=tmp_path, trials=4, figures_on=False, progress=False, ablation=False)
     summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary.pop("run")["seed"] == 0
     with open(tmp_path / "trials.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     for mode, metrics in summary.items():

@@ -9,6 +9,7 @@ with Gymnasium's autoreset semantics, and keep the vector-env contract (spaces, 
 from __future__ import annotations
 
 import copy
+import math
 import pickle
 from collections.abc import Callable
 from typing import Any
@@ -48,6 +49,7 @@ FILTER_KEYS = (
     "nis",
     "camera_fused",
     "rejected_readings",
+    "camera_gated",
 )
 
 
@@ -125,7 +127,8 @@ def lockstep(
             if "localization" in info:
                 assert vinfo["_localization"][i], where
                 for name, v in info["localization"].items():
-                    assert vinfo["localization"][name][i] == v, (where, name)
+                    w = vinfo["localization"][name][i]
+                    assert w == v or (math.isnan(w) and math.isnan(v)), (where, name)
                 counts["localization"] += 1
             else:
                 assert "localization" not in vinfo or not vinfo["_localization"][i], where
@@ -797,18 +800,19 @@ def test_outputs_allocate_each_output_as_the_table_says() -> None:
 def test_both_envs_info_keys_come_from_the_table() -> None:
     """The single env's info is the N = 1 view of the vector env's: the same keys in the
     same order (raw entries, reward_terms, the estimate's), scalars where the vector env
-    has (N,) arrays; the vector env adds one "_key" mask per key."""
+    has (N,) arrays; the vector env adds one "_key" mask per key. A reset's info also
+    names the estimator."""
     keys = [*_names("raw"), "reward_terms", *_names("estimate")]
     env = gym.make("FTCMecanum-v0")
     _, info = env.reset(seed=1)
-    assert list(info) == keys
+    assert list(info) == [*keys, "estimator"]
     _, _, _, _, info = env.step(np.zeros(4, np.float32))
     assert list(info) == keys
     assert type(info["nees"]) is float and type(info["camera_visible"]) is bool
     assert type(info["camera_image"]) is int and info["state"].shape == (6,)
     venv = FTCMecanumVectorEnv(2)
     _, vinfo = venv.reset(seed=1)
-    assert list(vinfo) == keys + ["_" + k for k in keys]
+    assert list(vinfo) == keys + ["_" + k for k in keys] + ["estimator", "_estimator"]
     _, _, _, _, vinfo = venv.step(np.zeros((2, 4), np.float32))
     assert list(vinfo) == keys + ["_" + k for k in keys]
     assert vinfo["nees"].shape == (2,) and vinfo["state"].shape == (2, 6)

@@ -330,6 +330,12 @@ def wrap_angle(double a):
     return ftc_wrap_angle(a)
 
 
+def chi2_quantile(double p, double dof):
+    """The ``p`` quantile of chi-square with ``dof`` degrees of freedom (``ftc_chi2_quantile``;
+    NaN outside 0 < p < 1, dof > 0)."""
+    return ftc_chi2_quantile(p, dof)
+
+
 def draw_normals(robots, Py_ssize_t i, int64_t stream, Py_ssize_t n):
     """``n`` standard normals from stream ``stream`` (0 process, 1 encoder, 2 camera) of
     robot ``robots[i]``, advancing it."""
@@ -527,30 +533,30 @@ cdef class Batch(_Stages):
 
 
 cdef class Filter:
-    """The paper's EKF over N robots: one C call per control step (:meth:`step`) from the
+    """A built-in estimator over N robots (``filter_params.kind``: the paper's EKF, the
+    UKF or the particle filter): one C call per control step (:meth:`step`) from the
     ``(N,)`` ``packets`` (``ftc_packet``), the filter's only input; ``ekf`` (``(N,)``
-    ``ftc_ekf``) is updated in place. ``filter_params`` (``ftc_filter_params``) and
-    ``images`` are its constants. All are checked once and referenced while this object
-    lives; the params' counts must not change afterwards.
+    ``ftc_ekf``) is updated in place. The particle filter's own arrays: ``particles``
+    (``(N * filter_params.particles,)`` ``ftc_particle``) and ``pf`` (``(N,)``
+    ``ftc_pf_state``: its streams, seeded before a reset); None for the others.
+    ``filter_params`` (``ftc_filter_params``) and ``images`` are its constants. All are
+    checked once and referenced while this object lives; the params' counts must not
+    change afterwards.
     """
 
-    cdef readonly object filter_params, images, packets, ekf
+    cdef readonly object filter_params, images, packets, ekf, particles, pf
     cdef const ftc_filter_params *c_params
     cdef const ftc_image *c_images
     cdef const ftc_packet *c_packets
     cdef ftc_ekf *c_ekf
+    cdef ftc_particle *c_particles
+    cdef ftc_pf_state *c_pf
     cdef readonly Py_ssize_t n
     #: OpenMP threads of :meth:`step` (1: none); results do not depend on it
     cdef public int threads
 
-    def __init__(self, filter_params, images, packets, ekf):
-        cdef const ftc_filter_params *fp = <const ftc_filter_params *>_structs(
-            filter_params, "filter_params", "ftc_filter_params", None, False)
-        if not FTC_MODE_MODEL <= fp.mode <= FTC_MODE_MODEL_ODOMETRY_CAMERA:
-            raise ValueError(f"filter_params.mode must be 0-3 (model, odometry, "
-                             f"model+odometry, model+odometry+camera), got {fp.mode}")
-        if fp.n_images < 0:
-            raise ValueError(f"filter_params.n_images must be >= 0, got {fp.n_images}")
+    def __init__(self, filter_params, images, packets, ekf, particles=None, pf=None):
+        cdef const ftc_filter_params *fp = _filter_params(filter_params)
         self.c_params = fp
         self.c_images = <const ftc_image *>_structs(images, "images", "ftc_image",
                                                     fp.n_images, False)
@@ -558,10 +564,18 @@ cdef class Filter:
         self.c_packets = <const ftc_packet *>_structs(packets, "packets", "ftc_packet", n,
                                                       False)
         self.c_ekf = <ftc_ekf *>_structs(ekf, "ekf", "ftc_ekf", n, True)
+        self.c_particles, self.c_pf = NULL, NULL
+        if fp.kind == FTC_EST_PF:
+            self.c_particles = <ftc_particle *>_structs(
+                particles, "particles", "ftc_particle", n * fp.particles, True)
+            self.c_pf = <ftc_pf_state *>_structs(pf, "pf", "ftc_pf_state", n, True)
+        elif particles is not None or pf is not None:
+            raise ValueError("particles and pf are the particle filter's: pass None")
         self.n = n
         self.threads = 1
         self.filter_params, self.images = filter_params, images
         self.packets, self.ekf = packets, ekf
+        self.particles, self.pf = particles, pf
 
     def step(self):
         """One filter step of all robots from their packets. Raises
@@ -571,20 +585,26 @@ cdef class Filter:
         cdef int64_t first_bad
         with nogil:
             first_bad = ftc_filter_step(self.c_params, self.c_images, self.c_packets,
-                                        self.c_ekf, self.n, self.threads)
+                                        self.c_ekf, self.c_particles, self.c_pf, self.n,
+                                        self.threads)
         if first_bad >= 0:
             raise self.non_finite(first_bad)
 
     def non_finite(self, Py_ssize_t robot):
         """The error for robot ``robot``'s estimate having become non-finite: a
         :class:`~ftc_gym.estimation.base.NonFiniteEstimate` naming its mean and packet."""
+        name = ESTIMATOR_NAMES[self.c_params.kind]
+        # (the UKF and the PF also stop when their covariance is no longer positive
+        # semidefinite: their sigma points and draws need its factor)
+        lost = "" if self.c_params.kind == FTC_EST_EKF else " (or its covariance indefinite)"
         return NonFiniteEstimate(
-            f"the EKF estimate of robot {robot} became non-finite: "
+            f"the {name} estimate of robot {robot} became non-finite{lost}: "
             f"{self.ekf['mean'][robot]!r} (packet {self.packets[robot]!r})", robot)
 
     def reset(self, rows, mean0, cov0):
         """Start the filters of ``rows`` (int64 indices, ``(k,)``) at ``mean0`` (``(k, 6)``)
-        with covariance ``cov0`` (``(k, 6, 6)``)."""
+        with covariance ``cov0`` (``(k, 6, 6)``); the particle filter draws its particles
+        from its robots' streams (``pf["rng"]``)."""
         cdef Py_ssize_t k = 0
         cdef const int64_t *r = _rows(rows, self.n, &k)
         cdef const double *m = <const double *>_numbers(mean0, "mean0", np.float64,
@@ -592,7 +612,32 @@ cdef class Filter:
         cdef const double *c = <const double *>_numbers(
             cov0, "cov0", np.float64, (k, FTC_STATE_DIM, FTC_STATE_DIM), False)
         with nogil:
-            ftc_filter_reset(r, k, m, c, self.c_ekf)
+            ftc_filter_reset(self.c_params, r, k, m, c, self.c_ekf, self.c_particles,
+                             self.c_pf)
+
+
+#: The built-in estimators' names in the C core's order (ftc_gym.core.ESTIMATOR_KINDS).
+ESTIMATOR_NAMES = ("EKF", "UKF", "PF")
+
+
+cdef const ftc_filter_params *_filter_params(object filter_params) except NULL:
+    """The checked ``ftc_filter_params`` of ``filter_params``."""
+    cdef const ftc_filter_params *fp = <const ftc_filter_params *>_structs(
+        filter_params, "filter_params", "ftc_filter_params", None, False)
+    if not FTC_MODE_MODEL <= fp.mode <= FTC_MODE_MODEL_ODOMETRY_CAMERA:
+        raise ValueError(f"filter_params.mode must be 0-3 (model, odometry, "
+                         f"model+odometry, model+odometry+camera), got {fp.mode}")
+    if fp.n_images < 0:
+        raise ValueError(f"filter_params.n_images must be >= 0, got {fp.n_images}")
+    if not 0 <= fp.kind < FTC_ESTIMATORS:
+        raise ValueError(f"filter_params.kind must be 0-{FTC_ESTIMATORS - 1} "
+                         f"{ESTIMATOR_NAMES}, got {fp.kind}")
+    if fp.substeps < 1 or not fp.dt > 0.0:
+        raise ValueError(f"filter_params.substeps must be >= 1 and dt > 0 s, got "
+                         f"{fp.substeps} and {fp.dt}")
+    if fp.kind == FTC_EST_PF and fp.particles < 1:
+        raise ValueError(f"filter_params.particles must be >= 1, got {fp.particles}")
+    return fp
 
 
 cdef class Assessor:
@@ -646,14 +691,15 @@ cdef class Assessor:
 
     def reset(self, rows, progress0):
         """Clear the score of ``rows`` (int64 indices, ``(k,)``) and start their features at
-        ``progress0`` (``(k,)``, in) from the (just reset) estimate."""
+        ``progress0`` (``(k,)``, in) from the (just reset) estimate, or from the true state
+        for the oracle observation."""
         cdef Py_ssize_t k = 0
         cdef const int64_t *r = _rows(rows, self.n, &k)
         cdef const double *p = <const double *>_numbers(progress0, "progress0", np.float64,
                                                         (k,), False)
         with nogil:
-            ftc_assess_reset(self.c_params, self.c_path, self.c_ekf, r, k, p, self.c_score,
-                             self.c_features)
+            ftc_assess_reset(self.c_params, self.c_path, self.c_ekf, self.c_robots, r, k, p,
+                             self.c_score, self.c_features)
 
 
 cdef class Pipeline(_Stages):
@@ -679,6 +725,8 @@ cdef class Pipeline(_Stages):
         self.stages.filter_params = flt.c_params
         self.stages.filter_images = flt.c_images
         self.stages.ekf = flt.c_ekf
+        self.stages.particles = flt.c_particles
+        self.stages.pf = flt.c_pf
         self.stages.feature_params = assessor.c_params
         self.stages.feature_path = assessor.c_path
         self.stages.score = assessor.c_score
@@ -702,8 +750,9 @@ cdef class Pipeline(_Stages):
         # robot i's filter at its true state with covariance cov (36), its score cleared,
         # its features from the task's progress
         cdef const ftc_pipeline *pl = &self.stages
-        ftc_filter_reset(&i, 1, pl.robots[i].state, cov, pl.ekf)
-        ftc_assess_reset(pl.feature_params, pl.feature_path, pl.ekf, &i, 1,
+        ftc_filter_reset(pl.filter_params, &i, 1, pl.robots[i].state, cov, pl.ekf,
+                         pl.particles, pl.pf)
+        ftc_assess_reset(pl.feature_params, pl.feature_path, pl.ekf, pl.robots, &i, 1,
                          &pl.tasks[i].progress, pl.score, pl.features)
 
     def step(self, Outputs outputs=None):
@@ -1298,7 +1347,7 @@ def localization_info(Assessor assessor, select, tuple metric_names, tuple count
 
 def summaries(Assessor assessor, select):
     """The episode metrics (``ftc_score_summary``: ``metrics.METRIC_NAMES``' order, the
-    counts as floats) of the robots where ``select`` (``(N,)`` bool), as a new ``(13, N)``
+    counts as floats) of the robots where ``select`` (``(N,)`` bool), as a new ``(21, N)``
     float64 array, zeros in the other columns."""
     cdef Py_ssize_t n = assessor.n, i
     cdef int j

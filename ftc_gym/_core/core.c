@@ -49,7 +49,10 @@ static inline int after_step(const ftc_pipeline *pl, const ftc_outputs *out, int
     int bad = 0;
     if (pl->filter_params != NULL) {
         f = &pl->ekf[i];
-        ftc_ekf_step(pl->filter_params, pl->filter_images, k, f);
+        const ftc_filter_params *fp = pl->filter_params;
+        ftc_estimator_step(fp, pl->filter_images, k, f,
+                           pl->particles == NULL ? NULL : &pl->particles[i * fp->particles],
+                           pl->pf == NULL ? NULL : &pl->pf[i]);
         bad = f->bad != 0;
         if (!bad) {
             const ftc_feature_params *tp = pl->feature_params;
@@ -136,6 +139,7 @@ const ftc_output_info ftc_output_table[FTC_OUTPUTS] = {
     [FTC_OUT_NIS] = {"nis", FTC_GROUP_ESTIMATE, 'f', 0, 0},
     [FTC_OUT_FUSED] = {"camera_fused", FTC_GROUP_ESTIMATE, 'b', 0, 0},
     [FTC_OUT_REJECTED] = {"rejected_readings", FTC_GROUP_ESTIMATE, 'i', 0, 0},
+    [FTC_OUT_GATED] = {"camera_gated", FTC_GROUP_ESTIMATE, 'b', 0, 0},
     [FTC_OUT_FEATURES] = {"features", FTC_GROUP_FEATURES, 'g', FTC_OBS_DIM, 0},
 };
 
@@ -179,6 +183,7 @@ static void write_estimate(const ftc_outputs *out, int64_t i, const ftc_ekf *f,
     OUT_F(out, FTC_OUT_NIS)[i] = f->nis;
     OUT_B(out, FTC_OUT_FUSED)[i] = f->fused > 0;
     OUT_I(out, FTC_OUT_REJECTED)[i] = f->rejected;
+    OUT_B(out, FTC_OUT_GATED)[i] = f->gated > 0;
 }
 
 void ftc_write_outputs(const ftc_outputs *out, int64_t i, const ftc_robot *r,
@@ -203,22 +208,54 @@ void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_poin
     }
 }
 
+void ftc_estimator_step(const ftc_filter_params *fp, const ftc_image *images,
+                        const ftc_packet *pk, ftc_ekf *f, ftc_particle *particles,
+                        ftc_pf_state *pf) {
+    switch (fp->kind) {
+    case FTC_EST_UKF:
+        ftc_ukf_step(fp, images, pk, f);
+        break;
+    case FTC_EST_PF:
+        ftc_pf_step(fp, images, pk, f, particles, pf);
+        break;
+    default:
+        ftc_ekf_step(fp, images, pk, f);
+    }
+}
+
+void ftc_estimator_reset(const ftc_filter_params *fp, ftc_ekf *f,
+                         const double mean[FTC_STATE_DIM], const double *cov,
+                         ftc_particle *particles, ftc_pf_state *pf) {
+    if (fp->kind == FTC_EST_PF)
+        ftc_pf_reset(fp, f, mean, cov, particles, pf);
+    else
+        ftc_ekf_reset(f, mean, cov);
+}
+
 int64_t ftc_filter_step(const ftc_filter_params *fp, const ftc_image *images,
-                        const ftc_packet *packets, ftc_ekf *ekf, int64_t n,
-                        int64_t threads) {
+                        const ftc_packet *packets, ftc_ekf *ekf, ftc_particle *particles,
+                        ftc_pf_state *pf, int64_t n, int64_t threads) {
 #pragma omp parallel for schedule(dynamic, FTC_THREAD_CHUNK) num_threads((int)threads) \
     if (threads > 1 && n >= FTC_THREAD_MIN_ROBOTS)
-    for (int64_t i = 0; i < n; i++) ftc_ekf_step(fp, images, &packets[i], &ekf[i]);
+    for (int64_t i = 0; i < n; i++)
+        ftc_estimator_step(fp, images, &packets[i], &ekf[i],
+                           particles == NULL ? NULL : &particles[i * fp->particles],
+                           pf == NULL ? NULL : &pf[i]);
     for (int64_t i = 0; i < n; i++)
         if (ekf[i].bad) return i;
     return -1;
 }
 
-void ftc_filter_reset(const int64_t *rows, int64_t k, const double *mean0,
-                      const double *cov0, ftc_ekf *ekf) {
-    for (int64_t j = 0; j < k; j++)
-        ftc_ekf_reset(&ekf[rows[j]], &mean0[FTC_STATE_DIM * j],
-                      &cov0[FTC_STATE_DIM * FTC_STATE_DIM * j]);
+void ftc_filter_reset(const ftc_filter_params *fp, const int64_t *rows, int64_t k,
+                      const double *mean0, const double *cov0, ftc_ekf *ekf,
+                      ftc_particle *particles, ftc_pf_state *pf) {
+    for (int64_t j = 0; j < k; j++) {
+        const int64_t i = rows[j];
+        ftc_estimator_reset(fp, &ekf[i], &mean0[FTC_STATE_DIM * j],
+                            &cov0[FTC_STATE_DIM * FTC_STATE_DIM * j],
+                            particles == NULL ? NULL : &particles[i * fp->particles],
+                            pf == NULL ? NULL : &pf[i]);
+    }
 }
 
 void ftc_assess(const ftc_feature_params *tp, const ftc_path_point *path,
@@ -237,14 +274,15 @@ void ftc_assess(const ftc_feature_params *tp, const ftc_path_point *path,
 }
 
 void ftc_assess_reset(const ftc_feature_params *tp, const ftc_path_point *path,
-                      const ftc_ekf *ekf, const int64_t *rows, int64_t k,
+                      const ftc_ekf *ekf, const ftc_robot *truth, const int64_t *rows, int64_t k,
                       const double *progress0, ftc_score *score, ftc_features *feat) {
     for (int64_t j = 0; j < k; j++) {
         int64_t i = rows[j];
         memset(&score[i], 0, sizeof(ftc_score));
         memset(&feat[i], 0, sizeof(ftc_features));
         feat[i].progress = progress0[j];
-        ftc_features_update(tp, path, ekf[i].mean, &ekf[i].cov[0][0], &feat[i]);
+        const double *src = tp->truth_observation ? truth[i].state : ekf[i].mean;
+        ftc_features_update(tp, path, src, &ekf[i].cov[0][0], &feat[i]);
     }
 }
 
@@ -339,6 +377,16 @@ const ftc_field_info ftc_fields[] = {
     FIELD(ftc_filter_params, wheel_matrix, 'f', FTC_BODY, FTC_WHEELS),
     FIELD(ftc_filter_params, encoder_matrix, 'f', FTC_ENCODERS, FTC_BODY),
     FIELD(ftc_filter_params, encoder_inverse, 'f', FTC_BODY, FTC_ENCODERS),
+    FIELD(ftc_filter_params, kind, 'i', 0, 0),
+    FIELD(ftc_filter_params, substeps, 'i', 0, 0),
+    FIELD(ftc_filter_params, gate, 'i', 0, 0),
+    FIELD(ftc_filter_params, gate_threshold, 'f', 4, 0),
+    FIELD(ftc_filter_params, ukf_alpha, 'f', 0, 0),
+    FIELD(ftc_filter_params, ukf_beta, 'f', 0, 0),
+    FIELD(ftc_filter_params, ukf_kappa, 'f', 0, 0),
+    FIELD(ftc_filter_params, particles, 'i', 0, 0),
+    FIELD(ftc_filter_params, resample_fraction, 'f', 0, 0),
+    FIELD(ftc_filter_params, roughening, 'f', 0, 0),
     FIELD(ftc_ekf, mean, 'f', FTC_STATE_DIM, 0),
     FIELD(ftc_ekf, cov, 'f', FTC_STATE_DIM, FTC_STATE_DIM),
     FIELD(ftc_ekf, innovation, 'f', 6, 0),
@@ -348,6 +396,12 @@ const ftc_field_info ftc_fields[] = {
     FIELD(ftc_ekf, fused, 'i', 0, 0),
     FIELD(ftc_ekf, rejected, 'i', 0, 0),
     FIELD(ftc_ekf, bad, 'i', 0, 0),
+    FIELD(ftc_ekf, gated, 'i', 0, 0),
+    FIELD(ftc_particle, x, 'f', FTC_STATE_DIM, 0),
+    FIELD(ftc_particle, logw, 'f', 0, 0),
+    FIELD(ftc_pf_state, rng, 'u', FTC_STREAM_WORDS, 0),
+    FIELD(ftc_pf_state, ess, 'f', 0, 0),
+    FIELD(ftc_pf_state, resamples, 'i', 0, 0),
     FIELD(ftc_score, error, 'f', FTC_STATE_DIM, 0),
     FIELD(ftc_score, nees, 'f', 0, 0),
     FIELD(ftc_score, sq_error, 'f', FTC_STATE_DIM, 0),
@@ -358,6 +412,8 @@ const ftc_field_info ftc_fields[] = {
     FIELD(ftc_score, nis_sum, 'f', 0, 0),
     FIELD(ftc_score, nis_dof, 'f', 0, 0),
     FIELD(ftc_score, nis_steps, 'f', 0, 0),
+    FIELD(ftc_score, gated, 'f', 0, 0),
+    FIELD(ftc_score, nees_inside, 'f', 0, 0),
     FIELD(ftc_feature_params, n_path_points, 'i', 0, 0),
     FIELD(ftc_feature_params, truth_observation, 'i', 0, 0),
     FIELD(ftc_feature_params, lookahead, 'f', 0, 0),
@@ -407,6 +463,8 @@ const ftc_type_info ftc_types[] = {
     {"ftc_task", sizeof(ftc_task)},
     {"ftc_filter_params", sizeof(ftc_filter_params)},
     {"ftc_ekf", sizeof(ftc_ekf)},
+    {"ftc_particle", sizeof(ftc_particle)},
+    {"ftc_pf_state", sizeof(ftc_pf_state)},
     {"ftc_score", sizeof(ftc_score)},
     {"ftc_feature_params", sizeof(ftc_feature_params)},
     {"ftc_features", sizeof(ftc_features)},

@@ -136,13 +136,17 @@ typedef struct ftc_outcome {
     int64_t off_done;         /* off_field_ends_episode 0: the penalty was paid */
 } ftc_outcome;
 
-/* --- estimation: the paper's EKF (ekf.c). It knows neither the path nor the truth. --- */
+/* --- estimation: the filters (ekf.c, ukf.c, pf.c). They know neither path nor truth. --- */
 
 /* Localization modes (ftc_gym.estimation.modes), in its order. */
 enum ftc_mode { FTC_MODE_MODEL, FTC_MODE_ODOMETRY, FTC_MODE_MODEL_ODOMETRY,
                 FTC_MODE_MODEL_ODOMETRY_CAMERA };
 
-/* The filter's constants (one per batch): its noise model, mode and options. */
+/* The built-in estimators (ftc_gym.estimation.ESTIMATORS, in its order). */
+enum ftc_estimator_kind { FTC_EST_EKF, FTC_EST_UKF, FTC_EST_PF, FTC_ESTIMATORS };
+
+/* The filter's constants (one per batch): its noise model, mode and options, shared by
+ * every estimator (the same f, h, Q and R: filter_model.h), then each one's own. */
 typedef struct ftc_filter_params {
     int64_t mode;                /* enum ftc_mode */
     int64_t n_images;            /* images in the ftc_image array (predicted gating) */
@@ -151,21 +155,35 @@ typedef struct ftc_filter_params {
     int64_t jacobian_predicted;  /* 1: eq. 17's A at the predicted heading */
     int64_t readings_float32;    /* 1: round the readings to float32 first (as the envs'
                                     raw observation carries them) */
-    double dt;                   /* s: the filter's prediction period (eq. 25, 26) */
+    double dt;                   /* s: one prediction sub-step (the whole filter period
+                                    with the paper's prediction, substeps 1) */
     double encoder_slope;        /* R's encoder rows: slope * E^2 + floor (eq. 32), 1 */
     double encoder_floor;        /* in^2/s^2 */
     double camera_slope;         /* R's camera rows: slope * d^2 + floor (eq. 32), 1 */
     double camera_floor;         /* in^2 */
     double half_fov;             /* rad: the camera's half field of view (predicted gating) */
     double initial_variance[FTC_STATE_DIM];  /* P's diagonal at a reset */
-    double process_cov[FTC_STATE_DIM][FTC_STATE_DIM];  /* Q of eq. 26 with dt */
+    double process_cov[FTC_STATE_DIM][FTC_STATE_DIM];  /* Q of eq. 26 with dt (one sub-step) */
     double measurement_jacobian[FTC_STATE_DIM][FTC_STATE_DIM];  /* H of eq. 33 */
     double wheel_matrix[FTC_BODY][FTC_WHEELS];          /* eq. 23 */
     double encoder_matrix[FTC_ENCODERS][FTC_BODY];      /* eq. 30 */
     double encoder_inverse[FTC_BODY][FTC_ENCODERS];     /* E^-1 (odometry mode) */
+    int64_t kind;                /* enum ftc_estimator_kind */
+    int64_t substeps;            /* prediction sub-steps of dt per filter step: 1 is the
+                                    paper's (the pose moves the whole period with the
+                                    previous velocity); k > 1 moves like the truth: the
+                                    first sub-step with the previous velocity, then the
+                                    new one, Q of one sub-step added each */
+    int64_t gate;                /* 1: chi-square gate the camera fix */
+    double gate_threshold[4];    /* the gate's NIS limit for 0..3 camera rows ([0] unused) */
+    double ukf_alpha, ukf_beta, ukf_kappa;  /* the UKF's scaled sigma points (Van der Merwe) */
+    int64_t particles;           /* the PF's particles per robot (>= 1) */
+    double resample_fraction;    /* the PF resamples when ESS < fraction * particles */
+    double roughening;           /* the PF's roughening constant K (0: none) */
 } ftc_filter_params;
 
-/* One robot's filter state: the estimate and what its last step did. */
+/* One robot's filter state: the estimate and what its last step did (every estimator
+ * writes these; the assessment reads them). */
 typedef struct ftc_ekf {
     double mean[FTC_STATE_DIM];                 /* estimate (enum ftc_state_index) */
     double cov[FTC_STATE_DIM][FTC_STATE_DIM];   /* its covariance P */
@@ -176,7 +194,22 @@ typedef struct ftc_ekf {
     int64_t fused;              /* 1: the last step fused a camera fix */
     int64_t rejected;           /* non-finite readings dropped by the last step */
     int64_t bad;                /* 1: the last step made the estimate non-finite */
+    int64_t gated;              /* 1: the last step's camera fix failed the gate */
 } ftc_ekf;
+
+/* One particle of a particle filter: a state and its log weight (pf.c). Robot i's
+ * particles are particles[i * fp->particles .. + fp->particles). */
+typedef struct ftc_particle {
+    double x[FTC_STATE_DIM];
+    double logw;
+} ftc_particle;
+
+/* A particle filter's own state of one robot, beyond its particles. */
+typedef struct ftc_pf_state {
+    uint64_t rng[FTC_STREAM_WORDS];  /* xoshiro256++: the filter's own stream */
+    double ess;                      /* effective sample size after the last update */
+    int64_t resamples;               /* resamplings since the reset */
+} ftc_pf_state;
 
 /* --- scoring (score.c): the only layer that sees truth and estimate ----------------- */
 
@@ -193,6 +226,8 @@ typedef struct ftc_score {
     double nis_sum;               /* sum of NIS over steps with an update */
     double nis_dof;               /* sum of the rows those updates used */
     double nis_steps;             /* steps with an update */
+    double gated;                 /* steps whose camera fix failed the gate */
+    double nees_inside;           /* steps whose NEES lies inside the 6-dof 95 % band */
 } ftc_score;
 
 /* --- policy features (task.c): the observation's pose, log-variances and path terms -- */
@@ -252,7 +287,7 @@ enum ftc_output {
     FTC_OUT_STATE, FTC_OUT_WHEELS, FTC_OUT_VISIBLE, FTC_OUT_IMAGE, FTC_OUT_TIME,
     FTC_OUT_PROGRESS, FTC_OUT_CROSS_TRACK, FTC_OUT_DISTANCE_TO_GOAL,
     FTC_OUT_ESTIMATE, FTC_OUT_COVARIANCE_DIAG, FTC_OUT_ERROR, FTC_OUT_NEES, FTC_OUT_NIS,
-    FTC_OUT_FUSED, FTC_OUT_REJECTED,
+    FTC_OUT_FUSED, FTC_OUT_REJECTED, FTC_OUT_GATED,
     FTC_OUT_FEATURES,
     FTC_OUTPUTS
 };
@@ -308,9 +343,10 @@ int64_t ftc_step(const ftc_params *p, const ftc_image *images, const ftc_path_po
 /* Everything one control step of n robots reads and writes, filled once by the binding:
  * the simulation (always), then each stage whose pointers are set (NULL: skipped): the
  * raw observation (readings: n x FTC_READINGS, ftc_readings), the outcomes (with
- * reward_params, ftc_outcomes), and the paper's EKF with scoring and features
- * (filter_params with the ekf, score and features arrays: ftc_ekf_step, then
- * ftc_score_update and ftc_features_update of the robots whose estimate stays finite). */
+ * reward_params, ftc_outcomes), and a built-in estimator with scoring and features
+ * (filter_params with the ekf, score and features arrays, and the PF's particles and pf
+ * arrays: ftc_estimator_step, then ftc_score_update and ftc_features_update of the
+ * robots whose estimate stays finite). */
 typedef struct ftc_pipeline {
     int64_t n;                              /* robots */
     int64_t threads;                        /* OpenMP threads (see FTC_THREAD_MIN_ROBOTS) */
@@ -324,9 +360,11 @@ typedef struct ftc_pipeline {
     float *readings;                        /* the raw observation, or NULL */
     const ftc_reward_params *reward_params; /* the outcomes, or NULL */
     ftc_outcome *outcomes;
-    const ftc_filter_params *filter_params; /* the paper's EKF and the assessment, or NULL */
+    const ftc_filter_params *filter_params; /* the estimator and the assessment, or NULL */
     const ftc_image *filter_images;
     ftc_ekf *ekf;
+    ftc_particle *particles;                /* the PF's (n x fp->particles), else NULL */
+    ftc_pf_state *pf;                       /* the PF's (n), else NULL */
     const ftc_feature_params *feature_params;
     const ftc_path_point *feature_path;
     ftc_score *score;
@@ -359,17 +397,29 @@ void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_poin
 
 /* --- estimation, scoring and features, batched (core.c) ---------------------------- */
 
-/* Estimation (the paper's EKF as an estimator): one filter step of ekf[0..n) from
- * packets[0..n) (ftc_ekf_step). Returns -1, or the first robot whose estimate became
- * non-finite (its ekf.bad is 1). Knows neither the truth, the path nor the task. */
+/* Estimation (a built-in estimator, fp->kind): one filter step of ekf[0..n) from
+ * packets[0..n) (ftc_estimator_step; particles and pf: the PF's arrays, else NULL).
+ * Returns -1, or the first robot whose estimate became non-finite (its ekf.bad is 1).
+ * Knows neither the truth, the path nor the task. */
 int64_t ftc_filter_step(const ftc_filter_params *fp, const ftc_image *images,
-                        const ftc_packet *packets, ftc_ekf *ekf, int64_t n,
-                        int64_t threads);
+                        const ftc_packet *packets, ftc_ekf *ekf, ftc_particle *particles,
+                        ftc_pf_state *pf, int64_t n, int64_t threads);
 
-/* Start the filters ekf[rows[j]] (j < k) at mean0[j] (6) with covariance cov0[j] (36,
- * row-major); their other fields are cleared. */
-void ftc_filter_reset(const int64_t *rows, int64_t k, const double *mean0,
-                      const double *cov0, ftc_ekf *ekf);
+/* Start the filters of robots rows[j] (j < k) at mean0[j] (6) with covariance cov0[j]
+ * (36, row-major); their other fields are cleared. The PF draws its particles from its
+ * own stream (pf[rows[j]].rng, set before). */
+void ftc_filter_reset(const ftc_filter_params *fp, const int64_t *rows, int64_t k,
+                      const double *mean0, const double *cov0, ftc_ekf *ekf,
+                      ftc_particle *particles, ftc_pf_state *pf);
+
+/* One robot's filter step and reset by fp->kind (particles and pf: that robot's, NULL
+ * unless the PF). */
+void ftc_estimator_step(const ftc_filter_params *fp, const ftc_image *images,
+                        const ftc_packet *pk, ftc_ekf *f, ftc_particle *particles,
+                        ftc_pf_state *pf);
+void ftc_estimator_reset(const ftc_filter_params *fp, ftc_ekf *f,
+                         const double mean[FTC_STATE_DIM], const double *cov,
+                         ftc_particle *particles, ftc_pf_state *pf);
 
 /* Scoring and policy features of robots[0..n) from any estimator's mean and covariance
  * (held in ekf[i].mean / .cov, with .nis, .rows, .fused when the estimator has them):
@@ -380,9 +430,11 @@ void ftc_assess(const ftc_feature_params *tp, const ftc_path_point *path,
                 ftc_features *feat, int64_t n, int64_t threads);
 
 /* At a reset of robots rows[0..k): the score cleared, the features start at arc length
- * progress0[j] (in) and observe ekf[rows[j]]'s (just reset) mean. */
+ * progress0[j] (in) and observe ekf[rows[j]]'s (just reset) mean, or with
+ * tp->truth_observation the true state truth[rows[j]] (a particle filter's or a given
+ * start's mean is not the truth). */
 void ftc_assess_reset(const ftc_feature_params *tp, const ftc_path_point *path,
-                      const ftc_ekf *ekf, const int64_t *rows, int64_t k,
+                      const ftc_ekf *ekf, const ftc_robot *truth, const int64_t *rows, int64_t k,
                       const double *progress0, ftc_score *score, ftc_features *feat);
 
 /* The layers, per robot (ekf.c, score.c, task.c). */
@@ -396,15 +448,40 @@ void ftc_ekf_reset(ftc_ekf *f, const double mean[FTC_STATE_DIM], const double *c
 void ftc_ekf_step(const ftc_filter_params *fp, const ftc_image *images, const ftc_packet *pk,
                   ftc_ekf *f);
 
+/* The unscented Kalman filter's step (ukf.c): the same f, h, Q, R and modes as
+ * ftc_ekf_step, with scaled sigma points (fp->ukf_alpha, beta, kappa), the heading's
+ * mean circular and every angle difference wrapped. Sets f->bad. */
+void ftc_ukf_step(const ftc_filter_params *fp, const ftc_image *images, const ftc_packet *pk,
+                  ftc_ekf *f);
+
+/* The particle filter (pf.c): start robot f's fp->particles particles pts drawn from
+ * N(mean, cov) with its own stream s->rng, equal weights; f's mean and cov their
+ * weighted mean and covariance. */
+void ftc_pf_reset(const ftc_filter_params *fp, ftc_ekf *f, const double mean[FTC_STATE_DIM],
+                  const double *cov, ftc_particle *pts, ftc_pf_state *s);
+
+/* One PF step: propagate every particle (the same f and Q as the EKF, draws from s->rng),
+ * weight by the readings' likelihood (the same h and R), resample systematically when
+ * the ESS falls below fp->resample_fraction of the particles; f's mean and cov the
+ * weighted mean and covariance (heading circular). Sets f->bad. */
+void ftc_pf_step(const ftc_filter_params *fp, const ftc_image *images, const ftc_packet *pk,
+                 ftc_ekf *f, ftc_particle *pts, ftc_pf_state *s);
+
 /* Score the filter's estimate against the true state (6): error, NEES, accumulators. */
 void ftc_score_update(const ftc_ekf *f, const double truth[FTC_STATE_DIM], ftc_score *s);
 
 /* The episode's localization metrics from its score, in the order of
  * ftc_gym.estimation.metrics.METRIC_NAMES (rmse_x .. rmse_thetadot, paper_xy, mean_nees,
- * mean_nis, camera_fixes, steps, final_position_error; the counts as doubles), as
- * metrics.summarize_batch computes them, operation for operation. */
-enum { FTC_SUMMARY_DIM = 13 };
+ * mean_nis, camera_fixes, steps, final_position_error, gated_fixes, nees_in_band, the
+ * 95 % bands anees_lo, anees_hi, anis_lo, anis_hi, nis_updates, nis_rows; the counts as
+ * doubles), as metrics.summarize_batch computes them, operation for operation. */
+enum { FTC_SUMMARY_DIM = 21 };
 void ftc_score_summary(const ftc_score *s, double out[FTC_SUMMARY_DIM]);
+
+/* The p quantile (0 < p < 1) of chi-square with dof > 0 degrees of freedom (NaN
+ * otherwise), to about 1e-14 relative: the regularized incomplete gamma function inverted
+ * by safeguarded Newton steps. ftc_gym.estimation.consistency.chi2_quantile. */
+double ftc_chi2_quantile(double p, double dof);
 
 /* The policy features of pose/velocity src (6; the estimate or the truth) with the
  * filter's covariance cov (6x6, row-major): updates ft->progress and ft->obs. */

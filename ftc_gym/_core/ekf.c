@@ -8,33 +8,8 @@
 #include <string.h>
 
 #include "core.h"
+#include "filter_model.h"
 #include "kernels.h"
-
-enum { N6 = FTC_STATE_DIM, N3 = 3 };
-
-/* --- the paper's model (ftc_gym.estimation.models) ---------------------------------- */
-
-/* x <- f(x, u) of eq. 25 over dt: body velocity M u (eq. 24), then ftc_gym.dynamics.
- * transition (the position moves with the previous body velocity, eq. 22). */
-static inline void predict_state(double x[N6], const double u[FTC_WHEELS],
-                                 const double m[FTC_BODY][FTC_WHEELS], double dt) {
-    double bv[FTC_BODY];
-    for (int i = 0; i < FTC_BODY; i++) {
-        double acc = 0.0;
-        for (int j = 0; j < FTC_WHEELS; j++) acc += m[i][j] * u[j];
-        bv[i] = acc;
-    }
-    const double c = cos(x[FTC_THETA]);
-    const double sn = sin(x[FTC_THETA]);
-    const double vx = x[FTC_XDOT];
-    const double vy = x[FTC_YDOT];
-    x[FTC_X] += dt * (vx * c - vy * sn);
-    x[FTC_Y] += dt * (vx * sn + vy * c);
-    x[FTC_THETA] += dt * x[FTC_THETADOT];
-    x[FTC_XDOT] = bv[0];
-    x[FTC_YDOT] = bv[1];
-    x[FTC_THETADOT] = bv[2];
-}
 
 /* Eq. 27's A with the velocities of x and the heading theta (rad): eq. 17's Jacobian at
  * theta = x[2], the reference code's at the predicted heading. */
@@ -56,19 +31,6 @@ static inline void state_jacobian_at(const double x[N6], double theta, double dt
     A[FTC_Y][FTC_YDOT] = dt * c;
     A[FTC_THETA][FTC_THETADOT] = dt;
     /* rows 3-5 are zero: the velocity prediction depends on u only (eq. 24) */
-}
-
-/* R of eq. 32 (diagonal): camera rows cam_slope d^2 + cam_floor (d: distance to the
- * image centre, in), encoder rows enc_slope E_i^2 + enc_floor from the readings z. */
-static inline void measurement_covariance(const double z[N6], double d, double enc_slope,
-                                          double enc_floor, double cam_slope,
-                                          double cam_floor, double R[N6][N6]) {
-    memset(R, 0, sizeof(double) * N6 * N6);
-    const double dv = cam_slope * d * d + cam_floor;
-    for (int i = 0; i < 3; i++) {
-        R[i][i] = dv;
-        R[3 + i][3 + i] = enc_slope * z[3 + i] * z[3 + i] + enc_floor;
-    }
 }
 
 /* --- the generic EKF (ftc_gym.estimation.ekf) --------------------------------------- */
@@ -370,112 +332,41 @@ void ftc_ekf_reset(ftc_ekf *f, const double mean[FTC_STATE_DIM], const double *c
         for (int j = 0; j < N6; j++) f->cov[i][j] = cov[i * N6 + j];
 }
 
-/* v rounded to float32 (to nearest), as numpy's astype(float32) then back to float64.
- * Out of line on purpose: GCC 12.2's SLP vectorizer, given this conversion inlined in the
- * packet-reading loop, stored two of the six readings unconverted (observed; see the
- * float32 test of tests/test_core_filter.py). */
-__attribute__((noinline)) static double to_float32(double v) {
-    const volatile float f = (float)v;
-    return (double)f;
-}
-
-/* Predict (eq. 15, 9, 17): A at the old state (or, with jacobian_predicted, at the
- * predicted heading), x <- f(x, u) with the packet's wheel speeds, P <- A P A^T + Q. */
+/* Predict (eq. 15, 9, 17) over fp->substeps sub-steps of fp->dt (one: the paper's), each:
+ * A at the state before it (or, with jacobian_predicted, at its predicted heading),
+ * x <- f(x, u) with the packet's wheel speeds, P <- A P A^T + Q. */
 static inline void predict(const ftc_filter_params *fp, const ftc_packet *pk, double x[N6],
                            double P[N6][N6]) {
     const double dt = fp->dt;
-    double A[N6][N6];
-    if (fp->jacobian_predicted)
-        state_jacobian_at(x, x[FTC_THETA] + dt * x[FTC_THETADOT], dt, A);
-    else
-        state_jacobian_at(x, x[FTC_THETA], dt, A);
-    predict_state(x, pk->wheels, fp->wheel_matrix, dt);
-    ekf_predict(P, (const double(*)[N6])A, (const double(*)[N6])fp->process_cov);
-}
-
-/* The measurement z = [x_m, y_m, theta_m, E_L, E_R, E_a] of eq. 21 from the packet (its
- * readings rounded to float32 first with readings_float32) and mask, the rows to use:
- * the finite encoder readings; the camera's when the mode fuses it, the camera reported
- * a reading, an image is in view (of the true pose, or with gate_predicted of the
- * predicted pose x) and all three are finite. Adds the non-finite readings looked at to
- * *rejected. Returns the image whose reading is fused, or -1. */
-static inline int64_t assemble_measurement(const ftc_filter_params *fp,
-                                           const ftc_image *images, const ftc_packet *pk,
-                                           const double x[N6], double z[N6], int mask[N6],
-                                           int64_t *rejected) {
-    for (int j = 0; j < 3; j++) {
-        z[j] = pk->camera[j];
-        z[3 + j] = pk->encoders[j];
-    }
-    if (fp->readings_float32)
-        for (int j = 0; j < N6; j++) z[j] = to_float32(z[j]);
-    for (int j = 0; j < N6; j++) mask[j] = 0;
-    for (int j = 3; j < N6; j++) {
-        if (isfinite(z[j]))
-            mask[j] = 1;
+    for (int64_t s = 0; s < fp->substeps; s++) {
+        double A[N6][N6];
+        if (fp->jacobian_predicted)
+            state_jacobian_at(x, x[FTC_THETA] + dt * x[FTC_THETADOT], dt, A);
         else
-            ++*rejected;
+            state_jacobian_at(x, x[FTC_THETA], dt, A);
+        predict_state(x, pk->wheels, fp->wheel_matrix, dt);
+        ekf_predict(P, (const double(*)[N6])A, (const double(*)[N6])fp->process_cov);
     }
-    if (fp->mode != FTC_MODE_MODEL_ODOMETRY_CAMERA || pk->camera_valid == 0) return -1;
-    int64_t image = pk->image;
-    if (fp->gate_predicted) {
-        /* the reference code: fuse the reading when an image is in view of the PREDICTED
-         * pose, whatever the true camera saw */
-        double unused = 0.0;
-        image = ftc_camera_select_in(images, fp->n_images, fp->half_fov, x[0], x[1], x[2],
-                                     &unused);
+}
+
+/* The chi-square gate of the camera fix of image (>= 0) in z (FilterConfig.gate): after
+ * eq. 27's prediction H's camera rows are the pose's, so S = P_pose + R_camera. Returns
+ * image, or -1 (the camera rows dropped from mask, f->gated 1) when the fix fails. */
+static inline int64_t gate_camera(const ftc_filter_params *fp, const ftc_image *images,
+                                  int64_t image, const double z[N6], int mask[N6],
+                                  const double x[N6], const double P[N6][N6], ftc_ekf *f) {
+    const double d = image_distance(images, image, x[0], x[1]);
+    const double dv = fp->camera_slope * d * d + fp->camera_floor;
+    double y[N3], S[N3][N3], nis;
+    for (int i = 0; i < N3; i++) {
+        const double r = z[i] - x[i];
+        y[i] = (i == 2 && fp->wrap_innovation) ? ftc_wrap(r) : r;
+        for (int j = 0; j < N3; j++) S[i][j] = P[i][j] + (i == j ? dv : 0.0);
     }
-    if (image < 0) return -1;
-    int finite = 1;
-    for (int j = 0; j < 3; j++) {
-        if (isfinite(z[j])) {
-            mask[j] = 1;
-        } else {
-            ++*rejected;
-            finite = 0;
-        }
-    }
-    if (finite) return image;
+    if (camera_gate_passes(fp, y, (const double(*)[N3])S, &nis)) return image;
     mask[0] = mask[1] = mask[2] = 0;
+    f->gated = 1;
     return -1;
-}
-
-/* Mode odometry with all three encoder readings: the limit of an uninformative velocity
- * prediction (ftc_gym.estimation.modes), v = E^-1 z_enc, P_vv = E^-1 R_enc E^-T and a
- * zero pose/velocity cross-covariance; the pose keeps its prediction. */
-static inline void odometry_velocity(const ftc_filter_params *fp, const double z[N6],
-                                     double x[N6], double P[N6][N6]) {
-    const double (*einv)[3] = fp->encoder_inverse;
-    double R[N6][N6];
-    measurement_covariance(z, 0.0, fp->encoder_slope, fp->encoder_floor, 1.0, 1.0, R);
-    for (int a = 0; a < 3; a++) {
-        double acc = 0.0;
-        for (int b = 0; b < 3; b++) acc += einv[a][b] * z[3 + b];
-        x[3 + a] = acc;
-    }
-    for (int a = 0; a < 3; a++)
-        for (int b = 0; b < 3; b++) {
-            double acc = 0.0;
-            for (int q = 0; q < 3; q++) acc += einv[a][q] * R[3 + q][3 + q] * einv[b][q];
-            P[3 + a][3 + b] = acc;
-        }
-    for (int a = 0; a < 3; a++)
-        for (int b = 0; b < 3; b++) {
-            P[a][3 + b] = 0.0;
-            P[3 + b][a] = 0.0;
-        }
-}
-
-/* zp = h(x) of eq. 31: the pose, and the encoder readings E v of the velocity (eq. 30). */
-static inline void predicted_measurement(const ftc_filter_params *fp, const double x[N6],
-                                         double zp[N6]) {
-    zp[0] = x[FTC_X];
-    zp[1] = x[FTC_Y];
-    zp[2] = x[FTC_THETA];
-    for (int i = 0; i < 3; i++) {
-        const double *e = fp->encoder_matrix[i];
-        zp[3 + i] = e[0] * x[FTC_XDOT] + e[1] * x[FTC_YDOT] + e[2] * x[FTC_THETADOT];
-    }
 }
 
 /* f's innovation and its covariance, compacted: the kc camera rows, then the ke encoder
@@ -511,11 +402,7 @@ static inline int64_t measurement_update(const ftc_filter_params *fp, const ftc_
     double *x = f->mean;
     double R[N6][N6], S_out[N6][N6], zp[N6], y_out[N6], nis_c, nis_e;
     int angle[N6], st[2];
-    double d = 0.0;
-    if (image >= 0) {
-        const ftc_image *im = &images[image];
-        d = hypot(x[0] - 0.5 * (im->x1 + im->x2), x[1] - 0.5 * (im->y1 + im->y2));
-    }
+    const double d = image_distance(images, image, x[0], x[1]);
     measurement_covariance(z, d, fp->encoder_slope, fp->encoder_floor, fp->camera_slope,
                            fp->camera_floor, R);
     for (int j = 0; j < N6; j++) {
@@ -549,8 +436,11 @@ void ftc_ekf_step(const ftc_filter_params *fp, const ftc_image *images, const ft
     int64_t rejected = 0, rows = 0;
     double nis = 0.0;
     f->bad = 0;
+    f->gated = 0;
     predict(fp, pk, x, f->cov);
-    const int64_t image = assemble_measurement(fp, images, pk, x, z, mask, &rejected);
+    int64_t image = assemble_measurement(fp, images, pk, x, z, mask, &rejected);
+    if (fp->gate && image >= 0)
+        image = gate_camera(fp, images, image, z, mask, x, (const double(*)[N6])f->cov, f);
     if (fp->mode == FTC_MODE_ODOMETRY) {
         if (mask[3] && mask[4] && mask[5]) odometry_velocity(fp, z, x, f->cov);
     } else if (fp->mode != FTC_MODE_MODEL) {

@@ -54,9 +54,21 @@ cdef extern from "core.h" nogil:
         double progress
         double cross_track
         double distance_to_goal
+    enum:
+        FTC_EST_EKF
+        FTC_EST_PF
+        FTC_ESTIMATORS
     ctypedef struct ftc_filter_params:
         int64_t mode
         int64_t n_images
+        int64_t kind
+        int64_t substeps
+        int64_t particles
+        double dt
+    ctypedef struct ftc_particle:
+        pass
+    ctypedef struct ftc_pf_state:
+        pass
     ctypedef struct ftc_reward_params:
         pass
     ctypedef struct ftc_outcome:
@@ -143,6 +155,8 @@ cdef extern from "core.h" nogil:
         const ftc_filter_params *filter_params
         const ftc_image *filter_images
         ftc_ekf *ekf
+        ftc_particle *particles
+        ftc_pf_state *pf
         const ftc_feature_params *feature_params
         const ftc_path_point *feature_path
         ftc_score *score
@@ -163,20 +177,23 @@ cdef extern from "core.h" nogil:
                                 double s_prev, double back, double ahead, double *s,
                                 double *ct)
     int64_t ftc_filter_step(const ftc_filter_params *fp, const ftc_image *images,
-                            const ftc_packet *packets, ftc_ekf *ekf, int64_t n,
-                            int64_t threads)
-    void ftc_filter_reset(const int64_t *rows, int64_t k, const double *mean0,
-                          const double *cov0, ftc_ekf *ekf)
+                            const ftc_packet *packets, ftc_ekf *ekf, ftc_particle *particles,
+                            ftc_pf_state *pf, int64_t n, int64_t threads)
+    void ftc_filter_reset(const ftc_filter_params *fp, const int64_t *rows, int64_t k,
+                          const double *mean0, const double *cov0, ftc_ekf *ekf,
+                          ftc_particle *particles, ftc_pf_state *pf)
     void ftc_assess(const ftc_feature_params *tp, const ftc_path_point *path,
                     const ftc_ekf *ekf, const ftc_robot *truth, ftc_score *score,
                     ftc_features *feat, int64_t n, int64_t threads)
     void ftc_assess_reset(const ftc_feature_params *tp, const ftc_path_point *path,
-                          const ftc_ekf *ekf, const int64_t *rows, int64_t k,
+                          const ftc_ekf *ekf, const ftc_robot *truth, const int64_t *rows,
+                          int64_t k,
                           const double *progress0, ftc_score *score, ftc_features *feat)
     void ftc_outcomes(const ftc_reward_params *rp, const ftc_robot *robots,
                       const ftc_task *tasks, ftc_outcome *out, int64_t n)
     void ftc_score_summary(const ftc_score *s, double *out)
     double ftc_wrap_angle(double a)
+    double ftc_chi2_quantile(double p, double dof)
     void ftc_draw_normals(ftc_robot *r, int64_t stream, double *out, int64_t n)
 
 

@@ -6,7 +6,8 @@ Per control step: ``estimator.step(sim.packets)`` (the estimator sees the packet
 then one C call (:class:`ftc_gym._ftc_core.Assessor`) that scores the estimate against
 the truth (error, NEES, NIS, the episode's accumulators: :mod:`ftc_gym.estimation.metrics`)
 and computes the policy observation (:data:`ftc_gym.observations.OBS_NAMES`) from
-the estimate (or, for the oracle, the truth). The paper's EKF (:class:`PaperEKF`) is
+the estimate (or, for the oracle, the truth). A built-in estimator
+(:class:`~ftc_gym.estimation.builtin.CoreEstimator`: the paper's EKF, the UKF, the PF) is
 assessed on its own C arrays; any other :class:`~ftc_gym.estimation.base.Estimator` has
 its mean and covariance copied into an array of the same layout first.
 """
@@ -28,8 +29,8 @@ from ftc_gym.core import (
     check_threads,
 )
 from ftc_gym.estimation.base import Estimator, check_estimator
+from ftc_gym.estimation.builtin import CoreEstimator, make_estimator
 from ftc_gym.estimation.checks import first_fault, read_outputs
-from ftc_gym.estimation.paper_ekf import PaperEKF
 
 __all__ = ["Localization"]
 
@@ -44,9 +45,11 @@ class Localization:
             policy features (``FilterConfig.lookahead``, in).
         localization: the built-in filter's mode (:data:`ftc_gym.estimation.modes.MODES`).
         truth_observation: the policy features from the true state (the oracle).
-        estimator: an :class:`~ftc_gym.estimation.base.Estimator` for ``sim.n`` robots, or
-            a factory ``(config, n[, filter_config=]) -> Estimator`` (given ``filter_config``
-            when it takes that keyword); None: :class:`PaperEKF`.
+        estimator: a built-in estimator's name (:data:`~ftc_gym.estimation.builtin.ESTIMATORS`:
+            ``"ekf"``, ``"ukf"``, ``"pf"``, in ``localization`` mode with
+            ``filter_config``), an :class:`~ftc_gym.estimation.base.Estimator` for
+            ``sim.n`` robots, or a factory ``(config, n[, filter_config=]) -> Estimator``
+            (given ``filter_config`` when it takes that keyword); None: ``"ekf"``.
 
     ``ekf`` (:data:`~ftc_gym.core.EKF_DTYPE`: ``mean``, ``cov``, ``nis``, ``fused`` ...),
     ``score`` (:data:`~ftc_gym.core.SCORE_DTYPE`) and ``features``
@@ -66,10 +69,18 @@ class Localization:
         self.model = CoreFilterModel.from_config(
             sim.config, filter_config, localization, truth_observation
         )
-        if estimator is None:
-            estimator = PaperEKF(sim.config, self.n, localization, filter_config)
+        if estimator is None or isinstance(estimator, str):
+            estimator = make_estimator(
+                "ekf" if estimator is None else estimator,
+                sim.config,
+                self.n,
+                localization,
+                filter_config,
+            )
         self.estimator = check_estimator(estimator, sim.config, self.n, "estimator", filter_config)
-        self.native = isinstance(self.estimator, PaperEKF)
+        #: the estimator's name: a built-in's (ESTIMATORS), else its class's
+        self.estimator_name = estimator_name_of(self.estimator)
+        self.native = isinstance(self.estimator, CoreEstimator)
         self.ekf = self.estimator.ekf if self.native else np.zeros(self.n, dtype=EKF_DTYPE)
         self.score = np.zeros(self.n, dtype=SCORE_DTYPE)
         self.features = np.zeros(self.n, dtype=FEATURES_DTYPE)
@@ -118,11 +129,19 @@ class Localization:
         mean0: np.ndarray | None = None,
         cov0: np.ndarray | None = None,
         progress0: np.ndarray | None = None,
+        rngs: list[Any] | None = None,
     ) -> None:
         """Start the robots where ``select`` (``(N,)`` bool; all by default): the estimator
         at ``mean0`` (``(N, 6)``; default: the true states) with ``cov0`` (``(N, 6, 6)``;
         default: ``FilterConfig.initial_variance`` on the diagonal), the scores cleared,
-        the features' progress at ``progress0`` (``(N,)`` in; default: the task's)."""
+        the features' progress at ``progress0`` (``(N,)`` in; default: the task's).
+        ``rngs``: the N robots' generators (the envs' ``np_random``), which seed an
+        estimator with a ``seed(rows, rngs)`` method (the particle filter's own streams:
+        :meth:`~ftc_gym.estimation.builtin.CoreEstimator.seed`) before it starts."""
+        seed = getattr(self.estimator, "seed", None)
+        if rngs is not None and callable(seed):
+            picked = np.arange(self.n) if select is None else np.flatnonzero(select)
+            seed(picked, [rngs[i] for i in picked.tolist()])
         if self.native and mean0 is None and cov0 is None and progress0 is None:
             # the defaults with the paper's EKF: one call for the filter and the assessor
             mask = np.ones(self.n, dtype=np.bool_) if select is None else select
@@ -237,3 +256,13 @@ class Localization:
             e[name][rows] = v[rows]
         if error is not None:
             raise error
+
+
+def estimator_name_of(estimator: Any) -> str:
+    """What ``info["estimator"]`` and ``.estimator_name`` say: a built-in's name
+    (``kind``), a peer's (``name``), else the estimator's class name."""
+    for attr in ("kind", "name"):
+        v = getattr(estimator, attr, None)
+        if isinstance(v, str) and v:
+            return v
+    return type(estimator).__name__

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ftc_gym.estimation.consistency import PER_STEP_BAND, nis_band
 from ftc_gym.state import wrap_angle_array
 
 __all__ = [
@@ -38,7 +39,9 @@ A_FIXES = 9  # number of steps that fused a camera fix
 A_NIS = 10  # sum of NIS over steps with an update
 A_NIS_DOF = 11  # sum of the rows used by those updates
 A_NIS_N = 12  # number of steps with an update
-ACC_DIM = 13
+A_GATED = 13  # number of steps whose camera fix failed the gate
+A_INSIDE = 14  # number of steps whose NEES lies inside the per-step 95 % band
+ACC_DIM = 15
 
 METRIC_NAMES = (
     "rmse_x",
@@ -54,20 +57,35 @@ METRIC_NAMES = (
     "camera_fixes",
     "steps",
     "final_position_error",
+    "gated_fixes",
+    "nees_in_band",
+    "anees_lo",
+    "anees_hi",
+    "anis_lo",
+    "anis_hi",
+    "nis_updates",
+    "nis_rows",
 )
 
 
 #: The metrics that count (int64 in a summary; the rest are float64).
-COUNT_METRICS = frozenset({"camera_fixes", "steps"})
+COUNT_METRICS = frozenset({"camera_fixes", "steps", "gated_fixes", "nis_updates", "nis_rows"})
 #: Per entry of :data:`METRIC_NAMES`: True for the counts (ints in ``info``).
 COUNT_FLAGS: tuple[bool, ...] = tuple(name in COUNT_METRICS for name in METRIC_NAMES)
 
 
 def accumulate(
-    acc: np.ndarray, err: np.ndarray, nees: float, fused: bool, k: int, nis: float
+    acc: np.ndarray,
+    err: np.ndarray,
+    nees: float,
+    fused: bool,
+    k: int,
+    nis: float,
+    gated: bool = False,
 ) -> None:
     """Add one filter step: error ``err`` (6, heading wrapped), its NEES, whether a camera
-    fix was fused, and the update's row count ``k`` and NIS."""
+    fix was fused, the update's row count ``k`` and NIS, and whether a fix failed the
+    gate."""
     for i in range(6):
         acc[A_SQ + i] += err[i] * err[i]
     acc[A_DIST] += math.sqrt(err[0] * err[0] + err[1] * err[1])
@@ -79,6 +97,11 @@ def accumulate(
         acc[A_NIS] += nis
         acc[A_NIS_DOF] += k
         acc[A_NIS_N] += 1.0
+    if gated:
+        acc[A_GATED] += 1.0
+    lo, hi = PER_STEP_BAND
+    if lo <= nees <= hi:
+        acc[A_INSIDE] += 1.0
 
 
 def summarize_batch(acc: np.ndarray, final_error: np.ndarray) -> dict[str, np.ndarray]:
@@ -104,6 +127,30 @@ def summarize_batch(acc: np.ndarray, final_error: np.ndarray) -> dict[str, np.nd
         "camera_fixes": a[:, A_FIXES].astype(np.int64),
         "steps": a[:, A_COUNT].astype(np.int64),
         "final_position_error": np.hypot(fe[:, 0], fe[:, 1]),
+        "gated_fixes": a[:, A_GATED].astype(np.int64),
+        "nees_in_band": a[:, A_INSIDE] / n,
+        **_bands(a),
+        "nis_updates": a[:, A_NIS_N].astype(np.int64),
+        "nis_rows": a[:, A_NIS_DOF].astype(np.int64),
+    }
+
+
+def _bands(a: np.ndarray) -> dict[str, np.ndarray]:
+    """The 95 % bands of each episode's ANEES (one run of 6 dimensions: the per-step
+    band) and ANIS (the mean of its updates' NIS: chi-square with their rows summed, over
+    their count); NaN without steps or updates."""
+    steps = a[:, A_COUNT] > 0
+    dof, updates = a[:, A_NIS_DOF], a[:, A_NIS_N]
+    lo, hi = PER_STEP_BAND
+    anis = [
+        nis_band(d, int(u)) if d > 0 and u > 0 else (math.nan, math.nan)
+        for d, u in zip(dof, updates, strict=True)
+    ]
+    return {
+        "anees_lo": np.where(steps, lo, np.nan),
+        "anees_hi": np.where(steps, hi, np.nan),
+        "anis_lo": np.array([b[0] for b in anis], dtype=np.float64),
+        "anis_hi": np.array([b[1] for b in anis], dtype=np.float64),
     }
 
 

@@ -1,12 +1,15 @@
-"""The paper's robot model for the EKF: f, A (eq. 25, 27), h, H (eq. 31, 33), Q (eq. 26),
-R (eq. 32), over the state of eq. 19 and the measurement of eq. 21.
+"""The paper's robot model for the filters: f, A (eq. 25, 27), h, H (eq. 31, 33), Q (eq.
+26), R (eq. 32), over the state of eq. 19 and the measurement of eq. 21; and that
+measurement read from a packet (:func:`camera_image`, :func:`measurement`).
 
 f and h are the very functions the truth uses (:func:`ftc_gym.dynamics.transition`,
-:func:`ftc_gym.sensors.measurement_function`), here without noise. Each function fills
-the array it is given. With :mod:`ftc_gym.estimation.ekf` they are the readable
+:func:`ftc_gym.sensors.measurement_function`), here without noise. Each model function
+fills the array it is given. With :mod:`ftc_gym.estimation.ekf` they are the readable
 statement of the filter the C core (``ftc_gym/_core/ekf.c``) runs
-(``tests/test_ekf_oracle.py`` checks that the two agree). Units: inches, radians,
-seconds.
+(``tests/test_ekf_oracle.py`` checks that the two agree); the numpy UKF
+(:mod:`~ftc_gym.estimation.ukf`) and the peers (:mod:`~ftc_gym.estimation.peers`) read
+their packets with :func:`measurement` as ``filter_model.h``'s ``assemble_measurement``
+does. Units: inches, radians, seconds.
 """
 
 from __future__ import annotations
@@ -15,18 +18,25 @@ import math
 
 import numpy as np
 
+from ftc_gym.config import FilterConfig
 from ftc_gym.dynamics import body_velocity_of, transition
-from ftc_gym.sensors import measurement_function
+from ftc_gym.sensors import camera_select, measurement_function
 from ftc_gym.state import ITH, IVX, IVY, IW, IX, IY
 
 __all__ = [
     "predict_state",
     "state_jacobian",
     "state_jacobian_at",
+    "filter_jacobian",
     "measure",
+    "camera_image",
+    "measurement",
     "measurement_jacobian",
     "process_covariance",
+    "camera_distance",
     "measurement_covariance",
+    "filter_measurement_covariance",
+    "odometry_velocity",
 ]
 
 
@@ -69,10 +79,63 @@ def state_jacobian_at(x: np.ndarray, theta: float, dt: float, A: np.ndarray) -> 
     # rows 3-5 are zero: the velocity prediction depends on u only (eq. 24)
 
 
+def filter_jacobian(x: np.ndarray, dt: float, jacobian_at: str, A: np.ndarray) -> None:
+    """Eq. 27's ``A`` where ``FilterConfig.jacobian_at`` puts it: at ``x``, the previous
+    estimate (``"previous"``, eq. 17), or at the predicted heading ``x[2] + dt x[5]``
+    (``"predicted"``, the reference code's); ``dt`` the filter period (s)."""
+    theta = x[ITH] + dt * x[IW] if jacobian_at == "predicted" else x[ITH]
+    state_jacobian_at(x, theta, dt, A)
+
+
 def measure(x: np.ndarray, e: np.ndarray, out: np.ndarray) -> None:
     """``out = h(x)`` of eq. 31 (eq. 16): the pose (eq. 28), and the encoder readings
     ``e v`` of the velocity (``e``: the encoder matrix of eq. 30)."""
     measurement_function(x, e, out)
+
+
+def camera_image(
+    packet: np.void,
+    fuses_camera: bool,
+    camera_gating: str,
+    x: np.ndarray,
+    images: np.ndarray,
+    half_fov: float,
+) -> int:
+    """The image whose camera fix a filter fuses (-1: none), as ``filter_model.h``'s
+    ``assemble_measurement`` picks it: none unless the mode fuses the camera
+    (``fuses_camera``) and the packet carries a fix (``camera_valid``); then the image the
+    camera saw (``camera_gating="true"``), or the one in view of the predicted pose ``x``
+    (``"predicted"``, the reference code's: ``images`` (K, 4) in, ``half_fov`` rad)."""
+    if not fuses_camera or not packet["camera_valid"]:
+        return -1
+    if camera_gating == "predicted":
+        return camera_select(x[0], x[1], x[2], images, half_fov)[0]
+    return int(packet["image"])
+
+
+def measurement(
+    packet: np.void, image: int, float32: bool = False
+) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """``z`` of eq. 21 from ``packet`` (camera x, y, theta, then E_L, E_R, E_a; with
+    ``float32``, rounded to float32 first, as the envs' raw observation carries them),
+    its row mask, the fused image and the count of non-finite readings looked at.
+
+    The mask holds the finite encoder rows, and the camera rows when ``image`` (from
+    :func:`camera_image`; -1: none) is an image and all three of the fix are finite;
+    a fix with a non-finite entry is not fused (image -1).
+    """
+    z = np.concatenate([packet["camera"], packet["encoders"]]).astype(np.float64)
+    if float32:
+        z = z.astype(np.float32).astype(np.float64)
+    mask = np.zeros(6, dtype=np.bool_)
+    mask[3:] = np.isfinite(z[3:])
+    rejected = int((~mask[3:]).sum())
+    if image >= 0:
+        finite = np.isfinite(z[:3])
+        rejected += int((~finite).sum())
+        image = image if finite.all() else -1
+        mask[:3] = image >= 0
+    return z, mask, image, rejected
 
 
 def measurement_jacobian(e: np.ndarray, H: np.ndarray) -> None:
@@ -95,6 +158,15 @@ def process_covariance(dt: float, pos_rate: float, vel_var: float, Q: np.ndarray
         Q[3 + i, 3 + i] = vel_var
 
 
+def camera_distance(x: np.ndarray, images: np.ndarray, image: int) -> float:
+    """``d`` of eq. 32: the distance (in) of the pose ``x`` to the centre of ``image`` (a
+    row of ``images``, (K, 4): x1, y1, x2, y2 in); 0 without one (``image`` -1)."""
+    if image < 0:
+        return 0.0
+    x1, y1, x2, y2 = images[image]
+    return math.hypot(x[0] - 0.5 * (x1 + x2), x[1] - 0.5 * (y1 + y2))
+
+
 def measurement_covariance(
     z: np.ndarray,
     d: float,
@@ -111,3 +183,30 @@ def measurement_covariance(
     for i in range(3):
         R[i, i] = dv
         R[3 + i, 3 + i] = enc_slope * z[3 + i] * z[3 + i] + enc_floor
+
+
+def filter_measurement_covariance(
+    z: np.ndarray, x: np.ndarray, image: int, images: np.ndarray, flt: FilterConfig
+) -> np.ndarray:
+    """R of eq. 32 (6 x 6) with ``flt``'s slopes and floors: the camera rows with ``d`` the
+    distance (in) of the pose ``x`` to the centre of ``image`` (:func:`camera_distance`;
+    0 without one), the encoder rows from the readings ``z[3:]``."""
+    d = camera_distance(x, images, image)
+    R = np.zeros((6, 6))
+    measurement_covariance(
+        z, d, flt.encoder_slope, flt.encoder_floor, flt.camera_slope, flt.camera_floor, R
+    )
+    return R
+
+
+def odometry_velocity(
+    z: np.ndarray, e_inv: np.ndarray, r_enc: np.ndarray, x: np.ndarray, P: np.ndarray
+) -> None:
+    """Mode odometry (:mod:`~ftc_gym.estimation.modes`), in place: the limit of an
+    uninformative velocity prediction, ``v = E^-1 z_enc``, ``P_vv = E^-1 R_enc E^-T``
+    (``e_inv``: the inverse of eq. 30's encoder matrix; ``r_enc``: R's encoder block of
+    eq. 32), no pose/velocity cross-covariance."""
+    x[3:] = e_inv @ z[3:]
+    P[3:, 3:] = e_inv @ r_enc @ e_inv.T
+    P[:3, 3:] = 0.0
+    P[3:, :3] = 0.0

@@ -117,6 +117,8 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._loc = Localization(base.sim, fc, self.localization, regime.truth, estimator)
         #: the estimator behind the observation (default: a PaperEKF for one robot)
         self.estimator = self._loc.estimator
+        #: its name: a built-in's (``"ekf"``, ``"ukf"``, ``"pf"``), else its class's
+        self.estimator_name = self._loc.estimator_name
         self.observation_space = regime.space(base.config)
         #: the name of each entry of the observation
         self.obs_names = regime.names
@@ -165,8 +167,9 @@ class LocalizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         opts = dict(options or {})
         mean0 = parse_estimator_start(opts.pop("estimator_start", None))
         raw, info = self.env.reset(seed=seed, options=opts if options is not None else None)
-        self._loc.reset(mean0=mean0)
+        self._loc.reset(mean0=mean0, rngs=[self.env.unwrapped.np_random])
         _ftc_core.estimate_info(SCHEMA, info, self._loc.assessor)
+        info["estimator"] = self._loc.estimator_name
         if self._rendering:
             self._est_trail = []
             self._overlay()

@@ -143,9 +143,11 @@ class Profile:
             wrap_heading=self.wrap_heading, reference_search=self.reference_search
         )
 
-    def filter_config(self, period: float | None = None) -> FilterConfig:
-        """The filter's configuration; ``period`` (s): its prediction step if not the
-        control period."""
+    def filter_config(
+        self, period: float | None = None, base: FilterConfig | None = None
+    ) -> FilterConfig:
+        """The filter's configuration: ``base`` (default: the paper's) with this profile's
+        options; ``period`` (s): its prediction step if not the control period."""
         kw: dict[str, Any] = {}
         if self.predicted_gating:
             kw["camera_gating"] = "predicted"
@@ -157,7 +159,7 @@ class Profile:
             kw["initial_variance"] = (0.0,) * 6
         if period is not None:
             kw["period"] = period
-        return FilterConfig(**kw)
+        return dataclasses.replace(base or FilterConfig(), **kw)
 
     def env_kwargs(self, timing: Timing | None = None) -> tuple[tuple[str, Any], ...]:
         """Keyword overrides of the env (hashable, for grouping trials into batches)."""

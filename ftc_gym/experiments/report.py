@@ -135,10 +135,15 @@ def report(
         "Path completed (reached the end within 3 in before 15 s): "
         + ", ".join(f"{m} {100 * s:.0f} %" for m, s in success.items()),
         "",
-        "Mean NEES (6 dof; 6 = consistent): "
-        + ", ".join(f"{m} {summary[m]['mean_nees']['mean']:.1f}" for m in summary),
-        "",
     ]
+    if "consistency" in extra:
+        parts += consistency_table(extra["consistency"])
+    else:
+        parts += [
+            "Mean NEES (6 dof; 6 = consistent): "
+            + ", ".join(f"{m} {summary[m]['mean_nees']['mean']:.1f}" for m in summary),
+            "",
+        ]
     if "cycles" in extra:
         parts += _cycles_text(extra["cycles"])
     if "period" in extra:
@@ -149,6 +154,29 @@ def report(
             parts += [f"**{title}**", "", f"![{title}]({name})", ""]
     parts += [differences(summary, profile, extra)]
     return "\n".join(parts)
+
+
+def consistency_table(cons: dict[str, dict[str, Any]]) -> list[str]:
+    """The consistency table of :func:`ftc_gym.estimation.consistency.monte_carlo`'s
+    results by row name (a mode, or an estimator and mode): ANEES and ANIS with their
+    two-sided 95 % chi-square bands, the fraction of steps inside the per-step NEES band,
+    and the gated fixes per run."""
+    lines = [
+        "### Consistency (95 % chi-square bands; Bar-Shalom et al. 2001, ch. 5.4)",
+        "",
+        "| | ANEES | band | inside | NEES in per-step band | ANIS | band | gated fixes/run |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for name, c in cons.items():
+        lo, hi = c["nees_band"]
+        anis = "n/a" if c["anis"] is None else f"{c['anis']:.2f}"
+        band = "n/a" if c["nis_band"] is None else "[{:.2f}, {:.2f}]".format(*c["nis_band"])
+        lines.append(
+            f"| {name} | {c['anees']:.2f} | [{lo:.2f}, {hi:.2f}] | "
+            f"{'yes' if c['nees_inside'] else 'no'} | {100 * c['nees_in_band']:.0f} % | "
+            f"{anis} | {band} | {c['gated_fixes']:.1f} |"
+        )
+    return [*lines, ""]
 
 
 def _cycles_text(c: dict[str, Any]) -> list[str]:

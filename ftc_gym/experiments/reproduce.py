@@ -23,7 +23,9 @@ from typing import Any
 
 import numpy as np
 
-from ftc_gym.config import EnvConfig, Timing
+from ftc_gym.config import EnvConfig, FilterConfig, Timing, filter_config_of
+from ftc_gym.estimation.builtin import check_estimator_name
+from ftc_gym.estimation.consistency import monte_carlo
 from ftc_gym.estimation.metrics import METRIC_NAMES
 from ftc_gym.estimation.modes import MODES
 from ftc_gym.experiments import figures
@@ -51,8 +53,15 @@ __all__ = [
     "OUTPUT_FILES",
 ]
 
-#: The episode metrics the summary averages: all but the mean NIS and the step count.
-SUMMARY_METRICS = tuple(m for m in METRIC_NAMES if m not in ("mean_nis", "steps"))
+#: The episode metrics the summary averages: all but the mean NIS, the counts it pools
+#: and the step count, and each episode's own 95 % bands (the report gives the bands of
+#: the Monte Carlo means: :func:`ftc_gym.estimation.consistency.nees_band`).
+SUMMARY_METRICS = tuple(
+    m
+    for m in METRIC_NAMES
+    if m not in ("mean_nis", "steps", "nis_updates", "nis_rows")
+    and m not in ("anees_lo", "anees_hi", "anis_lo", "anis_hi")
+)
 CSV_FIELDS = (
     "experiment",
     "label",
@@ -61,6 +70,8 @@ CSV_FIELDS = (
     "period_s",
     *SUMMARY_METRICS,
     "mean_nis",
+    "nis_updates",
+    "nis_rows",
     "steps",
     "success",
     "time_s",
@@ -106,6 +117,13 @@ class _Run:
     progress: bool
     backend: str
     folder: FsPath
+    estimator: str = "ekf"
+    base_filter: FilterConfig | None = None
+
+    def filter_config(self, profile: Profile, period: float | None = None) -> FilterConfig:
+        """The trials' filter configuration: the run's (``--filter-config``) with
+        ``profile``'s options; ``period`` (s) as :meth:`Profile.filter_config`."""
+        return profile.filter_config(period, self.base_filter)
 
     def run(self, trials: list[Trial], desc: str) -> list[dict[str, Any]]:
         """The rows of ``trials`` (in their order), with a progress bar named ``desc``."""
@@ -130,6 +148,8 @@ def reproduce(
     ablation: bool = True,
     backend: str = "local",
     address: str | None = None,
+    estimator: str = "ekf",
+    filter_config: FilterConfig | dict[str, Any] | str | None = None,
 ) -> dict[str, Any]:
     """Run the paper's experiments and write the report; returns the summary dict.
 
@@ -157,6 +177,12 @@ def reproduce(
     number of batches each group of trials is split into. ``trials.csv`` and
     ``summary.json`` are identical, row for row, on either backend and for any
     ``workers``.
+
+    ``estimator``: the built-in estimator every trial runs
+    (:data:`~ftc_gym.estimation.builtin.ESTIMATORS`; default the paper's EKF);
+    ``filter_config``: its configuration (a :class:`~ftc_gym.config.FilterConfig`, a dict,
+    a preset's name or a JSON file: :func:`~ftc_gym.config.filter_config_of`), the
+    profile's options applied on top. ``summary.json`` names both.
     """
     t0 = time.perf_counter()
     check_backend(backend, address)
@@ -164,6 +190,8 @@ def reproduce(
         import_ray()  # before anything is written
     profile = _checked_profile(profile, wrap_heading)
     _check_counts(trials, seed, workers)
+    check_estimator_name(estimator)
+    base_filter = filter_config_of(filter_config)
     if quick:
         trials = min(trials, 5)
     outdir = check_out_folder(out, OUTPUT_FILES)
@@ -171,7 +199,9 @@ def reproduce(
     session = ray_session(address, workers) if backend == "ray" else contextlib.nullcontext()
     with staged_folder(outdir, OUTPUT_FILES) as stage, session:
         n = workers or (ray_cpus() if backend == "ray" else os.cpu_count() or 1)
-        run = _Run(profile, trials, seed, n, quick, progress, backend, stage)
+        run = _Run(
+            profile, trials, seed, n, quick, progress, backend, stage, estimator, base_filter
+        )
         res = _reproduce(run, figures_on, ablation, t0)
     return {**res, "out": str(FsPath(out))}
 
@@ -210,12 +240,13 @@ def _reproduce(run: _Run, figures_on: bool, ablation: bool, t0: float) -> dict[s
         all_rows += cycle_rows + period_rows
     if ablation and not run.quick:
         extra["ablation"] = _ablation(run)
+    extra["consistency"] = {m: monte_carlo([r for r in rows if r["mode"] == m]) for m in MODES}
     ghost = [r["ghost_fixes"] for r in rows if r["mode"] == "model+odometry+camera"]
     extra["ghost_fixes_per_run"] = float(np.mean(ghost)) if ghost else 0.0
     elapsed = time.perf_counter() - t0
     fig_files = dict(FIGURE_FILES) if figures_on else {}
     text = report(summary, success, run.trials, run.seed, run.profile, fig_files, extra, elapsed)
-    _write(run.folder, all_rows, summary, text)
+    _write(run.folder, all_rows, {**summary, "run": _run_info(run)}, text)
     return {"summary": summary, "success": success, "extra": extra, "elapsed_s": elapsed}
 
 
@@ -233,9 +264,22 @@ def _accuracy(
     """The two tables' trials: every mode on seeds ``seed .. seed + trials - 1`` (with
     ``record``, the first of each mode logged for the figures). Returns the rows, the
     summary (mode -> metric -> mean/sem) and each mode's fraction reaching the end."""
-    ctl, flt, kw = run.profile.controller(), run.profile.filter_config(), run.profile.env_kwargs()
+    ctl, flt, kw = (
+        run.profile.controller(),
+        run.filter_config(run.profile),
+        run.profile.env_kwargs(),
+    )
     jobs = [
-        Trial(mode, run.seed + i, kw, ctl, label=mode, record=record and i == 0, filter_config=flt)
+        Trial(
+            mode,
+            run.seed + i,
+            kw,
+            ctl,
+            label=mode,
+            record=record and i == 0,
+            filter_config=flt,
+            estimator=run.estimator,
+        )
         for mode in MODES
         for i in range(run.trials)
     ]
@@ -274,11 +318,11 @@ def _cycle_trials(run: _Run, path: Path, n: int) -> list[Trial]:
         ("path", path),
         ("timing", Timing(episode_time=120.0)),
     )
-    ctl, flt = run.profile.controller(), run.profile.filter_config()
+    ctl, flt = run.profile.controller(), run.filter_config(run.profile)
     # the controller drives on the true pose, so both modes drive the same robot paths
     # and the curves differ only by the localization (see the report)
     return [
-        Trial(mode, run.seed + i, kwargs, ctl, f"cycles/{mode}", True, "truth", flt)
+        Trial(mode, run.seed + i, kwargs, ctl, f"cycles/{mode}", True, "truth", flt, run.estimator)
         for mode in CYCLE_LABELS
         for i in range(n)
     ]
@@ -339,10 +383,16 @@ def _periods(run: _Run) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     jobs = []
     for p in periods:
         timing, flt_period = run.profile.period_setup(p)
-        kw, flt = run.profile.env_kwargs(timing), run.profile.filter_config(flt_period)
+        kw, flt = run.profile.env_kwargs(timing), run.filter_config(run.profile, flt_period)
         jobs += [
             Trial(
-                "model+odometry+camera", run.seed + i, kw, ctl, f"period/{p:g}", filter_config=flt
+                "model+odometry+camera",
+                run.seed + i,
+                kw,
+                ctl,
+                f"period/{p:g}",
+                filter_config=flt,
+                estimator=run.estimator,
             )
             for i in range(n)
         ]
@@ -374,9 +424,17 @@ def _ablation(run: _Run) -> dict[str, dict[str, dict[str, dict[str, float]]]]:
     jobs = []
     for opt in ABLATION_OPTIONS:
         flipped = dataclasses.replace(run.profile, **{opt: not getattr(run.profile, opt)})
-        ctl, flt, kw = flipped.controller(), flipped.filter_config(), flipped.env_kwargs()
+        ctl, flt, kw = flipped.controller(), run.filter_config(flipped), flipped.env_kwargs()
         jobs += [
-            Trial(mode, run.seed + i, kw, ctl, label=f"{opt}/{mode}", filter_config=flt)
+            Trial(
+                mode,
+                run.seed + i,
+                kw,
+                ctl,
+                label=f"{opt}/{mode}",
+                filter_config=flt,
+                estimator=run.estimator,
+            )
             for mode in MODES
             for i in range(run.trials)
         ]
@@ -384,8 +442,21 @@ def _ablation(run: _Run) -> dict[str, dict[str, dict[str, dict[str, float]]]]:
     return {opt: _summary(rows, f"{opt}/") for opt in ABLATION_OPTIONS}
 
 
+def _run_info(run: _Run) -> dict[str, Any]:
+    """``summary.json``'s ``"run"`` entry: the estimator and filter configuration every
+    trial of the accuracy path used, the trial count and the first seed."""
+    return {
+        "estimator": run.estimator,
+        "filter_config": dataclasses.asdict(run.filter_config(run.profile)),
+        "profile": run.profile.switched(),
+        "trials": run.trials,
+        "seed": run.seed,
+    }
+
+
 def _write(folder: FsPath, rows: list[dict[str, Any]], summary: dict[str, Any], text: str) -> None:
-    """``trials.csv`` (one row per trial), ``summary.json`` and ``report.md`` (``text``)."""
+    """``trials.csv`` (one row per trial), ``summary.json`` (``summary``: mode -> metric ->
+    mean and sem, and ``"run"``: what ran) and ``report.md`` (``text``)."""
     with open(folder / "trials.csv", "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=CSV_FIELDS, extrasaction="ignore")
         w.writeheader()

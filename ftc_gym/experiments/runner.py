@@ -93,7 +93,8 @@ class _RawRecorder(gym.Wrapper):
 @dataclass(frozen=True)
 class Trial:
     """One Monte Carlo trial: a localization mode, a seed, the env's keyword overrides, the
-    controller's and the filter's configuration."""
+    controller's and the filter's configuration, the estimator (a built-in's name:
+    :data:`ftc_gym.estimation.builtin.ESTIMATORS`)."""
 
     mode: str
     seed: int
@@ -103,11 +104,19 @@ class Trial:
     record: bool = False
     observation: str = "estimate"
     filter_config: FilterConfig | None = None
+    estimator: str = "ekf"
 
     @property
     def batch_key(self) -> tuple[Any, ...]:
         """Trials with equal keys can run as one batch of robots."""
-        return (self.mode, self.env_kwargs, self.controller, self.observation, self.filter_config)
+        return (
+            self.mode,
+            self.env_kwargs,
+            self.controller,
+            self.observation,
+            self.filter_config,
+            self.estimator,
+        )
 
 
 def make_env(
@@ -116,10 +125,11 @@ def make_env(
     record_raw: bool = False,
     observation: str = "estimate",
     filter_config: FilterConfig | None = None,
+    estimator: str = "ekf",
 ) -> gym.Env:
     """The wrapped env in a localization mode (optionally recording the raw packets);
     ``observation="truth"`` lets the controller drive on the true pose while the filter
-    runs alongside and is scored."""
+    (the built-in ``estimator``) runs alongside and is scored."""
     from ftc_gym.env import FTCMecanumEnv
     from ftc_gym.estimation.wrapper import LocalizationWrapper
 
@@ -127,7 +137,11 @@ def make_env(
     if record_raw:
         base = _RawRecorder(base)
     return LocalizationWrapper(
-        base, localization=mode, observation=observation, filter_config=filter_config
+        base,
+        localization=mode,
+        observation=observation,
+        filter_config=filter_config,
+        estimator=estimator,
     )
 
 
@@ -198,6 +212,7 @@ def run_trial(trial: Trial) -> dict[str, Any]:
         record_raw=trial.record,
         observation=trial.observation,
         filter_config=trial.filter_config,
+        estimator=trial.estimator,
     )
     pp = PurePursuit.for_env(env, trial.controller)
     log = EpisodeLog() if trial.record else None
@@ -234,6 +249,7 @@ def run_batch(trials: Sequence[Trial]) -> list[dict[str, Any]]:
         localization=t0.mode,
         observation=t0.observation,
         filter_config=t0.filter_config,
+        estimator=t0.estimator,
         **dict(t0.env_kwargs),
     )
     cfg = venv.config

@@ -1,0 +1,184 @@
+/* The paper's model as every built-in estimator uses it (ftc_gym.estimation.models): f of
+ * eq. 25 (and its sub-stepped form), h of eq. 31, R of eq. 32, the measurement z of eq. 21
+ * read from the packet, and the camera's chi-square gate. ekf.c, ukf.c and pf.c include
+ * it, so the three filters share one statement of the model. */
+#ifndef FTC_FILTER_MODEL_H
+#define FTC_FILTER_MODEL_H
+
+#include <math.h>
+
+#include "core.h"
+#include "kernels.h"
+
+enum { N6 = FTC_STATE_DIM, N3 = 3 };
+
+/* x <- f(x, u) of eq. 25 over dt: body velocity M u (eq. 24), then ftc_gym.dynamics.
+ * transition (the position moves with the previous body velocity, eq. 22). */
+static inline void predict_state(double x[N6], const double u[FTC_WHEELS],
+                                 const double m[FTC_BODY][FTC_WHEELS], double dt) {
+    double bv[FTC_BODY];
+    for (int i = 0; i < FTC_BODY; i++) {
+        double acc = 0.0;
+        for (int j = 0; j < FTC_WHEELS; j++) acc += m[i][j] * u[j];
+        bv[i] = acc;
+    }
+    const double c = cos(x[FTC_THETA]);
+    const double sn = sin(x[FTC_THETA]);
+    const double vx = x[FTC_XDOT];
+    const double vy = x[FTC_YDOT];
+    x[FTC_X] += dt * (vx * c - vy * sn);
+    x[FTC_Y] += dt * (vx * sn + vy * c);
+    x[FTC_THETA] += dt * x[FTC_THETADOT];
+    x[FTC_XDOT] = bv[0];
+    x[FTC_YDOT] = bv[1];
+    x[FTC_THETADOT] = bv[2];
+}
+
+/* x <- f(x, u) over one filter step: fp->substeps sub-steps of fp->dt (one: eq. 25 over
+ * the whole period, the paper's; more: the truth's order, the first sub-step with the
+ * previous velocity, the rest with M u). */
+static inline void predict_mean(const ftc_filter_params *fp, double x[N6],
+                                const double u[FTC_WHEELS]) {
+    for (int64_t s = 0; s < fp->substeps; s++) predict_state(x, u, fp->wheel_matrix, fp->dt);
+}
+
+/* R of eq. 32 (diagonal): camera rows cam_slope d^2 + cam_floor (d: distance to the
+ * image centre, in), encoder rows enc_slope E_i^2 + enc_floor from the readings z. */
+static inline void measurement_covariance(const double z[N6], double d, double enc_slope,
+                                          double enc_floor, double cam_slope,
+                                          double cam_floor, double R[N6][N6]) {
+    memset(R, 0, sizeof(double) * N6 * N6);
+    const double dv = cam_slope * d * d + cam_floor;
+    for (int i = 0; i < 3; i++) {
+        R[i][i] = dv;
+        R[3 + i][3 + i] = enc_slope * z[3 + i] * z[3 + i] + enc_floor;
+    }
+}
+
+/* v rounded to float32 (to nearest), as numpy's astype(float32) then back to float64.
+ * Out of line on purpose: GCC 12.2's SLP vectorizer, given this conversion inlined in the
+ * packet-reading loop, stored two of the six readings unconverted (observed; see the
+ * float32 test of tests/test_core_filter.py). */
+__attribute__((noinline)) static double to_float32(double v) {
+    const volatile float f = (float)v;
+    return (double)f;
+}
+
+/* The measurement z = [x_m, y_m, theta_m, E_L, E_R, E_a] of eq. 21 from the packet (its
+ * readings rounded to float32 first with readings_float32) and mask, the rows to use:
+ * the finite encoder readings; the camera's when the mode fuses it, the camera reported
+ * a reading, an image is in view (of the true pose, or with gate_predicted of the
+ * predicted pose x) and all three are finite. Adds the non-finite readings looked at to
+ * *rejected. Returns the image whose reading is fused, or -1. */
+static inline int64_t assemble_measurement(const ftc_filter_params *fp,
+                                           const ftc_image *images, const ftc_packet *pk,
+                                           const double x[N6], double z[N6], int mask[N6],
+                                           int64_t *rejected) {
+    for (int j = 0; j < 3; j++) {
+        z[j] = pk->camera[j];
+        z[3 + j] = pk->encoders[j];
+    }
+    if (fp->readings_float32)
+        for (int j = 0; j < N6; j++) z[j] = to_float32(z[j]);
+    for (int j = 0; j < N6; j++) mask[j] = 0;
+    for (int j = 3; j < N6; j++) {
+        if (isfinite(z[j]))
+            mask[j] = 1;
+        else
+            ++*rejected;
+    }
+    if (fp->mode != FTC_MODE_MODEL_ODOMETRY_CAMERA || pk->camera_valid == 0) return -1;
+    int64_t image = pk->image;
+    if (fp->gate_predicted) {
+        /* the reference code: fuse the reading when an image is in view of the PREDICTED
+         * pose, whatever the true camera saw */
+        double unused = 0.0;
+        image = ftc_camera_select_in(images, fp->n_images, fp->half_fov, x[0], x[1], x[2],
+                                     &unused);
+    }
+    if (image < 0) return -1;
+    int finite = 1;
+    for (int j = 0; j < 3; j++) {
+        if (isfinite(z[j])) {
+            mask[j] = 1;
+        } else {
+            ++*rejected;
+            finite = 0;
+        }
+    }
+    if (finite) return image;
+    mask[0] = mask[1] = mask[2] = 0;
+    return -1;
+}
+
+/* zp = h(x) of eq. 31: the pose, and the encoder readings E v of the velocity (eq. 30). */
+static inline void predicted_measurement(const ftc_filter_params *fp, const double x[N6],
+                                         double zp[N6]) {
+    zp[0] = x[FTC_X];
+    zp[1] = x[FTC_Y];
+    zp[2] = x[FTC_THETA];
+    for (int i = 0; i < 3; i++) {
+        const double *e = fp->encoder_matrix[i];
+        zp[3 + i] = e[0] * x[FTC_XDOT] + e[1] * x[FTC_YDOT] + e[2] * x[FTC_THETADOT];
+    }
+}
+
+/* Mode odometry with all three encoder readings: the limit of an uninformative velocity
+ * prediction (ftc_gym.estimation.modes), v = E^-1 z_enc, P_vv = E^-1 R_enc E^-T and a
+ * zero pose/velocity cross-covariance; the pose keeps its prediction. */
+static inline void odometry_velocity(const ftc_filter_params *fp, const double z[N6],
+                                     double x[N6], double P[N6][N6]) {
+    const double (*einv)[3] = fp->encoder_inverse;
+    double R[N6][N6];
+    measurement_covariance(z, 0.0, fp->encoder_slope, fp->encoder_floor, 1.0, 1.0, R);
+    for (int a = 0; a < 3; a++) {
+        double acc = 0.0;
+        for (int b = 0; b < 3; b++) acc += einv[a][b] * z[3 + b];
+        x[3 + a] = acc;
+    }
+    for (int a = 0; a < 3; a++)
+        for (int b = 0; b < 3; b++) {
+            double acc = 0.0;
+            for (int q = 0; q < 3; q++) acc += einv[a][q] * R[3 + q][3 + q] * einv[b][q];
+            P[3 + a][3 + b] = acc;
+        }
+    for (int a = 0; a < 3; a++)
+        for (int b = 0; b < 3; b++) {
+            P[a][3 + b] = 0.0;
+            P[3 + b][a] = 0.0;
+        }
+}
+
+/* The camera's chi-square gate (FilterConfig.gate): whether a fix of the pose rows
+ * with residual y (3, heading wrapped) and innovation covariance S (3x3: the predicted
+ * pose's covariance plus R's camera rows) passes: y^T S^-1 y <= the threshold of 3 rows.
+ * A fix whose S is not positive definite fails. *nis: y^T S^-1 y (NaN then). */
+static inline int camera_gate_passes(const ftc_filter_params *fp, const double y[N3],
+                                     const double S[N3][N3], double *nis) {
+    double l[N3 * N3], w[N3];
+    for (int i = 0; i < N3; i++) {
+        w[i] = y[i];
+        for (int j = 0; j < N3; j++) l[i * N3 + j] = S[i][j];
+    }
+    int ok = 1;
+    ftc_chol_solve_q(1, N3, (double *const[]){l}, 1, (double *const[]){w}, &ok);
+    if (!ok) {
+        *nis = NAN;
+        return 0;
+    }
+    double q = 0.0;
+    for (int i = 0; i < N3; i++) q += y[i] * w[i];
+    *nis = q;
+    return q <= fp->gate_threshold[N3];
+}
+
+/* The camera rows' distance d (in) of eq. 32: from pose (x, y) to the centre of image
+ * (>= 0), else 0. */
+static inline double image_distance(const ftc_image *images, int64_t image, double x,
+                                    double y) {
+    if (image < 0) return 0.0;
+    const ftc_image *im = &images[image];
+    return hypot(x - 0.5 * (im->x1 + im->x2), y - 0.5 * (im->y1 + im->y2));
+}
+
+#endif
