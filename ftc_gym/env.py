@@ -247,7 +247,7 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
         # the binding that steps it and builds the step's return values
         sim = self.sim
         self._state_view = sim.robots["state"][0]
-        self._image_view = sim.packets["image"]
+        self._image_view = sim.robots["in_view"]
         self._readings_view = sim.readings[0]
         self._stepper = _ftc_core.Stepper(SCHEMA, sim.batch, self._dt, _checked_action)
         self._stepper.needs_reset = needs_reset
@@ -334,7 +334,8 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
 
     @property
     def camera_image(self) -> int:
-        """Index of the image seen at the last step, or -1."""
+        """Index of the image truly in view at the last step, or -1 (a dropped frame's
+        too: the packet then says -1)."""
         return int(self._image_view[0])
 
     @property

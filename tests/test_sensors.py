@@ -323,12 +323,16 @@ def test_dropout_loses_about_that_fraction_of_the_frames_in_view() -> None:
             assert lost[: n // 2].any() and lost[n // 2 :].any()
 
 
-def test_a_dropped_frame_is_a_frame_without_an_image_but_keeps_the_image_index() -> None:
+def test_a_dropped_frame_is_a_frame_without_an_image_and_info_keeps_the_truth() -> None:
     r = run(0.5, seed=3)
     pk = r["packet"]
     dropped = (r["image"] >= 0) & (pk["camera_valid"] == 0)
     assert 500 < dropped.sum() < 1000
-    assert np.all(pk["image"] == r["image"])  # the image truly in view is still reported
+    # the packet says no image; info["camera_image"] (r["image"]) keeps the one in view
+    np.testing.assert_array_equal(pk["image"][dropped], -1)
+    delivered = pk["camera_valid"] == 1
+    np.testing.assert_array_equal(pk["image"][delivered], r["image"][delivered])
+    np.testing.assert_array_equal(pk["image"][r["image"] < 0], -1)
     np.testing.assert_array_equal(pk["camera"][dropped], 0.0)
     np.testing.assert_array_equal(pk["camera_time"][dropped], 0.0)
     np.testing.assert_array_equal(r["obs"][dropped, 3:7], 0.0)
@@ -416,7 +420,8 @@ def test_the_filter_fuses_only_the_frames_kept() -> None:
         assert not (term or trunc)
         pk = env.unwrapped.packet
         assert info["camera_fused"] == bool(pk["camera_valid"])
-        assert info["camera_image"] == int(pk["image"]) >= 0
+        assert info["camera_image"] >= 0  # facing the image: always truly in view
+        assert int(pk["image"]) == (info["camera_image"] if pk["camera_valid"] else -1)
         fused += info["camera_fused"]
         valid += int(pk["camera_valid"])
     assert 100 < fused == valid < 200

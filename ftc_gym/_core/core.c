@@ -163,8 +163,8 @@ static void write_raw(const ftc_outputs *out, int64_t i, const ftc_robot *r,
     memcpy(st, r->state, sizeof(r->state));
     st[FTC_THETA] = ftc_wrap(st[FTC_THETA]);
     memcpy(&OUT_F(out, FTC_OUT_WHEELS)[FTC_WHEELS * i], r->wheels, sizeof(r->wheels));
-    OUT_I(out, FTC_OUT_IMAGE)[i] = k->image;
-    OUT_B(out, FTC_OUT_VISIBLE)[i] = k->image >= 0;
+    OUT_I(out, FTC_OUT_IMAGE)[i] = r->in_view;
+    OUT_B(out, FTC_OUT_VISIBLE)[i] = r->in_view >= 0;
     OUT_F(out, FTC_OUT_TIME)[i] = (double)r->tick * out->dt;
     OUT_F(out, FTC_OUT_PROGRESS)[i] = t->progress;
     OUT_F(out, FTC_OUT_CROSS_TRACK)[i] = t->cross_track;
@@ -346,6 +346,7 @@ const ftc_field_info ftc_fields[] = {
     FIELD(ftc_robot, camera_slope, 'f', 0, 0),
     FIELD(ftc_robot, camera_floor, 'f', 0, 0),
     FIELD(ftc_robot, half_fov, 'f', 0, 0),
+    FIELD(ftc_robot, in_view, 'i', 0, 0),
     FIELD(ftc_packet, time, 'f', 0, 0),
     FIELD(ftc_packet, wheels, 'f', FTC_WHEELS, 0),
     FIELD(ftc_packet, encoders, 'f', FTC_ENCODERS, 0),

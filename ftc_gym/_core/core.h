@@ -81,6 +81,9 @@ typedef struct ftc_robot {
     double camera_slope;          /* eq. 32, 1 */
     double camera_floor;          /* in^2 */
     double half_fov;              /* rad */
+    /* The image truly in view at the last sensing (-1: none), dropped frame or not: what
+     * info["camera_image"] reports. The packet's image is that of a delivered fix only. */
+    int64_t in_view;
 } ftc_robot;
 
 /* What the simulator hands to estimation: one robot's readings of a control step. */

@@ -131,7 +131,8 @@ void ftc_sense(const ftc_params *p, const ftc_image *images, ftc_robot *r, ftc_p
         out->camera[2] = 0.0;
         out->camera_valid = 0;
     }
-    out->image = k;
+    r->in_view = k;
+    out->image = out->camera_valid ? k : -1; /* a lost frame says no image */
     out->time = (double)r->tick * p->dt;
     out->camera_time = out->camera_valid ? out->time : 0.0;
     for (int j = 0; j < FTC_WHEELS; j++) out->wheels[j] = r->wheels[j];
