@@ -138,9 +138,10 @@ class Camera:
     (one with an image in view; with ``report="always"``, every frame) is lost, as a real
     camera drops frames. A lost frame's packet is that of a frame with no image seen
     (``camera_valid`` 0, the camera pose 0, ``image`` -1), while ``info["camera_image"]``
-    still says which image is truly in view (the truth is in ``info`` only). Each frame is lost independently, decided by one uniform
-    drawn from the robot's camera noise stream after the frame's three camera normals;
-    with 0 (the default) nothing is drawn, so every seed keeps its episode.
+    still says which image is truly in view (the truth is in ``info`` only). Each frame
+    is lost independently, decided by one uniform drawn from the robot's camera noise
+    stream after the frame's three camera normals; with 0 (the default) nothing is
+    drawn, so every seed keeps its episode.
     """
 
     fov_deg: float = 70.0
