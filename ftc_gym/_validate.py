@@ -36,19 +36,23 @@ def check_range(
     The message names the parameter and the accepted interval, e.g.
     ``"camera.fov_deg must be in (0, 180) degrees, got 200.0"``.
     """
-    v = check_real(name, value)
-    ok = True
+    lo = "-inf" if low is None else f"{low:g}"
+    hi = "inf" if high is None else f"{high:g}"
+    lb = "(" if (low_open or low is None) else "["
+    hb = ")" if (high_open or high is None) else "]"
+    where = f"{lb}{lo}, {hi}{hb}" + (f" {unit}" if unit else "")
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name} must be a real number in {where}, got {value!r}")
+    v = float(value)
+    ok = math.isfinite(v)
+    if not ok:
+        raise ValueError(f"{name} must be finite and in {where}, got {value!r}")
     if low is not None:
         ok &= v > low if low_open else v >= low
     if high is not None:
         ok &= v < high if high_open else v <= high
     if not ok:
-        lo = "-inf" if low is None else f"{low:g}"
-        hi = "inf" if high is None else f"{high:g}"
-        lb = "(" if (low_open or low is None) else "["
-        hb = ")" if (high_open or high is None) else "]"
-        u = f" {unit}" if unit else ""
-        raise ValueError(f"{name} must be in {lb}{lo}, {hi}{hb}{u}, got {value!r}")
+        raise ValueError(f"{name} must be in {where}, got {value!r}")
     return v
 
 

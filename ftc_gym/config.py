@@ -142,6 +142,17 @@ class Camera:
     is lost independently, decided by one uniform drawn from the robot's camera noise
     stream after the frame's three camera normals; with 0 (the default) nothing is
     drawn, so every seed keeps its episode.
+
+    ``rate``: the camera's frame rate (Hz), or None (the default, the paper's camera: a
+    frame at the end of every control step). With a rate, frame k is captured at the
+    truth step (``Timing.dt``) nearest ``k / rate`` s after the reset (frame 0 at the
+    reset), independent of the control period: 30 Hz gives frames 33 or 34 ms apart. A
+    frame is seen, drawn and dropped as above at its own instant, from the true pose
+    then, and the packet of the control step that holds its capture carries it, with
+    ``camera_time`` its capture time; a step with several frames carries the last one
+    delivered, a step with none no fix. At most one frame per truth step: ``rate``
+    in (0, 1 / Timing.dt] Hz. A rate whose frames fall on the control steps' ends
+    (100 Hz at the 10 ms period) is the paper's camera, draw for draw.
     """
 
     fov_deg: float = 70.0
@@ -150,6 +161,7 @@ class Camera:
     enabled: bool = True
     report: str = "visible"
     dropout: float = 0.0
+    rate: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(
@@ -174,6 +186,9 @@ class Camera:
         object.__setattr__(
             self, "dropout", check_range("Camera.dropout", self.dropout, 0.0, 1.0, high_open=True)
         )
+        if self.rate is not None:
+            rate = check_range("Camera.rate", self.rate, 0.0, 1e6, low_open=True, unit="Hz")
+            object.__setattr__(self, "rate", rate)
 
     @property
     def half_fov(self) -> float:
@@ -478,6 +493,7 @@ class EnvConfig:
                 f"{MAX_NOISE_SCALE:g}], got {self.noise_scale!r} x {rz[1]!r}"
             )
         _positive(self, "EnvConfig", "goal_tolerance", "progress_window")
+        _check_camera_rate(self.camera, self.timing)
         for name in ("random_start", "goal_ends_episode", "off_field_ends_episode"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"EnvConfig.{name} must be a bool, got {getattr(self, name)!r}")
@@ -491,6 +507,15 @@ class EnvConfig:
                 1.0,
                 low_open=True,
             ),
+        )
+
+
+def _check_camera_rate(camera: Camera, timing: Timing) -> None:
+    """``ValueError`` unless the camera takes at most one frame per truth step."""
+    if camera.rate is not None and camera.rate * timing.dt > 1.0 + 1e-9:
+        raise ValueError(
+            f"Camera.rate must be in (0, {1.0 / timing.dt:g}] Hz (at most one frame per truth "
+            f"step of Timing.dt = {timing.dt:g} s), got {camera.rate!r}"
         )
 
 

@@ -205,6 +205,7 @@ class CoreModel:
         p["camera_enabled"] = 1 if c.camera.enabled else 0
         p["camera_always"] = 1 if c.camera.report == "always" else 0
         p["camera_dropout"] = c.camera.dropout
+        p["camera_rate"] = 0.0 if c.camera.rate is None else c.camera.rate
         p["max_wheel_speed"] = c.geometry.max_wheel_speed
         p["dt"] = c.timing.dt
         for name, value in noise_fields(c, k, c.camera.fov_deg).items():

@@ -154,8 +154,9 @@ def random_actions(n: int, seed: int = 0) -> Callable[[np.ndarray, np.ndarray], 
         {"observation": "raw"},
         {"localization": "model"},
         {"localization": "odometry"},
+        {"camera": {"rate": 30.0, "dropout": 0.3}},
     ],
-    ids=["estimate", "truth", "raw", "model", "odometry"],
+    ids=["estimate", "truth", "raw", "model", "odometry", "camera-rate"],
 )
 def test_n1_equals_single_env_through_resets(kwargs: dict[str, Any]) -> None:
     c = lockstep(1, 7, 350, random_actions(1), timing=SHORT, **kwargs)
@@ -166,6 +167,11 @@ def test_n1_equals_single_env_through_resets(kwargs: dict[str, Any]) -> None:
 def test_n_sub_envs_equal_n_single_envs_seeded_s_plus_i() -> None:
     c = lockstep(4, 123, 320, random_actions(4, seed=1), timing=SHORT)
     assert c["ends"] == 4 * 3 and c["localization"] == 4 * 3
+
+
+def test_sub_envs_equal_single_envs_with_a_camera_at_its_own_rate() -> None:
+    c = lockstep(3, 40, 320, random_actions(3, seed=4), timing=SHORT, camera={"rate": 45.0})
+    assert c["ends"] == 3 * 3 and c["localization"] == 3 * 3
 
 
 def test_equal_under_pure_pursuit_policy_with_goal_terminations() -> None:

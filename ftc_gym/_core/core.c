@@ -21,7 +21,7 @@ static int64_t first_bad_action(const double *actions, int64_t n) {
 static inline void step_robot(const ftc_params *p, const ftc_image *images,
                               const ftc_path_point *path, ftc_robot *r, ftc_packet *packet,
                               ftc_task *task, const double *action) {
-    ftc_simulate(p, r, action);
+    ftc_simulate(p, images, r, action);
     ftc_sense(p, images, r, packet);
     ftc_task_update(p, path, r, task);
 }
@@ -97,6 +97,8 @@ void ftc_start(const ftc_params *p, ftc_robot *r, ftc_task *t, ftc_outcome *o,
     for (int j = 0; j < FTC_STREAMS; j++)
         if (!(r->rng[j][0] | r->rng[j][1] | r->rng[j][2] | r->rng[j][3])) r->rng[j][0] = 1;
     r->tick = 0;
+    r->next_frame = 0;
+    r->fix_fresh = 0;
     r->own_model = 0;
     r->std_pos = p->std_pos;
     r->std_vel = p->std_vel;
@@ -327,6 +329,7 @@ const ftc_field_info ftc_fields[] = {
     FIELD(ftc_params, wheel_matrix, 'f', FTC_BODY, FTC_WHEELS),
     FIELD(ftc_params, encoder_matrix, 'f', FTC_ENCODERS, FTC_BODY),
     FIELD(ftc_params, camera_dropout, 'f', 0, 0),
+    FIELD(ftc_params, camera_rate, 'f', 0, 0),
     FIELD(ftc_image, x1, 'f', 0, 0),
     FIELD(ftc_image, y1, 'f', 0, 0),
     FIELD(ftc_image, x2, 'f', 0, 0),
@@ -347,6 +350,11 @@ const ftc_field_info ftc_fields[] = {
     FIELD(ftc_robot, camera_floor, 'f', 0, 0),
     FIELD(ftc_robot, half_fov, 'f', 0, 0),
     FIELD(ftc_robot, in_view, 'i', 0, 0),
+    FIELD(ftc_robot, next_frame, 'i', 0, 0),
+    FIELD(ftc_robot, fix, 'f', 3, 0),
+    FIELD(ftc_robot, fix_image, 'i', 0, 0),
+    FIELD(ftc_robot, fix_tick, 'i', 0, 0),
+    FIELD(ftc_robot, fix_fresh, 'i', 0, 0),
     FIELD(ftc_packet, time, 'f', 0, 0),
     FIELD(ftc_packet, wheels, 'f', FTC_WHEELS, 0),
     FIELD(ftc_packet, encoders, 'f', FTC_ENCODERS, 0),

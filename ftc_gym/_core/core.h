@@ -48,6 +48,7 @@ typedef struct ftc_params {
     double wheel_matrix[FTC_BODY][FTC_WHEELS];  /* eq. 23: body velocity = M wheels */
     double encoder_matrix[FTC_ENCODERS][FTC_BODY];  /* eq. 30: encoders = E body velocity */
     double camera_dropout;   /* probability in [0, 1) that a frame with a reading is lost */
+    double camera_rate;      /* Hz: frames at their own truth steps; 0: one per control step */
 } ftc_params;
 
 /* A camera image: a wall segment from (x1, y1) to (x2, y2), in. */
@@ -84,6 +85,14 @@ typedef struct ftc_robot {
     /* The image truly in view at the last sensing (-1: none), dropped frame or not: what
      * info["camera_image"] reports. The packet's image is that of a delivered fix only. */
     int64_t in_view;
+    /* The camera at its own rate (params camera_rate > 0): the next frame's number, and
+     * the last frame delivered since the last packet (fix_fresh 1): its reading (in, in,
+     * rad), image and capture truth step. */
+    int64_t next_frame;
+    double fix[3];
+    int64_t fix_image;
+    int64_t fix_tick;
+    int64_t fix_fresh;
 } ftc_robot;
 
 /* What the simulator hands to estimation: one robot's readings of a control step. */
@@ -503,12 +512,21 @@ void ftc_point_at_arclength(const ftc_path_point *path, int64_t n, double s, dou
 
 /* --- the layers, per robot (noise.h, simulate.c, sense.c, task.c) ----------------- */
 
-/* Saturate the action, then `substeps` truth steps (eq. 22-26); tick += substeps. */
-void ftc_simulate(const ftc_params *p, ftc_robot *r, const double action[FTC_WHEELS]);
+/* Saturate the action, then `substeps` truth steps (eq. 22-26); tick += substeps. With
+ * camera_rate > 0 the camera's frames due at each truth step are taken there
+ * (ftc_camera_due). */
+void ftc_simulate(const ftc_params *p, const ftc_image *images, ftc_robot *r,
+                  const double action[FTC_WHEELS]);
+
+/* The camera at its own rate (camera_rate > 0): every frame due by the robot's tick
+ * (frame k at the truth step nearest k / camera_rate s), each seen from the true state
+ * now and drawn as ftc_sense draws a frame; a delivered one becomes the robot's fix. */
+void ftc_camera_due(const ftc_params *p, const ftc_image *images, ftc_robot *r);
 
 /* The packet of the robot's current true state (eq. 30-32; camera select). Draws 3
  * encoder and 3 camera normals, then, with camera_dropout > 0 and a reading due, one
- * camera uniform (the frame is lost when it is below camera_dropout). */
+ * camera uniform (the frame is lost when it is below camera_dropout). With camera_rate
+ * > 0 the camera part is the last frame delivered since the last packet instead. */
 void ftc_sense(const ftc_params *p, const ftc_image *images, ftc_robot *r, ftc_packet *out);
 
 /* The camera's image in view from pose (x, y, theta) and the distance to its centre

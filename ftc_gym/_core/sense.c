@@ -1,7 +1,8 @@
 /* The sensing layer: three dead-wheel encoders (paper eq. 30, noise eq. 32) and the
  * camera, gated on the TRUE pose (noise eq. 32), as ftc_gym.sensors states them, in
  * the same order; a frame with a reading is lost with
- * probability camera_dropout (ftc_gym.config.Camera.dropout). */
+ * probability camera_dropout (ftc_gym.config.Camera.dropout); a camera at its own rate
+ * (camera_rate, Camera.rate) takes its frames at their truth steps. */
 #include <math.h>
 
 #include "core.h"
@@ -72,24 +73,111 @@ int64_t ftc_camera_select(const ftc_params *p, const ftc_image *images, double x
     return ftc_camera_select_in(images, p->n_images, p->half_fov, x, y, theta, d);
 }
 
+/* One camera frame of the robot's current true state: 3 camera normals, then, with
+ * camera_dropout > 0 and a reading due, one uniform (the frame is lost below it). The
+ * reading goes to cam; returns 1 when the frame delivers one. *image: the image truly in
+ * view (-1: none). */
+static int camera_frame(const ftc_params *p, const ftc_image *images, const ftc_robot *r,
+                        ftc_stream_state *st, double cam[3], int64_t *image) {
+    const double *s = r->state;
+    double zc[3];
+    for (int j = 0; j < 3; j++) zc[j] = ftc_normal(st);
+    /* the robot's own noise model and camera when its episode was randomized */
+    const int own = r->own_model != 0;
+    const double cam_slope = own ? r->camera_slope : p->camera_slope;
+    const double cam_floor = own ? r->camera_floor : p->camera_floor;
+    const double half_fov = own ? r->half_fov : p->half_fov;
+    int64_t k = -1;
+    double d = 0.0;
+    if (p->camera_enabled)
+        k = ftc_camera_select_in(images, p->n_images, half_fov, s[FTC_X], s[FTC_Y],
+                                 s[FTC_THETA], &d);
+    *image = k;
+    const int always = p->camera_enabled && p->camera_always;
+    int deliver = k >= 0 || always;
+    if (deliver && p->camera_dropout > 0.0) {
+        /* a dropped frame (Camera.dropout): one uniform after the frame's three normals;
+         * with no dropout nothing is drawn, so every seed keeps its episode */
+        double u = ftc_unit(ftc_next(st));
+        if (u < p->camera_dropout) deliver = 0;
+    }
+    if (!deliver) return 0;
+    if (k < 0) /* the reference code's camera: its "image" at the origin */
+        d = sqrt(s[FTC_X] * s[FTC_X] + s[FTC_Y] * s[FTC_Y]);
+    double sd = sqrt(cam_slope * d * d + cam_floor);
+    cam[0] = ftc_clip(s[FTC_X] + sd * zc[0], p->camera_xlo, p->camera_xhi);
+    cam[1] = ftc_clip(s[FTC_Y] + sd * zc[1], p->camera_ylo, p->camera_yhi);
+    double th = s[FTC_THETA] + sd * zc[2];
+    cam[2] = always ? ftc_clip(th, -p->camera_theta_limit, p->camera_theta_limit) : ftc_wrap(th);
+    return 1;
+}
+
+/* Frame k's capture truth step: the one nearest k / rate s after the reset. */
+static inline int64_t frame_tick(const ftc_params *p, int64_t k) {
+    return llround((double)k / (p->camera_rate * p->dt));
+}
+
+void ftc_camera_due(const ftc_params *p, const ftc_image *images, ftc_robot *r) {
+    while (frame_tick(p, r->next_frame) <= r->tick) {
+        ftc_stream_state st = ftc_stream_load(r->rng[FTC_STREAM_CAMERA]);
+        double cam[3];
+        int64_t k;
+        if (camera_frame(p, images, r, &st, cam, &k)) {
+            for (int j = 0; j < 3; j++) r->fix[j] = cam[j];
+            r->fix_image = k;
+            r->fix_tick = r->tick;
+            r->fix_fresh = 1;
+        }
+        ftc_stream_store(r->rng[FTC_STREAM_CAMERA], st);
+        r->next_frame++;
+    }
+}
+
+/* The packet's camera part: this control step's frame (the paper's camera), or the last
+ * frame delivered since the last packet (a camera at its own rate). */
+static void sense_camera(const ftc_params *p, const ftc_image *images, ftc_robot *r,
+                         ftc_packet *out) {
+    int delivered;
+    int64_t image = -1;
+    double cam[3] = {0.0, 0.0, 0.0};
+    double when = (double)r->tick * p->dt;
+    if (p->camera_rate > 0.0) {
+        ftc_camera_due(p, images, r); /* the reset's frame 0 */
+        const double *s = r->state;
+        double d;
+        const double half_fov = r->own_model ? r->half_fov : p->half_fov;
+        r->in_view = p->camera_enabled ? ftc_camera_select_in(images, p->n_images, half_fov,
+                                                              s[FTC_X], s[FTC_Y],
+                                                              s[FTC_THETA], &d)
+                                       : -1;
+        delivered = r->fix_fresh != 0;
+        if (delivered) {
+            for (int j = 0; j < 3; j++) cam[j] = r->fix[j];
+            image = r->fix_image;
+            when = (double)r->fix_tick * p->dt;
+        }
+        r->fix_fresh = 0;
+    } else {
+        ftc_stream_state st = ftc_stream_load(r->rng[FTC_STREAM_CAMERA]);
+        delivered = camera_frame(p, images, r, &st, cam, &image);
+        ftc_stream_store(r->rng[FTC_STREAM_CAMERA], st);
+        r->in_view = image;
+    }
+    for (int j = 0; j < 3; j++) out->camera[j] = delivered ? cam[j] : 0.0;
+    out->camera_valid = delivered ? 1 : 0;
+    out->image = delivered ? image : -1; /* a lost frame says no image */
+    out->camera_time = delivered ? when : 0.0;
+}
+
 void ftc_sense(const ftc_params *p, const ftc_image *images, ftc_robot *r, ftc_packet *out) {
     const double *s = r->state;
     double z[FTC_ENCODERS];
     ftc_stream_state st = ftc_stream_load(r->rng[FTC_STREAM_ENCODER]);
     for (int j = 0; j < FTC_ENCODERS; j++) z[j] = ftc_normal(&st);
     ftc_stream_store(r->rng[FTC_STREAM_ENCODER], st);
-    double zc[3];
-    st = ftc_stream_load(r->rng[FTC_STREAM_CAMERA]);
-    for (int j = 0; j < 3; j++) zc[j] = ftc_normal(&st);
-    ftc_stream_store(r->rng[FTC_STREAM_CAMERA], st);
-
-    /* the robot's own noise model and camera when its episode was randomized */
     const int own = r->own_model != 0;
     const double enc_slope = own ? r->encoder_slope : p->encoder_slope;
     const double enc_floor = own ? r->encoder_floor : p->encoder_floor;
-    const double cam_slope = own ? r->camera_slope : p->camera_slope;
-    const double cam_floor = own ? r->camera_floor : p->camera_floor;
-    const double half_fov = own ? r->half_fov : p->half_fov;
     const double lim = p->encoder_limit;
     for (int i = 0; i < FTC_ENCODERS; i++) {
         const double *e = p->encoder_matrix[i];
@@ -97,43 +185,7 @@ void ftc_sense(const ftc_params *p, const ftc_image *images, ftc_robot *r, ftc_p
         double rd = noisy_reading(v, enc_slope, enc_floor, z[i]);
         out->encoders[i] = ftc_clip(rd, -lim, lim);
     }
-
-    int64_t k = -1;
-    double d = 0.0;
-    if (p->camera_enabled)
-        k = ftc_camera_select_in(images, p->n_images, half_fov, s[FTC_X], s[FTC_Y],
-                                 s[FTC_THETA], &d);
-    const int always = p->camera_enabled && p->camera_always;
-    int deliver = k >= 0 || always;
-    if (deliver && p->camera_dropout > 0.0) {
-        /* a dropped frame (Camera.dropout): one uniform after the frame's three normals;
-         * with no dropout nothing is drawn, so every seed keeps its episode */
-        st = ftc_stream_load(r->rng[FTC_STREAM_CAMERA]);
-        double u = ftc_unit(ftc_next(&st));
-        ftc_stream_store(r->rng[FTC_STREAM_CAMERA], st);
-        if (u < p->camera_dropout) deliver = 0;
-    }
-    if (deliver) {
-        if (k < 0) /* the reference code's camera: its "image" at the origin */
-            d = sqrt(s[FTC_X] * s[FTC_X] + s[FTC_Y] * s[FTC_Y]);
-        double sd = sqrt(cam_slope * d * d + cam_floor);
-        out->camera[0] = ftc_clip(s[FTC_X] + sd * zc[0], p->camera_xlo, p->camera_xhi);
-        out->camera[1] = ftc_clip(s[FTC_Y] + sd * zc[1], p->camera_ylo, p->camera_yhi);
-        double th = s[FTC_THETA] + sd * zc[2];
-        if (always)
-            out->camera[2] = ftc_clip(th, -p->camera_theta_limit, p->camera_theta_limit);
-        else
-            out->camera[2] = ftc_wrap(th);
-        out->camera_valid = 1;
-    } else {
-        out->camera[0] = 0.0;
-        out->camera[1] = 0.0;
-        out->camera[2] = 0.0;
-        out->camera_valid = 0;
-    }
-    r->in_view = k;
-    out->image = out->camera_valid ? k : -1; /* a lost frame says no image */
+    sense_camera(p, images, r, out);
     out->time = (double)r->tick * p->dt;
-    out->camera_time = out->camera_valid ? out->time : 0.0;
     for (int j = 0; j < FTC_WHEELS; j++) out->wheels[j] = r->wheels[j];
 }

@@ -37,7 +37,21 @@ static inline void transition(double s[FTC_STATE_DIM], const double bv[FTC_BODY]
     s[FTC_THETADOT] = bv[2];
 }
 
-void ftc_simulate(const ftc_params *p, ftc_robot *r, const double action[FTC_WHEELS]) {
+/* One truth step of s from the process normals zk (six): eq. 25 plus the noise of
+ * eq. 26, position noise sp and velocity noise sv. */
+static inline void truth_step(double s[FTC_STATE_DIM], const double bv[FTC_BODY], double dt,
+                              double sp, double sv, const double *zk) {
+    transition(s, bv, dt);
+    s[FTC_X] += sp * zk[0];
+    s[FTC_Y] += sp * zk[1];
+    s[FTC_THETA] += sp * zk[2];
+    s[FTC_XDOT] += sv * zk[3];
+    s[FTC_YDOT] += sv * zk[4];
+    s[FTC_THETADOT] += sv * zk[5];
+}
+
+void ftc_simulate(const ftc_params *p, const ftc_image *images, ftc_robot *r,
+                  const double action[FTC_WHEELS]) {
     double bv[FTC_BODY];
     for (int j = 0; j < FTC_WHEELS; j++)
         r->wheels[j] = ftc_clip(action[j], -1.0, 1.0) * p->max_wheel_speed;
@@ -53,21 +67,22 @@ void ftc_simulate(const ftc_params *p, ftc_robot *r, const double action[FTC_WHE
      * all 6 * substeps at once, and the integration's sin/cos calls overlap without
      * the draws' branch mispredictions between them (~1.6x faster than interleaved). */
     double z[FTC_STATE_DIM * FTC_SUBSTEP_BLOCK];
+    const int64_t tick0 = r->tick;
+    const int timed = p->camera_rate > 0.0;
     for (int64_t k0 = 0; k0 < p->substeps; k0 += FTC_SUBSTEP_BLOCK) {
         const int64_t nk = ftc_min_i64(FTC_SUBSTEP_BLOCK, p->substeps - k0);
         for (int64_t j = 0; j < FTC_STATE_DIM * nk; j++) z[j] = ftc_normal(&st);
+        if (!timed) {
+            for (int64_t k = 0; k < nk; k++) truth_step(s, bv, dt, sp, sv, &z[FTC_STATE_DIM * k]);
+            continue;
+        }
+        /* a camera at its own rate sees the truth of the step it captures at */
         for (int64_t k = 0; k < nk; k++) {
-            /* eq. 25 plus the process noise of eq. 26 */
-            const double *zk = &z[FTC_STATE_DIM * k];
-            transition(s, bv, dt);
-            s[FTC_X] += sp * zk[0];
-            s[FTC_Y] += sp * zk[1];
-            s[FTC_THETA] += sp * zk[2];
-            s[FTC_XDOT] += sv * zk[3];
-            s[FTC_YDOT] += sv * zk[4];
-            s[FTC_THETADOT] += sv * zk[5];
+            truth_step(s, bv, dt, sp, sv, &z[FTC_STATE_DIM * k]);
+            r->tick = tick0 + k0 + k + 1;
+            ftc_camera_due(p, images, r);
         }
     }
     ftc_stream_store(r->rng[FTC_STREAM_PROCESS], st);
-    r->tick += p->substeps;
+    r->tick = tick0 + p->substeps;
 }
