@@ -153,6 +153,14 @@ class Camera:
     delivered, a step with none no fix. At most one frame per truth step: ``rate``
     in (0, 1 / Timing.dt] Hz. A rate whose frames fall on the control steps' ends
     (100 Hz at the 10 ms period) is the paper's camera, draw for draw.
+
+    ``latency`` (s): the time from a frame's capture to its arrival, as a real pipeline
+    takes 20-100 ms to turn an image into a pose (``todays-robots.md``). A frame is still
+    seen and drawn from the truth at its capture; it arrives ``latency`` later and goes in
+    the first packet at or after its arrival, with ``camera_time`` its capture time, so
+    an estimator can tell how old it is. A packet carries the last fix to arrive since
+    the previous packet (a packet has one camera slot). A whole number of truth steps in
+    [0, 31 control periods] (310 ms at the 10 ms period; 0, the default, arrives at once).
     """
 
     fov_deg: float = 70.0
@@ -162,6 +170,7 @@ class Camera:
     report: str = "visible"
     dropout: float = 0.0
     rate: float | None = None
+    latency: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(
@@ -189,6 +198,11 @@ class Camera:
         if self.rate is not None:
             rate = check_range("Camera.rate", self.rate, 0.0, 1e6, low_open=True, unit="Hz")
             object.__setattr__(self, "rate", rate)
+        object.__setattr__(
+            self,
+            "latency",
+            check_range("Camera.latency", self.latency, 0.0, MAX_PERIOD, unit="s"),
+        )
 
     @property
     def half_fov(self) -> float:
@@ -493,7 +507,7 @@ class EnvConfig:
                 f"{MAX_NOISE_SCALE:g}], got {self.noise_scale!r} x {rz[1]!r}"
             )
         _positive(self, "EnvConfig", "goal_tolerance", "progress_window")
-        _check_camera_rate(self.camera, self.timing)
+        _check_camera_timing(self.camera, self.timing)
         for name in ("random_start", "goal_ends_episode", "off_field_ends_episode"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"EnvConfig.{name} must be a bool, got {getattr(self, name)!r}")
@@ -510,13 +524,33 @@ class EnvConfig:
         )
 
 
-def _check_camera_rate(camera: Camera, timing: Timing) -> None:
-    """``ValueError`` unless the camera takes at most one frame per truth step."""
+#: The longest camera latency in control periods: the C core's ring of fixes in flight
+#: (``FTC_FIX_QUEUE`` in ``core.h``) holds one more.
+MAX_LATENCY_PERIODS = 31
+
+
+def _check_camera_timing(camera: Camera, timing: Timing) -> None:
+    """``ValueError`` unless the camera takes at most one frame per truth step and its
+    latency is a whole number of truth steps of at most ``MAX_LATENCY_PERIODS`` control
+    periods."""
     if camera.rate is not None and camera.rate * timing.dt > 1.0 + 1e-9:
         raise ValueError(
             f"Camera.rate must be in (0, {1.0 / timing.dt:g}] Hz (at most one frame per truth "
             f"step of Timing.dt = {timing.dt:g} s), got {camera.rate!r}"
         )
+    most = MAX_LATENCY_PERIODS * timing.control_period
+    ticks = round(camera.latency / timing.dt)
+    whole = abs(ticks * timing.dt - camera.latency) <= 1e-9 * max(1.0, camera.latency)
+    if camera.latency > most * (1 + 1e-12) or not whole:
+        raise ValueError(
+            f"Camera.latency must be a whole number of {timing.dt:g} s truth steps in "
+            f"[0, {most:g}] s ({MAX_LATENCY_PERIODS} control periods), got {camera.latency!r}"
+        )
+
+
+def latency_ticks(camera: Camera, timing: Timing) -> int:
+    """The camera's latency in truth steps."""
+    return int(round(camera.latency / timing.dt))
 
 
 def _check_path_fits(path: Path, fld: Field, step: float = 1.0) -> None:

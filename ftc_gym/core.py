@@ -59,7 +59,7 @@ from typing import Any
 import numpy as np
 
 from ftc_gym import _ftc_core
-from ftc_gym.config import EnvConfig, FilterConfig
+from ftc_gym.config import EnvConfig, FilterConfig, latency_ticks
 from ftc_gym.estimation.metrics import ACC_DIM
 from ftc_gym.estimation.models import measurement_jacobian, process_covariance
 from ftc_gym.estimation.modes import mode_id
@@ -206,6 +206,7 @@ class CoreModel:
         p["camera_always"] = 1 if c.camera.report == "always" else 0
         p["camera_dropout"] = c.camera.dropout
         p["camera_rate"] = 0.0 if c.camera.rate is None else c.camera.rate
+        p["camera_latency"] = latency_ticks(c.camera, c.timing)
         p["max_wheel_speed"] = c.geometry.max_wheel_speed
         p["dt"] = c.timing.dt
         for name, value in noise_fields(c, k, c.camera.fov_deg).items():

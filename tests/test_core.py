@@ -248,7 +248,7 @@ def test_params_match_simmodel(cfg: str, request: pytest.FixtureRequest) -> None
 
 #: ``ftc_params`` fields added after ``SimModel`` (at the struct's end): packed from the
 #: config and checked by :func:`check_params_against_config`, outside the digest.
-NEW_PARAMS_FIELDS = ("camera_dropout", "camera_rate")
+NEW_PARAMS_FIELDS = ("camera_dropout", "camera_rate", "camera_latency")
 
 
 def simmodel_fields(p: np.ndarray) -> np.ndarray:
@@ -269,6 +269,7 @@ def check_params_against_config(c: CoreModel, config: EnvConfig) -> None:
     assert p["camera_always"] == (config.camera.report == "always")
     assert p["camera_dropout"] == config.camera.dropout
     assert p["camera_rate"] == (0.0 if config.camera.rate is None else config.camera.rate)
+    assert p["camera_latency"] == round(config.camera.latency / config.timing.dt)
     assert p["half_fov"] == config.camera.half_fov
     assert p["goal_tolerance"] == config.goal_tolerance
     assert p["progress_window"] == config.progress_window

@@ -154,7 +154,7 @@ def random_actions(n: int, seed: int = 0) -> Callable[[np.ndarray, np.ndarray], 
         {"observation": "raw"},
         {"localization": "model"},
         {"localization": "odometry"},
-        {"camera": {"rate": 30.0, "dropout": 0.3}},
+        {"camera": {"rate": 30.0, "dropout": 0.3, "latency": 0.05}},
     ],
     ids=["estimate", "truth", "raw", "model", "odometry", "camera-rate"],
 )
@@ -170,7 +170,9 @@ def test_n_sub_envs_equal_n_single_envs_seeded_s_plus_i() -> None:
 
 
 def test_sub_envs_equal_single_envs_with_a_camera_at_its_own_rate() -> None:
-    c = lockstep(3, 40, 320, random_actions(3, seed=4), timing=SHORT, camera={"rate": 45.0})
+    c = lockstep(
+        3, 40, 320, random_actions(3, seed=4), timing=SHORT, camera={"rate": 45.0, "latency": 0.02}
+    )
     assert c["ends"] == 3 * 3 and c["localization"] == 3 * 3
 
 

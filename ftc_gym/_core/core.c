@@ -98,7 +98,9 @@ void ftc_start(const ftc_params *p, ftc_robot *r, ftc_task *t, ftc_outcome *o,
         if (!(r->rng[j][0] | r->rng[j][1] | r->rng[j][2] | r->rng[j][3])) r->rng[j][0] = 1;
     r->tick = 0;
     r->next_frame = 0;
-    r->fix_fresh = 0;
+    r->queue_head = 0;
+    r->queue_count = 0;
+    r->camera_latency = p->camera_latency;
     r->own_model = 0;
     r->std_pos = p->std_pos;
     r->std_vel = p->std_vel;
@@ -330,6 +332,7 @@ const ftc_field_info ftc_fields[] = {
     FIELD(ftc_params, encoder_matrix, 'f', FTC_ENCODERS, FTC_BODY),
     FIELD(ftc_params, camera_dropout, 'f', 0, 0),
     FIELD(ftc_params, camera_rate, 'f', 0, 0),
+    FIELD(ftc_params, camera_latency, 'i', 0, 0),
     FIELD(ftc_image, x1, 'f', 0, 0),
     FIELD(ftc_image, y1, 'f', 0, 0),
     FIELD(ftc_image, x2, 'f', 0, 0),
@@ -351,10 +354,12 @@ const ftc_field_info ftc_fields[] = {
     FIELD(ftc_robot, half_fov, 'f', 0, 0),
     FIELD(ftc_robot, in_view, 'i', 0, 0),
     FIELD(ftc_robot, next_frame, 'i', 0, 0),
-    FIELD(ftc_robot, fix, 'f', 3, 0),
-    FIELD(ftc_robot, fix_image, 'i', 0, 0),
-    FIELD(ftc_robot, fix_tick, 'i', 0, 0),
-    FIELD(ftc_robot, fix_fresh, 'i', 0, 0),
+    FIELD(ftc_robot, queue_head, 'i', 0, 0),
+    FIELD(ftc_robot, queue_count, 'i', 0, 0),
+    FIELD(ftc_robot, queue_fix, 'f', FTC_FIX_QUEUE, 3),
+    FIELD(ftc_robot, queue_image, 'i', FTC_FIX_QUEUE, 0),
+    FIELD(ftc_robot, queue_capture, 'i', FTC_FIX_QUEUE, 0),
+    FIELD(ftc_robot, camera_latency, 'i', 0, 0),
     FIELD(ftc_packet, time, 'f', 0, 0),
     FIELD(ftc_packet, wheels, 'f', FTC_WHEELS, 0),
     FIELD(ftc_packet, encoders, 'f', FTC_ENCODERS, 0),

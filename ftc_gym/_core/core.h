@@ -49,6 +49,7 @@ typedef struct ftc_params {
     double encoder_matrix[FTC_ENCODERS][FTC_BODY];  /* eq. 30: encoders = E body velocity */
     double camera_dropout;   /* probability in [0, 1) that a frame with a reading is lost */
     double camera_rate;      /* Hz: frames at their own truth steps; 0: one per control step */
+    int64_t camera_latency;  /* truth steps from a frame's capture to its arrival */
 } ftc_params;
 
 /* A camera image: a wall segment from (x1, y1) to (x2, y2), in. */
@@ -60,6 +61,10 @@ typedef struct ftc_image {
 typedef struct ftc_path_point {
     double x, y, s;
 } ftc_path_point;
+
+/* Fixes in flight per robot: Camera.latency is at most FTC_FIX_QUEUE - 1 control periods
+ * (ftc_gym.config checks it), so the ring never overflows. */
+enum { FTC_FIX_QUEUE = 32 };
 
 /* A simulated robot: what the truth integration and the sensors change, and its own
  * noise model and camera when its episode's world was randomized. */
@@ -85,14 +90,19 @@ typedef struct ftc_robot {
     /* The image truly in view at the last sensing (-1: none), dropped frame or not: what
      * info["camera_image"] reports. The packet's image is that of a delivered fix only. */
     int64_t in_view;
-    /* The camera at its own rate (params camera_rate > 0): the next frame's number, and
-     * the last frame delivered since the last packet (fix_fresh 1): its reading (in, in,
-     * rad), image and capture truth step. */
+    /* The camera's fixes in flight (a camera at its own rate, or with latency): the next
+     * frame's number, and a ring of the delivered frames not yet in a packet, oldest at
+     * queue_head: reading (in, in, rad), image and capture truth step. A frame arrives
+     * camera_latency truth steps after its capture; one that arrives in the same control
+     * step as the ring's newest replaces it (a packet carries the last fix to arrive). */
     int64_t next_frame;
-    double fix[3];
-    int64_t fix_image;
-    int64_t fix_tick;
-    int64_t fix_fresh;
+    int64_t queue_head;
+    int64_t queue_count;
+    double queue_fix[FTC_FIX_QUEUE][3];
+    int64_t queue_image[FTC_FIX_QUEUE];
+    int64_t queue_capture[FTC_FIX_QUEUE];
+    int64_t camera_latency;       /* truth steps from capture to arrival: the params' at the
+                                     start (ftc_start) */
 } ftc_robot;
 
 /* What the simulator hands to estimation: one robot's readings of a control step. */
@@ -520,13 +530,15 @@ void ftc_simulate(const ftc_params *p, const ftc_image *images, ftc_robot *r,
 
 /* The camera at its own rate (camera_rate > 0): every frame due by the robot's tick
  * (frame k at the truth step nearest k / camera_rate s), each seen from the true state
- * now and drawn as ftc_sense draws a frame; a delivered one becomes the robot's fix. */
+ * now and drawn as ftc_sense draws a frame; a delivered one goes in flight (the robot's
+ * ring), to arrive camera_latency truth steps later. */
 void ftc_camera_due(const ftc_params *p, const ftc_image *images, ftc_robot *r);
 
 /* The packet of the robot's current true state (eq. 30-32; camera select). Draws 3
  * encoder and 3 camera normals, then, with camera_dropout > 0 and a reading due, one
  * camera uniform (the frame is lost when it is below camera_dropout). With camera_rate
- * > 0 the camera part is the last frame delivered since the last packet instead. */
+ * > 0 or a latency the frame goes in flight instead (with a rate, the frames were
+ * taken by ftc_camera_due), and the camera part is the last fix to arrive by now. */
 void ftc_sense(const ftc_params *p, const ftc_image *images, ftc_robot *r, ftc_packet *out);
 
 /* The camera's image in view from pose (x, y, theta) and the distance to its centre

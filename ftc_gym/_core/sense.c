@@ -117,46 +117,85 @@ static inline int64_t frame_tick(const ftc_params *p, int64_t k) {
     return llround((double)k / (p->camera_rate * p->dt));
 }
 
-void ftc_camera_due(const ftc_params *p, const ftc_image *images, ftc_robot *r) {
-    while (frame_tick(p, r->next_frame) <= r->tick) {
+/* Put a delivered frame in flight: it arrives camera_latency truth steps after its
+ * capture (now), replacing the ring's newest when both arrive in one control step. */
+static void queue_push(const ftc_params *p, ftc_robot *r, const double cam[3], int64_t image) {
+    const int64_t sub = p->substeps;
+    const int64_t arrives_in = (r->tick + r->camera_latency + sub - 1) / sub; /* its packet */
+    int64_t slot = -1;
+    if (r->queue_count > 0) {
+        const int64_t newest = (r->queue_head + r->queue_count - 1) % FTC_FIX_QUEUE;
+        if ((r->queue_capture[newest] + r->camera_latency + sub - 1) / sub == arrives_in)
+            slot = newest;
+    }
+    if (slot < 0) {
+        if (r->queue_count == FTC_FIX_QUEUE) { /* not reached: the config bounds latency */
+            r->queue_head = (r->queue_head + 1) % FTC_FIX_QUEUE;
+            r->queue_count--;
+        }
+        slot = (r->queue_head + r->queue_count) % FTC_FIX_QUEUE;
+        r->queue_count++;
+    }
+    for (int j = 0; j < 3; j++) r->queue_fix[slot][j] = cam[j];
+    r->queue_image[slot] = image;
+    r->queue_capture[slot] = r->tick;
+}
+
+/* The last frame in flight that has arrived by now, out of the ring (0: none). */
+static int queue_pop(ftc_robot *r, double cam[3], int64_t *image, int64_t *capture) {
+    int got = 0;
+    while (r->queue_count > 0) {
+        const int64_t h = r->queue_head;
+        if (r->queue_capture[h] + r->camera_latency > r->tick) break;
+        for (int j = 0; j < 3; j++) cam[j] = r->queue_fix[h][j];
+        *image = r->queue_image[h];
+        *capture = r->queue_capture[h];
+        r->queue_head = (h + 1) % FTC_FIX_QUEUE;
+        r->queue_count--;
+        got = 1;
+    }
+    return got;
+}
+
+/* Draw frame(s) now into flight: this step's frame (timed 0) or those due (timed 1). */
+static void take_frames(const ftc_params *p, const ftc_image *images, ftc_robot *r,
+                        int timed) {
+    while (!timed || frame_tick(p, r->next_frame) <= r->tick) {
         ftc_stream_state st = ftc_stream_load(r->rng[FTC_STREAM_CAMERA]);
         double cam[3];
         int64_t k;
-        if (camera_frame(p, images, r, &st, cam, &k)) {
-            for (int j = 0; j < 3; j++) r->fix[j] = cam[j];
-            r->fix_image = k;
-            r->fix_tick = r->tick;
-            r->fix_fresh = 1;
-        }
+        if (camera_frame(p, images, r, &st, cam, &k)) queue_push(p, r, cam, k);
         ftc_stream_store(r->rng[FTC_STREAM_CAMERA], st);
+        if (!timed) return;
         r->next_frame++;
     }
 }
 
+void ftc_camera_due(const ftc_params *p, const ftc_image *images, ftc_robot *r) {
+    take_frames(p, images, r, 1);
+}
+
+/* The image truly in view now (-1: none), dropped frame or not. */
+static int64_t image_in_view(const ftc_params *p, const ftc_image *images, const ftc_robot *r) {
+    if (!p->camera_enabled) return -1;
+    const double *s = r->state;
+    const double half_fov = r->own_model ? r->half_fov : p->half_fov;
+    double d;
+    return ftc_camera_select_in(images, p->n_images, half_fov, s[FTC_X], s[FTC_Y],
+                                s[FTC_THETA], &d);
+}
+
 /* The packet's camera part: this control step's frame (the paper's camera), or the last
- * frame delivered since the last packet (a camera at its own rate). */
+ * fix to arrive since the last packet (a camera at its own rate, or with latency). */
 static void sense_camera(const ftc_params *p, const ftc_image *images, ftc_robot *r,
                          ftc_packet *out) {
     int delivered;
-    int64_t image = -1;
+    int64_t image = -1, capture = r->tick;
     double cam[3] = {0.0, 0.0, 0.0};
-    double when = (double)r->tick * p->dt;
-    if (p->camera_rate > 0.0) {
-        ftc_camera_due(p, images, r); /* the reset's frame 0 */
-        const double *s = r->state;
-        double d;
-        const double half_fov = r->own_model ? r->half_fov : p->half_fov;
-        r->in_view = p->camera_enabled ? ftc_camera_select_in(images, p->n_images, half_fov,
-                                                              s[FTC_X], s[FTC_Y],
-                                                              s[FTC_THETA], &d)
-                                       : -1;
-        delivered = r->fix_fresh != 0;
-        if (delivered) {
-            for (int j = 0; j < 3; j++) cam[j] = r->fix[j];
-            image = r->fix_image;
-            when = (double)r->fix_tick * p->dt;
-        }
-        r->fix_fresh = 0;
+    if (p->camera_rate > 0.0 || r->camera_latency > 0) {
+        take_frames(p, images, r, p->camera_rate > 0.0); /* at a reset: frame 0 */
+        r->in_view = image_in_view(p, images, r);
+        delivered = queue_pop(r, cam, &image, &capture);
     } else {
         ftc_stream_state st = ftc_stream_load(r->rng[FTC_STREAM_CAMERA]);
         delivered = camera_frame(p, images, r, &st, cam, &image);
@@ -166,7 +205,7 @@ static void sense_camera(const ftc_params *p, const ftc_image *images, ftc_robot
     for (int j = 0; j < 3; j++) out->camera[j] = delivered ? cam[j] : 0.0;
     out->camera_valid = delivered ? 1 : 0;
     out->image = delivered ? image : -1; /* a lost frame says no image */
-    out->camera_time = delivered ? when : 0.0;
+    out->camera_time = delivered ? (double)capture * p->dt : 0.0;
 }
 
 void ftc_sense(const ftc_params *p, const ftc_image *images, ftc_robot *r, ftc_packet *out) {

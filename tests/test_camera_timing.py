@@ -1,6 +1,7 @@
-"""The camera at its own frame rate (``Camera(rate=Hz)``, the sense layer's
-``ftc_camera_due``): frame k at the truth step nearest k / rate, seen from the truth of
-that step, carried by the packet of the control step that holds it."""
+"""The camera's timing (the sense layer): at its own frame rate (``Camera(rate=Hz)``,
+``ftc_camera_due``) frame k is taken at the truth step nearest k / rate, seen from the
+truth of that step; with ``Camera(latency=s)`` it arrives that much later, in the first
+packet at or after its arrival, its ``camera_time`` the capture."""
 
 from __future__ import annotations
 
@@ -12,7 +13,8 @@ import numpy as np
 import pytest
 
 import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
-from ftc_gym.config import Camera, EnvConfig, Timing
+from ftc_gym.config import MAX_LATENCY_PERIODS, Camera, EnvConfig, Timing
+from ftc_gym.core import ROBOT_DTYPE
 
 ENV_ID = "FTCMecanum-v0"
 
@@ -216,3 +218,85 @@ def test_episodes_repeat_under_a_seed_and_differ_across_seeds() -> None:
     same_rows(a, b)
     c = episode(Camera(rate=30.0, dropout=0.4), 10, 200)
     assert not np.array_equal(a["packet"]["camera"], c["packet"]["camera"])
+
+
+# -- latency ----------------------------------------------------------------------------
+def fixes_by_capture(r: dict[str, np.ndarray]) -> dict[int, tuple[int, np.ndarray, int]]:
+    """capture tick -> (packet tick, fix, image) of every delivered fix."""
+    pk = r["packet"]
+    out = {}
+    for row in pk[pk["camera_valid"] == 1]:
+        c = int(round(float(row["camera_time"]) * 1000.0))
+        out[c] = (int(round(float(row["time"]) * 1000.0)), row["camera"].copy(), int(row["image"]))
+    return out
+
+
+@pytest.mark.parametrize(("rate", "latency"), [(30.0, 0.06), (30.0, 0.001), (120.0, 0.1)])
+def test_a_late_fix_is_the_same_frame_in_the_first_packet_after_its_arrival(
+    rate: float, latency: float
+) -> None:
+    kw = {"state": FACING_IMAGE}
+    now = episode(Camera(fov_deg=WIDE, rate=rate), 4, 600, **kw)
+    late = episode(Camera(fov_deg=WIDE, rate=rate, latency=latency), 4, 600, **kw)
+    lt = round(latency * 1000)
+    a, b = fixes_by_capture(now), fixes_by_capture(late)
+    assert len(b) > 0.9 * 600 * 10 * min(rate, 100.0) / 1000.0 - 2 * lt
+    for c, (t, fix, image) in b.items():
+        assert c + lt <= t < c + lt + 10, (c, t)  # the first packet at or after arrival
+        if c in a:  # the frame itself: the same draws, from the truth at its capture
+            np.testing.assert_array_equal(fix, a[c][1])
+            assert image == a[c][2]
+    # truth, encoders and what is in view do not wait for the camera
+    np.testing.assert_array_equal(late["state"], now["state"])
+    np.testing.assert_array_equal(late["image"], now["image"])
+    if rate <= 100.0:  # one frame per control step at most: every frame arrives
+        assert set(b) == {c for c in a if c + lt <= 6000}
+
+
+def test_the_papers_camera_with_latency_is_its_fixes_three_packets_later() -> None:
+    now = episode(Camera(), 12, 400)
+    late = episode(Camera(latency=0.03), 12, 400)
+    p, q = now["packet"], late["packet"]
+    np.testing.assert_array_equal(q["camera_valid"][:3], 0)
+    for key in ("camera", "camera_time", "camera_valid", "image"):
+        np.testing.assert_array_equal(q[key][3:], p[key][:-3], err_msg=key)
+    assert p["camera_valid"].sum() > 50
+    np.testing.assert_array_equal(late["image"], now["image"])  # info: the truth now
+
+
+def test_the_longest_latency_fills_the_ring_of_fixes_in_flight_without_loss() -> None:
+    assert ROBOT_DTYPE["queue_capture"].shape == (MAX_LATENCY_PERIODS + 1,)
+    most = MAX_LATENCY_PERIODS * 0.01
+    r = episode(Camera(fov_deg=WIDE, rate=1000.0, latency=most), 2, 400, state=FACING_IMAGE)
+    pk = r["packet"]
+    t = np.rint(pk["time"] * 1000.0).astype(np.int64)
+    valid = pk["camera_valid"] == 1
+    assert not valid[t < 310].any()
+    assert valid[t >= 310].mean() > 0.95
+    ct = np.rint(pk["camera_time"][valid] * 1000.0).astype(np.int64)
+    np.testing.assert_array_equal(ct, t[valid] - 310)  # the newest frame to arrive
+
+
+@pytest.mark.parametrize(
+    ("camera", "timing", "match"),
+    [
+        ({"latency": -0.01}, {}, r"Camera\.latency must be in \[0, 10\] s, got -0\.01"),
+        ({"latency": math.nan}, {}, r"Camera\.latency must be finite and in \[0, 10\] s"),
+        ({"latency": "60 ms"}, {}, r"Camera\.latency must be a real number in \[0, 10\] s"),
+        ({"latency": 0.0605}, {}, r"Camera\.latency must be a whole number of 0\.001 s truth"),
+        ({"latency": 0.32}, {}, r"Camera\.latency .* in \[0, 0\.31\] s \(31 control periods"),
+        ({"latency": 0.64}, {"control_period": 0.02}, r"Camera\.latency .* \[0, 0\.62\] s"),
+    ],
+)
+def test_a_bad_latency_is_refused_naming_the_setting_range_and_unit(
+    camera: dict[str, Any], timing: dict[str, Any], match: str
+) -> None:
+    with pytest.raises(ValueError, match=match):
+        gym.make(ENV_ID, camera=camera, timing=timing)
+
+
+def test_a_latency_is_packed_in_truth_steps() -> None:
+    env = gym.make(ENV_ID, camera={"latency": 0.06}, timing={"dt": 0.002, "control_period": 0.01})
+    assert env.unwrapped.sim.model.params["camera_latency"] == 30
+    assert gym.make(ENV_ID, camera={"latency": 0.62}, timing={"control_period": 0.02})
+    env.close()
