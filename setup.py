@@ -32,7 +32,18 @@ ext = Extension(
     sources=[f"{CORE}/_ftc_core.pyx"]
     + [
         f"{CORE}/{n}.c"
-        for n in ("core", "simulate", "sense", "task", "ekf", "ukf", "pf", "score", "pursuit")
+        for n in (
+            "core",
+            "simulate",
+            "sense",
+            "task",
+            "ekf",
+            "ukf",
+            "pf",
+            "history",
+            "score",
+            "pursuit",
+        )
     ],
     include_dirs=[CORE, numpy.get_include()],
     define_macros=[("NPY_NO_DEPRECATED_API", "NPY_1_7_API_VERSION")],

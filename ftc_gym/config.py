@@ -694,6 +694,19 @@ class FilterConfig:
       resampling when the effective sample size falls below it), ``roughening`` (the
       constant K of Gordon et al. 1993's roughening after a resampling, 0: none): the
       particle filter's.
+    - ``latency_compensation`` (bool, default False) and ``history`` (s, in (0, 10],
+      default 1.5): a camera fix captured before the current filter step
+      (``Camera(latency=)``; the packet's ``camera_time``) is fused at the remembered
+      step that holds its capture, and the steps since are run again to now, as WPILib's
+      pose estimators did before 2024 and Pedro Pathing's ``FusionLocalizer`` does
+      (todays-robots.md, section 3; WPILib keeps 1.5 s). A fix older than ``history`` or
+      captured before a fix already received is dropped
+      (``info["localization"]["stale_fixes"]``; those fused at their capture:
+      ``late_fixes``). Off, a late fix is fused as if current, as a naive filter does.
+      The EKF and the UKF (their whole state is the mean and covariance); the particle
+      filter refuses it. A fix captured mid-step is fused at that step's end (at most one
+      filter period minus a truth step early); one captured at the reset itself comes
+      before the first remembered step and is dropped.
     """
 
     position_var_rate: float = 0.002
@@ -716,6 +729,8 @@ class FilterConfig:
     particles: int = 512
     resample_threshold: float = 0.5
     roughening: float = 0.0
+    latency_compensation: bool = False
+    history: float = 1.5
 
     def __post_init__(self) -> None:
         # Q's variances keep P positive definite (NEES defined) even with P0 = 0
@@ -804,6 +819,20 @@ class FilterConfig:
         object.__setattr__(
             self, "roughening", check_range("FilterConfig.roughening", self.roughening, 0.0, 10.0)
         )
+        if not isinstance(self.latency_compensation, bool):
+            raise ValueError(
+                "FilterConfig.latency_compensation must be a bool, got "
+                f"{self.latency_compensation!r}"
+            )
+        h = check_range("FilterConfig.history", self.history, 0.0, 10.0, low_open=True, unit="s")
+        object.__setattr__(self, "history", h)
+
+    def history_steps(self, control_period: float) -> int:
+        """Filter steps latency compensation keeps (0 when off): :attr:`history` over the
+        filter period, rounded up."""
+        if not self.latency_compensation:
+            return 0
+        return max(1, math.ceil(self.history / self.period_for(control_period) - 1e-9))
 
     def period_for(self, control_period: float) -> float:
         """The filter's prediction step (s): :attr:`period`, or the control period."""

@@ -78,6 +78,7 @@ __all__ = [
     "EKF_DTYPE",
     "PARTICLE_DTYPE",
     "PF_STATE_DTYPE",
+    "HISTORY_DTYPE",
     "SCORE_DTYPE",
     "FEATURE_PARAMS_DTYPE",
     "FEATURES_DTYPE",
@@ -103,6 +104,9 @@ TASK_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_task"]
 FILTER_PARAMS_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_filter_params"]
 PARTICLE_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_particle"]
 PF_STATE_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_pf_state"]
+#: One remembered filter step of latency compensation: ``mean``, ``cov`` (the estimate
+#: before the step) and the step's packet (``packet_time``, ``packet_camera``, ...).
+HISTORY_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_hist"]
 EKF_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_ekf"]
 SCORE_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_score"]
 FEATURE_PARAMS_DTYPE: np.dtype = _ftc_core.DTYPES["ftc_feature_params"]
@@ -124,6 +128,8 @@ ACCUMULATOR_FIELDS = (
     "nis_steps",
     "gated",
     "nees_inside",
+    "late",
+    "stale",
 )
 
 # the readings of sensor_limits() whose bounds the params carry
@@ -407,7 +413,7 @@ def _prediction(fp: np.ndarray, env: EnvConfig, flt: FilterConfig) -> None:
     fp["process_cov"] = q
 
 
-def _estimator_options(fp: np.ndarray, flt: FilterConfig, estimator: str) -> None:
+def _estimator_options(fp: np.ndarray, env: EnvConfig, flt: FilterConfig, estimator: str) -> None:
     """The estimator's kind, the camera gate's thresholds and the UKF's and PF's settings."""
     if estimator not in ESTIMATOR_KINDS:
         raise ValueError(f"estimator must be one of {ESTIMATOR_KINDS}, got {estimator!r}")
@@ -423,6 +429,12 @@ def _estimator_options(fp: np.ndarray, flt: FilterConfig, estimator: str) -> Non
     fp["particles"] = flt.particles if estimator == "pf" else 0
     fp["resample_fraction"] = flt.resample_threshold
     fp["roughening"] = flt.roughening
+    fp["history"] = flt.history_steps(env.timing.control_period)
+    if fp["history"] and estimator == "pf":
+        raise ValueError(
+            "FilterConfig.latency_compensation is for the EKF and the UKF (their state is "
+            "the mean and covariance), not the particle filter"
+        )
 
 
 @dataclass(frozen=True)
@@ -477,7 +489,7 @@ class CoreFilterModel:
         fp["wheel_matrix"] = wheel_matrix(env.geometry)  # eq. 23
         fp["encoder_matrix"] = e  # eq. 30
         fp["encoder_inverse"] = np.linalg.inv(e)
-        _estimator_options(fp, flt, estimator)
+        _estimator_options(fp, env, flt, estimator)
         tp = np.zeros((), dtype=FEATURE_PARAMS_DTYPE)
         tp["n_path_points"] = world.path.shape[0]
         tp["truth_observation"] = 1 if truth_observation else 0

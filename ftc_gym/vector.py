@@ -483,7 +483,8 @@ class FTCMecanumVectorEnv(VectorEnv):
     def _state_arrays(self) -> tuple[np.ndarray, ...]:
         """Every per-sub-env array a step changes (``(N,)`` each: the C core's robots,
         packets, tasks, outcomes (with the paid-once flags) and, with a filter, its EKF,
-        score and features), for saving and restoring sub-envs (:meth:`_hold`) and tests."""
+        score and features, the particle filter's particles, latency compensation's
+        rings), for saving and restoring sub-envs (:meth:`_hold`) and tests."""
         sim, loc = self._sim, self._loc
         rows = [sim.robots, sim.packets, sim.tasks, sim.readings, sim.outcomes]
         if loc is not None:
@@ -491,6 +492,9 @@ class FTCMecanumVectorEnv(VectorEnv):
             pf = getattr(loc.estimator, "pf", None)
             if loc.native and pf is not None:  # the particle filter's own state
                 rows += [pf, loc.estimator.particles.reshape(self.num_envs, -1)]
+            hist = getattr(loc.estimator, "history", None)
+            if loc.native and hist is not None:  # latency compensation's rings
+                rows.append(hist.reshape(self.num_envs, -1))
         return tuple(rows)
 
     # -- accessors -------------------------------------------------------------------

@@ -52,7 +52,8 @@ EVERY = 100
 
 
 #: Per C struct, the fields added after its digests were recorded (issue 24: the
-#: estimators by name, the camera gate, the sub-stepped prediction, consistency counts).
+#: estimators by name, the camera gate, the sub-stepped prediction, consistency counts;
+#: issue 25: latency compensation).
 ADDED_FIELDS: dict[str, tuple[str, ...]] = {
     "ftc_filter_params": (
         "kind",
@@ -65,9 +66,10 @@ ADDED_FIELDS: dict[str, tuple[str, ...]] = {
         "particles",
         "resample_fraction",
         "roughening",
+        "history",
     ),
-    "ftc_ekf": ("gated",),
-    "ftc_score": ("gated", "nees_inside"),
+    "ftc_ekf": ("gated", "hist_head", "hist_count", "last_capture", "replayed", "late", "stale"),
+    "ftc_score": ("gated", "nees_inside", "late", "stale"),
 }
 
 

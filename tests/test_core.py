@@ -29,6 +29,7 @@ from ftc_gym.core import (
     FEATURE_PARAMS_DTYPE,
     FEATURES_DTYPE,
     FILTER_PARAMS_DTYPE,
+    HISTORY_DTYPE,
     IMAGE_DTYPE,
     OUTCOME_DTYPE,
     PACKET_DTYPE,
@@ -66,6 +67,7 @@ DTYPES = {
     "ftc_pursuit": PURSUIT_DTYPE,
     "ftc_particle": PARTICLE_DTYPE,
     "ftc_pf_state": PF_STATE_DTYPE,
+    "ftc_hist": HISTORY_DTYPE,
 }
 KIND = {"f": np.float64, "i": np.int64, "u": np.uint64}
 

@@ -170,10 +170,20 @@ def test_n_sub_envs_equal_n_single_envs_seeded_s_plus_i() -> None:
 
 
 def test_sub_envs_equal_single_envs_with_a_camera_at_its_own_rate() -> None:
-    c = lockstep(
-        3, 40, 320, random_actions(3, seed=4), timing=SHORT, camera={"rate": 45.0, "latency": 0.02}
-    )
+    camera = {"rate": 45.0, "latency": 0.02}
+    c = lockstep(3, 40, 320, random_actions(3, seed=4), timing=SHORT, camera=camera)
     assert c["ends"] == 3 * 3 and c["localization"] == 3 * 3
+
+
+@pytest.mark.parametrize("estimator", ["ekf", "ukf"])
+def test_sub_envs_equal_single_envs_with_latency_compensation(estimator: str) -> None:
+    kw = {
+        "camera": {"rate": 30.0, "latency": 0.06},
+        "filter_config": {"latency_compensation": True, "history": 0.2},
+        "estimator": estimator,
+    }
+    c = lockstep(2, 8, 320, random_actions(2, seed=6), timing=SHORT, **kw)
+    assert c["ends"] == 2 * 3 and c["localization"] == 2 * 3
 
 
 def test_equal_under_pure_pursuit_policy_with_goal_terminations() -> None:

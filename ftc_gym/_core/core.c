@@ -52,7 +52,8 @@ static inline int after_step(const ftc_pipeline *pl, const ftc_outputs *out, int
         const ftc_filter_params *fp = pl->filter_params;
         ftc_estimator_step(fp, pl->filter_images, k, f,
                            pl->particles == NULL ? NULL : &pl->particles[i * fp->particles],
-                           pl->pf == NULL ? NULL : &pl->pf[i]);
+                           pl->pf == NULL ? NULL : &pl->pf[i],
+                           pl->history == NULL ? NULL : &pl->history[i * fp->history]);
         bad = f->bad != 0;
         if (!bad) {
             const ftc_feature_params *tp = pl->feature_params;
@@ -214,7 +215,11 @@ void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_poin
 
 void ftc_estimator_step(const ftc_filter_params *fp, const ftc_image *images,
                         const ftc_packet *pk, ftc_ekf *f, ftc_particle *particles,
-                        ftc_pf_state *pf) {
+                        ftc_pf_state *pf, ftc_hist *hist) {
+    if (hist != NULL && fp->history > 0 && fp->kind != FTC_EST_PF) {
+        ftc_compensated_step(fp, images, pk, f, hist);
+        return;
+    }
     switch (fp->kind) {
     case FTC_EST_UKF:
         ftc_ukf_step(fp, images, pk, f);
@@ -238,13 +243,14 @@ void ftc_estimator_reset(const ftc_filter_params *fp, ftc_ekf *f,
 
 int64_t ftc_filter_step(const ftc_filter_params *fp, const ftc_image *images,
                         const ftc_packet *packets, ftc_ekf *ekf, ftc_particle *particles,
-                        ftc_pf_state *pf, int64_t n, int64_t threads) {
+                        ftc_pf_state *pf, ftc_hist *history, int64_t n, int64_t threads) {
 #pragma omp parallel for schedule(dynamic, FTC_THREAD_CHUNK) num_threads((int)threads) \
     if (threads > 1 && n >= FTC_THREAD_MIN_ROBOTS)
     for (int64_t i = 0; i < n; i++)
         ftc_estimator_step(fp, images, &packets[i], &ekf[i],
                            particles == NULL ? NULL : &particles[i * fp->particles],
-                           pf == NULL ? NULL : &pf[i]);
+                           pf == NULL ? NULL : &pf[i],
+                           history == NULL ? NULL : &history[i * fp->history]);
     for (int64_t i = 0; i < n; i++)
         if (ekf[i].bad) return i;
     return -1;
@@ -300,6 +306,10 @@ void ftc_draw_normals(ftc_robot *r, int64_t stream, double *out, int64_t n) {
 
 /* --- layout tables ---------------------------------------------------------------- */
 #define FIELD(T, f, kind, d0, d1) {#T, #f, offsetof(T, f), sizeof(((T *)0)->f), kind, {d0, d1}}
+/* ftc_hist's packet's fields, named packet_<field> */
+#define HIST_PACKET(f, kind, d0)                                                            \
+    {"ftc_hist", "packet_" #f, offsetof(ftc_hist, packet.f), sizeof(((ftc_hist *)0)->packet.f), \
+     kind, {d0, 0}}
 
 const ftc_field_info ftc_fields[] = {
     FIELD(ftc_params, n_images, 'i', 0, 0),
@@ -401,6 +411,7 @@ const ftc_field_info ftc_fields[] = {
     FIELD(ftc_filter_params, particles, 'i', 0, 0),
     FIELD(ftc_filter_params, resample_fraction, 'f', 0, 0),
     FIELD(ftc_filter_params, roughening, 'f', 0, 0),
+    FIELD(ftc_filter_params, history, 'i', 0, 0),
     FIELD(ftc_ekf, mean, 'f', FTC_STATE_DIM, 0),
     FIELD(ftc_ekf, cov, 'f', FTC_STATE_DIM, FTC_STATE_DIM),
     FIELD(ftc_ekf, innovation, 'f', 6, 0),
@@ -411,6 +422,21 @@ const ftc_field_info ftc_fields[] = {
     FIELD(ftc_ekf, rejected, 'i', 0, 0),
     FIELD(ftc_ekf, bad, 'i', 0, 0),
     FIELD(ftc_ekf, gated, 'i', 0, 0),
+    FIELD(ftc_ekf, hist_head, 'i', 0, 0),
+    FIELD(ftc_ekf, hist_count, 'i', 0, 0),
+    FIELD(ftc_ekf, last_capture, 'f', 0, 0),
+    FIELD(ftc_ekf, replayed, 'i', 0, 0),
+    FIELD(ftc_ekf, late, 'i', 0, 0),
+    FIELD(ftc_ekf, stale, 'i', 0, 0),
+    FIELD(ftc_hist, mean, 'f', FTC_STATE_DIM, 0),
+    FIELD(ftc_hist, cov, 'f', FTC_STATE_DIM, FTC_STATE_DIM),
+    HIST_PACKET(time, 'f', 0),
+    HIST_PACKET(wheels, 'f', FTC_WHEELS),
+    HIST_PACKET(encoders, 'f', FTC_ENCODERS),
+    HIST_PACKET(camera, 'f', 3),
+    HIST_PACKET(camera_time, 'f', 0),
+    HIST_PACKET(camera_valid, 'i', 0),
+    HIST_PACKET(image, 'i', 0),
     FIELD(ftc_particle, x, 'f', FTC_STATE_DIM, 0),
     FIELD(ftc_particle, logw, 'f', 0, 0),
     FIELD(ftc_pf_state, rng, 'u', FTC_STREAM_WORDS, 0),
@@ -428,6 +454,8 @@ const ftc_field_info ftc_fields[] = {
     FIELD(ftc_score, nis_steps, 'f', 0, 0),
     FIELD(ftc_score, gated, 'f', 0, 0),
     FIELD(ftc_score, nees_inside, 'f', 0, 0),
+    FIELD(ftc_score, late, 'f', 0, 0),
+    FIELD(ftc_score, stale, 'f', 0, 0),
     FIELD(ftc_feature_params, n_path_points, 'i', 0, 0),
     FIELD(ftc_feature_params, truth_observation, 'i', 0, 0),
     FIELD(ftc_feature_params, lookahead, 'f', 0, 0),
@@ -479,6 +507,7 @@ const ftc_type_info ftc_types[] = {
     {"ftc_ekf", sizeof(ftc_ekf)},
     {"ftc_particle", sizeof(ftc_particle)},
     {"ftc_pf_state", sizeof(ftc_pf_state)},
+    {"ftc_hist", sizeof(ftc_hist)},
     {"ftc_score", sizeof(ftc_score)},
     {"ftc_feature_params", sizeof(ftc_feature_params)},
     {"ftc_features", sizeof(ftc_features)},

@@ -202,6 +202,8 @@ typedef struct ftc_filter_params {
     int64_t particles;           /* the PF's particles per robot (>= 1) */
     double resample_fraction;    /* the PF resamples when ESS < fraction * particles */
     double roughening;           /* the PF's roughening constant K (0: none) */
+    int64_t history;             /* latency compensation: filter steps each robot keeps
+                                    (history.c; 0: off, a late fix fused as current) */
 } ftc_filter_params;
 
 /* One robot's filter state: the estimate and what its last step did (every estimator
@@ -217,7 +219,26 @@ typedef struct ftc_ekf {
     int64_t rejected;           /* non-finite readings dropped by the last step */
     int64_t bad;                /* 1: the last step made the estimate non-finite */
     int64_t gated;              /* 1: the last step's camera fix failed the gate */
+    /* latency compensation (history.c): the robot's ring of past steps (oldest at
+     * hist_head), the capture time (s) of the newest fix received, and what the last
+     * step did: steps run again, a late fix fused at its capture, a fix dropped (older
+     * than the ring or than a fix already received) */
+    int64_t hist_head;
+    int64_t hist_count;
+    double last_capture;
+    int64_t replayed;
+    int64_t late;
+    int64_t stale;
 } ftc_ekf;
+
+/* One filter step in a robot's history (history.c): the estimate before the step and
+ * the step's packet (with a late fix put in the step that holds its capture). Robot i's
+ * ring is history[i * fp->history .. + fp->history). */
+typedef struct ftc_hist {
+    double mean[FTC_STATE_DIM];
+    double cov[FTC_STATE_DIM][FTC_STATE_DIM];
+    ftc_packet packet;
+} ftc_hist;
 
 /* One particle of a particle filter: a state and its log weight (pf.c). Robot i's
  * particles are particles[i * fp->particles .. + fp->particles). */
@@ -250,6 +271,9 @@ typedef struct ftc_score {
     double nis_steps;             /* steps with an update */
     double gated;                 /* steps whose camera fix failed the gate */
     double nees_inside;           /* steps whose NEES lies inside the 6-dof 95 % band */
+    double late;                  /* late fixes fused at their capture (history.c) */
+    double stale;                 /* late fixes dropped: older than the history or out
+                                     of order */
 } ftc_score;
 
 /* --- policy features (task.c): the observation's pose, log-variances and path terms -- */
@@ -387,6 +411,8 @@ typedef struct ftc_pipeline {
     ftc_ekf *ekf;
     ftc_particle *particles;                /* the PF's (n x fp->particles), else NULL */
     ftc_pf_state *pf;                       /* the PF's (n), else NULL */
+    ftc_hist *history;                      /* latency compensation's rings (n x
+                                               fp->history), else NULL */
     const ftc_feature_params *feature_params;
     const ftc_path_point *feature_path;
     ftc_score *score;
@@ -425,7 +451,7 @@ void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_poin
  * Knows neither the truth, the path nor the task. */
 int64_t ftc_filter_step(const ftc_filter_params *fp, const ftc_image *images,
                         const ftc_packet *packets, ftc_ekf *ekf, ftc_particle *particles,
-                        ftc_pf_state *pf, int64_t n, int64_t threads);
+                        ftc_pf_state *pf, ftc_hist *history, int64_t n, int64_t threads);
 
 /* Start the filters of robots rows[j] (j < k) at mean0[j] (6) with covariance cov0[j]
  * (36, row-major); their other fields are cleared. The PF draws its particles from its
@@ -438,7 +464,7 @@ void ftc_filter_reset(const ftc_filter_params *fp, const int64_t *rows, int64_t 
  * unless the PF). */
 void ftc_estimator_step(const ftc_filter_params *fp, const ftc_image *images,
                         const ftc_packet *pk, ftc_ekf *f, ftc_particle *particles,
-                        ftc_pf_state *pf);
+                        ftc_pf_state *pf, ftc_hist *hist);
 void ftc_estimator_reset(const ftc_filter_params *fp, ftc_ekf *f,
                          const double mean[FTC_STATE_DIM], const double *cov,
                          ftc_particle *particles, ftc_pf_state *pf);
@@ -470,6 +496,14 @@ void ftc_ekf_reset(ftc_ekf *f, const double mean[FTC_STATE_DIM], const double *c
 void ftc_ekf_step(const ftc_filter_params *fp, const ftc_image *images, const ftc_packet *pk,
                   ftc_ekf *f);
 
+/* Latency compensation's step (history.c): with a fix captured before this step, put it
+ * in the remembered step that holds its capture and run the steps since again
+ * (f->replayed, f->late), or drop it when older than the ring or than a fix already
+ * received (f->stale); then remember this step and run it. hist: the robot's ring of
+ * fp->history entries. The EKF and the UKF (their state is mean and covariance). */
+void ftc_compensated_step(const ftc_filter_params *fp, const ftc_image *images,
+                          const ftc_packet *pk, ftc_ekf *f, ftc_hist *hist);
+
 /* The unscented Kalman filter's step (ukf.c): the same f, h, Q, R and modes as
  * ftc_ekf_step, with scaled sigma points (fp->ukf_alpha, beta, kappa), the heading's
  * mean circular and every angle difference wrapped. Sets f->bad. */
@@ -497,7 +531,7 @@ void ftc_score_update(const ftc_ekf *f, const double truth[FTC_STATE_DIM], ftc_s
  * mean_nis, camera_fixes, steps, final_position_error, gated_fixes, nees_in_band, the
  * 95 % bands anees_lo, anees_hi, anis_lo, anis_hi, nis_updates, nis_rows; the counts as
  * doubles), as metrics.summarize_batch computes them, operation for operation. */
-enum { FTC_SUMMARY_DIM = 21 };
+enum { FTC_SUMMARY_DIM = 23 };
 void ftc_score_summary(const ftc_score *s, double out[FTC_SUMMARY_DIM]);
 
 /* The p quantile (0 < p < 1) of chi-square with dof > 0 degrees of freedom (NaN

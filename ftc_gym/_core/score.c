@@ -93,6 +93,8 @@ void ftc_score_update(const ftc_ekf *f, const double truth[FTC_STATE_DIM], ftc_s
         s->nis_steps += 1.0;
     }
     if (f->gated) s->gated += 1.0;
+    if (f->late) s->late += 1.0;
+    if (f->stale) s->stale += 1.0;
     if (nees >= NEES_BAND_LO && nees <= NEES_BAND_HI) s->nees_inside += 1.0;
 }
 
@@ -219,4 +221,6 @@ void ftc_score_summary(const ftc_score *s, double out[FTC_SUMMARY_DIM]) {
     mean_band(s->nis_dof, s->nis_steps, &out[17], &out[18]);  /* anis_lo, anis_hi */
     out[19] = s->nis_steps;                      /* nis_updates */
     out[20] = s->nis_dof;                        /* nis_rows */
+    out[21] = s->late;                           /* late_fixes */
+    out[22] = s->stale;                          /* stale_fixes */
 }

@@ -21,6 +21,7 @@ from ftc_gym.config import EnvConfig, FilterConfig, filter_config_of
 from ftc_gym.core import (
     EKF_DTYPE,
     ESTIMATOR_KINDS,
+    HISTORY_DTYPE,
     PACKET_DTYPE,
     PARTICLE_DTYPE,
     PF_STATE_DTYPE,
@@ -61,6 +62,8 @@ class CoreEstimator(Threaded):
     ``gated``. The particle filter's own arrays are ``particles`` (``(N, particles)``
     :data:`~ftc_gym.core.PARTICLE_DTYPE`) and ``pf`` (``(N,)``
     :data:`~ftc_gym.core.PF_STATE_DTYPE`: its random streams, ESS and resampling count).
+    With ``FilterConfig(latency_compensation=True)``, ``history`` (``(N * steps,)``
+    :data:`~ftc_gym.core.HISTORY_DTYPE`) holds each robot's ring of past steps.
     """
 
     def __init__(
@@ -94,13 +97,17 @@ class CoreEstimator(Threaded):
             m = self.filter_config.particles
             self.particles = np.zeros(self.num_robots * m, dtype=PARTICLE_DTYPE)
             self.pf = np.zeros(self.num_robots, dtype=PF_STATE_DTYPE)
+        self.history: np.ndarray | None = None
+        steps = int(self.model.filter_params["history"])
+        if steps:
+            self.history = np.zeros(self.num_robots * steps, dtype=HISTORY_DTYPE)
         self._threads = 1
         self._bind(np.zeros(self.num_robots, dtype=PACKET_DTYPE))
 
     def _bind(self, packets: np.ndarray) -> None:
         m = self.model
         self._filter = _ftc_core.Filter(
-            m.filter_params, m.images, packets, self.ekf, self.particles, self.pf
+            m.filter_params, m.images, packets, self.ekf, self.particles, self.pf, self.history
         )
         self._filter.threads = self._threads
         self._packets = packets

@@ -41,7 +41,9 @@ A_NIS_DOF = 11  # sum of the rows used by those updates
 A_NIS_N = 12  # number of steps with an update
 A_GATED = 13  # number of steps whose camera fix failed the gate
 A_INSIDE = 14  # number of steps whose NEES lies inside the per-step 95 % band
-ACC_DIM = 15
+A_LATE = 15  # number of late camera fixes fused at their capture (latency compensation)
+A_STALE = 16  # number of late camera fixes dropped: older than the history or out of order
+ACC_DIM = 17
 
 METRIC_NAMES = (
     "rmse_x",
@@ -65,11 +67,23 @@ METRIC_NAMES = (
     "anis_hi",
     "nis_updates",
     "nis_rows",
+    "late_fixes",
+    "stale_fixes",
 )
 
 
 #: The metrics that count (int64 in a summary; the rest are float64).
-COUNT_METRICS = frozenset({"camera_fixes", "steps", "gated_fixes", "nis_updates", "nis_rows"})
+COUNT_METRICS = frozenset(
+    {
+        "camera_fixes",
+        "steps",
+        "gated_fixes",
+        "nis_updates",
+        "nis_rows",
+        "late_fixes",
+        "stale_fixes",
+    }
+)
 #: Per entry of :data:`METRIC_NAMES`: True for the counts (ints in ``info``).
 COUNT_FLAGS: tuple[bool, ...] = tuple(name in COUNT_METRICS for name in METRIC_NAMES)
 
@@ -82,10 +96,13 @@ def accumulate(
     k: int,
     nis: float,
     gated: bool = False,
+    late: bool = False,
+    stale: bool = False,
 ) -> None:
     """Add one filter step: error ``err`` (6, heading wrapped), its NEES, whether a camera
-    fix was fused, the update's row count ``k`` and NIS, and whether a fix failed the
-    gate."""
+    fix was fused, the update's row count ``k`` and NIS, whether a fix failed the
+    gate, and whether a late fix was fused at its capture or dropped (latency
+    compensation)."""
     for i in range(6):
         acc[A_SQ + i] += err[i] * err[i]
     acc[A_DIST] += math.sqrt(err[0] * err[0] + err[1] * err[1])
@@ -99,6 +116,10 @@ def accumulate(
         acc[A_NIS_N] += 1.0
     if gated:
         acc[A_GATED] += 1.0
+    if late:
+        acc[A_LATE] += 1.0
+    if stale:
+        acc[A_STALE] += 1.0
     lo, hi = PER_STEP_BAND
     if lo <= nees <= hi:
         acc[A_INSIDE] += 1.0
@@ -132,6 +153,8 @@ def summarize_batch(acc: np.ndarray, final_error: np.ndarray) -> dict[str, np.nd
         **_bands(a),
         "nis_updates": a[:, A_NIS_N].astype(np.int64),
         "nis_rows": a[:, A_NIS_DOF].astype(np.int64),
+        "late_fixes": a[:, A_LATE].astype(np.int64),
+        "stale_fixes": a[:, A_STALE].astype(np.int64),
     }
 
 
