@@ -161,6 +161,14 @@ class Camera:
     an estimator can tell how old it is. A packet carries the last fix to arrive since
     the previous packet (a packet has one camera slot). A whole number of truth steps in
     [0, 31 control periods] (310 ms at the 10 ms period; 0, the default, arrives at once).
+
+    ``outlier_rate``: the probability, in [0, 1], that a delivered fix is wrong, as a
+    pipeline's occasional wild pose (a mis-detection, an ambiguous solve). The gross-error
+    model is Huber's contaminated normal: a wrong fix is the reading plus a normal offset
+    of ``outlier_size`` = (position sd per axis in inches, heading sd in radians; default
+    (24, 0.5): a tile off, or more). Decided per delivered frame by one uniform from the
+    camera stream after the frame's other draws, then the offset's three normals; with
+    0 (the default) nothing is drawn, so every seed keeps its episode.
     """
 
     fov_deg: float = 70.0
@@ -171,6 +179,8 @@ class Camera:
     dropout: float = 0.0
     rate: float | None = None
     latency: float = 0.0
+    outlier_rate: float = 0.0
+    outlier_size: tuple[float, float] = (24.0, 0.5)
 
     def __post_init__(self) -> None:
         object.__setattr__(
@@ -203,6 +213,21 @@ class Camera:
             "latency",
             check_range("Camera.latency", self.latency, 0.0, MAX_PERIOD, unit="s"),
         )
+        object.__setattr__(
+            self, "outlier_rate", check_range("Camera.outlier_rate", self.outlier_rate, 0.0, 1.0)
+        )
+        try:
+            pos, head = self.outlier_size
+        except (TypeError, ValueError):
+            raise ValueError(
+                "Camera.outlier_size must be (position sd in inches, heading sd in radians), "
+                f"got {self.outlier_size!r}"
+            ) from None
+        size = (
+            check_range("Camera.outlier_size[0]", pos, 0.0, 1e3, unit="in"),
+            check_range("Camera.outlier_size[1]", head, 0.0, 10.0, unit="rad"),
+        )
+        object.__setattr__(self, "outlier_size", size)
 
     @property
     def half_fov(self) -> float:

@@ -213,6 +213,8 @@ class CoreModel:
         p["camera_dropout"] = c.camera.dropout
         p["camera_rate"] = 0.0 if c.camera.rate is None else c.camera.rate
         p["camera_latency"] = latency_ticks(c.camera, c.timing)
+        p["camera_outlier"] = c.camera.outlier_rate
+        p["outlier_position"], p["outlier_heading"] = c.camera.outlier_size
         p["max_wheel_speed"] = c.geometry.max_wheel_speed
         p["dt"] = c.timing.dt
         for name, value in noise_fields(c, k, c.camera.fov_deg).items():

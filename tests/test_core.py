@@ -250,7 +250,14 @@ def test_params_match_simmodel(cfg: str, request: pytest.FixtureRequest) -> None
 
 #: ``ftc_params`` fields added after ``SimModel`` (at the struct's end): packed from the
 #: config and checked by :func:`check_params_against_config`, outside the digest.
-NEW_PARAMS_FIELDS = ("camera_dropout", "camera_rate", "camera_latency")
+NEW_PARAMS_FIELDS = (
+    "camera_dropout",
+    "camera_rate",
+    "camera_latency",
+    "camera_outlier",
+    "outlier_position",
+    "outlier_heading",
+)
 
 
 def simmodel_fields(p: np.ndarray) -> np.ndarray:
@@ -272,6 +279,8 @@ def check_params_against_config(c: CoreModel, config: EnvConfig) -> None:
     assert p["camera_dropout"] == config.camera.dropout
     assert p["camera_rate"] == (0.0 if config.camera.rate is None else config.camera.rate)
     assert p["camera_latency"] == round(config.camera.latency / config.timing.dt)
+    assert p["camera_outlier"] == config.camera.outlier_rate
+    assert (p["outlier_position"], p["outlier_heading"]) == config.camera.outlier_size
     assert p["half_fov"] == config.camera.half_fov
     assert p["goal_tolerance"] == config.goal_tolerance
     assert p["progress_window"] == config.progress_window

@@ -102,6 +102,7 @@ void ftc_start(const ftc_params *p, ftc_robot *r, ftc_task *t, ftc_outcome *o,
     r->queue_head = 0;
     r->queue_count = 0;
     r->camera_latency = p->camera_latency;
+    r->camera_outlier = p->camera_outlier;
     r->own_model = 0;
     r->std_pos = p->std_pos;
     r->std_vel = p->std_vel;
@@ -343,6 +344,9 @@ const ftc_field_info ftc_fields[] = {
     FIELD(ftc_params, camera_dropout, 'f', 0, 0),
     FIELD(ftc_params, camera_rate, 'f', 0, 0),
     FIELD(ftc_params, camera_latency, 'i', 0, 0),
+    FIELD(ftc_params, camera_outlier, 'f', 0, 0),
+    FIELD(ftc_params, outlier_position, 'f', 0, 0),
+    FIELD(ftc_params, outlier_heading, 'f', 0, 0),
     FIELD(ftc_image, x1, 'f', 0, 0),
     FIELD(ftc_image, y1, 'f', 0, 0),
     FIELD(ftc_image, x2, 'f', 0, 0),
@@ -370,6 +374,7 @@ const ftc_field_info ftc_fields[] = {
     FIELD(ftc_robot, queue_image, 'i', FTC_FIX_QUEUE, 0),
     FIELD(ftc_robot, queue_capture, 'i', FTC_FIX_QUEUE, 0),
     FIELD(ftc_robot, camera_latency, 'i', 0, 0),
+    FIELD(ftc_robot, camera_outlier, 'f', 0, 0),
     FIELD(ftc_packet, time, 'f', 0, 0),
     FIELD(ftc_packet, wheels, 'f', FTC_WHEELS, 0),
     FIELD(ftc_packet, encoders, 'f', FTC_ENCODERS, 0),

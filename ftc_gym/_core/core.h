@@ -50,6 +50,9 @@ typedef struct ftc_params {
     double camera_dropout;   /* probability in [0, 1) that a frame with a reading is lost */
     double camera_rate;      /* Hz: frames at their own truth steps; 0: one per control step */
     int64_t camera_latency;  /* truth steps from a frame's capture to its arrival */
+    double camera_outlier;   /* probability in [0, 1] that a delivered fix is wrong */
+    double outlier_position; /* in: an outlier's position offset, per axis (one sd) */
+    double outlier_heading;  /* rad: an outlier's heading offset (one sd) */
 } ftc_params;
 
 /* A camera image: a wall segment from (x1, y1) to (x2, y2), in. */
@@ -102,7 +105,8 @@ typedef struct ftc_robot {
     int64_t queue_image[FTC_FIX_QUEUE];
     int64_t queue_capture[FTC_FIX_QUEUE];
     int64_t camera_latency;       /* truth steps from capture to arrival: the params' at the
-                                     start (ftc_start) */
+                                     start (ftc_start), or the episode's own */
+    double camera_outlier;        /* the outlier rate: the same */
 } ftc_robot;
 
 /* What the simulator hands to estimation: one robot's readings of a control step. */

@@ -74,9 +74,10 @@ int64_t ftc_camera_select(const ftc_params *p, const ftc_image *images, double x
 }
 
 /* One camera frame of the robot's current true state: 3 camera normals, then, with
- * camera_dropout > 0 and a reading due, one uniform (the frame is lost below it). The
- * reading goes to cam; returns 1 when the frame delivers one. *image: the image truly in
- * view (-1: none). */
+ * camera_dropout > 0 and a reading due, one uniform (the frame is lost below it), then,
+ * with an outlier rate and the frame delivered, one uniform (an outlier below it) and
+ * for an outlier 3 normals. The reading goes to cam; returns 1 when the frame delivers
+ * one. *image: the image truly in view (-1: none). */
 static int camera_frame(const ftc_params *p, const ftc_image *images, const ftc_robot *r,
                         ftc_stream_state *st, double cam[3], int64_t *image) {
     const double *s = r->state;
@@ -105,9 +106,16 @@ static int camera_frame(const ftc_params *p, const ftc_image *images, const ftc_
     if (k < 0) /* the reference code's camera: its "image" at the origin */
         d = sqrt(s[FTC_X] * s[FTC_X] + s[FTC_Y] * s[FTC_Y]);
     double sd = sqrt(cam_slope * d * d + cam_floor);
-    cam[0] = ftc_clip(s[FTC_X] + sd * zc[0], p->camera_xlo, p->camera_xhi);
-    cam[1] = ftc_clip(s[FTC_Y] + sd * zc[1], p->camera_ylo, p->camera_yhi);
-    double th = s[FTC_THETA] + sd * zc[2];
+    double x = s[FTC_X] + sd * zc[0], y = s[FTC_Y] + sd * zc[1], th = s[FTC_THETA] + sd * zc[2];
+    if (r->camera_outlier > 0.0 && ftc_unit(ftc_next(st)) < r->camera_outlier) {
+        /* a wrong fix (Camera.outlier_rate): the reading offset by three more normals of
+         * the outlier's size; with no outliers nothing is drawn */
+        x += p->outlier_position * ftc_normal(st);
+        y += p->outlier_position * ftc_normal(st);
+        th += p->outlier_heading * ftc_normal(st);
+    }
+    cam[0] = ftc_clip(x, p->camera_xlo, p->camera_xhi);
+    cam[1] = ftc_clip(y, p->camera_ylo, p->camera_yhi);
     cam[2] = always ? ftc_clip(th, -p->camera_theta_limit, p->camera_theta_limit) : ftc_wrap(th);
     return 1;
 }

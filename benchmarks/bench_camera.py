@@ -1,21 +1,24 @@
-"""What latency compensation buys, and what it costs (issue 25's first and speed targets).
+"""What today's camera costs the filter, and what compensation and gating buy (issue 25).
 
 Accuracy, in one run, on the same seeded trials (the accuracy path, pure pursuit driving
-on the truth so every row sees the same robot path; the paper's EKF in the camera mode;
-a 30 Hz camera): true position RMSE (in, mean +- s.e.m. over the trials) of
+on the truth so every row sees the same robot path; the paper's EKF in the camera mode):
+true position RMSE (in, mean +- s.e.m. over the trials), each row against its table's
+first row.
 
-1. zero latency (the reference);
-2. the paper's camera (a fix at every control step's end; for information);
-3. 60 ms latency, the naive filter (a late fix fused as if current);
-4. 60 ms latency, ``FilterConfig(latency_compensation=True)``;
+Latency (30 Hz camera): 1. no latency (the reference); 2. the paper's camera (a fix at
+every control step's end; for information); 3. 60 ms latency, the naive filter (a late
+fix fused as if current); 4. 60 ms, ``FilterConfig(latency_compensation=True)``.
+Target: row 4 within 10 % of row 1.
 
-with each row's ratio to row 1. Target: row 4 within 10 % of row 1.
+Outliers (the paper's camera): 1. none (the reference); 2. 5 % outliers
+(``Camera(outlier_rate=0.05)``), no gate; 3. the same with ``FilterConfig(gate=0.999)``.
+Target: row 3 within 10 % of row 1.
 
 Speed, alternating the variants round by round in one run: the EKF-wrapped single env's
 step with compensation on at 30 Hz / 60 ms against CartPole's (target <= 1.0x), and the
 vector env (N robots, driving) with it on against off (target >= 0.8x).
 
-Run: ``.venv/bin/python benchmarks/bench_latency.py [--trials 100] [--n 1024] [--repeats 5]``.
+Run: ``.venv/bin/python benchmarks/bench_camera.py [--trials 100] [--n 1024] [--repeats 5]``.
 """
 
 from __future__ import annotations
@@ -36,17 +39,22 @@ from ftc_gym.experiments.runner import mean_sem, run_episodes
 from ftc_gym.vector import FTCMecanumVectorEnv
 
 CAMERA = {"rate": 30.0}
-ROWS = (
+LATENCY_ROWS = (
     ("30 Hz, no latency", {**CAMERA, "latency": 0.0}, {}),
     ("paper's camera (every step)", {}, {}),
     ("30 Hz, 60 ms, naive", {**CAMERA, "latency": 0.06}, {}),
     ("30 Hz, 60 ms, compensated", {**CAMERA, "latency": 0.06}, {"latency_compensation": True}),
 )
+OUTLIER_ROWS = (
+    ("no outliers", {}, {}),
+    ("5 % outliers, no gate", {"outlier_rate": 0.05}, {}),
+    ("5 % outliers, gate 0.999", {"outlier_rate": 0.05}, {"gate": 0.999}),
+)
 
 
-def accuracy(trials: int, seed: int) -> list[dict[str, Any]]:
+def accuracy(rows_of: Any, trials: int, seed: int) -> list[dict[str, Any]]:
     out = []
-    for label, camera, flt in ROWS:
+    for label, camera, flt in rows_of:
         venv = FTCMecanumVectorEnv(
             trials, observation="truth", path="accuracy", camera=camera, filter_config=flt
         )
@@ -60,6 +68,7 @@ def accuracy(trials: int, seed: int) -> list[dict[str, Any]]:
                 "late": sum(int(r["late_fixes"]) for r in rows),
                 "stale": sum(int(r["stale_fixes"]) for r in rows),
                 "fixes": sum(int(r["camera_fixes"]) for r in rows),
+                "gated": sum(int(r["gated_fixes"]) for r in rows),
             }
         )
     return out
@@ -112,6 +121,20 @@ def speed(n: int, repeats: int, steps: int, vector_steps: int) -> dict[str, list
     return times
 
 
+def table(rows: list[dict[str, Any]], counts: str, count: Any) -> None:
+    ref = rows[0]["rmse_xy"]["mean"]
+    print(f"\n{'row':28s} {'position RMSE (in)':>22s} {'vs row 1':>10s}  {counts}")
+    for r in rows:
+        m = r["rmse_xy"]
+        ratio = m["mean"] / ref
+        print(f"{r['label']:28s} {m['mean']:12.4f} +- {m['sem']:.4f} {ratio:9.3f}x  {count(r)}")
+
+
+def verdict(row: dict[str, Any], ref: dict[str, Any], what: str) -> None:
+    ok = row["rmse_xy"]["mean"] <= 1.1 * ref["rmse_xy"]["mean"]
+    print(f"target: {what}: {'PASS' if ok else 'FAIL'}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=100)
@@ -122,18 +145,13 @@ def main() -> None:
     ap.add_argument("--vector-steps", type=int, default=300, help="vector steps per round")
     args = ap.parse_args()
     print_machine(machine_info("numpy", "gymnasium", "ftc_gym"))
-    rows = accuracy(args.trials, args.seed)
-    ref = rows[0]["rmse_xy"]["mean"]
     print(f"\naccuracy path, {args.trials} trials, EKF camera mode, controller on the truth")
-    print(f"{'row':28s} {'position RMSE (in)':>22s} {'vs no latency':>14s}  late/stale/fixes")
-    for r in rows:
-        m = r["rmse_xy"]
-        print(
-            f"{r['label']:28s} {m['mean']:12.4f} +- {m['sem']:.4f} {m['mean'] / ref:13.3f}x"
-            f"  {r['late']}/{r['stale']}/{r['fixes']}"
-        )
-    verdict = "PASS" if rows[3]["rmse_xy"]["mean"] <= 1.1 * ref else "FAIL"
-    print(f"target: compensated within 10 % of no latency: {verdict}")
+    rows = accuracy(LATENCY_ROWS, args.trials, args.seed)
+    table(rows, "late/stale/fixes", lambda r: f"{r['late']}/{r['stale']}/{r['fixes']}")
+    verdict(rows[3], rows[0], "compensated within 10 % of no latency")
+    rows = accuracy(OUTLIER_ROWS, args.trials, args.seed)
+    table(rows, "gated/fixes", lambda r: f"{r['gated']}/{r['fixes']}")
+    verdict(rows[2], rows[0], "gated within 10 % of no outliers")
     times = speed(args.n, args.repeats, args.steps, args.vector_steps)
     med = {k: statistics.median(v) for k, v in times.items()}
     print(f"\nspeed, median of {args.repeats} alternating rounds (us per step, per robot)")
