@@ -41,6 +41,7 @@ ext = Extension(
             "ukf",
             "pf",
             "history",
+            "recovery",
             "score",
             "pursuit",
         )

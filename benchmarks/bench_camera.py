@@ -14,6 +14,12 @@ Outliers (the paper's camera): 1. none (the reference); 2. 5 % outliers
 (``Camera(outlier_rate=0.05)``), no gate; 3. the same with ``FilterConfig(gate=0.999)``.
 Target: row 3 within 10 % of row 1.
 
+Kidnap (the paper's camera, gate 0.999): at 5 s each robot is moved 30 in and turned
+1 rad, to a pose inside the walls with an image in view; the share of robots whose
+position error comes back under 2 in within 2 s (and the median time it takes), and the
+share under 2 in at 2 s, without and with ``FilterConfig(recovery=5)`` (and without a
+gate). Target: with recovery, back under 2 in within 2 s (read as 90 % of the robots).
+
 Speed, alternating the variants round by round in one run: the EKF-wrapped single env's
 step with compensation on at 30 Hz / 60 ms against CartPole's (target <= 1.0x), and the
 vector env (N robots, driving) with it on against off (target >= 0.8x).
@@ -24,6 +30,7 @@ Run: ``.venv/bin/python benchmarks/bench_camera.py [--trials 100] [--n 1024] [--
 from __future__ import annotations
 
 import argparse
+import itertools
 import statistics
 import time
 from typing import Any
@@ -36,6 +43,7 @@ import ftc_gym  # noqa: F401  (registers FTCMecanum-v0)
 from ftc_gym import Timing
 from ftc_gym.agents.pure_pursuit import PurePursuit
 from ftc_gym.experiments.runner import mean_sem, run_episodes
+from ftc_gym.sensors import camera_select
 from ftc_gym.vector import FTCMecanumVectorEnv
 
 CAMERA = {"rate": 30.0}
@@ -72,6 +80,62 @@ def accuracy(rows_of: Any, trials: int, seed: int) -> list[dict[str, Any]]:
             }
         )
     return out
+
+
+KIDNAP_ROWS = (
+    ("gate 0.999, no recovery", {"gate": 0.999}, True),
+    ("gate 0.999, recovery 5", {"gate": 0.999, "recovery": 5}, True),
+    ("no gate", {}, True),
+    ("not kidnapped (for scale)", {"gate": 0.999, "recovery": 5}, False),
+)
+KIDNAP_STEP = 500  # 5 s into the episode
+KIDNAP_WINDOW = 300  # steps watched after it
+
+
+def kidnap_offsets(venv: FTCMecanumVectorEnv) -> np.ndarray:
+    """Per robot a kidnap of 30 in and 1 rad (the first of 16 directions and both turns)
+    that leaves it 12 in inside the walls with an image in view of its new true pose."""
+    cfg = venv.config
+    fld, images, half = cfg.field, cfg.field.images_array, cfg.camera.half_fov
+    out = np.zeros((venv.num_envs, 3))
+    for i, (x, y, th) in enumerate(venv.states[:, :3]):
+        for a, turn in itertools.product(np.linspace(0, 2 * np.pi, 16, endpoint=False), (1, -1)):
+            nx, ny, nth = x + 30 * np.cos(a), y + 30 * np.sin(a), th + turn
+            inside = fld.xmin + 12 < nx < fld.xmax - 12 and fld.ymin + 12 < ny < fld.ymax - 12
+            if inside and camera_select(nx, ny, nth, images, half)[0] >= 0:
+                out[i] = (nx - x, ny - y, turn)
+                break
+    return out
+
+
+def kidnap(flt: dict[str, Any], trials: int, seed: int, move: bool = True) -> dict[str, Any]:
+    """Position error after a 30 in / 1 rad kidnap at 5 s, controller on the truth (with
+    ``move`` False the kidnap is chosen but not made: the same robots' errors for scale)."""
+    venv = FTCMecanumVectorEnv(trials, observation="truth", path="accuracy", filter_config=flt)
+    pp = PurePursuit(venv.config.path, geometry=venv.config.geometry, n_envs=trials)
+    obs, _ = venv.reset(seed=[seed + i for i in range(trials)])
+    start, errors, offsets = np.ones(trials, dtype=bool), [], None
+    for k in range(KIDNAP_STEP + KIDNAP_WINDOW):
+        if k == KIDNAP_STEP:
+            offsets = kidnap_offsets(venv)
+            venv.kidnap(offsets if move else np.zeros_like(offsets))
+        action, _ = pp.predict(obs, episode_start=start)
+        start[:] = False
+        obs, _, _, _, info = venv.step(action)
+        if k >= KIDNAP_STEP:
+            errors.append(np.hypot(info["error"][:, 0], info["error"][:, 1]))
+    venv.close()
+    picked = np.any(offsets != 0.0, axis=1)
+    e = np.array(errors)[:, picked]
+    under = e < 2.0
+    first = np.where(under.any(axis=0), under.argmax(axis=0), e.shape[0]) * 0.01  # s
+    return {
+        "robots": int(picked.sum()),
+        "back_within_2s": float(np.mean(first <= 2.0)),
+        "median_time": float(np.median(first)),
+        "under_at_2s": float(np.mean(e[200] < 2.0)),
+        "median_at_2s": float(np.median(e[200])),
+    }
 
 
 def per_step_us(env: Any, steps: int, actions: Any) -> float:
@@ -152,6 +216,22 @@ def main() -> None:
     rows = accuracy(OUTLIER_ROWS, args.trials, args.seed)
     table(rows, "gated/fixes", lambda r: f"{r['gated']}/{r['fixes']}")
     verdict(rows[2], rows[0], "gated within 10 % of no outliers")
+    print("\nkidnap: 30 in and 1 rad at 5 s, an image in view of the new pose (same trials)")
+    print(
+        f"{'row':28s} {'back under 2 in within 2 s':>27s} {'median time':>12s} "
+        f"{'under 2 in at 2 s':>18s} {'median at 2 s':>14s}"
+    )
+    kid = {label: kidnap(flt, args.trials, args.seed, m) for label, flt, m in KIDNAP_ROWS}
+    for label, r in kid.items():
+        print(
+            f"{label:28s} {r['back_within_2s']:27.0%} {r['median_time']:10.2f} s "
+            f"{r['under_at_2s']:18.0%} {r['median_at_2s']:11.2f} in ({r['robots']} robots)"
+        )
+    ok = kid[KIDNAP_ROWS[1][0]]["back_within_2s"] >= 0.9
+    print(
+        f"target: with recovery, back under 2 in within 2 s (90 % of robots): "
+        f"{'PASS' if ok else 'FAIL'}"
+    )
     times = speed(args.n, args.repeats, args.steps, args.vector_steps)
     med = {k: statistics.median(v) for k, v in times.items()}
     print(f"\nspeed, median of {args.repeats} alternating rounds (us per step, per robot)")

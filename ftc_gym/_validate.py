@@ -10,6 +10,8 @@ import math
 import numbers
 from typing import Any
 
+import numpy as np
+
 
 def check_real(name: str, value: Any) -> float:
     """Return ``value`` as a finite float or raise ``ValueError`` naming ``name``."""
@@ -54,6 +56,18 @@ def check_range(
     if not ok:
         raise ValueError(f"{name} must be in {where}, got {value!r}")
     return v
+
+
+def check_int(name: str, value: Any, low: int, high: int, what: str) -> int:
+    """Return ``value`` as an int in [low, high] or raise a ``ValueError`` naming ``name``,
+    the range and ``what`` it counts (a bool is refused)."""
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, np.integer))
+        or not low <= value <= high
+    ):
+        raise ValueError(f"{name} must be an int in [{low}, {high}] ({what}), got {value!r}")
+    return int(value)
 
 
 #: Largest accepted coordinate of a field, image, obstacle or waypoint (inches).

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ftc_gym._validate import check_range, from_dict, ticks_of
+from ftc_gym._validate import check_int, check_range, from_dict, ticks_of
 from ftc_gym.field import CircleObstacle, Field, get_field
 from ftc_gym.paths import Path, get_path
 
@@ -732,6 +732,19 @@ class FilterConfig:
       filter refuses it. A fix captured mid-step is fused at that step's end (at most one
       filter period minus a truth step early); one captured at the reset itself comes
       before the first remembered step and is dropped.
+    - ``recovery`` (a count, or None: off, the default), ``recovery_tolerance`` (in, rad;
+      default (6, pi)) and ``recovery_variance`` (in^2, rad^2; default (100, 1)): with
+      a ``gate``, when ``recovery`` consecutive fixes fail the gate while agreeing with
+      each other (each one's pose innovation, fix minus estimate, within the tolerance
+      of the run's first in position and in heading), the estimator restarts at the
+      last fix's pose with those variances, its velocity kept
+      (``info["localization"]["recoveries"]``). The paper's camera reports its heading
+      with the position's variance (about 2 rad of standard deviation at 60 in), so the
+      default heading tolerance, pi, checks the position only; the restart takes the last
+      fix's position and the run's circular mean heading. A gate alone locks a filter
+      that is far off (a kidnapped robot, a wheel slip) out of the fixes that would
+      correct it; agreeing fixes say the filter is wrong, scattered ones say the camera
+      is. Every estimator (the particle filter redraws its particles).
     """
 
     position_var_rate: float = 0.002
@@ -756,6 +769,9 @@ class FilterConfig:
     roughening: float = 0.0
     latency_compensation: bool = False
     history: float = 1.5
+    recovery: int | None = None
+    recovery_tolerance: tuple[float, float] = (6.0, math.pi)
+    recovery_variance: tuple[float, float] = (100.0, 1.0)
 
     def __post_init__(self) -> None:
         # Q's variances keep P positive definite (NEES defined) even with P0 = 0
@@ -824,16 +840,8 @@ class FilterConfig:
         )
         kappa = check_range("FilterConfig.ukf_kappa", self.ukf_kappa, -5.9, 100.0)
         object.__setattr__(self, "ukf_kappa", kappa)
-        if (
-            isinstance(self.particles, bool)
-            or not isinstance(self.particles, (int, np.integer))
-            or not 1 <= self.particles <= 1_000_000
-        ):
-            raise ValueError(
-                "FilterConfig.particles must be an int in [1, 1000000] (particles per robot), "
-                f"got {self.particles!r}"
-            )
-        object.__setattr__(self, "particles", int(self.particles))
+        n = check_int("FilterConfig.particles", self.particles, 1, 1_000_000, "particles per robot")
+        object.__setattr__(self, "particles", n)
         frac = check_range(
             "FilterConfig.resample_threshold (fraction of the particles)",
             self.resample_threshold,
@@ -851,6 +859,34 @@ class FilterConfig:
             )
         h = check_range("FilterConfig.history", self.history, 0.0, 10.0, low_open=True, unit="s")
         object.__setattr__(self, "history", h)
+        self._check_recovery()
+
+    def _check_recovery(self) -> None:
+        """Recovery's count, tolerance and variances; it needs the gate."""
+        if self.recovery is not None:
+            n = check_int("FilterConfig.recovery", self.recovery, 1, 1000, "gated fixes in a row")
+            if self.gate is None:
+                raise ValueError(
+                    "FilterConfig.recovery needs FilterConfig.gate (it counts fixes that "
+                    "fail the gate): set gate, e.g. 0.999"
+                )
+            object.__setattr__(self, "recovery", n)
+        for name, units, high in (
+            ("recovery_tolerance", ("in", "rad"), (1e3, math.pi)),
+            ("recovery_variance", ("in^2", "rad^2"), (1e6, 100.0)),
+        ):
+            value = getattr(self, name)
+            try:
+                a, b = value
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"FilterConfig.{name} must be a pair ({units[0]}, {units[1]}), got {value!r}"
+                ) from None
+            pair = tuple(
+                check_range(f"FilterConfig.{name}[{i}]", v, 0.0, hi, low_open=True, unit=u)
+                for i, (v, u, hi) in enumerate(zip((a, b), units, high, strict=True))
+            )
+            object.__setattr__(self, name, pair)
 
     def history_steps(self, control_period: float) -> int:
         """Filter steps latency compensation keeps (0 when off): :attr:`history` over the

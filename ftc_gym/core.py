@@ -130,6 +130,7 @@ ACCUMULATOR_FIELDS = (
     "nees_inside",
     "late",
     "stale",
+    "recoveries",
 )
 
 # the readings of sensor_limits() whose bounds the params carry
@@ -432,6 +433,9 @@ def _estimator_options(fp: np.ndarray, env: EnvConfig, flt: FilterConfig, estima
     fp["resample_fraction"] = flt.resample_threshold
     fp["roughening"] = flt.roughening
     fp["history"] = flt.history_steps(env.timing.control_period)
+    fp["recovery"] = 0 if flt.recovery is None else flt.recovery
+    fp["recovery_tolerance"] = flt.recovery_tolerance
+    fp["recovery_variance"] = flt.recovery_variance
     if fp["history"] and estimator == "pf":
         raise ValueError(
             "FilterConfig.latency_compensation is for the EKF and the UKF (their state is "

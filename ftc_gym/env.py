@@ -310,6 +310,21 @@ class FTCMecanumEnv(gym.Env[np.ndarray, np.ndarray]):
             self._after_step_render()
         return out
 
+    def kidnap(self, dx: float, dy: float, dtheta: float) -> None:
+        """Teleport the true robot by ``(dx, dy)`` inches in the field frame and turn it by
+        ``dtheta`` radians, its velocity kept, between two steps: the estimator is not
+        told (the "kidnapped robot" test of a filter's recovery). The next step moves
+        from the new pose; the task's progress follows it within its window. Raises
+        ``ValueError`` naming an offset outside [-1000, 1000] (in or rad), and
+        :class:`~ftc_gym.errors.ResetNeeded` outside an episode."""
+        if self._stepper.needs_reset:
+            raise ResetNeeded("kidnap needs a running episode: call reset() first")
+        offset = [
+            check_range(f"kidnap {n}", v, -1e3, 1e3, unit=u)
+            for n, v, u in (("dx", dx, "in"), ("dy", dy, "in"), ("dtheta", dtheta, "rad"))
+        ]
+        self._state_view[:3] += offset
+
     def _after_step_render(self) -> None:
         self._trail.append((float(self._state_view[0]), float(self._state_view[1])))
         if self.render_mode == "human":

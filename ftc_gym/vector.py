@@ -497,6 +497,22 @@ class FTCMecanumVectorEnv(VectorEnv):
                 rows.append(hist.reshape(self.num_envs, -1))
         return tuple(rows)
 
+    def kidnap(self, offsets: Any) -> None:
+        """Teleport the true robots by ``offsets`` (``(N, 3)``: dx, dy in inches in the
+        field frame and dtheta in radians, per sub-env; a row of zeros leaves one in
+        place), velocities kept, between two steps; the estimator is not told (as
+        :meth:`ftc_gym.env.FTCMecanumEnv.kidnap`). ``ValueError`` for another shape or an
+        entry outside [-1000, 1000]."""
+        off = np.asarray(offsets, dtype=np.float64)
+        if off.shape != (self.num_envs, 3):
+            raise ValueError(f"offsets must have shape ({self.num_envs}, 3), got {off.shape}")
+        if not np.all(np.isfinite(off)) or np.abs(off).max() > 1e3:
+            raise ValueError(
+                "offsets must be finite and in [-1000, 1000] (dx, dy in, dtheta rad), got "
+                f"{off[~(np.isfinite(off) & (np.abs(off) <= 1e3))][0]!r}"
+            )
+        self._sim.robots["state"][:, :3] += off
+
     # -- accessors -------------------------------------------------------------------
     @property
     def states(self) -> np.ndarray:

@@ -53,7 +53,7 @@ EVERY = 100
 
 #: Per C struct, the fields added after its digests were recorded (issue 24: the
 #: estimators by name, the camera gate, the sub-stepped prediction, consistency counts;
-#: issue 25: latency compensation).
+#: issue 25: latency compensation, recovery).
 ADDED_FIELDS: dict[str, tuple[str, ...]] = {
     "ftc_filter_params": (
         "kind",
@@ -67,9 +67,24 @@ ADDED_FIELDS: dict[str, tuple[str, ...]] = {
         "resample_fraction",
         "roughening",
         "history",
+        "recovery",
+        "recovery_tolerance",
+        "recovery_variance",
     ),
-    "ftc_ekf": ("gated", "hist_head", "hist_count", "last_capture", "replayed", "late", "stale"),
-    "ftc_score": ("gated", "nees_inside", "late", "stale"),
+    "ftc_ekf": (
+        "gated",
+        "hist_head",
+        "hist_count",
+        "last_capture",
+        "replayed",
+        "late",
+        "stale",
+        "gate_run",
+        "run_innovation",
+        "run_heading",
+        "recovered",
+    ),
+    "ftc_score": ("gated", "nees_inside", "late", "stale", "recoveries"),
 }
 
 

@@ -219,18 +219,19 @@ void ftc_estimator_step(const ftc_filter_params *fp, const ftc_image *images,
                         ftc_pf_state *pf, ftc_hist *hist) {
     if (hist != NULL && fp->history > 0 && fp->kind != FTC_EST_PF) {
         ftc_compensated_step(fp, images, pk, f, hist);
-        return;
+    } else {
+        switch (fp->kind) {
+        case FTC_EST_UKF:
+            ftc_ukf_step(fp, images, pk, f);
+            break;
+        case FTC_EST_PF:
+            ftc_pf_step(fp, images, pk, f, particles, pf);
+            break;
+        default:
+            ftc_ekf_step(fp, images, pk, f);
+        }
     }
-    switch (fp->kind) {
-    case FTC_EST_UKF:
-        ftc_ukf_step(fp, images, pk, f);
-        break;
-    case FTC_EST_PF:
-        ftc_pf_step(fp, images, pk, f, particles, pf);
-        break;
-    default:
-        ftc_ekf_step(fp, images, pk, f);
-    }
+    if (fp->recovery > 0 && !f->bad) ftc_recover(fp, pk, f, particles, pf);
 }
 
 void ftc_estimator_reset(const ftc_filter_params *fp, ftc_ekf *f,
@@ -417,6 +418,9 @@ const ftc_field_info ftc_fields[] = {
     FIELD(ftc_filter_params, resample_fraction, 'f', 0, 0),
     FIELD(ftc_filter_params, roughening, 'f', 0, 0),
     FIELD(ftc_filter_params, history, 'i', 0, 0),
+    FIELD(ftc_filter_params, recovery, 'i', 0, 0),
+    FIELD(ftc_filter_params, recovery_tolerance, 'f', 2, 0),
+    FIELD(ftc_filter_params, recovery_variance, 'f', 2, 0),
     FIELD(ftc_ekf, mean, 'f', FTC_STATE_DIM, 0),
     FIELD(ftc_ekf, cov, 'f', FTC_STATE_DIM, FTC_STATE_DIM),
     FIELD(ftc_ekf, innovation, 'f', 6, 0),
@@ -433,6 +437,10 @@ const ftc_field_info ftc_fields[] = {
     FIELD(ftc_ekf, replayed, 'i', 0, 0),
     FIELD(ftc_ekf, late, 'i', 0, 0),
     FIELD(ftc_ekf, stale, 'i', 0, 0),
+    FIELD(ftc_ekf, gate_run, 'i', 0, 0),
+    FIELD(ftc_ekf, run_innovation, 'f', 3, 0),
+    FIELD(ftc_ekf, run_heading, 'f', 2, 0),
+    FIELD(ftc_ekf, recovered, 'i', 0, 0),
     FIELD(ftc_hist, mean, 'f', FTC_STATE_DIM, 0),
     FIELD(ftc_hist, cov, 'f', FTC_STATE_DIM, FTC_STATE_DIM),
     HIST_PACKET(time, 'f', 0),
@@ -461,6 +469,7 @@ const ftc_field_info ftc_fields[] = {
     FIELD(ftc_score, nees_inside, 'f', 0, 0),
     FIELD(ftc_score, late, 'f', 0, 0),
     FIELD(ftc_score, stale, 'f', 0, 0),
+    FIELD(ftc_score, recoveries, 'f', 0, 0),
     FIELD(ftc_feature_params, n_path_points, 'i', 0, 0),
     FIELD(ftc_feature_params, truth_observation, 'i', 0, 0),
     FIELD(ftc_feature_params, lookahead, 'f', 0, 0),

@@ -208,6 +208,10 @@ typedef struct ftc_filter_params {
     double roughening;           /* the PF's roughening constant K (0: none) */
     int64_t history;             /* latency compensation: filter steps each robot keeps
                                     (history.c; 0: off, a late fix fused as current) */
+    int64_t recovery;            /* consecutive gated fixes that agree before the filter
+                                    restarts its pose from the camera (recovery.c; 0: off) */
+    double recovery_tolerance[2];  /* in, rad: how far a run's innovations may differ */
+    double recovery_variance[2];   /* in^2, rad^2: the restarted pose's variances */
 } ftc_filter_params;
 
 /* One robot's filter state: the estimate and what its last step did (every estimator
@@ -233,6 +237,13 @@ typedef struct ftc_ekf {
     int64_t replayed;
     int64_t late;
     int64_t stale;
+    /* recovery (recovery.c): the run of consecutive gated fixes, its first innovation
+     * (in, in, rad), the sums of its heading innovations' sines and cosines, and 1 when
+     * the last step restarted the pose from the camera */
+    int64_t gate_run;
+    double run_innovation[3];
+    double run_heading[2];
+    int64_t recovered;
 } ftc_ekf;
 
 /* One filter step in a robot's history (history.c): the estimate before the step and
@@ -278,6 +289,7 @@ typedef struct ftc_score {
     double late;                  /* late fixes fused at their capture (history.c) */
     double stale;                 /* late fixes dropped: older than the history or out
                                      of order */
+    double recoveries;            /* pose restarts from the camera (recovery.c) */
 } ftc_score;
 
 /* --- policy features (task.c): the observation's pose, log-variances and path terms -- */
@@ -508,6 +520,16 @@ void ftc_ekf_step(const ftc_filter_params *fp, const ftc_image *images, const ft
 void ftc_compensated_step(const ftc_filter_params *fp, const ftc_image *images,
                           const ftc_packet *pk, ftc_ekf *f, ftc_hist *hist);
 
+/* Recovery (recovery.c), after a step of any estimator: a fix that failed the gate
+ * extends the robot's run of gated fixes when its pose innovation (fix minus estimate)
+ * lies within fp->recovery_tolerance of the run's first, else starts a new run; a fix
+ * that passed ends the run. At fp->recovery fixes the estimator restarts
+ * (ftc_estimator_reset) at the last fix's position and the run's circular mean heading
+ * innovation, its velocity kept, the pose's variances fp->recovery_variance
+ * (f->recovered 1); the step's other outputs are kept. */
+void ftc_recover(const ftc_filter_params *fp, const ftc_packet *pk, ftc_ekf *f,
+                 ftc_particle *particles, ftc_pf_state *pf);
+
 /* The unscented Kalman filter's step (ukf.c): the same f, h, Q, R and modes as
  * ftc_ekf_step, with scaled sigma points (fp->ukf_alpha, beta, kappa), the heading's
  * mean circular and every angle difference wrapped. Sets f->bad. */
@@ -535,7 +557,7 @@ void ftc_score_update(const ftc_ekf *f, const double truth[FTC_STATE_DIM], ftc_s
  * mean_nis, camera_fixes, steps, final_position_error, gated_fixes, nees_in_band, the
  * 95 % bands anees_lo, anees_hi, anis_lo, anis_hi, nis_updates, nis_rows; the counts as
  * doubles), as metrics.summarize_batch computes them, operation for operation. */
-enum { FTC_SUMMARY_DIM = 23 };
+enum { FTC_SUMMARY_DIM = 24 };
 void ftc_score_summary(const ftc_score *s, double out[FTC_SUMMARY_DIM]);
 
 /* The p quantile (0 < p < 1) of chi-square with dof > 0 degrees of freedom (NaN

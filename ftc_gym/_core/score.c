@@ -95,6 +95,7 @@ void ftc_score_update(const ftc_ekf *f, const double truth[FTC_STATE_DIM], ftc_s
     if (f->gated) s->gated += 1.0;
     if (f->late) s->late += 1.0;
     if (f->stale) s->stale += 1.0;
+    if (f->recovered) s->recoveries += 1.0;
     if (nees >= NEES_BAND_LO && nees <= NEES_BAND_HI) s->nees_inside += 1.0;
 }
 
@@ -223,4 +224,5 @@ void ftc_score_summary(const ftc_score *s, double out[FTC_SUMMARY_DIM]) {
     out[20] = s->nis_dof;                        /* nis_rows */
     out[21] = s->late;                           /* late_fixes */
     out[22] = s->stale;                          /* stale_fixes */
+    out[23] = s->recoveries;                     /* recoveries */
 }

@@ -43,7 +43,8 @@ A_GATED = 13  # number of steps whose camera fix failed the gate
 A_INSIDE = 14  # number of steps whose NEES lies inside the per-step 95 % band
 A_LATE = 15  # number of late camera fixes fused at their capture (latency compensation)
 A_STALE = 16  # number of late camera fixes dropped: older than the history or out of order
-ACC_DIM = 17
+A_RECOVERED = 17  # number of pose restarts from the camera (recovery)
+ACC_DIM = 18
 
 METRIC_NAMES = (
     "rmse_x",
@@ -69,6 +70,7 @@ METRIC_NAMES = (
     "nis_rows",
     "late_fixes",
     "stale_fixes",
+    "recoveries",
 )
 
 
@@ -82,6 +84,7 @@ COUNT_METRICS = frozenset(
         "nis_rows",
         "late_fixes",
         "stale_fixes",
+        "recoveries",
     }
 )
 #: Per entry of :data:`METRIC_NAMES`: True for the counts (ints in ``info``).
@@ -98,11 +101,12 @@ def accumulate(
     gated: bool = False,
     late: bool = False,
     stale: bool = False,
+    recovered: bool = False,
 ) -> None:
     """Add one filter step: error ``err`` (6, heading wrapped), its NEES, whether a camera
     fix was fused, the update's row count ``k`` and NIS, whether a fix failed the
-    gate, and whether a late fix was fused at its capture or dropped (latency
-    compensation)."""
+    gate, whether a late fix was fused at its capture or dropped (latency
+    compensation), and whether the filter restarted from the camera (recovery)."""
     for i in range(6):
         acc[A_SQ + i] += err[i] * err[i]
     acc[A_DIST] += math.sqrt(err[0] * err[0] + err[1] * err[1])
@@ -120,6 +124,8 @@ def accumulate(
         acc[A_LATE] += 1.0
     if stale:
         acc[A_STALE] += 1.0
+    if recovered:
+        acc[A_RECOVERED] += 1.0
     lo, hi = PER_STEP_BAND
     if lo <= nees <= hi:
         acc[A_INSIDE] += 1.0
@@ -155,6 +161,7 @@ def summarize_batch(acc: np.ndarray, final_error: np.ndarray) -> dict[str, np.nd
         "nis_rows": a[:, A_NIS_DOF].astype(np.int64),
         "late_fixes": a[:, A_LATE].astype(np.int64),
         "stale_fixes": a[:, A_STALE].astype(np.int64),
+        "recoveries": a[:, A_RECOVERED].astype(np.int64),
     }
 
 
