@@ -169,6 +169,14 @@ class Camera:
     (24, 0.5): a tile off, or more). Decided per delivered frame by one uniform from the
     camera stream after the frame's other draws, then the offset's three normals; with
     0 (the default) nothing is drawn, so every seed keeps its episode.
+
+    ``mount``: the camera's pose on the robot, (forward, left) in inches from the robot's
+    centre and yaw in radians from its heading (the FTC SDK's ``setCameraPose``, in the
+    plane). What the camera sees, and the distance ``d`` of its noise, are the camera's;
+    the fix is still the robot's pose (the pipeline removes the mount, as the SDK's
+    ``robotPose`` does), and every built-in filter uses the same mount for ``d`` and
+    its predicted gating. Default (0, 0, 0): the centre, facing forward; forward and
+    left in [-36, 36] in, yaw in [-pi, pi].
     """
 
     fov_deg: float = 70.0
@@ -181,6 +189,7 @@ class Camera:
     latency: float = 0.0
     outlier_rate: float = 0.0
     outlier_size: tuple[float, float] = (24.0, 0.5)
+    mount: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
         object.__setattr__(
@@ -228,6 +237,18 @@ class Camera:
             check_range("Camera.outlier_size[1]", head, 0.0, 10.0, unit="rad"),
         )
         object.__setattr__(self, "outlier_size", size)
+        try:
+            fwd, left, yaw = self.mount
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"Camera.mount must be (forward in, left in, yaw rad), got {self.mount!r}"
+            ) from None
+        mount = (
+            check_range("Camera.mount[0] (forward)", fwd, -36.0, 36.0, unit="in"),
+            check_range("Camera.mount[1] (left)", left, -36.0, 36.0, unit="in"),
+            check_range("Camera.mount[2] (yaw)", yaw, -math.pi, math.pi, unit="rad"),
+        )
+        object.__setattr__(self, "mount", mount)
 
     @property
     def half_fov(self) -> float:

@@ -59,7 +59,7 @@ from typing import Any
 import numpy as np
 
 from ftc_gym import _ftc_core
-from ftc_gym.config import EnvConfig, FilterConfig, latency_ticks
+from ftc_gym.config import Camera, EnvConfig, FilterConfig, latency_ticks
 from ftc_gym.estimation.metrics import ACC_DIM
 from ftc_gym.estimation.models import measurement_jacobian, process_covariance
 from ftc_gym.estimation.modes import mode_id
@@ -216,6 +216,7 @@ class CoreModel:
         p["camera_latency"] = latency_ticks(c.camera, c.timing)
         p["camera_outlier"] = c.camera.outlier_rate
         p["outlier_position"], p["outlier_heading"] = c.camera.outlier_size
+        p["camera_mounted"], p["camera_mount"] = mount_fields(c.camera)
         p["max_wheel_speed"] = c.geometry.max_wheel_speed
         p["dt"] = c.timing.dt
         for name, value in noise_fields(c, k, c.camera.fov_deg).items():
@@ -416,6 +417,11 @@ def _prediction(fp: np.ndarray, env: EnvConfig, flt: FilterConfig) -> None:
     fp["process_cov"] = q
 
 
+def mount_fields(camera: Camera) -> tuple[int, tuple[float, float, float]]:
+    """The camera's mounting pose as the core's params carry it: (mounted, mount)."""
+    return (1 if any(v != 0.0 for v in camera.mount) else 0), camera.mount
+
+
 def _estimator_options(fp: np.ndarray, env: EnvConfig, flt: FilterConfig, estimator: str) -> None:
     """The estimator's kind, the camera gate's thresholds and the UKF's and PF's settings."""
     if estimator not in ESTIMATOR_KINDS:
@@ -436,6 +442,7 @@ def _estimator_options(fp: np.ndarray, env: EnvConfig, flt: FilterConfig, estima
     fp["recovery"] = 0 if flt.recovery is None else flt.recovery
     fp["recovery_tolerance"] = flt.recovery_tolerance
     fp["recovery_variance"] = flt.recovery_variance
+    fp["camera_mounted"], fp["camera_mount"] = mount_fields(env.camera)
     if fp["history"] and estimator == "pf":
         raise ValueError(
             "FilterConfig.latency_compensation is for the EKF and the UKF (their state is "

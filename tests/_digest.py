@@ -70,6 +70,8 @@ ADDED_FIELDS: dict[str, tuple[str, ...]] = {
         "recovery",
         "recovery_tolerance",
         "recovery_variance",
+        "camera_mounted",
+        "camera_mount",
     ),
     "ftc_ekf": (
         "gated",

@@ -257,6 +257,8 @@ NEW_PARAMS_FIELDS = (
     "camera_outlier",
     "outlier_position",
     "outlier_heading",
+    "camera_mounted",
+    "camera_mount",
 )
 
 
@@ -281,6 +283,8 @@ def check_params_against_config(c: CoreModel, config: EnvConfig) -> None:
     assert p["camera_latency"] == round(config.camera.latency / config.timing.dt)
     assert p["camera_outlier"] == config.camera.outlier_rate
     assert (p["outlier_position"], p["outlier_heading"]) == config.camera.outlier_size
+    assert tuple(p["camera_mount"]) == config.camera.mount
+    assert p["camera_mounted"] == any(config.camera.mount)
     assert p["half_fov"] == config.camera.half_fov
     assert p["goal_tolerance"] == config.goal_tolerance
     assert p["progress_window"] == config.progress_window

@@ -53,6 +53,8 @@ typedef struct ftc_params {
     double camera_outlier;   /* probability in [0, 1] that a delivered fix is wrong */
     double outlier_position; /* in: an outlier's position offset, per axis (one sd) */
     double outlier_heading;  /* rad: an outlier's heading offset (one sd) */
+    int64_t camera_mounted;  /* 1: camera_mount is not the robot's centre facing forward */
+    double camera_mount[3];  /* the camera's pose on the robot: forward, left (in), yaw (rad) */
 } ftc_params;
 
 /* A camera image: a wall segment from (x1, y1) to (x2, y2), in. */
@@ -212,6 +214,8 @@ typedef struct ftc_filter_params {
                                     restarts its pose from the camera (recovery.c; 0: off) */
     double recovery_tolerance[2];  /* in, rad: how far a run's innovations may differ */
     double recovery_variance[2];   /* in^2, rad^2: the restarted pose's variances */
+    int64_t camera_mounted;      /* the camera's mounting pose (as ftc_params'): the camera */
+    double camera_mount[3];      /* rows' distance d and predicted gating from the camera */
 } ftc_filter_params;
 
 /* One robot's filter state: the estimate and what its last step did (every estimator

@@ -355,7 +355,7 @@ static inline void predict(const ftc_filter_params *fp, const ftc_packet *pk, do
 static inline int64_t gate_camera(const ftc_filter_params *fp, const ftc_image *images,
                                   int64_t image, const double z[N6], int mask[N6],
                                   const double x[N6], const double P[N6][N6], ftc_ekf *f) {
-    const double d = image_distance(images, image, x[0], x[1]);
+    const double d = image_distance(fp, images, image, x);
     const double dv = fp->camera_slope * d * d + fp->camera_floor;
     double y[N3], S[N3][N3], nis;
     for (int i = 0; i < N3; i++) {
@@ -402,7 +402,7 @@ static inline int64_t measurement_update(const ftc_filter_params *fp, const ftc_
     double *x = f->mean;
     double R[N6][N6], S_out[N6][N6], zp[N6], y_out[N6], nis_c, nis_e;
     int angle[N6], st[2];
-    const double d = image_distance(images, image, x[0], x[1]);
+    const double d = image_distance(fp, images, image, x);
     measurement_covariance(z, d, fp->encoder_slope, fp->encoder_floor, fp->camera_slope,
                            fp->camera_floor, R);
     for (int j = 0; j < N6; j++) {

@@ -92,8 +92,9 @@ static inline int64_t assemble_measurement(const ftc_filter_params *fp,
     if (fp->gate_predicted) {
         /* the reference code: fuse the reading when an image is in view of the PREDICTED
          * pose, whatever the true camera saw */
-        double unused = 0.0;
-        image = ftc_camera_select_in(images, fp->n_images, fp->half_fov, x[0], x[1], x[2],
+        double unused = 0.0, c[3];
+        ftc_camera_pose(fp->camera_mounted, fp->camera_mount, x, c);
+        image = ftc_camera_select_in(images, fp->n_images, fp->half_fov, c[0], c[1], c[2],
                                      &unused);
     }
     if (image < 0) return -1;
@@ -172,13 +173,15 @@ static inline int camera_gate_passes(const ftc_filter_params *fp, const double y
     return q <= fp->gate_threshold[N3];
 }
 
-/* The camera rows' distance d (in) of eq. 32: from pose (x, y) to the centre of image
- * (>= 0), else 0. */
-static inline double image_distance(const ftc_image *images, int64_t image, double x,
-                                    double y) {
+/* The camera rows' distance d (in) of eq. 32: from the camera of pose x (x, y, theta;
+ * the camera at fp->camera_mount on the robot) to the centre of image (>= 0), else 0. */
+static inline double image_distance(const ftc_filter_params *fp, const ftc_image *images,
+                                    int64_t image, const double *x) {
     if (image < 0) return 0.0;
     const ftc_image *im = &images[image];
-    return hypot(x - 0.5 * (im->x1 + im->x2), y - 0.5 * (im->y1 + im->y2));
+    double c[3];
+    ftc_camera_pose(fp->camera_mounted, fp->camera_mount, x, c);
+    return hypot(c[0] - 0.5 * (im->x1 + im->x2), c[1] - 0.5 * (im->y1 + im->y2));
 }
 
 #endif

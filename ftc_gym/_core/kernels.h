@@ -34,6 +34,24 @@ static inline double ftc_wrap(double a) {
     return r;
 }
 
+/* The camera's pose in the field (c: x, y in, theta rad) from the robot's pose s (x, y,
+ * theta) and the camera's mounting pose m in the robot's frame (forward, left in, yaw
+ * rad; Camera.mount). mounted 0 (the default mount, the robot's centre facing forward):
+ * the robot's pose itself, bit for bit. */
+static inline void ftc_camera_pose(int64_t mounted, const double m[3], const double *s,
+                                   double c[3]) {
+    if (!mounted) {
+        c[0] = s[0];
+        c[1] = s[1];
+        c[2] = s[2];
+        return;
+    }
+    const double co = cos(s[2]), si = sin(s[2]);
+    c[0] = s[0] + co * m[0] - si * m[1];
+    c[1] = s[1] + si * m[0] + co * m[1];
+    c[2] = s[2] + m[2];
+}
+
 /* Solve S[p] X = B[p] in place of B[p] by Cholesky for the Q problems p (1 or 2): S[p]
  * (k x k, row stride k) becomes its lower factor L, column by column; B[p] is k x c (row
  * stride c), each column solved forward (L w = b), then backward (L^T x = w). With Q = 2

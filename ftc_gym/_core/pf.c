@@ -447,7 +447,7 @@ static int64_t camera_check(const ftc_filter_params *fp, const ftc_image *images
                             double anchor, ftc_ekf *f, double *dv, double *nis) {
     double m[N6], P[N6][N6], y[N3], S[N3][N3];
     cloud_moments(pts, fp->particles, N3, anchor, m, P);
-    const double d = image_distance(images, image, m[0], m[1]);
+    const double d = image_distance(fp, images, image, m);
     *dv = fp->camera_slope * d * d + fp->camera_floor;
     for (int i = 0; i < N3; i++) {
         const double r = z[i] - m[i];

@@ -89,10 +89,10 @@ static int camera_frame(const ftc_params *p, const ftc_image *images, const ftc_
     const double cam_floor = own ? r->camera_floor : p->camera_floor;
     const double half_fov = own ? r->half_fov : p->half_fov;
     int64_t k = -1;
-    double d = 0.0;
+    double d = 0.0, c[3];
+    ftc_camera_pose(p->camera_mounted, p->camera_mount, s, c);
     if (p->camera_enabled)
-        k = ftc_camera_select_in(images, p->n_images, half_fov, s[FTC_X], s[FTC_Y],
-                                 s[FTC_THETA], &d);
+        k = ftc_camera_select_in(images, p->n_images, half_fov, c[0], c[1], c[2], &d);
     *image = k;
     const int always = p->camera_enabled && p->camera_always;
     int deliver = k >= 0 || always;
@@ -104,7 +104,7 @@ static int camera_frame(const ftc_params *p, const ftc_image *images, const ftc_
     }
     if (!deliver) return 0;
     if (k < 0) /* the reference code's camera: its "image" at the origin */
-        d = sqrt(s[FTC_X] * s[FTC_X] + s[FTC_Y] * s[FTC_Y]);
+        d = sqrt(c[0] * c[0] + c[1] * c[1]);
     double sd = sqrt(cam_slope * d * d + cam_floor);
     double x = s[FTC_X] + sd * zc[0], y = s[FTC_Y] + sd * zc[1], th = s[FTC_THETA] + sd * zc[2];
     if (r->camera_outlier > 0.0 && ftc_unit(ftc_next(st)) < r->camera_outlier) {
@@ -186,11 +186,10 @@ void ftc_camera_due(const ftc_params *p, const ftc_image *images, ftc_robot *r) 
 /* The image truly in view now (-1: none), dropped frame or not. */
 static int64_t image_in_view(const ftc_params *p, const ftc_image *images, const ftc_robot *r) {
     if (!p->camera_enabled) return -1;
-    const double *s = r->state;
     const double half_fov = r->own_model ? r->half_fov : p->half_fov;
-    double d;
-    return ftc_camera_select_in(images, p->n_images, half_fov, s[FTC_X], s[FTC_Y],
-                                s[FTC_THETA], &d);
+    double d, c[3];
+    ftc_camera_pose(p->camera_mounted, p->camera_mount, r->state, c);
+    return ftc_camera_select_in(images, p->n_images, half_fov, c[0], c[1], c[2], &d);
 }
 
 /* The packet's camera part: this control step's frame (the paper's camera), or the last

@@ -297,7 +297,7 @@ static int64_t ukf_update(const ftc_filter_params *fp, const ukf_weights *w,
     const double *x = f->mean;
     ukf_predicted m;
     if (!predict_measurement(fp, w, x, (const double(*)[N6])f->cov, &m)) return -1;
-    const double d = image_distance(images, *image, x[0], x[1]);
+    const double d = image_distance(fp, images, *image, x);
     measurement_covariance(z, d, fp->encoder_slope, fp->encoder_floor, fp->camera_slope,
                            fp->camera_floor, m.R);
     if (fp->gate && *image >= 0 && !gate_camera(fp, z, &m, mask, f)) *image = -1;
