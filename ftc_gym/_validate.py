@@ -70,6 +70,25 @@ def check_int(name: str, value: Any, low: int, high: int, what: str) -> int:
     return int(value)
 
 
+def check_parts(
+    name: str, value: Any, parts: tuple[tuple[str, float, float, str], ...], low_open: bool = False
+) -> tuple[float, ...]:
+    """Return ``value`` as a tuple of floats, entry i inside parts[i] = (what, low, high,
+    unit); a ``ValueError`` names ``name`` and the parts for another length, and
+    ``name[i]``, the range and the unit for an entry outside it."""
+    try:
+        items = tuple(value)
+    except TypeError:
+        items = ()
+    if len(items) != len(parts):
+        desc = ", ".join(f"{what} {unit}" for what, _, _, unit in parts)
+        raise ValueError(f"{name} must be ({desc}), got {value!r}")
+    return tuple(
+        check_range(f"{name}[{i}]", v, lo, hi, low_open=low_open, unit=unit)
+        for i, (v, (_, lo, hi, unit)) in enumerate(zip(items, parts, strict=True))
+    )
+
+
 #: Largest accepted coordinate of a field, image, obstacle or waypoint (inches).
 COORD_LIMIT = 1e6
 

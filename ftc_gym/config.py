@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ftc_gym._validate import check_int, check_range, from_dict, ticks_of
+from ftc_gym._validate import check_int, check_parts, check_range, from_dict, ticks_of
 from ftc_gym.field import CircleObstacle, Field, get_field
 from ftc_gym.paths import Path, get_path
 
@@ -225,28 +225,20 @@ class Camera:
         object.__setattr__(
             self, "outlier_rate", check_range("Camera.outlier_rate", self.outlier_rate, 0.0, 1.0)
         )
-        try:
-            pos, head = self.outlier_size
-        except (TypeError, ValueError):
-            raise ValueError(
-                "Camera.outlier_size must be (position sd in inches, heading sd in radians), "
-                f"got {self.outlier_size!r}"
-            ) from None
-        size = (
-            check_range("Camera.outlier_size[0]", pos, 0.0, 1e3, unit="in"),
-            check_range("Camera.outlier_size[1]", head, 0.0, 10.0, unit="rad"),
+        size = check_parts(
+            "Camera.outlier_size",
+            self.outlier_size,
+            (("position sd", 0.0, 1e3, "in"), ("heading sd", 0.0, 10.0, "rad")),
         )
         object.__setattr__(self, "outlier_size", size)
-        try:
-            fwd, left, yaw = self.mount
-        except (TypeError, ValueError):
-            raise ValueError(
-                f"Camera.mount must be (forward in, left in, yaw rad), got {self.mount!r}"
-            ) from None
-        mount = (
-            check_range("Camera.mount[0] (forward)", fwd, -36.0, 36.0, unit="in"),
-            check_range("Camera.mount[1] (left)", left, -36.0, 36.0, unit="in"),
-            check_range("Camera.mount[2] (yaw)", yaw, -math.pi, math.pi, unit="rad"),
+        mount = check_parts(
+            "Camera.mount",
+            self.mount,
+            (
+                ("forward", -36.0, 36.0, "in"),
+                ("left", -36.0, 36.0, "in"),
+                ("yaw", -math.pi, math.pi, "rad"),
+            ),
         )
         object.__setattr__(self, "mount", mount)
 
@@ -892,21 +884,17 @@ class FilterConfig:
                     "fail the gate): set gate, e.g. 0.999"
                 )
             object.__setattr__(self, "recovery", n)
-        for name, units, high in (
-            ("recovery_tolerance", ("in", "rad"), (1e3, math.pi)),
-            ("recovery_variance", ("in^2", "rad^2"), (1e6, 100.0)),
+        for name, parts in (
+            (
+                "recovery_tolerance",
+                (("position", 0.0, 1e3, "in"), ("heading", 0.0, math.pi, "rad")),
+            ),
+            (
+                "recovery_variance",
+                (("position", 0.0, 1e6, "in^2"), ("heading", 0.0, 100.0, "rad^2")),
+            ),
         ):
-            value = getattr(self, name)
-            try:
-                a, b = value
-            except (TypeError, ValueError):
-                raise ValueError(
-                    f"FilterConfig.{name} must be a pair ({units[0]}, {units[1]}), got {value!r}"
-                ) from None
-            pair = tuple(
-                check_range(f"FilterConfig.{name}[{i}]", v, 0.0, hi, low_open=True, unit=u)
-                for i, (v, u, hi) in enumerate(zip((a, b), units, high, strict=True))
-            )
+            pair = check_parts(f"FilterConfig.{name}", getattr(self, name), parts, low_open=True)
             object.__setattr__(self, name, pair)
 
     def history_steps(self, control_period: float) -> int:

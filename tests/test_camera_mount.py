@@ -107,9 +107,9 @@ def test_the_filters_camera_rows_use_the_mount(kind: str) -> None:
     ("mount", "match"),
     [
         ((0.0, 0.0), r"Camera\.mount must be \(forward in, left in, yaw rad\)"),
-        ((40.0, 0.0, 0.0), r"Camera\.mount\[0\] \(forward\) must be in \[-36, 36\] in"),
-        ((0.0, math.nan, 0.0), r"Camera\.mount\[1\] \(left\) must be finite"),
-        ((0.0, 0.0, 4.0), r"Camera\.mount\[2\] \(yaw\) must be in \[-3\.14159, 3\.14159\] rad"),
+        ((40.0, 0.0, 0.0), r"Camera\.mount\[0\] must be in \[-36, 36\] in"),
+        ((0.0, math.nan, 0.0), r"Camera\.mount\[1\] must be finite"),
+        ((0.0, 0.0, 4.0), r"Camera\.mount\[2\] must be in \[-3\.14159, 3\.14159\] rad"),
     ],
 )
 def test_a_bad_mount_is_refused_by_name(mount: Any, match: str) -> None:

@@ -107,7 +107,10 @@ def test_the_heading_offset_follows_its_size() -> None:
     [
         ({"outlier_rate": 1.5}, r"Camera\.outlier_rate must be in \[0, 1\], got 1\.5"),
         ({"outlier_rate": "5%"}, r"Camera\.outlier_rate must be a real number in \[0, 1\]"),
-        ({"outlier_size": (24.0,)}, r"Camera\.outlier_size must be \(position sd in inches"),
+        (
+            {"outlier_size": (24.0,)},
+            r"Camera\.outlier_size must be \(position sd in, heading sd rad\)",
+        ),
         ({"outlier_size": (-1.0, 0.5)}, r"Camera\.outlier_size\[0\] must be in \[0, 1000\] in"),
         ({"outlier_size": (1.0, 20.0)}, r"Camera\.outlier_size\[1\] must be in \[0, 10\] rad"),
     ],

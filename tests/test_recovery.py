@@ -171,7 +171,10 @@ def test_the_vector_env_kidnaps_each_sub_env_by_its_row() -> None:
         ({"recovery": 5}, r"FilterConfig\.recovery needs FilterConfig\.gate"),
         ({"gate": 0.99, "recovery": 0}, r"FilterConfig\.recovery must be an int in \[1, 1000\]"),
         ({"gate": 0.99, "recovery": 2.5}, r"FilterConfig\.recovery must be an int in \[1, 1000\]"),
-        ({"recovery_tolerance": (6.0,)}, r"FilterConfig\.recovery_tolerance must be a pair"),
+        (
+            {"recovery_tolerance": (6.0,)},
+            r"FilterConfig\.recovery_tolerance must be \(position in, heading rad\)",
+        ),
         ({"recovery_tolerance": (0.0, 1.0)}, r"recovery_tolerance\[0\] must be in \(0, 1000\] in"),
         ({"recovery_variance": (1.0, -1.0)}, r"recovery_variance\[1\] must be in \(0, 100\] rad"),
     ],
