@@ -33,6 +33,8 @@ __all__ = [
     "FilterConfig",
     "make_config",
     "filter_config_of",
+    "CAMERA_PRESETS",
+    "camera_preset",
 ]
 
 
@@ -378,23 +380,30 @@ class Randomization:
       at most 1000).
     - ``fov_deg``: ``(low, high)`` degrees in (0, 180), the camera's horizontal field of
       view (replaces :attr:`Camera.fov_deg`), drawn uniformly.
+    - ``latency``: ``(low, high)`` seconds, the camera's latency (replaces
+      :attr:`Camera.latency`), drawn uniformly and rounded to whole truth steps; at most
+      31 control periods, as ``Camera.latency``.
+    - ``outlier_rate``: ``(low, high)`` in [0, 1], the camera's share of wrong fixes
+      (replaces :attr:`Camera.outlier_rate`), drawn uniformly.
 
     The estimator keeps its own model (:class:`FilterConfig`: the paper's noise model, and
     the configured ``Camera.fov_deg`` for ``camera_gating="predicted"``), as a real
     robot's filter would. A range with ``low == high`` gives that value every episode (a
     draw is still made, so the other draws do not move).
 
-    Extension point: camera rate and latency do not exist yet. A new randomized parameter
-    is a range field here (validated in ``__post_init__``), drawn in :meth:`draw` after
-    the existing ones (the order is fixed, so existing seeds keep their draws), reported
-    in its result, and applied per robot by :meth:`ftc_gym.core.CoreSimulator.set_world`
-    (a field of the C robot struct, ``ftc_robot``, read instead of the params' when
-    ``own_model`` is 1).
+    Extension point: a new randomized parameter is a range field here (validated in
+    ``__post_init__``), drawn in :meth:`draw` after the existing ones (the order is fixed,
+    so existing seeds keep their draws), reported in its result, and applied per robot by
+    :meth:`ftc_gym.core.CoreSimulator.set_world` (a field of the C robot struct,
+    ``ftc_robot``: read instead of the params' when ``own_model`` is 1, or, as the
+    camera's latency and outlier rate, set from the params at every start).
     """
 
     noise_scale: tuple[float, float] | None = None
     fov_deg: tuple[float, float] | None = None
     log_uniform: bool = True
+    latency: tuple[float, float] | None = None
+    outlier_rate: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.log_uniform, bool):
@@ -428,8 +437,15 @@ class Randomization:
             ),
         )
 
+        for name, high, unit in (("latency", MAX_PERIOD, "s"), ("outlier_rate", 1.0, "")):
+            value = getattr(self, name)
+            checked = _range(
+                "Randomization", name, value, 0.0, high, low_open=False, high_open=False, unit=unit
+            )
+            object.__setattr__(self, name, checked)
+
     #: the randomized parameters, in the order they are drawn
-    PARAMETERS = ("noise_scale", "fov_deg")
+    PARAMETERS = ("noise_scale", "fov_deg", "latency", "outlier_rate")
 
     @property
     def enabled(self) -> bool:
@@ -439,8 +455,9 @@ class Randomization:
     def draw(self, rng: np.random.Generator, config: EnvConfig) -> dict[str, float]:
         """One episode's world, drawn from ``rng`` in the order of :attr:`PARAMETERS`
         (only the randomized ones draw): ``noise_scale`` (the episode's, i.e.
-        ``config.noise_scale`` times the drawn factor) and ``fov_deg`` (degrees), each
-        the config's value where it is not randomized."""
+        ``config.noise_scale`` times the drawn factor), ``fov_deg`` (degrees),
+        ``latency`` (s, whole truth steps) and ``outlier_rate``, each the config's value
+        where it is not randomized."""
         scale = config.noise_scale
         if self.noise_scale is not None:
             lo, hi = self.noise_scale
@@ -454,7 +471,14 @@ class Randomization:
         if self.fov_deg is not None:
             lo, hi = self.fov_deg
             fov = float(rng.uniform(lo, hi))
-        return {"noise_scale": scale, "fov_deg": fov}
+        latency = config.camera.latency
+        if self.latency is not None:
+            dt = config.timing.dt
+            latency = round(float(rng.uniform(*self.latency)) / dt) * dt
+        outliers = config.camera.outlier_rate
+        if self.outlier_rate is not None:
+            outliers = float(rng.uniform(*self.outlier_rate))
+        return {"noise_scale": scale, "fov_deg": fov, "latency": latency, "outlier_rate": outliers}
 
 
 @dataclass(frozen=True)
@@ -484,7 +508,9 @@ class EnvConfig:
     field's walls and clear of its obstacles (a clear ``ValueError`` otherwise). Nested
     settings (``camera``, ``timing``, ...) take their dataclass or a plain dict of its
     fields (``camera={"fov_deg": 90}``), validated the same way, so configurations
-    round-trip through JSON and YAML.
+    round-trip through JSON and YAML. ``camera`` also takes a preset name
+    (:data:`CAMERA_PRESETS`: ``camera="limelight3a"``) or a dict with one
+    (``camera={"preset": "c920", "latency": 0.05}``).
     """
 
     geometry: RobotGeometry = field(default_factory=RobotGeometry)
@@ -525,6 +551,10 @@ class EnvConfig:
         if isinstance(timing, dict) and preset_time is not None:
             timing = {"episode_time": preset_time, **timing}
         object.__setattr__(self, "timing", timing)
+        if isinstance(self.camera, str) or (
+            isinstance(self.camera, dict) and "preset" in self.camera
+        ):
+            object.__setattr__(self, "camera", camera_preset(self.camera))
         for name, cls in NESTED.items():
             v = getattr(self, name)
             if isinstance(v, dict):
@@ -546,6 +576,15 @@ class EnvConfig:
             )
         _positive(self, "EnvConfig", "goal_tolerance", "progress_window")
         _check_camera_timing(self.camera, self.timing)
+        if self.randomization.latency is not None:
+            high = self.randomization.latency[1]
+            _check_camera_timing(dataclasses.replace(self.camera, latency=0.0), self.timing)
+            most = MAX_LATENCY_PERIODS * self.timing.control_period
+            if high > most * (1 + 1e-12):
+                raise ValueError(
+                    f"Randomization.latency[1] must be at most {most:g} s "
+                    f"({MAX_LATENCY_PERIODS} control periods), got {high!r}"
+                )
         for name in ("random_start", "goal_ends_episode", "off_field_ends_episode"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"EnvConfig.{name} must be a bool, got {getattr(self, name)!r}")
@@ -560,6 +599,39 @@ class EnvConfig:
                 low_open=True,
             ),
         )
+
+
+#: The cameras FTC teams use, by name (``camera="limelight3a"``): horizontal field of view
+#: and AprilTag frame rate as published (``../shared/spec/todays-robots.md``, section 2).
+#: The Limelight 3A (docs.limelightvision.io, "Limelight 3A"): H 54.5 by V 42 degrees;
+#: its AprilTag pipelines run at 50 fps at 640x480 and at 20 fps at 1280x960 (both 2x
+#: downscaled). The webcams (ftc-docs, "VisionPortal webcams", which does not say whether
+#: its fields of view are diagonal): Logitech C920 78 degrees, 30 fps; Arducam OV9281
+#: 70 degrees, 120 fps. ``"paper"`` is the paper's camera (the defaults). None of these
+#: documents gives a latency, so ``latency`` stays 0 until set; the noise is the paper's.
+CAMERA_PRESETS: dict[str, dict[str, Any]] = {
+    "paper": {},
+    "limelight3a": {"fov_deg": 54.5, "rate": 50.0},
+    "limelight3a_1280": {"fov_deg": 54.5, "rate": 20.0},
+    "c920": {"fov_deg": 78.0, "rate": 30.0},
+    "ov9281": {"fov_deg": 70.0, "rate": 120.0},
+}
+
+
+def camera_preset(preset: str | dict[str, Any], **overrides: Any) -> Camera:
+    """The :data:`CAMERA_PRESETS` camera ``preset`` (a name, or a dict with ``"preset"``
+    and other :class:`Camera` fields) with ``overrides`` on top, e.g.
+    ``camera_preset("limelight3a", latency=0.03)``. ``ValueError`` names an unknown
+    preset and lists the known ones."""
+    if isinstance(preset, dict):
+        fields = dict(preset)
+        name = fields.pop("preset")
+        overrides = {**fields, **overrides}
+    else:
+        name = preset
+    if name not in CAMERA_PRESETS:
+        raise ValueError(f"camera preset must be one of {sorted(CAMERA_PRESETS)}, got {name!r}")
+    return from_dict(Camera, {**CAMERA_PRESETS[name], **overrides}, f"camera {name!r}")
 
 
 #: The longest camera latency in control periods: the C core's ring of fixes in flight

@@ -151,7 +151,14 @@ NOISE_FIELDS = (
 
 
 #: A robot's episode's world as :meth:`CoreSimulator.set_world` sets it (``worlds``).
-WORLD_DTYPE = np.dtype([("noise_scale", np.float64), ("fov_deg", np.float64)])
+WORLD_DTYPE = np.dtype(
+    [
+        ("noise_scale", np.float64),
+        ("fov_deg", np.float64),
+        ("latency", np.float64),
+        ("outlier_rate", np.float64),
+    ]
+)
 
 
 def noise_fields(config: EnvConfig, noise_scale: float, fov_deg: float) -> dict[str, float]:
@@ -293,6 +300,8 @@ class CoreSimulator(Threaded):
         self.worlds = np.zeros(self.n, dtype=WORLD_DTYPE)
         self.worlds["noise_scale"] = config.noise_scale
         self.worlds["fov_deg"] = config.camera.fov_deg
+        self.worlds["latency"] = config.camera.latency
+        self.worlds["outlier_rate"] = config.camera.outlier_rate
         self._world0 = self.worlds[0].copy()  # the world's own (a 0-d WORLD_DTYPE)
         self._threads = 1
         self._bind()
@@ -346,18 +355,31 @@ class CoreSimulator(Threaded):
         )
         self.worlds[i] = self._world0
 
-    def set_world(self, i: int, noise_scale: float, fov_deg: float) -> None:
+    def set_world(
+        self,
+        i: int,
+        noise_scale: float,
+        fov_deg: float,
+        latency: float | None = None,
+        outlier_rate: float | None = None,
+    ) -> None:
         """Give robot ``i`` its own noise model and camera for its episode (per-episode
         randomization, :class:`ftc_gym.config.Randomization`): ``noise_scale`` multiplies
         every noise variance (the world's own scale is not applied on top), ``fov_deg``
-        is the camera's field of view (degrees). Packed by :func:`noise_fields`, as the
-        world's params are; :meth:`start_robot` returns the robot to the world's. Call it
-        after :meth:`start_robot` and before :meth:`reset`."""
+        is the camera's field of view (degrees), ``latency`` (s, whole truth steps) and
+        ``outlier_rate`` the camera's (None: the world's). Packed by :func:`noise_fields`,
+        as the world's params are; :meth:`start_robot` returns the robot to the world's.
+        Call it after :meth:`start_robot` and before :meth:`reset`."""
         r = self.robots[i]
         for name, value in noise_fields(self.config, noise_scale, fov_deg).items():
             r[name] = value
         r["own_model"] = 1
-        self.worlds[i] = (noise_scale, fov_deg)
+        cam = self.config.camera
+        latency = cam.latency if latency is None else latency
+        outlier_rate = cam.outlier_rate if outlier_rate is None else outlier_rate
+        r["camera_latency"] = round(latency / self.config.timing.dt)
+        r["camera_outlier"] = outlier_rate
+        self.worlds[i] = (noise_scale, fov_deg, latency, outlier_rate)
 
     def reset(self, select: np.ndarray | None = None) -> None:
         """Sense the robots where ``select`` (``(N,)`` bool, all by default) at their

@@ -179,14 +179,14 @@ def start_episode(
     rz = config.randomization
     if rz.enabled:  # drawn last: with randomization off every seed keeps its episode
         world = rz.draw(rng, config)
-        sim.set_world(i, world["noise_scale"], world["fov_deg"])
+        sim.set_world(i, **world)
     return start
 
 
 def randomization_info(sim: CoreSimulator, i: int | None = None) -> dict[str, Any]:
     """``info["randomization"]``: the episode's ``noise_scale`` (multiplies every noise
-    variance) and camera ``fov_deg`` (degrees) of robot ``i`` (floats), or of every robot
-    (``i`` None: ``(N,)`` arrays)."""
+    variance), camera ``fov_deg`` (degrees), ``latency`` (s) and ``outlier_rate`` of
+    robot ``i`` (floats), or of every robot (``i`` None: ``(N,)`` arrays)."""
     w = sim.worlds
     if i is None:
         return {name: w[name].copy() for name in w.dtype.names}

@@ -33,6 +33,8 @@ GOLDEN = Path(__file__).parent / "golden" / "golden.json"
 #: the estimator's name), left out of the digests, which keep pinning every entry they
 #: pinned; the new keys have their own tests.
 ADDED_INFO = frozenset({"camera_gated", "_camera_gated", "estimator", "_estimator"})
+#: ``info["randomization"]`` entries added after the digests (issue 25: the camera's)
+ADDED_RANDOMIZATION = frozenset({"latency", "outlier_rate"})
 
 MODES = ("model", "odometry", "model+odometry", "model+odometry+camera")
 STEPS = 1500
@@ -124,6 +126,8 @@ def _hash_value(h: Any, v: Any, path: str = "") -> None:
     if isinstance(v, dict):
         if path.endswith("/localization"):
             added = ADDED_METRICS
+        elif path.endswith("/randomization"):
+            added = ADDED_RANDOMIZATION
         elif path in ("", "/final_info"):
             added = ADDED_INFO
         else:

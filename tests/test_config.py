@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from typing import Any
 
 import gymnasium
 import gymnasium as gym
@@ -162,3 +163,36 @@ def test_nested_setting_at_top_level_gets_a_hint() -> None:
         gymnasium.make("FTCMecanum-v0", fov_deg=90)
     with pytest.raises(TypeError, match="did you mean 'noise_scale'"):
         gymnasium.make("FTCMecanum-v0", noise_scal=0.5)
+
+
+# -- camera presets (config.CAMERA_PRESETS) ---------------------------------------------
+@pytest.mark.parametrize(
+    ("name", "fov", "rate"),
+    [
+        ("limelight3a", 54.5, 50.0),
+        ("limelight3a_1280", 54.5, 20.0),
+        ("c920", 78.0, 30.0),
+        ("ov9281", 70.0, 120.0),
+        ("paper", 70.0, None),
+    ],
+)
+def test_camera_presets_carry_their_published_numbers(name: str, fov: float, rate: Any) -> None:
+    env = gym.make("FTCMecanum-v0", camera=name)
+    cam = env.unwrapped.config.camera
+    assert (cam.fov_deg, cam.rate, cam.latency) == (fov, rate, 0.0)
+    assert env.unwrapped.sim.model.params["camera_rate"] == (rate or 0.0)
+    env.close()
+
+
+def test_a_camera_preset_takes_overrides_and_survives_the_specs_json() -> None:
+    from ftc_gym.config import camera_preset
+
+    assert camera_preset("c920", latency=0.05) == Camera(fov_deg=78.0, rate=30.0, latency=0.05)
+    env = gym.make("FTCMecanum-v0", camera={"preset": "limelight3a", "latency": 0.03})
+    assert env.unwrapped.config.camera == Camera(fov_deg=54.5, rate=50.0, latency=0.03)
+    again = gym.make(gym.envs.registration.EnvSpec.from_json(env.spec.to_json()))
+    assert again.unwrapped.config.camera == env.unwrapped.config.camera
+    with pytest.raises(ValueError, match=r"camera preset must be one of \['c920', "):
+        gym.make("FTCMecanum-v0", camera="limelight")
+    with pytest.raises(ValueError, match=r"Camera\.latency"):
+        gym.make("FTCMecanum-v0", camera={"preset": "c920", "latency": -1.0})

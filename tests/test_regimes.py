@@ -71,8 +71,8 @@ def test_own_model_changes_only_that_robot() -> None:
     a, b = _started(cfg, 3, 4), _started(cfg, 3, 4)
     b.set_world(1, 16.0, 170.0)
     assert b.robots["half_fov"][1] == noise_fields(cfg, 16.0, 170.0)["half_fov"]
-    assert b.worlds[1].tolist() == (16.0, 170.0)
-    assert b.worlds[0].tolist() == (1.0, 70.0)
+    assert b.worlds[1].tolist() == (16.0, 170.0, 0.0, 0.0)
+    assert b.worlds[0].tolist() == (1.0, 70.0, 0.0, 0.0)
     a.reset()
     b.reset()
     ra, rb = _run_core(a, 50, 5), _run_core(b, 50, 5)
@@ -82,7 +82,7 @@ def test_own_model_changes_only_that_robot() -> None:
     assert not np.array_equal(sa[1], sb[1])
     # start_robot returns the robot to the world's model
     b.start_robot(1, np.zeros(6), 0.0, np.random.default_rng(0))
-    assert b.robots["own_model"][1] == 0 and b.worlds[1].tolist() == (1.0, 70.0)
+    assert b.robots["own_model"][1] == 0 and b.worlds[1].tolist() == (1.0, 70.0, 0.0, 0.0)
 
 
 # -- observation regimes -------------------------------------------------------------
@@ -335,6 +335,44 @@ def test_same_step_autoreset_reports_each_episodes_world() -> None:
     assert np.array_equal(after, venv._sim.worlds["fov_deg"])
 
 
+def test_a_randomized_camera_is_the_configured_camera_it_drew() -> None:
+    """The camera's latency and outlier rate, drawn from ranges of one value, give the
+    camera configured with them, bit for bit (the draws come after everything else)."""
+    acts = _actions(400)
+    cam = {"rate": 30.0, "latency": 0.047, "outlier_rate": 0.2}
+    fixed = gym.make("FTCMecanum-v0", camera=cam)
+    rz = {"latency": (0.047, 0.047), "outlier_rate": (0.2, 0.2)}
+    rand = gym.make("FTCMecanum-v0", camera={"rate": 30.0}, randomization=rz)
+    a, ai = _rollout(fixed, 5, acts)
+    b, bi = _rollout(rand, 5, acts)
+    assert bi[0]["randomization"]["latency"] == pytest.approx(0.047, abs=1e-15)
+    assert bi[0]["randomization"]["outlier_rate"] == 0.2
+    for x, y, p, q in zip(a, b, ai, bi, strict=True):
+        assert np.array_equal(x, y) and np.array_equal(p["state"], q["state"])
+
+
+def test_randomized_latency_draws_whole_truth_steps_within_its_range() -> None:
+    env = gym.make(
+        "FTCMecanum-v0",
+        camera={"rate": 30.0},
+        randomization={"latency": (0.02, 0.1), "outlier_rate": (0.0, 0.1)},
+    )
+    seen = []
+    for seed in range(40):
+        _, info = env.reset(seed=seed)
+        r = info["randomization"]
+        ticks = env.unwrapped.sim.robots["camera_latency"][0]
+        assert 20 <= ticks <= 100 and r["latency"] == pytest.approx(ticks * 0.001, abs=1e-12)
+        assert 0.0 <= r["outlier_rate"] <= 0.1
+        assert env.unwrapped.sim.robots["camera_outlier"][0] == r["outlier_rate"]
+        seen.append(ticks)
+    assert len(set(seen)) > 20
+    with pytest.raises(ValueError, match=r"Randomization\.latency\[1\] must be at most 0\.31 s"):
+        gym.make("FTCMecanum-v0", randomization={"latency": (0.0, 0.5)})
+    with pytest.raises(ValueError, match=r"Randomization\.outlier_rate"):
+        gym.make("FTCMecanum-v0", randomization={"outlier_rate": (0.0, 1.5)})
+
+
 def test_a_randomized_world_is_the_configured_world_it_drew() -> None:
     """Ranges of one value give exactly the world configured with that value, bit for
     bit, through the per-robot model (the draws come after everything else)."""
@@ -345,7 +383,12 @@ def test_a_randomized_world_is_the_configured_world_it_drew() -> None:
     )
     a, ai = _rollout(fixed, 9, acts)
     b, bi = _rollout(rand, 9, acts)
-    assert bi[0]["randomization"] == {"noise_scale": 4.0, "fov_deg": 100.0}
+    assert bi[0]["randomization"] == {
+        "noise_scale": 4.0,
+        "fov_deg": 100.0,
+        "latency": 0.0,
+        "outlier_rate": 0.0,
+    }
     for x, y, p, q in zip(a, b, ai, bi, strict=True):
         assert np.array_equal(x, y) and np.array_equal(p["state"], q["state"])
     # and it is not the default world
