@@ -46,9 +46,10 @@ JACOBIAN_POINTS = ("previous", "predicted")
 
 #: What a preset name implies when the rest is not given: a path's field, a field's path,
 #: and an episode long enough for the path (s).
-PATH_FIELD = {"accuracy": "accuracy", "cycle": "freight_frenzy"}
-FIELD_PATH = {"accuracy": "accuracy", "freight_frenzy": "cycle"}
-PATH_EPISODE_TIME = {"accuracy": 15.0, "cycle": 60.0}
+SEASONS = ("decode", "into_the_deep", "centerstage")
+PATH_FIELD = {"accuracy": "accuracy", "cycle": "freight_frenzy", **{s: s for s in SEASONS}}
+FIELD_PATH = {"accuracy": "accuracy", "freight_frenzy": "cycle", **{s: s for s in SEASONS}}
+PATH_EPISODE_TIME = {"accuracy": 15.0, "cycle": 60.0, **{s: 30.0 for s in SEASONS}}
 
 
 def _positive(
@@ -179,6 +180,25 @@ class Camera:
     ``robotPose`` does), and every built-in filter uses the same mount for ``d`` and
     its predicted gating. Default (0, 0, 0): the centre, facing forward; forward and
     left in [-36, 36] in, yaw in [-pi, pi].
+
+    On a field with AprilTags (``Field.tags``: the ``"decode"``, ``"into_the_deep"`` and
+    ``"centerstage"`` presets) the camera sees tags instead of wall images. A tag is seen
+    when it lies within ``tag_range`` inches per inch of its size (24 by default: the FTC
+    SDK sample's "a 2 in tag at 4 ft, a 5 in tag at 10 ft" at decimation 3, C920), faces
+    the camera within ``max_view_angle_deg`` (60 by default: the angle between the tag's
+    normal and the line to the camera), and its left and right edges lie in the
+    horizontal field of view and its top and bottom edges in the vertical one
+    (``vfov_deg``, 42 by default as the Limelight 3A's; the camera at ``height`` inches,
+    8 by default, pitched up by ``pitch`` radians, 0 by default). A tag fix's standard
+    deviations are ``tag_noise`` = (position in, heading rad; default (1, 0.02)) times
+    ``(1 + (D / tag_noise_distance)^2) / cos(angle)``, D the camera's distance to the
+    tag: PhotonVision's ``1 + d^2/30`` scaling with d in metres (so 215.6 in by default)
+    and the foreshortening of an oblique view, which Abbas et al. 2019 (Sensors 19(24))
+    find next to distance as an error source. The heading has its own sd, unlike the
+    paper's camera (about 2 rad at 60 in there). Several tags seen give one fix whose
+    sds combine the tags' as independent fixes (inverse-variance). The packet carries
+    the fix's sds (``camera_sd``), as a pipeline reports them, and the built-in filters
+    use them as the camera rows of R.
     """
 
     fov_deg: float = 70.0
@@ -192,6 +212,13 @@ class Camera:
     outlier_rate: float = 0.0
     outlier_size: tuple[float, float] = (24.0, 0.5)
     mount: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    vfov_deg: float = 42.0
+    height: float = 8.0
+    pitch: float = 0.0
+    tag_range: float = 24.0
+    max_view_angle_deg: float = 60.0
+    tag_noise: tuple[float, float] = (1.0, 0.02)
+    tag_noise_distance: float = 215.6
 
     def __post_init__(self) -> None:
         object.__setattr__(
@@ -243,6 +270,29 @@ class Camera:
             ),
         )
         object.__setattr__(self, "mount", mount)
+        self._check_tag_camera()
+
+    def _check_tag_camera(self) -> None:
+        """The AprilTag camera's settings."""
+        for name, lo, hi, unit, lo_open in (
+            ("vfov_deg", 0.0, 180.0, "degrees", True),
+            ("height", 0.0, 100.0, "in", False),
+            ("pitch", -math.pi / 2, math.pi / 2, "rad", False),
+            ("tag_range", 0.0, 1e4, "in per in of tag size", True),
+            ("max_view_angle_deg", 0.0, 90.0, "degrees", True),
+            ("tag_noise_distance", 0.0, 1e6, "in", True),
+        ):
+            v = check_range(
+                f"Camera.{name}", getattr(self, name), lo, hi, low_open=lo_open, unit=unit
+            )
+            object.__setattr__(self, name, v)
+        noise = check_parts(
+            "Camera.tag_noise",
+            self.tag_noise,
+            (("position sd", 0.0, 1e3, "in"), ("heading sd", 0.0, 10.0, "rad")),
+            low_open=True,
+        )
+        object.__setattr__(self, "tag_noise", noise)
 
     @property
     def half_fov(self) -> float:

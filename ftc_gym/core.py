@@ -63,6 +63,7 @@ from ftc_gym.config import Camera, EnvConfig, FilterConfig, latency_ticks
 from ftc_gym.estimation.metrics import ACC_DIM
 from ftc_gym.estimation.models import measurement_jacobian, process_covariance
 from ftc_gym.estimation.modes import mode_id
+from ftc_gym.field import Field
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix
 from ftc_gym.observations import OBS_DIM, RAW_OBS_NAMES, observation_bounds, sensor_limits
 from ftc_gym.schema import END_NAMES, REWARD_TERMS
@@ -147,6 +148,8 @@ NOISE_FIELDS = (
     "camera_slope",
     "camera_floor",
     "half_fov",
+    "tag_sd_position",
+    "tag_sd_heading",
 )
 
 
@@ -179,6 +182,8 @@ def noise_fields(config: EnvConfig, noise_scale: float, fov_deg: float) -> dict[
         "camera_slope": k * c.camera.slope,
         "camera_floor": k * c.camera.floor,
         "half_fov": math.radians(fov_deg) / 2.0,
+        "tag_sd_position": math.sqrt(k) * c.camera.tag_noise[0],
+        "tag_sd_heading": math.sqrt(k) * c.camera.tag_noise[1],
     }
 
 
@@ -211,9 +216,9 @@ class CoreModel:
         c = config
         k = c.noise_scale
         p = np.zeros((), dtype=PARAMS_DTYPE)
-        imgs = c.field.images_array
+        images = landmarks(c.field)
         pts = c.path.points
-        p["n_images"] = imgs.shape[0]
+        p["n_images"] = images.shape[0]
         p["n_path_points"] = pts.shape[0]
         p["substeps"] = c.timing.substeps
         p["camera_enabled"] = 1 if c.camera.enabled else 0
@@ -224,6 +229,7 @@ class CoreModel:
         p["camera_outlier"] = c.camera.outlier_rate
         p["outlier_position"], p["outlier_heading"] = c.camera.outlier_size
         p["camera_mounted"], p["camera_mount"] = mount_fields(c.camera)
+        _tag_camera(p, c)
         p["max_wheel_speed"] = c.geometry.max_wheel_speed
         p["dt"] = c.timing.dt
         for name, value in noise_fields(c, k, c.camera.fov_deg).items():
@@ -239,8 +245,6 @@ class CoreModel:
         p["camera_theta_limit"] = hi[cam_th]
         p["wheel_matrix"] = wheel_matrix(c.geometry)  # eq. 23
         p["encoder_matrix"] = encoder_matrix(c.geometry)  # eq. 30
-        images = np.zeros(imgs.shape[0], dtype=IMAGE_DTYPE)
-        images["x1"], images["y1"], images["x2"], images["y2"] = imgs.T
         path = np.zeros(pts.shape[0], dtype=PATH_POINT_DTYPE)
         path["x"], path["y"] = pts.T
         path["s"] = c.path.cumulative_length
@@ -437,6 +441,37 @@ def _prediction(fp: np.ndarray, env: EnvConfig, flt: FilterConfig) -> None:
     q = np.zeros((6, 6))
     process_covariance(dt, flt.position_var_rate, flt.velocity_var, q)  # eq. 26
     fp["process_cov"] = q
+
+
+def landmarks(fld: Field) -> np.ndarray:
+    """What the camera localizes on, as the C core's ``ftc_image`` array: the field's
+    AprilTags with a field pose when it has tags (centre, normal, size), else its wall
+    images (segments)."""
+    tags = [t for t in fld.tags if t.localizes]
+    if not tags:
+        imgs = fld.images_array
+        out = np.zeros(imgs.shape[0], dtype=IMAGE_DTYPE)
+        out["x1"], out["y1"], out["x2"], out["y2"] = imgs.T
+        return out
+    out = np.zeros(len(tags), dtype=IMAGE_DTYPE)
+    for k, t in enumerate(tags):
+        x, y, z = t.position
+        out[k]["x1"], out[k]["y1"], out[k]["x2"], out[k]["y2"], out[k]["z"] = x, y, x, y, z
+        out[k]["nx"], out[k]["ny"], out[k]["nz"] = t.normal
+        out[k]["size"] = t.size
+    return out
+
+
+def _tag_camera(p: np.ndarray, c: EnvConfig) -> None:
+    """The AprilTag camera's params (ftc_gym.config.Camera): used on a field with tags."""
+    cam = c.camera
+    p["tag_camera"] = 1 if any(t.localizes for t in c.field.tags) else 0
+    p["camera_height"] = cam.height
+    p["camera_pitch"] = cam.pitch
+    p["half_vfov"] = math.radians(cam.vfov_deg) / 2.0
+    p["tag_range"] = cam.tag_range
+    p["tag_max_angle"] = math.radians(cam.max_view_angle_deg)
+    p["tag_sd_distance"] = cam.tag_noise_distance
 
 
 def mount_fields(camera: Camera) -> tuple[int, tuple[float, float, float]]:

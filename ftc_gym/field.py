@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from ftc_gym._validate import check_coord, check_point, check_range, from_dict
+from ftc_gym.apriltags import AprilTag, tag_library
 
 __all__ = [
     "Image",
@@ -114,12 +115,28 @@ def _as_tuple(name: str, value: object, what: str) -> tuple:
         ) from None
 
 
+def _items(name: str, value: object, cls: type) -> tuple:
+    """``value`` as a tuple of ``cls`` (each a ``cls`` or a dict of its fields, as JSON
+    gives them); ``ValueError`` names the entry that is neither."""
+    items = tuple(
+        from_dict(cls, v, f"{name}[{i}]") if isinstance(v, dict) else v
+        for i, v in enumerate(_as_tuple(name, value, cls.__name__))
+    )
+    for i, v in enumerate(items):
+        if not isinstance(v, cls):
+            a = "an" if cls.__name__[0] in "AEIOU" else "a"
+            raise ValueError(f"{name}[{i}] must be {a} {cls.__name__}, got {type(v).__name__}")
+    return items
+
+
 @dataclass(frozen=True)
 class Field:
-    """A rectangular walled field with wall images and obstacles (inches).
+    """A rectangular walled field with wall images, AprilTags and obstacles (inches).
 
     Obstacles are drawn and can be queried (:meth:`clearance`); the reference
-    simulation has no collisions, so they do not stop the robot.
+    simulation has no collisions, so they do not stop the robot. ``tags``
+    (:class:`~ftc_gym.apriltags.AprilTag`, in the FTC field frame): when any has a field
+    pose the camera localizes on the tags (``Camera``'s tag model) and ignores the images.
     """
 
     xmin: float
@@ -129,6 +146,7 @@ class Field:
     images: tuple[Image, ...] = ()
     obstacles: tuple[Obstacle, ...] = ()
     name: str = "custom"
+    tags: tuple[AprilTag, ...] = ()
 
     def __post_init__(self) -> None:
         for k in ("xmin", "xmax", "ymin", "ymax"):
@@ -138,13 +156,7 @@ class Field:
                 "Field walls need xmax > xmin and ymax > ymin, got "
                 f"x in [{self.xmin}, {self.xmax}], y in [{self.ymin}, {self.ymax}]"
             )
-        images = tuple(
-            from_dict(Image, im, f"Field.images[{i}]") if isinstance(im, dict) else im
-            for i, im in enumerate(_as_tuple("Field.images", self.images, "Image"))
-        )
-        for i, im in enumerate(images):
-            if not isinstance(im, Image):
-                raise ValueError(f"Field.images[{i}] must be an Image, got {type(im).__name__}")
+        images = _items("Field.images", self.images, Image)
         obstacles = tuple(
             _obstacle(ob, f"Field.obstacles[{i}]")
             for i, ob in enumerate(
@@ -157,8 +169,10 @@ class Field:
                     f"Field.obstacles[{i}] must be a CircleObstacle or RectObstacle, "
                     f"got {type(ob).__name__}"
                 )
+        tags = _items("Field.tags", self.tags, AprilTag)
         object.__setattr__(self, "images", images)
         object.__setattr__(self, "obstacles", obstacles)
+        object.__setattr__(self, "tags", tags)
         arr = np.array([[*im.p1, *im.p2] for im in images], dtype=np.float64).reshape(-1, 4)
         arr.setflags(write=False)
         # a plain attribute, not a dataclass field: asdict() (and so a gymnasium spec's
@@ -239,12 +253,49 @@ def freight_frenzy_field() -> Field:
     )
 
 
-FIELD_PRESETS = {"accuracy": accuracy_field, "freight_frenzy": freight_frenzy_field}
+#: The inside of an FTC field's walls (in): 12 ft less the walls, as the SDK places the
+#: wall tags 70.25 in from the centre.
+FTC_HALF = 70.5
+
+
+def _ftc_field(season: str) -> Field:
+    """A full FTC field (the FTC field frame: origin at the centre) with season's tags
+    (:data:`ftc_gym.apriltags.TAG_LIBRARIES`). Its structures (goals, backdrops,
+    submersible) are not obstacles here: their footprints are not in the SDK."""
+    h = FTC_HALF
+    return Field(xmin=-h, xmax=h, ymin=-h, ymax=h, tags=tag_library(season), name=season)
+
+
+def decode_field() -> Field:
+    """DECODE (2025-26): the goal tags 20 and 24 in the -X corners (the obelisk's tags
+    give no fix)."""
+    return _ftc_field("decode")
+
+
+def into_the_deep_field() -> Field:
+    """INTO THE DEEP (2024-25): tags 11-16, two on each side wall and one on each
+    alliance wall."""
+    return _ftc_field("into_the_deep")
+
+
+def centerstage_field() -> Field:
+    """CENTERSTAGE (2023-24): the backdrop tags 1-6 near +X and the audience wall's 7-10."""
+    return _ftc_field("centerstage")
+
+
+FIELD_PRESETS = {
+    "accuracy": accuracy_field,
+    "freight_frenzy": freight_frenzy_field,
+    "decode": decode_field,
+    "into_the_deep": into_the_deep_field,
+    "centerstage": centerstage_field,
+}
 
 
 def get_field(field_or_name: Field | str | dict[str, Any]) -> Field:
     """A :class:`Field` itself, the preset of that name (``"accuracy"``,
-    ``"freight_frenzy"``), or a field from a dict of its settings (images and obstacles
+    ``"freight_frenzy"``, and the AprilTag fields ``"decode"``, ``"into_the_deep"``,
+    ``"centerstage"``), or a field from a dict of its settings (images and obstacles
     as dicts too, as ``dataclasses.asdict`` and JSON give them)."""
     if isinstance(field_or_name, Field):
         return field_or_name

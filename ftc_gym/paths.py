@@ -200,7 +200,60 @@ def cycle_path(cycles: int = 5) -> Path:
     return Path(tuple(wps), start=(*WAREHOUSE, math.pi / 2), name=f"cycle{cycles}")
 
 
-PATH_PRESETS = {"accuracy": accuracy_path, "cycle": cycle_path}
+def decode_path() -> Path:
+    """DECODE (2025-26, the FTC field frame): from the far launch zone at +X, facing the
+    goals, to a shooting spot in front of the red goal (tag 24) and back. The camera
+    sees the red goal's tag on the way in and at the goal; the way back faces +X, away
+    from both goals, on odometry alone."""
+    to_goal = math.atan2(55.6425 - 24.0, -58.3727 + 24.0)
+    wps = (
+        (60.0, 12.0, math.pi),
+        (12.0, 12.0, None),
+        (-24.0, 24.0, to_goal),
+        (12.0, 12.0, None),
+        (60.0, 12.0, 0.0),
+    )
+    return Path(tuple(Waypoint(*w) for w in wps), start=(60.0, 12.0, math.pi), name="decode")
+
+
+def into_the_deep_path() -> Path:
+    """INTO THE DEEP (2024-25): from the red alliance wall to the submersible, to the red
+    net zone's corner facing the audience wall's tag 16, and across to the observation
+    zone facing the rear wall's tag 14."""
+    wps = (
+        (12.0, -62.0, math.pi / 2),
+        (0.0, -36.0, math.pi / 2),
+        (-48.0, -48.0, math.pi),
+        (0.0, -48.0, None),
+        (48.0, -56.0, 0.0),
+    )
+    return Path(
+        tuple(Waypoint(*w) for w in wps), start=(12.0, -62.0, math.pi / 2), name="into_the_deep"
+    )
+
+
+def centerstage_path() -> Path:
+    """CENTERSTAGE (2023-24): from the red audience-side start to the red backdrop
+    (tags 4-6) and back to the audience wall's red tags 7 and 8."""
+    wps = (
+        (-36.0, -62.0, math.pi / 2),
+        (-36.0, -36.0, 0.0),
+        (36.0, -36.0, 0.0),
+        (-36.0, -36.0, math.pi),
+        (-48.0, -36.0, math.pi),
+    )
+    return Path(
+        tuple(Waypoint(*w) for w in wps), start=(-36.0, -62.0, math.pi / 2), name="centerstage"
+    )
+
+
+PATH_PRESETS = {
+    "accuracy": accuracy_path,
+    "cycle": cycle_path,
+    "decode": decode_path,
+    "into_the_deep": into_the_deep_path,
+    "centerstage": centerstage_path,
+}
 
 
 def get_path(path_or_name: Path | str | dict[str, Any] | list[Any]) -> Path:

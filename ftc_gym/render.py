@@ -28,7 +28,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch, Polygon, Rectangle
 
 from ftc_gym.config import EnvConfig
-from ftc_gym.field import CircleObstacle, RectObstacle
+from ftc_gym.field import CircleObstacle, Field, RectObstacle
 from ftc_gym.state import S
 
 __all__ = ["Renderer", "HeadlessRenderWarning", "FIGSIZE", "DPI", "IMAGE_COLOR", "HIGHLIGHT_COLOR"]
@@ -50,6 +50,24 @@ HEADING_LW = 1.5
 _ARC_POINTS = 24  # points on the far arc of the camera's FOV wedge
 
 Trail = Sequence[tuple[float, float]] | np.ndarray | None
+
+
+def landmark_segments(f: Field) -> list[tuple[tuple[float, float], tuple[float, float], str]]:
+    """What the camera localizes on, as segments to draw, in the order the camera indexes
+    them (``info["camera_image"]``): the field's wall images, or, on a field with
+    AprilTags, each tag with a field pose as a 4 in (or its size, if larger) bar across
+    its face."""
+    tags = [t for t in f.tags if t.localizes]
+    if not tags:
+        return [(im.p1, im.p2, im.name) for im in f.images]
+    out = []
+    for t in tags:
+        n = t.normal
+        h = math.hypot(n[0], n[1]) or 1.0
+        tx, ty, half = -n[1] / h, n[0] / h, max(t.size, 4.0) / 2.0
+        x, y = t.position[0], t.position[1]
+        out.append(((x - half * tx, y - half * ty), (x + half * tx, y + half * ty), f"tag {t.id}"))
+    return out
 
 
 class HeadlessRenderWarning(UserWarning):
@@ -125,7 +143,8 @@ class Renderer:
         self._fov_angles = np.linspace(-cam.half_fov, cam.half_fov, _ARC_POINTS)
         # long enough to reach every wall from anywhere (the wedge is clipped to the walls)
         self._reach = 2.0 * math.hypot(f.xmax - f.xmin, f.ymax - f.ymin)
-        self._n_images = len(f.images)
+        self._landmarks = landmark_segments(f)
+        self._n_images = len(self._landmarks)
         self._highlighted = -1
         self._background: Any = None
         self._plt: Any = None
@@ -239,10 +258,10 @@ class Renderer:
         )
         # images sit above the wedge and trails so their colour stays exact
         self._image_lines: list[Line2D] = []
-        for im in self.config.field.images:
+        for p1, p2, _ in self._landmarks:
             (line,) = ax.plot(
-                [im.p1[0], im.p2[0]],
-                [im.p1[1], im.p2[1]],
+                [p1[0], p2[0]],
+                [p1[1], p2[1]],
                 color=IMAGE_COLOR,
                 lw=6.0,
                 solid_capstyle="butt",
@@ -306,8 +325,9 @@ class Renderer:
         """Draw one frame; return it as a new RGB ``uint8`` array ``(600, 600, 3)``.
 
         ``state``: the true state ``[x, y, theta, xdot, ydot, thetadot]`` (in, rad, in/s,
-        rad/s; ``theta`` may be unwrapped); ``camera_image``: index into
-        ``config.field.images`` of the image in view (highlighted), or -1; ``trail``: the
+        rad/s; ``theta`` may be unwrapped); ``camera_image``: index into the field's
+        landmarks (:func:`landmark_segments`: its images, or its tags with a field pose)
+        of the one in view (highlighted), or -1; ``trail``: the
         true ``(x, y)`` positions so far (in); ``sim_time``: time since reset (s).
         ``estimate``: the filter's state (same layout), drawn as a dashed outline, with
         its own ``estimate_trail`` of ``(x, y)`` (in) when given. ``half_fov`` (rad): the
@@ -333,7 +353,7 @@ class Renderer:
         self._trail_line.set_data(*_xy(trail))
         self._draw_estimate(e, estimate_trail)
         status = [f"t = {float(sim_time):.2f} s"]
-        status.append(f"camera: {(self.config.field.images[k].name or f'#{k}') if k >= 0 else '-'}")
+        status.append(f"camera: {(self._landmarks[k][2] or f'#{k}') if k >= 0 else '-'}")
         if e is not None:
             status.append(f"estimate error: {math.hypot(e[S.X] - s[S.X], e[S.Y] - s[S.Y]):.2f} in")
         self._status.set_text("   ".join(status))

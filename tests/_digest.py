@@ -87,6 +87,8 @@ ADDED_FIELDS: dict[str, tuple[str, ...]] = {
         "recovered",
     ),
     "ftc_score": ("gated", "nees_inside", "late", "stale", "recoveries"),
+    "ftc_image": ("z", "nx", "ny", "nz", "size"),
+    "ftc_packet": ("camera_sd",),
 }
 
 

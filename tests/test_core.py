@@ -259,6 +259,15 @@ NEW_PARAMS_FIELDS = (
     "outlier_heading",
     "camera_mounted",
     "camera_mount",
+    "tag_camera",
+    "camera_height",
+    "camera_pitch",
+    "half_vfov",
+    "tag_range",
+    "tag_max_angle",
+    "tag_sd_position",
+    "tag_sd_heading",
+    "tag_sd_distance",
 )
 
 

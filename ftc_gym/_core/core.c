@@ -111,6 +111,8 @@ void ftc_start(const ftc_params *p, ftc_robot *r, ftc_task *t, ftc_outcome *o,
     r->camera_slope = p->camera_slope;
     r->camera_floor = p->camera_floor;
     r->half_fov = p->half_fov;
+    r->tag_sd_position = p->tag_sd_position;
+    r->tag_sd_heading = p->tag_sd_heading;
     memset(t, 0, sizeof(*t));
     t->progress = progress;
     if (o != NULL) memset(o, 0, sizeof(*o));
@@ -350,10 +352,24 @@ const ftc_field_info ftc_fields[] = {
     FIELD(ftc_params, outlier_heading, 'f', 0, 0),
     FIELD(ftc_params, camera_mounted, 'i', 0, 0),
     FIELD(ftc_params, camera_mount, 'f', 3, 0),
+    FIELD(ftc_params, tag_camera, 'i', 0, 0),
+    FIELD(ftc_params, camera_height, 'f', 0, 0),
+    FIELD(ftc_params, camera_pitch, 'f', 0, 0),
+    FIELD(ftc_params, half_vfov, 'f', 0, 0),
+    FIELD(ftc_params, tag_range, 'f', 0, 0),
+    FIELD(ftc_params, tag_max_angle, 'f', 0, 0),
+    FIELD(ftc_params, tag_sd_position, 'f', 0, 0),
+    FIELD(ftc_params, tag_sd_heading, 'f', 0, 0),
+    FIELD(ftc_params, tag_sd_distance, 'f', 0, 0),
     FIELD(ftc_image, x1, 'f', 0, 0),
     FIELD(ftc_image, y1, 'f', 0, 0),
     FIELD(ftc_image, x2, 'f', 0, 0),
     FIELD(ftc_image, y2, 'f', 0, 0),
+    FIELD(ftc_image, z, 'f', 0, 0),
+    FIELD(ftc_image, nx, 'f', 0, 0),
+    FIELD(ftc_image, ny, 'f', 0, 0),
+    FIELD(ftc_image, nz, 'f', 0, 0),
+    FIELD(ftc_image, size, 'f', 0, 0),
     FIELD(ftc_path_point, x, 'f', 0, 0),
     FIELD(ftc_path_point, y, 'f', 0, 0),
     FIELD(ftc_path_point, s, 'f', 0, 0),
@@ -376,8 +392,11 @@ const ftc_field_info ftc_fields[] = {
     FIELD(ftc_robot, queue_fix, 'f', FTC_FIX_QUEUE, 3),
     FIELD(ftc_robot, queue_image, 'i', FTC_FIX_QUEUE, 0),
     FIELD(ftc_robot, queue_capture, 'i', FTC_FIX_QUEUE, 0),
+    FIELD(ftc_robot, queue_sd, 'f', FTC_FIX_QUEUE, 3),
     FIELD(ftc_robot, camera_latency, 'i', 0, 0),
     FIELD(ftc_robot, camera_outlier, 'f', 0, 0),
+    FIELD(ftc_robot, tag_sd_position, 'f', 0, 0),
+    FIELD(ftc_robot, tag_sd_heading, 'f', 0, 0),
     FIELD(ftc_packet, time, 'f', 0, 0),
     FIELD(ftc_packet, wheels, 'f', FTC_WHEELS, 0),
     FIELD(ftc_packet, encoders, 'f', FTC_ENCODERS, 0),
@@ -385,6 +404,7 @@ const ftc_field_info ftc_fields[] = {
     FIELD(ftc_packet, camera_time, 'f', 0, 0),
     FIELD(ftc_packet, camera_valid, 'i', 0, 0),
     FIELD(ftc_packet, image, 'i', 0, 0),
+    FIELD(ftc_packet, camera_sd, 'f', 3, 0),
     FIELD(ftc_task, progress, 'f', 0, 0),
     FIELD(ftc_task, progress_delta, 'f', 0, 0),
     FIELD(ftc_task, cross_track, 'f', 0, 0),
@@ -454,6 +474,7 @@ const ftc_field_info ftc_fields[] = {
     HIST_PACKET(camera_time, 'f', 0),
     HIST_PACKET(camera_valid, 'i', 0),
     HIST_PACKET(image, 'i', 0),
+    HIST_PACKET(camera_sd, 'f', 3),
     FIELD(ftc_particle, x, 'f', FTC_STATE_DIM, 0),
     FIELD(ftc_particle, logw, 'f', 0, 0),
     FIELD(ftc_pf_state, rng, 'u', FTC_STREAM_WORDS, 0),

@@ -55,11 +55,25 @@ typedef struct ftc_params {
     double outlier_heading;  /* rad: an outlier's heading offset (one sd) */
     int64_t camera_mounted;  /* 1: camera_mount is not the robot's centre facing forward */
     double camera_mount[3];  /* the camera's pose on the robot: forward, left (in), yaw (rad) */
+    /* The AprilTag camera (a field with tags; sense.c, ftc_gym.config.Camera): */
+    int64_t tag_camera;      /* 1: the landmarks are tags, seen by the model below */
+    double camera_height;    /* in: the camera's height above the mat */
+    double camera_pitch;     /* rad: its pitch, up positive */
+    double half_vfov;        /* rad: half its vertical field of view */
+    double tag_range;        /* in of range per in of tag size */
+    double tag_max_angle;    /* rad: the largest angle between a tag's normal and the camera */
+    double tag_sd_position;  /* in: a tag fix's position sd at distance 0, face on */
+    double tag_sd_heading;   /* rad: its heading sd (both include the noise scale) */
+    double tag_sd_distance;  /* in: the sd grows by 1 + (d / tag_sd_distance)^2 */
 } ftc_params;
 
-/* A camera image: a wall segment from (x1, y1) to (x2, y2), in. */
+/* A landmark the camera localizes on: a wall image, the segment from (x1, y1) to
+ * (x2, y2) (in), or, on a field with AprilTags (params tag_camera 1), a tag: its centre
+ * (x1, y1) = (x2, y2) and z (in), the unit normal its face points along (nx, ny, nz) and
+ * its size (the black square's side, in). A wall image's tag fields are 0. */
 typedef struct ftc_image {
     double x1, y1, x2, y2;
+    double z, nx, ny, nz, size;
 } ftc_image;
 
 /* A path point (in) and the arc length from the path's start to it (in). */
@@ -105,10 +119,13 @@ typedef struct ftc_robot {
     int64_t queue_count;
     double queue_fix[FTC_FIX_QUEUE][3];
     int64_t queue_image[FTC_FIX_QUEUE];
+    double queue_sd[FTC_FIX_QUEUE][3];  /* the fix's reported sd (packet camera_sd) */
     int64_t queue_capture[FTC_FIX_QUEUE];
     int64_t camera_latency;       /* truth steps from capture to arrival: the params' at the
                                      start (ftc_start), or the episode's own */
     double camera_outlier;        /* the outlier rate: the same */
+    double tag_sd_position;       /* in: the AprilTag camera's (own_model, as above) */
+    double tag_sd_heading;        /* rad */
 } ftc_robot;
 
 /* What the simulator hands to estimation: one robot's readings of a control step. */
@@ -120,6 +137,9 @@ typedef struct ftc_packet {
     double camera_time;              /* s: capture time of the fix; 0 when invalid */
     int64_t camera_valid;            /* 1: the camera fix is a reading */
     int64_t image;                   /* detected image index, -1 for none */
+    double camera_sd[3];             /* the fix's standard deviations as the camera reports
+                                        them (in, in, rad; an AprilTag fix), else 0: the
+                                        filter's own R of eq. 32 */
 } ftc_packet;
 
 /* The path-following task's state of a robot. */

@@ -354,14 +354,15 @@ static inline void predict(const ftc_filter_params *fp, const ftc_packet *pk, do
  * image, or -1 (the camera rows dropped from mask, f->gated 1) when the fix fails. */
 static inline int64_t gate_camera(const ftc_filter_params *fp, const ftc_image *images,
                                   int64_t image, const double z[N6], int mask[N6],
-                                  const double x[N6], const double P[N6][N6], ftc_ekf *f) {
-    const double d = image_distance(fp, images, image, x);
-    const double dv = fp->camera_slope * d * d + fp->camera_floor;
+                                  const double x[N6], const double P[N6][N6],
+                                  const double sd[3], ftc_ekf *f) {
+    double dv[3];
+    camera_variances(fp, images, image, x, sd, dv);
     double y[N3], S[N3][N3], nis;
     for (int i = 0; i < N3; i++) {
         const double r = z[i] - x[i];
         y[i] = (i == 2 && fp->wrap_innovation) ? ftc_wrap(r) : r;
-        for (int j = 0; j < N3; j++) S[i][j] = P[i][j] + (i == j ? dv : 0.0);
+        for (int j = 0; j < N3; j++) S[i][j] = P[i][j] + (i == j ? dv[i] : 0.0);
     }
     if (camera_gate_passes(fp, y, (const double(*)[N3])S, &nis)) return image;
     mask[0] = mask[1] = mask[2] = 0;
@@ -398,13 +399,14 @@ static inline void store_innovation(ftc_ekf *f, int kc, int ke, const double y_o
  * when an S was not positive definite; *nis = y^T S^-1 y. */
 static inline int64_t measurement_update(const ftc_filter_params *fp, const ftc_image *images,
                                          int64_t image, double z[N6], const int mask[N6],
-                                         ftc_ekf *f, double *nis) {
+                                         const double sd[3], ftc_ekf *f,
+                                         double *nis) {
     double *x = f->mean;
     double R[N6][N6], S_out[N6][N6], zp[N6], y_out[N6], nis_c, nis_e;
     int angle[N6], st[2];
-    const double d = image_distance(fp, images, image, x);
-    measurement_covariance(z, d, fp->encoder_slope, fp->encoder_floor, fp->camera_slope,
-                           fp->camera_floor, R);
+    double cam_var[3];
+    camera_variances(fp, images, image, x, sd, cam_var);
+    measurement_covariance(z, cam_var, fp->encoder_slope, fp->encoder_floor, R);
     for (int j = 0; j < N6; j++) {
         if (!mask[j]) z[j] = 0.0; /* dropped rows: keep NaN out of all arithmetic */
         angle[j] = j == 2 && fp->wrap_innovation;
@@ -440,11 +442,12 @@ void ftc_ekf_step(const ftc_filter_params *fp, const ftc_image *images, const ft
     predict(fp, pk, x, f->cov);
     int64_t image = assemble_measurement(fp, images, pk, x, z, mask, &rejected);
     if (fp->gate && image >= 0)
-        image = gate_camera(fp, images, image, z, mask, x, (const double(*)[N6])f->cov, f);
+        image = gate_camera(fp, images, image, z, mask, x, (const double(*)[N6])f->cov,
+                            pk->camera_sd, f);
     if (fp->mode == FTC_MODE_ODOMETRY) {
         if (mask[3] && mask[4] && mask[5]) odometry_velocity(fp, z, x, f->cov);
     } else if (fp->mode != FTC_MODE_MODEL) {
-        rows = measurement_update(fp, images, image, z, mask, f, &nis);
+        rows = measurement_update(fp, images, image, z, mask, pk->camera_sd, f, &nis);
         if (rows < 0) {
             f->bad = 1;
             return;

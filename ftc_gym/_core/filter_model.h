@@ -42,15 +42,13 @@ static inline void predict_mean(const ftc_filter_params *fp, double x[N6],
     for (int64_t s = 0; s < fp->substeps; s++) predict_state(x, u, fp->wheel_matrix, fp->dt);
 }
 
-/* R of eq. 32 (diagonal): camera rows cam_slope d^2 + cam_floor (d: distance to the
- * image centre, in), encoder rows enc_slope E_i^2 + enc_floor from the readings z. */
-static inline void measurement_covariance(const double z[N6], double d, double enc_slope,
-                                          double enc_floor, double cam_slope,
-                                          double cam_floor, double R[N6][N6]) {
+/* R (diagonal): the camera rows' variances cam_var (camera_variances), the encoder rows
+ * enc_slope E_i^2 + enc_floor of eq. 32 from the readings z. */
+static inline void measurement_covariance(const double z[N6], const double cam_var[3],
+                                          double enc_slope, double enc_floor, double R[N6][N6]) {
     memset(R, 0, sizeof(double) * N6 * N6);
-    const double dv = cam_slope * d * d + cam_floor;
     for (int i = 0; i < 3; i++) {
-        R[i][i] = dv;
+        R[i][i] = cam_var[i];
         R[3 + i][3 + i] = enc_slope * z[3 + i] * z[3 + i] + enc_floor;
     }
 }
@@ -131,7 +129,8 @@ static inline void odometry_velocity(const ftc_filter_params *fp, const double z
                                      double x[N6], double P[N6][N6]) {
     const double (*einv)[3] = fp->encoder_inverse;
     double R[N6][N6];
-    measurement_covariance(z, 0.0, fp->encoder_slope, fp->encoder_floor, 1.0, 1.0, R);
+    const double unused[3] = {1.0, 1.0, 1.0}; /* the camera rows are not read */
+    measurement_covariance(z, unused, fp->encoder_slope, fp->encoder_floor, R);
     for (int a = 0; a < 3; a++) {
         double acc = 0.0;
         for (int b = 0; b < 3; b++) acc += einv[a][b] * z[3 + b];
@@ -182,6 +181,21 @@ static inline double image_distance(const ftc_filter_params *fp, const ftc_image
     double c[3];
     ftc_camera_pose(fp->camera_mounted, fp->camera_mount, x, c);
     return hypot(c[0] - 0.5 * (im->x1 + im->x2), c[1] - 0.5 * (im->y1 + im->y2));
+}
+
+/* The camera rows' variances (in^2, in^2, rad^2): the fix's own standard deviations
+ * squared when the camera reports them (an AprilTag fix: the packet's camera_sd > 0),
+ * else eq. 32's camera_slope d^2 + camera_floor for all three rows, d from the camera of
+ * pose x to the fused image's centre. */
+static inline void camera_variances(const ftc_filter_params *fp, const ftc_image *images,
+                                    int64_t image, const double *x, const double sd[3],
+                                    double var[3]) {
+    if (sd[0] > 0.0) {
+        for (int j = 0; j < 3; j++) var[j] = sd[j] * sd[j];
+        return;
+    }
+    const double d = image_distance(fp, images, image, x);
+    var[0] = var[1] = var[2] = fp->camera_slope * d * d + fp->camera_floor;
 }
 
 #endif

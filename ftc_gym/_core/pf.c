@@ -444,15 +444,15 @@ void ftc_pf_reset(const ftc_filter_params *fp, ftc_ekf *f, const double mean[FTC
  * variance. Returns image, or -1. */
 static int64_t camera_check(const ftc_filter_params *fp, const ftc_image *images,
                             int64_t image, const double z[N6], const ftc_particle *pts,
-                            double anchor, ftc_ekf *f, double *dv, double *nis) {
+                            double anchor, const double sd[3], ftc_ekf *f, double dv[3],
+                            double *nis) {
     double m[N6], P[N6][N6], y[N3], S[N3][N3];
     cloud_moments(pts, fp->particles, N3, anchor, m, P);
-    const double d = image_distance(fp, images, image, m);
-    *dv = fp->camera_slope * d * d + fp->camera_floor;
+    camera_variances(fp, images, image, m, sd, dv);
     for (int i = 0; i < N3; i++) {
         const double r = z[i] - m[i];
         y[i] = (i == 2 && fp->wrap_innovation) ? ftc_wrap(r) : r;
-        for (int j = 0; j < N3; j++) S[i][j] = P[i][j] + (i == j ? *dv : 0.0);
+        for (int j = 0; j < N3; j++) S[i][j] = P[i][j] + (i == j ? dv[i] : 0.0);
     }
     const int pass = camera_gate_passes(fp, y, (const double(*)[N3])S, nis);
     if (!fp->gate || pass) return image;
@@ -461,28 +461,30 @@ static int64_t camera_check(const ftc_filter_params *fp, const ftc_image *images
     return -1;
 }
 
-/* The camera rows' log likelihood of the pose x (constants dropped): -|z - x|^2 / (2 dv),
- * the heading residual wrapped (wrap_innovation). */
-static double camera_loglik(const ftc_filter_params *fp, const double z[N6], double dv,
+/* The camera rows' log likelihood of the pose x (constants dropped): -sum y_i^2 / (2
+ * dv_i), y = z - x with the heading residual wrapped (wrap_innovation); with the three
+ * variances equal (eq. 32's camera), -|y|^2 / (2 dv). */
+static double camera_loglik(const ftc_filter_params *fp, const double z[N6], const double dv[3],
                             const double x[N6]) {
-    double q = 0.0;
+    double q = 0.0, qw = 0.0;
     for (int i = 0; i < N3; i++) {
         const double r = z[i] - x[i];
         const double y = (i == 2 && fp->wrap_innovation) ? ftc_wrap(r) : r;
         q += y * y;
+        qw += y * y / dv[i];
     }
-    return -0.5 * q / dv;
+    return (dv[0] == dv[1] && dv[1] == dv[2]) ? -0.5 * q / dv[0] : -0.5 * qw;
 }
 
 /* a times the camera log likelihood added to each particle's logw. */
-static void weigh_camera(const ftc_filter_params *fp, const double z[N6], double dv, double a,
+static void weigh_camera(const ftc_filter_params *fp, const double z[N6], const double *dv, double a,
                          ftc_particle *pts) {
     for (int64_t p = 0; p < fp->particles; p++)
         pts[p].logw += a * camera_loglik(fp, z, dv, pts[p].x);
 }
 
 /* The ESS 1 / sum w^2 of the weights w ~ exp(logw - b l), l the camera log likelihood. */
-static double ess_without(const ftc_filter_params *fp, const double z[N6], double dv, double b,
+static double ess_without(const ftc_filter_params *fp, const double z[N6], const double *dv, double b,
                           const ftc_particle *pts) {
     double mx = -INFINITY, s = 0.0, s2 = 0.0;
     for (int64_t p = 0; p < fp->particles; p++)
@@ -516,7 +518,7 @@ static void resample_move(const ftc_filter_params *fp, const double m[N6],
  * weighs the moved cloud. The FTC_PF_STAGES-th stage, or a stage whose smallest exponent
  * r 2^-FTC_PF_OCTAVES already falls below the floor, takes what is left; a floor of all
  * the particles (resample_fraction 1) fuses L at once. Returns the final ESS (normalise: NaN when the weights are not finite). */
-static double fuse_camera(const ftc_filter_params *fp, const double z[N6], double dv,
+static double fuse_camera(const ftc_filter_params *fp, const double z[N6], const double *dv,
                           double anchor, ftc_particle *pts, ftc_pf_state *s,
                           ftc_stream_state *st) {
     const int64_t n = fp->particles;
@@ -571,7 +573,7 @@ static int predict_particles(const ftc_filter_params *fp, const ftc_packet *pk,
 void ftc_pf_step(const ftc_filter_params *fp, const ftc_image *images, const ftc_packet *pk,
                  ftc_ekf *f, ftc_particle *pts, ftc_pf_state *s) {
     const int64_t n = fp->particles;
-    double z[N6], dv = 0.0, nis_cam = 0.0, nis_enc = 0.0;
+    double z[N6], dv[3] = {0.0, 0.0, 0.0}, nis_cam = 0.0, nis_enc = 0.0;
     int mask[N6];
     int64_t rejected = 0;
     f->bad = 0;
@@ -586,7 +588,7 @@ void ftc_pf_step(const ftc_filter_params *fp, const ftc_image *images, const ftc
     ftc_stream_state st = load_stream(s);
     int weighted = 0; /* 1: the weights changed (else they stay normalised as they are) */
     int ok = n >= 1 && predict_particles(fp, pk, z, mask, pts, &st, &nis_enc, &weighted);
-    if (ok && image >= 0) image = camera_check(fp, images, image, z, pts, anchor, f, &dv, &nis_cam);
+    if (ok && image >= 0) image = camera_check(fp, images, image, z, pts, anchor, pk->camera_sd, f, dv, &nis_cam);
     weighted |= image >= 0;
     if (ok && weighted) {
         const double ess = image >= 0 ? fuse_camera(fp, z, dv, anchor, pts, s, &st)

@@ -73,13 +73,62 @@ int64_t ftc_camera_select(const ftc_params *p, const ftc_image *images, double x
     return ftc_camera_select_in(images, p->n_images, p->half_fov, x, y, theta, d);
 }
 
+/* The AprilTag camera (params tag_camera 1, Camera's tag settings): the tags the camera
+ * at pose c sees, and the fix's standard deviations sd (in, in, rad) for per-tag sds
+ * sd_pos, sd_head at distance 0 face on. A tag is seen when it lies within tag_range *
+ * size of the camera, faces it within tag_max_angle (the angle between its normal and
+ * the line to the camera), and its left and right edges lie in the horizontal field of
+ * view and its top and bottom edges in the vertical one (camera_height, camera_pitch).
+ * Each seen tag's sds are the base ones times (1 + (D / tag_sd_distance)^2) / cos(angle)
+ * (D: the camera's distance to it; PhotonVision's 1 + d^2/30 in metres, and the
+ * foreshortening of an oblique view); several tags combine as independent fixes
+ * (inverse-variance). Returns the nearest seen tag, or -1; *count: how many. */
+static int64_t tags_seen(const ftc_params *p, const ftc_image *tags, const double c[3],
+                         double half_fov, double sd_pos, double sd_head, double sd[3],
+                         int64_t *count) {
+    int64_t best = -1;
+    double best_d = 0.0, info = 0.0;
+    const double cos_max = cos(p->tag_max_angle);
+    *count = 0;
+    for (int64_t k = 0; k < p->n_images; k++) {
+        const ftc_image *t = &tags[k];
+        const double dx = t->x1 - c[0], dy = t->y1 - c[1], dz = t->z - p->camera_height;
+        const double r = hypot(dx, dy), dist = sqrt(r * r + dz * dz);
+        if (!(dist > 0.0) || dist > p->tag_range * t->size) continue;
+        const double cosa = -(t->nx * dx + t->ny * dy + t->nz * dz) / dist;
+        if (cosa < cos_max) continue;
+        const double h = hypot(t->nx, t->ny), half = 0.5 * t->size;
+        const double tx = h > 1e-12 ? -t->ny / h : 0.0, ty = h > 1e-12 ? t->nx / h : 0.0;
+        if (!bearing_within(dx + half * tx, dy + half * ty, c[2], half_fov) ||
+            !bearing_within(dx - half * tx, dy - half * ty, c[2], half_fov))
+            continue;
+        const double top = atan2(dz + half * h, r) - p->camera_pitch;
+        const double bottom = atan2(dz - half * h, r) - p->camera_pitch;
+        if (fabs(top) > p->half_vfov || fabs(bottom) > p->half_vfov) continue;
+        const double q = dist / p->tag_sd_distance, g = (1.0 + q * q) / cosa;
+        info += 1.0 / (g * g);
+        ++*count;
+        if (best < 0 || dist < best_d) {
+            best = k;
+            best_d = dist;
+        }
+    }
+    if (best >= 0) {
+        const double f = 1.0 / sqrt(info);
+        sd[0] = sd[1] = sd_pos * f;
+        sd[2] = sd_head * f;
+    }
+    return best;
+}
+
 /* One camera frame of the robot's current true state: 3 camera normals, then, with
  * camera_dropout > 0 and a reading due, one uniform (the frame is lost below it), then,
  * with an outlier rate and the frame delivered, one uniform (an outlier below it) and
  * for an outlier 3 normals. The reading goes to cam; returns 1 when the frame delivers
  * one. *image: the image truly in view (-1: none). */
 static int camera_frame(const ftc_params *p, const ftc_image *images, const ftc_robot *r,
-                        ftc_stream_state *st, double cam[3], int64_t *image) {
+                        ftc_stream_state *st, double cam[3], double sd_out[3],
+                        int64_t *image) {
     const double *s = r->state;
     double zc[3];
     for (int j = 0; j < 3; j++) zc[j] = ftc_normal(st);
@@ -88,10 +137,13 @@ static int camera_frame(const ftc_params *p, const ftc_image *images, const ftc_
     const double cam_slope = own ? r->camera_slope : p->camera_slope;
     const double cam_floor = own ? r->camera_floor : p->camera_floor;
     const double half_fov = own ? r->half_fov : p->half_fov;
-    int64_t k = -1;
-    double d = 0.0, c[3];
+    int64_t k = -1, tags = 0;
+    double d = 0.0, c[3], tsd[3] = {0.0, 0.0, 0.0};
     ftc_camera_pose(p->camera_mounted, p->camera_mount, s, c);
-    if (p->camera_enabled)
+    if (p->camera_enabled && p->tag_camera)
+        k = tags_seen(p, images, c, half_fov, own ? r->tag_sd_position : p->tag_sd_position,
+                      own ? r->tag_sd_heading : p->tag_sd_heading, tsd, &tags);
+    else if (p->camera_enabled)
         k = ftc_camera_select_in(images, p->n_images, half_fov, c[0], c[1], c[2], &d);
     *image = k;
     const int always = p->camera_enabled && p->camera_always;
@@ -105,8 +157,10 @@ static int camera_frame(const ftc_params *p, const ftc_image *images, const ftc_
     if (!deliver) return 0;
     if (k < 0) /* the reference code's camera: its "image" at the origin */
         d = sqrt(c[0] * c[0] + c[1] * c[1]);
-    double sd = sqrt(cam_slope * d * d + cam_floor);
-    double x = s[FTC_X] + sd * zc[0], y = s[FTC_Y] + sd * zc[1], th = s[FTC_THETA] + sd * zc[2];
+    const double sd = sqrt(cam_slope * d * d + cam_floor);
+    const double sdx = tags > 0 ? tsd[0] : sd, sdth = tags > 0 ? tsd[2] : sd;
+    for (int j = 0; j < 3; j++) sd_out[j] = tsd[j]; /* the paper's camera reports none */
+    double x = s[FTC_X] + sdx * zc[0], y = s[FTC_Y] + sdx * zc[1], th = s[FTC_THETA] + sdth * zc[2];
     if (r->camera_outlier > 0.0 && ftc_unit(ftc_next(st)) < r->camera_outlier) {
         /* a wrong fix (Camera.outlier_rate): the reading offset by three more normals of
          * the outlier's size; with no outliers nothing is drawn */
@@ -127,7 +181,8 @@ static inline int64_t frame_tick(const ftc_params *p, int64_t k) {
 
 /* Put a delivered frame in flight: it arrives camera_latency truth steps after its
  * capture (now), replacing the ring's newest when both arrive in one control step. */
-static void queue_push(const ftc_params *p, ftc_robot *r, const double cam[3], int64_t image) {
+static void queue_push(const ftc_params *p, ftc_robot *r, const double cam[3],
+                       const double sd[3], int64_t image) {
     const int64_t sub = p->substeps;
     const int64_t arrives_in = (r->tick + r->camera_latency + sub - 1) / sub; /* its packet */
     int64_t slot = -1;
@@ -144,18 +199,25 @@ static void queue_push(const ftc_params *p, ftc_robot *r, const double cam[3], i
         slot = (r->queue_head + r->queue_count) % FTC_FIX_QUEUE;
         r->queue_count++;
     }
-    for (int j = 0; j < 3; j++) r->queue_fix[slot][j] = cam[j];
+    for (int j = 0; j < 3; j++) {
+        r->queue_fix[slot][j] = cam[j];
+        r->queue_sd[slot][j] = sd[j];
+    }
     r->queue_image[slot] = image;
     r->queue_capture[slot] = r->tick;
 }
 
 /* The last frame in flight that has arrived by now, out of the ring (0: none). */
-static int queue_pop(ftc_robot *r, double cam[3], int64_t *image, int64_t *capture) {
+static int queue_pop(ftc_robot *r, double cam[3], double sd[3], int64_t *image,
+                     int64_t *capture) {
     int got = 0;
     while (r->queue_count > 0) {
         const int64_t h = r->queue_head;
         if (r->queue_capture[h] + r->camera_latency > r->tick) break;
-        for (int j = 0; j < 3; j++) cam[j] = r->queue_fix[h][j];
+        for (int j = 0; j < 3; j++) {
+            cam[j] = r->queue_fix[h][j];
+            sd[j] = r->queue_sd[h][j];
+        }
         *image = r->queue_image[h];
         *capture = r->queue_capture[h];
         r->queue_head = (h + 1) % FTC_FIX_QUEUE;
@@ -170,9 +232,9 @@ static void take_frames(const ftc_params *p, const ftc_image *images, ftc_robot 
                         int timed) {
     while (!timed || frame_tick(p, r->next_frame) <= r->tick) {
         ftc_stream_state st = ftc_stream_load(r->rng[FTC_STREAM_CAMERA]);
-        double cam[3];
+        double cam[3], sd[3];
         int64_t k;
-        if (camera_frame(p, images, r, &st, cam, &k)) queue_push(p, r, cam, k);
+        if (camera_frame(p, images, r, &st, cam, sd, &k)) queue_push(p, r, cam, sd, k);
         ftc_stream_store(r->rng[FTC_STREAM_CAMERA], st);
         if (!timed) return;
         r->next_frame++;
@@ -187,8 +249,10 @@ void ftc_camera_due(const ftc_params *p, const ftc_image *images, ftc_robot *r) 
 static int64_t image_in_view(const ftc_params *p, const ftc_image *images, const ftc_robot *r) {
     if (!p->camera_enabled) return -1;
     const double half_fov = r->own_model ? r->half_fov : p->half_fov;
-    double d, c[3];
+    double d, c[3], sd[3];
+    int64_t count;
     ftc_camera_pose(p->camera_mounted, p->camera_mount, r->state, c);
+    if (p->tag_camera) return tags_seen(p, images, c, half_fov, 1.0, 1.0, sd, &count);
     return ftc_camera_select_in(images, p->n_images, half_fov, c[0], c[1], c[2], &d);
 }
 
@@ -198,18 +262,21 @@ static void sense_camera(const ftc_params *p, const ftc_image *images, ftc_robot
                          ftc_packet *out) {
     int delivered;
     int64_t image = -1, capture = r->tick;
-    double cam[3] = {0.0, 0.0, 0.0};
+    double cam[3] = {0.0, 0.0, 0.0}, sd[3] = {0.0, 0.0, 0.0};
     if (p->camera_rate > 0.0 || r->camera_latency > 0) {
         take_frames(p, images, r, p->camera_rate > 0.0); /* at a reset: frame 0 */
         r->in_view = image_in_view(p, images, r);
-        delivered = queue_pop(r, cam, &image, &capture);
+        delivered = queue_pop(r, cam, sd, &image, &capture);
     } else {
         ftc_stream_state st = ftc_stream_load(r->rng[FTC_STREAM_CAMERA]);
-        delivered = camera_frame(p, images, r, &st, cam, &image);
+        delivered = camera_frame(p, images, r, &st, cam, sd, &image);
         ftc_stream_store(r->rng[FTC_STREAM_CAMERA], st);
         r->in_view = image;
     }
-    for (int j = 0; j < 3; j++) out->camera[j] = delivered ? cam[j] : 0.0;
+    for (int j = 0; j < 3; j++) {
+        out->camera[j] = delivered ? cam[j] : 0.0;
+        out->camera_sd[j] = delivered ? sd[j] : 0.0;
+    }
     out->camera_valid = delivered ? 1 : 0;
     out->image = delivered ? image : -1; /* a lost frame says no image */
     out->camera_time = delivered ? (double)capture * p->dt : 0.0;

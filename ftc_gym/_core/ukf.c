@@ -293,13 +293,13 @@ static inline __attribute__((always_inline)) int64_t correct(const ftc_filter_pa
  * (semi-)definite; *nis = y^T S^-1 y. */
 static int64_t ukf_update(const ftc_filter_params *fp, const ukf_weights *w,
                           const ftc_image *images, int64_t *image, const double z[N6],
-                          int mask[N6], ftc_ekf *f, double *nis) {
+                          int mask[N6], const double sd[3], ftc_ekf *f, double *nis) {
     const double *x = f->mean;
     ukf_predicted m;
     if (!predict_measurement(fp, w, x, (const double(*)[N6])f->cov, &m)) return -1;
-    const double d = image_distance(fp, images, *image, x);
-    measurement_covariance(z, d, fp->encoder_slope, fp->encoder_floor, fp->camera_slope,
-                           fp->camera_floor, m.R);
+    double cam_var[3];
+    camera_variances(fp, images, *image, x, sd, cam_var);
+    measurement_covariance(z, cam_var, fp->encoder_slope, fp->encoder_floor, m.R);
     if (fp->gate && *image >= 0 && !gate_camera(fp, z, &m, mask, f)) *image = -1;
     int rows[N6], k = 0;
     for (int r = 0; r < N6; r++)
@@ -343,7 +343,7 @@ void ftc_ukf_step(const ftc_filter_params *fp, const ftc_image *images, const ft
     if (ok && fp->mode == FTC_MODE_ODOMETRY) {
         if (mask[3] && mask[4] && mask[5]) odometry_velocity(fp, z, x, f->cov);
     } else if (ok && fp->mode != FTC_MODE_MODEL) {
-        rows = ukf_update(fp, &w, images, &image, z, mask, f, &nis);
+        rows = ukf_update(fp, &w, images, &image, z, mask, pk->camera_sd, f, &nis);
         ok = rows >= 0;
     }
     finish_step(f, ok, image, rows, nis, rejected);
