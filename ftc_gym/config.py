@@ -199,6 +199,12 @@ class Camera:
     sds combine the tags' as independent fixes (inverse-variance). The packet carries
     the fix's sds (``camera_sd``), as a pipeline reports them, and the built-in filters
     use them as the camera rows of R.
+
+    ``occlusion``: whether the field's obstacles hide what lies behind them (the line of
+    sight from the camera to an image's or a tag's centre, in the plane, through an
+    obstacle's inside). None (the default): on a field with tags, off for wall images,
+    which the paper's camera (and the reference code's) sees through obstacles, so the
+    wall-picture fields keep every number; True or False sets it for either.
     """
 
     fov_deg: float = 70.0
@@ -219,6 +225,7 @@ class Camera:
     max_view_angle_deg: float = 60.0
     tag_noise: tuple[float, float] = (1.0, 0.02)
     tag_noise_distance: float = 215.6
+    occlusion: bool | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(
@@ -286,6 +293,8 @@ class Camera:
                 f"Camera.{name}", getattr(self, name), lo, hi, low_open=lo_open, unit=unit
             )
             object.__setattr__(self, name, v)
+        if self.occlusion is not None and not isinstance(self.occlusion, bool):
+            raise ValueError(f"Camera.occlusion must be None or a bool, got {self.occlusion!r}")
         noise = check_parts(
             "Camera.tag_noise",
             self.tag_noise,
@@ -626,6 +635,11 @@ class EnvConfig:
             )
         _positive(self, "EnvConfig", "goal_tolerance", "progress_window")
         _check_camera_timing(self.camera, self.timing)
+        if len(self.field.obstacles) > MAX_OBSTACLES:
+            raise ValueError(
+                f"Field.obstacles: at most {MAX_OBSTACLES} (the camera's occlusion test "
+                f"holds that many), got {len(self.field.obstacles)}"
+            )
         if self.randomization.latency is not None:
             high = self.randomization.latency[1]
             _check_camera_timing(dataclasses.replace(self.camera, latency=0.0), self.timing)
@@ -683,6 +697,10 @@ def camera_preset(preset: str | dict[str, Any], **overrides: Any) -> Camera:
         raise ValueError(f"camera preset must be one of {sorted(CAMERA_PRESETS)}, got {name!r}")
     return from_dict(Camera, {**CAMERA_PRESETS[name], **overrides}, f"camera {name!r}")
 
+
+#: The most obstacles a field may have: the C core's occlusion test (``FTC_OBSTACLES``
+#: in ``core.h``) holds that many.
+MAX_OBSTACLES = 16
 
 #: The longest camera latency in control periods: the C core's ring of fixes in flight
 #: (``FTC_FIX_QUEUE`` in ``core.h``) holds one more.

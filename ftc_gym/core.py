@@ -63,7 +63,7 @@ from ftc_gym.config import Camera, EnvConfig, FilterConfig, latency_ticks
 from ftc_gym.estimation.metrics import ACC_DIM
 from ftc_gym.estimation.models import measurement_jacobian, process_covariance
 from ftc_gym.estimation.modes import mode_id
-from ftc_gym.field import Field
+from ftc_gym.field import CircleObstacle, Field
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix
 from ftc_gym.observations import OBS_DIM, RAW_OBS_NAMES, observation_bounds, sensor_limits
 from ftc_gym.schema import END_NAMES, REWARD_TERMS
@@ -230,6 +230,7 @@ class CoreModel:
         p["outlier_position"], p["outlier_heading"] = c.camera.outlier_size
         p["camera_mounted"], p["camera_mount"] = mount_fields(c.camera)
         _tag_camera(p, c)
+        _obstacles(p, c.field, occludes(c))
         p["max_wheel_speed"] = c.geometry.max_wheel_speed
         p["dt"] = c.timing.dt
         for name, value in noise_fields(c, k, c.camera.fov_deg).items():
@@ -472,6 +473,29 @@ def _tag_camera(p: np.ndarray, c: EnvConfig) -> None:
     p["tag_range"] = cam.tag_range
     p["tag_max_angle"] = math.radians(cam.max_view_angle_deg)
     p["tag_sd_distance"] = cam.tag_noise_distance
+
+
+def occludes(c: EnvConfig) -> bool:
+    """Whether the field's obstacles hide what lies behind them from the camera
+    (``Camera.occlusion``; None: on a field with tags)."""
+    if c.camera.occlusion is not None:
+        return c.camera.occlusion
+    return any(t.localizes for t in c.field.tags)
+
+
+def _obstacles(p: np.ndarray, fld: Field, on: bool) -> None:
+    """The field's obstacles as the camera's occlusion test reads them (none when
+    occlusion is off): kind 0 a rectangle (xmin, xmax, ymin, ymax), kind 1 a circle
+    (cx, cy, r), inches."""
+    if not on:
+        return
+    p["n_obstacles"] = len(fld.obstacles)
+    for k, ob in enumerate(fld.obstacles):
+        if isinstance(ob, CircleObstacle):
+            p["obstacle_kind"][k] = 1
+            p["obstacle"][k] = (*ob.centre, ob.radius, 0.0)
+        else:
+            p["obstacle"][k] = (ob.xmin, ob.xmax, ob.ymin, ob.ymax)
 
 
 def mount_fields(camera: Camera) -> tuple[int, tuple[float, float, float]]:

@@ -268,6 +268,9 @@ NEW_PARAMS_FIELDS = (
     "tag_sd_position",
     "tag_sd_heading",
     "tag_sd_distance",
+    "n_obstacles",
+    "obstacle_kind",
+    "obstacle",
 )
 
 

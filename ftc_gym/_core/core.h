@@ -23,6 +23,10 @@ enum ftc_state_index { FTC_X, FTC_Y, FTC_THETA, FTC_XDOT, FTC_YDOT, FTC_THETADOT
 enum ftc_stream { FTC_STREAM_PROCESS, FTC_STREAM_ENCODER, FTC_STREAM_CAMERA, FTC_STREAMS };
 enum { FTC_WHEELS = 4, FTC_ENCODERS = 3, FTC_BODY = 3, FTC_STREAM_WORDS = 4 };
 
+/* Obstacles the camera's line of sight can hit (ftc_gym.config checks a field has at
+ * most this many). */
+enum { FTC_OBSTACLES = 16 };
+
 /* Constants of a world (one per batch). Standard deviations include noise_scale. */
 typedef struct ftc_params {
     int64_t n_images;        /* images in the ftc_image array */
@@ -65,6 +69,11 @@ typedef struct ftc_params {
     double tag_sd_position;  /* in: a tag fix's position sd at distance 0, face on */
     double tag_sd_heading;   /* rad: its heading sd (both include the noise scale) */
     double tag_sd_distance;  /* in: the sd grows by 1 + (d / tag_sd_distance)^2 */
+    /* The field's obstacles, which hide what lies behind them from the camera (in the
+     * plane): kind 0 a rectangle (xmin, xmax, ymin, ymax), kind 1 a circle (cx, cy, r). */
+    int64_t n_obstacles;
+    int64_t obstacle_kind[FTC_OBSTACLES];
+    double obstacle[FTC_OBSTACLES][4];
 } ftc_params;
 
 /* A landmark the camera localizes on: a wall image, the segment from (x1, y1) to
@@ -596,9 +605,16 @@ void ftc_features_update(const ftc_feature_params *tp, const ftc_path_point *pat
                          ftc_features *ft);
 
 /* The camera's image in view of pose (x, y, theta) among images[0..n_images) with half
- * field of view half_fov (rad); *d: the distance to its centre (in). -1 when none. */
+ * field of view half_fov (rad), the nearest by distance to its centre (*d, in) of those
+ * wholly in the view and, with occluders (a world's params, else NULL), whose centre is
+ * not hidden behind one of its obstacles. -1 when none. */
 int64_t ftc_camera_select_in(const ftc_image *images, int64_t n_images, double half_fov,
-                             double x, double y, double theta, double *d);
+                             double x, double y, double theta, const ftc_params *occluders,
+                             double *d);
+
+/* 1 when the segment from (x0, y0) to (x1, y1) passes through one of p's obstacles (a
+ * rectangle's inside, a circle's inside): the line of sight is blocked. */
+int ftc_sight_blocked(const ftc_params *p, double x0, double y0, double x1, double y1);
 
 /* The path point at arc length s (in), clamped to the path (ftc_gym.paths). */
 void ftc_point_at_arclength(const ftc_path_point *path, int64_t n, double s, double *x,

@@ -93,7 +93,7 @@ static inline int64_t assemble_measurement(const ftc_filter_params *fp,
         double unused = 0.0, c[3];
         ftc_camera_pose(fp->camera_mounted, fp->camera_mount, x, c);
         image = ftc_camera_select_in(images, fp->n_images, fp->half_fov, c[0], c[1], c[2],
-                                     &unused);
+                                     NULL, &unused);
     }
     if (image < 0) return -1;
     int finite = 1;

@@ -41,8 +41,48 @@ static inline int in_view(double dx, double dy, double theta, double hf, double 
     return bearing_within(dx, dy, theta, hf);
 }
 
+/* Whether the segment p0 + t (p1 - p0), t in [0, 1], enters the open rectangle
+ * (Liang-Barsky clipping: the parameter interval inside each slab). */
+static int segment_hits_rect(double x0, double y0, double x1, double y1, const double *r) {
+    const double dx = x1 - x0, dy = y1 - y0;
+    const double q[4] = {x0 - r[0], r[1] - x0, y0 - r[2], r[3] - y0};
+    const double pp[4] = {-dx, dx, -dy, dy};
+    double lo = 0.0, hi = 1.0;
+    for (int i = 0; i < 4; i++) {
+        if (pp[i] == 0.0) {
+            if (q[i] <= 0.0) return 0; /* parallel, outside (or on) this side */
+            continue;
+        }
+        const double t = q[i] / pp[i];
+        if (pp[i] < 0.0)
+            lo = ftc_max(lo, t);
+        else
+            hi = ftc_min(hi, t);
+    }
+    return lo < hi;
+}
+
+/* Whether the segment passes within the circle's radius of its centre (c: cx, cy, r). */
+static int segment_hits_circle(double x0, double y0, double x1, double y1, const double *c) {
+    const double dx = x1 - x0, dy = y1 - y0, l2 = dx * dx + dy * dy;
+    double t = l2 > 0.0 ? ((c[0] - x0) * dx + (c[1] - y0) * dy) / l2 : 0.0;
+    t = ftc_clip(t, 0.0, 1.0);
+    return hypot(x0 + t * dx - c[0], y0 + t * dy - c[1]) < c[2];
+}
+
+int ftc_sight_blocked(const ftc_params *p, double x0, double y0, double x1, double y1) {
+    for (int64_t k = 0; k < p->n_obstacles; k++) {
+        const double *o = p->obstacle[k];
+        if (p->obstacle_kind[k] == 0 ? segment_hits_rect(x0, y0, x1, y1, o)
+                                     : segment_hits_circle(x0, y0, x1, y1, o))
+            return 1;
+    }
+    return 0;
+}
+
 int64_t ftc_camera_select_in(const ftc_image *images, int64_t n_images, double half_fov,
-                             double x, double y, double theta, double *d) {
+                             double x, double y, double theta, const ftc_params *occluders,
+                             double *d) {
     int64_t best = -1;
     double best_d = NAN;
     /* the quick test's bounds (see in_view): a field of view below 180 degrees by more
@@ -58,6 +98,9 @@ int64_t ftc_camera_select_in(const ftc_image *images, int64_t n_images, double h
             double cx = 0.5 * (im->x1 + im->x2);
             double cy = 0.5 * (im->y1 + im->y2);
             double dk = hypot(cx - x, cy - y);
+            if (occluders != NULL && occluders->n_obstacles > 0 &&
+                ftc_sight_blocked(occluders, x, y, cx, cy))
+                continue;
             if (best < 0 || dk < best_d) {
                 best = k;
                 best_d = dk;
@@ -70,7 +113,7 @@ int64_t ftc_camera_select_in(const ftc_image *images, int64_t n_images, double h
 
 int64_t ftc_camera_select(const ftc_params *p, const ftc_image *images, double x, double y,
                           double theta, double *d) {
-    return ftc_camera_select_in(images, p->n_images, p->half_fov, x, y, theta, d);
+    return ftc_camera_select_in(images, p->n_images, p->half_fov, x, y, theta, p, d);
 }
 
 /* The AprilTag camera (params tag_camera 1, Camera's tag settings): the tags the camera
@@ -105,6 +148,7 @@ static int64_t tags_seen(const ftc_params *p, const ftc_image *tags, const doubl
         const double top = atan2(dz + half * h, r) - p->camera_pitch;
         const double bottom = atan2(dz - half * h, r) - p->camera_pitch;
         if (fabs(top) > p->half_vfov || fabs(bottom) > p->half_vfov) continue;
+        if (p->n_obstacles > 0 && ftc_sight_blocked(p, c[0], c[1], t->x1, t->y1)) continue;
         const double q = dist / p->tag_sd_distance, g = (1.0 + q * q) / cosa;
         info += 1.0 / (g * g);
         ++*count;
@@ -144,7 +188,7 @@ static int camera_frame(const ftc_params *p, const ftc_image *images, const ftc_
         k = tags_seen(p, images, c, half_fov, own ? r->tag_sd_position : p->tag_sd_position,
                       own ? r->tag_sd_heading : p->tag_sd_heading, tsd, &tags);
     else if (p->camera_enabled)
-        k = ftc_camera_select_in(images, p->n_images, half_fov, c[0], c[1], c[2], &d);
+        k = ftc_camera_select_in(images, p->n_images, half_fov, c[0], c[1], c[2], p, &d);
     *image = k;
     const int always = p->camera_enabled && p->camera_always;
     int deliver = k >= 0 || always;
@@ -253,7 +297,7 @@ static int64_t image_in_view(const ftc_params *p, const ftc_image *images, const
     int64_t count;
     ftc_camera_pose(p->camera_mounted, p->camera_mount, r->state, c);
     if (p->tag_camera) return tags_seen(p, images, c, half_fov, 1.0, 1.0, sd, &count);
-    return ftc_camera_select_in(images, p->n_images, half_fov, c[0], c[1], c[2], &d);
+    return ftc_camera_select_in(images, p->n_images, half_fov, c[0], c[1], c[2], p, &d);
 }
 
 /* The packet's camera part: this control step's frame (the paper's camera), or the last
