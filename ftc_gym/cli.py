@@ -807,13 +807,7 @@ def add_compare_estimators(sub: Any) -> None:
         "compare-estimators",
         help="estimators side by side on the same seeds (the peers need the peers extra)",
     )
-    c.add_argument("--out", default="compare", help="output folder (default ./compare)")
-    c.add_argument(
-        "--trials", type=_positive_int("--trials", 2), default=100, help="runs per row (100)"
-    )
-    c.add_argument(
-        "--seed", type=_positive_int("--seed", 0), default=0, help="trial i uses seed + i (0)"
-    )
+    _study_options(c, "compare")
     c.add_argument(
         "--estimators",
         default=",".join(ESTIMATORS),
@@ -825,6 +819,17 @@ def add_compare_estimators(sub: Any) -> None:
     c.add_argument("--no-figures", action="store_true", help="no error_bounds.png")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
     c.set_defaults(run=run_compare_estimators)
+
+
+def _study_options(c: Any, out: str) -> None:
+    """The options every seeded study shares: ``--out``, ``--trials``, ``--seed``."""
+    c.add_argument("--out", default=out, help=f"output folder (default ./{out})")
+    c.add_argument(
+        "--trials", type=_positive_int("--trials", 2), default=100, help="runs per cell (100)"
+    )
+    c.add_argument(
+        "--seed", type=_positive_int("--seed", 0), default=0, help="trial i uses seed + i (0)"
+    )
 
 
 def run_compare_estimators(args: argparse.Namespace) -> int:
@@ -849,6 +854,44 @@ def run_compare_estimators(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- camera-study ---------------------------------------------------------------------------
+def add_camera_study(sub: Any) -> None:
+    """``ftc-gym camera-study``: latency, frame rate, outliers and presets on seeded runs."""
+    from ftc_gym.experiments.camera_study import STUDY_PATHS
+
+    c = sub.add_parser(
+        "camera-study",
+        help="what today's camera does to the EKF: latency, rate, outliers, presets",
+    )
+    _study_options(c, "camera-study")
+    c.add_argument(
+        "--paths", default=",".join(STUDY_PATHS), help=f"comma-separated, among {STUDY_PATHS}"
+    )
+    c.add_argument("--no-figures", action="store_true", help="no figures")
+    c.add_argument("--no-progress", action="store_true", help="no progress bar")
+    c.set_defaults(run=run_camera_study)
+
+
+def run_camera_study(args: argparse.Namespace) -> int:
+    """Run ``ftc-gym camera-study``; print where the report went."""
+    from ftc_gym.experiments.camera_study import camera_study
+
+    try:
+        check_folder(args.out, "--out")
+        res = camera_study(
+            out=args.out,
+            trials=args.trials,
+            seed=args.seed,
+            paths=tuple(p.strip() for p in args.paths.split(",") if p.strip()),
+            figures_on=not args.no_figures,
+            progress=not args.no_progress,
+        )
+    except ValueError as exc:
+        return _fail("camera-study", exc)
+    print(f"wrote {res['out']}/report.md, results.json and the figures in {res['elapsed_s']:.1f} s")
+    return 0
+
+
 COMMANDS = (
     add_reproduce,
     add_reference_check,
@@ -857,6 +900,7 @@ COMMANDS = (
     add_benchmark_rl,
     add_compare_estimators,
     add_tune,
+    add_camera_study,
 )
 
 

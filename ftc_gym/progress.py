@@ -57,3 +57,11 @@ def progress_bar(iterable: Any = None, **kwargs: Any) -> Any:
     from tqdm import tqdm
 
     return tqdm(iterable, **kwargs)
+
+
+def optional_bar(enabled: bool, total: int, desc: str, unit: str) -> Any:
+    """A :func:`progress_bar` of ``total`` ``unit`` named ``desc`` to ``update`` by hand,
+    or None when not ``enabled``."""
+    if not enabled:
+        return None
+    return progress_bar(total=total, desc=desc, unit=unit, dynamic_ncols=True)

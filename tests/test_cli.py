@@ -352,6 +352,7 @@ def test_every_option_has_help() -> None:
         "benchmark-rl",
         "compare-estimators",
         "tune",
+        "camera-study",
     }
     for name, p in parsers.items():
         for action in p._actions:

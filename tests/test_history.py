@@ -20,10 +20,10 @@ ENV_ID = "FTCMecanum-v0"
 ON = FilterConfig(latency_compensation=True)
 
 
-def recorded_packets(steps: int = 80, seed: int = 0) -> np.ndarray:
+def recorded_packets(steps: int = 80, seed: int = 0, field: str = "accuracy") -> np.ndarray:
     """The packets of a raw-env episode under random actions (the paper's camera: a fix
-    at most steps, captured at the step's end)."""
-    env = gym.make(ENV_ID, observation="raw")
+    at most steps, captured at the step's end; on an AprilTag field, with its sds)."""
+    env = gym.make(ENV_ID, observation="raw", field=field)
     env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     out = [env.unwrapped.packet]
@@ -34,7 +34,7 @@ def recorded_packets(steps: int = 80, seed: int = 0) -> np.ndarray:
     return np.array(out, dtype=PACKET_DTYPE)
 
 
-CAMERA_FIELDS = ("camera", "camera_time", "camera_valid", "image")
+CAMERA_FIELDS = ("camera", "camera_time", "camera_valid", "image", "camera_sd")
 
 
 def copy_fix(dst: np.ndarray, src: np.ndarray) -> None:
@@ -44,11 +44,14 @@ def copy_fix(dst: np.ndarray, src: np.ndarray) -> None:
 
 def no_fix(p: np.ndarray) -> None:
     p["camera"], p["camera_time"], p["camera_valid"], p["image"] = 0.0, 0.0, 0, -1
+    p["camera_sd"] = 0.0
 
 
-def run(packets: np.ndarray, kind: str = "ekf", cfg: FilterConfig | None = None) -> list[Any]:
+def run(
+    packets: np.ndarray, kind: str = "ekf", cfg: FilterConfig | None = None, field: str = "accuracy"
+) -> list[Any]:
     """Per packet after the first: the estimator's ``ekf`` row after that step."""
-    est = CoreEstimator(EnvConfig(), 1, filter_config=cfg, kind=kind)
+    est = CoreEstimator(EnvConfig(field=field), 1, filter_config=cfg, kind=kind)
     start = np.array([[packets[0]["camera"][0], packets[0]["camera"][1], 0, 0, 0, 0]])
     est.reset(np.array([0]), start * 0.0, est.initial_covariance(1))
     rows = []
@@ -77,13 +80,17 @@ def first_fix(packets: np.ndarray, after: int) -> int:
 
 @pytest.mark.parametrize("kind", ["ekf", "ukf"])
 @pytest.mark.parametrize("delay", [1, 3, 7])
-def test_a_late_fix_changes_the_estimate_exactly_as_at_its_capture(kind: str, delay: int) -> None:
-    packets = recorded_packets()
+@pytest.mark.parametrize("field", ["accuracy", "decode"])
+def test_a_late_fix_changes_the_estimate_exactly_as_at_its_capture(
+    kind: str, delay: int, field: str
+) -> None:
+    packets = recorded_packets(field=field)
     j = first_fix(packets, 20)
+    assert (packets[j]["camera_sd"][0] > 0) == (field == "decode")  # a tag fix's own sds
     a, b = moved_fix(packets, j, delay)
-    at_once = run(a, kind)  # no compensation needed: the fix arrives in its own step
-    late = run(b, kind, ON)
-    naive = run(b, kind)
+    at_once = run(a, kind, field=field)  # no compensation needed: the fix arrives in its step
+    late = run(b, kind, ON, field)
+    naive = run(b, kind, field=field)
     for k in range(j + delay - 1, len(at_once)):
         assert at_once[k]["mean"].tobytes() == late[k]["mean"].tobytes(), k
         assert at_once[k]["cov"].tobytes() == late[k]["cov"].tobytes(), k

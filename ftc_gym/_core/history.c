@@ -57,6 +57,7 @@ static int replay(const ftc_filter_params *fp, const ftc_image *images, ftc_hist
                   ftc_ekf *f, int64_t k, const ftc_packet *pk, int64_t *fused, int64_t *gated) {
     ftc_hist *e = entry(fp, h, f, k);
     memcpy(e->packet.camera, pk->camera, sizeof(pk->camera));
+    memcpy(e->packet.camera_sd, pk->camera_sd, sizeof(pk->camera_sd));
     e->packet.camera_time = pk->camera_time;
     e->packet.camera_valid = 1;
     e->packet.image = pk->image;
@@ -91,6 +92,7 @@ void ftc_compensated_step(const ftc_filter_params *fp, const ftc_image *images,
     ftc_packet now = *pk;
     if (late || stale) { /* this step runs without the fix */
         memset(now.camera, 0, sizeof(now.camera));
+        memset(now.camera_sd, 0, sizeof(now.camera_sd));
         now.camera_time = 0.0;
         now.camera_valid = 0;
         now.image = -1;

@@ -48,6 +48,7 @@ from ftc_gym.estimation.peers import PEER_MODES, PEERS
 from ftc_gym.experiments.profiles import Profile
 from ftc_gym.experiments.runner import mean_sem, run_episodes
 from ftc_gym.output import check_out_folder, staged_folder
+from ftc_gym.progress import optional_bar
 
 __all__ = [
     "ESTIMATORS",
@@ -261,7 +262,8 @@ def compare_estimators(
     setup = _Setup(trials, seed, float(Timing(episode_time=episode_time).episode_time), Profile())
     outdir = check_out_folder(out, OUTPUT_FILES)
     jobs = [(e, m, t) for t in TABLES for m in modes for e in names if runs_in(e.name, m)]
-    bar = _bar(progress, len(jobs) * round(setup.episode_time / Timing().control_period))
+    steps = len(jobs) * round(setup.episode_time / Timing().control_period)
+    bar = optional_bar(progress, steps, "compare-estimators", "step")
     try:
         done = [_run_row(setup, n, m, t, bar) for n, m, t in jobs]
     finally:
@@ -288,15 +290,6 @@ def compare_estimators(
         (stage / "results.json").write_text(json.dumps(results, indent=2))
         (stage / "table.md").write_text(table_markdown(results))
     return {**results, "out": str(FsPath(out))}
-
-
-def _bar(enabled: bool, total: int) -> Any:
-    """A tqdm bar over the comparison's control steps (None when not ``enabled``)."""
-    if not enabled:
-        return None
-    from ftc_gym.progress import progress_bar
-
-    return progress_bar(total=total, desc="compare-estimators", unit="step", dynamic_ncols=True)
 
 
 def _in_figure(row: dict[str, Any]) -> bool:
