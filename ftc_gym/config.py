@@ -881,9 +881,11 @@ class FilterConfig:
       captured before a fix already received is dropped
       (``info["localization"]["stale_fixes"]``; those fused at their capture:
       ``late_fixes``). Off, a late fix is fused as if current, as a naive filter does.
-      The EKF and the UKF (their whole state is the mean and covariance); the particle
-      filter refuses it. A fix captured mid-step is fused at that step's end (at most one
-      filter period minus a truth step early); one captured at the reset itself comes
+      Every built-in estimator: the particle filter's ring holds its particles and its
+      random stream too (56 bytes per particle per step, 4.3 MB per robot at 512
+      particles and 1.5 s), so its replay draws as the on-time run would. A fix captured
+      mid-step is fused at that step's end (at most one filter period minus a truth step
+      early); one captured at the reset itself comes
       before the first remembered step and is dropped.
     - ``recovery`` (a count, or None: off, the default), ``recovery_tolerance`` (in, rad;
       default (6, pi)) and ``recovery_variance`` (in^2, rad^2; default (100, 1)): with

@@ -524,11 +524,6 @@ def _estimator_options(fp: np.ndarray, env: EnvConfig, flt: FilterConfig, estima
     fp["recovery_tolerance"] = flt.recovery_tolerance
     fp["recovery_variance"] = flt.recovery_variance
     fp["camera_mounted"], fp["camera_mount"] = mount_fields(env.camera)
-    if fp["history"] and estimator == "pf":
-        raise ValueError(
-            "FilterConfig.latency_compensation is for the EKF and the UKF (their state is "
-            "the mean and covariance), not the particle filter"
-        )
 
 
 @dataclass(frozen=True)

@@ -492,9 +492,10 @@ class FTCMecanumVectorEnv(VectorEnv):
             pf = getattr(loc.estimator, "pf", None)
             if loc.native and pf is not None:  # the particle filter's own state
                 rows += [pf, loc.estimator.particles.reshape(self.num_envs, -1)]
-            hist = getattr(loc.estimator, "history", None)
-            if loc.native and hist is not None:  # latency compensation's rings
-                rows.append(hist.reshape(self.num_envs, -1))
+            for name in ("history", "history_particles"):  # latency compensation's rings
+                ring = getattr(loc.estimator, name, None)
+                if loc.native and ring is not None:
+                    rows.append(ring.reshape(self.num_envs, -1))
         return tuple(rows)
 
     def kidnap(self, offsets: Any) -> None:

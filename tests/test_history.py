@@ -52,6 +52,7 @@ def run(
 ) -> list[Any]:
     """Per packet after the first: the estimator's ``ekf`` row after that step."""
     est = CoreEstimator(EnvConfig(field=field), 1, filter_config=cfg, kind=kind)
+    est.seed(np.array([0]), [np.random.default_rng(7)])  # the particle filter's stream
     start = np.array([[packets[0]["camera"][0], packets[0]["camera"][1], 0, 0, 0, 0]])
     est.reset(np.array([0]), start * 0.0, est.initial_covariance(1))
     rows = []
@@ -78,7 +79,7 @@ def first_fix(packets: np.ndarray, after: int) -> int:
     return int(np.flatnonzero(packets["camera_valid"][after:] == 1)[0]) + after
 
 
-@pytest.mark.parametrize("kind", ["ekf", "ukf"])
+@pytest.mark.parametrize("kind", ["ekf", "ukf", "pf"])
 @pytest.mark.parametrize("delay", [1, 3, 7])
 @pytest.mark.parametrize("field", ["accuracy", "decode"])
 def test_a_late_fix_changes_the_estimate_exactly_as_at_its_capture(
@@ -145,9 +146,11 @@ def test_a_fix_captured_before_one_already_received_is_dropped() -> None:
     assert rows[k + 1]["mean"].tobytes() == expect[k + 1]["mean"].tobytes()
 
 
-def test_the_particle_filter_refuses_compensation() -> None:
-    with pytest.raises(ValueError, match=r"latency_compensation.*not the particle filter"):
-        CoreEstimator(EnvConfig(), 1, filter_config=ON, kind="pf")
+def test_the_particle_filters_ring_holds_its_particles() -> None:
+    est = CoreEstimator(EnvConfig(), 2, filter_config=ON, kind="pf")
+    assert est.history is not None and est.history_particles is not None
+    assert est.history_particles.shape == (2 * 150 * 512,)
+    assert CoreEstimator(EnvConfig(), 2, filter_config=ON).history_particles is None
 
 
 @pytest.mark.parametrize(

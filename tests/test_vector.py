@@ -175,7 +175,7 @@ def test_sub_envs_equal_single_envs_with_a_camera_at_its_own_rate() -> None:
     assert c["ends"] == 3 * 3 and c["localization"] == 3 * 3
 
 
-@pytest.mark.parametrize("estimator", ["ekf", "ukf"])
+@pytest.mark.parametrize("estimator", ["ekf", "ukf", "pf"])
 def test_sub_envs_equal_single_envs_with_latency_compensation(estimator: str) -> None:
     kw = {
         "camera": {"rate": 30.0, "latency": 0.06},

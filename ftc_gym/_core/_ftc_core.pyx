@@ -539,14 +539,17 @@ cdef class Filter:
     ``ftc_ekf``) is updated in place. The particle filter's own arrays: ``particles``
     (``(N * filter_params.particles,)`` ``ftc_particle``) and ``pf`` (``(N,)``
     ``ftc_pf_state``: its streams, seeded before a reset); None for the others. With
-    latency compensation (``filter_params.history`` > 0; not the particle filter's)
-    ``history`` (``(N * filter_params.history,)`` ``ftc_hist``) holds each robot's ring
-    of past steps; else None. ``filter_params`` (``ftc_filter_params``) and ``images`` are its constants. All are
-    checked once and referenced while this object lives; the params' counts must not
-    change afterwards.
+    latency compensation (``filter_params.history`` > 0) ``history``
+    (``(N * filter_params.history,)`` ``ftc_hist``) holds each robot's ring of past
+    steps, and for the particle filter ``history_particles``
+    (``(N * filter_params.history * filter_params.particles,)`` ``ftc_particle``) its
+    particles at each; else None. ``filter_params`` (``ftc_filter_params``) and
+    ``images`` are its constants. All are checked once and referenced while this object
+    lives; the params' counts must not change afterwards.
     """
 
     cdef readonly object filter_params, images, packets, ekf, particles, pf, history
+    cdef readonly object history_particles
     cdef const ftc_filter_params *c_params
     cdef const ftc_image *c_images
     cdef const ftc_packet *c_packets
@@ -554,12 +557,13 @@ cdef class Filter:
     cdef ftc_particle *c_particles
     cdef ftc_pf_state *c_pf
     cdef ftc_hist *c_history
+    cdef ftc_particle *c_history_particles
     cdef readonly Py_ssize_t n
     #: OpenMP threads of :meth:`step` (1: none); results do not depend on it
     cdef public int threads
 
     def __init__(self, filter_params, images, packets, ekf, particles=None, pf=None,
-                 history=None):
+                 history=None, history_particles=None):
         cdef const ftc_filter_params *fp = _filter_params(filter_params)
         self.c_params = fp
         self.c_images = <const ftc_image *>_structs(images, "images", "ftc_image",
@@ -575,18 +579,24 @@ cdef class Filter:
             self.c_pf = <ftc_pf_state *>_structs(pf, "pf", "ftc_pf_state", n, True)
         elif particles is not None or pf is not None:
             raise ValueError("particles and pf are the particle filter's: pass None")
-        self.c_history = NULL
+        self.c_history, self.c_history_particles = NULL, NULL
         if fp.history > 0:
             self.c_history = <ftc_hist *>_structs(history, "history", "ftc_hist",
                                                   n * fp.history, True)
-        elif history is not None:
-            raise ValueError("history is latency compensation's (filter_params.history "
-                             "> 0): pass None")
+            if fp.kind == FTC_EST_PF:
+                self.c_history_particles = <ftc_particle *>_structs(
+                    history_particles, "history_particles", "ftc_particle",
+                    n * fp.history * fp.particles, True)
+        if (history is not None and fp.history == 0) or (
+                history_particles is not None and self.c_history_particles == NULL):
+            raise ValueError("history and history_particles are latency compensation's "
+                             "(filter_params.history > 0; the particles the PF's): pass None")
         self.n = n
         self.threads = 1
         self.filter_params, self.images = filter_params, images
         self.packets, self.ekf = packets, ekf
         self.particles, self.pf, self.history = particles, pf, history
+        self.history_particles = history_particles
 
     def step(self):
         """One filter step of all robots from their packets. Raises
@@ -597,7 +607,8 @@ cdef class Filter:
         with nogil:
             first_bad = ftc_filter_step(self.c_params, self.c_images, self.c_packets,
                                         self.c_ekf, self.c_particles, self.c_pf,
-                                        self.c_history, self.n, self.threads)
+                                        self.c_history, self.c_history_particles, self.n,
+                                        self.threads)
         if first_bad >= 0:
             raise self.non_finite(first_bad)
 
@@ -648,9 +659,8 @@ cdef const ftc_filter_params *_filter_params(object filter_params) except NULL:
                          f"{fp.substeps} and {fp.dt}")
     if fp.kind == FTC_EST_PF and fp.particles < 1:
         raise ValueError(f"filter_params.particles must be >= 1, got {fp.particles}")
-    if fp.history < 0 or (fp.history > 0 and fp.kind == FTC_EST_PF):
-        raise ValueError(f"filter_params.history must be >= 0 filter steps (0 for the PF), "
-                         f"got {fp.history}")
+    if fp.history < 0:
+        raise ValueError(f"filter_params.history must be >= 0 filter steps, got {fp.history}")
     return fp
 
 
@@ -742,6 +752,7 @@ cdef class Pipeline(_Stages):
         self.stages.particles = flt.c_particles
         self.stages.pf = flt.c_pf
         self.stages.history = flt.c_history
+        self.stages.history_particles = flt.c_history_particles
         self.stages.feature_params = assessor.c_params
         self.stages.feature_path = assessor.c_path
         self.stages.score = assessor.c_score

@@ -53,7 +53,10 @@ static inline int after_step(const ftc_pipeline *pl, const ftc_outputs *out, int
         ftc_estimator_step(fp, pl->filter_images, k, f,
                            pl->particles == NULL ? NULL : &pl->particles[i * fp->particles],
                            pl->pf == NULL ? NULL : &pl->pf[i],
-                           pl->history == NULL ? NULL : &pl->history[i * fp->history]);
+                           pl->history == NULL ? NULL : &pl->history[i * fp->history],
+                           pl->history_particles == NULL
+                               ? NULL
+                               : &pl->history_particles[i * fp->history * fp->particles]);
         bad = f->bad != 0;
         if (!bad) {
             const ftc_feature_params *tp = pl->feature_params;
@@ -218,9 +221,9 @@ void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_poin
 
 void ftc_estimator_step(const ftc_filter_params *fp, const ftc_image *images,
                         const ftc_packet *pk, ftc_ekf *f, ftc_particle *particles,
-                        ftc_pf_state *pf, ftc_hist *hist) {
-    if (hist != NULL && fp->history > 0 && fp->kind != FTC_EST_PF) {
-        ftc_compensated_step(fp, images, pk, f, hist);
+                        ftc_pf_state *pf, ftc_hist *hist, ftc_particle *hist_particles) {
+    if (hist != NULL && fp->history > 0 && (fp->kind != FTC_EST_PF || hist_particles != NULL)) {
+        ftc_compensated_step(fp, images, pk, f, particles, pf, hist, hist_particles);
     } else {
         switch (fp->kind) {
         case FTC_EST_UKF:
@@ -247,14 +250,18 @@ void ftc_estimator_reset(const ftc_filter_params *fp, ftc_ekf *f,
 
 int64_t ftc_filter_step(const ftc_filter_params *fp, const ftc_image *images,
                         const ftc_packet *packets, ftc_ekf *ekf, ftc_particle *particles,
-                        ftc_pf_state *pf, ftc_hist *history, int64_t n, int64_t threads) {
+                        ftc_pf_state *pf, ftc_hist *history, ftc_particle *history_particles,
+                        int64_t n, int64_t threads) {
 #pragma omp parallel for schedule(dynamic, FTC_THREAD_CHUNK) num_threads((int)threads) \
     if (threads > 1 && n >= FTC_THREAD_MIN_ROBOTS)
     for (int64_t i = 0; i < n; i++)
         ftc_estimator_step(fp, images, &packets[i], &ekf[i],
                            particles == NULL ? NULL : &particles[i * fp->particles],
                            pf == NULL ? NULL : &pf[i],
-                           history == NULL ? NULL : &history[i * fp->history]);
+                           history == NULL ? NULL : &history[i * fp->history],
+                           history_particles == NULL
+                               ? NULL
+                               : &history_particles[i * fp->history * fp->particles]);
     for (int64_t i = 0; i < n; i++)
         if (ekf[i].bad) return i;
     return -1;
@@ -478,6 +485,11 @@ const ftc_field_info ftc_fields[] = {
     HIST_PACKET(camera_valid, 'i', 0),
     HIST_PACKET(image, 'i', 0),
     HIST_PACKET(camera_sd, 'f', 3),
+    {"ftc_hist", "pf_rng", offsetof(ftc_hist, pf.rng), sizeof(((ftc_hist *)0)->pf.rng), 'u',
+     {FTC_STREAM_WORDS, 0}},
+    {"ftc_hist", "pf_ess", offsetof(ftc_hist, pf.ess), sizeof(double), 'f', {0, 0}},
+    {"ftc_hist", "pf_resamples", offsetof(ftc_hist, pf.resamples), sizeof(int64_t), 'i',
+     {0, 0}},
     FIELD(ftc_particle, x, 'f', FTC_STATE_DIM, 0),
     FIELD(ftc_particle, logw, 'f', 0, 0),
     FIELD(ftc_pf_state, rng, 'u', FTC_STREAM_WORDS, 0),

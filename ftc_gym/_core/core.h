@@ -279,14 +279,6 @@ typedef struct ftc_ekf {
     int64_t recovered;
 } ftc_ekf;
 
-/* One filter step in a robot's history (history.c): the estimate before the step and
- * the step's packet (with a late fix put in the step that holds its capture). Robot i's
- * ring is history[i * fp->history .. + fp->history). */
-typedef struct ftc_hist {
-    double mean[FTC_STATE_DIM];
-    double cov[FTC_STATE_DIM][FTC_STATE_DIM];
-    ftc_packet packet;
-} ftc_hist;
 
 /* One particle of a particle filter: a state and its log weight (pf.c). Robot i's
  * particles are particles[i * fp->particles .. + fp->particles). */
@@ -301,6 +293,19 @@ typedef struct ftc_pf_state {
     double ess;                      /* effective sample size after the last update */
     int64_t resamples;               /* resamplings since the reset */
 } ftc_pf_state;
+
+/* One filter step in a robot's history (history.c): the estimate before the step and
+ * the step's packet (with a late fix put in the step that holds its capture). Robot i's
+ * ring is history[i * fp->history .. + fp->history); a particle filter's particles
+ * before each step are in a second array, slot s of robot i at
+ * history_particles[(i * fp->history + s) * fp->particles ..). */
+typedef struct ftc_hist {
+    double mean[FTC_STATE_DIM];
+    double cov[FTC_STATE_DIM][FTC_STATE_DIM];
+    ftc_packet packet;
+    ftc_pf_state pf;  /* the particle filter's own state before the step (its particles:
+                         the ring's particle array beside this one) */
+} ftc_hist;
 
 /* --- scoring (score.c): the only layer that sees truth and estimate ----------------- */
 
@@ -462,6 +467,7 @@ typedef struct ftc_pipeline {
     ftc_pf_state *pf;                       /* the PF's (n), else NULL */
     ftc_hist *history;                      /* latency compensation's rings (n x
                                                fp->history), else NULL */
+    ftc_particle *history_particles;        /* the PF's particles in them, else NULL */
     const ftc_feature_params *feature_params;
     const ftc_path_point *feature_path;
     ftc_score *score;
@@ -500,7 +506,8 @@ void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_poin
  * Knows neither the truth, the path nor the task. */
 int64_t ftc_filter_step(const ftc_filter_params *fp, const ftc_image *images,
                         const ftc_packet *packets, ftc_ekf *ekf, ftc_particle *particles,
-                        ftc_pf_state *pf, ftc_hist *history, int64_t n, int64_t threads);
+                        ftc_pf_state *pf, ftc_hist *history, ftc_particle *history_particles,
+                        int64_t n, int64_t threads);
 
 /* Start the filters of robots rows[j] (j < k) at mean0[j] (6) with covariance cov0[j]
  * (36, row-major); their other fields are cleared. The PF draws its particles from its
@@ -513,7 +520,7 @@ void ftc_filter_reset(const ftc_filter_params *fp, const int64_t *rows, int64_t 
  * unless the PF). */
 void ftc_estimator_step(const ftc_filter_params *fp, const ftc_image *images,
                         const ftc_packet *pk, ftc_ekf *f, ftc_particle *particles,
-                        ftc_pf_state *pf, ftc_hist *hist);
+                        ftc_pf_state *pf, ftc_hist *hist, ftc_particle *hist_particles);
 void ftc_estimator_reset(const ftc_filter_params *fp, ftc_ekf *f,
                          const double mean[FTC_STATE_DIM], const double *cov,
                          ftc_particle *particles, ftc_pf_state *pf);
@@ -549,9 +556,12 @@ void ftc_ekf_step(const ftc_filter_params *fp, const ftc_image *images, const ft
  * in the remembered step that holds its capture and run the steps since again
  * (f->replayed, f->late), or drop it when older than the ring or than a fix already
  * received (f->stale); then remember this step and run it. hist: the robot's ring of
- * fp->history entries. The EKF and the UKF (their state is mean and covariance). */
+ * fp->history entries; the PF's particles and stream are remembered too
+ * (hist_particles: its fp->history x fp->particles), so its replay draws as it would
+ * have. */
 void ftc_compensated_step(const ftc_filter_params *fp, const ftc_image *images,
-                          const ftc_packet *pk, ftc_ekf *f, ftc_hist *hist);
+                          const ftc_packet *pk, ftc_ekf *f, ftc_particle *particles,
+                          ftc_pf_state *pf, ftc_hist *hist, ftc_particle *hist_particles);
 
 /* Recovery (recovery.c), after a step of any estimator: a fix that failed the gate
  * extends the robot's run of gated fixes when its pose innovation (fix minus estimate)

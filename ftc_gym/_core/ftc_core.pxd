@@ -161,6 +161,7 @@ cdef extern from "core.h" nogil:
         ftc_particle *particles
         ftc_pf_state *pf
         ftc_hist *history
+        ftc_particle *history_particles
         const ftc_feature_params *feature_params
         const ftc_path_point *feature_path
         ftc_score *score
@@ -182,7 +183,8 @@ cdef extern from "core.h" nogil:
                                 double *ct)
     int64_t ftc_filter_step(const ftc_filter_params *fp, const ftc_image *images,
                             const ftc_packet *packets, ftc_ekf *ekf, ftc_particle *particles,
-                            ftc_pf_state *pf, ftc_hist *history, int64_t n, int64_t threads)
+                            ftc_pf_state *pf, ftc_hist *history,
+                            ftc_particle *history_particles, int64_t n, int64_t threads)
     void ftc_filter_reset(const ftc_filter_params *fp, const int64_t *rows, int64_t k,
                           const double *mean0, const double *cov0, ftc_ekf *ekf,
                           ftc_particle *particles, ftc_pf_state *pf)

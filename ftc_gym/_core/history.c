@@ -8,8 +8,9 @@
  * capture by the odometry since), and Pedro Pathing's FusionLocalizer replays forward
  * from the capture (todays-robots.md, section 3). A fix older
  * than the ring, or captured before the newest fix already received, is dropped and
- * counted (ftc_ekf.stale). For any estimator whose whole state is its mean and
- * covariance: the EKF and the UKF. */
+ * counted (ftc_ekf.stale). Any built-in estimator: the particle filter's particles and
+ * random stream are remembered with each step, so its replay is the run it would have
+ * had with the fix on time. */
 #include <math.h>
 #include <string.h>
 
@@ -18,33 +19,62 @@
 /* Times are whole truth steps (>= 0.1 ms apart): this tolerance only absorbs rounding. */
 #define TIME_TOL 1e-7
 
-/* The ring's k-th oldest entry of robot f (0 <= k < f->hist_count). */
-static inline ftc_hist *entry(const ftc_filter_params *fp, ftc_hist *h, const ftc_ekf *f,
-                              int64_t k) {
-    return &h[(f->hist_head + k) % fp->history];
+/* A robot's ring and what it remembers: its steps, and a particle filter's particles
+ * and own state (NULL for the others). */
+typedef struct ring {
+    ftc_hist *h;
+    ftc_particle *hp;   /* the ring's particles: fp->history x fp->particles */
+    ftc_particle *pts;  /* the filter's particles now */
+    ftc_pf_state *pf;   /* its own state now */
+} ring;
+
+/* The slot of the ring's k-th oldest entry of robot f (0 <= k < f->hist_count). */
+static inline int64_t slot_of(const ftc_filter_params *fp, const ftc_ekf *f, int64_t k) {
+    return (f->hist_head + k) % fp->history;
 }
 
-/* Append the step about to run: the estimate before it and its packet. */
-static void remember(const ftc_filter_params *fp, ftc_hist *h, ftc_ekf *f,
-                     const ftc_packet *pk) {
-    ftc_hist *e;
-    if (f->hist_count < fp->history) {
-        e = entry(fp, h, f, f->hist_count);
-        f->hist_count++;
-    } else {
-        e = &h[f->hist_head];
-        f->hist_head = (f->hist_head + 1) % fp->history;
-    }
+/* Store the filter's state now in slot s: the estimate, and the PF's particles and own
+ * state. */
+static void save(const ftc_filter_params *fp, const ring *r, const ftc_ekf *f, int64_t s) {
+    ftc_hist *e = &r->h[s];
     memcpy(e->mean, f->mean, sizeof(e->mean));
     memcpy(e->cov, f->cov, sizeof(e->cov));
-    e->packet = *pk;
+    if (r->pts == NULL) return;
+    memcpy(&r->hp[s * fp->particles], r->pts, sizeof(ftc_particle) * (size_t)fp->particles);
+    e->pf = *r->pf;
+}
+
+/* Put the filter back to slot s's state. */
+static void restore(const ftc_filter_params *fp, const ring *r, ftc_ekf *f, int64_t s) {
+    const ftc_hist *e = &r->h[s];
+    memcpy(f->mean, e->mean, sizeof(f->mean));
+    memcpy(f->cov, e->cov, sizeof(f->cov));
+    if (r->pts == NULL) return;
+    memcpy(r->pts, &r->hp[s * fp->particles], sizeof(ftc_particle) * (size_t)fp->particles);
+    *r->pf = e->pf;
+}
+
+/* Append the step about to run: the filter's state before it and its packet. */
+static void remember(const ftc_filter_params *fp, const ring *r, ftc_ekf *f,
+                     const ftc_packet *pk) {
+    int64_t s;
+    if (f->hist_count < fp->history) {
+        s = slot_of(fp, f, f->hist_count);
+        f->hist_count++;
+    } else {
+        s = f->hist_head;
+        f->hist_head = (f->hist_head + 1) % fp->history;
+    }
+    save(fp, r, f, s);
+    r->h[s].packet = *pk;
 }
 
 /* The ring's entry whose step holds capture time c ((t - period, t]), or -1. */
-static int64_t step_of(const ftc_filter_params *fp, ftc_hist *h, const ftc_ekf *f, double c) {
+static int64_t step_of(const ftc_filter_params *fp, const ftc_hist *h, const ftc_ekf *f,
+                       double c) {
     const double period = fp->dt * (double)fp->substeps;
     for (int64_t k = f->hist_count - 1; k >= 0; k--) {
-        const double t = entry(fp, h, f, k)->packet.time;
+        const double t = h[slot_of(fp, f, k)].packet.time;
         if (c <= t + TIME_TOL && c > t - period + TIME_TOL) return k;
         if (c > t + TIME_TOL) return -1;
     }
@@ -52,24 +82,20 @@ static int64_t step_of(const ftc_filter_params *fp, ftc_hist *h, const ftc_ekf *
 }
 
 /* Put fix pk in entry k's packet and run steps k.. of the ring again from entry k's
- * estimate. Returns 0, or 1 when the estimate became non-finite (f->bad). */
-static int replay(const ftc_filter_params *fp, const ftc_image *images, ftc_hist *h,
+ * state. Returns 0, or 1 when the estimate became non-finite (f->bad). */
+static int replay(const ftc_filter_params *fp, const ftc_image *images, const ring *r,
                   ftc_ekf *f, int64_t k, const ftc_packet *pk, int64_t *fused, int64_t *gated) {
-    ftc_hist *e = entry(fp, h, f, k);
-    memcpy(e->packet.camera, pk->camera, sizeof(pk->camera));
-    memcpy(e->packet.camera_sd, pk->camera_sd, sizeof(pk->camera_sd));
-    e->packet.camera_time = pk->camera_time;
-    e->packet.camera_valid = 1;
-    e->packet.image = pk->image;
-    memcpy(f->mean, e->mean, sizeof(f->mean));
-    memcpy(f->cov, e->cov, sizeof(f->cov));
+    ftc_packet *e = &r->h[slot_of(fp, f, k)].packet;
+    memcpy(e->camera, pk->camera, sizeof(pk->camera));
+    memcpy(e->camera_sd, pk->camera_sd, sizeof(pk->camera_sd));
+    e->camera_time = pk->camera_time;
+    e->camera_valid = 1;
+    e->image = pk->image;
+    restore(fp, r, f, slot_of(fp, f, k));
     for (int64_t j = k; j < f->hist_count; j++) {
-        e = entry(fp, h, f, j);
-        if (j > k) {
-            memcpy(e->mean, f->mean, sizeof(e->mean));
-            memcpy(e->cov, f->cov, sizeof(e->cov));
-        }
-        ftc_estimator_step(fp, images, &e->packet, f, NULL, NULL, NULL);
+        const int64_t s = slot_of(fp, f, j);
+        if (j > k) save(fp, r, f, s);
+        ftc_estimator_step(fp, images, &r->h[s].packet, f, r->pts, r->pf, NULL, NULL);
         if (f->bad) return 1;
         if (j == k) {
             *fused = f->fused;
@@ -81,7 +107,9 @@ static int replay(const ftc_filter_params *fp, const ftc_image *images, ftc_hist
 }
 
 void ftc_compensated_step(const ftc_filter_params *fp, const ftc_image *images,
-                          const ftc_packet *pk, ftc_ekf *f, ftc_hist *h) {
+                          const ftc_packet *pk, ftc_ekf *f, ftc_particle *particles,
+                          ftc_pf_state *pf, ftc_hist *hist, ftc_particle *hist_particles) {
+    const ring rg = {hist, hist_particles, particles, pf}, *r = &rg;
     const double period = fp->dt * (double)fp->substeps;
     const int has_fix = pk->camera_valid != 0;
     const int late = has_fix && pk->camera_time <= pk->time - period + TIME_TOL;
@@ -98,13 +126,13 @@ void ftc_compensated_step(const ftc_filter_params *fp, const ftc_image *images,
         now.image = -1;
     }
     if (late && !stale) {
-        const int64_t k = step_of(fp, h, f, pk->camera_time);
+        const int64_t k = step_of(fp, hist, f, pk->camera_time);
         if (k < 0) stale = 1; /* older than the ring */
-        else if (replay(fp, images, h, f, k, pk, &fused, &gated)) return;
+        else if (replay(fp, images, r, f, k, pk, &fused, &gated)) return;
     }
     if (has_fix && !stale) f->last_capture = pk->camera_time;
-    remember(fp, h, f, &now);
-    ftc_estimator_step(fp, images, &now, f, NULL, NULL, NULL);
+    remember(fp, r, f, &now);
+    ftc_estimator_step(fp, images, &now, f, particles, pf, NULL, NULL);
     if (late && !stale && !f->bad) {
         f->fused = fused;
         f->gated = gated;

@@ -63,7 +63,10 @@ class CoreEstimator(Threaded):
     :data:`~ftc_gym.core.PARTICLE_DTYPE`) and ``pf`` (``(N,)``
     :data:`~ftc_gym.core.PF_STATE_DTYPE`: its random streams, ESS and resampling count).
     With ``FilterConfig(latency_compensation=True)``, ``history`` (``(N * steps,)``
-    :data:`~ftc_gym.core.HISTORY_DTYPE`) holds each robot's ring of past steps.
+    :data:`~ftc_gym.core.HISTORY_DTYPE`) holds each robot's ring of past steps, and for
+    the particle filter ``history_particles`` (``(N * steps * particles,)``) its
+    particles at each (56 bytes per particle per step: 4.3 MB per robot at 512 particles
+    and 1.5 s).
     """
 
     def __init__(
@@ -98,16 +101,27 @@ class CoreEstimator(Threaded):
             self.particles = np.zeros(self.num_robots * m, dtype=PARTICLE_DTYPE)
             self.pf = np.zeros(self.num_robots, dtype=PF_STATE_DTYPE)
         self.history: np.ndarray | None = None
+        self.history_particles: np.ndarray | None = None
         steps = int(self.model.filter_params["history"])
         if steps:
             self.history = np.zeros(self.num_robots * steps, dtype=HISTORY_DTYPE)
+            if kind == "pf":
+                m = self.filter_config.particles
+                self.history_particles = np.zeros(self.num_robots * steps * m, PARTICLE_DTYPE)
         self._threads = 1
         self._bind(np.zeros(self.num_robots, dtype=PACKET_DTYPE))
 
     def _bind(self, packets: np.ndarray) -> None:
         m = self.model
         self._filter = _ftc_core.Filter(
-            m.filter_params, m.images, packets, self.ekf, self.particles, self.pf, self.history
+            m.filter_params,
+            m.images,
+            packets,
+            self.ekf,
+            self.particles,
+            self.pf,
+            self.history,
+            self.history_particles,
         )
         self._filter.threads = self._threads
         self._packets = packets
