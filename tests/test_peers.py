@@ -6,6 +6,7 @@ from __future__ import annotations
 import functools
 import importlib.util
 import sys
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -35,10 +36,10 @@ needs_wpimath = pytest.mark.skipif(
 )
 
 
-def _drive(estimators: list, steps: int, n: int = 8, seed: int = 5):
+def _drive(estimators: list, steps: int, n: int = 8, seed: int = 5, config: Any = None):
     """Yield after each step of ``n`` robots driving about (readings dropped now and
     then), each estimator stepped on the same packets."""
-    sim = simulator(EnvConfig(), n, seed)
+    sim = simulator(EnvConfig() if config is None else config, n, seed)
     cov0 = np.tile(np.eye(6) * 1e-4, (n, 1, 1))
     for e in estimators:
         e.reset(np.arange(n), sim.robots["state"].copy(), cov0)
@@ -71,6 +72,20 @@ def test_filterpy_ekf_equals_the_c_ekf(mode: str) -> None:
             np.testing.assert_array_equal(getattr(f, name), c.ekf[name], err_msg=name)
         fused += int(f.fused.sum())
     assert (fused > 50) == (mode == "model+odometry+camera")  # the camera was exercised
+
+
+def test_filterpy_ekf_equals_the_c_ekf_on_tags_with_a_mounted_camera() -> None:
+    """A tag fix's own sds as R's camera rows and the camera's mount, as the C EKF."""
+    config = EnvConfig(field="into_the_deep", camera={"mount": (6.0, 2.0, 0.1), "fov_deg": 120})
+    mode = "model+odometry+camera"
+    c = PaperEKF(config, 8, mode, FilterConfig(), readings_float32=False)
+    f = FilterpyEKF(config, 8, localization=mode)
+    fused = 0
+    for _ in _drive([c, f], 300, config=config):
+        scale = max(1.0, float(np.abs(c.mean).max()))
+        np.testing.assert_allclose(f.mean, c.mean, rtol=1e-7, atol=1e-7 * scale)
+        fused += int(f.fused.sum())
+    assert fused > 50
 
 
 def test_filterpy_ekf_is_told_apart_from_a_different_model() -> None:

@@ -64,7 +64,9 @@ def close(name: str, got: np.ndarray, want: np.ndarray, rtol: float) -> None:
     np.testing.assert_allclose(got, want, rtol=rtol, atol=rtol * scale, err_msg=name)
 
 
-def compare_with_numpy(config: EnvConfig, flt: FilterConfig, mode: str, steps: int) -> int:
+def compare_with_numpy(
+    config: EnvConfig, flt: FilterConfig, mode: str, steps: int, rtol: float = 1e-9
+) -> int:
     """Run the C UKF and the numpy one on the same packets (3 robots: at the path's start,
     partly dropped readings, turning on the spot); assert they agree after every step.
     Returns the camera fixes fused."""
@@ -86,13 +88,13 @@ def compare_with_numpy(config: EnvConfig, flt: FilterConfig, mode: str, steps: i
             e = c.ekf[i]
             where = f"step {k} robot {i}"
             assert {key: int(e[key]) for key in counts} == counts, where
-            close(f"mean, {where}", e["mean"], u.x, 1e-9)
-            close(f"cov, {where}", e["cov"], u.P, 1e-9)
+            close(f"mean, {where}", e["mean"], u.x, rtol)
+            close(f"cov, {where}", e["cov"], u.P, rtol)
             r = int(e["rows"])
             if mode not in ("model", "odometry"):
-                close(f"innovation, {where}", e["innovation"][:r], u.y, 1e-9)
-                close(f"innovation_cov, {where}", e["innovation_cov"][:r, :r], u.S, 1e-9)
-                close(f"nis, {where}", e["nis"], u.nis, 1e-9)
+                close(f"innovation, {where}", e["innovation"][:r], u.y, rtol)
+                close(f"innovation_cov, {where}", e["innovation_cov"][:r, :r], u.S, rtol)
+                close(f"nis, {where}", e["nis"], u.nis, rtol)
             fused += counts["fused"]
     return fused
 
@@ -111,6 +113,16 @@ def test_c_ukf_equals_its_numpy_statement_with_the_reference_options() -> None:
     config = EnvConfig(camera=Camera(report="always"))
     flt = FilterConfig(camera_gating="predicted", wrap_innovation=False, period=0.0117)
     assert compare_with_numpy(config, flt, CAMERA, 200) > 50
+
+
+@pytest.mark.parametrize("field", ["decode", "into_the_deep"])
+def test_c_ukf_equals_its_numpy_statement_on_tags_with_a_mounted_camera(field: str) -> None:
+    """Tag fixes carry their own sds (the camera rows of R) and the camera sits 6 in
+    forward, 2 in left, turned 0.1 rad: the numpy statement takes both as the C one does.
+    (A tag fix's heading sd, 0.02 rad against inches of position, leaves S ill-conditioned:
+    the two solves then agree to 1e-7, not 1e-9.)"""
+    config = EnvConfig(field=field, camera=Camera(mount=(6.0, 2.0, 0.1), fov_deg=120.0))
+    assert compare_with_numpy(config, FilterConfig(), CAMERA, 300, rtol=1e-7) > 20
 
 
 def test_c_ukf_equals_its_numpy_statement_from_a_zero_covariance() -> None:

@@ -15,6 +15,7 @@ does. Units: inches, radians, seconds.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -158,13 +159,36 @@ def process_covariance(dt: float, pos_rate: float, vel_var: float, Q: np.ndarray
         Q[3 + i, 3 + i] = vel_var
 
 
-def camera_distance(x: np.ndarray, images: np.ndarray, image: int) -> float:
-    """``d`` of eq. 32: the distance (in) of the pose ``x`` to the centre of ``image`` (a
-    row of ``images``, (K, 4): x1, y1, x2, y2 in); 0 without one (``image`` -1)."""
+def landmark_array(fld: Any) -> np.ndarray:
+    """What the camera localizes on as ``(K, 4)`` rows x1, y1, x2, y2 (in), in the camera's
+    order (``info["camera_image"]`` indexes them): the field's wall images, or on a field
+    with AprilTags each tag with a field pose as the point (x, y, x, y) of its centre."""
+    tags = [t for t in fld.tags if t.localizes]
+    if not tags:
+        return fld.images_array
+    return np.array([[t.position[0], t.position[1]] * 2 for t in tags], dtype=np.float64)
+
+
+def camera_position(x: np.ndarray, mount: Any = (0.0, 0.0, 0.0)) -> tuple[float, float]:
+    """The camera's position (in) on the robot at pose ``x``, mounted at ``mount``
+    (forward, left in, yaw rad; ``Camera.mount``): the robot's own without a mount."""
+    if not any(mount):
+        return float(x[0]), float(x[1])
+    c, s = math.cos(x[2]), math.sin(x[2])
+    return x[0] + c * mount[0] - s * mount[1], x[1] + s * mount[0] + c * mount[1]
+
+
+def camera_distance(
+    x: np.ndarray, images: np.ndarray, image: int, mount: Any = (0.0, 0.0, 0.0)
+) -> float:
+    """``d`` of eq. 32: the distance (in) of the camera of pose ``x`` (at ``mount``) to the
+    centre of ``image`` (a row of ``images``, (K, 4): x1, y1, x2, y2 in); 0 without one
+    (``image`` -1)."""
     if image < 0:
         return 0.0
     x1, y1, x2, y2 = images[image]
-    return math.hypot(x[0] - 0.5 * (x1 + x2), x[1] - 0.5 * (y1 + y2))
+    cx, cy = camera_position(x, mount)
+    return math.hypot(cx - 0.5 * (x1 + x2), cy - 0.5 * (y1 + y2))
 
 
 def measurement_covariance(
@@ -186,16 +210,27 @@ def measurement_covariance(
 
 
 def filter_measurement_covariance(
-    z: np.ndarray, x: np.ndarray, image: int, images: np.ndarray, flt: FilterConfig
+    z: np.ndarray,
+    x: np.ndarray,
+    image: int,
+    images: np.ndarray,
+    flt: FilterConfig,
+    sd: Any = None,
+    mount: Any = (0.0, 0.0, 0.0),
 ) -> np.ndarray:
-    """R of eq. 32 (6 x 6) with ``flt``'s slopes and floors: the camera rows with ``d`` the
-    distance (in) of the pose ``x`` to the centre of ``image`` (:func:`camera_distance`;
-    0 without one), the encoder rows from the readings ``z[3:]``."""
-    d = camera_distance(x, images, image)
+    """R (6 x 6) with ``flt``'s slopes and floors: the camera rows the fix's own reported
+    sds squared when it has them (``sd``: the packet's ``camera_sd``, > 0 for an AprilTag
+    fix), else eq. 32 with ``d`` the distance (in) of the camera of pose ``x`` (at
+    ``mount``) to the centre of ``image`` (:func:`camera_distance`; 0 without one); the
+    encoder rows from the readings ``z[3:]``."""
+    d = camera_distance(x, images, image, mount)
     R = np.zeros((6, 6))
     measurement_covariance(
         z, d, flt.encoder_slope, flt.encoder_floor, flt.camera_slope, flt.camera_floor, R
     )
+    if sd is not None and sd[0] > 0.0:
+        for i in range(3):
+            R[i, i] = sd[i] * sd[i]
     return R
 
 

@@ -70,8 +70,10 @@ class PaperModel:
         self.M = np.ascontiguousarray(wheel_matrix(config.geometry))  # eq. 23
         self.E = np.ascontiguousarray(encoder_matrix(config.geometry))  # eq. 30
         self.E_inv = np.linalg.inv(self.E)
-        self.images = config.field.images_array  # (K, 4): x1, y1, x2, y2 (in)
+        self.images = models.landmark_array(config.field)  # (K, 4): x1, y1, x2, y2 (in)
         self.half_fov = config.camera.half_fov  # rad
+        self.mount = config.camera.mount  # the camera on the robot: forward, left in, yaw
+        self.sd = np.zeros(3)  # the last packet's fix's reported sds (camera_sd)
         self.Q = np.zeros((6, 6))
         models.process_covariance(self.dt, fc.position_var_rate, fc.velocity_var, self.Q)
         self.H = np.zeros((6, 6))
@@ -96,9 +98,12 @@ class PaperModel:
         return out
 
     def R(self, z: np.ndarray, image: int, x: np.ndarray) -> np.ndarray:
-        """R of eq. 32: camera rows from the distance (in) of ``x`` to ``image``'s centre
-        (0 without an image), encoder rows from the readings ``z[3:]``."""
-        return models.filter_measurement_covariance(z, x, image, self.images, self.fc)
+        """R: camera rows the fix's reported sds squared (an AprilTag fix), else eq. 32 from
+        the distance (in) of ``x``'s camera to ``image``'s centre (0 without an image);
+        encoder rows from the readings ``z[3:]``."""
+        return models.filter_measurement_covariance(
+            z, x, image, self.images, self.fc, self.sd, self.mount
+        )
 
     def readings(self, packet: np.void, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, int]:
         """The packet's ``z`` (camera, encoders), the rows to fuse (``(6,)`` bool), the
@@ -106,6 +111,7 @@ class PaperModel:
         (:func:`~ftc_gym.estimation.models.measurement`; ``x``: the predicted pose, for
         ``camera_gating="predicted"``)."""
         fuses_camera = self.mode == MODEL_ODOMETRY_CAMERA
+        self.sd = np.array(packet["camera_sd"], dtype=np.float64)
         image = models.camera_image(
             packet, fuses_camera, self.fc.camera_gating, x, self.images, self.half_fov
         )

@@ -181,8 +181,10 @@ class UnscentedFilter:
         self.dt = period / self.substeps  # s per prediction sub-step
         self.M = np.ascontiguousarray(wheel_matrix(config.geometry))  # eq. 23
         self.E = np.ascontiguousarray(encoder_matrix(config.geometry))  # eq. 30
-        self.images = config.field.images_array  # (K, 4): x1, y1, x2, y2 (in)
+        self.images = models.landmark_array(config.field)  # (K, 4): x1, y1, x2, y2 (in)
         self.half_fov = config.camera.half_fov  # rad
+        self.mount = config.camera.mount  # the camera on the robot: forward, left in, yaw
+        self.sd = np.zeros(3)  # the step's fix's reported sds (packet camera_sd)
         self.Q = np.zeros((N, N))
         models.process_covariance(self.dt, flt.position_var_rate, flt.velocity_var, self.Q)
         self.w = sigma_weights(N, flt.ukf_alpha, flt.ukf_beta, flt.ukf_kappa)
@@ -228,6 +230,7 @@ class UnscentedFilter:
         ``gated`` counts. Raises ``numpy.linalg.LinAlgError`` when P or S is not positive
         (semi-)definite."""
         self.predict(np.array(packet["wheels"], dtype=np.float64))
+        self.sd = np.array(packet["camera_sd"], dtype=np.float64)
         z, mask, image, rejected = self.measurement(packet)
         rows, gated = 0, 0
         if self.mode == "odometry":
@@ -298,9 +301,12 @@ class UnscentedFilter:
         return float(y @ np.linalg.solve(S, y)) <= self.gate_threshold
 
     def measurement_covariance(self, z: np.ndarray, image: int) -> np.ndarray:
-        """R of eq. 32: the camera rows with d the predicted pose's distance to the centre
-        of ``image`` (in; 0 without one), the encoder rows from the readings."""
-        return models.filter_measurement_covariance(z, self.x, image, self.images, self.flt)
+        """R: the camera rows the fix's reported sds squared (an AprilTag fix), else eq. 32
+        with d the predicted camera's distance to the centre of ``image`` (in; 0 without
+        one); the encoder rows from the readings."""
+        return models.filter_measurement_covariance(
+            z, self.x, image, self.images, self.flt, self.sd, self.mount
+        )
 
     def odometry_velocity(self, z: np.ndarray) -> None:
         """Mode odometry (:mod:`ftc_gym.estimation.modes`): ``v = E^-1 z_enc``,
