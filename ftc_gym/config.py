@@ -641,9 +641,7 @@ class EnvConfig:
                 f"holds that many), got {len(self.field.obstacles)}"
             )
         if self.randomization.latency is not None:
-            high = self.randomization.latency[1]
-            _check_camera_timing(dataclasses.replace(self.camera, latency=0.0), self.timing)
-            most = MAX_LATENCY_PERIODS * self.timing.control_period
+            high, most = self.randomization.latency[1], max_latency(self.timing)
             if high > most * (1 + 1e-12):
                 raise ValueError(
                     f"Randomization.latency[1] must be at most {most:g} s "
@@ -716,7 +714,7 @@ def _check_camera_timing(camera: Camera, timing: Timing) -> None:
             f"Camera.rate must be in (0, {1.0 / timing.dt:g}] Hz (at most one frame per truth "
             f"step of Timing.dt = {timing.dt:g} s), got {camera.rate!r}"
         )
-    most = MAX_LATENCY_PERIODS * timing.control_period
+    most = max_latency(timing)
     ticks = round(camera.latency / timing.dt)
     whole = abs(ticks * timing.dt - camera.latency) <= 1e-9 * max(1.0, camera.latency)
     if camera.latency > most * (1 + 1e-12) or not whole:
@@ -724,6 +722,11 @@ def _check_camera_timing(camera: Camera, timing: Timing) -> None:
             f"Camera.latency must be a whole number of {timing.dt:g} s truth steps in "
             f"[0, {most:g}] s ({MAX_LATENCY_PERIODS} control periods), got {camera.latency!r}"
         )
+
+
+def max_latency(timing: Timing) -> float:
+    """The longest camera latency (s): :data:`MAX_LATENCY_PERIODS` control periods."""
+    return MAX_LATENCY_PERIODS * timing.control_period
 
 
 def latency_ticks(camera: Camera, timing: Timing) -> int:

@@ -61,7 +61,7 @@ import numpy as np
 from ftc_gym import _ftc_core
 from ftc_gym.config import Camera, EnvConfig, FilterConfig, latency_ticks
 from ftc_gym.estimation.metrics import ACC_DIM
-from ftc_gym.estimation.models import measurement_jacobian, process_covariance
+from ftc_gym.estimation.models import landmark_array, measurement_jacobian, process_covariance
 from ftc_gym.estimation.modes import mode_id
 from ftc_gym.field import CircleObstacle, Field
 from ftc_gym.kinematics import encoder_matrix, wheel_matrix
@@ -448,16 +448,11 @@ def landmarks(fld: Field) -> np.ndarray:
     """What the camera localizes on, as the C core's ``ftc_image`` array: the field's
     AprilTags with a field pose when it has tags (centre, normal, size), else its wall
     images (segments)."""
-    tags = [t for t in fld.tags if t.localizes]
-    if not tags:
-        imgs = fld.images_array
-        out = np.zeros(imgs.shape[0], dtype=IMAGE_DTYPE)
-        out["x1"], out["y1"], out["x2"], out["y2"] = imgs.T
-        return out
-    out = np.zeros(len(tags), dtype=IMAGE_DTYPE)
-    for k, t in enumerate(tags):
-        x, y, z = t.position
-        out[k]["x1"], out[k]["y1"], out[k]["x2"], out[k]["y2"], out[k]["z"] = x, y, x, y, z
+    rows = landmark_array(fld)
+    out = np.zeros(rows.shape[0], dtype=IMAGE_DTYPE)
+    out["x1"], out["y1"], out["x2"], out["y2"] = rows.T
+    for k, t in enumerate(fld.landmark_tags):
+        out[k]["z"] = t.position[2]
         out[k]["nx"], out[k]["ny"], out[k]["nz"] = t.normal
         out[k]["size"] = t.size
     return out
@@ -466,7 +461,7 @@ def landmarks(fld: Field) -> np.ndarray:
 def _tag_camera(p: np.ndarray, c: EnvConfig) -> None:
     """The AprilTag camera's params (ftc_gym.config.Camera): used on a field with tags."""
     cam = c.camera
-    p["tag_camera"] = 1 if any(t.localizes for t in c.field.tags) else 0
+    p["tag_camera"] = 1 if c.field.landmark_tags else 0
     p["camera_height"] = cam.height
     p["camera_pitch"] = cam.pitch
     p["half_vfov"] = math.radians(cam.vfov_deg) / 2.0
@@ -480,7 +475,7 @@ def occludes(c: EnvConfig) -> bool:
     (``Camera.occlusion``; None: on a field with tags)."""
     if c.camera.occlusion is not None:
         return c.camera.occlusion
-    return any(t.localizes for t in c.field.tags)
+    return bool(c.field.landmark_tags)
 
 
 def _obstacles(p: np.ndarray, fld: Field, on: bool) -> None:

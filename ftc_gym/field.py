@@ -185,6 +185,12 @@ class Field:
         return (self.xmin, self.xmax, self.ymin, self.ymax)
 
     @property
+    def landmark_tags(self) -> tuple[AprilTag, ...]:
+        """The tags the camera localizes on (those with a field pose), in the camera's
+        order; when there are any, the camera sees them instead of the wall images."""
+        return tuple(t for t in self.tags if t.localizes)
+
+    @property
     def images_array(self) -> np.ndarray:
         """Images as a read-only ``(K, 4)`` float64 array of ``[x1, y1, x2, y2]`` (inches)."""
         return self._images_array

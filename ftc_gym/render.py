@@ -57,11 +57,10 @@ def landmark_segments(f: Field) -> list[tuple[tuple[float, float], tuple[float, 
     them (``info["camera_image"]``): the field's wall images, or, on a field with
     AprilTags, each tag with a field pose as a 4 in (or its size, if larger) bar across
     its face."""
-    tags = [t for t in f.tags if t.localizes]
-    if not tags:
+    if not f.landmark_tags:
         return [(im.p1, im.p2, im.name) for im in f.images]
     out = []
-    for t in tags:
+    for t in f.landmark_tags:
         n = t.normal
         h = math.hypot(n[0], n[1]) or 1.0
         tx, ty, half = -n[1] / h, n[0] / h, max(t.size, 4.0) / 2.0

@@ -163,7 +163,7 @@ def landmark_array(fld: Any) -> np.ndarray:
     """What the camera localizes on as ``(K, 4)`` rows x1, y1, x2, y2 (in), in the camera's
     order (``info["camera_image"]`` indexes them): the field's wall images, or on a field
     with AprilTags each tag with a field pose as the point (x, y, x, y) of its centre."""
-    tags = [t for t in fld.tags if t.localizes]
+    tags = fld.landmark_tags
     if not tags:
         return fld.images_array
     return np.array([[t.position[0], t.position[1]] * 2 for t in tags], dtype=np.float64)
