@@ -131,7 +131,11 @@ def from_dict(cls: type, value: dict[str, Any], name: str) -> Any:
     unknown = [k for k in value if k not in known]
     if unknown:
         hints = []
+        terms = getattr(cls, "TEAM_TERMS", {})
         for k in unknown:
+            if k in terms:
+                hints.append(f"{k!r} ({terms[k]})")
+                continue
             close = difflib.get_close_matches(str(k), known, n=1)
             hints.append(f"{k!r}" + (f" (did you mean {close[0]!r}?)" if close else ""))
         raise ValueError(f"{name}: unknown key(s) {', '.join(hints)}; accepted: {known}")

@@ -892,6 +892,120 @@ def run_camera_study(args: argparse.Namespace) -> int:
     return 0
 
 
+# -- replay and record -----------------------------------------------------------------------
+def add_replay(sub: Any) -> None:
+    """``ftc-gym replay``: an estimator over a recorded log, its estimates and figure."""
+    from ftc_gym.estimation.modes import MODES
+
+    r = sub.add_parser(
+        "replay",
+        help="run an estimator over a log (the format's CSV/Parquet, or a Road Runner .log)",
+    )
+    r.add_argument("log", help="the log: .csv / .parquet (sidecar .json beside it) or .log")
+    r.add_argument("--out", required=True, help="output folder")
+    r.add_argument("--estimator", default="ekf", choices=ESTIMATOR_NAMES, help="(ekf)")
+    r.add_argument("--filter-config", default=None, help="a FilterConfig JSON file or preset name")
+    r.add_argument("--localization", default=MODES[-1], choices=MODES, help=f"({MODES[-1]})")
+    r.add_argument(
+        "--geometry",
+        default=None,
+        help="the robot, replacing the log's: a JSON file or text of RobotGeometry fields "
+        "or of track_width, wheelbase, wheel_diameter, par0_y, par1_y, perp_x (in)",
+    )
+    r.add_argument("--field", default=None, help="the field preset the camera saw")
+    r.add_argument(
+        "--index",
+        type=_positive_int("--index", 0),
+        default=0,
+        help="which log of a Road Runner file holding several (0)",
+    )
+    r.add_argument("--seed", type=_positive_int("--seed", 0), default=0, help="the PF's (0)")
+    r.add_argument("--wpilog", action="store_true", help="also write replay.wpilog")
+    r.add_argument("--no-figure", action="store_true", help="no replay.png")
+    r.set_defaults(run=run_replay)
+
+
+def run_replay(args: argparse.Namespace) -> int:
+    """Run ``ftc-gym replay``; print what went where."""
+    from ftc_gym.replay.commands import replay_to_folder
+    from ftc_gym.replay.sources import geometry_of, load_log
+
+    try:
+        check_folder(args.out, "--out")
+        geometry = None if args.geometry is None else geometry_of(args.geometry)
+        log = load_log(args.log, geometry=geometry, field=args.field, index=args.index)
+        res, folder = replay_to_folder(
+            log,
+            args.out,
+            source=str(args.log),
+            wpilog=args.wpilog,
+            figure=not args.no_figure,
+            estimator=args.estimator,
+            filter_config=args.filter_config,
+            localization=args.localization,
+            seed=args.seed,
+        )
+    except (ValueError, ImportError) as exc:
+        return _fail("replay", exc)
+    gaps = f", {len(res.gaps)} gap(s)" if res.gaps else ""
+    rmse = "" if res.metrics is None else f"; position RMSE {res.metrics['rmse_xy']:.3f} in"
+    print(
+        f"replayed {len(res.t)} packets ({res.t[-1]:.2f} s{gaps}) with the {res.estimator}"
+        f"{rmse}; wrote {folder}"
+    )
+    return 0
+
+
+def add_record(sub: Any) -> None:
+    """``ftc-gym record``: simulated episodes written as logs, truth included."""
+    from ftc_gym.estimation.modes import MODES
+
+    r = sub.add_parser("record", help="write simulated episodes in the log format")
+    r.add_argument("--episodes", type=_positive_int("--episodes", 1), default=1, help="(1)")
+    r.add_argument(
+        "--seed", type=_positive_int("--seed", 0), default=0, help="episode k uses seed + k (0)"
+    )
+    r.add_argument("--out", required=True, help="output folder")
+    r.add_argument(
+        "--env",
+        nargs="+",
+        default=None,
+        metavar="KEY=VALUE",
+        help=f"gymnasium.make keywords: {_ENV_KWARGS_FORMS}",
+    )
+    r.add_argument("--localization", default=MODES[-1], choices=MODES, help=f"({MODES[-1]})")
+    r.add_argument("--estimator", default="ekf", choices=ESTIMATOR_NAMES, help="(ekf)")
+    r.add_argument(
+        "--wpilog",
+        action="store_true",
+        help="also write each episode's truth, online estimate and fixes as .wpilog",
+    )
+    r.add_argument("--no-progress", action="store_true", help="no progress bar")
+    r.set_defaults(run=run_record)
+
+
+def run_record(args: argparse.Namespace) -> int:
+    """Run ``ftc-gym record``; print where the episodes went."""
+    from ftc_gym.replay.commands import record_to_folder
+
+    try:
+        check_folder(args.out, "--out")
+        written = record_to_folder(
+            args.out,
+            args.episodes,
+            args.seed,
+            parse_env_kwargs(args.env, "--env"),
+            localization=args.localization,
+            estimator=args.estimator,
+            wpilog=args.wpilog,
+            progress=not args.no_progress,
+        )
+    except (ValueError, TypeError, ImportError) as exc:
+        return _fail("record", exc)
+    print(f"wrote {len(written)} episode(s) to {FsPath(args.out).resolve()}")
+    return 0
+
+
 COMMANDS = (
     add_reproduce,
     add_reference_check,
@@ -901,6 +1015,8 @@ COMMANDS = (
     add_compare_estimators,
     add_tune,
     add_camera_study,
+    add_replay,
+    add_record,
 )
 
 

@@ -13,7 +13,7 @@ import math
 import os
 import pathlib
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -74,10 +74,21 @@ def _nonnegative(obj: Any, cls: str, *names: str, high: float = 1e6, unit: str =
 class RobotGeometry:
     """Drivetrain geometry (paper Figure 5), inches; wheel speed limit in rad/s.
 
-    ``L``: centre horizontal axis to a wheel centre; ``l``: centre vertical axis to a
-    wheel centre; ``r``: mecanum wheel radius; ``W``: a vertical dead wheel to the centre
-    vertical axis; ``D``: the horizontal dead wheel to the centre horizontal axis;
-    ``length``/``width``: the footprint drawn by the renderer.
+    Body frame: x forward, y left. ``L``: centre horizontal axis to a wheel centre (half
+    the wheelbase, the front-back wheel distance); ``l``: centre vertical axis to a wheel
+    centre (half the track width, the left-right wheel distance); ``r``: mecanum wheel
+    radius. The dead wheels (pods): ``W`` and ``D`` give the paper's symmetric layout,
+    the vertical pods at y = +-W and the horizontal pod at x = -D (behind the centre);
+    ``pods`` = (left_y, right_y, perp_x) places each pod at its own signed position
+    instead (the first parallel pod at y = left_y, the second at y = right_y, the
+    perpendicular pod at x = perp_x; a parallel pod at y reads xdot - y thetadot, the
+    perpendicular pod at x reads ydot + x thetadot, eq. 30). ``length``/``width``: the
+    footprint drawn by the renderer. :meth:`from_drivetrain` takes the terms teams use
+    (track width, wheelbase, Road Runner's pod offsets).
+
+    Bounds keep every reading finite: ``L``, ``l``, ``r`` in [0.1, 1000] in, pod
+    positions within 100 in of the centre, the two parallel pods at least 0.1 in apart
+    (else the encoders cannot tell a turn from a drive: the heading is unobservable).
     """
 
     L: float = 5.0
@@ -88,11 +99,95 @@ class RobotGeometry:
     max_wheel_speed: float = 30.0
     length: float = 18.0
     width: float = 16.0
+    pods: tuple[float, float, float] | None = None
+
+    #: What teams call a drivetrain's dimensions, and where each lives here (the hints of
+    #: an unknown key).
+    TEAM_TERMS: ClassVar[dict[str, str]] = {
+        "track_width": "the left-right wheel distance is 2 l: give l = track_width / 2, "
+        "or RobotGeometry.from_drivetrain(track_width=...)",
+        "trackwidth": "the left-right wheel distance is 2 l: give l = track width / 2",
+        "wheelbase": "the front-back wheel distance is 2 L: give L = wheelbase / 2, or "
+        "RobotGeometry.from_drivetrain(wheelbase=...)",
+        "wheel_diameter": "give the wheel radius r = wheel_diameter / 2",
+        "par0_y": "the parallel pods' positions: pods=(par0_y, par1_y, perp_x) with "
+        "Road Runner's signs flipped, or RobotGeometry.from_drivetrain(par0_y=...)",
+        "par1_y": "see pods=(left_y, right_y, perp_x) or from_drivetrain(par1_y=...)",
+        "perp_x": "see pods=(left_y, right_y, perp_x) or from_drivetrain(perp_x=...)",
+    }
 
     def __post_init__(self) -> None:
-        _positive(self, "RobotGeometry", "L", "l", "r", "W", "length", "width", high=1e3)
+        _positive(self, "RobotGeometry", "L", "l", "r", high=1e3, low=0.1)
+        _positive(self, "RobotGeometry", "W", "length", "width", high=1e3)
         _nonnegative(self, "RobotGeometry", "D", high=1e3, unit="in")
         _positive(self, "RobotGeometry", "max_wheel_speed", unit="rad/s", high=1e4)
+        if self.pods is not None:
+            object.__setattr__(self, "pods", _check_pods(self.pods, self.W, self.D))
+
+    @property
+    def pod_positions(self) -> tuple[float, float, float]:
+        """(left_y, right_y, perp_x), inches: ``pods``, or (W, -W, -D)."""
+        return self.pods if self.pods is not None else (self.W, -self.W, -self.D)
+
+    @classmethod
+    def from_drivetrain(
+        cls,
+        *,
+        track_width: float = 13.0,
+        wheelbase: float = 10.0,
+        wheel_diameter: float = 2.0,
+        par0_y: float = 2.0,
+        par1_y: float = -2.0,
+        perp_x: float = -1.0,
+        **other: Any,
+    ) -> RobotGeometry:
+        """The geometry in the terms teams use, inches: ``track_width`` (left-right wheel
+        centre distance, 2 l), ``wheelbase`` (front-back, 2 L), ``wheel_diameter`` (2 r),
+        and the dead-wheel pods as Road Runner's ``ThreeDeadWheelLocalizer`` places them
+        (``par0YTicks``, ``par1YTicks``, ``perpXTicks`` times ``inPerTick``), converted to
+        this model's signs: Road Runner's three-wheel twist implies a parallel pod reads
+        xdot + par_y thetadot, so ``left_y = -par0_y`` and ``right_y = -par1_y``; its perp
+        pod reads ydot + perp_x thetadot as here. ``other``: the remaining fields
+        (``max_wheel_speed``, ``length``, ``width``). The defaults are the paper's robot
+        (with its pods given in Road Runner's signs: par0 2, par1 -2, perp -1)."""
+        for name, v in (("track_width", track_width), ("wheelbase", wheelbase)):
+            check_range(f"RobotGeometry.from_drivetrain {name}", v, 0.2, 2e3, unit="in")
+        check_range(
+            "RobotGeometry.from_drivetrain wheel_diameter", wheel_diameter, 0.2, 2e3, unit="in"
+        )
+        return cls(
+            L=wheelbase / 2.0,
+            l=track_width / 2.0,
+            r=wheel_diameter / 2.0,
+            pods=(-float(par0_y), -float(par1_y), float(perp_x)),
+            **other,
+        )
+
+
+#: The farthest a dead-wheel pod may sit from the robot's centre (in).
+MAX_POD_OFFSET = 100.0
+
+
+def _check_pods(pods: Any, w: float, d: float) -> tuple[float, float, float]:
+    """``pods`` as three floats within :data:`MAX_POD_OFFSET`, the parallel ones apart;
+    ``ValueError`` naming what is wrong, or when W or D were changed too."""
+    m = MAX_POD_OFFSET
+    out = check_parts(
+        "RobotGeometry.pods",
+        pods,
+        tuple((what, -m, m, "in") for what in ("left_y", "right_y", "perp_x")),
+    )
+    if abs(out[0] - out[1]) < 0.1:
+        raise ValueError(
+            "RobotGeometry.pods: the parallel pods (left_y, right_y) must be at least 0.1 in "
+            f"apart, or the encoders cannot see a turn; got {out[0]!r} and {out[1]!r}"
+        )
+    if (w, d) != (2.0, 1.0):
+        raise ValueError(
+            "RobotGeometry: give the dead wheels either as W and D (the paper's symmetric "
+            f"layout) or as pods, not both; got W={w!r}, D={d!r} and pods={pods!r}"
+        )
+    return out  # type: ignore[return-value]
 
 
 @dataclass(frozen=True)

@@ -439,6 +439,9 @@ def _prediction(fp: np.ndarray, env: EnvConfig, flt: FilterConfig) -> None:
     dt = period / substeps
     fp["substeps"] = substeps
     fp["dt"] = dt
+    # a fixed period integrates that period whatever the packets say (the reference
+    # code's sweep); the default follows each packet's own time step (a log's loop)
+    fp["packet_time"] = 1 if flt.period is None else 0
     q = np.zeros((6, 6))
     process_covariance(dt, flt.position_var_rate, flt.velocity_var, q)  # eq. 26
     fp["process_cov"] = q

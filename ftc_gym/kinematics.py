@@ -69,9 +69,14 @@ def turn_rate_per_rim_speed(geometry: RobotGeometry) -> float:
 
 
 def encoder_matrix(geometry: RobotGeometry) -> np.ndarray:
-    """The ``(3, 3)`` matrix of paper eq. 30: ``[E_L, E_R, E_a] = E @ [xdot, ydot, thetadot]``."""
-    g = geometry
-    e = np.array([[1.0, 0.0, -g.W], [1.0, 0.0, g.W], [0.0, 1.0, -g.D]], dtype=np.float64)
+    """The ``(3, 3)`` matrix of paper eq. 30: ``[E_L, E_R, E_a] = E @ [xdot, ydot, thetadot]``.
+
+    A parallel pod at signed lateral position y reads ``xdot - y thetadot``, the
+    perpendicular pod at signed forward position x reads ``ydot + x thetadot``
+    (:attr:`~ftc_gym.config.RobotGeometry.pod_positions`; the paper's W, -W, -D).
+    """
+    left, right, perp = geometry.pod_positions
+    e = np.array([[1.0, 0.0, -left], [1.0, 0.0, -right], [0.0, 1.0, perp]], dtype=np.float64)
     e.setflags(write=False)
     return e
 

@@ -72,7 +72,7 @@ def sensor_limits(config: EnvConfig) -> tuple[np.ndarray, np.ndarray]:
     """
     g = config.geometry
     v = g.r * g.max_wheel_speed
-    enc = 10.0 * v * (1.0 + max(g.W, g.D) / (g.L + g.l))
+    enc = 10.0 * v * (1.0 + max(abs(p) for p in g.pod_positions) / (g.L + g.l))
     f = config.field
     sx = f.xmax - f.xmin
     sy = f.ymax - f.ymin

@@ -72,6 +72,7 @@ ADDED_FIELDS: dict[str, tuple[str, ...]] = {
         "recovery_variance",
         "camera_mounted",
         "camera_mount",
+        "packet_time",
     ),
     "ftc_ekf": (
         "gated",
@@ -85,6 +86,7 @@ ADDED_FIELDS: dict[str, tuple[str, ...]] = {
         "run_innovation",
         "run_heading",
         "recovered",
+        "last_time",
     ),
     "ftc_score": ("gated", "nees_inside", "late", "stale", "recoveries"),
     "ftc_image": ("z", "nx", "ny", "nz", "size"),

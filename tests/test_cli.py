@@ -353,6 +353,8 @@ def test_every_option_has_help() -> None:
         "compare-estimators",
         "tune",
         "camera-study",
+        "replay",
+        "record",
     }
     for name, p in parsers.items():
         for action in p._actions:

@@ -623,6 +623,22 @@ cdef class Filter:
             f"the {name} estimate of robot {robot} became non-finite{lost}: "
             f"{self.ekf['mean'][robot]!r} (packet {self.packets[robot]!r})", robot)
 
+    def series(self, packets, steps):
+        """Robot 0's filter over a log: one step per row of ``packets`` (``(T,)``
+        ``ftc_packet``) in turn, the filter's state after each written to ``steps``
+        (``(T,)`` ``ftc_ekf``). Returns -1, or the first row whose estimate became
+        non-finite (the rows up to it written)."""
+        cdef Py_ssize_t T = _length(packets)
+        cdef const ftc_packet *pk = <const ftc_packet *>_structs(packets, "packets",
+                                                                 "ftc_packet", T, False)
+        cdef ftc_ekf *out = <ftc_ekf *>_structs(steps, "steps", "ftc_ekf", T, True)
+        cdef int64_t bad
+        with nogil:
+            bad = ftc_filter_series(self.c_params, self.c_images, pk, T, self.c_ekf,
+                                    self.c_particles, self.c_pf, self.c_history,
+                                    self.c_history_particles, out)
+        return bad
+
     def reset(self, rows, mean0, cov0):
         """Start the filters of ``rows`` (int64 indices, ``(k,)``) at ``mean0`` (``(k, 6)``)
         with covariance ``cov0`` (``(k, 6, 6)``); the particle filter draws its particles
@@ -1369,6 +1385,23 @@ def localization_info(Assessor assessor, select, tuple metric_names, tuple count
                 for j in range(len(metric_names))}
     return {metric_names[j]: full[j].astype(np.int64) if count_metrics[j] else full[j]
             for j in range(len(metric_names))}
+
+
+def score_series(steps, truth, score):
+    """Score a series of filter states (``steps``: ``(T,)`` ``ftc_ekf``; rows marked bad
+    skipped) against the truth (``(T, 6)`` float64) into ``score`` (``(1,)``
+    ``ftc_score``, cleared first), and return its summary (``ftc_score_summary``: the
+    metrics in ``metrics.METRIC_NAMES``' order, counts as floats) as a new array."""
+    cdef Py_ssize_t T = _length(steps)
+    cdef const ftc_ekf *st = <const ftc_ekf *>_structs(steps, "steps", "ftc_ekf", T, False)
+    cdef const double *tr = <const double *>_numbers(truth, "truth", np.float64,
+                                                     (T, FTC_STATE_DIM), False)
+    cdef ftc_score *sc = <ftc_score *>_structs(score, "score", "ftc_score", 1, True)
+    cdef cnp.ndarray out = np.zeros(FTC_SUMMARY_DIM)
+    with nogil:
+        ftc_score_series(st, tr, T, sc)
+    ftc_score_summary(sc, <double *>cnp.PyArray_DATA(out))
+    return out
 
 
 def summaries(Assessor assessor, select):

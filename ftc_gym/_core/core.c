@@ -219,24 +219,47 @@ void ftc_reset(const ftc_params *p, const ftc_image *images, const ftc_path_poin
     }
 }
 
+/* A packet whose time step is within this of the fixed period (s) is one period: the
+ * online packets' times are multiples of the truth step, whose differences round away
+ * from the period by ulps, and a recorded log's times are the same doubles. */
+#define FTC_PERIOD_TOL 1e-9
+
+const ftc_filter_params *ftc_step_params(const ftc_filter_params *fp, double last, double now,
+                                         ftc_filter_params *scratch) {
+    const double period = fp->dt * (double)fp->substeps;
+    const double dt = now - last;
+    if (!fp->packet_time || !(dt > 0.0) || fabs(dt - period) <= FTC_PERIOD_TOL) return fp;
+    *scratch = *fp;
+    const double h = dt / (double)fp->substeps;
+    const double r = h / fp->dt, q = sqrt(r); /* Q's pose rows scale with the sub-step */
+    scratch->dt = h;
+    for (int i = 0; i < FTC_STATE_DIM; i++)
+        for (int j = 0; j < FTC_STATE_DIM; j++)
+            scratch->process_cov[i][j] *= (i < 3 ? q : 1.0) * (j < 3 ? q : 1.0);
+    return scratch;
+}
+
 void ftc_estimator_step(const ftc_filter_params *fp, const ftc_image *images,
                         const ftc_packet *pk, ftc_ekf *f, ftc_particle *particles,
                         ftc_pf_state *pf, ftc_hist *hist, ftc_particle *hist_particles) {
     if (hist != NULL && fp->history > 0 && (fp->kind != FTC_EST_PF || hist_particles != NULL)) {
         ftc_compensated_step(fp, images, pk, f, particles, pf, hist, hist_particles);
     } else {
+        ftc_filter_params scratch;
+        const ftc_filter_params *sp = ftc_step_params(fp, f->last_time, pk->time, &scratch);
         switch (fp->kind) {
         case FTC_EST_UKF:
-            ftc_ukf_step(fp, images, pk, f);
+            ftc_ukf_step(sp, images, pk, f);
             break;
         case FTC_EST_PF:
-            ftc_pf_step(fp, images, pk, f, particles, pf);
+            ftc_pf_step(sp, images, pk, f, particles, pf);
             break;
         default:
-            ftc_ekf_step(fp, images, pk, f);
+            ftc_ekf_step(sp, images, pk, f);
         }
     }
     if (fp->recovery > 0 && !f->bad) ftc_recover(fp, pk, f, particles, pf);
+    f->last_time = pk->time;
 }
 
 void ftc_estimator_reset(const ftc_filter_params *fp, ftc_ekf *f,
@@ -265,6 +288,24 @@ int64_t ftc_filter_step(const ftc_filter_params *fp, const ftc_image *images,
     for (int64_t i = 0; i < n; i++)
         if (ekf[i].bad) return i;
     return -1;
+}
+
+int64_t ftc_filter_series(const ftc_filter_params *fp, const ftc_image *images,
+                          const ftc_packet *packets, int64_t T, ftc_ekf *f,
+                          ftc_particle *particles, ftc_pf_state *pf, ftc_hist *hist,
+                          ftc_particle *hist_particles, ftc_ekf *steps) {
+    for (int64_t t = 0; t < T; t++) {
+        ftc_estimator_step(fp, images, &packets[t], f, particles, pf, hist, hist_particles);
+        steps[t] = *f;
+        if (f->bad) return t;
+    }
+    return -1;
+}
+
+void ftc_score_series(const ftc_ekf *steps, const double *truth, int64_t T, ftc_score *s) {
+    memset(s, 0, sizeof(*s));
+    for (int64_t t = 0; t < T; t++)
+        if (!steps[t].bad) ftc_score_update(&steps[t], &truth[FTC_STATE_DIM * t], s);
 }
 
 void ftc_filter_reset(const ftc_filter_params *fp, const int64_t *rows, int64_t k,
@@ -455,6 +496,7 @@ const ftc_field_info ftc_fields[] = {
     FIELD(ftc_filter_params, recovery_variance, 'f', 2, 0),
     FIELD(ftc_filter_params, camera_mounted, 'i', 0, 0),
     FIELD(ftc_filter_params, camera_mount, 'f', 3, 0),
+    FIELD(ftc_filter_params, packet_time, 'i', 0, 0),
     FIELD(ftc_ekf, mean, 'f', FTC_STATE_DIM, 0),
     FIELD(ftc_ekf, cov, 'f', FTC_STATE_DIM, FTC_STATE_DIM),
     FIELD(ftc_ekf, innovation, 'f', 6, 0),
@@ -475,8 +517,10 @@ const ftc_field_info ftc_fields[] = {
     FIELD(ftc_ekf, run_innovation, 'f', 3, 0),
     FIELD(ftc_ekf, run_heading, 'f', 2, 0),
     FIELD(ftc_ekf, recovered, 'i', 0, 0),
+    FIELD(ftc_ekf, last_time, 'f', 0, 0),
     FIELD(ftc_hist, mean, 'f', FTC_STATE_DIM, 0),
     FIELD(ftc_hist, cov, 'f', FTC_STATE_DIM, FTC_STATE_DIM),
+    FIELD(ftc_hist, last_time, 'f', 0, 0),
     HIST_PACKET(time, 'f', 0),
     HIST_PACKET(wheels, 'f', FTC_WHEELS),
     HIST_PACKET(encoders, 'f', FTC_ENCODERS),

@@ -245,6 +245,9 @@ typedef struct ftc_filter_params {
     double recovery_variance[2];   /* in^2, rad^2: the restarted pose's variances */
     int64_t camera_mounted;      /* the camera's mounting pose (as ftc_params'): the camera */
     double camera_mount[3];      /* rows' distance d and predicted gating from the camera */
+    int64_t packet_time;         /* 1: each step predicts over its packet's own time step
+                                    (a log's uneven loop; ftc_step_params), 0: over the
+                                    fixed period substeps x dt whatever the packets' times */
 } ftc_filter_params;
 
 /* One robot's filter state: the estimate and what its last step did (every estimator
@@ -277,6 +280,9 @@ typedef struct ftc_ekf {
     double run_innovation[3];
     double run_heading[2];
     int64_t recovered;
+    /* the time (s since the reset) of the last packet stepped: with packet_time the next
+     * step predicts over the next packet's time minus this (0 at a reset) */
+    double last_time;
 } ftc_ekf;
 
 
@@ -302,6 +308,7 @@ typedef struct ftc_pf_state {
 typedef struct ftc_hist {
     double mean[FTC_STATE_DIM];
     double cov[FTC_STATE_DIM][FTC_STATE_DIM];
+    double last_time; /* the filter's last_time before the step */
     ftc_packet packet;
     ftc_pf_state pf;  /* the particle filter's own state before the step (its particles:
                          the ring's particle array beside this one) */
@@ -524,6 +531,27 @@ void ftc_estimator_step(const ftc_filter_params *fp, const ftc_image *images,
 void ftc_estimator_reset(const ftc_filter_params *fp, ftc_ekf *f,
                          const double mean[FTC_STATE_DIM], const double *cov,
                          ftc_particle *particles, ftc_pf_state *pf);
+
+/* The params of one step from the filter's last packet time to now (s): fp itself when
+ * fp->packet_time is 0 or the step is the fixed period (substeps x dt, to 1e-9 s; a time
+ * not after the last one counts as the period), else a copy in scratch whose substeps
+ * sub-steps together span now - last and whose Q's pose rows and columns scale with the
+ * sub-step (eq. 26: the pose's variance grows with time, the velocity's is per step). */
+const ftc_filter_params *ftc_step_params(const ftc_filter_params *fp, double last, double now,
+                                         ftc_filter_params *scratch);
+
+/* One robot's filter over a log (replay): ftc_estimator_step on packets[0..T) in turn
+ * (particles, pf, hist, hist_particles: that robot's, as ftc_estimator_step takes them),
+ * the filter's state after each step copied to steps[t]. Returns -1, or the first row
+ * whose estimate became non-finite (steps up to it written). */
+int64_t ftc_filter_series(const ftc_filter_params *fp, const ftc_image *images,
+                          const ftc_packet *packets, int64_t T, ftc_ekf *f,
+                          ftc_particle *particles, ftc_pf_state *pf, ftc_hist *hist,
+                          ftc_particle *hist_particles, ftc_ekf *steps);
+
+/* The score of a series of filter states (steps[0..T), skipping any marked bad) against
+ * the truth (T x 6): ftc_score_update of each in turn into s (cleared first). */
+void ftc_score_series(const ftc_ekf *steps, const double *truth, int64_t T, ftc_score *s);
 
 /* Scoring and policy features of robots[0..n) from any estimator's mean and covariance
  * (held in ekf[i].mean / .cov, with .nis, .rows, .fused when the estimator has them):

@@ -188,6 +188,12 @@ cdef extern from "core.h" nogil:
     void ftc_filter_reset(const ftc_filter_params *fp, const int64_t *rows, int64_t k,
                           const double *mean0, const double *cov0, ftc_ekf *ekf,
                           ftc_particle *particles, ftc_pf_state *pf)
+    int64_t ftc_filter_series(const ftc_filter_params *fp, const ftc_image *images,
+                              const ftc_packet *packets, int64_t T, ftc_ekf *f,
+                              ftc_particle *particles, ftc_pf_state *pf, ftc_hist *hist,
+                              ftc_particle *hist_particles, ftc_ekf *steps)
+    void ftc_score_series(const ftc_ekf *steps, const double *truth, int64_t T,
+                          ftc_score *s)
     void ftc_assess(const ftc_feature_params *tp, const ftc_path_point *path,
                     const ftc_ekf *ekf, const ftc_robot *truth, ftc_score *score,
                     ftc_features *feat, int64_t n, int64_t threads)

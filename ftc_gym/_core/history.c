@@ -39,6 +39,7 @@ static void save(const ftc_filter_params *fp, const ring *r, const ftc_ekf *f, i
     ftc_hist *e = &r->h[s];
     memcpy(e->mean, f->mean, sizeof(e->mean));
     memcpy(e->cov, f->cov, sizeof(e->cov));
+    e->last_time = f->last_time;
     if (r->pts == NULL) return;
     memcpy(&r->hp[s * fp->particles], r->pts, sizeof(ftc_particle) * (size_t)fp->particles);
     e->pf = *r->pf;
@@ -49,6 +50,7 @@ static void restore(const ftc_filter_params *fp, const ring *r, ftc_ekf *f, int6
     const ftc_hist *e = &r->h[s];
     memcpy(f->mean, e->mean, sizeof(f->mean));
     memcpy(f->cov, e->cov, sizeof(f->cov));
+    f->last_time = e->last_time;
     if (r->pts == NULL) return;
     memcpy(r->pts, &r->hp[s * fp->particles], sizeof(ftc_particle) * (size_t)fp->particles);
     *r->pf = e->pf;
@@ -69,14 +71,14 @@ static void remember(const ftc_filter_params *fp, const ring *r, ftc_ekf *f,
     r->h[s].packet = *pk;
 }
 
-/* The ring's entry whose step holds capture time c ((t - period, t]), or -1. */
+/* The ring's entry whose step holds capture time c ((its previous time, its time]), or
+ * -1. */
 static int64_t step_of(const ftc_filter_params *fp, const ftc_hist *h, const ftc_ekf *f,
                        double c) {
-    const double period = fp->dt * (double)fp->substeps;
     for (int64_t k = f->hist_count - 1; k >= 0; k--) {
-        const double t = h[slot_of(fp, f, k)].packet.time;
-        if (c <= t + TIME_TOL && c > t - period + TIME_TOL) return k;
-        if (c > t + TIME_TOL) return -1;
+        const ftc_hist *e = &h[slot_of(fp, f, k)];
+        if (c <= e->packet.time + TIME_TOL && c > e->last_time + TIME_TOL) return k;
+        if (c > e->packet.time + TIME_TOL) return -1;
     }
     return -1;
 }
@@ -110,9 +112,8 @@ void ftc_compensated_step(const ftc_filter_params *fp, const ftc_image *images,
                           const ftc_packet *pk, ftc_ekf *f, ftc_particle *particles,
                           ftc_pf_state *pf, ftc_hist *hist, ftc_particle *hist_particles) {
     const ring rg = {hist, hist_particles, particles, pf}, *r = &rg;
-    const double period = fp->dt * (double)fp->substeps;
     const int has_fix = pk->camera_valid != 0;
-    const int late = has_fix && pk->camera_time <= pk->time - period + TIME_TOL;
+    const int late = has_fix && pk->camera_time <= f->last_time + TIME_TOL;
     int64_t fused = 0, gated = 0, stale = 0;
     f->replayed = 0;
     if (has_fix && pk->camera_time < f->last_capture - TIME_TOL)

@@ -28,6 +28,7 @@ from ftc_gym.core import (
     CoreFilterModel,
     Threaded,
 )
+from ftc_gym.estimation.base import NonFiniteEstimate
 
 __all__ = [
     "CoreEstimator",
@@ -179,6 +180,26 @@ class CoreEstimator(Threaded):
         if packets is not self._packets:
             self._bind(packets)
         return self._filter
+
+    def series(self, packets: np.ndarray) -> np.ndarray:
+        """Robot 0's filter over a log (replay; ``num_robots`` 1): one step per row of
+        ``packets`` (``(T,)`` PACKET_DTYPE) in one C call, through the same step as
+        :meth:`step`. Returns the filter's state after each row (``(T,)``
+        :data:`~ftc_gym.core.EKF_DTYPE`); raises
+        :class:`~ftc_gym.estimation.base.NonFiniteEstimate` naming the first row whose
+        estimate became non-finite."""
+        if self.num_robots != 1:
+            raise ValueError(f"series replays one robot; this estimator has {self.num_robots}")
+        pk = np.ascontiguousarray(packets, dtype=PACKET_DTYPE)
+        steps = np.zeros(pk.shape[0], dtype=EKF_DTYPE)
+        bad = self._filter.series(pk, steps)
+        if bad >= 0:
+            raise NonFiniteEstimate(
+                f"the {self.kind} estimate became non-finite at row {bad + 1} (t = "
+                f"{float(pk['time'][bad])!r} s): {steps['mean'][bad]!r}",
+                0,
+            )
+        return steps
 
     @property
     def mean(self) -> np.ndarray:

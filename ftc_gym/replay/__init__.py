@@ -1,0 +1,1 @@
+"""Log replay and export: run any estimator over recorded sensor data."""
