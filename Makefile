@@ -19,7 +19,7 @@ $(VENV)/.installed: pyproject.toml setup.py
 	python3 -m venv $(VENV)
 	$(PIP) install --quiet --upgrade pip
 	$(PIP) install --quiet $(FIND_LINKS) "$(TORCH)"
-	$(PIP) install --quiet $(FIND_LINKS) -e ".[rl,zoo,video,dev,ray,tune,peers]"
+	$(PIP) install --quiet $(FIND_LINKS) -e ".[rl,zoo,video,dev,ray,tune,peers,replay]"
 	touch $@ $(VENV)/.built
 
 $(VENV)/.built: $(VENV)/.installed $(CORE_SOURCES)

@@ -945,7 +945,7 @@ def run_replay(args: argparse.Namespace) -> int:
             localization=args.localization,
             seed=args.seed,
         )
-    except (ValueError, ImportError) as exc:
+    except (ValueError, ImportError, OSError) as exc:  # OSError: a missing --filter-config
         return _fail("replay", exc)
     gaps = f", {len(res.gaps)} gap(s)" if res.gaps else ""
     rmse = "" if res.metrics is None else f"; position RMSE {res.metrics['rmse_xy']:.3f} in"

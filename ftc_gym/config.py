@@ -136,8 +136,8 @@ class RobotGeometry:
         track_width: float = 13.0,
         wheelbase: float = 10.0,
         wheel_diameter: float = 2.0,
-        par0_y: float = 2.0,
-        par1_y: float = -2.0,
+        par0_y: float = -2.0,
+        par1_y: float = 2.0,
         perp_x: float = -1.0,
         **other: Any,
     ) -> RobotGeometry:
@@ -149,7 +149,7 @@ class RobotGeometry:
         xdot + par_y thetadot, so ``left_y = -par0_y`` and ``right_y = -par1_y``; its perp
         pod reads ydot + perp_x thetadot as here. ``other``: the remaining fields
         (``max_wheel_speed``, ``length``, ``width``). The defaults are the paper's robot
-        (with its pods given in Road Runner's signs: par0 2, par1 -2, perp -1)."""
+        (its pods in Road Runner's signs: par0 -2, par1 2, perp -1, i.e. pods (2, -2, -1))."""
         for name, v in (("track_width", track_width), ("wheelbase", wheelbase)):
             check_range(f"RobotGeometry.from_drivetrain {name}", v, 0.2, 2e3, unit="in")
         check_range(

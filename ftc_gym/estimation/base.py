@@ -29,7 +29,7 @@ the envs wrap it where they report it. Wrap a heading difference (an innovation)
 
 The paper's EKF (:class:`ftc_gym.estimation.paper_ekf.PaperEKF`) runs in C behind this
 protocol. A filter of your own in plain numpy plugs into the same places
-(``examples/numpy_estimator.py``; the README's "Adding an estimator").
+(``examples/numpy_estimator.py``; docs/estimators.md, "Adding an estimator").
 """
 
 from __future__ import annotations

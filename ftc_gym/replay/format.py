@@ -42,6 +42,7 @@ first after the header) and the column.
 
 from __future__ import annotations
 
+import codecs
 import csv
 import dataclasses
 import json
@@ -153,6 +154,11 @@ class LogMeta:
         """The meta of a sidecar's JSON; ``LogError`` naming ``name`` and the key."""
         if not isinstance(data, dict):
             raise LogError(f"{name}: must be a JSON object, got {type(data).__name__}")
+        if data.get("format", "ftc_gym log") != "ftc_gym log" or data.get("version", 1) != 1:
+            raise LogError(
+                f"{name}: format {data.get('format')!r} version {data.get('version')!r}; "
+                "this reads 'ftc_gym log' version 1"
+            )
         known = {f.name for f in dataclasses.fields(cls)}
         rest = {k: v for k, v in data.items() if k not in ("format", "version")}
         unknown = sorted(set(rest) - known)
@@ -262,14 +268,15 @@ def _read_csv(p: FsPath) -> dict[str, np.ndarray]:
         import pyarrow.csv as pacsv
     except ImportError:
         return _read_csv_slowly(p)
+    header = _header(p)
     try:
-        header = _header(p)
         opts = pacsv.ConvertOptions(
             column_types={c: pa.float64() for c in header},
             null_values=["", "nan", "NaN", "NAN"],
             strings_can_be_null=True,
         )
-        table = pacsv.read_csv(p, convert_options=opts)
+        read = pacsv.ReadOptions(column_names=header, skip_rows=1)
+        table = pacsv.read_csv(p, read_options=read, convert_options=opts)
     except (pa.ArrowInvalid, UnicodeDecodeError):
         return _read_csv_slowly(p)  # finds the cell and names it
     return {
@@ -278,9 +285,37 @@ def _read_csv(p: FsPath) -> dict[str, np.ndarray]:
     }
 
 
+def _lines(p: FsPath) -> list[bytes]:
+    """The file's lines as bytes, a UTF-8 byte-order mark (a spreadsheet's "CSV UTF-8")
+    skipped."""
+    data = p.read_bytes()
+    if data.startswith(codecs.BOM_UTF8):
+        data = data[len(codecs.BOM_UTF8) :]
+    return data.splitlines()
+
+
+def _cells(line: bytes, p: FsPath, row: int, names: list[str]) -> list[str]:
+    """A line's cells; ``LogError`` naming the row (0: the header) and the column of a
+    cell that is not UTF-8."""
+    try:
+        return next(csv.reader([line.decode("utf-8")]), [])
+    except UnicodeDecodeError:
+        for j, cell in enumerate(line.split(b",")):
+            try:
+                cell.decode("utf-8")
+            except UnicodeDecodeError:
+                where = "the header" if row == 0 else f"row {row}"
+                col = f", column {names[j]!r}" if j < len(names) else f", value {j + 1}"
+                raise LogError(f"log {str(p)!r} {where}{col}: not UTF-8 text") from None
+        raise
+
+
 def _header(p: FsPath) -> list[str]:
-    with p.open(newline="") as f:
-        row = next(csv.reader(f), None)
+    with p.open("rb") as f:
+        first = f.readline()
+    if first.startswith(codecs.BOM_UTF8):
+        first = first[len(codecs.BOM_UTF8) :]
+    row = _cells(first.rstrip(b"\r\n"), p, 0, []) if first.strip() else []
     if not row:
         raise LogError(f"log {str(p)!r}: empty file (a header row is needed)")
     names = [c.strip() for c in row]
@@ -291,19 +326,21 @@ def _header(p: FsPath) -> list[str]:
 
 
 def _read_csv_slowly(p: FsPath) -> dict[str, np.ndarray]:
+    """The csv module's reading; rows counted as pyarrow counts them (blank lines
+    skipped), so a message names the same row either way."""
     names = _header(p)
     rows: list[list[float]] = []
-    with p.open(newline="") as f:
-        reader = csv.reader(f)
-        next(reader)
-        for i, row in enumerate(reader, start=1):
-            if not row:
-                continue
-            if len(row) != len(names):
-                raise LogError(
-                    f"log {str(p)!r} row {i}: {len(row)} values, the header has {len(names)}"
-                )
-            rows.append([_number(v, p, i, names[j]) for j, v in enumerate(row)])
+    i = 0
+    for line in _lines(p)[1:]:
+        if not line.strip():
+            continue
+        i += 1
+        row = _cells(line, p, i, names)
+        if len(row) != len(names):
+            raise LogError(
+                f"log {str(p)!r} row {i}: {len(row)} values, the header has {len(names)}"
+            )
+        rows.append([_number(v, p, i, names[j]) for j, v in enumerate(row)])
     data = np.array(rows, dtype=np.float64).reshape(len(rows), len(names))
     return {n: data[:, j].copy() for j, n in enumerate(names)}
 
@@ -313,6 +350,8 @@ def _number(text: str, p: FsPath, row: int, column: str) -> float:
     if s == "":
         return math.nan
     try:
+        if "_" in s:  # Python's float() takes 1_0; a CSV number does not
+            raise ValueError(s)
         return float(s)
     except ValueError:
         raise LogError(
@@ -400,10 +439,10 @@ def _check_groups(cols: dict[str, np.ndarray], name: str) -> None:
 def _check_time(t: np.ndarray, name: str) -> None:
     bad = np.flatnonzero(~np.isfinite(t))
     if bad.size:
-        raise LogError(f"{name} row {bad[0] + 1}, column 't': {t[bad[0]]!r} is not a number")
+        raise LogError(f"{name} row {bad[0] + 1}, column 't': {float(t[bad[0]])!r} is not a number")
     if t[0] <= 0.0:
         raise LogError(
-            f"{name} row 1, column 't': {t[0]!r} s; times are seconds since the reset "
+            f"{name} row 1, column 't': {float(t[0])!r} s; times are seconds since the reset "
             "(t = 0, the start state), so the first row's must be > 0"
         )
     back = np.flatnonzero(np.diff(t) <= 0.0)
@@ -411,7 +450,7 @@ def _check_time(t: np.ndarray, name: str) -> None:
         k = int(back[0])
         raise LogError(
             f"{name} row {k + 2}, column 't': time goes backwards or stands still "
-            f"({t[k + 1]!r} s after {t[k]!r} s in row {k + 1})"
+            f"({float(t[k + 1])!r} s after {float(t[k])!r} s in row {k + 1})"
         )
 
 
@@ -420,7 +459,7 @@ def _flags(cols: dict[str, np.ndarray], column: str, name: str) -> np.ndarray:
     bad = np.flatnonzero((v != 0.0) & (v != 1.0))
     if bad.size:
         raise LogError(
-            f"{name} row {bad[0] + 1}, column {column!r}: must be 0 or 1, got {v[bad[0]]!r}"
+            f"{name} row {bad[0] + 1}, column {column!r}: must be 0 or 1, got {float(v[bad[0]])!r}"
         )
     return v.astype(np.int64)
 
@@ -431,7 +470,7 @@ def _indices(cols: dict[str, np.ndarray], name: str) -> np.ndarray:
     if bad.size:
         raise LogError(
             f"{name} row {bad[0] + 1}, column 'cam_image': must be an index >= 0 or -1 "
-            f"(none), got {v[bad[0]]!r}"
+            f"(none), got {float(v[bad[0]])!r}"
         )
     return v.astype(np.int64)
 
@@ -449,7 +488,7 @@ def _check_camera(
         k = int(bad[0])
         raise LogError(
             f"{name} row {k + 1}, column 'cam_time': a fix's capture time must be a number "
-            f"at or before the row's t ({t[k]!r} s), got {camera_time[k]!r}"
+            f"at or before the row's t ({float(t[k])!r} s), got {float(camera_time[k])!r}"
         )
     camera[~on] = 0.0
     camera_time[~on] = 0.0
@@ -466,9 +505,8 @@ def _check_finite(
             ok |= ~rows
         bad = np.flatnonzero(~ok)
         if bad.size:
-            raise LogError(
-                f"{name} row {bad[0] + 1}, column {c!r}: needs a number, got {cols[c][bad[0]]!r}"
-            )
+            got = float(cols[c][bad[0]])
+            raise LogError(f"{name} row {bad[0] + 1}, column {c!r}: needs a number, got {got!r}")
 
 
 def _stack(cols: dict[str, np.ndarray], names: tuple[str, ...], n: int) -> np.ndarray:
@@ -487,16 +525,16 @@ def write_log(log: Log, path: str | os.PathLike[str], sidecar: bool = True) -> N
     from ftc_gym.output import check_out_file, staged_file
 
     out = check_out_file(path)
+    side = check_out_file(sidecar_path(out)) if sidecar else None
     cols = log.columns()
     with staged_file(out) as stage:
         if out.suffix.lower() == ".parquet":
             _write_parquet(cols, stage)
         else:
             _write_csv(cols, stage)
-    if sidecar:
-        side = check_out_file(sidecar_path(out))
-        with staged_file(side) as stage:
-            stage.write_text(json.dumps(log.meta.to_json(), indent=2) + "\n")
+        if side is not None:  # written, then renamed just before the log
+            with staged_file(side) as side_stage:
+                side_stage.write_text(json.dumps(log.meta.to_json(), indent=2) + "\n")
 
 
 def _write_csv(cols: dict[str, np.ndarray], path: FsPath) -> None:
