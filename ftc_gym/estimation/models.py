@@ -34,6 +34,9 @@ __all__ = [
     "measurement",
     "measurement_jacobian",
     "process_covariance",
+    "PERIOD_TOL",
+    "step_substep",
+    "scaled_process_covariance",
     "camera_distance",
     "measurement_covariance",
     "filter_measurement_covariance",
@@ -157,6 +160,36 @@ def process_covariance(dt: float, pos_rate: float, vel_var: float, Q: np.ndarray
     for i in range(3):
         Q[i, i] = pos_rate * dt
         Q[3 + i, 3 + i] = vel_var
+
+
+#: A packet's time step within this of the filter period (s) is the period (core.c's
+#: FTC_PERIOD_TOL): a simulated recording's steps differ from it by ulps.
+PERIOD_TOL = 1e-9
+
+
+def step_substep(
+    dt: float, substeps: int, last: float, now: float, packet_time: bool = True
+) -> float:
+    """The prediction sub-step (s) of a filter step from the packet at ``last`` to the one
+    at ``now`` (s since the reset; core.c's ``ftc_step_params``): ``dt``, the fixed
+    sub-step, without ``packet_time``, for a time not after ``last`` and for a step
+    within :data:`PERIOD_TOL` of the period ``substeps x dt``; else ``(now - last) /
+    substeps``."""
+    step = now - last
+    if not packet_time or not step > 0.0 or abs(step - dt * substeps) <= PERIOD_TOL:
+        return dt
+    return step / substeps
+
+
+def scaled_process_covariance(Q: np.ndarray, r: float) -> np.ndarray:
+    """``Q`` (of one sub-step) for a sub-step ``r`` times as long: the pose rows and
+    columns scaled by sqrt(r) each (eq. 26: the pose's variance grows with time, the
+    velocity's is per step), as core.c's ``ftc_step_params`` does; ``Q`` itself at
+    ``r == 1``."""
+    if r == 1.0:
+        return Q
+    q = np.where(np.arange(6) < 3, math.sqrt(r), 1.0)
+    return Q * (q[:, None] * q[None, :])
 
 
 def landmark_array(fld: Any) -> np.ndarray:

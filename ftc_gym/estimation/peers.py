@@ -66,7 +66,9 @@ class PaperModel:
             )
         self.mode = mode_id(localization)
         self.fc = fc
-        self.dt = fc.period_for(config.timing.control_period)  # s
+        self.dt0 = fc.period_for(config.timing.control_period)  # s: the fixed period
+        self.dt = self.dt0  # this step's: the packet's own time step (begin)
+        self.packet_time = fc.period is None
         self.M = np.ascontiguousarray(wheel_matrix(config.geometry))  # eq. 23
         self.E = np.ascontiguousarray(encoder_matrix(config.geometry))  # eq. 30
         self.E_inv = np.linalg.inv(self.E)
@@ -74,10 +76,18 @@ class PaperModel:
         self.half_fov = config.camera.half_fov  # rad
         self.mount = config.camera.mount  # the camera on the robot: forward, left in, yaw
         self.sd = np.zeros(3)  # the last packet's fix's reported sds (camera_sd)
-        self.Q = np.zeros((6, 6))
-        models.process_covariance(self.dt, fc.position_var_rate, fc.velocity_var, self.Q)
+        self.Q0 = np.zeros((6, 6))
+        models.process_covariance(self.dt0, fc.position_var_rate, fc.velocity_var, self.Q0)
+        self.Q = self.Q0
         self.H = np.zeros((6, 6))
         models.measurement_jacobian(self.E, self.H)
+
+    def begin(self, last: float, now: float) -> None:
+        """The step from the packet at ``last`` to the one at ``now`` (s since the reset):
+        its ``dt`` and ``Q`` (:func:`~ftc_gym.estimation.models.step_substep`, as the C
+        filters)."""
+        self.dt = models.step_substep(self.dt0, 1, last, now, self.packet_time)
+        self.Q = models.scaled_process_covariance(self.Q0, self.dt / self.dt0)
 
     def fx(self, x: np.ndarray, wheels: np.ndarray) -> np.ndarray:
         """f(x, u) of eq. 25: a new state from ``x`` and the wheel speeds (rad/s)."""
@@ -156,6 +166,13 @@ class _Peer:
         self._cov = np.zeros((n, 6, 6))
         self.fused = np.zeros(n, dtype=np.int64)
         self.rejected = np.zeros(n, dtype=np.int64)
+        self._last = np.zeros(n)  # s: each robot's last packet time (0 at a reset)
+
+    def _begin(self, i: int, packet: np.void) -> None:
+        """Robot ``i``'s step from its last packet to ``packet`` (the model's dt and Q)."""
+        now = float(packet["time"])
+        self.model.begin(float(self._last[i]), now)
+        self._last[i] = now
 
     @property
     def mean(self) -> np.ndarray:
@@ -207,7 +224,7 @@ class _FilterpyPeer(_Peer):
             f.x = np.array(mean0[k], dtype=np.float64)
             f.P = np.array(cov0[k], dtype=np.float64)
             self._mean[i], self._cov[i] = f.x, f.P
-        for a in (self.nis, self.rows, self.fused, self.rejected):
+        for a in (self.nis, self.rows, self.fused, self.rejected, self._last):
             a[rows] = 0
 
     def step(self, packets: np.ndarray) -> None:
@@ -217,6 +234,8 @@ class _FilterpyPeer(_Peer):
         m = self.model
         for i, f in enumerate(self.filters):
             p = packets[i]
+            self._begin(i, p)
+            f.Q = m.Q
             self._predict(f, np.array(p["wheels"], dtype=np.float64))
             z, mask, image, self.rejected[i] = m.readings(p, f.x)
             nis, rows = 0.0, 0
@@ -357,7 +376,7 @@ class WPILibMecanum(_Peer):
       (:data:`WPILIB_WHEEL`); with that order WPILib's forward kinematics is eq. 23's
       matrix, signs included (tested).
     - Wheel positions (m): the integral of the packet's applied wheel speeds (rad/s)
-      times the wheel radius ``r`` (in -> m) over the control period.
+      times the wheel radius ``r`` (in -> m) over each packet's own time step.
     - Gyro: the packet has no IMU. The gyro angle is the integral of the heading rate
       the dead wheels give, ``(E^-1 z_enc)[2]`` (eq. 30), from the start heading; a
       step with a non-finite encoder reading keeps the last rates (counted in
@@ -404,7 +423,6 @@ class WPILibMecanum(_Peer):
         }
         self._setup(config, num_robots, filter_config, localization)
         n = self.num_robots
-        self.period = config.timing.control_period  # s
         self.radius_m = config.geometry.r * METRES_PER_INCH
         self.state_std_devs = tuple(float(s) for s in state_std_devs)
         self.kinematics = self._kinematics(config)
@@ -454,6 +472,7 @@ class WPILibMecanum(_Peer):
             self._set_covariance(i, None)
         self.fused[rows] = 0
         self.rejected[rows] = 0
+        self._last[rows] = 0.0
 
     def _set_covariance(self, i: int, z: np.ndarray | None) -> None:
         """The nominal covariance of robot ``i`` (see the class); the velocity block from
@@ -472,11 +491,12 @@ class WPILibMecanum(_Peer):
         geo = self._wpi["geometry"]
         for i, est in enumerate(self.estimators):
             p = packets[i]
+            self._begin(i, p)
             z, mask, image, self.rejected[i] = m.readings(p, self._mean[i])
             if mask[3:].all():
                 self._mean[i, 3:] = m.E_inv @ z[3:]  # body velocity from the dead wheels
-            self._wheel_m[i] += np.asarray(p["wheels"]) * self.radius_m * self.period
-            self._gyro[i] += self.period * self._mean[i, 5]
+            self._wheel_m[i] += np.asarray(p["wheels"]) * self.radius_m * m.dt
+            self._gyro[i] += m.dt * self._mean[i, 5]
             est.updateWithTime(float(p["time"]), geo.Rotation2d(self._gyro[i]), self._positions(i))
             self.fused[i] = int(image >= 0)
             if image >= 0:

@@ -141,7 +141,9 @@ class ParticleFilter:
         self.words = np.array(words, dtype=np.uint64).copy()
         if not self.words.any():
             self.words[0] = 1
-        self.Q = np.array(fp["process_cov"])
+        self.Q0 = np.array(fp["process_cov"])  # of the fixed sub-step fp["dt"]
+        self.Q, self.dt = self.Q0, float(fp["dt"])  # this step's (models.step_substep)
+        self.last_time = 0.0  # s: the last packet's time (0 at a reset)
         self.M = np.array(fp["wheel_matrix"])  # eq. 23
         self.E = np.array(fp["encoder_matrix"])  # eq. 30
         self.resamples = 0
@@ -172,10 +174,17 @@ class ParticleFilter:
         self.mean, self.cov = self.moments(6, float(mean[2]))
         self.ess, self.resamples = float(self.n), 0
         self.nis, self.rows, self.fused, self.rejected, self.gated = 0.0, 0, 0, 0, 0
+        self.last_time = 0.0
 
     def step(self, packet: np.void) -> None:
-        """One filter step from ``packet`` (a ``ftc_packet`` record)."""
+        """One filter step from ``packet`` (a ``ftc_packet`` record), predicted over the
+        packet's own time step (:func:`~ftc_gym.estimation.models.step_substep`)."""
         fp = self.fp
+        now, dt0 = float(packet["time"]), float(fp["dt"])
+        k = int(fp["substeps"])
+        self.dt = models.step_substep(dt0, k, self.last_time, now, bool(fp["packet_time"]))
+        self.Q = models.scaled_process_covariance(self.Q0, self.dt / dt0)
+        self.last_time = now
         anchor = float(self.mean[2])
         z, mask, image = self.measurement(packet)
         nis_enc, weighted = self.predict(np.asarray(packet["wheels"], dtype=np.float64), z, mask)
@@ -217,9 +226,9 @@ class ParticleFilter:
         return xp
 
     def motion(self, x: np.ndarray, bv: np.ndarray) -> np.ndarray:
-        """f of eq. 25 over ``dt`` for each row of ``x``: the pose moves with the previous
-        body velocity (eq. 22), the velocity becomes ``bv = M u`` (eq. 24)."""
-        dt = self.fp["dt"]
+        """f of eq. 25 over the step's sub-step ``dt`` for each row of ``x``: the pose moves
+        with the previous body velocity (eq. 22), the velocity becomes ``bv = M u`` (eq. 24)."""
+        dt = self.dt
         out = x.copy()
         c, s = np.cos(x[:, 2]), np.sin(x[:, 2])
         out[:, 0] += dt * (x[:, 3] * c - x[:, 4] * s)

@@ -178,15 +178,18 @@ class UnscentedFilter:
         self.substeps = 1
         if flt.prediction == "substep":
             self.substeps = max(1, round(period / config.timing.dt))
-        self.dt = period / self.substeps  # s per prediction sub-step
+        self.dt0 = period / self.substeps  # s per prediction sub-step (the fixed period's)
+        self.dt = self.dt0  # this step's (the packet's own time step: models.step_substep)
+        self.packet_time = flt.period is None
         self.M = np.ascontiguousarray(wheel_matrix(config.geometry))  # eq. 23
         self.E = np.ascontiguousarray(encoder_matrix(config.geometry))  # eq. 30
         self.images = models.landmark_array(config.field)  # (K, 4): x1, y1, x2, y2 (in)
         self.half_fov = config.camera.half_fov  # rad
         self.mount = config.camera.mount  # the camera on the robot: forward, left in, yaw
         self.sd = np.zeros(3)  # the step's fix's reported sds (packet camera_sd)
-        self.Q = np.zeros((N, N))
-        models.process_covariance(self.dt, flt.position_var_rate, flt.velocity_var, self.Q)
+        self.Q0 = np.zeros((N, N))
+        models.process_covariance(self.dt0, flt.position_var_rate, flt.velocity_var, self.Q0)
+        self.Q = self.Q0
         self.w = sigma_weights(N, flt.ukf_alpha, flt.ukf_beta, flt.ukf_kappa)
         self.gate_threshold = gate_threshold
         if gate_threshold is None and flt.gate is not None:
@@ -200,6 +203,7 @@ class UnscentedFilter:
         self.x = np.array(mean, dtype=np.float64)
         self.P = np.array(cov, dtype=np.float64)
         self.y, self.S, self.nis = np.zeros(0), np.zeros((0, 0)), 0.0
+        self.last_time = 0.0  # s: the last packet's time (0 at a reset)
 
     def fx(self, x: np.ndarray, wheels: np.ndarray) -> np.ndarray:
         """f(x, u) of eq. 25 over one prediction sub-step."""
@@ -229,6 +233,12 @@ class UnscentedFilter:
         as the mode says; returns the step's ``rows``, ``fused``, ``rejected`` and
         ``gated`` counts. Raises ``numpy.linalg.LinAlgError`` when P or S is not positive
         (semi-)definite."""
+        now = float(packet["time"])
+        self.dt = models.step_substep(
+            self.dt0, self.substeps, self.last_time, now, self.packet_time
+        )
+        self.Q = models.scaled_process_covariance(self.Q0, self.dt / self.dt0)
+        self.last_time = now
         self.predict(np.array(packet["wheels"], dtype=np.float64))
         self.sd = np.array(packet["camera_sd"], dtype=np.float64)
         z, mask, image, rejected = self.measurement(packet)
