@@ -592,21 +592,21 @@ def test_wheel_order_makes_eq_24_agree_with_road_runner_kinematics():
     assert np.all(np.abs(wheels) > 0.1)  # every wheel takes part
 
 
-def test_reference_columns_go_to_the_first_row_at_or_after_the_pose():
+def test_reference_columns_go_to_the_row_of_the_reading_before_the_pose():
     samples = [(1000, 0, 0, 0), (2000, 0, 0, 0), (3000, 0, 0, 0), (4000, 0, 0, 0), (5000, 0, 0, 0)]
     poses = [
-        {"timestamp": 1001, "x": 1.0, "y": -1.0, "heading": 0.1},  # -> row 0 (2000)
+        {"timestamp": 1001, "x": 1.0, "y": -1.0, "heading": 0.1},  # of reading 0: the start
         {"timestamp": 3000, "x": 2.0, "y": -2.0, "heading": 0.2},  # exactly row 1 (3000)
-        {"timestamp": 4500, "x": 3.0, "y": -3.0, "heading": -3.1},  # -> row 3 (5000)
-        {"timestamp": 4900, "x": 4.0, "y": -4.0, "heading": 3.1},  # -> row 3 too: the latest wins
-        {"timestamp": 9000, "x": 5.0, "y": -5.0, "heading": 0.5},  # after the last row: dropped
+        {"timestamp": 4500, "x": 3.0, "y": -3.0, "heading": -3.1},  # -> row 2 (4000)
+        {"timestamp": 4900, "x": 4.0, "y": -4.0, "heading": 3.1},  # -> row 2 too: the latest wins
+        {"timestamp": 9000, "x": 5.0, "y": -5.0, "heading": 0.5},  # -> row 3, the last reading
     ]
     (log,) = read_road_runner(quickstart_log(samples=samples, poses=poses))
     out = road_runner_data(log)
     nan = np.nan
-    np.testing.assert_array_equal(out.columns["ref_x"], [1.0, 2.0, nan, 4.0])
-    np.testing.assert_array_equal(out.columns["ref_y"], [-1.0, -2.0, nan, -4.0])
-    np.testing.assert_array_equal(out.columns["ref_theta"], [0.1, 0.2, nan, 3.1])
+    np.testing.assert_array_equal(out.columns["ref_x"], [nan, 2.0, 4.0, 5.0])
+    np.testing.assert_array_equal(out.columns["ref_y"], [nan, -2.0, -4.0, -5.0])
+    np.testing.assert_array_equal(out.columns["ref_theta"], [nan, 0.2, 3.1, 0.5])
     assert out.start == (1.0, -1.0, 0.1)
 
 

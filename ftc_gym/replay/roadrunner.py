@@ -488,14 +488,17 @@ def _reference(
 ) -> tuple[dict[str, np.ndarray], tuple[float, float, float]]:
     """``ref_*`` columns of ESTIMATED_POSE and the start pose (in, in, rad).
 
-    Each pose goes to the first row whose timestamp is at or after its own (the latest
-    pose wins if several land on one row); rows without one are NaN.
+    Each pose goes to the row of the last reading at or before its own timestamp: the
+    quickstart's ``updatePoseEstimate`` writes the pose just after the INPUTS message it
+    integrated, so that is the reading it came from (the latest pose wins if several land
+    on one row; one before the first row, the start, goes to none); rows without one are
+    NaN.
     """
     poses = log.messages.get(POSE) or []
     if not poses:
         return {}, (0.0, 0.0, 0.0)
-    at = np.searchsorted(rows, _timestamps(poses, POSE, strict=False), side="left")
-    keep = (at < rows.size) & np.append(at[1:] != at[:-1], True)
+    at = np.searchsorted(rows, _timestamps(poses, POSE, strict=False), side="right") - 1
+    keep = (at >= 0) & np.append(at[1:] != at[:-1], True)
     out, start = {}, []
     for column, name in (("ref_x", "x"), ("ref_y", "y"), ("ref_theta", "heading")):
         values = _field(poses, POSE, name)
