@@ -903,9 +903,15 @@ def add_replay(sub: Any) -> None:
     )
     r.add_argument("log", help="the log: .csv / .parquet (sidecar .json beside it) or .log")
     r.add_argument("--out", required=True, help="output folder")
-    r.add_argument("--estimator", default="ekf", choices=ESTIMATOR_NAMES, help="(ekf)")
-    r.add_argument("--filter-config", default=None, help="a FilterConfig JSON file or preset name")
-    r.add_argument("--localization", default=MODES[-1], choices=MODES, help=f"({MODES[-1]})")
+    r.add_argument(
+        "--estimator", default="ekf", choices=ESTIMATOR_NAMES, help="the built-in estimator (ekf)"
+    )
+    r.add_argument(
+        "--filter-config", default=None, help="a FilterConfig JSON file or preset name (paper)"
+    )
+    r.add_argument(
+        "--localization", default=MODES[-1], choices=MODES, help=f"the mode ({MODES[-1]})"
+    )
     r.add_argument(
         "--geometry",
         default=None,
@@ -973,8 +979,12 @@ def add_record(sub: Any) -> None:
         metavar="KEY=VALUE",
         help=f"gymnasium.make keywords: {_ENV_KWARGS_FORMS}",
     )
-    r.add_argument("--localization", default=MODES[-1], choices=MODES, help=f"({MODES[-1]})")
-    r.add_argument("--estimator", default="ekf", choices=ESTIMATOR_NAMES, help="(ekf)")
+    r.add_argument(
+        "--localization", default=MODES[-1], choices=MODES, help=f"the mode ({MODES[-1]})"
+    )
+    r.add_argument(
+        "--estimator", default="ekf", choices=ESTIMATOR_NAMES, help="the online estimator (ekf)"
+    )
     r.add_argument(
         "--wpilog",
         action="store_true",
