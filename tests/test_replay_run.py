@@ -62,6 +62,8 @@ def test_round_trip_metrics_equal_the_online_info(tmp_path):
     res = replay(_through_csv(log, tmp_path))
     np.testing.assert_array_equal(_wrapped(res.mean), online)
     assert res.metrics == info["localization"]
+    by_path = replay(tmp_path / "ep.csv")  # a path: read with its sidecar
+    np.testing.assert_array_equal(by_path.mean, res.mean)
 
 
 def test_round_trip_ukf_and_latent_camera(tmp_path):

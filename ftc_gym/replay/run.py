@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from dataclasses import dataclass
 from typing import Any
 
@@ -125,7 +126,7 @@ def _held_wheels(log: Log, g: RobotGeometry) -> np.ndarray:
 
 
 def replay(
-    log: Log,
+    log: Log | str | os.PathLike[str],
     estimator: str | Any = "ekf",
     filter_config: FilterConfig | dict | str | None = None,
     *,
@@ -137,7 +138,8 @@ def replay(
     """Run ``estimator`` over ``log`` and return the estimates (:class:`ReplayResult`).
 
     Args:
-        log: the log (:func:`~ftc_gym.replay.format.read_log`).
+        log: the log (:func:`~ftc_gym.replay.sources.load_log`), or its path (a CSV or
+            Parquet file with its sidecar, or a Road Runner ``.log``).
         estimator: a built-in estimator's name (``"ekf"``, ``"ukf"``, ``"pf"``), an
             :class:`~ftc_gym.estimation.base.Estimator` for one robot, or a factory
             ``(config, n[, filter_config=])``, as ``gymnasium.make`` takes them.
@@ -153,6 +155,10 @@ def replay(
     Raises :class:`~ftc_gym.estimation.base.NonFiniteEstimate` naming the row whose
     estimate became non-finite.
     """
+    if not isinstance(log, Log):
+        from ftc_gym.replay.sources import load_log
+
+        log = load_log(log)
     meta = log.meta
     if geometry is not None or field is not None:
         changes: dict[str, Any] = {}
