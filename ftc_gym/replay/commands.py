@@ -82,24 +82,29 @@ def replay_to_folder(
 
             fig_replay(res, stage / "replay.png")
         if wpilog:
-            _replay_wpilog(res, stage / "replay.wpilog", source)
+            diag = np.diagonal(res.covariance, axis1=1, axis2=2)
+            meta = {"estimator": res.estimator, "log": source}
+            _wpilog(stage / "replay.wpilog", res.log, res.mean, diag, meta)
     return res, folder
 
 
-def _replay_wpilog(res: ReplayResult, path: FsPath, source: str) -> None:
+def _wpilog(
+    path: FsPath, log: Log, mean: np.ndarray, variances: np.ndarray, meta: dict[str, str]
+) -> None:
+    """``log``'s truth, camera fixes and reference with an estimate (``mean``, the
+    covariance's diagonal ``variances``) as a WPILib data log."""
     from ftc_gym.replay.wpilog import write_wpilog
 
-    log = res.log
     write_wpilog(
         path,
-        res.t,
-        res.mean,
-        np.diagonal(res.covariance, axis1=1, axis2=2),
+        log.t,
+        mean,
+        variances,
         truth=log.truth,
         camera=log.camera,
         camera_valid=log.camera_valid.astype(bool),
         reference=log.reference,
-        metadata={"estimator": res.estimator, "log": source},
+        metadata=meta,
     )
 
 
@@ -131,14 +136,15 @@ def record_to_folder(
             path = stage / f"episode_{k:03d}.csv"
             write_log(log, path)
             if wpilog:
-                _episode_wpilog(log, online, stage / f"episode_{k:03d}.wpilog", estimator)
+                meta = {"estimator": estimator, "source": log.meta.source}
+                _wpilog(stage / f"episode_{k:03d}.wpilog", log, *online, meta)
             written.append(folder / path.name)
     return written
 
 
 def _record_episode(
     env_kwargs: dict[str, Any], seed: int, localization: str, estimator: str
-) -> tuple[Log, dict[str, np.ndarray]]:
+) -> tuple[Log, tuple[np.ndarray, np.ndarray]]:
     """One episode of the pure-pursuit baseline, its log and its online estimates."""
     from ftc_gym.agents.pure_pursuit import PurePursuit
     from ftc_gym.experiments.runner import make_env
@@ -148,7 +154,7 @@ def _record_episode(
     env = RecordLog(make_env(localization, env_kwargs, estimator=estimator), source=source)
     pp = PurePursuit.for_env(env)
     obs, _ = env.reset(seed=seed)
-    mean, var = [], []
+    mean, var = [], []  # the online filter's estimates and covariance diagonals
     while True:
         action, _ = pp.predict(obs)
         obs, _, terminated, truncated, info = env.step(action)
@@ -157,19 +163,4 @@ def _record_episode(
         if terminated or truncated:
             break
     env.close()
-    return env.logs[0], {"mean": np.array(mean), "var": np.array(var)}
-
-
-def _episode_wpilog(log: Log, online: dict[str, np.ndarray], path: FsPath, name: str) -> None:
-    from ftc_gym.replay.wpilog import write_wpilog
-
-    write_wpilog(
-        path,
-        log.t,
-        online["mean"],
-        online["var"],
-        truth=log.truth,
-        camera=log.camera,
-        camera_valid=log.camera_valid.astype(bool),
-        metadata={"estimator": name, "source": log.meta.source},
-    )
+    return env.logs[0], (np.array(mean), np.array(var))

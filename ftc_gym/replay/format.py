@@ -54,7 +54,7 @@ from typing import Any
 
 import numpy as np
 
-from ftc_gym._validate import from_dict
+from ftc_gym._validate import check_range, from_dict
 from ftc_gym.config import Camera, RobotGeometry
 from ftc_gym.field import Field, get_field
 
@@ -67,6 +67,7 @@ __all__ = [
     "read_log",
     "write_log",
     "sidecar_path",
+    "preset_name",
 ]
 
 READINGS = ("enc_l", "enc_r", "enc_a")
@@ -118,8 +119,6 @@ class LogMeta:
         if isinstance(self.camera, dict):
             object.__setattr__(self, "camera", from_dict(Camera, self.camera, "camera"))
         object.__setattr__(self, "field", get_field(self.field))
-        from ftc_gym._validate import check_range
-
         p = check_range("LogMeta.period", self.period, 1e-4, 10.0, unit="s")
         object.__setattr__(self, "period", p)
         dt = check_range("LogMeta.dt", self.dt, 1e-4, p, unit="s")
@@ -136,7 +135,7 @@ class LogMeta:
     def to_json(self) -> dict[str, Any]:
         """The sidecar's JSON: the field as its preset name when it is one."""
         fld = self.field
-        preset = _preset_name(fld)
+        preset = preset_name(fld)
         return {
             "format": "ftc_gym log",
             "version": 1,
@@ -170,7 +169,8 @@ class LogMeta:
             raise LogError(f"{name}: {exc}") from None
 
 
-def _preset_name(fld: Field) -> str | None:
+def preset_name(fld: Field) -> str | None:
+    """The name of the field preset ``fld`` is, or None (a field of its own)."""
     try:
         return fld.name if get_field(fld.name) == fld else None
     except (ValueError, KeyError):
@@ -201,6 +201,18 @@ class Log:
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
+
+    def with_world(self, geometry: Any = None, field: Any = None, name: str = "log") -> Log:
+        """This log with its sidecar's ``geometry`` and ``field`` replaced where given
+        (a robot of other dimensions, the field its camera saw); ``LogError`` naming
+        ``name`` and what is wrong with them."""
+        changes = {k: v for k, v in (("geometry", geometry), ("field", field)) if v is not None}
+        if not changes:
+            return self
+        try:
+            return dataclasses.replace(self, meta=dataclasses.replace(self.meta, **changes))
+        except (TypeError, ValueError) as exc:
+            raise LogError(f"{name}: {exc}") from None
 
     @classmethod
     def from_columns(

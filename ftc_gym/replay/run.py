@@ -12,7 +12,6 @@ metrics are those of ``info["localization"]``, from the same C scoring.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 from dataclasses import dataclass
@@ -28,9 +27,9 @@ from ftc_gym.estimation.builtin import CoreEstimator, make_estimator
 from ftc_gym.estimation.checks import first_fault, read_outputs
 from ftc_gym.estimation.localization import estimator_name_of
 from ftc_gym.estimation.metrics import COUNT_FLAGS, METRIC_NAMES
-from ftc_gym.field import Field, get_field
+from ftc_gym.field import Field
 from ftc_gym.kinematics import encoder_matrix, wheel_mix
-from ftc_gym.replay.format import Log, LogMeta
+from ftc_gym.replay.format import Log, LogMeta, preset_name
 
 __all__ = ["ReplayResult", "replay", "packets_of", "world_of", "GAP_FACTOR"]
 
@@ -77,16 +76,9 @@ def world_of(meta: LogMeta, duration: float) -> EnvConfig:
     kwargs = {"geometry": meta.geometry, "camera": meta.camera, "timing": timing}
     fld = meta.field
     try:
-        return make_config(field=fld.name if _is_preset(fld) else fld, **kwargs)
+        return make_config(field=preset_name(fld) or fld, **kwargs)
     except ValueError:
         return make_config(field=fld, path=_clear_path(fld), **kwargs)
-
-
-def _is_preset(fld: Field) -> bool:
-    try:
-        return get_field(fld.name) == fld
-    except ValueError:
-        return False
 
 
 def _clear_path(fld: Field) -> list[tuple[float, float]]:
@@ -119,10 +111,10 @@ def _held_wheels(log: Log, g: RobotGeometry) -> np.ndarray:
     body = log.encoders @ np.linalg.inv(encoder_matrix(g)).T
     start = np.asarray(log.meta.start[3:], dtype=np.float64)
     prev = np.vstack([start, body[:-1]])
-    for k in range(1, prev.shape[0]):  # a row without all three readings holds the last
-        if not np.all(np.isfinite(prev[k])):
-            prev[k] = prev[k - 1]
-    return prev @ wheel_mix(g).T
+    # a row without all three readings holds the last that had them (the start's finite)
+    ok = np.isfinite(prev).all(axis=1)
+    held = np.maximum.accumulate(np.where(ok, np.arange(prev.shape[0]), 0))
+    return prev[held] @ wheel_mix(g).T
 
 
 def replay(
@@ -159,15 +151,8 @@ def replay(
         from ftc_gym.replay.sources import load_log
 
         log = load_log(log)
+    log = log.with_world(geometry, field)
     meta = log.meta
-    if geometry is not None or field is not None:
-        changes: dict[str, Any] = {}
-        if geometry is not None:
-            changes["geometry"] = geometry
-        if field is not None:
-            changes["field"] = field
-        meta = dataclasses.replace(meta, **changes)
-        log = dataclasses.replace(log, meta=meta)
     flt = filter_config_of(filter_config)
     config = world_of(meta, float(log.t[-1]))
     est = _estimator(estimator, config, localization, flt)

@@ -3,7 +3,6 @@ read into one :class:`~ftc_gym.replay.format.Log` by :func:`load_log`."""
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 from pathlib import Path as FsPath
@@ -73,17 +72,7 @@ def load_log(
         log = road_runner_log(p, index=index)
     else:
         log = read_log(p)
-    changes: dict[str, Any] = {}
-    if geometry is not None:
-        changes["geometry"] = geometry
-    if field is not None:
-        changes["field"] = field
-    if changes:
-        try:
-            log = dataclasses.replace(log, meta=dataclasses.replace(log.meta, **changes))
-        except (TypeError, ValueError) as exc:
-            raise LogError(f"log {str(p)!r}: {exc}") from None
-    return log
+    return log.with_world(geometry, field, f"log {str(p)!r}")
 
 
 def road_runner_log(source: str | os.PathLike[str] | bytes, index: int = 0) -> Log:
